@@ -1,0 +1,37 @@
+"""The robot's model: URDFs, parameters and their loaders, and the Drake plant builder."""
+
+from models.exceptions import ModelError, ModelFileError, ParameterError
+from models.params import (
+    DATA_DIR,
+    DEFAULT_PARAMS_FILE,
+    N_JOINTS,
+    CameraIntrinsics,
+    CameraSpec,
+    DHParameters,
+    JointLimits,
+    PCA9685Spec,
+    RobotParams,
+    ServoCalibration,
+    ServoSpec,
+    ToolSpec,
+    load_robot_params,
+)
+
+__all__ = [
+    "DATA_DIR",
+    "DEFAULT_PARAMS_FILE",
+    "N_JOINTS",
+    "CameraIntrinsics",
+    "CameraSpec",
+    "DHParameters",
+    "JointLimits",
+    "ModelError",
+    "ModelFileError",
+    "PCA9685Spec",
+    "ParameterError",
+    "RobotParams",
+    "ServoCalibration",
+    "ServoSpec",
+    "ToolSpec",
+    "load_robot_params",
+]

@@ -1,0 +1,5 @@
+import sys
+
+from pegbot.cli import main
+
+sys.exit(main())

@@ -1,0 +1,224 @@
+"""The `pegbot` command line. Units: m, rad, s (degrees only with --degrees)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shutil
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from models import ModelError, load_robot_params
+from pegbot.exceptions import PegbotError, UsageError
+from planning.exceptions import InvalidInputError, OutsideJointLimitsError, UnreachableError
+from planning.kinematics import ArmKinematics
+
+EXIT_OK = 0
+EXIT_USAGE = 2
+EXIT_UNREACHABLE = 3
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors and exit status 2."""
+
+    def error(self, message: str) -> None:  # noqa: D102
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(EXIT_USAGE)
+
+
+def _emit(data: dict, as_json: bool, text: str) -> None:
+    print(json.dumps(data) if as_json else text)
+
+
+def _angles(values: Sequence[float], degrees: bool) -> np.ndarray:
+    q = np.array(values, dtype=float)
+    return np.radians(q) if degrees else q
+
+
+def _kinematics(args) -> ArmKinematics:
+    return ArmKinematics.from_params(load_robot_params(args.params))
+
+
+# --------------------------------------------------------------------- commands
+def cmd_fk(args) -> int:
+    k = _kinematics(args)
+    q = _angles(args.q, args.degrees)
+    X = k.fk(q)
+    data = {"p_BE": X[:3, 3].tolist(), "phi": float(k.pitch(q)), "X_BE": X.tolist()}
+    p = X[:3, 3]
+    text = f"p_BE = [{p[0]:.6f}, {p[1]:.6f}, {p[2]:.6f}] m, phi = {data['phi']:.6f} rad\n" + "\n".join(
+        "  " + " ".join(f"{v: .6f}" for v in row) for row in X
+    )
+    _emit(data, args.json, text)
+    return EXIT_OK
+
+
+def _solution_json(s) -> dict:
+    return {"q": s.q.tolist(), "within_limits": s.within_limits, "branch": s.branch}
+
+
+def cmd_ik(args) -> int:
+    k = _kinematics(args)
+    p = np.array(args.xyz, dtype=float)
+    near = _angles(args.near, args.degrees) if args.near is not None else None
+    try:
+        if args.phi is None:
+            res = k.ik_free_pitch(p)
+            if near is not None:
+                res = k.ik(p, res.phi, near)
+        else:
+            phi = math.radians(args.phi) if args.degrees else args.phi
+            res = k.ik(p, phi, near)
+    except UnreachableError as e:
+        _emit({"error": "unreachable", "message": str(e), "miss_m": e.miss_m}, args.json, f"error: {e}")
+        return EXIT_UNREACHABLE
+    except OutsideJointLimitsError as e:
+        data = {
+            "error": "outside_limits",
+            "message": str(e),
+            "excess_rad": e.excess_rad,
+            "solutions": [_solution_json(s) for s in e.solutions],
+        }
+        _emit(data, args.json, f"error: {e}")
+        return EXIT_UNREACHABLE
+    out = np.degrees(res.q) if args.degrees else res.q
+    unit = "deg" if args.degrees else "rad"
+    data = {
+        "q": res.q.tolist(),
+        "phi": res.phi,
+        "branch": res.branch,
+        "solutions": [_solution_json(s) for s in res.solutions],
+    }
+    lines = [f"q = [{', '.join(f'{v:.6f}' for v in out)}] {unit} ({res.branch}, phi = {res.phi:.6f} rad)"]
+    for s in res.solutions:
+        qs = np.degrees(s.q) if args.degrees else s.q
+        mark = "within limits" if s.within_limits else "outside limits"
+        lines.append(f"  {s.branch:17s} [{', '.join(f'{v:.6f}' for v in qs)}] {unit}  {mark}")
+    _emit(data, args.json, "\n".join(lines))
+    return EXIT_OK
+
+
+def cmd_model(args) -> int:
+    params = load_robot_params(args.params)
+    out = Path(args.urdf)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(params.arm_urdf, out)
+    except OSError as e:
+        raise UsageError(f"cannot write {out}: {e.strerror or e}") from None
+    print(f"wrote {out} (from {params.arm_urdf})")
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------- parser
+def _finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+    return value
+
+
+Registrar = Callable[[argparse._SubParsersAction, argparse.ArgumentParser], None]
+
+
+def _register_kinematics(sub, common) -> None:
+    p = sub.add_parser("fk", parents=[common], help="forward kinematics: joint angles -> tool pose (m, rad)")
+    p.add_argument(
+        "q", nargs=4, type=_finite_float, metavar="Q", help="joint angles q1..q4 (rad; deg with --degrees)"
+    )
+    p.add_argument("--degrees", action="store_true", help="angles in degrees instead of rad")
+    p.add_argument("--json", action="store_true", help="print JSON {p_BE (m), phi (rad), X_BE (4x4, m)}")
+    p.set_defaults(func=cmd_fk)
+
+    p = sub.add_parser(
+        "ik", parents=[common], help="inverse kinematics: tool point (m) -> every branch (rad)"
+    )
+    p.add_argument(
+        "xyz", nargs=3, type=_finite_float, metavar="X", help="tool point X Y Z in the base frame B (m)"
+    )
+    p.add_argument(
+        "--phi",
+        type=_finite_float,
+        help="tool pitch q2+q3+q4 (rad; deg with --degrees); "
+        "default: the pitch with the best joint-limit margin",
+    )
+    p.add_argument(
+        "--near",
+        nargs=4,
+        type=_finite_float,
+        metavar="Q",
+        help="choose the solution nearest these angles (rad)",
+    )
+    p.add_argument("--degrees", action="store_true", help="angles (--phi, --near, output) in degrees")
+    p.add_argument(
+        "--json", action="store_true", help="print JSON {q (rad), solutions: [{q, within_limits, branch}]}"
+    )
+    p.set_defaults(func=cmd_ik)
+
+    p = sub.add_parser("model", parents=[common], help="write the arm's URDF in use (lengths m, masses kg)")
+    p.add_argument(
+        "--urdf", required=True, metavar="PATH", help="where to write the URDF (lengths in m, masses in kg)"
+    )
+    p.set_defaults(func=cmd_model)
+
+
+def cmd_demo(args) -> int:
+    from pegbot.demo import print_summary, run_demo
+
+    out = Path(args.out)
+    print_summary(run_demo(out, args.params), out)
+    return EXIT_OK
+
+
+def _register_demo(sub, common) -> None:
+    p = sub.add_parser(
+        "demo", parents=[common], help="run the demo and write its report (SI units) under --out"
+    )
+    p.add_argument("--out", default="out/demo", metavar="DIR", help="output folder (default: out/demo)")
+    p.set_defaults(func=cmd_demo)
+
+
+REGISTRARS: list[Registrar] = [_register_kinematics, _register_demo]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    common = _Parser(add_help=False)
+    common.add_argument(
+        "--params",
+        metavar="ROBOT.toml",
+        help="robot parameter file (SI units; default: the packaged robot.toml)",
+    )
+    parser = _Parser(
+        prog="pegbot",
+        description="Model-based peg-in-hole for a tracked car with a 4-joint servo arm. Units: m, rad, s.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
+    for register in REGISTRARS:
+        register(sub, common)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ModelError, InvalidInputError) as e:
+        print(f"pegbot {args.command}: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except PegbotError as e:
+        print(f"pegbot {args.command}: error: {e}", file=sys.stderr)
+        return e.exit_status
+    except KeyboardInterrupt:
+        print(f"pegbot {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

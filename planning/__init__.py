@@ -1,0 +1,1 @@
+"""Kinematics, dynamics, trajectories and verification for the pegbot arm."""

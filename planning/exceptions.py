@@ -1,0 +1,56 @@
+"""Errors raised by `planning`. Each carries the offending values and says what to do."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class PlanningError(Exception):
+    """Base of every error raised by `planning`."""
+
+
+class InvalidInputError(PlanningError, ValueError):
+    """An input is NaN, infinite or of the wrong shape."""
+
+    def __init__(self, name: str, value: object, reason: str = "must be finite numbers"):
+        self.name = name
+        self.value = value
+        super().__init__(f"{name} {reason}, got {value!r}")
+
+
+class UnreachableError(PlanningError):
+    """A tool target lies outside the arm's reach.
+
+    Attributes:
+        p_BT: the target (m, base frame); phi: its pitch (rad);
+        miss_m: how far (m) the wrist point lies outside the two-link annulus, for the
+        closest branch (front or back reach).
+    """
+
+    def __init__(self, p_BT: np.ndarray, phi: float, miss_m: float):
+        self.p_BT = np.asarray(p_BT, dtype=float)
+        self.phi = float(phi)
+        self.miss_m = float(miss_m)
+        super().__init__(
+            f"target p_BT={np.round(self.p_BT, 6).tolist()} m with pitch {self.phi:.4f} rad is "
+            f"out of reach by {self.miss_m * 1000:.2f} mm; move it closer or change the pitch"
+        )
+
+
+class OutsideJointLimitsError(PlanningError):
+    """Every inverse-kinematics solution of a target breaks a joint limit.
+
+    Attributes: p_BT (m), phi (rad), solutions (the real ones), excess_rad (how far the
+    least-bad solution lies outside its limits).
+    """
+
+    def __init__(self, p_BT: np.ndarray, phi: float, solutions: list, excess_rad: float):
+        self.p_BT = np.asarray(p_BT, dtype=float)
+        self.phi = float(phi)
+        self.solutions = solutions
+        self.excess_rad = float(excess_rad)
+        super().__init__(
+            f"target p_BT={np.round(self.p_BT, 6).tolist()} m with pitch {self.phi:.4f} rad is "
+            f"reachable only outside the joint limits (by {self.excess_rad:.4f} rad at best); "
+            "choose another pitch or move the target"
+        )

@@ -1,0 +1,338 @@
+"""Forward and analytic inverse kinematics of the yaw + three-pitch arm (standard DH).
+
+Frames: B the arm's base, E the last DH frame (end of l4), T the tool point, fixed in E
+at p_ET = (x, y, 0). Angles in rad, lengths in m. The pitch phi = q2 + q3 + q4 is the
+angle of E's x axis above the horizontal, measured in the arm's plane.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from models import DHParameters, JointLimits, RobotParams
+from planning.exceptions import InvalidInputError, OutsideJointLimitsError, UnreachableError
+
+BRANCHES = ("front-elbow-down", "front-elbow-up", "back-elbow-down", "back-elbow-up")
+LIMIT_TOL_RAD = 1e-9
+_TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class IKSolution:
+    """One real inverse-kinematics solution: joint angles (rad) and its branch."""
+
+    q: np.ndarray
+    within_limits: bool
+    branch: str
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """Every real solution of one target, and the one chosen (within limits)."""
+
+    q: np.ndarray
+    phi: float
+    solutions: list[IKSolution]
+    branch: str
+
+
+def _finite(name: str, value, shape_tail: tuple[int, ...] = ()) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if shape_tail and arr.shape[-len(shape_tail) :] != shape_tail:
+        raise InvalidInputError(name, value, f"must have shape (..., {', '.join(map(str, shape_tail))})")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidInputError(name, value)
+    return arr
+
+
+class ArmKinematics:
+    """Kinematics of the arm from its DH table, joint limits and tool offset."""
+
+    def __init__(self, dh: DHParameters, limits: JointLimits, p_ET: tuple[float, float] = (0.0, 0.0)):
+        self.dh = dh
+        self.limits = limits
+        self.p_ET = (float(p_ET[0]), float(p_ET[1]))
+        self._alpha = np.array(dh.alpha)
+        self._a = np.array(dh.a)
+        self._d = np.array(dh.d)
+        self._lo = tuple(float(x) - LIMIT_TOL_RAD for x in limits.lower)
+        self._hi = tuple(float(x) + LIMIT_TOL_RAD for x in limits.upper)
+
+    @classmethod
+    def from_params(cls, params: RobotParams) -> ArmKinematics:
+        return cls(params.dh, params.limits, params.tool.p_ET)
+
+    # ----------------------------------------------------------------- forward
+    def link_transforms(self, q: np.ndarray) -> np.ndarray:
+        """X_B(i) for i = 1..4 (DH frames after each joint), shape (..., 4, 4, 4)."""
+        q = _finite("q", q, (4,))
+        ct, st = np.cos(q), np.sin(q)
+        ca, sa = np.cos(self._alpha), np.sin(self._alpha)
+        A = np.zeros(q.shape[:-1] + (4, 4, 4))
+        A[..., 0, 0] = ct
+        A[..., 0, 1] = -st * ca
+        A[..., 0, 2] = st * sa
+        A[..., 0, 3] = self._a * ct
+        A[..., 1, 0] = st
+        A[..., 1, 1] = ct * ca
+        A[..., 1, 2] = -ct * sa
+        A[..., 1, 3] = self._a * st
+        A[..., 2, 1] = sa
+        A[..., 2, 2] = ca
+        A[..., 2, 3] = self._d
+        A[..., 3, 3] = 1.0
+        out = np.empty_like(A)
+        out[..., 0, :, :] = A[..., 0, :, :]
+        for i in range(1, 4):
+            out[..., i, :, :] = out[..., i - 1, :, :] @ A[..., i, :, :]
+        return out
+
+    def fk(self, q: np.ndarray) -> np.ndarray:
+        """X_BE: pose of E in B (4x4, m), for q (4,) or a batch (N, 4) -> (N, 4, 4)."""
+        return self.link_transforms(q)[..., 3, :, :]
+
+    def X_BT(self, q: np.ndarray) -> np.ndarray:
+        """Pose of the tool frame T (E moved to p_ET) in B (..., 4, 4)."""
+        X = self.fk(q).copy()
+        X[..., :3, 3] += X[..., :3, 0] * self.p_ET[0] + X[..., :3, 1] * self.p_ET[1]
+        return X
+
+    def tool_point(self, q: np.ndarray) -> np.ndarray:
+        """p_BT (m) for q (..., 4), through the closed form of SPEC.md (no matrix products)."""
+        q = _finite("q", q, (4,))
+        dh = self.dh
+        c1, s1 = np.cos(q[..., 0]), np.sin(q[..., 0])
+        a2 = q[..., 1]
+        a3 = a2 + q[..., 2]
+        phi = a3 + q[..., 3]
+        ox, oy = self.p_ET
+        r = dh.l2 * np.cos(a2) + dh.l3 * np.cos(a3) + (dh.l4 + ox) * np.cos(phi) - oy * np.sin(phi)
+        z = dh.l1 + dh.l2 * np.sin(a2) + dh.l3 * np.sin(a3) + (dh.l4 + ox) * np.sin(phi) + oy * np.cos(phi)
+        return np.stack([r * c1, r * s1, z], axis=-1)
+
+    @staticmethod
+    def pitch(q: np.ndarray) -> np.ndarray:
+        """phi = q2 + q3 + q4 (rad)."""
+        q = np.asarray(q, dtype=float)
+        return q[..., 1] + q[..., 2] + q[..., 3]
+
+    @staticmethod
+    def tool_direction(q: np.ndarray) -> np.ndarray:
+        """Unit direction of the peg (E's x axis) in B: (cos phi cos q1, cos phi sin q1, sin phi)."""
+        q = np.asarray(q, dtype=float)
+        phi = q[..., 1] + q[..., 2] + q[..., 3]
+        return np.stack(
+            [np.cos(phi) * np.cos(q[..., 0]), np.cos(phi) * np.sin(q[..., 0]), np.sin(phi)], axis=-1
+        )
+
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """Geometric Jacobian of the tool point T in B, (6, 4): rows [w_BT; v_BT] (rad/s; m/s)."""
+        X = self.link_transforms(q)
+        p_T = self.X_BT(q)[:3, 3]
+        z = [np.array([0.0, 0.0, 1.0])] + [X[i, :3, 2] for i in range(3)]
+        o = [np.zeros(3)] + [X[i, :3, 3] for i in range(3)]
+        J = np.zeros((6, 4))
+        for i in range(4):
+            J[:3, i] = z[i]
+            J[3:, i] = np.cross(z[i], p_T - o[i])
+        return J
+
+    # ----------------------------------------------------------------- inverse
+    def fit_to_limits(self, q: np.ndarray) -> np.ndarray:
+        """Each angle moved by a multiple of 2 pi into its joint range where possible."""
+        t = np.mod(np.asarray(q, dtype=float) + math.pi, _TWO_PI) - math.pi
+        lo = self.limits.lower - LIMIT_TOL_RAD
+        hi = self.limits.upper + LIMIT_TOL_RAD
+        best = t
+        for shift in (_TWO_PI, -_TWO_PI):
+            alt = t + shift
+            take = (alt >= lo) & (alt <= hi) & ~((best >= lo) & (best <= hi))
+            best = np.where(take, alt, best)
+        return best
+
+    def ik_batch(self, p_BT: np.ndarray, phi: np.ndarray, yaw_on_axis: float = 0.0):
+        """Every branch for many targets at once.
+
+        Args:
+            p_BT: (N, 3) tool points (m). phi: (N,) pitches (rad).
+            yaw_on_axis: yaw (rad) used for targets on the yaw axis, where any yaw works.
+        Returns:
+            q (N, 4, 4) [target, branch (BRANCHES order), joint] in rad, NaN where not real;
+            real (N, 4) bool; within (N, 4) bool; miss_m (N,) reach miss, 0 when reachable.
+        """
+        p = _finite("p_BT", p_BT, (3,))
+        phi = _finite("phi", phi)
+        dh = self.dh
+        l2, l3 = dh.l2, dh.l3
+        X, Y, Z = p[..., 0], p[..., 1], p[..., 2]
+        h = np.hypot(X, Y)
+        yaw = np.where(h > 1e-12, np.arctan2(Y, X), yaw_on_axis)
+        cphi, sphi = np.cos(phi), np.sin(phi)
+        lx, oy = dh.l4 + self.p_ET[0], self.p_ET[1]
+        # Wrist (joint 4) in the arm plane, signed radius: + front reach, - back reach.
+        zw = Z - dh.l1 - lx * sphi - oy * cphi
+        r0 = oy * sphi - lx * cphi
+        lower, upper = self.limits.lower, self.limits.upper
+        shape = np.broadcast_shapes(p.shape[:-1], phi.shape)
+        q = np.empty(shape + (4, 4))
+        real = np.empty(shape + (4,), dtype=bool)
+        miss = np.full(shape, np.inf)
+        for reach, (rw, q1) in enumerate(((h + r0, yaw), (r0 - h, yaw + math.pi))):
+            dist2 = rw * rw + zw * zw
+            D = (dist2 - l2 * l2 - l3 * l3) / (2.0 * l2 * l3)
+            ok = np.abs(D) <= 1.0 + 1e-12
+            D = np.clip(D, -1.0, 1.0)
+            s3 = np.sqrt(1.0 - D * D)
+            a_w = np.arctan2(zw, rw)
+            q1 = self._wrap(q1, 0)
+            q3_abs = np.arccos(D)
+            dist = np.sqrt(dist2)
+            miss = np.minimum(miss, np.maximum(np.maximum(dist - (l2 + l3), abs(l2 - l3) - dist), 0.0))
+            for elbow, sign in enumerate((1.0, -1.0)):
+                b = 2 * reach + elbow
+                q2 = self._wrap(a_w - np.arctan2(sign * l3 * s3, l2 + l3 * D), 1)
+                q3 = sign * q3_abs
+                q[..., b, 0] = q1
+                q[..., b, 1] = q2
+                q[..., b, 2] = q3
+                q[..., b, 3] = self._wrap(phi - q2 - q3, 3)
+                real[..., b] = ok
+        q[~real] = np.nan
+        tol = LIMIT_TOL_RAD
+        within = np.all((q >= lower - tol) & (q <= upper + tol), axis=-1)
+        return q, real, within, miss
+
+    def _wrap(self, x: np.ndarray, joint: int) -> np.ndarray:
+        """Angle(s) of `joint` moved by a multiple of 2 pi into its range where possible."""
+        t = np.mod(x + math.pi, _TWO_PI) - math.pi
+        lo = self.limits.lower[joint] - LIMIT_TOL_RAD
+        hi = self.limits.upper[joint] + LIMIT_TOL_RAD
+        if lo >= -math.pi and hi < math.pi:
+            return t
+        out = t
+        for shift in (_TWO_PI, -_TWO_PI):
+            alt = t + shift
+            out = np.where((alt >= lo) & (alt <= hi) & ~((out >= lo) & (out <= hi)), alt, out)
+        return out
+
+    def _wrap_scalar(self, x: float, joint: int) -> float:
+        t = (x + math.pi) % _TWO_PI - math.pi
+        lo, hi = self._lo[joint], self._hi[joint]
+        if lo <= t <= hi:
+            return t
+        for alt in (t + _TWO_PI, t - _TWO_PI):
+            if lo <= alt <= hi:
+                return alt
+        return t
+
+    def ik_all(self, p_BT: np.ndarray, phi: float, yaw_on_axis: float = 0.0) -> list[IKSolution]:
+        """Every real solution for one target (rad); raises `UnreachableError` when none.
+
+        The same closed form as `ik_batch`, in scalar arithmetic for a fast single call.
+        """
+        try:
+            X, Y, Z = (float(v) for v in p_BT)
+            phi = float(phi)
+        except (TypeError, ValueError):
+            raise InvalidInputError("p_BT, phi", (p_BT, phi), "must be 3 numbers and 1 number") from None
+        if not (math.isfinite(X) and math.isfinite(Y) and math.isfinite(Z) and math.isfinite(phi)):
+            raise InvalidInputError("p_BT, phi", (p_BT, phi))
+        dh = self.dh
+        l2, l3 = dh.l2, dh.l3
+        h = math.hypot(X, Y)
+        yaw = math.atan2(Y, X) if h > 1e-12 else float(yaw_on_axis)
+        cphi, sphi = math.cos(phi), math.sin(phi)
+        lx, oy = dh.l4 + self.p_ET[0], self.p_ET[1]
+        zw = Z - dh.l1 - lx * sphi - oy * cphi
+        r0 = oy * sphi - lx * cphi
+        lo, hi = self._lo, self._hi
+        solutions = []
+        miss = math.inf
+        for reach, (rw, q1) in enumerate(((h + r0, yaw), (r0 - h, yaw + math.pi))):
+            dist2 = rw * rw + zw * zw
+            D = (dist2 - l2 * l2 - l3 * l3) / (2.0 * l2 * l3)
+            if abs(D) > 1.0 + 1e-12:
+                dist = math.sqrt(dist2)
+                miss = min(miss, max(dist - (l2 + l3), abs(l2 - l3) - dist))
+                continue
+            D = min(1.0, max(-1.0, D))
+            s3 = math.sqrt(1.0 - D * D)
+            a_w = math.atan2(zw, rw)
+            q1 = self._wrap_scalar(q1, 0)
+            q3_abs = math.acos(D)
+            for elbow, sign in enumerate((1.0, -1.0)):
+                q2 = self._wrap_scalar(a_w - math.atan2(sign * l3 * s3, l2 + l3 * D), 1)
+                q3 = sign * q3_abs
+                qs = (q1, q2, q3, self._wrap_scalar(phi - q2 - q3, 3))
+                within = all(lo[j] <= qs[j] <= hi[j] for j in range(4))
+                solutions.append(IKSolution(np.array(qs), within, BRANCHES[2 * reach + elbow]))
+        if not solutions:
+            raise UnreachableError(np.array([X, Y, Z]), phi, miss)
+        return solutions
+
+    def ik(self, p_BT: np.ndarray, phi: float, q_near: np.ndarray | None = None) -> IKResult:
+        """The solution inside the joint limits nearest `q_near` (default: the one with the
+        best margin to the limits), with every real solution alongside."""
+        yaw_on_axis = 0.0
+        if q_near is not None:
+            q_near = _finite("q_near", q_near, (4,)).reshape(4)
+            yaw_on_axis = float(q_near[0])
+        solutions = self.ik_all(p_BT, phi, yaw_on_axis)
+        inside = [s for s in solutions if s.within_limits]
+        if not inside:
+            excess = min(-float(self.limits.margin(s.q)) for s in solutions)
+            raise OutsideJointLimitsError(p_BT, phi, solutions, excess)
+        if len(inside) == 1:
+            best = inside[0]
+        elif q_near is not None:
+            best = min(inside, key=lambda s: float(np.linalg.norm(s.q - q_near)))
+        else:
+            best = max(inside, key=lambda s: float(self.limits.margin(s.q)))
+        return IKResult(best.q, float(phi), solutions, best.branch)
+
+    def ik_free_pitch(
+        self,
+        p_BT: np.ndarray,
+        phi_range: tuple[float, float] = (-math.pi / 2, math.pi / 2),
+        samples: int = 361,
+    ) -> IKResult:
+        """The pitch in `phi_range` (rad) and branch with the largest joint-limit margin."""
+        p = _finite("p_BT", p_BT, (3,)).reshape(3)
+        lo, hi = (float(x) for x in _finite("phi_range", phi_range, (2,)))
+        if lo > hi:
+            raise InvalidInputError("phi_range", phi_range, "must be (low, high) with low <= high")
+        phis = np.linspace(lo, hi, max(2, samples))
+
+        def margins(ph: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            q, real, within, miss = self.ik_batch(np.broadcast_to(p, (ph.size, 3)), ph)
+            m = np.where(within, self.limits.margin(np.nan_to_num(q)), -np.inf)
+            return m, real, miss
+
+        m, real, miss = margins(phis)
+        if not real.any():
+            raise UnreachableError(p, phis[np.argmin(miss)], float(miss.min()))
+        if not np.isfinite(m).any():
+            solutions = self.ik_all(p, phis[np.argmax(real.any(axis=1))])
+            excess = min(-float(self.limits.margin(s.q)) for s in solutions)
+            raise OutsideJointLimitsError(p, phis[0], solutions, excess)
+        i, b = np.unravel_index(np.argmax(m), m.shape)
+        # Golden-section refinement of the margin on the neighbouring grid cells.
+        a_, c_ = phis[max(i - 1, 0)], phis[min(i + 1, len(phis) - 1)]
+        g = (math.sqrt(5.0) - 1.0) / 2.0
+        for _ in range(40):
+            x1, x2 = c_ - g * (c_ - a_), a_ + g * (c_ - a_)
+            mm, _, _ = margins(np.array([x1, x2]))
+            if mm[0, b] >= mm[1, b]:
+                c_ = x2
+            else:
+                a_ = x1
+        phi_best = 0.5 * (a_ + c_)
+        mm, _, _ = margins(np.array([phi_best]))
+        if mm[0, b] < m[i, b]:
+            phi_best = float(phis[i])
+        solutions = self.ik_all(p, phi_best)
+        chosen = next(s for s in solutions if s.branch == BRANCHES[b])
+        return IKResult(chosen.q.copy(), float(phi_best), solutions, chosen.branch)
