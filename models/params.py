@@ -231,6 +231,7 @@ class RobotParams:
     arm_urdf: Path
     base_frame: str
     tool_frame: str
+    home_q: np.ndarray
     dh: DHParameters
     limits: JointLimits
     car_urdf: Path
@@ -339,6 +340,7 @@ def load_robot_params(path: Path | str | None = None) -> RobotParams:
     arm_urdf = (path.parent / arm.str("urdf")).resolve()
     base_frame = arm.str("base_frame")
     tool_frame = arm.str("tool_frame")
+    home_q = np.array(arm.floats("home_q", 4))
     dh_t = arm.table("dh")
     dh = DHParameters(dh_t.floats("alpha", 4), dh_t.floats("a", 4), dh_t.floats("d", 4))
     dh_t.finish()
@@ -346,6 +348,10 @@ def load_robot_params(path: Path | str | None = None) -> RobotParams:
     if not arm_urdf.is_file():
         raise ParameterError(path, "arm.urdf", f"file {arm_urdf} does not exist")
     limits = read_joint_limits(arm_urdf, joint_names)
+    if not limits.contains(home_q):
+        raise ParameterError(
+            path, "arm.home_q", f"{home_q.tolist()} rad lies outside the URDF's joint limits"
+        )
 
     car = root.table("car")
     car_urdf = (path.parent / car.str("urdf")).resolve()
@@ -438,6 +444,7 @@ def load_robot_params(path: Path | str | None = None) -> RobotParams:
         arm_urdf=arm_urdf,
         base_frame=base_frame,
         tool_frame=tool_frame,
+        home_q=home_q,
         dh=dh,
         limits=limits,
         car_urdf=car_urdf,

@@ -54,3 +54,44 @@ class OutsideJointLimitsError(PlanningError):
             f"reachable only outside the joint limits (by {self.excess_rad:.4f} rad at best); "
             "choose another pitch or move the target"
         )
+
+
+class InfeasiblePlanError(PlanningError):
+    """No plan satisfies every limit.
+
+    Attributes:
+        constraint: which limit fails ("reach", "joint_limits", "axis", "torque",
+            "velocity", "acceleration", "collision", ...).
+        phase: the plan phase where it fails ("approach", "insert", ...).
+        t: time (s) into the plan where it fails, when a timing exists, else None.
+        excess: by how much it fails, in the constraint's unit (N m, m, rad ...).
+        joint: the joint at fault, when one is.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        constraint: str,
+        phase: str,
+        t: float | None = None,
+        excess: float | None = None,
+        joint: str | None = None,
+    ):
+        self.constraint = constraint
+        self.phase = phase
+        self.t = None if t is None else float(t)
+        self.excess = None if excess is None else float(excess)
+        self.joint = joint
+        super().__init__(message)
+
+    def to_json(self) -> dict:
+        return {
+            "error": "infeasible",
+            "message": str(self),
+            "constraint": self.constraint,
+            "phase": self.phase,
+            "t": self.t,
+            "excess": self.excess,
+            "joint": self.joint,
+        }

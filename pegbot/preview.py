@@ -1,0 +1,72 @@
+"""Meshcat previews: a plan replayed on the arm, the car and the board, saved as one
+self-contained HTML page (Drake's `Meshcat.StaticHtml()`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.systems.framework import DiagramBuilder
+
+from models import RobotParams
+from models.board import add_board, load_board
+from models.plant import add_arm
+from pegbot.exceptions import UsageError
+from planning.insertion import Plan
+from planning.verification import X_BH_of
+
+PREVIEW_RATE_HZ = 30.0
+_meshcat: Meshcat | None = None
+
+
+def shared_meshcat() -> Meshcat:
+    """One Meshcat server per process (each one holds a port)."""
+    global _meshcat
+    if _meshcat is None:
+        _meshcat = Meshcat()
+    return _meshcat
+
+
+def write_plan_preview(
+    params: RobotParams, plan: Plan, path: Path | str, rate_hz: float = PREVIEW_RATE_HZ
+) -> Path:
+    """Replay `plan` (times in s) in Meshcat and save the recording as a self-contained HTML file."""
+    meshcat = shared_meshcat()
+    meshcat.Delete()
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    arm, _, _ = add_arm(plant, params, with_car=True)
+    frame_B = plant.GetFrameByName(params.base_frame, arm)
+    add_board(plant, load_board(), X_BH_of(plan.hole), frame_B)
+    plant.Finalize()
+    vis = MeshcatVisualizer.AddToBuilder(
+        builder,
+        scene_graph,
+        meshcat,
+        MeshcatVisualizerParams(role=Role.kIllustration, publish_period=1.0 / rate_hz),
+    )
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    idx = np.array([plant.GetJointByName(n, arm).position_start() for n in params.joint_names])
+    vis.StartRecording(set_transforms_while_recording=False)
+    t_all = np.arange(0.0, plan.duration + 1e-9, 1.0 / rate_hz)
+    q_all = plan.evaluate(t_all)
+    for t, q in zip(t_all, q_all, strict=True):
+        context.SetTime(float(t))
+        qp = plant.GetPositions(plant_context)
+        qp[idx] = q
+        plant.SetPositions(plant_context, qp)
+        diagram.ForcedPublish(context)
+    vis.StopRecording()
+    vis.PublishRecording()
+    meshcat.SetProperty("/Background", "visible", False)
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(meshcat.StaticHtml())
+    except OSError as e:
+        raise UsageError(f"cannot write {path}: {e.strerror or e}") from None
+    return path

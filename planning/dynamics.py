@@ -1,0 +1,76 @@
+"""Inverse dynamics of the arm from Drake's MultibodyPlant, and servo torque checks.
+
+Torques in N m, angles in rad, rates in rad/s and rad/s^2. Gravity acts along -z of the
+arm's base frame B (the car stands on level ground).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.multibody.tree import MultibodyForces
+
+from models import RobotParams
+from models.plant import build_arm_plant
+
+GRAVITY_M_S2 = 9.81
+
+
+@dataclass(frozen=True)
+class TorqueCheck:
+    """Result of a torque check: peak |tau| per joint (N m), limit (N m), margin (N m)."""
+
+    peak_nm: np.ndarray
+    limit_nm: np.ndarray
+    margin_nm: np.ndarray
+    worst_index: int
+
+    @property
+    def ok(self) -> bool:
+        return bool(np.all(self.margin_nm >= 0.0))
+
+
+class ArmDynamics:
+    """Inverse dynamics tau = M(q) qdd + C(q, qd) qd - tau_g(q) of the four arm joints."""
+
+    def __init__(self, params: RobotParams, urdf: str | None = None):
+        self.params = params
+        arm = build_arm_plant(params, urdf=urdf)
+        self.plant = arm.plant
+        self.plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, -GRAVITY_M_S2])
+        self._context = self.plant.CreateDefaultContext()
+        self._forces = MultibodyForces(self.plant)
+        self._idx = arm.joint_position_indices()
+        if not np.array_equal(self._idx, np.arange(4)) or self.plant.num_velocities() != 4:
+            raise RuntimeError(f"expected a 4-joint arm plant, got position indices {self._idx}")
+
+    def inverse_dynamics(self, q, qd, qdd) -> np.ndarray:
+        """Joint torques (N m) for one state (q rad, qd rad/s) and acceleration (rad/s^2)."""
+        ctx = self._context
+        self.plant.SetPositions(ctx, np.asarray(q, dtype=float))
+        self.plant.SetVelocities(ctx, np.asarray(qd, dtype=float))
+        self.plant.CalcForceElementsContribution(ctx, self._forces)
+        return self.plant.CalcInverseDynamics(ctx, np.asarray(qdd, dtype=float), self._forces)
+
+    def inverse_dynamics_along(self, q, qd, qdd) -> np.ndarray:
+        """Torques (N, 4) along a sampled trajectory (each argument (N, 4))."""
+        q, qd, qdd = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (q, qd, qdd))
+        return np.array([self.inverse_dynamics(a, b, c) for a, b, c in zip(q, qd, qdd, strict=True)])
+
+    def gravity_torque(self, q) -> np.ndarray:
+        """Static torques (N m) that hold the arm still at q."""
+        return self.inverse_dynamics(q, np.zeros(4), np.zeros(4))
+
+    def torque_limits(self, voltage_v: float | None = None) -> np.ndarray:
+        """Per-joint torque a plan may use (N m) at the supply voltage (V)."""
+        if voltage_v is None:
+            return self.params.torque_limits()
+        return np.minimum(self.params.servo.torque_limit(voltage_v), self.params.limits.effort)
+
+    def check_torques(self, tau: np.ndarray, voltage_v: float | None = None) -> TorqueCheck:
+        """Margin per joint between the peak |tau| over `tau` (N, 4) and the limit."""
+        peak = np.max(np.abs(np.atleast_2d(tau)), axis=0)
+        limit = self.torque_limits(voltage_v)
+        margin = limit - peak
+        return TorqueCheck(peak, limit, margin, int(np.argmin(margin)))

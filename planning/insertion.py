@@ -1,0 +1,336 @@
+"""Insertion plans: approach, a straight insertion along the hole's axis, dwell, retract, return.
+
+Inputs in the arm's base frame B: the hole's mouth p_BH (m) and its axis (unit, into the
+hole). The arm (yaw + three pitch joints) can only point its tool radially, so the axis'
+line must cross the yaw axis; `axis_miss_m` says by how much it does not.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from models import RobotParams
+from planning.dynamics import ArmDynamics
+from planning.exceptions import InfeasiblePlanError, InvalidInputError
+from planning.kinematics import BRANCHES, ArmKinematics
+from planning.trajectories import Limits, PhaseTrajectory, spline_path, time_parameterize
+
+AXIS_MISS_TOL_M = 1e-4  # an axis that misses the yaw axis by less is followed radially
+LINE_STEP_M = 1e-3  # IK sample spacing along the insertion line
+JOINT_MOVE_GRID = 60
+LINE_GRID = 90
+MAX_JOINT_STEP_RAD = 0.2  # a larger jump between line samples is a branch flip
+
+
+@dataclass(frozen=True)
+class HoleTarget:
+    """A hole: mouth centre p_BH (m) and unit axis axis_B into the hole, in frame B."""
+
+    p_BH: np.ndarray
+    axis_B: np.ndarray
+
+    @classmethod
+    def make(cls, p_BH, axis_B=None) -> HoleTarget:
+        """Validate; without an axis, the horizontal radial one (pointing away from the yaw axis)."""
+        p = np.asarray(p_BH, dtype=float).reshape(-1)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise InvalidInputError("hole", p_BH, "must be 3 finite numbers (m)")
+        if axis_B is None:
+            h = math.hypot(p[0], p[1])
+            if h < 1e-9:
+                raise InvalidInputError("hole", p_BH, "lies on the yaw axis: give its axis")
+            a = np.array([p[0] / h, p[1] / h, 0.0])
+        else:
+            a = np.asarray(axis_B, dtype=float).reshape(-1)
+            if a.shape != (3,) or not np.all(np.isfinite(a)) or np.linalg.norm(a) < 1e-9:
+                raise InvalidInputError("axis", axis_B, "must be 3 finite numbers, not all zero")
+            a = a / np.linalg.norm(a)
+        return cls(p, a)
+
+
+def axis_miss_m(p_BH: np.ndarray, axis_B: np.ndarray) -> float:
+    """Distance (m) between the hole's axis line and the arm's yaw axis (z of B).
+
+    A vertical axis can always be followed (the tool points up or down at any yaw): 0.
+    """
+    a = np.asarray(axis_B, dtype=float)
+    n = np.array([-a[1], a[0], 0.0])  # z x a
+    norm = np.linalg.norm(n)
+    if norm < 1e-9:
+        return 0.0
+    return float(abs(np.dot(p_BH, n)) / norm)
+
+
+@dataclass(frozen=True)
+class InsertionRequest:
+    """What to plan. Lengths in m, times in s, speeds in m/s, angles in rad."""
+
+    hole: HoleTarget
+    q_start: np.ndarray
+    standoff_m: float = 0.04
+    depth_m: float = 0.025
+    dwell_s: float = 0.3
+    tool_speed_cap_m_s: float = 0.03
+    free_pitch_rad: float = 0.2
+    axis_given: bool = True  # False: the axis' pitch is free within +-free_pitch_rad
+
+
+@dataclass
+class PlanPhase:
+    """One phase of a plan; `line` = (p_start (m), direction) for straight tool motions."""
+
+    name: str
+    t_start: float
+    traj: PhaseTrajectory
+    line: tuple[np.ndarray, np.ndarray] | None = None
+    inside_m: tuple[float, float] | None = None  # stretch of the line inside the hole (m)
+
+    @property
+    def t_end(self) -> float:
+        return self.t_start + self.traj.duration
+
+
+@dataclass
+class Plan:
+    """A timed insertion plan: phases back to back, starting and ending at rest."""
+
+    phases: list[PlanPhase]
+    hole: HoleTarget
+    standoff_m: float
+    depth_m: float
+    branch: str
+    phi: float
+    candidates: list[dict] = field(default_factory=list)
+
+    @property
+    def duration(self) -> float:
+        return self.phases[-1].t_end
+
+    def phase_index(self, t: np.ndarray) -> np.ndarray:
+        ends = np.array([p.t_end for p in self.phases])
+        return np.minimum(np.searchsorted(ends, np.asarray(t, dtype=float), side="left"), len(ends) - 1)
+
+    def evaluate(self, t: np.ndarray | float, order: int = 0) -> np.ndarray:
+        """q (rad), qd (rad/s) or qdd (rad/s^2) at times t (s), shape (..., 4)."""
+        t = np.asarray(t, dtype=float)
+        flat = np.atleast_1d(t).ravel()
+        out = np.empty((flat.size, 4))
+        idx = self.phase_index(flat)
+        for i, phase in enumerate(self.phases):
+            m = idx == i
+            if m.any():
+                out[m] = phase.traj(flat[m] - phase.t_start, order)
+        return out.reshape(t.shape + (4,))
+
+    def sample(self, rate_hz: float = 100.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """t (s), q, qd, qdd at `rate_hz`, ending exactly at the plan's end."""
+        n = max(2, int(math.ceil(self.duration * rate_hz)) + 1)
+        t = np.linspace(0.0, self.duration, n)
+        return t, self.evaluate(t, 0), self.evaluate(t, 1), self.evaluate(t, 2)
+
+    def phase_table(self) -> list[dict]:
+        return [{"name": p.name, "t_start": p.t_start, "t_end": p.t_end} for p in self.phases]
+
+
+class InsertionPlanner:
+    """Plans time-optimal, servo-limited insertions for the arm."""
+
+    def __init__(
+        self, params: RobotParams, dynamics: ArmDynamics | None = None, limits: Limits | None = None
+    ):
+        self.params = params
+        self.kin = ArmKinematics.from_params(params)
+        self.dyn = dynamics or ArmDynamics(params)
+        self.limits = limits or Limits(
+            velocity=params.velocity_limits(),
+            acceleration=params.acceleration_limits(),
+            torque=params.torque_limits(),
+        )
+        self.joint_names = params.joint_names
+
+    # ------------------------------------------------------------- geometry
+    def _line_samples(self, request: InsertionRequest, direction: np.ndarray):
+        L = request.standoff_m + request.depth_m
+        n = max(3, int(math.ceil(L / LINE_STEP_M)) + 1)
+        s = np.linspace(0.0, L, n)
+        s = np.union1d(s, [request.standoff_m])
+        p0 = request.hole.p_BH - request.standoff_m * direction
+        return s, p0, p0[None, :] + s[:, None] * direction[None, :]
+
+    def _candidates(self, request: InsertionRequest):
+        """(direction, phi, branch, s, p0, q_line) for every kinematically feasible option,
+        and the errors of those that are not."""
+        hole = request.hole
+        a = hole.axis_B
+        miss = axis_miss_m(hole.p_BH, a)
+        if miss > AXIS_MISS_TOL_M:
+            raise InfeasiblePlanError(
+                f"the hole's axis misses the arm's yaw axis by {miss * 1000:.2f} mm: the tool can only "
+                "point radially; move the base until the axis crosses the yaw axis",
+                constraint="axis",
+                phase="insert",
+                excess=miss,
+            )
+        h_a = math.hypot(a[0], a[1])
+        if request.axis_given:
+            directions = [a]
+        else:
+            pitches = np.linspace(-request.free_pitch_rad, request.free_pitch_rad, 5)
+            directions = [np.array([a[0] * math.cos(t), a[1] * math.cos(t), math.sin(t)]) for t in pitches]
+        options, errors = [], []
+        for d in directions:
+            if h_a > 1e-9:
+                # exactly radial: horizontal part along the line from the yaw axis to the hole
+                ph = hole.p_BH[:2]
+                u = ph / np.linalg.norm(ph) if np.linalg.norm(ph) > 1e-12 else d[:2] / np.linalg.norm(d[:2])
+                u = u * np.sign(np.dot(u, d[:2]) or 1.0)
+                d = np.array([*(u * math.hypot(d[0], d[1])), d[2]])
+            s, p0, pts = self._line_samples(request, d)
+            phi_front = math.atan2(d[2], math.hypot(d[0], d[1]))
+            for phi in (phi_front, math.pi - phi_front):
+                q, real, within, miss_m = self.kin.ik_batch(
+                    pts, np.full(len(s), phi), float(request.q_start[0])
+                )
+                for b in range(4):
+                    if not real[:, b].all():
+                        i = int(np.argmin(real[:, b]))
+                        errors.append(("reach", float(miss_m[i]), s[i], BRANCHES[b]))
+                        continue
+                    qb = q[:, b]
+                    if not np.allclose(self.kin.tool_direction(qb[0]), d, atol=1e-9):
+                        continue
+                    if not within[:, b].all():
+                        i = int(np.argmin(within[:, b]))
+                        excess = -float(self.params.limits.margin(qb[i]))
+                        errors.append(("joint_limits", excess, s[i], BRANCHES[b]))
+                        continue
+                    if np.max(np.abs(np.diff(qb, axis=0))) > MAX_JOINT_STEP_RAD:
+                        continue
+                    options.append((d, phi, BRANCHES[b], s, p0, qb))
+        return options, errors
+
+    # ------------------------------------------------------------- planning
+    def _joint_move(self, q0, q1, phase: str) -> PhaseTrajectory:
+        q0, q1 = np.asarray(q0, float), np.asarray(q1, float)
+        if np.max(np.abs(q1 - q0)) < 1e-9:
+            return PhaseTrajectory.hold(q0, 0.0)
+        s = np.linspace(0.0, 1.0, 5)
+        path = spline_path(s, q0[None, :] + s[:, None] * (q1 - q0)[None, :])
+        return time_parameterize(
+            path, self.limits, self.dyn.inverse_dynamics, gridpoints=JOINT_MOVE_GRID, phase=phase
+        )
+
+    def _line_move(self, s, q_line, inside_from: float, inside_to: float, cap: float, phase: str):
+        path = spline_path(s, q_line)
+
+        def cap_at(si: float) -> float:
+            return cap if inside_from - 1e-9 <= si <= inside_to + 1e-9 else math.inf
+
+        grid = np.union1d(np.linspace(s[0], s[-1], LINE_GRID), [inside_from, inside_to])
+        return time_parameterize(
+            path,
+            self.limits,
+            self.dyn.inverse_dynamics,
+            tool_speed=(lambda si: 1.0, cap_at),
+            gridpoints=grid,
+            phase=phase,
+        )
+
+    def _build(self, request: InsertionRequest, option) -> Plan:
+        d, phi, branch, s, p0, q_line = option
+        L = s[-1]
+        t = 0.0
+        phases = []
+
+        def add(name, traj, line=None, inside=None):
+            nonlocal t
+            phases.append(PlanPhase(name, t, traj, line, inside))
+            t += traj.duration
+
+        add("approach", self._joint_move(request.q_start, q_line[0], "approach"))
+        add(
+            "insert",
+            self._line_move(s, q_line, request.standoff_m, L, request.tool_speed_cap_m_s, "insert"),
+            (p0, d),
+            (request.standoff_m, L),
+        )
+        add("dwell", PhaseTrajectory.hold(q_line[-1], request.dwell_s))
+        s_back = L - s[::-1]
+        add(
+            "retract",
+            self._line_move(
+                s_back, q_line[::-1], 0.0, request.depth_m, request.tool_speed_cap_m_s, "retract"
+            ),
+            (p0 + L * d, -d),
+            (0.0, request.depth_m),
+        )
+        add("return", self._joint_move(q_line[0], request.q_start, "return"))
+        # the axis followed: the hole's own, or the chosen one when the pitch was free
+        hole = HoleTarget(request.hole.p_BH, d)
+        return Plan(phases, hole, request.standoff_m, request.depth_m, branch, phi)
+
+    def plan(self, request: InsertionRequest) -> Plan:
+        """The shortest feasible plan over the IK branches (and pitches, when free).
+
+        Raises InfeasiblePlanError (which limit, where, by how much); never returns None.
+        """
+        q_start = np.asarray(request.q_start, dtype=float)
+        if q_start.shape != (4,) or not np.all(np.isfinite(q_start)):
+            raise InvalidInputError("q_start", request.q_start, "must be 4 finite angles (rad)")
+        if not self.params.limits.contains(q_start):
+            excess = -float(self.params.limits.margin(q_start))
+            raise InfeasiblePlanError(
+                f"the start configuration {np.round(q_start, 4).tolist()} rad is outside the joint "
+                f"limits by {excess:.4f} rad",
+                constraint="joint_limits",
+                phase="approach",
+                t=0.0,
+                excess=excess,
+            )
+        for name in ("standoff_m", "depth_m", "dwell_s", "tool_speed_cap_m_s"):
+            v = getattr(request, name)
+            if not (math.isfinite(v) and v >= 0.0) or (name == "tool_speed_cap_m_s" and v <= 0.0):
+                raise InvalidInputError(name, v, "must be a finite, non-negative number")
+        options, errors = self._candidates(request)
+        if not options:
+            raise self._kinematic_failure(request, errors)
+        best, failures = None, []
+        for option in options:
+            try:
+                plan = self._build(request, option)
+            except InfeasiblePlanError as e:
+                failures.append(e)
+                continue
+            plan.candidates = []
+            if best is None or plan.duration < best.duration:
+                best = plan
+        if best is None:
+            raise failures[0]
+        return best
+
+    def _kinematic_failure(self, request: InsertionRequest, errors) -> InfeasiblePlanError:
+        if not errors:
+            return InfeasiblePlanError(
+                "no inverse-kinematics branch follows the insertion line continuously",
+                constraint="joint_limits",
+                phase="insert",
+            )
+        limit_errors = [e for e in errors if e[0] == "joint_limits"]
+        kind, excess, s_at, branch = min(limit_errors or errors, key=lambda e: e[1])
+        phase = "approach" if s_at <= 1e-12 else "insert"
+        where = "the pre-insert pose" if s_at <= 1e-12 else f"{s_at * 1000:.1f} mm along the insertion line"
+        if kind == "reach":
+            msg = f"{where} is out of the arm's reach by {excess * 1000:.2f} mm"
+            unit = "m"
+        else:
+            msg = f"{where} needs a joint {excess:.4f} rad beyond its limit ({branch})"
+            unit = "rad"
+        return InfeasiblePlanError(
+            msg + f"; move the hole or the car (excess in {unit})",
+            constraint=kind,
+            phase=phase,
+            excess=excess,
+        )

@@ -1,0 +1,146 @@
+"""A plan as plain JSON data (SI units), written by `pegbot plan --out` and played by
+`pegbot execute`, and the plot of a plan against its limits."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from planning.dynamics import ArmDynamics
+from planning.exceptions import PlanningError
+from planning.insertion import Plan
+from planning.servo_frames import ServoFrames
+from planning.verification import VerificationReport
+
+PLAN_FORMAT = "pegbot-plan/1"
+SAMPLE_RATE_HZ = 100.0
+
+
+def plan_to_json(
+    plan: Plan,
+    report: VerificationReport,
+    frames: ServoFrames,
+    dynamics: ArmDynamics,
+    clearance_m: float,
+    rate_hz: float = SAMPLE_RATE_HZ,
+) -> dict:
+    """The plan, its verification and its samples (t s, q rad, qd rad/s, qdd rad/s^2, tau N m)."""
+    t, q, qd, qdd = plan.sample(rate_hz)
+    tau = dynamics.inverse_dynamics_along(q, qd, qdd)
+    return {
+        "format": PLAN_FORMAT,
+        "feasible": report.passed,
+        "duration_s": plan.duration,
+        "phases": plan.phase_table(),
+        "branch": plan.branch,
+        "phi_rad": plan.phi,
+        "hole": {"p_BH": plan.hole.p_BH.tolist(), "axis_B": plan.hole.axis_B.tolist()},
+        "standoff_m": plan.standoff_m,
+        "depth_m": plan.depth_m,
+        "limits": {k: v.tolist() for k, v in report.limits.items()},
+        "peak_ratio": report.peak_ratio,
+        "insertion_deviation_m": report.insertion_deviation_m,
+        "quantisation_error_m": frames.insertion_error_m,
+        "clearance_m": clearance_m,
+        "verification": report.to_json(),
+        "samples": {
+            "t": t.tolist(),
+            "q": q.tolist(),
+            "qd": qd.tolist(),
+            "qdd": qdd.tolist(),
+            "tau": tau.tolist(),
+        },
+    }
+
+
+@dataclass(frozen=True)
+class PlanSamples:
+    """A plan read back from its JSON file."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    phases: list[dict]
+    feasible: bool
+    data: dict
+
+    def q_at(self, t: np.ndarray) -> np.ndarray:
+        """Joint angles (rad) at times t (s), linearly interpolated between samples."""
+        t = np.clip(np.asarray(t, dtype=float), self.t[0], self.t[-1])
+        return np.stack([np.interp(t, self.t, self.q[:, j]) for j in range(self.q.shape[1])], axis=-1)
+
+
+class PlanFileError(PlanningError):
+    """A plan file cannot be read or is not a pegbot plan."""
+
+    def __init__(self, path: Path | str, reason: str):
+        self.path = Path(path)
+        super().__init__(f"{path}: {reason}")
+
+
+def load_plan(path: Path | str) -> PlanSamples:
+    """Read a plan written by `pegbot plan --out`."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except OSError as e:
+        raise PlanFileError(path, f"cannot read: {e.strerror or e}") from None
+    except json.JSONDecodeError as e:
+        raise PlanFileError(path, f"not JSON: {e}") from None
+    if not isinstance(data, dict) or data.get("format") != PLAN_FORMAT:
+        raise PlanFileError(path, f"not a pegbot plan (expected format {PLAN_FORMAT!r})")
+    try:
+        s = data["samples"]
+        t, q, qd = (np.asarray(s[k], dtype=float) for k in ("t", "q", "qd"))
+    except (KeyError, TypeError, ValueError) as e:
+        raise PlanFileError(path, f"bad samples: {e}") from None
+    if t.ndim != 1 or q.shape != (t.size, 4) or qd.shape != q.shape or t.size < 2:
+        raise PlanFileError(path, f"samples must be t (N,), q and qd (N, 4); got {t.shape}, {q.shape}")
+    if not (np.all(np.isfinite(q)) and np.all(np.diff(t) > 0)):
+        raise PlanFileError(path, "samples must be finite with increasing times")
+    return PlanSamples(t, q, qd, list(data.get("phases", [])), bool(data.get("feasible", False)), data)
+
+
+def plot_plan(data: dict, path: Path | str, names=("yaw", "shoulder", "elbow", "wrist")) -> None:
+    """q, qd and tau against their limits, phases shaded; written as PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    s = data["samples"]
+    t = np.asarray(s["t"])
+    series = [
+        ("q (rad)", np.asarray(s["q"]), None),
+        ("qd (rad/s)", np.asarray(s["qd"]), data["limits"]["velocity"]),
+        ("tau (N m)", np.asarray(s["tau"]), data["limits"]["torque"]),
+    ]
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, (label, y, lim) in zip(axes, series, strict=True):
+        for k, ph in enumerate(data["phases"]):
+            ax.axvspan(ph["t_start"], ph["t_end"], color="0.9" if k % 2 else "0.97", lw=0)
+        for j in range(y.shape[1]):
+            ax.plot(t, y[:, j], color=colours[j], label=names[j])
+            if lim is not None:
+                ax.axhline(lim[j], color=colours[j], ls="--", lw=0.8)
+                ax.axhline(-lim[j], color=colours[j], ls="--", lw=0.8)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    for ph in data["phases"]:
+        axes[0].text(
+            0.5 * (ph["t_start"] + ph["t_end"]), axes[0].get_ylim()[1], ph["name"], ha="center", va="bottom"
+        )
+    axes[0].legend(loc="lower right", ncol=4, fontsize=8)
+    axes[-1].set_xlabel("t (s)")
+    ratio = data["peak_ratio"]
+    fig.suptitle(
+        f"insertion plan: {data['duration_s']:.2f} s, peak/limit: velocity {ratio['velocity']:.2f}, "
+        f"torque {ratio['torque']:.2f} (dashed: limits)",
+        y=0.995,
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

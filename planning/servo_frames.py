@@ -1,0 +1,85 @@
+"""What the servos will really do: a plan sampled at the servo frame rate, turned into
+pulse widths through the calibration and into whole PCA9685 counts, and the tool error
+that this quantisation causes. Times in s, angles in rad, tool errors in m; pulse widths
+(us) and counts only in the returned frames, at the servo boundary.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from models import RobotParams
+from planning.insertion import Plan
+from planning.kinematics import ArmKinematics
+
+_CORNERS = np.array(list(itertools.product((0, 1), repeat=4)))  # floor/ceil per joint
+
+
+@dataclass(frozen=True)
+class ServoFrames:
+    """A plan as the servos get it: one row per 50 Hz frame."""
+
+    t: np.ndarray  # (N,) s
+    q_planned: np.ndarray  # (N, 4) rad
+    pulse_us: np.ndarray  # (N, 4) before quantisation
+    counts: np.ndarray  # (N, 4) PCA9685 counts sent
+    q_commanded: np.ndarray  # (N, 4) rad the counts stand for
+    tool_error_m: np.ndarray  # (N,) |p_T(q_commanded) - p_T(q_planned)|
+    on_line: np.ndarray  # (N,) bool: frame inside an insert/retract phase
+
+    @property
+    def insertion_error_m(self) -> float:
+        """Largest tool error (m) over the frames of the straight insertion and retraction."""
+        return float(self.tool_error_m[self.on_line].max()) if self.on_line.any() else 0.0
+
+
+class ServoQuantizer:
+    """Joint angles -> pulse widths -> PCA9685 counts, choosing per frame the rounding
+    (floor or ceil per joint) that puts the tool nearest its planned point."""
+
+    def __init__(self, params: RobotParams):
+        self.params = params
+        self.kin = ArmKinematics.from_params(params)
+        self.cals = params.calibrations
+        self.pca = params.pca9685
+
+    def to_pulse_us(self, q: np.ndarray) -> np.ndarray:
+        """(N, 4) rad -> (N, 4) us, clamped to each servo's pulse range."""
+        q = np.atleast_2d(q)
+        return np.stack([c.joint_to_pulse_us(q[:, j]) for j, c in enumerate(self.cals)], axis=1)
+
+    def counts_to_q(self, counts: np.ndarray) -> np.ndarray:
+        """(N, 4) PCA9685 counts -> (N, 4) joint angles (rad)."""
+        pulse_us = self.pca.counts_to_pulse(counts) * 1e6
+        return np.stack([c.pulse_us_to_joint(pulse_us[:, j]) for j, c in enumerate(self.cals)], axis=1)
+
+    def quantize(self, q: np.ndarray, best_rounding: bool = True) -> np.ndarray:
+        """Counts (N, 4) for joint angles (N, 4) rad: nearest count per joint, or, with
+        `best_rounding`, the floor/ceil combination with the smallest tool error."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        exact = self.to_pulse_us(q) * 1e-6 / self.pca.tick_s
+        if not best_rounding:
+            return np.rint(exact).astype(int)
+        lo = np.floor(exact).astype(int)
+        cand = lo[:, None, :] + _CORNERS[None, :, :]  # (N, 16, 4)
+        n = q.shape[0]
+        q_c = self.counts_to_q(cand.reshape(-1, 4)).reshape(n, 16, 4)
+        err = np.linalg.norm(self.kin.tool_point(q_c) - self.kin.tool_point(q)[:, None, :], axis=-1)
+        return cand[np.arange(n), np.argmin(err, axis=1)]
+
+    def frames(self, plan: Plan, best_rounding: bool = True) -> ServoFrames:
+        rate = self.pca.frame_hz
+        n = int(np.floor(plan.duration * rate)) + 1
+        t = np.arange(n) / rate
+        if t[-1] < plan.duration:
+            t = np.append(t, plan.duration)
+        q = plan.evaluate(t)
+        counts = self.quantize(q, best_rounding)
+        q_c = self.counts_to_q(counts)
+        err = np.linalg.norm(self.kin.tool_point(q_c) - self.kin.tool_point(q), axis=1)
+        idx = plan.phase_index(t)
+        on_line = np.array([plan.phases[i].line is not None for i in idx])
+        return ServoFrames(t, q, self.to_pulse_us(q), counts, q_c, err, on_line)

@@ -1,0 +1,153 @@
+"""Time-optimal parameterisation of joint paths with toppra, within servo limits.
+
+A path is q(s) (rad) over a path parameter s (unitless for joint moves, m along a line);
+toppra finds the fastest s(t) that starts and ends at rest subject to joint velocity
+(rad/s), acceleration (rad/s^2) and torque (N m, from Drake's inverse dynamics) limits,
+and optionally a cap on the tool's speed (m/s).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import toppra
+import toppra.algorithm as ta_algo
+import toppra.constraint as ta_constraint
+
+from planning.exceptions import InfeasiblePlanError
+
+logging.getLogger("toppra").setLevel(logging.WARNING)
+
+InverseDynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Per-joint limits a plan must respect: velocity (rad/s), acceleration (rad/s^2),
+    torque (N m). `scale` (0, 1] shrinks them while planning so that the collocation
+    between grid points stays inside the true limits."""
+
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    torque: np.ndarray
+    scale: float = 0.98
+
+
+class PhaseTrajectory:
+    """q(t) of one phase (t from 0 to `duration` s), with derivatives."""
+
+    def __init__(self, duration: float, fn: Callable[[np.ndarray, int], np.ndarray]):
+        self.duration = float(duration)
+        self._fn = fn
+
+    def __call__(self, t: np.ndarray | float, order: int = 0) -> np.ndarray:
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
+        return self._fn(t, order)
+
+    @classmethod
+    def hold(cls, q: np.ndarray, duration: float) -> PhaseTrajectory:
+        q = np.asarray(q, dtype=float)
+
+        def fn(t, order):
+            out = np.broadcast_to(q if order == 0 else np.zeros_like(q), np.shape(t) + q.shape)
+            return np.array(out)
+
+        return cls(duration, fn)
+
+
+def spline_path(s: np.ndarray, q: np.ndarray) -> toppra.SplineInterpolator:
+    """A C2 cubic spline q(s) through samples (s (N,), q (N, 4))."""
+    return toppra.SplineInterpolator(np.asarray(s, dtype=float), np.asarray(q, dtype=float))
+
+
+def time_parameterize(
+    path: toppra.SplineInterpolator,
+    limits: Limits,
+    inv_dyn: InverseDynamics | None,
+    *,
+    tool_speed: tuple[Callable[[float], float], Callable[[float], float]] | None = None,
+    gridpoints: int | np.ndarray = 100,
+    phase: str = "",
+    joint_names: tuple[str, ...] = ("yaw", "shoulder", "elbow", "wrist"),
+) -> PhaseTrajectory:
+    """Fastest rest-to-rest timing of `path` (toppra, constant acceleration between grid points).
+
+    Args:
+        tool_speed: (speed_factor, cap): speed_factor(s) = |dp_T/ds| (m per unit s) and
+            cap(s), the cap on the tool's speed (m/s, inf for none) at s; enforced as a
+            path-velocity bound.
+        gridpoints: number of uniform grid points, or the grid itself.
+    Raises:
+        InfeasiblePlanError naming the limit, where it fails (time into the phase) and by
+        how much.
+    """
+    s0, s1 = path.path_interval
+    grid = np.linspace(s0, s1, gridpoints) if np.isscalar(gridpoints) else np.asarray(gridpoints)
+    k = limits.scale
+    vlim = np.stack([-k * limits.velocity, k * limits.velocity], axis=1)
+    alim = np.stack([-k * limits.acceleration, k * limits.acceleration], axis=1)
+    constraints = [
+        ta_constraint.JointVelocityConstraint(vlim),
+        ta_constraint.JointAccelerationConstraint(alim),
+    ]
+    if tool_speed is not None:
+        factor, cap = tool_speed
+
+        def vlim_func(s):
+            c = cap(float(s))
+            if not np.isfinite(c):
+                return vlim
+            qs = np.abs(path(s, 1))
+            f = max(factor(float(s)), 1e-12)
+            bound = np.minimum(k * limits.velocity, k * c * qs / f + 1e-12)
+            return np.stack([-bound, bound], axis=1)
+
+        constraints.append(ta_constraint.JointVelocityConstraintVarying(vlim_func))
+    if inv_dyn is not None:
+        taulim = np.stack([-k * limits.torque, k * limits.torque], axis=1)
+        constraints.append(ta_constraint.JointTorqueConstraint(inv_dyn, taulim, np.zeros(path.dof)))
+    instance = ta_algo.TOPPRA(constraints, path, gridpoints=grid, parametrizer="ParametrizeConstAccel")
+    traj = instance.compute_trajectory(0.0, 0.0)
+    if traj is None:
+        raise _diagnose(path, grid, limits, inv_dyn, constraints[:2], phase, joint_names)
+    return PhaseTrajectory(float(traj.duration), lambda t, order: traj(t, order))
+
+
+def _diagnose(path, grid, limits, inv_dyn, kinematic_constraints, phase, joint_names) -> InfeasiblePlanError:
+    """Find why toppra found no timing: a static torque beyond the limit, at the time a
+    plan without the torque limit would reach it."""
+    q = path(grid)
+    t_at = np.full(len(grid), np.nan)
+    inst = ta_algo.TOPPRA(kinematic_constraints, path, gridpoints=grid, parametrizer="ParametrizeConstAccel")
+    traj = inst.compute_trajectory(0.0, 0.0)
+    if traj is not None:
+        ts = np.linspace(0.0, traj.duration, 20 * len(grid))
+        s_of_t = np.interp(ts, np.linspace(0, traj.duration, len(grid)), grid)
+        t_at = np.interp(grid, s_of_t, ts)
+    if inv_dyn is not None:
+        zero = np.zeros(path.dof)
+        tau_g = np.array([inv_dyn(qi, zero, zero) for qi in q])
+        excess = np.abs(tau_g) - limits.torque
+        i, j = np.unravel_index(np.argmax(excess), excess.shape)
+        if excess[i, j] > 0:
+            t = None if np.isnan(t_at[i]) else float(t_at[i])
+            return InfeasiblePlanError(
+                f"phase '{phase}': holding the arm needs {abs(tau_g[i, j]):.3f} N m at the {joint_names[j]} "
+                f"joint, {excess[i, j]:.3f} N m over its {limits.torque[j]:.3f} N m limit"
+                + (f" (at t = {t:.3f} s into the phase)" if t is not None else "")
+                + "; raise the supply voltage, lighten the arm or move the target closer",
+                constraint="torque",
+                phase=phase,
+                t=t,
+                excess=float(excess[i, j]),
+                joint=joint_names[j],
+            )
+    return InfeasiblePlanError(
+        f"phase '{phase}': no timing satisfies the velocity, acceleration and torque limits together "
+        "(toppra found the path uncontrollable); lower the load or raise the limits",
+        constraint="torque" if inv_dyn is not None else "acceleration",
+        phase=phase,
+    )

@@ -1,0 +1,276 @@
+"""Independent verification of a plan: limits, torques (Drake), tool deviation, collisions.
+
+It samples the plan densely and recomputes everything from the plan's q(t) alone: it
+shares no state with the planner. Units: rad, rad/s, rad/s^2, N m, m.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.systems.framework import DiagramBuilder
+
+from models import RobotParams
+from models.board import BoardSpec, add_board, load_board
+from models.plant import add_arm
+from planning.dynamics import ArmDynamics
+from planning.insertion import HoleTarget, Plan
+from planning.kinematics import ArmKinematics
+
+VERIFY_RATE_HZ = 500.0
+COLLISION_RATE_HZ = 100.0
+COLLISION_QUERY_M = 0.02  # distances beyond this are reported as this
+LIMIT_TOL = 1e-9
+
+
+def X_BH_of(hole: HoleTarget) -> RigidTransform:
+    """Pose of the hole frame H in B: z_H along the axis, x_H horizontal."""
+    z = hole.axis_B / np.linalg.norm(hole.axis_B)
+    x = np.cross([0.0, 0.0, 1.0], z)
+    if np.linalg.norm(x) < 1e-9:
+        x = np.array([1.0, 0.0, 0.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return RigidTransform(RotationMatrix(np.column_stack([x, y, z])), hole.p_BH)
+
+
+@dataclass(frozen=True)
+class Failure:
+    """One broken check: which constraint, where (phase, t s), by how much, and a message."""
+
+    constraint: str
+    phase: str
+    t: float
+    excess: float
+    message: str
+
+    def to_json(self) -> dict:
+        return {
+            "constraint": self.constraint,
+            "phase": self.phase,
+            "t": self.t,
+            "excess": self.excess,
+            "message": self.message,
+        }
+
+
+@dataclass
+class VerificationReport:
+    """Pass/fail of a plan, with every margin (positive = inside the limit)."""
+
+    passed: bool
+    failures: list[Failure]
+    joint_limit_margin_rad: np.ndarray
+    velocity_peak: np.ndarray
+    acceleration_peak: np.ndarray
+    torque_peak_nm: np.ndarray
+    limits: dict
+    peak_ratio: dict
+    insertion_deviation_m: float
+    axis_angle_error_rad: float
+    min_clearance_m: float
+    collision_pairs: list[str] = field(default_factory=list)
+    starts_at_rest: bool = True
+    ends_at_rest: bool = True
+
+    def to_json(self) -> dict:
+        return {
+            "passed": self.passed,
+            "failures": [f.to_json() for f in self.failures],
+            "joint_limit_margin_rad": self.joint_limit_margin_rad.tolist(),
+            "velocity_peak": self.velocity_peak.tolist(),
+            "acceleration_peak": self.acceleration_peak.tolist(),
+            "torque_peak_nm": self.torque_peak_nm.tolist(),
+            "limits": {k: v.tolist() for k, v in self.limits.items()},
+            "peak_ratio": self.peak_ratio,
+            "insertion_deviation_m": self.insertion_deviation_m,
+            "axis_angle_error_rad": self.axis_angle_error_rad,
+            "min_clearance_m": self.min_clearance_m,
+            "collision_pairs": self.collision_pairs,
+        }
+
+
+class CollisionChecker:
+    """The arm, the car and a movable target board in one SceneGraph, for distance queries."""
+
+    def __init__(self, params: RobotParams, board: BoardSpec):
+        builder = DiagramBuilder()
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+        arm, car, _ = add_arm(plant, params, with_car=True)
+        self.board_instance = add_board(plant, board, RigidTransform(), None, "board", weld=False)
+        plant.Finalize()
+        self.plant, self.scene_graph = plant, scene_graph
+        self.diagram = builder.Build()
+        self.context = self.diagram.CreateDefaultContext()
+        self.plant_context = plant.GetMyMutableContextFromRoot(self.context)
+        self.sg_context = scene_graph.GetMyMutableContextFromRoot(self.context)
+        # Links of the real arm sit side by side along the joint axes; the planar model
+        # would report them overlapping when folded, so the arm's self-pairs are excluded.
+        inspector = scene_graph.model_inspector()
+        arm_bodies = [plant.get_body(i) for i in plant.GetBodyIndices(arm)]
+        ids = []
+        for b in arm_bodies:
+            ids += plant.GetCollisionGeometriesForBody(b)
+        scene_graph.collision_filter_manager(self.sg_context).Apply(
+            CollisionFilterDeclaration().ExcludeWithin(GeometrySet(ids))
+        )
+        self._board_body = plant.GetBodyByName("board", self.board_instance)
+        self._frame_B = plant.GetFrameByName(params.base_frame, arm)
+        self._inspector = inspector
+        self._arm_idx = np.array([plant.GetJointByName(n, arm).position_start() for n in params.joint_names])
+
+    def set_hole(self, hole: HoleTarget) -> None:
+        """Place the board so that its hole frame is at the hole (given in B)."""
+        X_WB = self._frame_B.CalcPoseInWorld(self.plant_context)
+        X_WH = X_WB @ X_BH_of(hole)
+        self.plant.SetFreeBodyPose(self.plant_context, self._board_body, X_WH)
+
+    def min_distance(self, q: np.ndarray) -> tuple[float, list[str]]:
+        """Smallest signed distance (m) between the arm and anything else at q, and the
+        names of the pairs in contact (distance < 0)."""
+        qp = self.plant.GetPositions(self.plant_context)
+        qp[self._arm_idx] = q
+        self.plant.SetPositions(self.plant_context, qp)
+        query = self.plant.get_geometry_query_input_port().Eval(self.plant_context)
+        pairs = query.ComputeSignedDistancePairwiseClosestPoints(COLLISION_QUERY_M)
+        best, touching = COLLISION_QUERY_M, []
+        for p in pairs:
+            best = min(best, p.distance)
+            if p.distance < 0.0:
+                a = self._inspector.GetName(p.id_A)
+                b = self._inspector.GetName(p.id_B)
+                touching.append(f"{a} / {b}")
+        return best, touching
+
+
+class PlanVerifier:
+    """Checks a plan against the robot's limits and the scene, independently of the planner."""
+
+    def __init__(
+        self, params: RobotParams, board: BoardSpec | None = None, dynamics: ArmDynamics | None = None
+    ):
+        self.params = params
+        self.kin = ArmKinematics.from_params(params)
+        self.dyn = dynamics or ArmDynamics(params)
+        self.board = board or load_board()
+        self.collisions = CollisionChecker(params, self.board)
+        self.limits = {
+            "velocity": params.velocity_limits(),
+            "acceleration": params.acceleration_limits(),
+            "torque": params.torque_limits(),
+        }
+
+    def verify(
+        self, plan: Plan, rate_hz: float = VERIFY_RATE_HZ, check_collisions: bool = True
+    ) -> VerificationReport:
+        t, q, qd, qdd = plan.sample(rate_hz)
+        lim = self.params.limits
+        names = self.params.joint_names
+        phase_of = plan.phase_index(t)
+        failures = []
+
+        def fail(constraint: str, i: int, excess: float, message: str) -> None:
+            phase = plan.phases[int(phase_of[i])].name
+            failures.append(
+                Failure(
+                    constraint, phase, float(t[i]), float(excess), f"{message} ({phase}, t = {t[i]:.3f} s)"
+                )
+            )
+
+        below, above = q - lim.lower, lim.upper - q
+        margin = np.min(np.minimum(below, above), axis=0)
+        if np.any(margin < -LIMIT_TOL):
+            j = int(np.argmin(margin))
+            i = int(np.argmin(np.minimum(below[:, j], above[:, j])))
+            fail("joint_limits", i, -margin[j], f"{names[j]} leaves its range by {-margin[j]:.2e} rad")
+        tau = self.dyn.inverse_dynamics_along(q, qd, qdd)
+        values = {"velocity": qd, "acceleration": qdd, "torque": tau}
+        peaks = {k: np.max(np.abs(v), axis=0) for k, v in values.items()}
+        ratio = {}
+        for name, v in values.items():
+            r = np.abs(v) / self.limits[name]
+            ratio[name] = float(r.max())
+            if r.max() > 1.0 + 1e-9:
+                i, j = np.unravel_index(np.argmax(r), r.shape)
+                excess = abs(v[i, j]) - self.limits[name][j]
+                fail(
+                    name,
+                    i,
+                    excess,
+                    f"{names[j]} {name} {abs(v[i, j]):.4g} is {(r[i, j] - 1) * 100:.2f}% over its limit",
+                )
+        deviation, angle, i_dev = self._line_errors(plan, t, q)
+        clearance_m = self.board.clearance_m(self.params.tool.peg_radius_m)
+        if deviation > clearance_m:
+            fail(
+                "insertion_deviation",
+                i_dev,
+                deviation - clearance_m,
+                f"the tool leaves the axis by {deviation * 1000:.3f} mm",
+            )
+        min_d, pairs = COLLISION_QUERY_M, []
+        if check_collisions:
+            self.collisions.set_hole(plan.hole)
+            step = max(1, int(round(rate_hz / COLLISION_RATE_HZ)))
+            first = None
+            for i in range(0, len(t), step):
+                d, touching = self.collisions.min_distance(q[i])
+                min_d = min(min_d, d)
+                if touching and first is None:
+                    first = i
+                for name in touching:
+                    if name not in pairs:
+                        pairs.append(name)
+            if pairs:
+                fail("collision", first, -min_d, f"contact {', '.join(pairs)}, {-min_d * 1000:.2f} mm deep")
+        rest_tol = 1e-6
+        starts = bool(np.all(np.abs(qd[0]) < rest_tol))
+        ends = bool(np.all(np.abs(qd[-1]) < rest_tol))
+        if not starts:
+            fail("rest", 0, float(np.abs(qd[0]).max()), "the plan does not start at rest")
+        if not ends:
+            fail("rest", len(t) - 1, float(np.abs(qd[-1]).max()), "the plan does not end at rest")
+        return VerificationReport(
+            passed=not failures,
+            failures=failures,
+            joint_limit_margin_rad=margin,
+            velocity_peak=peaks["velocity"],
+            acceleration_peak=peaks["acceleration"],
+            torque_peak_nm=peaks["torque"],
+            limits=self.limits,
+            peak_ratio=ratio,
+            insertion_deviation_m=deviation,
+            axis_angle_error_rad=angle,
+            min_clearance_m=float(min_d),
+            collision_pairs=pairs,
+            starts_at_rest=starts,
+            ends_at_rest=ends,
+        )
+
+    def _line_errors(self, plan: Plan, t: np.ndarray, q: np.ndarray) -> tuple[float, float, int]:
+        """Largest distance (m) of the tool from the hole's axis while on a line phase, the
+        largest angle (rad) between the tool and the axis there, and the sample of the former."""
+        idx = plan.phase_index(t)
+        dev = ang = 0.0
+        i_dev = 0
+        p_T = self.kin.tool_point(q)
+        u = self.kin.tool_direction(q)
+        for i, phase in enumerate(plan.phases):
+            if phase.line is None:
+                continue
+            m = idx == i
+            if not m.any():
+                continue
+            p0, d = phase.line
+            rel = p_T[m] - p0
+            lateral = np.linalg.norm(rel - np.outer(rel @ d, d), axis=1)
+            if lateral.max() > dev:
+                dev = float(lateral.max())
+                i_dev = int(np.flatnonzero(m)[np.argmax(lateral)])
+            cosang = np.clip(np.abs(u[m] @ d), -1.0, 1.0)
+            ang = max(ang, float(np.max(np.arccos(cosang))))
+        return dev, ang, i_dev

@@ -1,0 +1,80 @@
+"""Plan, verify and quantise in one call: what the command line and the mission use."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from models import RobotParams
+from models.board import BoardSpec, load_board
+from planning.dynamics import ArmDynamics
+from planning.exceptions import InfeasiblePlanError
+from planning.insertion import HoleTarget, InsertionPlanner, InsertionRequest, Plan
+from planning.plan_io import plan_to_json
+from planning.servo_frames import ServoFrames, ServoQuantizer
+from planning.verification import PlanVerifier, VerificationReport
+
+
+@dataclass
+class VerifiedPlan:
+    """A plan that passed verification, with its report and its servo frames."""
+
+    plan: Plan
+    report: VerificationReport
+    frames: ServoFrames
+
+
+class VerifiedPlanner:
+    """Plans an insertion, verifies it independently and samples it for the servos."""
+
+    def __init__(self, params: RobotParams, board: BoardSpec | None = None):
+        self.params = params
+        self.board = board or load_board()
+        self.dynamics = ArmDynamics(params)
+        self.planner = InsertionPlanner(params, self.dynamics)
+        self.verifier = PlanVerifier(params, self.board, self.dynamics)
+        self.quantizer = ServoQuantizer(params)
+
+    @property
+    def clearance_m(self) -> float:
+        return self.board.clearance_m(self.params.tool.peg_radius_m)
+
+    def plan(
+        self,
+        p_BH,
+        axis_B=None,
+        q_start=None,
+        *,
+        standoff_m: float = 0.04,
+        depth_m: float = 0.025,
+        check_collisions: bool = True,
+    ) -> VerifiedPlan:
+        """Plan to the hole at p_BH (m, frame B) along axis_B (free pitch when None).
+
+        Raises InfeasiblePlanError when no plan exists or the verification fails.
+        """
+        q_start = self.params.home_q if q_start is None else np.asarray(q_start, dtype=float)
+        request = InsertionRequest(
+            HoleTarget.make(p_BH, axis_B),
+            q_start,
+            standoff_m=standoff_m,
+            depth_m=depth_m,
+            axis_given=axis_B is not None,
+        )
+        plan = self.planner.plan(request)
+        report = self.verifier.verify(plan, check_collisions=check_collisions)
+        if not report.passed:
+            f = report.failures[0]
+            raise InfeasiblePlanError(
+                f"the plan fails verification: {f.message}",
+                constraint=f.constraint,
+                phase=f.phase,
+                t=f.t,
+                excess=f.excess,
+            )
+        frames = self.quantizer.frames(plan)
+        return VerifiedPlan(plan, report, frames)
+
+    def to_json(self, vp: VerifiedPlan) -> dict:
+        return plan_to_json(vp.plan, vp.report, vp.frames, self.dynamics, self.clearance_m)
