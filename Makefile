@@ -24,7 +24,8 @@ test: lint
 	$(BIN)/python -m pytest
 
 bench: $(STAMP)
-	$(BIN)/python benchmarks/kinematics.py
+	$(BIN)/python -m benchmarks.kinematics
+	$(BIN)/python -m benchmarks.planning
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

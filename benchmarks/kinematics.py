@@ -1,7 +1,7 @@
 """FK and IK throughput: the analytic solvers against Drake's FK and numerical IK.
 
 Runs on one core. Prints a table and writes out/benchmarks/kinematics.json.
-Usage: python benchmarks/kinematics.py [--n 100000] [--drake-ik 100]
+Usage: python -m benchmarks.kinematics [--n 100000] [--drake-ik 100]
 """
 
 from __future__ import annotations
@@ -12,15 +12,13 @@ import time
 from pathlib import Path
 
 import numpy as np
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.solvers import Solve
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import best_time, pin_one_core, report  # noqa: E402
-from pydrake.multibody.inverse_kinematics import InverseKinematics  # noqa: E402
-from pydrake.solvers import Solve  # noqa: E402
-
-from models import load_robot_params  # noqa: E402
-from models.plant import build_arm_plant  # noqa: E402
-from planning.kinematics import ArmKinematics  # noqa: E402
+from benchmarks._common import best_time, pin_one_core, report
+from models import load_robot_params
+from models.plant import build_arm_plant
+from planning.kinematics import ArmKinematics
 
 
 def drake_ik(arm, kin, p, d, q0):

@@ -9,39 +9,50 @@ from pathlib import Path
 import numpy as np
 
 from models import load_robot_params
-from planning.kinematics import ArmKinematics
+from pegbot.preview import write_plan_preview
+from planning.plan_io import plot_plan
+from planning.verified import VerifiedPlanner
 
 # A hole on the car's right, 0.25 m from the yaw axis, 0.05 m above the base frame.
 DEMO_HOLE_B = np.array([0.0, -0.25, 0.05])
+DEMO_AXIS_B = np.array([0.0, -1.0, 0.0])
 
 
 def run_demo(out_dir: Path, params_file: str | None = None) -> dict:
-    """Solve the kinematics of the demo hole and write `report.json` (m, rad)."""
+    """Plan, verify and preview an insertion into the demo hole; write report.json (SI units),
+    plan.png and preview.html under `out_dir`."""
     t0 = time.perf_counter()
     params = load_robot_params(params_file)
-    kin = ArmKinematics.from_params(params)
-    res = kin.ik_free_pitch(DEMO_HOLE_B)
-    X_BE = kin.fk(res.q)
-    report = {
-        "what": "kinematics of the demo hole (the mission is not built yet)",
-        "hole_B_m": DEMO_HOLE_B.tolist(),
-        "q_rad": res.q.tolist(),
-        "branch": res.branch,
-        "phi_rad": res.phi,
-        "fk_error_m": float(np.linalg.norm(X_BE[:3, 3] - DEMO_HOLE_B)),
-        "solutions": [
-            {"q": s.q.tolist(), "within_limits": s.within_limits, "branch": s.branch} for s in res.solutions
-        ],
-        "wall_time_s": time.perf_counter() - t0,
-    }
+    planner = VerifiedPlanner(params)
+    vp = planner.plan(DEMO_HOLE_B, DEMO_AXIS_B)
+    data = planner.to_json(vp)
     out_dir.mkdir(parents=True, exist_ok=True)
+    plot_plan(data, out_dir / "plan.png", params.joint_names)
+    write_plan_preview(params, vp.plan, out_dir / "preview.html")
+    report = {
+        "what": "an insertion planned, verified and previewed (the mission itself is not built yet)",
+        "hole_B_m": DEMO_HOLE_B.tolist(),
+        "axis_B": DEMO_AXIS_B.tolist(),
+        "feasible": data["feasible"],
+        "duration_s": data["duration_s"],
+        "phases": data["phases"],
+        "peak_ratio": data["peak_ratio"],
+        "insertion_deviation_m": data["insertion_deviation_m"],
+        "quantisation_error_m": data["quantisation_error_m"],
+        "clearance_m": data["clearance_m"],
+        "wall_time_s": time.perf_counter() - t0,
+        "files": ["report.json", "plan.png", "preview.html"],
+    }
     (out_dir / "report.json").write_text(json.dumps(report, indent=2))
     return report
 
 
 def print_summary(report: dict, out_dir: Path) -> None:
-    q = ", ".join(f"{v:+.4f}" for v in report["q_rad"])
     print(f"pegbot demo: {report['what']}")
-    print(f"  hole at {report['hole_B_m']} m in B -> q = [{q}] rad ({report['branch']})")
-    print(f"  FK of that q misses the hole by {report['fk_error_m'] * 1000:.2e} mm")
-    print(f"  wrote {out_dir / 'report.json'}")
+    print(
+        f"  hole at {report['hole_B_m']} m in B: plan of {report['duration_s']:.2f} s, "
+        f"verified {'ok' if report['feasible'] else 'FAILED'}; deviation from the axis "
+        f"{report['insertion_deviation_m'] * 1000:.1e} mm, servo quantisation "
+        f"{report['quantisation_error_m'] * 1000:.2f} mm (clearance {report['clearance_m'] * 1000:.1f} mm)"
+    )
+    print("  wrote " + ", ".join(str(out_dir / f) for f in report["files"]))

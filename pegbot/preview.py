@@ -18,6 +18,8 @@ from planning.insertion import Plan
 from planning.verification import X_BH_of
 
 PREVIEW_RATE_HZ = 30.0
+CAMERA_IN_WORLD = np.array([0.55, 0.35, 0.45])  # m, behind-left of the car, looking at the arm
+TARGET_IN_WORLD = np.array([0.0, -0.15, 0.12])
 _meshcat: Meshcat | None = None
 
 
@@ -63,6 +65,7 @@ def write_plan_preview(
     vis.StopRecording()
     vis.PublishRecording()
     meshcat.SetProperty("/Background", "visible", False)
+    meshcat.SetCameraPose(CAMERA_IN_WORLD, TARGET_IN_WORLD)
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)

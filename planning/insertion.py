@@ -20,8 +20,8 @@ from planning.trajectories import Limits, PhaseTrajectory, spline_path, time_par
 
 AXIS_MISS_TOL_M = 1e-4  # an axis that misses the yaw axis by less is followed radially
 LINE_STEP_M = 1e-3  # IK sample spacing along the insertion line
-JOINT_MOVE_GRID = 60
-LINE_GRID = 90
+JOINT_MOVE_GRID = 80
+LINE_GRID = 150
 MAX_JOINT_STEP_RAD = 0.2  # a larger jump between line samples is a branch flip
 
 
@@ -160,7 +160,7 @@ class InsertionPlanner:
         p0 = request.hole.p_BH - request.standoff_m * direction
         return s, p0, p0[None, :] + s[:, None] * direction[None, :]
 
-    def _candidates(self, request: InsertionRequest):
+    def line_options(self, request: InsertionRequest):
         """(direction, phi, branch, s, p0, q_line) for every kinematically feasible option,
         and the errors of those that are not."""
         hole = request.hole
@@ -294,7 +294,7 @@ class InsertionPlanner:
             v = getattr(request, name)
             if not (math.isfinite(v) and v >= 0.0) or (name == "tool_speed_cap_m_s" and v <= 0.0):
                 raise InvalidInputError(name, v, "must be a finite, non-negative number")
-        options, errors = self._candidates(request)
+        options, errors = self.line_options(request)
         if not options:
             raise self._kinematic_failure(request, errors)
         best, failures = None, []

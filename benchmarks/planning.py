@@ -1,0 +1,117 @@
+"""Planning time and plan duration on a fixed set of holes, against two references measured
+in the same run: Drake's own Toppra on the same path and limits, and toppra on a
+2,000-point grid (the near-optimal duration). One core. Writes out/benchmarks/planning.json.
+
+Usage: python -m benchmarks.planning [--holes 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from pydrake.multibody.optimization import Toppra
+from pydrake.trajectories import PiecewisePolynomial
+
+from benchmarks._common import pin_one_core, report
+from models import load_robot_params
+from planning.insertion import LINE_GRID, HoleTarget, InsertionRequest
+from planning.trajectories import spline_path, time_parameterize
+from planning.verified import VerifiedPlanner
+
+
+def fixed_holes(n: int):
+    rng = np.random.default_rng(7)
+    for _ in range(n):
+        r, z = rng.uniform(0.22, 0.28), rng.uniform(0.02, 0.13)
+        yaw, pitch = rng.uniform(-2.0, -1.1), rng.uniform(-0.2, 0.2)
+        yield (
+            np.array([r * math.cos(yaw), r * math.sin(yaw), z]),
+            np.array([math.cos(pitch) * math.cos(yaw), math.cos(pitch) * math.sin(yaw), math.sin(pitch)]),
+        )
+
+
+def drake_toppra(plant, s, q, limits, grid):
+    path = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(s, q.T, periodic_end_condition=False)
+    t = Toppra(path, plant, grid)
+    k = limits.scale
+    t.AddJointVelocityLimit(-k * limits.velocity, k * limits.velocity)
+    t.AddJointAccelerationLimit(-k * limits.acceleration, k * limits.acceleration)
+    t.AddJointTorqueLimit(-k * limits.torque, k * limits.torque)
+    result = t.SolvePathParameterization()
+    return None if result is None else result.end_time()
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--holes", type=int, default=10, help="number of fixed hole poses (count)")
+    ap.add_argument("--out", type=Path, help="JSON output path")
+    args = ap.parse_args(argv)
+    pin_one_core()
+    params = load_robot_params()
+    vp = VerifiedPlanner(params)
+    planner = vp.planner
+    plant = vp.dynamics.plant
+    rows = []
+    for p, a in fixed_holes(args.holes):
+        t0 = time.perf_counter()
+        req = InsertionRequest(HoleTarget.make(p, a), params.home_q)
+        options, _ = planner.line_options(req)
+        t1 = time.perf_counter()
+        plan = planner.plan(req)
+        t2 = time.perf_counter()
+        rep = vp.verifier.verify(plan)
+        t3 = time.perf_counter()
+        rep_fast = vp.verifier.verify(plan, check_collisions=False)
+        t4 = time.perf_counter()
+        # references on the insertion line of the chosen branch, same limits
+        option = next(o for o in options if o[2] == plan.branch)
+        s, q_line = option[3], option[5]
+        path = spline_path(s, q_line)
+        grid = np.linspace(s[0], s[-1], LINE_GRID)
+        t5 = time.perf_counter()
+        ours = time_parameterize(path, planner.limits, planner.dyn.inverse_dynamics, gridpoints=grid).duration
+        t6 = time.perf_counter()
+        drake = drake_toppra(plant, s, q_line, planner.limits, grid)
+        t7 = time.perf_counter()
+        fine = time_parameterize(path, planner.limits, planner.dyn.inverse_dynamics, gridpoints=2000).duration
+        rows.append(
+            {
+                "hole_B": "[" + ", ".join(f"{v:.3f}" for v in p) + "]",
+                "ik_path_ms": (t1 - t0) * 1e3,
+                "plan_ms": (t2 - t1) * 1e3,
+                "verify_ms": (t3 - t2) * 1e3,
+                "verify_no_coll_ms": (t4 - t3) * 1e3,
+                "plan_s": plan.duration,
+                "line_ours_ms": (t6 - t5) * 1e3,
+                "line_drake_ms": (t7 - t6) * 1e3,
+                "line_ours_s": ours,
+                "line_drake_s": drake if drake is not None else float("nan"),
+                "line_fine_s": fine,
+                "passed": rep.passed and rep_fast.passed,
+            }
+        )
+    med = lambda k: float(np.median([r[k] for r in rows]))  # noqa: E731
+    extra = {
+        "median_plan_plus_verify_ms": float(np.median([r["plan_ms"] + r["verify_ms"] for r in rows])),
+        "median_plan_ms": med("plan_ms"),
+        "median_verify_ms": med("verify_ms"),
+        "median_line_toppra_vs_drake_time_ratio": float(
+            np.median([r["line_ours_ms"] / r["line_drake_ms"] for r in rows])
+        ),
+        "max_duration_over_fine_grid": float(max(r["line_ours_s"] / r["line_fine_s"] - 1 for r in rows)),
+        "median_duration_drake_over_ours": float(
+            np.median([r["line_drake_s"] / r["line_ours_s"] for r in rows])
+        ),
+        "all_verified": all(r["passed"] for r in rows),
+    }
+    report("planning", rows, extra, args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,83 @@
+"""The reachable band: where a full insertion (standoff + depth along the axis) is
+kinematically feasible within the joint limits and statically within the torque limits."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from planning.exceptions import InfeasiblePlanError
+from planning.insertion import HoleTarget, InsertionPlanner, InsertionRequest
+
+
+def insertion_feasibility(
+    planner: InsertionPlanner,
+    radii_m: np.ndarray,
+    heights_m: np.ndarray,
+    pitch_rad: float = 0.0,
+    yaw_rad: float = -math.pi / 2,
+    standoff_m: float = 0.04,
+    depth_m: float = 0.025,
+) -> np.ndarray:
+    """(len(heights), len(radii)) bool: a full insertion at the hole (radius m from the yaw
+    axis, height m above B), its axis pitched by `pitch_rad`, fits the joint limits and
+    holds statically within the torque limits."""
+    ok = np.zeros((len(heights_m), len(radii_m)), dtype=bool)
+    direction = np.array(
+        [
+            math.cos(pitch_rad) * math.cos(yaw_rad),
+            math.cos(pitch_rad) * math.sin(yaw_rad),
+            math.sin(pitch_rad),
+        ]
+    )
+    tau_lim = planner.limits.torque
+    for i, z in enumerate(heights_m):
+        for j, r in enumerate(radii_m):
+            p = np.array([r * math.cos(yaw_rad), r * math.sin(yaw_rad), z])
+            req = InsertionRequest(HoleTarget(p, direction), planner.params.home_q, standoff_m, depth_m)
+            try:
+                options, _ = planner.line_options(req)
+            except InfeasiblePlanError:
+                continue
+            for *_, q_line in options:
+                tau = np.array([planner.dyn.gravity_torque(q) for q in q_line[:: max(1, len(q_line) // 8)]])
+                if np.all(np.abs(tau) <= tau_lim):
+                    ok[i, j] = True
+                    break
+    return ok
+
+
+def plot_workspace(planner: InsertionPlanner, path, pitches=(-0.2, 0.0, 0.2)) -> dict:
+    """Plot the band for each pitch with the required box (0.22-0.28 m, 0.02-0.13 m); returns
+    the share of the required box that is feasible for each pitch."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    radii = np.linspace(0.12, 0.36, 49)
+    heights = np.linspace(-0.10, 0.25, 36)
+    fig, axes = plt.subplots(1, len(pitches), figsize=(4.2 * len(pitches), 4), sharey=True)
+    shares = {}
+    for ax, pitch in zip(np.atleast_1d(axes), pitches, strict=True):
+        ok = insertion_feasibility(planner, radii, heights, pitch)
+        ax.pcolormesh(radii, heights, ok, shading="nearest", cmap="Greens", vmin=-0.3, vmax=1.2)
+        ax.add_patch(plt.Rectangle((0.22, 0.02), 0.06, 0.11, fill=False, ec="k", lw=1.5, ls="--"))
+        box = (
+            (radii[None, :] >= 0.22)
+            & (radii[None, :] <= 0.28)
+            & (heights[:, None] >= 0.02)
+            & (heights[:, None] <= 0.13)
+        )
+        shares[float(pitch)] = float(ok[box].mean())
+        ax.set_title(f"axis pitch {pitch:+.1f} rad: {shares[float(pitch)] * 100:.0f}% of the box")
+        ax.set_xlabel("hole distance from the yaw axis (m)")
+    np.atleast_1d(axes)[0].set_ylabel("hole height above B (m)")
+    fig.suptitle(
+        "full insertions (40 mm standoff, 25 mm deep) within joint and static torque limits; dashed: required"
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return shares

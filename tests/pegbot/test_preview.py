@@ -1,0 +1,88 @@
+"""A saved Meshcat preview opens in headless Chromium and shows the robot."""
+
+import os
+import shutil
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+MIN_CAR_PIXELS = 2000  # the blue chassis, seen from the preview's camera at 800x600
+
+
+def chromium():
+    path = shutil.which("chromium") or shutil.which("chromium-browser")
+    if path is None:
+        if os.environ.get("PEGBOT_REQUIRE_CHROMIUM"):
+            pytest.fail("chromium is not installed but PEGBOT_REQUIRE_CHROMIUM is set")
+        pytest.skip("chromium is not installed (apt-get install chromium)")
+    return path
+
+
+def screenshot(html, png, tmp_path):
+    subprocess.run(
+        [
+            chromium(),
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--no-first-run",
+            "--enable-unsafe-swiftshader",
+            f"--user-data-dir={tmp_path / 'profile'}",
+            "--window-size=800,600",
+            "--virtual-time-budget=15000",
+            f"--screenshot={png}",
+            f"file://{html}",
+        ],
+        capture_output=True,
+        timeout=180,
+        check=False,
+    )
+    image = cv2.imread(str(png))
+    assert image is not None, "chromium wrote no screenshot"
+    return image
+
+
+def car_pixels(image):
+    b, g, r = (image[..., i].astype(int) for i in range(3))
+    return int(np.count_nonzero((b > r + 60) & (b > g + 30)))
+
+
+@pytest.mark.slow
+def test_plan_preview_draws_the_robot(tmp_path):
+    html = tmp_path / "preview.html"
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pegbot",
+            "plan",
+            "--hole",
+            "0",
+            "-0.25",
+            "0.05",
+            "--axis",
+            "0",
+            "-1",
+            "0",
+            "--html",
+            str(html),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr
+    text = html.read_text()
+    assert "<html" in text.lower() and len(text) > 100_000
+    image = screenshot(html, tmp_path / "shot.png", tmp_path)
+    assert car_pixels(image) > MIN_CAR_PIXELS
+    assert image.std() > 5  # not a blank page
+    blank = tmp_path / "blank.html"
+    blank.write_text("<html><body style='background:white'></body></html>")
+    assert car_pixels(screenshot(blank, tmp_path / "blank.png", tmp_path)) == 0

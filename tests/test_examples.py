@@ -1,0 +1,35 @@
+"""Every example runs and does what its docstring says."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def run_example(name, *args, timeout=600):
+    return subprocess.run(
+        [sys.executable, str(ROOT / "examples" / name), *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+@pytest.mark.slow
+def test_plan_and_verify(tmp_path):
+    r = run_example("plan_and_verify.py", "--out", str(tmp_path), "--workspace")
+    assert r.returncode == 0, r.stderr
+    assert "verification passed" in r.stdout
+    assert "pitch -0.2: 100%" in r.stdout and "pitch +0.2: 100%" in r.stdout
+    for name in ("plan.png", "plan.json", "workspace.png"):
+        assert (tmp_path / name).stat().st_size > 1000
+
+
+def test_examples_have_docstring_argparse_and_main():
+    for path in (ROOT / "examples").glob("*.py"):
+        text = path.read_text()
+        assert text.lstrip().startswith('"""'), path
+        assert "argparse" in text and "def main(" in text and '__name__ == "__main__"' in text, path
