@@ -10,7 +10,10 @@ import pytest
 @pytest.mark.slow
 def test_demo_writes_report(tmp_path):
     r = subprocess.run(
-        [sys.executable, "-m", "pegbot", "demo", "--out", str(tmp_path)], capture_output=True, text=True, timeout=600
+        [sys.executable, "-m", "pegbot", "demo", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     assert r.returncode == 0, r.stderr
     report = json.loads((tmp_path / "report.json").read_text())
