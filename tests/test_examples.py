@@ -33,3 +33,12 @@ def test_examples_have_docstring_argparse_and_main():
         text = path.read_text()
         assert text.lstrip().startswith('"""'), path
         assert "argparse" in text and "def main(" in text and '__name__ == "__main__"' in text, path
+
+
+def test_detect_target_synthetic(tmp_path):
+    r = run_example("detect_target.py", "--annotate", str(tmp_path / "ann.png"))
+    assert r.returncode == 0, r.stderr
+    assert "centre error" in r.stdout and "p_B" in r.stdout
+    err_px = float(r.stdout.split("centre error ")[1].split()[0])
+    err_mm = float(r.stdout.split("position error ")[1].split()[0])
+    assert err_px < 0.6 and err_mm < 2.0

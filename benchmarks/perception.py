@@ -1,0 +1,124 @@
+"""Milliseconds per 640x480 frame and centre error (px) of the project's detector against
+cv2.HoughCircles (HOUGH_GRADIENT and HOUGH_GRADIENT_ALT, each with the same concentric
+grouping and ring verification) on one generated set, in the same run. One core.
+Writes out/benchmarks/perception.json.
+
+Usage: python -m benchmarks.perception [--positives 40] [--negatives 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from benchmarks._common import pin_one_core, report
+from models import load_robot_params
+from models.board import load_board
+from perception.geometry import estimate_hole
+from perception.hough import OpenCVHough, SeedHough
+from perception.synthetic import ViewOptions, look_at_board, render_view
+from perception.target import TargetDetector, _group
+
+
+def generated_set(intr, board, n_pos: int, n_neg: int):
+    rng = np.random.default_rng(11)
+    views = []
+    for i in range(n_pos):
+        dist = rng.uniform(0.12, 0.30)
+        X = look_at_board(
+            dist,
+            np.radians(rng.uniform(-15, 15)),
+            rng.uniform(-np.pi, np.pi),
+            rng.uniform(-0.2, 0.2, 2) * dist * np.array([0.5, 0.35]),
+        )
+        opts = ViewOptions(
+            lighting_gradient=rng.uniform(0, 0.8),
+            lighting_angle_rad=rng.uniform(0, 6.3),
+            blur_sigma_px=rng.uniform(0, 1.5),
+            noise_grey=rng.uniform(0, 6),
+            depth_noise_m=0.001,
+            distractors=[{"x": 0.055, "y": rng.uniform(-0.06, 0.06), "r": 0.01, "width": 0.003}]
+            if i % 2
+            else [],
+            supersample=2,
+            seed=i,
+        )
+        views.append((True, render_view(intr, board, X, opts)))
+    negatives = [(0.011, 0.017), (0.017,), (), (0.023,)]
+    for i in range(n_neg):
+        b = dataclasses.replace(board, ring_centre_radii_m=negatives[i % len(negatives)])
+        d = (
+            []
+            if i % 2
+            else [
+                {"x": 0.04, "y": 0.0, "r": 0.012, "width": 0.003},
+                {"x": -0.035, "y": 0.03, "r": 0.02, "width": 0.003},
+            ]
+        )
+        X = look_at_board(rng.uniform(0.12, 0.3), np.radians(rng.uniform(-15, 15)))
+        views.append(
+            (False, render_view(intr, b, X, ViewOptions(distractors=d, noise_grey=3, supersample=2, seed=i)))
+        )
+    return views
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--positives", type=int, default=40, help="views with the target (count)")
+    ap.add_argument("--negatives", type=int, default=20, help="views without it (count)")
+    ap.add_argument("--out", type=Path, help="JSON output path")
+    args = ap.parse_args(argv)
+    pin_one_core()
+    cv2.setNumThreads(1)
+    params = load_robot_params()
+    intr = params.camera.intrinsics
+    views = generated_set(intr, load_board(), args.positives, args.negatives)
+    rows, extra = [], {}
+    for name, backend in [
+        ("pegbot (seed Hough)", SeedHough()),
+        ("cv2 HOUGH_GRADIENT", OpenCVHough(cv2.HOUGH_GRADIENT)),
+        ("cv2 HOUGH_GRADIENT_ALT", OpenCVHough(cv2.HOUGH_GRADIENT_ALT)),
+    ]:
+        det = TargetDetector(backend)
+        det.detect(views[0][1].color)
+        times, errs, raw_errs, hole_errs, found_pos, found_neg = [], [], [], [], 0, 0
+        for positive, v in views:
+            t0 = time.perf_counter()
+            d = det.detect(v.color)
+            times.append(time.perf_counter() - t0)
+            if positive and d.found:
+                found_pos += 1
+                errs.append(float(np.linalg.norm(d.target.uv - v.uv_true)))
+                groups = _group(d.circles, det.params.group_distance_px)
+                raw_errs.append(min(float(np.linalg.norm(c - v.uv_true)) for c, _ in groups))
+                h = estimate_hole(d.target, np.rint(v.depth_m * 1000) / 1000, intr)
+                if h is not None:
+                    hole_errs.append(float(np.linalg.norm(h.p_C - v.p_C_true)))
+            elif not positive and d.found:
+                found_neg += 1
+        rows.append(
+            {
+                "detector": name,
+                "ms_median": float(np.median(times) * 1e3),
+                "ms_p90": float(np.percentile(times, 90) * 1e3),
+                "found_pos": f"{found_pos}/{args.positives}",
+                "found_neg": f"{found_neg}/{args.negatives}",
+                "err_px_median": float(np.median(errs)) if errs else float("nan"),
+                "err_px_worst": float(np.max(errs)) if errs else float("nan"),
+                "raw_hough_err_px_median": float(np.median(raw_errs)) if raw_errs else float("nan"),
+                "hole_mm_worst": float(np.max(hole_errs) * 1e3) if hole_errs else float("nan"),
+            }
+        )
+    extra["frames_per_30fps_frame_time"] = 1000 / 30 / rows[0]["ms_median"]
+    report("perception", rows, extra, args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,113 @@
+"""The hole in 3-D: back-projection, a robust plane fit of the board around the hole, and
+the change of frame into the arm's base. Pixels in px, depth and positions in m.
+
+The hole itself has no valid depth (a RealSense reports 0 there), so the depth comes from
+the board: a plane fitted to the ring area gives both the distance and the board's normal,
+which is the hole's axis. The hole's position is where the ray through the target's
+centre meets that plane.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from models import CameraIntrinsics
+from perception.target import Target
+
+RANSAC_ITERATIONS = 60
+INLIER_TOL_M = 0.002
+
+
+@dataclass(frozen=True)
+class HoleEstimate:
+    """Hole mouth p_C (m) and unit axis n_C (into the board) in the camera frame, with the
+    plane fit's inlier share and its RMS residual (m)."""
+
+    p_C: np.ndarray
+    n_C: np.ndarray
+    inlier_share: float
+    rms_m: float
+    n_points: int
+
+
+def back_project(u, v, depth_m, intr: CameraIntrinsics) -> np.ndarray:
+    """X_c = (u - cx) Z / fx, Y_c = (v - cy) Z / fy, Z_c = Z: points (..., 3) in C (m)."""
+    u, v, z = np.broadcast_arrays(np.asarray(u, float), np.asarray(v, float), np.asarray(depth_m, float))
+    return np.stack([(u - intr.cx) * z / intr.fx, (v - intr.cy) * z / intr.fy, z], axis=-1)
+
+
+def project(p_C: np.ndarray, intr: CameraIntrinsics) -> np.ndarray:
+    """Pinhole projection (..., 3) m -> (..., 2) px."""
+    p = np.asarray(p_C, dtype=float)
+    return np.stack(
+        [intr.fx * p[..., 0] / p[..., 2] + intr.cx, intr.fy * p[..., 1] / p[..., 2] + intr.cy], -1
+    )
+
+
+def fit_plane(
+    points: np.ndarray, rng: np.random.Generator | None = None
+) -> tuple[np.ndarray, float, np.ndarray]:
+    """Robust plane n.x = d through (N, 3) points: RANSAC, then least squares on the inliers.
+    Returns (n, d, inlier mask), n pointing away from the camera (n_z > 0)."""
+    rng = rng or np.random.default_rng(0)
+    P = np.asarray(points, dtype=float)
+    best = None
+    n_pts = len(P)
+    for _ in range(RANSAC_ITERATIONS):
+        a, b, c = P[rng.choice(n_pts, 3, replace=False)]
+        n = np.cross(b - a, c - a)
+        norm = np.linalg.norm(n)
+        if norm < 1e-12:
+            continue
+        n /= norm
+        inl = np.abs(P @ n - n @ a) < INLIER_TOL_M
+        if best is None or inl.sum() > best.sum():
+            best = inl
+    inl = best if best is not None else np.ones(n_pts, bool)
+    for _ in range(2):
+        Q = P[inl]
+        centroid = Q.mean(axis=0)
+        _, _, vt = np.linalg.svd(Q - centroid, full_matrices=False)
+        n = vt[-1]
+        if n[2] < 0:
+            n = -n
+        d = float(n @ centroid)
+        res = np.abs(P @ n - d)
+        scale = max(INLIER_TOL_M, 3.0 * 1.4826 * np.median(res[inl]))
+        inl = res < scale
+    return n, d, inl
+
+
+def estimate_hole(target: Target, depth_m: np.ndarray, intr: CameraIntrinsics) -> HoleEstimate | None:
+    """Hole mouth and axis from the depth image (m; 0 = no return) over the ring area.
+    None when too few valid depths lie there."""
+    u0, v0 = target.uv
+    r_in = 0.5 * target.radii_px[0]
+    r_out = 1.35 * target.radii_px[-1]
+    H, W = depth_m.shape
+    x0, x1 = int(max(0, u0 - r_out)), int(min(W, u0 + r_out + 1))
+    y0, y1 = int(max(0, v0 - r_out)), int(min(H, v0 + r_out + 1))
+    vv, uu = np.mgrid[y0:y1, x0:x1]
+    z = depth_m[y0:y1, x0:x1]
+    rr = np.hypot(uu - u0, vv - v0)
+    sel = (rr >= r_in) & (rr <= r_out) & (z > 0) & np.isfinite(z)
+    if sel.sum() < 50:
+        return None
+    pts = back_project(uu[sel], vv[sel], z[sel], intr)
+    if len(pts) > 4000:
+        pts = pts[np.random.default_rng(1).choice(len(pts), 4000, replace=False)]
+    n, d, inl = fit_plane(pts)
+    ray = back_project(u0, v0, 1.0, intr)
+    p_C = ray * (d / float(n @ ray))
+    rms = float(np.sqrt(np.mean((pts[inl] @ n - d) ** 2)))
+    return HoleEstimate(p_C, n, float(inl.mean()), rms, int(len(pts)))
+
+
+def to_base(
+    p_C: np.ndarray, n_C: np.ndarray, X_BE: np.ndarray, X_EC: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Carry a point (m) and a direction from C into B: X_BC = X_BE X_EC."""
+    X_BC = np.asarray(X_BE) @ np.asarray(X_EC)
+    return X_BC[:3, :3] @ p_C + X_BC[:3, 3], X_BC[:3, :3] @ n_C

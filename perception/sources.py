@@ -1,0 +1,171 @@
+"""Camera sources behind one interface: image files, a folder of image pairs, the
+RealSense (optional `pyrealsense2`), and (in `robot_io`) the simulated camera.
+
+A frame is a BGR colour image (8-bit) and, when there is one, a depth image in m
+(0 = no return). Depth files are 16-bit PNGs in millimetres (the RealSense convention).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import cv2
+import numpy as np
+
+from perception.exceptions import CameraError, ImageReadError
+
+DEPTH_UNIT_M = 0.001
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+
+
+@dataclass
+class Frame:
+    """One camera frame: colour (H, W, 3) uint8 BGR, depth (H, W) m or None, time t (s)."""
+
+    color: np.ndarray
+    depth_m: np.ndarray | None
+    t: float
+    name: str = ""
+
+
+class FrameSource(Protocol):
+    def read(self, timeout_s: float = 1.0) -> Frame | None: ...
+
+    def close(self) -> None: ...
+
+
+def read_color(path: Path | str) -> np.ndarray:
+    """A PNG/JPEG (grey or colour) as 8-bit BGR."""
+    path = Path(path)
+    if not path.is_file():
+        raise ImageReadError(path, "no such file")
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise ImageReadError(path, "not a readable PNG or JPEG image")
+    if img.dtype == np.uint16:
+        img = (img / 257).astype(np.uint8)
+    if img.ndim == 2:
+        img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+    elif img.shape[2] == 4:
+        img = cv2.cvtColor(img, cv2.COLOR_BGRA2BGR)
+    return img
+
+
+def read_depth(
+    path: Path | str, shape: tuple[int, int] | None = None, unit_m: float = DEPTH_UNIT_M
+) -> np.ndarray:
+    """A 16-bit depth PNG (counts of `unit_m`, 0 = invalid) as metres; `shape` (H, W) checked."""
+    path = Path(path)
+    if not path.is_file():
+        raise ImageReadError(path, "no such file")
+    img = cv2.imread(str(path), cv2.IMREAD_ANYDEPTH)
+    if img is None:
+        raise ImageReadError(path, "not a readable depth PNG")
+    if img.dtype != np.uint16 or img.ndim != 2:
+        raise ImageReadError(
+            path, f"depth must be a single-channel 16-bit PNG in mm, got {img.dtype} {img.shape}"
+        )
+    if shape is not None and img.shape != tuple(shape):
+        raise ImageReadError(
+            path, f"depth is {img.shape[1]}x{img.shape[0]} px but the colour image is {shape[1]}x{shape[0]}"
+        )
+    return img.astype(np.float64) * unit_m
+
+
+def write_depth(path: Path | str, depth_m: np.ndarray, unit_m: float = DEPTH_UNIT_M) -> None:
+    """Depth (m) as a 16-bit PNG of `unit_m` counts (0 = invalid)."""
+    counts = np.clip(np.rint(np.nan_to_num(depth_m) / unit_m), 0, 65535).astype(np.uint16)
+    if not cv2.imwrite(str(path), counts):
+        raise ImageReadError(path, "cannot write")
+
+
+class ImageFileSource:
+    """One colour image (and optional depth PNG), delivered once."""
+
+    def __init__(self, color: Path | str, depth: Path | str | None = None):
+        self.color_path, self.depth_path = Path(color), (Path(depth) if depth else None)
+        self._done = False
+
+    def read(self, timeout_s: float = 1.0) -> Frame | None:
+        if self._done:
+            return None
+        self._done = True
+        color = read_color(self.color_path)
+        depth = read_depth(self.depth_path, color.shape[:2]) if self.depth_path else None
+        return Frame(color, depth, time.monotonic(), self.color_path.name)
+
+    def close(self) -> None:
+        self._done = True
+
+
+class FolderSource:
+    """Every image of a folder in name order; `NAME.depth.png` or `NAME_depth.png` beside
+    `NAME.png` is its depth."""
+
+    def __init__(self, folder: Path | str):
+        self.folder = Path(folder)
+        if not self.folder.is_dir():
+            raise ImageReadError(self.folder, "not a folder")
+        self.items = [
+            p
+            for p in sorted(self.folder.iterdir())
+            if p.suffix.lower() in IMAGE_SUFFIXES and not p.stem.endswith((".depth", "_depth"))
+        ]
+        if not self.items:
+            raise ImageReadError(self.folder, "holds no PNG or JPEG images")
+        self._it: Iterator[Path] = iter(self.items)
+
+    def depth_for(self, color: Path) -> Path | None:
+        for name in (f"{color.stem}.depth.png", f"{color.stem}_depth.png"):
+            if (color.parent / name).is_file():
+                return color.parent / name
+        return None
+
+    def read(self, timeout_s: float = 1.0) -> Frame | None:
+        path = next(self._it, None)
+        if path is None:
+            return None
+        return ImageFileSource(path, self.depth_for(path)).read()
+
+    def close(self) -> None:
+        self._it = iter(())
+
+
+class RealSenseSource:
+    """An Intel RealSense (D435i) with depth aligned to colour, through `pyrealsense2`."""
+
+    def __init__(self, width: int = 640, height: int = 480, fps: int = 30):
+        try:
+            import pyrealsense2 as rs
+        except ImportError:
+            raise CameraError(
+                "the RealSense source needs pyrealsense2: pip install 'pegbot[realsense]'"
+            ) from None
+        self._rs = rs
+        self.pipeline = rs.pipeline()
+        config = rs.config()
+        config.enable_stream(rs.stream.color, width, height, rs.format.bgr8, fps)
+        config.enable_stream(rs.stream.depth, width, height, rs.format.z16, fps)
+        try:
+            profile = self.pipeline.start(config)
+        except RuntimeError as e:
+            raise CameraError(f"cannot start the RealSense: {e}; is it plugged in (USB 3)?") from None
+        self.depth_scale_m = profile.get_device().first_depth_sensor().get_depth_scale()
+        self.align = rs.align(rs.stream.color)
+
+    def read(self, timeout_s: float = 1.0) -> Frame | None:
+        try:
+            frames = self.pipeline.wait_for_frames(int(timeout_s * 1000))
+        except RuntimeError as e:
+            raise CameraError(f"no RealSense frame within {timeout_s} s: {e}") from None
+        frames = self.align.process(frames)
+        color = np.asanyarray(frames.get_color_frame().get_data()).copy()
+        depth = np.asanyarray(frames.get_depth_frame().get_data()).astype(np.float64) * self.depth_scale_m
+        return Frame(color, depth, time.monotonic(), "realsense")
+
+    def close(self) -> None:
+        self.pipeline.stop()

@@ -1,0 +1,230 @@
+"""The three-ring target: circle centres from a Hough backend, verified and refined on the
+image's radial profile.
+
+A candidate centre is kept when the image, unwrapped around it (`cv2.warpPolar`), shows at
+least three dark rings, each dark all the way round. The rings' edges are then located to
+sub-pixel precision along every ray, an ellipse is fitted to each edge, and the hole's
+image is the intercept of the ellipse centres against their squared radii: under
+perspective an ellipse's centre drifts from the projected circle centre in proportion to
+the circle's squared size, so the intercept removes that bias. Units: px.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from perception.hough import Circle, CircleBackend, HoughParams, SeedHough, to_gray
+
+N_ANGLES = 360
+_ANGLES = 2 * np.pi * np.arange(N_ANGLES) / N_ANGLES
+_COS, _SIN = np.cos(_ANGLES), np.sin(_ANGLES)
+RECENTRE_PX = 1.0  # unwrap again around the refined centre when it moved more than this
+
+
+@dataclass(frozen=True)
+class TargetParams:
+    """Tuning of the target stage."""
+
+    hough: HoughParams = field(default_factory=HoughParams)
+    group_distance_px: float = 6.0  # circles whose centres are this close are concentric
+    max_candidates: int = 4
+    min_ring_coverage: float = 0.8  # share of the rays on which a ring must be dark
+    min_ring_width_px: float = 1.5
+    min_contrast_grey: float = 25.0
+    refine_iterations: int = 2
+
+
+@dataclass(frozen=True)
+class Target:
+    """The target found: hole centre uv (px, sub-pixel), ring radii (px, innermost first),
+    confidence in [0, 1], and the fitted edge ellipses ((cx, cy), (major, minor), angle deg)."""
+
+    uv: np.ndarray
+    radii_px: tuple[float, float, float]
+    confidence: float
+    ellipses: list = field(default_factory=list)
+    ring_edges_px: list = field(default_factory=list)  # (inner, outer) radius per ring
+
+    def to_json(self) -> dict:
+        return {"uv": self.uv.tolist(), "radii_px": list(self.radii_px), "confidence": self.confidence}
+
+
+@dataclass(frozen=True)
+class Detection:
+    """What the detector saw: the target (None when not found) and every circle."""
+
+    target: Target | None
+    circles: list[Circle]
+    elapsed_s: float
+
+    @property
+    def found(self) -> bool:
+        return self.target is not None
+
+
+def _group(circles: list[Circle], distance_px: float) -> list[tuple[np.ndarray, float]]:
+    """Concentric groups: (centre, total votes), strongest first."""
+    groups: list[list[Circle]] = []
+    for c in sorted(circles, key=lambda c: -c.votes):
+        for g in groups:
+            if np.hypot(g[0].u - c.u, g[0].v - c.v) <= distance_px:
+                g.append(c)
+                break
+        else:
+            groups.append([c])
+    out = []
+    for g in groups:
+        w = np.array([c.votes for c in g])
+        uv = np.array([[c.u, c.v] for c in g])
+        out.append(((w[:, None] * uv).sum(0) / w.sum(), float(w.sum())))
+    return sorted(out, key=lambda x: -x[1])
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, end) of each run of True."""
+    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True))
+
+
+def _crossings(rows: np.ndarray, lo: int, hi: int, rising: bool) -> np.ndarray:
+    """Sub-pixel radius (px) on each row where the intensity crosses its mid level between
+    columns lo and hi, going dark -> light when `rising`; NaN where there is none."""
+    seg = rows[:, lo:hi]
+    n = seg.shape[1]
+    if n < 2:
+        return np.full(rows.shape[0], np.nan)
+    level = 0.5 * (seg.min(axis=1) + seg.max(axis=1))
+    above = seg > level[:, None]
+    change = (above[:, 1:] & ~above[:, :-1]) if rising else (~above[:, 1:] & above[:, :-1])
+    has = change.any(axis=1)
+    j = np.argmax(change, axis=1)
+    r = np.arange(seg.shape[0])
+    a, b = seg[r, j], seg[r, np.minimum(j + 1, n - 1)]
+    frac = np.where(b != a, (level - a) / (b - a), 0.5)
+    out = lo + j + np.clip(frac, 0.0, 1.0)
+    return np.where(has & ((seg.max(axis=1) - seg.min(axis=1)) > 10.0), out, np.nan)
+
+
+class TargetDetector:
+    """Finds the three-ring target in grey or colour images."""
+
+    def __init__(self, backend: CircleBackend | None = None, params: TargetParams | None = None):
+        self.backend = backend or SeedHough()
+        self.params = params or TargetParams()
+
+    def detect(self, image: np.ndarray) -> Detection:
+        t0 = time.perf_counter()
+        gray = to_gray(image)
+        circles = self.backend.detect(gray, self.params.hough)
+        target = None
+        for centre, _ in _group(circles, self.params.group_distance_px)[: self.params.max_candidates]:
+            target = self._verify_and_refine(gray, centre)
+            if target is not None:
+                break
+        return Detection(target, circles, time.perf_counter() - t0)
+
+    # ------------------------------------------------------------------ stages
+    def _polar(self, gray_f: np.ndarray, centre: np.ndarray, r_max: float):
+        """Image unwrapped around `centre`: rows = angles (N_ANGLES), columns = radius (1 px)."""
+        R = int(np.ceil(r_max))
+        flags = cv2.WARP_POLAR_LINEAR | cv2.INTER_LINEAR | cv2.WARP_FILL_OUTLIERS
+        polar = cv2.warpPolar(gray_f, (R, N_ANGLES), (float(centre[0]), float(centre[1])), R, flags)
+        H, W = gray_f.shape
+        rr = np.arange(R, dtype=np.float32)
+        x = centre[0] + rr[None, :] * _COS[:, None]
+        y = centre[1] + rr[None, :] * _SIN[:, None]
+        inside = (x >= 0) & (x <= W - 1) & (y >= 0) & (y <= H - 1)
+        return polar, inside, _ANGLES
+
+    def _rings(self, polar: np.ndarray, inside: np.ndarray):
+        """Dark rings on the radial profile: [(r_in, r_out)], and the contrast (grey)."""
+        p = self.params
+        share = np.mean(inside, axis=0)
+        n_valid = (
+            int(np.argmin(share >= p.min_ring_coverage))
+            if not np.all(share >= p.min_ring_coverage)
+            else share.size
+        )
+        masked = np.where(inside, polar, np.nan)
+        full = share[:n_valid] == 1.0
+        profile = np.empty(n_valid)
+        profile[full] = np.median(polar[:, :n_valid][:, full], axis=0)
+        if not full.all():
+            profile[~full] = np.nanmedian(masked[:, :n_valid][:, ~full], axis=0)
+        if profile.size < 8:
+            return [], 0.0, None
+        lo_v, hi_v = np.percentile(profile, 10), np.percentile(profile, 90)
+        contrast = float(hi_v - lo_v)
+        if contrast < p.min_contrast_grey:
+            return [], contrast, None
+        level = 0.5 * (lo_v + hi_v)
+        rings = []
+        for s, e in _runs(profile < level):
+            if s == 0 or e >= profile.size or (e - s) < p.min_ring_width_px:
+                continue  # the hole (dark from the centre), or cut by the profile's end
+            mid = (s + e) // 2
+            coverage = np.mean(masked[:, mid][inside[:, mid]] < level) if inside[:, mid].any() else 0.0
+            if coverage >= p.min_ring_coverage:
+                rings.append((int(s), int(e)))
+        runs = _runs(profile < level)
+        hole = bool(runs and runs[0][0] == 0)
+        return rings, contrast, (level, hole, int(runs[0][1]) if hole else 0)
+
+    def _verify_and_refine(self, gray: np.ndarray, centre: np.ndarray) -> Target | None:
+        p = self.params
+        gray_f = gray.astype(np.float32)
+        r_max = p.hough.r_max * 1.15
+        centre = np.asarray(centre, dtype=float)
+        best = None
+        for _ in range(p.refine_iterations):
+            polar, inside, ang = self._polar(gray_f, centre, r_max)
+            rings, contrast, info = self._rings(polar, inside)
+            if len(rings) < 3:
+                return best
+            rings = rings[:3]
+            edges = []  # per edge: the radius (px) of the edge on every ray
+            hole_end = info[2] if info is not None and info[1] else 0
+            for k, (s, e) in enumerate(rings):
+                prev_e = rings[k - 1][1] if k > 0 else hole_end
+                next_s = rings[k + 1][0] if k + 1 < len(rings) else min(polar.shape[1], e + (e - s) + 4)
+                mid = (s + e) // 2
+                edges.append(_crossings(polar, (prev_e + s) // 2, mid + 1, rising=False))
+                edges.append(_crossings(polar, mid, min(polar.shape[1], (e + next_s) // 2 + 1), rising=True))
+            if hole_end > 2:
+                edges.insert(0, _crossings(polar, 1, (hole_end + rings[0][0]) // 2 + 1, rising=True))
+            fits = []
+            for radii in edges:
+                ok = (
+                    np.isfinite(radii)
+                    & inside[
+                        np.arange(N_ANGLES), np.clip(np.nan_to_num(radii).astype(int), 0, polar.shape[1] - 1)
+                    ]
+                )
+                if ok.sum() < 20:
+                    continue
+                pts = np.stack(
+                    [centre[0] + radii[ok] * np.cos(ang[ok]), centre[1] + radii[ok] * np.sin(ang[ok])], 1
+                )
+                ell = cv2.fitEllipse(pts.astype(np.float32))
+                fits.append((ell, int(ok.sum())))
+            if len(fits) < 4:
+                return best
+            cs = np.array([f[0][0] for f in fits])
+            rs = np.array([0.25 * (f[0][1][0] + f[0][1][1]) for f in fits])
+            w = np.array([f[1] for f in fits], dtype=float)
+            A = np.stack([np.ones_like(rs), rs**2], 1) * np.sqrt(w)[:, None]
+            coef, *_ = np.linalg.lstsq(A, cs * np.sqrt(w)[:, None], rcond=None)
+            new_centre = coef[0]
+            coverage = min(np.mean(np.isfinite(r)) for r in edges)
+            confidence = float(np.clip(coverage, 0, 1) * np.clip(contrast / (3 * p.min_contrast_grey), 0, 1))
+            ring_radii = tuple(float(0.5 * (s + e)) for s, e in rings)
+            # ring radii from the fitted edges when both edges of a ring were fitted
+            best = Target(new_centre, ring_radii, confidence, [f[0] for f in fits], [tuple(r) for r in rings])
+            if np.hypot(*(new_centre - centre)) < RECENTRE_PX:
+                break
+            centre = new_centre
+        return best

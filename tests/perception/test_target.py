@@ -1,0 +1,159 @@
+"""The target detector on generated views with known truth."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from models.board import load_board
+from perception.geometry import back_project, estimate_hole, project, to_base
+from perception.hough import OpenCVHough, SeedHough
+from perception.synthetic import ViewOptions, look_at_board, render_view
+from perception.target import TargetDetector
+
+MEDIAN_CENTRE_TOL_PX = 0.2
+WORST_CENTRE_TOL_PX = 0.6
+HOLE_POSITION_TOL_M = 0.002
+AXIS_TOL_RAD = np.radians(1.5)
+
+
+@pytest.fixture(scope="module")
+def board():
+    return load_board()
+
+
+@pytest.fixture(scope="module")
+def intr(params):
+    return params.camera.intrinsics
+
+
+def positive_views(rng, n):
+    """Seeded views across distance, tilt (<= 15 deg), roll, offset, light, blur, noise, distractors."""
+    for i in range(n):
+        dist = rng.uniform(0.12, 0.30)
+        tilt = np.radians(rng.uniform(-15, 15))
+        roll = rng.uniform(-np.pi, np.pi)
+        off = rng.uniform(-0.25, 0.25, 2) * dist * np.array([0.5, 0.35])
+        distractors = []
+        if i % 2 == 0:
+            distractors.append({"x": 0.055, "y": rng.uniform(-0.06, 0.06), "r": 0.01, "width": 0.003})
+        if i % 3 == 0:
+            distractors.append({"x": -0.055, "y": 0.05, "r": 0.008, "width": 0.0})
+        opts = ViewOptions(
+            lighting_gradient=rng.uniform(0, 0.8),
+            lighting_angle_rad=rng.uniform(0, 2 * np.pi),
+            blur_sigma_px=rng.uniform(0, 1.5),
+            noise_grey=rng.uniform(0, 6),
+            depth_noise_m=0.001,
+            distractors=distractors,
+            supersample=2,
+            seed=i,
+        )
+        yield look_at_board(dist, tilt, roll, off), opts
+
+
+def test_positives_found_with_subpixel_centre(intr, board, rng):
+    detector = TargetDetector()
+    errors, hole_errors, axis_errors = [], [], []
+    for X_CH, opts in positive_views(rng, 14):
+        view = render_view(intr, board, X_CH, opts)
+        det = detector.detect(view.color)
+        assert det.found, (X_CH, opts)
+        errors.append(np.linalg.norm(det.target.uv - view.uv_true))
+        depth_mm = np.rint(view.depth_m * 1000) / 1000  # what a 16-bit mm PNG keeps
+        hole = estimate_hole(det.target, depth_mm, intr)
+        assert hole is not None
+        hole_errors.append(np.linalg.norm(hole.p_C - view.p_C_true))
+        axis_errors.append(np.arccos(np.clip(hole.n_C @ view.n_C_true, -1, 1)))
+        assert 0.5 <= det.target.confidence <= 1.0
+    assert np.median(errors) <= MEDIAN_CENTRE_TOL_PX
+    assert max(errors) <= WORST_CENTRE_TOL_PX
+    assert max(hole_errors) <= HOLE_POSITION_TOL_M
+    assert max(axis_errors) <= AXIS_TOL_RAD
+
+
+@pytest.mark.parametrize("scale", [0.7, 1.4])
+def test_other_print_scales(intr, board, scale):
+    scaled = dataclasses.replace(
+        board,
+        ring_centre_radii_m=tuple(r * scale for r in board.ring_centre_radii_m),
+        ring_width_m=board.ring_width_m * scale,
+        hole_radius_m=board.hole_radius_m * scale,
+    )
+    view = render_view(intr, scaled, look_at_board(0.2, 0.1), ViewOptions(supersample=2))
+    det = TargetDetector().detect(view.color)
+    assert det.found
+    assert np.linalg.norm(det.target.uv - view.uv_true) < WORST_CENTRE_TOL_PX
+
+
+@pytest.mark.parametrize(
+    "rings, distractors",
+    [
+        ((0.011, 0.017), []),  # two rings
+        ((0.017,), []),  # one ring
+        ((), []),  # a bare hole
+        (
+            (),
+            [
+                {"x": -0.03, "y": 0.0, "r": 0.012, "width": 0.003},
+                {"x": 0.0, "y": 0.03, "r": 0.017, "width": 0.003},
+                {"x": 0.03, "y": -0.01, "r": 0.023, "width": 0.003},
+            ],
+        ),  # three circles, not concentric
+        (
+            (0.011, 0.017),
+            [{"x": 0.05, "y": 0.04, "r": 0.01, "width": 0.003}],
+        ),  # two rings and a ring elsewhere
+    ],
+)
+def test_negatives(intr, board, rings, distractors):
+    b = dataclasses.replace(board, ring_centre_radii_m=rings)
+    for backend in (SeedHough(), OpenCVHough()):
+        view = render_view(
+            intr, b, look_at_board(0.18, 0.05), ViewOptions(distractors=distractors, supersample=2)
+        )
+        det = TargetDetector(backend).detect(view.color)
+        assert not det.found, backend.name
+
+
+def test_blank_image_is_no_target():
+    det = TargetDetector().detect(np.full((480, 640), 128, np.uint8))
+    assert det.target is None and not det.found and det.circles == []
+
+
+def test_opencv_backend_finds_a_clean_target(intr, board):
+    view = render_view(intr, board, look_at_board(0.2, 0.0), ViewOptions(supersample=2))
+    det = TargetDetector(OpenCVHough()).detect(view.color)
+    assert det.found
+    assert np.linalg.norm(det.target.uv - view.uv_true) < 1.0
+
+
+def test_hough_votes_find_every_edge(intr, board):
+    """The seed's transform alone: a centre with both polarities and all seven edges."""
+    view = render_view(intr, board, look_at_board(0.15, 0.0), ViewOptions(supersample=2))
+    circles = SeedHough().detect(view.color, TargetDetector().params.hough)
+    at_centre = [c for c in circles if np.hypot(c.u - view.uv_true[0], c.v - view.uv_true[1]) < 2.0]
+    f = intr.fx / 0.15
+    expected = [board.hole_radius_m * f] + [
+        (rc + s * board.ring_width_m / 2) * f for rc in board.ring_centre_radii_m for s in (-1, 1)
+    ]
+    for r in expected:
+        assert min(abs(c.r - r) for c in at_centre) < 4.0, r
+    assert {c.polarity for c in at_centre} == {1, -1}
+
+
+def test_back_projection_inverts_projection(intr, rng):
+    p = np.column_stack([rng.uniform(-0.1, 0.1, 50), rng.uniform(-0.1, 0.1, 50), rng.uniform(0.1, 1, 50)])
+    uv = project(p, intr)
+    np.testing.assert_allclose(back_project(uv[:, 0], uv[:, 1], p[:, 2], intr), p, atol=1e-12)
+
+
+def test_to_base_chain(params, kin, rng):
+    q = rng.uniform(params.limits.lower, params.limits.upper)
+    X_BE, X_EC = kin.fk(q), params.camera.X_EC
+    p_C, n_C = np.array([0.01, -0.02, 0.2]), np.array([0.0, 0.0, 1.0])
+    p_B, n_B = to_base(p_C, n_C, X_BE, X_EC)
+    X_BC = X_BE @ X_EC
+    np.testing.assert_allclose(np.linalg.inv(X_BC) @ np.append(p_B, 1), np.append(p_C, 1), atol=1e-12)
+    # the default mount looks along the peg: n_C = z_C is the tool's direction
+    np.testing.assert_allclose(n_B, kin.tool_direction(q), atol=1e-12)
