@@ -78,6 +78,8 @@ class ServoSpec:
     acceleration_limit_rad_s2: float
     dead_band_us: float
     mass_kg: float
+    stiffness_nm_per_rad: float
+    damping_nms_per_rad: float
 
     def _interp(self, values: tuple[float, ...], voltage_v: float | None) -> float:
         v = self.supply_voltage_v if voltage_v is None else float(voltage_v)
@@ -104,6 +106,27 @@ class ServoSpec:
     def speed_limit(self, voltage_v: float | None = None) -> float:
         """Speed a plan may use (rad/s): the usable fraction of the no-load speed."""
         return self.usable_speed_fraction * self.no_load_speed(voltage_v)
+
+
+@dataclass(frozen=True)
+class MotorSpec:
+    """The track motors seen from the car: top speed (m/s), dead zone (m/s), lag (s), PWM."""
+
+    max_speed_m_s: float
+    dead_zone_m_s: float
+    time_constant_s: float
+    pwm_max: int
+    pwm_dead_zone: int
+
+    def speed_to_pwm(self, v_m_s: float) -> tuple[int, int]:
+        """Signed speed (m/s) -> (PWM duty 0..pwm_max, direction +1 ahead / -1 back), clamped;
+        speeds inside the dead zone give 0, others map linearly onto [pwm_dead_zone, pwm_max]."""
+        v = max(-self.max_speed_m_s, min(self.max_speed_m_s, float(v_m_s)))
+        if abs(v) < self.dead_zone_m_s:
+            return 0, 1
+        span = (abs(v) - self.dead_zone_m_s) / (self.max_speed_m_s - self.dead_zone_m_s)
+        duty = int(round(self.pwm_dead_zone + span * (self.pwm_max - self.pwm_dead_zone)))
+        return min(duty, self.pwm_max), (1 if v > 0 else -1)
 
 
 @dataclass(frozen=True)
@@ -237,6 +260,7 @@ class RobotParams:
     car_urdf: Path
     p_CarB: np.ndarray
     servo: ServoSpec
+    motors: MotorSpec
     pca9685: PCA9685Spec
     calibrations: tuple[ServoCalibration, ...]
     camera: CameraSpec
@@ -372,6 +396,8 @@ def load_robot_params(path: Path | str | None = None) -> RobotParams:
         acceleration_limit_rad_s2=s.float("acceleration_limit_rad_s2", positive=True),
         dead_band_us=s.float("dead_band_us"),
         mass_kg=s.float("mass_kg", positive=True),
+        stiffness_nm_per_rad=s.float("stiffness_nm_per_rad", positive=True),
+        damping_nms_per_rad=s.float("damping_nms_per_rad", positive=True),
     )
     n = len(servo.voltages_v)
     if n < 1 or len(servo.stall_torque_nm) != n or len(servo.no_load_speed_rad_s) != n:
@@ -386,6 +412,20 @@ def load_robot_params(path: Path | str | None = None) -> RobotParams:
     except ValueError as e:
         raise s.error("supply_voltage_v", str(e)) from None
     s.finish()
+
+    m = root.table("motors")
+    motors = MotorSpec(
+        max_speed_m_s=m.float("max_speed_m_s", positive=True),
+        dead_zone_m_s=m.float("dead_zone_m_s"),
+        time_constant_s=m.float("time_constant_s", positive=True),
+        pwm_max=m.int("pwm_max"),
+        pwm_dead_zone=m.int("pwm_dead_zone"),
+    )
+    if not 0 <= motors.dead_zone_m_s < motors.max_speed_m_s:
+        raise m.error("dead_zone_m_s", f"must be in [0, max_speed_m_s), got {motors.dead_zone_m_s}")
+    if not 0 <= motors.pwm_dead_zone < motors.pwm_max <= 255:
+        raise m.error("pwm_dead_zone", "need 0 <= pwm_dead_zone < pwm_max <= 255")
+    m.finish()
 
     p = root.table("pca9685")
     pca = PCA9685Spec(
@@ -450,6 +490,7 @@ def load_robot_params(path: Path | str | None = None) -> RobotParams:
         car_urdf=car_urdf,
         p_CarB=p_CarB,
         servo=servo,
+        motors=motors,
         pca9685=pca,
         calibrations=calibrations,
         camera=camera,

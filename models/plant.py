@@ -67,6 +67,25 @@ def add_arm(
     return arm, car, frame_C
 
 
+def exclude_arm_self_collisions(
+    plant: MultibodyPlant, scene_graph, arm: ModelInstanceIndex, context=None
+) -> None:
+    """Drop collision checks between the arm's own links: the real links sit side by side
+    along the joint axes, while the model draws them in one plane, so folded poses would
+    report contacts that do not happen. Applies to the model (or to `context` when given)."""
+    from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
+
+    ids = []
+    for i in plant.GetBodyIndices(arm):
+        ids += plant.GetCollisionGeometriesForBody(plant.get_body(i))
+    manager = (
+        scene_graph.collision_filter_manager(context)
+        if context is not None
+        else scene_graph.collision_filter_manager()
+    )
+    manager.Apply(CollisionFilterDeclaration().ExcludeWithin(GeometrySet(ids)))
+
+
 def build_arm_plant(
     params: RobotParams,
     *,

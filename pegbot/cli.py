@@ -330,6 +330,55 @@ def _register_detect(sub, common) -> None:
     p.set_defaults(func=cmd_detect)
 
 
+def _scenario(path):
+    from models.scenario import load_scenario
+
+    return load_scenario(path)
+
+
+def cmd_render(args) -> int:
+    import cv2
+
+    from robot_io.sim_station import SimCameraSource, build_sim_station, make_simulator
+
+    params = load_robot_params(args.params)
+    scenario = _scenario(args.scenario)
+    q = np.array(args.q) if args.q is not None else params.home_q
+    if not params.limits.contains(q):
+        raise UsageError(f"--q {q.tolist()} rad is outside the joint limits")
+    station = build_sim_station(params, scenario, q0=q)
+    sim, context = make_simulator(station, q)
+    frame = SimCameraSource(station, sim, context).read()
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise UsageError(f"cannot create {out}: {e.strerror or e}") from None
+    from perception.sources import write_depth
+
+    cv2.imwrite(str(out / "color.png"), frame.color)
+    write_depth(out / "depth.png", frame.depth_m, params.camera.depth_unit_m)
+    X_WC = station.X_WC_true(context)
+    info = {"q": q.tolist(), "t": frame.t, "X_WC": X_WC.tolist(), "p_WH": scenario.p_WH().tolist()}
+    (out / "camera.json").write_text(json.dumps(info, indent=2))
+    print(f"wrote {out / 'color.png'}, {out / 'depth.png'} (16-bit mm) and {out / 'camera.json'}")
+    return EXIT_OK
+
+
+def _register_render(sub, common) -> None:
+    p = sub.add_parser(
+        "render", parents=[common], help="render the simulated camera's colour and depth (mm) images"
+    )
+    p.add_argument(
+        "--scenario", metavar="FILE", help="scenario TOML (m, rad; default: the built-in scenario)"
+    )
+    p.add_argument(
+        "--q", nargs=4, type=_finite_float, metavar="Q", help="arm configuration (rad; default: home)"
+    )
+    p.add_argument("--out", default="out/render", metavar="DIR", help="output folder (default: out/render)")
+    p.set_defaults(func=cmd_render)
+
+
 def cmd_demo(args) -> int:
     from pegbot.demo import print_summary, run_demo
 
@@ -346,7 +395,13 @@ def _register_demo(sub, common) -> None:
     p.set_defaults(func=cmd_demo)
 
 
-REGISTRARS: list[Registrar] = [_register_kinematics, _register_plan, _register_detect, _register_demo]
+REGISTRARS: list[Registrar] = [
+    _register_kinematics,
+    _register_plan,
+    _register_detect,
+    _register_render,
+    _register_demo,
+]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -104,7 +104,8 @@ def _crossings(rows: np.ndarray, lo: int, hi: int, rising: bool) -> np.ndarray:
     j = np.argmax(change, axis=1)
     r = np.arange(seg.shape[0])
     a, b = seg[r, j], seg[r, np.minimum(j + 1, n - 1)]
-    frac = np.where(b != a, (level - a) / (b - a), 0.5)
+    den = b - a
+    frac = np.divide(level - a, den, out=np.full_like(den, 0.5), where=den != 0)
     out = lo + j + np.clip(frac, 0.0, 1.0)
     return np.where(has & ((seg.max(axis=1) - seg.min(axis=1)) > 10.0), out, np.nan)
 

@@ -9,14 +9,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
 from models import RobotParams
 from models.board import BoardSpec, add_board, load_board
-from models.plant import add_arm
+from models.plant import add_arm, exclude_arm_self_collisions
 from planning.dynamics import ArmDynamics
 from planning.insertion import HoleTarget, Plan
 from planning.kinematics import ArmKinematics
@@ -108,16 +107,8 @@ class CollisionChecker:
         self.context = self.diagram.CreateDefaultContext()
         self.plant_context = plant.GetMyMutableContextFromRoot(self.context)
         self.sg_context = scene_graph.GetMyMutableContextFromRoot(self.context)
-        # Links of the real arm sit side by side along the joint axes; the planar model
-        # would report them overlapping when folded, so the arm's self-pairs are excluded.
+        exclude_arm_self_collisions(plant, scene_graph, arm, self.sg_context)
         inspector = scene_graph.model_inspector()
-        arm_bodies = [plant.get_body(i) for i in plant.GetBodyIndices(arm)]
-        ids = []
-        for b in arm_bodies:
-            ids += plant.GetCollisionGeometriesForBody(b)
-        scene_graph.collision_filter_manager(self.sg_context).Apply(
-            CollisionFilterDeclaration().ExcludeWithin(GeometrySet(ids))
-        )
         self._board_body = plant.GetBodyByName("board", self.board_instance)
         self._frame_B = plant.GetFrameByName(params.base_frame, arm)
         self._inspector = inspector

@@ -7,7 +7,7 @@
   "base_link" is the arm's base frame B (x ahead, y left, z up, on the yaw axis);
   "tool" is frame E at the end of l4 (the peg's tip).
   Units: m, kg, kg m^2, rad, rad/s, N m. Masses: 55 g per MG996R, aluminium brackets,
-  the 72 g D435i above link 4, a 10 g peg. Effort and velocity limits are the MG996R
+  the 72 g D435i on link 4 (behind the wrist), a 10 g peg. Effort and velocity limits are the MG996R
   datasheet figures at 6 V (1.08 N m, 0.14 s/60 deg); the usable values depend on the
   supply voltage and are set in robot.toml.
 -->
@@ -137,11 +137,12 @@
   </joint>
 
   <link name="link4">
-    <!-- 75 mm bracket, the D435i above it, and the peg (radius 4 mm, 20 mm long) -->
+    <!-- 75 mm bracket and the peg (radius 4 mm, 20 mm long) ahead of the wrist; the D435i
+         on a 10 g bracket behind and above the wrist axis, looking along the peg -->
     <inertial>
-      <origin xyz="0.0509804 0.0247059 0"/>
-      <mass value="0.102"/>
-      <inertia ixx="8.05645e-05" ixy="2.47059e-06" ixz="0" iyy="7.88886e-05" iyz="0" izz="5.91465e-05"/>
+      <origin xyz="-0.0131696 0.0275 0"/>
+      <mass value="0.112"/>
+      <inertia ixx="8.96442e-05" ixy="7.49375e-05" ixz="0" iyy="0.000260728" iyz="0" izz="0.000249399"/>
     </inertial>
     <visual>
       <origin xyz="0.0375 0 0"/>
@@ -149,7 +150,12 @@
       <material name="aluminium"/>
     </visual>
     <visual>
-      <origin xyz="0.050 0.035 0"/>
+      <origin xyz="-0.0375 0.02 0"/>
+      <geometry><box size="0.025 0.015 0.02"/></geometry>
+      <material name="aluminium"/>
+    </visual>
+    <visual>
+      <origin xyz="-0.0375 0.04 0"/>
       <geometry><box size="0.025 0.025 0.090"/></geometry>
       <material name="camera_grey"/>
     </visual>
@@ -163,7 +169,7 @@
       <geometry><box size="0.055 0.02 0.03"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.050 0.035 0"/>
+      <origin xyz="-0.0375 0.04 0"/>
       <geometry><box size="0.025 0.025 0.090"/></geometry>
     </collision>
     <collision>

@@ -87,7 +87,9 @@ def test_torque_limit_follows_voltage(params):
 
 
 def test_heavier_camera_means_more_torque(params, tmp_path):
-    text = params.arm_urdf.read_text().replace('<mass value="0.102"/>', '<mass value="0.202"/>')
+    original = params.arm_urdf.read_text()
+    assert '<mass value="0.112"/>' in original
+    text = original.replace('<mass value="0.112"/>', '<mass value="0.212"/>')
     urdf = tmp_path / "heavy.urdf"
     urdf.write_text(text)
     heavy = ArmDynamics(dataclasses.replace(params, arm_urdf=urdf), urdf=str(urdf))

@@ -1,0 +1,157 @@
+"""Scenarios: where the target board stands and what the simulated world is like.
+
+World frame W: on the floor, x along the car's path, y to the left, z up; at t = 0 the
+arm's yaw axis is at x = car.start_x. Every key has a default, so an empty file is a
+valid scenario; an unknown key is an error that names it. Units: m, rad, grey levels.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from models.exceptions import ParameterError
+from models.toml_table import Table, read_toml
+
+BASE_HEIGHT_M = 0.10  # the arm's base frame B above the floor (SPEC.md)
+
+
+@dataclass(frozen=True)
+class TargetPlacement:
+    """The hole: x (m along the path from the yaw axis at the start), lateral (m to the
+    right of the yaw axis' line, to the hole's mouth), height (m above the floor), yaw (rad,
+    the board turned about the vertical; 0 = facing the path squarely)."""
+
+    x: float = 0.8
+    lateral: float = 0.25
+    height: float = 0.15
+    yaw: float = 0.0
+    present: bool = True
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A simulated world."""
+
+    seed: int = 0
+    target: TargetPlacement = field(default_factory=TargetPlacement)
+    car_start_x: float = 0.0
+    depth_noise_m: float = 0.001
+    pixel_noise: float = 2.0
+    light_intensity: float = 1.0
+    joint_offsets: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    camera_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    file: Path | None = None
+
+    def p_WH(self) -> np.ndarray:
+        """The hole's mouth in W (m)."""
+        t = self.target
+        return np.array([self.car_start_x + t.x, -t.lateral, t.height])
+
+    def axis_W(self) -> np.ndarray:
+        """The hole's axis in W (into the board): -y turned by the board's yaw."""
+        y = self.target.yaw
+        return np.array([math.sin(y), -math.cos(y), 0.0])
+
+    def X_WH(self) -> np.ndarray:
+        """Pose (4x4) of the hole frame H in W: z_H along the axis, x_H horizontal."""
+        z = self.axis_W()
+        x = np.cross([0.0, 0.0, 1.0], z)
+        x /= np.linalg.norm(x)
+        X = np.eye(4)
+        X[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+        X[:3, 3] = self.p_WH()
+        return X
+
+    def with_changes(self, **changes) -> Scenario:
+        from dataclasses import replace
+
+        return replace(self, **changes)
+
+
+def scenario_from_dict(data: dict, file: Path | str = "<scenario>") -> Scenario:
+    """Validate a scenario given as a dict (the parsed TOML)."""
+    root = Table(data, file)
+    d = Scenario()
+    seed = root.int("seed", d.seed)
+    t = root.table("target", {})
+    target = TargetPlacement(
+        x=t.float("x", d.target.x),
+        lateral=t.float("lateral", d.target.lateral, positive=True),
+        height=t.float("height", d.target.height, positive=True),
+        yaw=t.float("yaw", d.target.yaw),
+        present=bool(t._get("present", True)),
+    )
+    if not isinstance(t.data.get("present", True), bool):
+        raise t.error("present", "must be true or false")
+    if abs(target.yaw) > math.pi / 2:
+        raise t.error("yaw", f"must be within +-pi/2 rad (the board faces the path), got {target.yaw}")
+    t.finish()
+    c = root.table("car", {})
+    start_x = c.float("start_x", d.car_start_x)
+    c.finish()
+    cam = root.table("camera", {})
+    depth_noise = cam.float("depth_noise_m", d.depth_noise_m)
+    pixel_noise = cam.float("pixel_noise", d.pixel_noise)
+    if depth_noise < 0 or pixel_noise < 0:
+        raise cam.error("depth_noise_m" if depth_noise < 0 else "pixel_noise", "must be >= 0")
+    cam.finish()
+    light = root.table("lighting", {})
+    intensity = light.float("intensity", d.light_intensity, positive=True)
+    light.finish()
+    cal = root.table("calibration_error", {})
+    joint_offsets = cal.floats("joint_offsets", 4, d.joint_offsets)
+    camera_offset = cal.floats("camera_offset", 3, d.camera_offset)
+    cal.finish()
+    root.finish()
+    return Scenario(
+        seed=seed,
+        target=target,
+        car_start_x=start_x,
+        depth_noise_m=depth_noise,
+        pixel_noise=pixel_noise,
+        light_intensity=intensity,
+        joint_offsets=joint_offsets,
+        camera_offset=camera_offset,
+        file=Path(file) if file != "<scenario>" else None,
+    )
+
+
+def load_scenario(path: Path | str | None = None) -> Scenario:
+    """Read a scenario file (TOML); None gives the default scenario."""
+    if path is None:
+        return Scenario()
+    path = Path(path)
+    return scenario_from_dict(read_toml(path), path)
+
+
+def scenario_to_toml(s: Scenario) -> str:
+    """The scenario as TOML text (every key written)."""
+    t = s.target
+
+    def arr(v):
+        return "[" + ", ".join(repr(float(x)) for x in v) + "]"
+
+    return (
+        f"seed = {s.seed}\n\n[target]\nx = {t.x!r}\nlateral = {t.lateral!r}\nheight = {t.height!r}\n"
+        f"yaw = {t.yaw!r}\npresent = {'true' if t.present else 'false'}\n\n"
+        f"[car]\nstart_x = {s.car_start_x!r}\n\n"
+        f"[camera]\ndepth_noise_m = {s.depth_noise_m!r}\npixel_noise = {s.pixel_noise!r}\n\n"
+        f"[lighting]\nintensity = {s.light_intensity!r}\n\n"
+        f"[calibration_error]\njoint_offsets = {arr(s.joint_offsets)}\n"
+        f"camera_offset = {arr(s.camera_offset)}\n"
+    )
+
+
+__all__ = [
+    "BASE_HEIGHT_M",
+    "ParameterError",
+    "Scenario",
+    "TargetPlacement",
+    "load_scenario",
+    "scenario_from_dict",
+    "scenario_to_toml",
+]

@@ -1,0 +1,372 @@
+"""The simulated station: the car, the arm and the target board in one Drake diagram, with
+the camera rendered by VTK. Its ports are those of `robot_io.ports`, the same as the
+hardware station's.
+
+The car rides a prismatic joint along W's x axis; the arm's joints are PD-controlled
+actuators (stiffness and damping from robot.toml, torque clamped at the servo's stall
+torque) following the ServoBank's setpoints; the scenario's calibration errors (joint
+offsets, camera mount offset) are applied here and nowhere in the models that planning
+and perception use.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.geometry import (
+    Box,
+    ClippingRange,
+    ColorRenderCamera,
+    DepthRange,
+    DepthRenderCamera,
+    LightParameter,
+    MakeRenderEngineVtk,
+    Meshcat,
+    MeshcatVisualizer,
+    MeshcatVisualizerParams,
+    RenderCameraCore,
+    RenderEngineVtkParams,
+    Role,
+)
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, CoulombFriction, DiscreteContactApproximation
+from pydrake.multibody.tree import PdControllerGains, PrismaticJoint
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.sensors import CameraInfo, ImageDepth32F, ImageRgba8U, RgbdSensor
+
+from models import RobotParams
+from models.board import BoardSpec, add_board, load_board
+from models.plant import X_from_matrix, add_arm, exclude_arm_self_collisions
+from models.scenario import Scenario
+from robot_io import ports
+from robot_io.servo_model import ServoBank, TrackMotors
+
+TIME_STEP_S = 1e-3
+FLOOR_TOP_M = -0.001  # just below the tracks, so that the car glides on its joint
+CAR_GAINS = (4000.0, 400.0)  # N/m, N s/m: the car follows its motor model closely
+
+
+class CameraNoise(LeafSystem):
+    """Adds pixel noise (grey levels) and depth noise (m) to the rendered images, and sets
+    depth to 0 where there is no return (nothing within the sensor's range). The noise
+    comes from a bank of seeded frames, picked by the frame's time: deterministic, and
+    cheap enough for 30 Hz."""
+
+    BANK = 8
+
+    def __init__(
+        self, width: int, height: int, pixel_noise: float, depth_noise_m: float, depth_range, seed: int
+    ):
+        super().__init__()
+        self.depth_min, self.depth_max = depth_range
+        rng = np.random.default_rng(seed)
+        self._pix = None
+        if pixel_noise > 0:
+            n = np.rint(rng.normal(0.0, pixel_noise, (self.BANK, height, width, 4))).clip(-255, 255)
+            n[..., 3] = 0  # alpha stays opaque
+            self._pix = (np.maximum(n, 0).astype(np.uint8), np.maximum(-n, 0).astype(np.uint8))
+        self._dep = (
+            rng.normal(0.0, depth_noise_m, (self.BANK, height, width)).astype(np.float32)
+            if depth_noise_m > 0
+            else None
+        )
+        self._color = self.DeclareAbstractInputPort("color_in", Value(ImageRgba8U(width, height)))
+        self._depth = self.DeclareAbstractInputPort("depth_in", Value(ImageDepth32F(width, height)))
+        self.DeclareAbstractOutputPort(
+            ports.COLOR_IMAGE, lambda: Value(ImageRgba8U(width, height)), self._out_color
+        )
+        self.DeclareAbstractOutputPort(
+            ports.DEPTH_IMAGE, lambda: Value(ImageDepth32F(width, height)), self._out_depth
+        )
+
+    def _k(self, context) -> int:
+        return int(round(context.get_time() * ports.CAMERA_RATE_HZ)) % self.BANK
+
+    def _out_color(self, context, output):
+        img = self._color.Eval(context).data
+        out = output.get_mutable_value().mutable_data
+        if self._pix is None:
+            out[:] = img
+            return
+        k = self._k(context)
+        cv2.subtract(cv2.add(img, self._pix[0][k]), self._pix[1][k], dst=out)
+
+    def _out_depth(self, context, output):
+        d = self._depth.Eval(context).data[..., 0]
+        valid = np.isfinite(d) & (d >= self.depth_min) & (d <= self.depth_max)
+        if self._dep is not None:
+            d = d + self._dep[self._k(context)]
+        output.get_mutable_value().mutable_data[..., 0] = np.where(valid, d, 0.0)
+
+
+@dataclass
+class SimStation:
+    """The built diagram and handles to what controllers and tests need."""
+
+    diagram: object
+    plant: object
+    scene_graph: object
+    servos: ServoBank
+    motors: TrackMotors
+    params: RobotParams
+    scenario: Scenario
+    board: BoardSpec
+    meshcat: Meshcat | None
+    visualizer: object | None
+    arm_q_indices: np.ndarray
+    car_q_index: int
+    X_EC_true: RigidTransform
+
+    def port(self, name: str):
+        """An exported port of the station by its name (see robot_io.ports)."""
+        for get, n in (
+            (self.diagram.get_input_port, self.diagram.num_input_ports()),
+            (self.diagram.get_output_port, self.diagram.num_output_ports()),
+        ):
+            for i in range(n):
+                if get(i).get_name() == name:
+                    return get(i)
+        raise KeyError(name)
+
+    def true_arm_q(self, context) -> np.ndarray:
+        """The simulated arm's joint angles (rad), calibration error included."""
+        q = self.plant.GetPositions(self.plant.GetMyContextFromRoot(context))
+        return q[self.arm_q_indices]
+
+    def true_car_x(self, context) -> float:
+        """The car's position along its path (m, W frame)."""
+        return float(self.plant.GetPositions(self.plant.GetMyContextFromRoot(context))[self.car_q_index])
+
+    def X_WE_true(self, context) -> np.ndarray:
+        pc = self.plant.GetMyContextFromRoot(context)
+        return self.plant.GetFrameByName(self.params.tool_frame).CalcPoseInWorld(pc).GetAsMatrix4()
+
+    def X_WC_true(self, context) -> np.ndarray:
+        return self.X_WE_true(context) @ self.X_EC_true.GetAsMatrix4()
+
+    def X_WB(self, context) -> np.ndarray:
+        pc = self.plant.GetMyContextFromRoot(context)
+        return self.plant.GetFrameByName(self.params.base_frame).CalcPoseInWorld(pc).GetAsMatrix4()
+
+
+def _add_world(builder, params: RobotParams, scenario: Scenario, board: BoardSpec, time_step: float):
+    """The car on its prismatic joint, the arm on the car, the floor and the board."""
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
+    arm, car, _ = add_arm(plant, params, with_car=True, weld_car=False)
+    car_frame = plant.GetBodyByName("car", car).body_frame()
+    car_joint = plant.AddJoint(PrismaticJoint("car_x", plant.world_frame(), car_frame, [1.0, 0.0, 0.0]))
+    if scenario.target.present:
+        add_board(plant, board, X_from_matrix(scenario.X_WH()))
+    X_floor = RigidTransform([0, 0, FLOOR_TOP_M - 0.005])
+    floor = Box(6.0, 3.0, 0.01)
+    plant.RegisterCollisionGeometry(plant.world_body(), X_floor, floor, "floor", CoulombFriction(0.8, 0.6))
+    plant.RegisterVisualGeometry(
+        plant.world_body(), X_floor, floor, "floor_visual", np.array([0.55, 0.5, 0.45, 1.0])
+    )
+    return plant, scene_graph, arm, car, car_joint
+
+
+class RenderedCamera(LeafSystem):
+    """The RGB-D camera, rendered by VTK in a private copy of the world whose poses are set
+    from the simulated plant's state only when a frame is read: the render engine then
+    costs nothing while the simulation steps. Input: the plant's state. Outputs: colour
+    and depth (m) images as the sensor renders them."""
+
+    def __init__(self, params: RobotParams, scenario: Scenario, board: BoardSpec, X_EC_true: RigidTransform):
+        super().__init__()
+        builder = DiagramBuilder()
+        plant, scene_graph, arm, _, _ = _add_world(builder, params, scenario, board, 0.0)
+        plant.Finalize()
+        k = scenario.light_intensity
+        lights = [
+            LightParameter(type="directional", frame="camera", direction=[0.0, 0.0, 1.0], intensity=0.6 * k),
+            LightParameter(type="directional", frame="world", direction=[0.3, -0.2, -1.0], intensity=0.5 * k),
+        ]
+        scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams(lights=lights)))
+        intr = params.camera.intrinsics
+        # Drake puts pixel centres at i + 0.5; the intrinsics (OpenCV, RealSense) at i.
+        info = CameraInfo(intr.width, intr.height, intr.fx, intr.fy, intr.cx + 0.5, intr.cy + 0.5)
+        core = RenderCameraCore("vtk", info, ClippingRange(0.01, 10.0), RigidTransform())
+        tool_body = plant.GetFrameByName(params.tool_frame, arm).body()
+        sensor = builder.AddSystem(
+            RgbdSensor(
+                plant.GetBodyFrameIdOrThrow(tool_body.index()),
+                X_EC_true,
+                ColorRenderCamera(core, False),
+                DepthRenderCamera(core, DepthRange(0.011, 9.9)),
+            )
+        )
+        builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+        self._diagram = builder.Build()
+        self._context = self._diagram.CreateDefaultContext()
+        self._plant, self._sensor = plant, sensor
+        self._plant_context = plant.GetMyMutableContextFromRoot(self._context)
+        self._sensor_context = sensor.GetMyContextFromRoot(self._context)
+        self._nq = plant.num_positions()
+        self._state = self.DeclareVectorInputPort("plant_state", plant.num_multibody_states())
+        w, h = intr.width, intr.height
+        self.DeclareAbstractOutputPort("color", lambda: Value(ImageRgba8U(w, h)), self._color)
+        self.DeclareAbstractOutputPort("depth", lambda: Value(ImageDepth32F(w, h)), self._depth)
+
+    def _pose(self, context) -> None:
+        self._plant.SetPositions(self._plant_context, self._state.Eval(context)[: self._nq])
+
+    def _color(self, context, output):
+        self._pose(context)
+        output.set_value(self._sensor.color_image_output_port().Eval(self._sensor_context))
+
+    def _depth(self, context, output):
+        self._pose(context)
+        output.set_value(self._sensor.depth_image_32F_output_port().Eval(self._sensor_context))
+
+
+def build_sim_station(
+    params: RobotParams,
+    scenario: Scenario,
+    *,
+    camera: bool = True,
+    meshcat: Meshcat | None = None,
+    q0: np.ndarray | None = None,
+    board: BoardSpec | None = None,
+) -> SimStation:
+    """Build the simulated station for `scenario`; the arm starts at `q0` (default: home)."""
+    board = board or load_board()
+    q0 = params.home_q if q0 is None else np.asarray(q0, dtype=float)
+    builder = DiagramBuilder()
+    plant, scene_graph, arm, car, car_joint = _add_world(builder, params, scenario, board, TIME_STEP_S)
+    plant.set_discrete_contact_approximation(DiscreteContactApproximation.kLagged)
+    car_act = plant.AddJointActuator("car_x_motor", car_joint, 1e4)
+    stall = params.servo.stall_torque()
+    for name in params.joint_names:
+        plant.AddJointActuator(f"{name}_servo", plant.GetJointByName(name, arm), stall)
+    plant.Finalize()
+    exclude_arm_self_collisions(plant, scene_graph, arm)
+    for name in params.joint_names:
+        plant.GetJointActuatorByName(f"{name}_servo").set_controller_gains(
+            PdControllerGains(p=params.servo.stiffness_nm_per_rad, d=params.servo.damping_nms_per_rad)
+        )
+    plant.get_joint_actuator(car_act.index()).set_controller_gains(
+        PdControllerGains(p=CAR_GAINS[0], d=CAR_GAINS[1])
+    )
+
+    servos = builder.AddSystem(ServoBank(params, q0, scenario.joint_offsets))
+    servos.set_name("servos")
+    motors = builder.AddSystem(TrackMotors(params, scenario.car_start_x))
+    motors.set_name("track_motors")
+    builder.Connect(servos.GetOutputPort("desired_state"), plant.get_desired_state_input_port(arm))
+    builder.Connect(motors.GetOutputPort("desired_state"), plant.get_desired_state_input_port(car))
+    builder.ExportInput(servos.GetInputPort("servo_command"), ports.SERVO_COMMAND)
+    builder.ExportInput(motors.GetInputPort("base_velocity"), ports.BASE_VELOCITY)
+    builder.ExportOutput(servos.GetOutputPort("servo_command_echo"), ports.SERVO_COMMAND_ECHO)
+    builder.ExportOutput(plant.get_state_output_port(), ports.TRUE_STATE)
+
+    # the camera rides on the tool frame E (a body welded to link 4), with the mount error
+    X_EC_true = X_from_matrix(params.camera.X_EC) @ RigidTransform(np.asarray(scenario.camera_offset))
+    if camera:
+        intr = params.camera.intrinsics
+        rgbd = builder.AddSystem(RenderedCamera(params, scenario, board, X_EC_true))
+        rgbd.set_name("camera")
+        builder.Connect(plant.get_state_output_port(), rgbd.GetInputPort("plant_state"))
+        depth_range = (params.camera.depth_min_m, params.camera.depth_max_m)
+        noise = builder.AddSystem(
+            CameraNoise(
+                intr.width,
+                intr.height,
+                scenario.pixel_noise,
+                scenario.depth_noise_m,
+                depth_range,
+                scenario.seed,
+            )
+        )
+        builder.Connect(rgbd.GetOutputPort("color"), noise.GetInputPort("color_in"))
+        builder.Connect(rgbd.GetOutputPort("depth"), noise.GetInputPort("depth_in"))
+        builder.ExportOutput(noise.GetOutputPort(ports.COLOR_IMAGE), ports.COLOR_IMAGE)
+        builder.ExportOutput(noise.GetOutputPort(ports.DEPTH_IMAGE), ports.DEPTH_IMAGE)
+    visualizer = None
+    if meshcat is not None:
+        visualizer = MeshcatVisualizer.AddToBuilder(
+            builder,
+            scene_graph,
+            meshcat,
+            MeshcatVisualizerParams(role=Role.kIllustration, publish_period=1 / 30),
+        )
+    diagram = builder.Build()
+    arm_idx = np.array([plant.GetJointByName(n, arm).position_start() for n in params.joint_names])
+    return SimStation(
+        diagram,
+        plant,
+        scene_graph,
+        servos,
+        motors,
+        params,
+        scenario,
+        board,
+        meshcat,
+        visualizer,
+        arm_idx,
+        car_joint.position_start(),
+        X_EC_true,
+    )
+
+
+def make_simulator(station: SimStation, q0: np.ndarray | None = None) -> tuple[Simulator, object]:
+    """A simulator with the arm at `q0` (+ the scenario's joint offsets), at rest, the car at its start."""
+    params, scenario = station.params, station.scenario
+    q0 = params.home_q if q0 is None else np.asarray(q0, dtype=float)
+    sim = Simulator(station.diagram)
+    context = sim.get_mutable_context()
+    pc = station.plant.GetMyMutableContextFromRoot(context)
+    q = station.plant.GetPositions(pc)
+    q[station.arm_q_indices] = station.servos.quantise(q0) + np.asarray(scenario.joint_offsets)
+    q[station.car_q_index] = scenario.car_start_x
+    station.plant.SetPositions(pc, q)
+    station.port(ports.SERVO_COMMAND).FixValue(context, q0)
+    station.port(ports.BASE_VELOCITY).FixValue(context, [0.0])
+    sim.Initialize()
+    return sim, context
+
+
+def images_to_numpy(color: ImageRgba8U, depth: ImageDepth32F) -> tuple[np.ndarray, np.ndarray]:
+    """Drake images -> (BGR uint8 (H, W, 3), depth m (H, W), 0 = no return)."""
+    rgba = color.data
+    bgr = np.ascontiguousarray(rgba[..., 2::-1])
+    return bgr, depth.data[..., 0].astype(np.float64)
+
+
+@dataclass
+class CameraFrame:
+    """A camera frame as plain data: colour (H, W, 3) uint8 BGR, depth (H, W) m (0 = no
+    return), time t (s). Same fields as perception's frames."""
+
+    color: np.ndarray
+    depth_m: np.ndarray
+    t: float
+    name: str = "sim"
+
+
+class SimCameraSource:
+    """The simulated station's camera as a frame source: each read advances the simulator
+    to the next camera frame (1/30 s) and returns what the camera saw."""
+
+    def __init__(self, station: SimStation, simulator: Simulator, context):
+        self.station, self.simulator, self.context = station, simulator, context
+
+    def read(self, timeout_s: float = 1.0) -> CameraFrame:
+        t = self.context.get_time() + 1.0 / ports.CAMERA_RATE_HZ
+        self.simulator.AdvanceTo(t)
+        return self.frame()
+
+    def frame(self) -> CameraFrame:
+        """The latest frame, without advancing time."""
+        color, depth = images_to_numpy(
+            self.station.port(ports.COLOR_IMAGE).Eval(self.context),
+            self.station.port(ports.DEPTH_IMAGE).Eval(self.context),
+        )
+        return CameraFrame(color, depth, self.context.get_time())
+
+    def close(self) -> None:
+        pass

@@ -1,0 +1,139 @@
+"""The simulated station: scenario files, servos, motors, and the rendered camera."""
+
+import numpy as np
+import pytest
+
+from models import ParameterError
+from models.scenario import Scenario, TargetPlacement, load_scenario, scenario_to_toml
+from perception.geometry import estimate_hole, project, to_base
+from perception.target import TargetDetector
+from robot_io import ports
+from robot_io.sim_station import SimCameraSource, build_sim_station, make_simulator
+
+UV_TOL_PX = 1.0
+HOLE_TOL_M = 0.003
+
+
+def test_scenario_round_trip(tmp_path):
+    empty = tmp_path / "empty.toml"
+    empty.write_text("")
+    assert load_scenario(empty).with_changes(file=None) == Scenario()
+    s = Scenario(
+        seed=7,
+        target=TargetPlacement(x=1.2, lateral=0.23, height=0.2, yaw=-0.1),
+        car_start_x=0.1,
+        depth_noise_m=0.002,
+        pixel_noise=3.0,
+        joint_offsets=(0.01, -0.02, 0.0, 0.03),
+        camera_offset=(0.001, 0.0, -0.002),
+    )
+    path = tmp_path / "s.toml"
+    path.write_text(scenario_to_toml(s))
+    assert load_scenario(path).with_changes(file=None) == s
+    partial = tmp_path / "partial.toml"
+    partial.write_text("[target]\nx = 0.5\n")
+    loaded = load_scenario(partial)
+    assert loaded.target.x == 0.5 and loaded.target.lateral == Scenario().target.lateral
+
+
+@pytest.mark.parametrize(
+    "text, key",
+    [
+        ("[target]\nwidth = 1\n", "target.width"),
+        ("speed = 3\n", "speed"),
+        ("[calibration_error]\njoint_offsets = [0, 0]\n", "calibration_error.joint_offsets"),
+        ("[camera]\npixel_noise = -1\n", "camera.pixel_noise"),
+        ("seed = 1.5\n", "seed"),
+    ],
+)
+def test_scenario_errors_name_the_key(tmp_path, text, key):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ParameterError) as info:
+        load_scenario(path)
+    assert info.value.key == key and info.value.file == path
+
+
+def test_the_hole_frame():
+    s = Scenario(target=TargetPlacement(x=0.5, lateral=0.25, height=0.15, yaw=0.1), car_start_x=0.2)
+    X = s.X_WH()
+    np.testing.assert_allclose(X[:3, 3], [0.7, -0.25, 0.15])
+    np.testing.assert_allclose(X[:3, 2], [np.sin(0.1), -np.cos(0.1), 0.0], atol=1e-12)
+    np.testing.assert_allclose(X[:3, :3].T @ X[:3, :3], np.eye(3), atol=1e-12)
+
+
+def test_held_servo_command_within_quantisation(params, rng):
+    station = build_sim_station(params, Scenario(), camera=False)
+    sim, ctx = make_simulator(station)
+    half_count = (
+        0.5 * params.pca9685.tick_s * 1e6 / np.array([abs(c.us_per_rad) for c in params.calibrations])
+    )
+    for _ in range(3):
+        q = rng.uniform(params.limits.lower + 0.3, params.limits.upper - 0.3)
+        q[1] = rng.uniform(1.0, 2.4)  # keep the arm above the car
+        station.port(ports.SERVO_COMMAND).FixValue(ctx, q)
+        sim.AdvanceTo(ctx.get_time() + 1.5)
+        echo = station.port(ports.SERVO_COMMAND_ECHO).Eval(ctx)
+        assert np.all(np.abs(echo - q) <= half_count + 1e-12)
+        sag = 0.7 / params.servo.stiffness_nm_per_rad  # gravity torque / servo stiffness
+        dead_band = params.servo.dead_band_us / np.array([abs(c.us_per_rad) for c in params.calibrations])
+        assert np.all(np.abs(station.true_arm_q(ctx) - echo) <= sag + dead_band)
+
+
+def test_calibration_error_reaches_the_robot_not_the_echo(params):
+    offsets = (0.0, 0.02, -0.01, 0.0)
+    station = build_sim_station(params, Scenario(joint_offsets=offsets), camera=False)
+    sim, ctx = make_simulator(station)
+    sim.AdvanceTo(1.0)
+    echo = station.port(ports.SERVO_COMMAND_ECHO).Eval(ctx)
+    np.testing.assert_allclose(station.true_arm_q(ctx) - echo, offsets, atol=4e-3)
+
+
+def test_track_motors_lag_dead_zone_and_saturation(params):
+    station = build_sim_station(params, Scenario(car_start_x=-1.0), camera=False)
+    sim, ctx = make_simulator(station)
+    v = station.port(ports.BASE_VELOCITY)
+    v.FixValue(ctx, [0.01])  # inside the dead zone
+    sim.AdvanceTo(1.0)
+    assert abs(station.true_car_x(ctx) + 1.0) < 1e-4
+    v.FixValue(ctx, [2.0])  # saturates
+    x0 = station.true_car_x(ctx)
+    sim.AdvanceTo(3.0)
+    tau = params.motors.time_constant_s
+    expect = params.motors.max_speed_m_s * (2.0 - tau * (1 - np.exp(-2.0 / tau)))
+    assert station.true_car_x(ctx) - x0 == pytest.approx(expect, rel=0.02)
+    v.FixValue(ctx, [-0.1])
+    sim.AdvanceTo(5.0)
+    speed = station.plant.GetVelocities(station.plant.GetMyContextFromRoot(ctx))[station.car_q_index]
+    assert speed == pytest.approx(-0.1, abs=0.005)
+
+
+@pytest.mark.slow
+def test_camera_sees_the_rings_where_the_pinhole_model_puts_them(params, kin):
+    intr = params.camera.intrinsics
+    detector = TargetDetector()
+    for target in (
+        TargetPlacement(x=0.0, lateral=0.25, height=0.16),
+        TargetPlacement(x=0.015, lateral=0.27, height=0.13, yaw=0.15),
+        TargetPlacement(x=-0.01, lateral=0.22, height=0.19, yaw=-0.12),
+    ):
+        scenario = Scenario(target=target)
+        station = build_sim_station(params, scenario)
+        sim, ctx = make_simulator(station)
+        frame = SimCameraSource(station, sim, ctx).read()
+        sim.AdvanceTo(0.5)
+        frame = SimCameraSource(station, sim, ctx).frame()
+        det = detector.detect(frame.color)
+        assert det.found
+        X_CW = np.linalg.inv(station.X_WC_true(ctx))
+        uv = project((X_CW @ np.append(scenario.p_WH(), 1.0))[:3], intr)
+        assert np.linalg.norm(det.target.uv - uv) < UV_TOL_PX
+        # render -> detect -> back-project -> base frame, with the model's q (what the
+        # servos were told), lands on the true hole
+        hole = estimate_hole(det.target, frame.depth_m, intr)
+        q_model = station.port(ports.SERVO_COMMAND_ECHO).Eval(ctx)
+        p_B, n_B = to_base(hole.p_C, hole.n_C, kin.fk(q_model), params.camera.X_EC)
+        p_W = (station.X_WB(ctx) @ np.append(p_B, 1.0))[:3]
+        assert np.linalg.norm(p_W - scenario.p_WH()) < HOLE_TOL_M
+        assert np.degrees(np.arccos(np.clip(n_B @ scenario.axis_W(), -1, 1))) < 2.0
+        assert np.all(frame.depth_m >= 0)
