@@ -130,6 +130,18 @@ class MotorSpec:
 
 
 @dataclass(frozen=True)
+class BaseControlSpec:
+    """Base alignment: gain (1/s), dead band (m), speeds (m/s), lost-target timeout (s)."""
+
+    gain_per_s: float
+    dead_band_m: float
+    max_speed_m_s: float
+    min_speed_m_s: float
+    search_speed_m_s: float
+    lost_timeout_s: float
+
+
+@dataclass(frozen=True)
 class PCA9685Spec:
     """PCA9685 PWM board: internal oscillator (Hz), steps per period, frame rate (Hz)."""
 
@@ -261,6 +273,7 @@ class RobotParams:
     p_CarB: np.ndarray
     servo: ServoSpec
     motors: MotorSpec
+    base_control: BaseControlSpec
     pca9685: PCA9685Spec
     calibrations: tuple[ServoCalibration, ...]
     camera: CameraSpec
@@ -427,6 +440,22 @@ def load_robot_params(path: Path | str | None = None) -> RobotParams:
         raise m.error("pwm_dead_zone", "need 0 <= pwm_dead_zone < pwm_max <= 255")
     m.finish()
 
+    b = root.table("base_control")
+    base_control = BaseControlSpec(
+        gain_per_s=b.float("gain_per_s", positive=True),
+        dead_band_m=b.float("dead_band_m", positive=True),
+        max_speed_m_s=b.float("max_speed_m_s", positive=True),
+        min_speed_m_s=b.float("min_speed_m_s"),
+        search_speed_m_s=b.float("search_speed_m_s", positive=True),
+        lost_timeout_s=b.float("lost_timeout_s", positive=True),
+    )
+    for name in ("max_speed_m_s", "search_speed_m_s"):
+        if getattr(base_control, name) > motors.max_speed_m_s:
+            raise b.error(name, f"must not exceed motors.max_speed_m_s ({motors.max_speed_m_s})")
+    if not 0 <= base_control.min_speed_m_s <= base_control.max_speed_m_s:
+        raise b.error("min_speed_m_s", "must be in [0, max_speed_m_s]")
+    b.finish()
+
     p = root.table("pca9685")
     pca = PCA9685Spec(
         oscillator_hz=p.float("oscillator_hz", positive=True),
@@ -491,6 +520,7 @@ def load_robot_params(path: Path | str | None = None) -> RobotParams:
         p_CarB=p_CarB,
         servo=servo,
         motors=motors,
+        base_control=base_control,
         pca9685=pca,
         calibrations=calibrations,
         camera=camera,

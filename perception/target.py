@@ -167,8 +167,13 @@ class TargetDetector:
         for s, e in _runs(profile < level):
             if s == 0 or e >= profile.size or (e - s) < p.min_ring_width_px:
                 continue  # the hole (dark from the centre), or cut by the profile's end
-            mid = (s + e) // 2
-            coverage = np.mean(masked[:, mid][inside[:, mid]] < level) if inside[:, mid].any() else 0.0
+            # dark somewhere near the ring on most rays (an ellipse wobbles about its median radius)
+            w = e - s
+            lo, hi = max(1, s - w), min(profile.size, e + w)
+            rays = inside[:, lo:hi].all(axis=1)
+            if not rays.any():
+                continue
+            coverage = np.mean(polar[rays, lo:hi].min(axis=1) < level) * rays.mean()
             if coverage >= p.min_ring_coverage:
                 rings.append((int(s), int(e)))
         runs = _runs(profile < level)

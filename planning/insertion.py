@@ -18,7 +18,7 @@ from planning.exceptions import InfeasiblePlanError, InvalidInputError
 from planning.kinematics import BRANCHES, ArmKinematics
 from planning.trajectories import Limits, PhaseTrajectory, spline_path, time_parameterize
 
-AXIS_MISS_TOL_M = 1e-4  # an axis that misses the yaw axis by less is followed radially
+AXIS_MISS_TOL_M = 1e-4  # default: an axis that misses the yaw axis by less is followed radially
 LINE_STEP_M = 1e-3  # IK sample spacing along the insertion line
 JOINT_MOVE_GRID = 80
 LINE_GRID = 150
@@ -76,6 +76,7 @@ class InsertionRequest:
     tool_speed_cap_m_s: float = 0.03
     free_pitch_rad: float = 0.2
     axis_given: bool = True  # False: the axis' pitch is free within +-free_pitch_rad
+    axis_miss_tol_m: float = AXIS_MISS_TOL_M  # followed along the radial line through the mouth
 
 
 @dataclass
@@ -166,7 +167,7 @@ class InsertionPlanner:
         hole = request.hole
         a = hole.axis_B
         miss = axis_miss_m(hole.p_BH, a)
-        if miss > AXIS_MISS_TOL_M:
+        if miss > request.axis_miss_tol_m:
             raise InfeasiblePlanError(
                 f"the hole's axis misses the arm's yaw axis by {miss * 1000:.2f} mm: the tool can only "
                 "point radially; move the base until the axis crosses the yaw axis",

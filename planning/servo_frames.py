@@ -24,10 +24,10 @@ class ServoFrames:
 
     t: np.ndarray  # (N,) s
     q_planned: np.ndarray  # (N, 4) rad
-    pulse_us: np.ndarray  # (N, 4) before quantisation
+    pulse_us: np.ndarray  # (N, 4) before quantisation (sag lead included)
     counts: np.ndarray  # (N, 4) PCA9685 counts sent
     q_commanded: np.ndarray  # (N, 4) rad the counts stand for
-    tool_error_m: np.ndarray  # (N,) |p_T(q_commanded) - p_T(q_planned)|
+    tool_error_m: np.ndarray  # (N,) |p_T(q_commanded - sag) - p_T(q_planned)|
     on_line: np.ndarray  # (N,) bool: frame inside an insert/retract phase
 
     @property
@@ -38,13 +38,18 @@ class ServoFrames:
 
 class ServoQuantizer:
     """Joint angles -> pulse widths -> PCA9685 counts, choosing per frame the rounding
-    (floor or ceil per joint) that puts the tool nearest its planned point."""
+    (floor or ceil per joint) that puts the tool nearest its planned point.
 
-    def __init__(self, params: RobotParams):
+    With `dynamics`, each command also leads the plan by the servo's predicted sag: a
+    hobby servo's position loop is a stiff spring (robot.toml servo.stiffness_nm_per_rad),
+    so holding torque tau costs tau / stiffness of angle; the command adds it back."""
+
+    def __init__(self, params: RobotParams, dynamics=None):
         self.params = params
         self.kin = ArmKinematics.from_params(params)
         self.cals = params.calibrations
         self.pca = params.pca9685
+        self.dynamics = dynamics
 
     def to_pulse_us(self, q: np.ndarray) -> np.ndarray:
         """(N, 4) rad -> (N, 4) us, clamped to each servo's pulse range."""
@@ -56,17 +61,28 @@ class ServoQuantizer:
         pulse_us = self.pca.counts_to_pulse(counts) * 1e6
         return np.stack([c.pulse_us_to_joint(pulse_us[:, j]) for j, c in enumerate(self.cals)], axis=1)
 
-    def quantize(self, q: np.ndarray, best_rounding: bool = True) -> np.ndarray:
-        """Counts (N, 4) for joint angles (N, 4) rad: nearest count per joint, or, with
-        `best_rounding`, the floor/ceil combination with the smallest tool error."""
+    def sag(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """Predicted lag of each servo (rad) behind its command: tau / stiffness."""
+        if self.dynamics is None:
+            return np.zeros_like(np.atleast_2d(q))
+        tau = self.dynamics.inverse_dynamics_along(q, qd, qdd)
+        return tau / self.params.servo.stiffness_nm_per_rad
+
+    def quantize(
+        self, q: np.ndarray, best_rounding: bool = True, sag: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Counts (N, 4) for joint angles (N, 4) rad (plus the predicted `sag`): nearest count
+        per joint, or, with `best_rounding`, the floor/ceil combination that puts the tool,
+        once the servos sag, nearest its planned point."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
-        exact = self.to_pulse_us(q) * 1e-6 / self.pca.tick_s
+        sag = np.zeros_like(q) if sag is None else np.atleast_2d(sag)
+        exact = self.to_pulse_us(q + sag) * 1e-6 / self.pca.tick_s
         if not best_rounding:
             return np.rint(exact).astype(int)
         lo = np.floor(exact).astype(int)
         cand = lo[:, None, :] + _CORNERS[None, :, :]  # (N, 16, 4)
         n = q.shape[0]
-        q_c = self.counts_to_q(cand.reshape(-1, 4)).reshape(n, 16, 4)
+        q_c = self.counts_to_q(cand.reshape(-1, 4)).reshape(n, 16, 4) - sag[:, None, :]
         err = np.linalg.norm(self.kin.tool_point(q_c) - self.kin.tool_point(q)[:, None, :], axis=-1)
         return cand[np.arange(n), np.argmin(err, axis=1)]
 
@@ -77,9 +93,10 @@ class ServoQuantizer:
         if t[-1] < plan.duration:
             t = np.append(t, plan.duration)
         q = plan.evaluate(t)
-        counts = self.quantize(q, best_rounding)
+        sag = self.sag(q, plan.evaluate(t, 1), plan.evaluate(t, 2))
+        counts = self.quantize(q, best_rounding, sag)
         q_c = self.counts_to_q(counts)
-        err = np.linalg.norm(self.kin.tool_point(q_c) - self.kin.tool_point(q), axis=1)
+        err = np.linalg.norm(self.kin.tool_point(q_c - sag) - self.kin.tool_point(q), axis=1)
         idx = plan.phase_index(t)
         on_line = np.array([plan.phases[i].line is not None for i in idx])
-        return ServoFrames(t, q, self.to_pulse_us(q), counts, q_c, err, on_line)
+        return ServoFrames(t, q, self.to_pulse_us(q + sag), counts, q_c, err, on_line)

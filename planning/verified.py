@@ -10,7 +10,7 @@ from models import RobotParams
 from models.board import BoardSpec, load_board
 from planning.dynamics import ArmDynamics
 from planning.exceptions import InfeasiblePlanError
-from planning.insertion import HoleTarget, InsertionPlanner, InsertionRequest, Plan
+from planning.insertion import AXIS_MISS_TOL_M, HoleTarget, InsertionPlanner, InsertionRequest, Plan
 from planning.plan_io import plan_to_json
 from planning.servo_frames import ServoFrames, ServoQuantizer
 from planning.verification import PlanVerifier, VerificationReport
@@ -34,7 +34,7 @@ class VerifiedPlanner:
         self.dynamics = ArmDynamics(params)
         self.planner = InsertionPlanner(params, self.dynamics)
         self.verifier = PlanVerifier(params, self.board, self.dynamics)
-        self.quantizer = ServoQuantizer(params)
+        self.quantizer = ServoQuantizer(params, self.dynamics)
 
     @property
     def clearance_m(self) -> float:
@@ -49,6 +49,7 @@ class VerifiedPlanner:
         standoff_m: float = 0.04,
         depth_m: float = 0.025,
         check_collisions: bool = True,
+        axis_miss_tol_m: float = AXIS_MISS_TOL_M,
     ) -> VerifiedPlan:
         """Plan to the hole at p_BH (m, frame B) along axis_B (free pitch when None).
 
@@ -61,6 +62,7 @@ class VerifiedPlanner:
             standoff_m=standoff_m,
             depth_m=depth_m,
             axis_given=axis_B is not None,
+            axis_miss_tol_m=axis_miss_tol_m,
         )
         plan = self.planner.plan(request)
         report = self.verifier.verify(plan, check_collisions=check_collisions)

@@ -60,7 +60,7 @@ class ServoBank(LeafSystem):
             return  # a garbled command is ignored: the servos hold
         echo = self.quantise(cmd)
         x[0:4] = echo
-        move = np.abs(echo - x[4:8]) > self.dead_band_rad
+        move = np.abs(echo - x[4:8]) > 0.5 * self.dead_band_rad
         x[4:8] = np.where(move, echo, x[4:8])
 
     def _move(self, context, state):

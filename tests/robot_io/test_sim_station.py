@@ -77,7 +77,7 @@ def test_held_servo_command_within_quantisation(params, rng):
         assert np.all(np.abs(echo - q) <= half_count + 1e-12)
         sag = 0.7 / params.servo.stiffness_nm_per_rad  # gravity torque / servo stiffness
         dead_band = params.servo.dead_band_us / np.array([abs(c.us_per_rad) for c in params.calibrations])
-        assert np.all(np.abs(station.true_arm_q(ctx) - echo) <= sag + dead_band)
+        assert np.all(np.abs(station.true_arm_q(ctx) - echo) <= sag + 0.5 * dead_band)
 
 
 def test_calibration_error_reaches_the_robot_not_the_echo(params):

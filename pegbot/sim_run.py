@@ -1,0 +1,195 @@
+"""The mission in simulation: the simulated station behind the mission's interface, the
+judge of success (from the simulator's truth, never seen by the mission), and the run's
+report and files."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from models import RobotParams
+from models.scenario import Scenario
+from pegbot.mission import Mission, MissionConfig, MissionResult
+from pegbot.runlog import RunLog
+from planning.verified import VerifiedPlanner
+from robot_io import ports
+from robot_io.sim_station import SimCameraSource, build_sim_station, make_simulator
+
+DEPTH_TOL_M = 0.003  # the tip must reach the planned depth within this
+
+
+class SimMissionStation:
+    """The simulated station, stepped by the mission's waits."""
+
+    def __init__(self, params: RobotParams, scenario: Scenario, meshcat=None):
+        self.params, self.scenario = params, scenario
+        self.station = build_sim_station(params, scenario, meshcat=meshcat)
+        self.sim, self.ctx = make_simulator(self.station)
+        self.camera = SimCameraSource(self.station, self.sim, self.ctx)
+        self._servo = self.station.port(ports.SERVO_COMMAND)
+        self._base = self.station.port(ports.BASE_VELOCITY)
+        plant = self.station.plant
+        self._pc = plant.GetMyContextFromRoot(self.ctx)
+        arm = plant.GetModelInstanceByName("pegbot_arm")
+        self._arm_bodies = {int(i) for i in plant.GetBodyIndices(arm)}
+        self.contacts: list[dict] = []
+        self.check_contacts = False
+
+    def time(self) -> float:
+        return self.ctx.get_time()
+
+    def wait(self, dt: float) -> None:
+        self.sim.AdvanceTo(self.ctx.get_time() + max(0.0, dt))
+        if self.check_contacts:
+            self._record_contacts()
+
+    def read_frame(self):
+        return self.camera.frame()
+
+    def command_servos(self, q) -> None:
+        self._servo.FixValue(self.ctx, np.asarray(q, dtype=float))
+
+    def command_base(self, v: float) -> None:
+        self._base.FixValue(self.ctx, [float(v)])
+
+    def servo_echo(self) -> np.ndarray:
+        return self.station.port(ports.SERVO_COMMAND_ECHO).Eval(self.ctx).copy()
+
+    def stop(self) -> None:
+        self.command_base(0.0)
+        self.command_servos(self.servo_echo())
+
+    # -------------------------------------------------------- truth (judge only)
+    def _record_contacts(self) -> None:
+        plant = self.station.plant
+        results = plant.get_contact_results_output_port().Eval(self._pc)
+        for i in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(i)
+            a, b = int(info.bodyA_index()), int(info.bodyB_index())
+            if (a in self._arm_bodies) != (b in self._arm_bodies):
+                names = sorted(plant.get_body(type(info.bodyA_index())(x)).name() for x in (a, b))
+                force = float(np.linalg.norm(info.contact_force()))
+                if force > 0.05:
+                    self.contacts.append({"t": self.time(), "bodies": names, "force_n": force})
+
+    def tool_tip_in_H(self) -> np.ndarray:
+        """The peg's tip in the hole's frame H (m): z along the axis (depth), x, y lateral."""
+        X_WE = self.station.X_WE_true(self.ctx)
+        ox, oy = self.params.tool.p_ET
+        p_WT = X_WE @ np.array([ox, oy, 0.0, 1.0])
+        return (np.linalg.inv(self.scenario.X_WH()) @ p_WT)[:3]
+
+
+@dataclass
+class SimReport:
+    """Outcome of a simulated mission (JSON-ready through `to_json`)."""
+
+    success: bool
+    reason: str | None
+    phases: list[dict]
+    hole_estimate_error_m: float | None
+    insertion_error_m: float | None
+    insertion_depth_m: float | None
+    sim_time_s: float
+    wall_time_s: float
+    contacts: list[dict] = field(default_factory=list)
+    result: MissionResult | None = None
+
+    def to_json(self) -> dict:
+        return {
+            "success": self.success,
+            "reason": self.reason,
+            "phases": self.phases,
+            "hole_estimate_error_m": self.hole_estimate_error_m,
+            "insertion_error_m": self.insertion_error_m,
+            "insertion_depth_m": self.insertion_depth_m,
+            "sim_time_s": self.sim_time_s,
+            "wall_time_s": self.wall_time_s,
+            "contacts": self.contacts[:20],
+        }
+
+
+def run_sim_mission(
+    params: RobotParams,
+    scenario: Scenario,
+    *,
+    log_path: Path | str | None = None,
+    meshcat=None,
+    planner: VerifiedPlanner | None = None,
+    config: MissionConfig | None = None,
+) -> SimReport:
+    """Run the whole mission on the simulated station and judge it from the truth."""
+    t0 = time.perf_counter()
+    station = SimMissionStation(params, scenario, meshcat=meshcat)
+    log = RunLog(log_path)
+    log.write("scenario", seed=scenario.seed, p_WH=scenario.p_WH(), axis_W=scenario.axis_W())
+    depth_seen: dict = {}
+    planner = planner or VerifiedPlanner(params)
+
+    def at_depth(vp):
+        depth_seen["tip_H"] = station.tool_tip_in_H()
+
+    vis = station.station.visualizer
+    if vis is not None:
+        vis.StartRecording(set_transforms_while_recording=False)
+    mission = Mission(station, params, log, config, planner, on_insert_depth=at_depth)
+    original_execute = mission._execute
+
+    def execute_with_contacts(vp):
+        station.check_contacts = True
+        station.contacts.clear()
+        try:
+            original_execute(vp)
+        finally:
+            station.check_contacts = False
+
+    mission._execute = execute_with_contacts
+    result = mission.run()
+    if vis is not None:
+        vis.StopRecording()
+        vis.PublishRecording()
+
+    hole_err = None
+    if result.hole_B is not None:
+        X_WB = station.station.X_WB(station.ctx)
+        p_W = (X_WB @ np.append(result.hole_B, 1.0))[:3]
+        hole_err = float(np.linalg.norm(p_W - scenario.p_WH()))
+    ins_err = ins_depth = None
+    success, reason = result.success, result.reason
+    if "tip_H" in depth_seen:
+        tip = depth_seen["tip_H"]
+        ins_err, ins_depth = float(np.hypot(tip[0], tip[1])), float(tip[2])
+    if success:
+        clearance = planner.clearance_m
+        planned_depth = result.plan.plan.depth_m
+        if ins_depth is None or ins_depth < planned_depth - DEPTH_TOL_M:
+            success, reason = (
+                False,
+                f"peg stopped at {1000 * (ins_depth or 0):.1f} mm of the planned {1000 * planned_depth:.0f} mm",
+            )
+        elif ins_err > clearance:
+            success, reason = (
+                False,
+                f"lateral error {1000 * ins_err:.2f} mm beyond the {1000 * clearance:.1f} mm clearance",
+            )
+        elif station.contacts:
+            c = station.contacts[0]
+            success, reason = False, f"collision: {' / '.join(c['bodies'])} at t = {c['t']:.2f} s"
+    report = SimReport(
+        success=success,
+        reason=reason,
+        phases=result.phases,
+        hole_estimate_error_m=hole_err,
+        insertion_error_m=ins_err,
+        insertion_depth_m=ins_depth,
+        sim_time_s=station.time(),
+        wall_time_s=time.perf_counter() - t0,
+        contacts=list(station.contacts),
+        result=result,
+    )
+    log.write("judged", **{k: v for k, v in report.to_json().items() if k != "phases"})
+    log.close()
+    return report

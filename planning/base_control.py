@@ -1,0 +1,61 @@
+"""Base alignment: the seed's proportional controller on the target's offset, fixed.
+
+The offset is signed, along the car's path (m, positive: the car must drive ahead): the
+distance the car must move for the hole's axis to cross the arm's yaw axis, which is
+where the radial-only tool can follow it. Fixes over the seed: a symmetric dead band
+(the seed tested -x < 10 only), saturation, a minimum speed above the motors' dead zone,
+a search speed while no target has been seen, and a stop when the target has been lost
+for longer than a timeout.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from models.params import BaseControlSpec
+
+
+def along_path_offset(p_BH: np.ndarray, axis_B: np.ndarray) -> float:
+    """How far (m) the car must move along +x_B for the hole's axis line to cross the yaw
+    axis. For a board facing the path squarely it is the hole's x in B."""
+    ax, ay = float(axis_B[0]), float(axis_B[1])
+    if abs(ay) < 1e-9:
+        raise ValueError("the hole's axis is parallel to the path: no stop puts it through the yaw axis")
+    return float(p_BH[0] - p_BH[1] * ax / ay)
+
+
+@dataclass
+class BaseCommand:
+    """A speed command (m/s, positive ahead) and why."""
+
+    v: float
+    mode: str  # "search", "align", "stopped", "lost"
+    offset_m: float | None = None
+
+
+class BaseController:
+    """Stateful: remembers when the target was last seen."""
+
+    def __init__(self, spec: BaseControlSpec):
+        self.spec = spec
+        self.seen_once = False
+        self.last_seen_t: float | None = None
+
+    def command(self, offset_m: float | None, t: float) -> BaseCommand:
+        """Speed (m/s) for the offset just measured (None: no target in this frame) at time t (s)."""
+        s = self.spec
+        if offset_m is None or not math.isfinite(offset_m):
+            if not self.seen_once:
+                return BaseCommand(s.search_speed_m_s, "search")
+            if self.last_seen_t is not None and t - self.last_seen_t > s.lost_timeout_s:
+                return BaseCommand(0.0, "lost")
+            return BaseCommand(0.0, "stopped")  # hold still until the target is seen again
+        self.seen_once = True
+        self.last_seen_t = t
+        if abs(offset_m) < s.dead_band_m:
+            return BaseCommand(0.0, "stopped", offset_m)
+        v = min(s.max_speed_m_s, max(s.min_speed_m_s, s.gain_per_s * abs(offset_m)))
+        return BaseCommand(math.copysign(v, offset_m), "align", offset_m)
