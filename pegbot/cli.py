@@ -379,11 +379,71 @@ def _register_render(sub, common) -> None:
     p.set_defaults(func=cmd_render)
 
 
+def cmd_sim(args) -> int:
+    from pegbot.preview import look_at_run, shared_meshcat
+    from pegbot.sim_run import run_sim_mission
+
+    params = load_robot_params(args.params)
+    scenario = _scenario(args.scenario)
+    if args.seed is not None:
+        scenario = scenario.with_changes(seed=args.seed)
+    meshcat = None
+    if args.html:
+        meshcat = shared_meshcat()
+        meshcat.Delete()
+    report = run_sim_mission(params, scenario, log_path=args.log, meshcat=meshcat)
+    if args.html:
+        look_at_run(meshcat, scenario.p_WH())
+        html = Path(args.html)
+        try:
+            html.parent.mkdir(parents=True, exist_ok=True)
+            html.write_text(meshcat.StaticHtml())
+        except OSError as e:
+            raise UsageError(f"cannot write {html}: {e.strerror or e}") from None
+    data = report.to_json()
+    data.pop("contacts", None)
+    if args.json:
+        print(json.dumps(data))
+    else:
+        print(_sim_summary(data))
+    return EXIT_OK
+
+
+def _mm(x) -> str:
+    return "n/a" if x is None else f"{x * 1000:.2f} mm"
+
+
+def _sim_summary(data: dict) -> str:
+    verdict = "SUCCESS" if data["success"] else f"FAILED ({data['reason']})"
+    phases = ", ".join(f"{p['name']} {p['t_start']:.1f}-{p['t_end']:.1f} s" for p in data["phases"])
+    return (
+        f"mission: {verdict}\n  phases: {phases}\n"
+        f"  hole estimate error {_mm(data['hole_estimate_error_m'])}, "
+        f"insertion lateral error {_mm(data['insertion_error_m'])}\n"
+        f"  {data['sim_time_s']:.1f} s simulated in {data['wall_time_s']:.1f} s"
+    )
+
+
+def _register_sim(sub, common) -> None:
+    p = sub.add_parser("sim", parents=[common], help="run the whole mission in simulation (m, rad, s)")
+    p.add_argument(
+        "--scenario", metavar="FILE", help="scenario TOML (m, rad; default: the built-in scenario)"
+    )
+    p.add_argument("--seed", type=int, help="override the scenario's seed (integer)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON (m, s)")
+    p.add_argument("--html", metavar="PREVIEW.html", help="save the Meshcat recording of the run")
+    p.add_argument(
+        "--log", metavar="RUN.jsonl", help="write the run log (JSON lines, SI units) as the run goes"
+    )
+    p.set_defaults(func=cmd_sim)
+
+
 def cmd_demo(args) -> int:
     from pegbot.demo import print_summary, run_demo
 
     out = Path(args.out)
-    print_summary(run_demo(out, args.params), out)
+    report = run_demo(out, args.params)
+    print_summary(report, out)
     return EXIT_OK
 
 
@@ -400,6 +460,7 @@ REGISTRARS: list[Registrar] = [
     _register_plan,
     _register_detect,
     _register_render,
+    _register_sim,
     _register_demo,
 ]
 

@@ -1,58 +1,52 @@
-"""`pegbot demo`: the most complete run the toolkit can do, with its outputs under out/demo."""
+"""`pegbot demo` (what `make demo` runs): the whole mission in simulation on the default
+scenario, with its report and files under out/demo."""
 
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
-import numpy as np
-
 from models import load_robot_params
-from pegbot.preview import write_plan_preview
-from planning.plan_io import plot_plan
+from models.scenario import Scenario
+from pegbot.preview import look_at_run, shared_meshcat
+from pegbot.sim_run import run_sim_mission, write_run_files
 from planning.verified import VerifiedPlanner
 
-# A hole on the car's right, 0.25 m from the yaw axis, 0.05 m above the base frame.
-DEMO_HOLE_B = np.array([0.0, -0.25, 0.05])
-DEMO_AXIS_B = np.array([0.0, -1.0, 0.0])
 
-
-def run_demo(out_dir: Path, params_file: str | None = None) -> dict:
-    """Plan, verify and preview an insertion into the demo hole; write report.json (SI units),
-    plan.png and preview.html under `out_dir`."""
-    t0 = time.perf_counter()
+def run_demo(out_dir: Path, params_file: str | None = None, scenario: Scenario | None = None) -> dict:
+    """Run the mission, write report.json, preview.html, camera.png, plan.png and run.jsonl."""
     params = load_robot_params(params_file)
+    scenario = scenario or Scenario()
+    meshcat = shared_meshcat()
+    meshcat.Delete()
     planner = VerifiedPlanner(params)
-    vp = planner.plan(DEMO_HOLE_B, DEMO_AXIS_B)
-    data = planner.to_json(vp)
     out_dir.mkdir(parents=True, exist_ok=True)
-    plot_plan(data, out_dir / "plan.png", params.joint_names)
-    write_plan_preview(params, vp.plan, out_dir / "preview.html")
-    report = {
-        "what": "an insertion planned, verified and previewed (the mission itself is not built yet)",
-        "hole_B_m": DEMO_HOLE_B.tolist(),
-        "axis_B": DEMO_AXIS_B.tolist(),
-        "feasible": data["feasible"],
-        "duration_s": data["duration_s"],
-        "phases": data["phases"],
-        "peak_ratio": data["peak_ratio"],
-        "insertion_deviation_m": data["insertion_deviation_m"],
-        "quantisation_error_m": data["quantisation_error_m"],
-        "clearance_m": data["clearance_m"],
-        "wall_time_s": time.perf_counter() - t0,
-        "files": ["report.json", "plan.png", "preview.html"],
+    log_path = out_dir / "run.jsonl"
+    log_path.unlink(missing_ok=True)
+    report = run_sim_mission(params, scenario, log_path=log_path, meshcat=meshcat, planner=planner)
+    look_at_run(meshcat, scenario.p_WH())
+    files = write_run_files(report, out_dir, params, meshcat, planner)
+    data = report.to_json()
+    data["scenario"] = {
+        "p_WH": scenario.p_WH().tolist(),
+        "axis_W": scenario.axis_W().tolist(),
+        "seed": scenario.seed,
     }
-    (out_dir / "report.json").write_text(json.dumps(report, indent=2))
-    return report
+    data["files"] = ["report.json", *files, "run.jsonl"]
+    (out_dir / "report.json").write_text(json.dumps(data, indent=2))
+    return data
 
 
 def print_summary(report: dict, out_dir: Path) -> None:
-    print(f"pegbot demo: {report['what']}")
+    verdict = "SUCCESS" if report["success"] else f"FAILED ({report['reason']})"
+
+    def mm(x):
+        return "n/a" if x is None else f"{x * 1000:.2f} mm"
+
+    print(f"pegbot demo: the whole mission in simulation: {verdict}")
     print(
-        f"  hole at {report['hole_B_m']} m in B: plan of {report['duration_s']:.2f} s, "
-        f"verified {'ok' if report['feasible'] else 'FAILED'}; deviation from the axis "
-        f"{report['insertion_deviation_m'] * 1000:.1e} mm, servo quantisation "
-        f"{report['quantisation_error_m'] * 1000:.2f} mm (clearance {report['clearance_m'] * 1000:.1f} mm)"
+        f"  hole estimated within {mm(report['hole_estimate_error_m'])}; peg "
+        f"{mm(report['insertion_depth_m'])} deep with a lateral error of {mm(report['insertion_error_m'])}"
     )
+    print(f"  {report['sim_time_s']:.1f} s simulated in {report['wall_time_s']:.1f} s of wall time")
     print("  wrote " + ", ".join(str(out_dir / f) for f in report["files"]))

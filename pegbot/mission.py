@@ -242,8 +242,12 @@ class Mission:
             )
         except PlanningError as e:
             self._end(ph, feasible=False, error=str(e))
+            details = e.to_json() if hasattr(e, "to_json") else {}
             raise MissionFailed(
-                f"plan infeasible: {e}", **(e.to_json() if hasattr(e, "to_json") else {})
+                f"plan infeasible: {e}",
+                constraint=details.get("constraint"),
+                excess=details.get("excess"),
+                plan_phase=details.get("phase"),
             ) from None
         wall = time.perf_counter() - t0
         self._end(ph, feasible=True, duration_s=vp.plan.duration, plan_wall_s=wall, branch=vp.plan.branch)

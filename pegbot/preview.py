@@ -73,3 +73,10 @@ def write_plan_preview(
     except OSError as e:
         raise UsageError(f"cannot write {path}: {e.strerror or e}") from None
     return path
+
+
+def look_at_run(meshcat: Meshcat, p_W_target: np.ndarray) -> None:
+    """Point the saved page's camera at the end of a run: the car beside the target."""
+    p = np.asarray(p_W_target, dtype=float)
+    meshcat.SetProperty("/Background", "visible", False)
+    meshcat.SetCameraPose(p + np.array([0.55, 0.6, 0.3]), p + np.array([0.0, 0.1, -0.05]))

@@ -166,9 +166,10 @@ def run_sim_mission(
         clearance = planner.clearance_m
         planned_depth = result.plan.plan.depth_m
         if ins_depth is None or ins_depth < planned_depth - DEPTH_TOL_M:
+            reached = 1000 * (ins_depth or 0.0)
             success, reason = (
                 False,
-                f"peg stopped at {1000 * (ins_depth or 0):.1f} mm of the planned {1000 * planned_depth:.0f} mm",
+                f"peg stopped at {reached:.1f} mm of the planned {1000 * planned_depth:.0f} mm",
             )
         elif ins_err > clearance:
             success, reason = (
@@ -193,3 +194,29 @@ def run_sim_mission(
     log.write("judged", **{k: v for k, v in report.to_json().items() if k != "phases"})
     log.close()
     return report
+
+
+def write_run_files(
+    report: SimReport, out_dir: Path, params: RobotParams, meshcat=None, planner=None
+) -> list[str]:
+    """camera.png (the measuring frame, detection drawn), plan.png and preview.html when
+    there is something to write; returns the names written."""
+    import cv2
+
+    from perception.annotate import annotate
+    from planning.plan_io import plot_plan
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    m = report.result.measurement if report.result else None
+    if m is not None:
+        cv2.imwrite(str(out_dir / "camera.png"), annotate(m.frame.color, m.detection))
+        written.append("camera.png")
+    vp = report.result.plan if report.result else None
+    if vp is not None and planner is not None:
+        plot_plan(planner.to_json(vp), out_dir / "plan.png", params.joint_names)
+        written.append("plan.png")
+    if meshcat is not None:
+        (out_dir / "preview.html").write_text(meshcat.StaticHtml())
+        written.append("preview.html")
+    return written

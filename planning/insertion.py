@@ -191,18 +191,36 @@ class InsertionPlanner:
                 d = np.array([*(u * math.hypot(d[0], d[1])), d[2]])
             s, p0, pts = self._line_samples(request, d)
             phi_front = math.atan2(d[2], math.hypot(d[0], d[1]))
+            yaw_p = math.atan2(hole.p_BH[1], hole.p_BH[0])
             for phi in (phi_front, math.pi - phi_front):
-                q, real, within, miss_m = self.kin.ik_batch(
-                    pts, np.full(len(s), phi), float(request.q_start[0])
+                # exactly one reach (front: yaw toward the hole; back: turned by pi) points the
+                # tool along d with this pitch
+                reach = next(
+                    (
+                        r
+                        for r in (0, 1)
+                        if np.allclose(
+                            [
+                                math.cos(phi) * math.cos(yaw_p + r * math.pi),
+                                math.cos(phi) * math.sin(yaw_p + r * math.pi),
+                                math.sin(phi),
+                            ],
+                            d,
+                            atol=1e-9,
+                        )
+                    ),
+                    None,
                 )
-                for b in range(4):
+                if reach is None:
+                    continue
+                q, real, within, _ = self.kin.ik_batch(pts, np.full(len(s), phi), float(request.q_start[0]))
+                reach_miss = self.kin.reach_miss(pts, np.full(len(s), phi))[:, reach]
+                for b in (2 * reach, 2 * reach + 1):
                     if not real[:, b].all():
-                        i = int(np.argmin(real[:, b]))
-                        errors.append(("reach", float(miss_m[i]), s[i], BRANCHES[b]))
+                        i = int(np.argmax(reach_miss))
+                        errors.append(("reach", float(reach_miss[i]), s[i], BRANCHES[b]))
                         continue
                     qb = q[:, b]
-                    if not np.allclose(self.kin.tool_direction(qb[0]), d, atol=1e-9):
-                        continue
                     if not within[:, b].all():
                         i = int(np.argmin(within[:, b]))
                         excess = -float(self.params.limits.margin(qb[i]))

@@ -205,6 +205,22 @@ class ArmKinematics:
         within = np.all((q >= lower - tol) & (q <= upper + tol), axis=-1)
         return q, real, within, miss
 
+    def reach_miss(self, p_BT: np.ndarray, phi: np.ndarray) -> np.ndarray:
+        """How far (m) the wrist point lies outside the two-link annulus, (N, 2) for the
+        front and the back reach; 0 where reachable."""
+        p = _finite("p_BT", p_BT, (3,))
+        phi = _finite("phi", phi)
+        dh = self.dh
+        h = np.hypot(p[..., 0], p[..., 1])
+        lx, oy = dh.l4 + self.p_ET[0], self.p_ET[1]
+        zw = p[..., 2] - dh.l1 - lx * np.sin(phi) - oy * np.cos(phi)
+        r0 = oy * np.sin(phi) - lx * np.cos(phi)
+        out = []
+        for rw in (h + r0, r0 - h):
+            dist = np.hypot(rw, zw)
+            out.append(np.maximum(np.maximum(dist - (dh.l2 + dh.l3), abs(dh.l2 - dh.l3) - dist), 0.0))
+        return np.stack(out, axis=-1)
+
     def _wrap(self, x: np.ndarray, joint: int) -> np.ndarray:
         """Angle(s) of `joint` moved by a multiple of 2 pi into its range where possible."""
         t = np.mod(x + math.pi, _TWO_PI) - math.pi

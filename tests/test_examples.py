@@ -42,3 +42,12 @@ def test_detect_target_synthetic(tmp_path):
     err_px = float(r.stdout.split("centre error ")[1].split()[0])
     err_mm = float(r.stdout.split("position error ")[1].split()[0])
     assert err_px < 0.6 and err_mm < 2.0
+
+
+@pytest.mark.slow
+def test_mission_sim(tmp_path):
+    scn = tmp_path / "s.toml"
+    scn.write_text("[target]\nx = 0.35\n")
+    r = run_example("mission_sim.py", "--scenario", str(scn), "--log", str(tmp_path / "run.jsonl"))
+    assert r.returncode == 0, r.stderr
+    assert "success: True" in r.stdout and "hole estimate error" in r.stdout

@@ -17,7 +17,8 @@ def test_demo_writes_report(tmp_path):
     )
     assert r.returncode == 0, r.stderr
     report = json.loads((tmp_path / "report.json").read_text())
-    assert report["feasible"] is True
+    assert report["success"] is True
+    assert set(report["files"]) >= {"report.json", "preview.html", "camera.png", "plan.png"}
     for name in report["files"]:
         assert (tmp_path / name).stat().st_size > 1000
     assert "wrote" in r.stdout

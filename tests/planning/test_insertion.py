@@ -104,7 +104,10 @@ def test_hole_out_of_reach(verified):
     with pytest.raises(InfeasiblePlanError) as info:
         verified.plan([0.0, -0.45, 0.05], [0.0, -1.0, 0.0])
     assert info.value.constraint == "reach"
-    assert info.value.excess == pytest.approx(0.0456, abs=1e-3)
+    # the deepest point (0.475 m out, 0.05 m up, pitch 0) puts the wrist 0.381 m from the
+    # shoulder, 0.1106 m beyond l2 + l3
+    expect = np.hypot(0.475 - 0.095, 0.05 - 0.023) - 0.2704
+    assert info.value.excess == pytest.approx(expect, abs=1e-3)
 
 
 def test_torque_too_low(params):
