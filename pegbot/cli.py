@@ -7,6 +7,7 @@ import json
 import math
 import shutil
 import sys
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -20,6 +21,7 @@ from planning.kinematics import ArmKinematics
 EXIT_OK = 0
 EXIT_USAGE = 2
 EXIT_UNREACHABLE = 3
+EXIT_DEVICE = 4
 
 
 class _Parser(argparse.ArgumentParser):
@@ -438,6 +440,170 @@ def _register_sim(sub, common) -> None:
     p.set_defaults(func=cmd_sim)
 
 
+def _device_errors():
+    from robot_io.exceptions import RobotIOError
+
+    return RobotIOError
+
+
+def cmd_emulate(args) -> int:
+    import signal
+
+    from robot_io.emulator import Emulator
+
+    with Emulator(realtime=not args.free_running, log_path=args.log) as emu:
+        print(f"PTY {emu.pty}", flush=True)
+        print(
+            f"pegbot emulate: pegbot-fw under simavr; event log {emu.log_path}; Ctrl-C to stop",
+            file=sys.stderr,
+        )
+        signal.signal(signal.SIGTERM, lambda *a: (_ for _ in ()).throw(KeyboardInterrupt()))
+        try:
+            while emu.alive():
+                time.sleep(0.5)
+        except KeyboardInterrupt:
+            pass
+    return EXIT_OK
+
+
+def _open_uno(args, params):
+    from robot_io.drivers import Uno
+    from robot_io.serial_link import SerialLink
+
+    link = SerialLink(args.port, timeout_s=args.timeout, log_path=getattr(args, "log", None))
+    return Uno(link, params)
+
+
+def cmd_ping(args) -> int:
+    params = load_robot_params(args.params)
+    try:
+        uno = _open_uno(args, params)
+        hello = uno.hello()
+        status = uno.status()
+    except _device_errors() as e:
+        print(f"pegbot ping: error: {e}", file=sys.stderr)
+        return EXIT_DEVICE
+    data = {"firmware": hello["firmware"], "protocol": hello["protocol"], "status": status}
+    _emit(
+        data, args.json, f"{hello['firmware']} protocol {hello['protocol']} on {args.port}; status {status}"
+    )
+    uno.link.close()
+    return EXIT_OK
+
+
+def cmd_execute(args) -> int:
+    from planning.plan_io import PlanFileError, load_plan
+    from robot_io.drivers import ServoMapper
+    from robot_io.plan_player import check_plan, play, servo_frames
+    from robot_io.protocol import encode
+
+    params = load_robot_params(args.params)
+    try:
+        samples = load_plan(args.plan)
+    except PlanFileError as e:
+        raise UsageError(str(e)) from None
+    problems = check_plan(samples, params)
+    if problems:
+        print(f"pegbot execute: refusing {args.plan}: " + "; ".join(problems), file=sys.stderr)
+        return EXIT_UNREACHABLE
+    if args.dry_run:
+        mapper = ServoMapper(params)
+        order = [c.channel for c in params.calibrations]
+        t, q = servo_frames(samples)
+        for k, (ti, qi) in enumerate(zip(t, q, strict=True)):
+            f = mapper.frame(qi)
+            pulses = [0] * 4
+            for j, ch in enumerate(order):
+                pulses[ch] = int(f.pulse_us[j])
+            print(f"{ti:8.3f} s  " + encode(k % 65536 + 1, "S", *pulses).decode().strip())
+        print(f"{len(t)} frames at 50 Hz over {samples.t[-1]:.3f} s (dry run: nothing sent)")
+        return EXIT_OK
+    try:
+        uno = _open_uno(args, params)
+        uno.hello()
+        n = play(samples, uno.set_servos)
+        uno.stop()
+    except _device_errors() as e:
+        print(f"pegbot execute: error: {e}", file=sys.stderr)
+        return EXIT_DEVICE
+    print(f"played {n} servo frames at 50 Hz over {samples.t[-1]:.3f} s on {args.port}")
+    return EXIT_OK
+
+
+def cmd_run(args) -> int:
+    from pegbot.mission import Mission
+    from pegbot.runlog import RunLog
+    from perception.exceptions import PerceptionError
+    from perception.sources import FolderSource, RealSenseSource
+    from robot_io.hw_station import HardwareMissionStation
+
+    params = load_robot_params(args.params)
+    try:
+        camera = RealSenseSource() if args.camera == "realsense" else FolderSource(args.camera)
+    except PerceptionError as e:
+        raise UsageError(str(e)) from None
+    log = RunLog(args.log)
+    station = None
+    try:
+        uno = _open_uno(args, params)
+        uno.hello()
+        station = HardwareMissionStation(uno, params, camera)
+        result = Mission(station, params, log).run()
+    except KeyboardInterrupt:
+        if station is not None:
+            station.stop()
+        log.write("interrupted")
+        print("pegbot run: interrupted: motors stopped, servos holding", file=sys.stderr)
+        return 130
+    except _device_errors() as e:
+        log.write("device_error", message=str(e))
+        print(f"pegbot run: error: {e}", file=sys.stderr)
+        return EXIT_DEVICE
+    finally:
+        log.close()
+    verdict = "done" if result.success else f"failed: {result.reason}"
+    print(f"mission {verdict}; phases: " + ", ".join(p["name"] for p in result.phases))
+    return EXIT_OK
+
+
+def _register_io(sub, common) -> None:
+    p = sub.add_parser(
+        "emulate", parents=[common], help="run pegbot-fw under simavr; print 'PTY <path>' first"
+    )
+    p.add_argument("--log", metavar="EVENTS.log", help="event log of PCA9685 writes and motor pins (t in us)")
+    p.add_argument("--free-running", action="store_true", help="do not pace the emulated clock to real time")
+    p.set_defaults(func=cmd_emulate)
+
+    for name, func, text in (
+        ("ping", cmd_ping, "handshake with the board: firmware, protocol version, status"),
+        ("execute", cmd_execute, "play a plan (pegbot plan --out) on the servos at 50 Hz"),
+        ("run", cmd_run, "the mission on the real robot (m, rad, s)"),
+    ):
+        p = sub.add_parser(name, parents=[common], help=text)
+        if name == "execute":
+            p.add_argument(
+                "plan", metavar="PLAN.json", help="a plan written by `pegbot plan --out` (SI units)"
+            )
+            p.add_argument(
+                "--dry-run", action="store_true", help="print the lines it would send; send nothing"
+            )
+        p.add_argument(
+            "--port", required=name != "execute", help="serial port of the Uno, or the emulator's pty"
+        )
+        p.add_argument("--timeout", type=_finite_float, default=0.1, help="reply timeout per attempt (s)")
+        if name == "ping":
+            p.add_argument("--json", action="store_true", help="print JSON {firmware, protocol, status}")
+        if name == "run":
+            p.add_argument(
+                "--camera",
+                default="realsense",
+                metavar="realsense|DIR",
+                help="the RealSense, or a folder of colour/depth images",
+            )
+            p.add_argument("--log", metavar="RUN.jsonl", help="run log (JSON lines, SI units)")
+        p.set_defaults(func=func)
+
+
 def cmd_demo(args) -> int:
     from pegbot.demo import print_summary, run_demo
 
@@ -461,6 +627,7 @@ REGISTRARS: list[Registrar] = [
     _register_detect,
     _register_render,
     _register_sim,
+    _register_io,
     _register_demo,
 ]
 
@@ -492,6 +659,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except PegbotError as e:
         print(f"pegbot {args.command}: error: {e}", file=sys.stderr)
         return e.exit_status
+    except _device_errors() as e:
+        print(f"pegbot {args.command}: error: {e}", file=sys.stderr)
+        return EXIT_DEVICE
     except KeyboardInterrupt:
         print(f"pegbot {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -1,0 +1,49 @@
+"""Errors raised by `robot_io`. Each says what happened and what to do."""
+
+from __future__ import annotations
+
+
+class RobotIOError(Exception):
+    """Base of every error raised by `robot_io`."""
+
+
+class PortNotFoundError(RobotIOError):
+    """The serial port does not exist or cannot be opened; lists the ports that do."""
+
+    def __init__(self, port: str, available: list[str], reason: str = "cannot be opened"):
+        self.port, self.available = port, available
+        listing = ", ".join(available) if available else "none found"
+        super().__init__(f"serial port {port!r} {reason}; ports on this machine: {listing}")
+
+
+class DeviceTimeoutError(RobotIOError):
+    """No valid reply to a command after every retry."""
+
+    def __init__(self, port: str, command: str, attempts: int, timeout_s: float):
+        self.port, self.command, self.attempts, self.timeout_s = port, command, attempts, timeout_s
+        super().__init__(
+            f"no reply from {port} to {command!r} after {attempts} attempts of {timeout_s:.3f} s; "
+            "is the board powered, flashed with pegbot-fw and at 115200 baud?"
+        )
+
+
+class DeviceLostError(RobotIOError):
+    """The device disappeared (unplugged, emulator stopped) while in use."""
+
+    def __init__(self, port: str, reason: str):
+        self.port = port
+        super().__init__(
+            f"lost the device on {port}: {reason}; the motors stop on the board's 500 ms watchdog"
+        )
+
+
+class DeviceRejectedError(RobotIOError):
+    """The device answered ERR."""
+
+    def __init__(self, command: str, reason: str):
+        self.command, self.reason = command, reason
+        super().__init__(f"the device rejected {command!r}: {reason}")
+
+
+class EmulatorError(RobotIOError):
+    """The firmware emulator cannot be built or started."""

@@ -1,0 +1,227 @@
+/*
+ * pegbot firmware emulator: runs the Uno firmware (ELF) under libsimavr and exposes its
+ * UART as a pseudo-terminal, so that the host's pyserial code opens it exactly like
+ * /dev/ttyACM0. It models a PCA9685 on the I2C bus (address 0x40) and logs every register
+ * write, and watches the L298N's PWM (timer 0) and direction pins.
+ *
+ *   harness FIRMWARE.elf [--log FILE] [--free-running]
+ *
+ * stdout carries exactly one line, "PTY <path>", once the device is ready; everything
+ * else (libsimavr's messages) goes to stderr. The event log has one line per event:
+ *   <t_us> BOOT
+ *   <t_us> PCA <reg> <value>           a register write (hex)
+ *   <t_us> SERVO <channel> <counts>    a channel's OFF count, once its 4 bytes are written
+ *   <t_us> MOTOR <dutyA> <in1> <in2> <dutyB> <in3> <in4>   on every change
+ * t_us is emulated time (microseconds). By default the emulation is paced to real time.
+ */
+#define _GNU_SOURCE
+#include <errno.h>
+#include <fcntl.h>
+#include <pty.h>
+#include <signal.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <termios.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <simavr/avr_twi.h>
+#include <simavr/avr_uart.h>
+#include <simavr/sim_avr.h>
+#include <simavr/sim_elf.h>
+#include <simavr/sim_irq.h>
+#include <simavr/sim_time.h>
+
+#define PCA_ADDR8 0x80 /* 0x40 << 1 */
+#define IO_TCCR0A 0x44
+#define IO_OCR0A 0x47
+#define IO_OCR0B 0x48
+#define IO_PORTB 0x25
+#define IO_PORTD 0x2B
+#define SAMPLE_US 100
+#define INBUF 8192
+
+static volatile sig_atomic_t running = 1;
+static avr_t *avr;
+static FILE *event_log;
+static int pty_master = -1;
+static avr_irq_t *uart_in;
+static int uart_xon = 1;
+static unsigned char inbuf[INBUF];
+static size_t in_head, in_tail;
+
+static uint8_t pca_regs[256];
+static int pca_selected, pca_index, pca_reg;
+static avr_irq_t *twi_irq;
+static int motor_last[6] = {-1, -1, -1, -1, -1, -1};
+
+static unsigned long long now_us(void) { return avr->cycle / (avr->frequency / 1000000); }
+
+static void logf_event(const char *fmt, ...) {
+  if (!event_log) return;
+  va_list ap;
+  fprintf(event_log, "%llu ", now_us());
+  va_start(ap, fmt);
+  vfprintf(event_log, fmt, ap);
+  va_end(ap);
+  fputc('\n', event_log);
+  fflush(event_log);
+}
+
+static void quiet_logger(avr_t *a, const int level, const char *fmt, va_list args) {
+  (void)a;
+  if (level <= LOG_WARNING) vfprintf(stderr, fmt, args);
+}
+
+static void on_signal(int sig) { (void)sig; running = 0; }
+
+/* ---------------------------------------------------------------- UART <-> pty */
+static void uart_out_hook(struct avr_irq_t *irq, uint32_t value, void *param) {
+  (void)irq; (void)param;
+  unsigned char c = (unsigned char)value;
+  if (pty_master >= 0 && write(pty_master, &c, 1) < 0 && errno != EAGAIN) { /* host gone: drop */ }
+}
+static void uart_xon_hook(struct avr_irq_t *irq, uint32_t value, void *param) { (void)irq; (void)value; (void)param; uart_xon = 1; }
+static void uart_xoff_hook(struct avr_irq_t *irq, uint32_t value, void *param) { (void)irq; (void)value; (void)param; uart_xon = 0; }
+
+static void pump_input(void) {
+  if (in_head == in_tail) in_head = in_tail = 0;
+  if (INBUF - in_tail > 256) {
+    ssize_t n = read(pty_master, inbuf + in_tail, INBUF - in_tail);
+    if (n > 0) in_tail += (size_t)n;
+  }
+  while (uart_xon && in_head < in_tail) avr_raise_irq(uart_in, inbuf[in_head++]);
+}
+
+/* ---------------------------------------------------------------- PCA9685 on TWI */
+static void twi_hook(struct avr_irq_t *irq, uint32_t value, void *param) {
+  (void)irq; (void)param;
+  avr_twi_msg_irq_t v;
+  v.u.v = value;
+  if (v.u.twi.msg & TWI_COND_STOP) pca_selected = 0;
+  if (v.u.twi.msg & TWI_COND_START) {
+    pca_selected = 0;
+    pca_index = 0;
+    if ((v.u.twi.addr & 0xFE) == PCA_ADDR8) {
+      pca_selected = v.u.twi.addr;
+      avr_raise_irq(twi_irq + TWI_IRQ_INPUT, avr_twi_irq_msg(TWI_COND_ACK, pca_selected, 1));
+    }
+  }
+  if (!pca_selected) return;
+  if (v.u.twi.msg & TWI_COND_WRITE) {
+    avr_raise_irq(twi_irq + TWI_IRQ_INPUT, avr_twi_irq_msg(TWI_COND_ACK, pca_selected, 1));
+    if (pca_index == 0) {
+      pca_reg = v.u.twi.data;
+    } else {
+      pca_regs[pca_reg & 0xFF] = v.u.twi.data;
+      logf_event("PCA %02X %02X", pca_reg & 0xFF, v.u.twi.data);
+      if (pca_reg >= 0x06 && pca_reg < 0x06 + 4 * 16 && (pca_reg - 0x06) % 4 == 3) {
+        int ch = (pca_reg - 0x06) / 4;
+        int counts = pca_regs[pca_reg - 1] | ((pca_regs[pca_reg] & 0x0F) << 8);
+        logf_event("SERVO %d %d", ch, counts);
+      }
+      if (pca_regs[0x00] & 0x20) pca_reg++; /* MODE1.AI: auto-increment */
+    }
+    pca_index++;
+  }
+  if (v.u.twi.msg & TWI_COND_READ) {
+    avr_raise_irq(twi_irq + TWI_IRQ_INPUT, avr_twi_irq_msg(TWI_COND_READ, pca_selected, pca_regs[pca_reg & 0xFF]));
+    if (pca_regs[0x00] & 0x20) pca_reg++;
+  }
+}
+
+/* ---------------------------------------------------------------- L298N pins */
+static avr_cycle_count_t sample_motors(avr_t *a, avr_cycle_count_t when, void *param) {
+  (void)param;
+  uint8_t tccr0a = a->data[IO_TCCR0A], portd = a->data[IO_PORTD], portb = a->data[IO_PORTB];
+  int duty_a = (tccr0a & 0x20) ? a->data[IO_OCR0B] : ((portd & 0x20) ? 255 : 0); /* D5 = OC0B */
+  int duty_b = (tccr0a & 0x80) ? a->data[IO_OCR0A] : ((portd & 0x40) ? 255 : 0); /* D6 = OC0A */
+  int now[6] = {duty_a, (portd >> 7) & 1, portb & 1, duty_b, (portb >> 4) & 1, (portb >> 5) & 1};
+  if (memcmp(now, motor_last, sizeof now) != 0) {
+    memcpy(motor_last, now, sizeof now);
+    logf_event("MOTOR %d %d %d %d %d %d", now[0], now[1], now[2], now[3], now[4], now[5]);
+  }
+  return when + avr_usec_to_cycles(a, SAMPLE_US);
+}
+
+int main(int argc, char **argv) {
+  const char *elf = NULL, *log_path = NULL;
+  int realtime = 1;
+  for (int i = 1; i < argc; i++) {
+    if (!strcmp(argv[i], "--log") && i + 1 < argc) log_path = argv[++i];
+    else if (!strcmp(argv[i], "--free-running")) realtime = 0;
+    else if (argv[i][0] != '-' && !elf) elf = argv[i];
+    else { fprintf(stderr, "usage: %s FIRMWARE.elf [--log FILE] [--free-running]\n", argv[0]); return 2; }
+  }
+  if (!elf) { fprintf(stderr, "usage: %s FIRMWARE.elf [--log FILE] [--free-running]\n", argv[0]); return 2; }
+  avr_global_logger_set(quiet_logger);
+  elf_firmware_t fw;
+  memset(&fw, 0, sizeof fw);
+  if (elf_read_firmware(elf, &fw) != 0) { fprintf(stderr, "cannot read firmware %s\n", elf); return 1; }
+  avr = avr_make_mcu_by_name("atmega328p");
+  if (!avr) { fprintf(stderr, "libsimavr has no atmega328p\n"); return 1; }
+  avr_init(avr);
+  avr->frequency = 16000000;
+  avr_load_firmware(avr, &fw);
+  avr->frequency = 16000000;
+  if (log_path) {
+    event_log = fopen(log_path, "w");
+    if (!event_log) { perror(log_path); return 1; }
+  }
+
+  int slave;
+  char name[256];
+  if (openpty(&pty_master, &slave, name, NULL, NULL) < 0) { perror("openpty"); return 1; }
+  struct termios tio;
+  tcgetattr(slave, &tio);
+  cfmakeraw(&tio);
+  tcsetattr(slave, TCSANOW, &tio);
+  fcntl(pty_master, F_SETFL, fcntl(pty_master, F_GETFL) | O_NONBLOCK);
+
+  uint32_t flags = 0;
+  avr_ioctl(avr, AVR_IOCTL_UART_GET_FLAGS('0'), &flags);
+  flags &= ~AVR_UART_FLAG_STDIO;
+  avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
+  avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT), uart_out_hook, NULL);
+  avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XON), uart_xon_hook, NULL);
+  avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XOFF), uart_xoff_hook, NULL);
+  uart_in = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
+
+  static const char *twi_names[2] = {"twi.pca9685.in", "twi.pca9685.out"};
+  twi_irq = avr_alloc_irq(&avr->irq_pool, 0, 2, twi_names);
+  avr_irq_register_notify(twi_irq + TWI_IRQ_OUTPUT, twi_hook, NULL);
+  avr_connect_irq(twi_irq + TWI_IRQ_INPUT, avr_io_getirq(avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_INPUT));
+  avr_connect_irq(avr_io_getirq(avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_OUTPUT), twi_irq + TWI_IRQ_OUTPUT);
+  avr_cycle_timer_register_usec(avr, SAMPLE_US, sample_motors, NULL);
+
+  signal(SIGINT, on_signal);
+  signal(SIGTERM, on_signal);
+  signal(SIGPIPE, SIG_IGN);
+  logf_event("BOOT");
+  printf("PTY %s\n", name);
+  fflush(stdout);
+
+  struct timespec t0, t;
+  clock_gettime(CLOCK_MONOTONIC, &t0);
+  unsigned long iter = 0;
+  while (running) {
+    int state = avr_run(avr);
+    if (state == cpu_Done || state == cpu_Crashed) {
+      fprintf(stderr, "firmware stopped (state %d) at %llu us\n", state, now_us());
+      return 3;
+    }
+    if ((++iter & 0x3FF) == 0) {
+      pump_input();
+      if (realtime) {
+        clock_gettime(CLOCK_MONOTONIC, &t);
+        long long wall_us = (t.tv_sec - t0.tv_sec) * 1000000LL + (t.tv_nsec - t0.tv_nsec) / 1000;
+        long long ahead = (long long)now_us() - wall_us;
+        if (ahead > 500) usleep((useconds_t)ahead);
+      }
+    }
+  }
+  if (event_log) fclose(event_log);
+  return 0;
+}

@@ -1,0 +1,251 @@
+// pegbot firmware for the Arduino Uno: the host's line protocol (robot_io/PROTOCOL.md) over
+// USB serial at 115200 baud, four MG996R servos through a PCA9685 (I2C, 50 Hz) and the two
+// track motors through an L298N. It never blocks: bytes are parsed as they arrive, and a
+// watchdog stops the motors (and holds the servos where they are) when no valid command
+// has arrived for 500 ms.
+#include <Arduino.h>
+#include <Wire.h>
+
+#define FW_NAME "pegbot-fw"
+#define PROTOCOL_VERSION 1
+#define BAUD 115200
+#define MAX_LINE 64
+#define WATCHDOG_MS 500UL
+
+#define PCA_ADDR 0x40
+#define PCA_MODE1 0x00
+#define PCA_PRESCALE 0xFE
+#define PCA_LED0_ON_L 0x06
+#define PCA_PRESCALE_50HZ 121  // round(25 MHz / (4096 * 50 Hz)) - 1
+#define N_SERVOS 4
+#define PULSE_MIN_US 500
+#define PULSE_MAX_US 2500
+
+// L298N: ENA/ENB are PWM pins (timer 0), IN1..IN4 set each motor's direction
+#define PIN_ENA 5
+#define PIN_ENB 6
+#define PIN_IN1 7
+#define PIN_IN2 8
+#define PIN_IN3 12
+#define PIN_IN4 13
+
+enum ErrorCode { E_NONE = 0, E_CHECKSUM, E_SYNTAX, E_RANGE, E_LONG, E_UNKNOWN };
+static const char *const ERROR_NAMES[] = {"NONE", "CHECKSUM", "SYNTAX", "RANGE", "LONG", "UNKNOWN"};
+
+static char line[MAX_LINE + 1];
+static uint8_t line_len = 0;
+static bool overlong = false;
+static bool bad_char = false;
+static unsigned long last_valid_ms = 0;
+static bool watchdog_tripped = false;
+static uint8_t last_error = E_NONE;
+static uint16_t bad_lines = 0;
+static uint16_t good_lines = 0;
+static uint16_t servo_counts[N_SERVOS] = {307, 307, 307, 307};
+
+static void pca_write(uint8_t reg, uint8_t value) {
+  Wire.beginTransmission(PCA_ADDR);
+  Wire.write(reg);
+  Wire.write(value);
+  Wire.endTransmission();
+}
+
+static void pca_set_counts(uint8_t channel, uint16_t off) {
+  Wire.beginTransmission(PCA_ADDR);
+  Wire.write(PCA_LED0_ON_L + 4 * channel);
+  Wire.write(0);
+  Wire.write(0);
+  Wire.write(off & 0xFF);
+  Wire.write(off >> 8);
+  Wire.endTransmission();
+}
+
+static void pca_init() {
+  pca_write(PCA_MODE1, 0x10);  // sleep, to set the prescaler
+  pca_write(PCA_PRESCALE, PCA_PRESCALE_50HZ);
+  pca_write(PCA_MODE1, 0x20);  // wake, register auto-increment
+  delayMicroseconds(500);
+  pca_write(PCA_MODE1, 0xA0);  // restart
+}
+
+// pulse width (us) -> PCA9685 counts at 50 Hz: us * 25 MHz / (1e6 * (prescale + 1)), rounded
+static uint16_t us_to_counts(uint16_t us) {
+  return (uint16_t)(((uint32_t)us * 25UL + (PCA_PRESCALE_50HZ + 1) / 2) / (PCA_PRESCALE_50HZ + 1));
+}
+
+static void set_motor(uint8_t en, uint8_t in_a, uint8_t in_b, int speed) {
+  digitalWrite(in_a, speed > 0 ? HIGH : LOW);
+  digitalWrite(in_b, speed < 0 ? HIGH : LOW);
+  analogWrite(en, speed < 0 ? -speed : speed);
+}
+
+static void stop_motors() {
+  set_motor(PIN_ENA, PIN_IN1, PIN_IN2, 0);
+  set_motor(PIN_ENB, PIN_IN3, PIN_IN4, 0);
+}
+
+static uint8_t hexval(char c) {
+  if (c >= '0' && c <= '9') return c - '0';
+  if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+  if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+  return 0xFF;
+}
+
+static uint8_t xor_str(const char *s, uint8_t x) {
+  while (*s) x ^= (uint8_t)*s++;
+  return x;
+}
+
+// reply "<KIND> <seq>[ <payload>]*XX\n" with XX the XOR of everything before '*'
+static void reply(const char *kind, long seq, const char *payload) {
+  char seqbuf[8];
+  if (seq < 0) { seqbuf[0] = '?'; seqbuf[1] = 0; } else { ltoa(seq, seqbuf, 10); }
+  uint8_t x = xor_str(kind, 0);
+  x ^= ' ';
+  x = xor_str(seqbuf, x);
+  Serial.print(kind);
+  Serial.print(' ');
+  Serial.print(seqbuf);
+  if (payload && *payload) {
+    x ^= ' ';
+    x = xor_str(payload, x);
+    Serial.print(' ');
+    Serial.print(payload);
+  }
+  Serial.print('*');
+  if (x < 16) Serial.print('0');
+  Serial.print(x, HEX);
+  Serial.print('\n');
+}
+
+static void error(long seq, uint8_t code) {
+  last_error = code;
+  if (bad_lines < 65535) bad_lines++;
+  reply("ERR", seq, ERROR_NAMES[code]);
+}
+
+// parse a decimal integer (optional sign) at *p; advance past it; false if none
+static bool parse_int(char **p, long *out) {
+  char *s = *p;
+  while (*s == ' ') s++;
+  bool neg = false;
+  if (*s == '-' || *s == '+') { neg = (*s == '-'); s++; }
+  if (*s < '0' || *s > '9') return false;
+  long v = 0;
+  uint8_t digits = 0;
+  while (*s >= '0' && *s <= '9') {
+    if (++digits > 6) return false;
+    v = v * 10 + (*s - '0');
+    s++;
+  }
+  if (*s != ' ' && *s != 0) return false;
+  *out = neg ? -v : v;
+  *p = s;
+  return true;
+}
+
+static bool at_end(char *p) {
+  while (*p == ' ') p++;
+  return *p == 0;
+}
+
+static void handle_line() {
+  // "<seq> <CMD> [args]*XX"
+  char *star = strrchr(line, '*');
+  long seq = -1;
+  char *p = line;
+  long s;
+  if (parse_int(&p, &s) && s >= 0 && s <= 65535) seq = s;
+  if (!star || star[1] == 0 || star[2] == 0 || star[3] != 0) { error(seq, E_SYNTAX); return; }
+  uint8_t hi = hexval(star[1]), lo = hexval(star[2]);
+  if (hi == 0xFF || lo == 0xFF) { error(seq, E_SYNTAX); return; }
+  uint8_t want = (hi << 4) | lo;
+  *star = 0;
+  if (xor_str(line, 0) != want) { error(seq, E_CHECKSUM); return; }
+  if (seq < 0) { error(seq, E_SYNTAX); return; }
+  while (*p == ' ') p++;
+  char *cmd = p;
+  while (*p && *p != ' ') p++;
+  char saved = *p;
+  *p = 0;
+  char *args = p + (saved ? 1 : 0);
+  char payload[40];
+  if (strcmp(cmd, "HELLO") == 0) {
+    if (!at_end(args)) { error(seq, E_SYNTAX); return; }
+    snprintf(payload, sizeof payload, "%s %d", FW_NAME, PROTOCOL_VERSION);
+  } else if (strcmp(cmd, "S") == 0) {
+    long us[N_SERVOS];
+    for (uint8_t i = 0; i < N_SERVOS; i++) {
+      if (!parse_int(&args, &us[i])) { error(seq, E_SYNTAX); return; }
+    }
+    if (!at_end(args)) { error(seq, E_SYNTAX); return; }
+    for (uint8_t i = 0; i < N_SERVOS; i++) {
+      if (us[i] < PULSE_MIN_US || us[i] > PULSE_MAX_US) { error(seq, E_RANGE); return; }
+    }
+    for (uint8_t i = 0; i < N_SERVOS; i++) {
+      servo_counts[i] = us_to_counts((uint16_t)us[i]);
+      pca_set_counts(i, servo_counts[i]);
+    }
+    payload[0] = 0;
+  } else if (strcmp(cmd, "M") == 0) {
+    long left, right;
+    if (!parse_int(&args, &left) || !parse_int(&args, &right) || !at_end(args)) { error(seq, E_SYNTAX); return; }
+    if (left < -255 || left > 255 || right < -255 || right > 255) { error(seq, E_RANGE); return; }
+    set_motor(PIN_ENA, PIN_IN1, PIN_IN2, (int)left);
+    set_motor(PIN_ENB, PIN_IN3, PIN_IN4, (int)right);
+    payload[0] = 0;
+  } else if (strcmp(cmd, "Q") == 0) {
+    if (!at_end(args)) { error(seq, E_SYNTAX); return; }
+    snprintf(payload, sizeof payload, "wd=%d err=%s bad=%u ok=%u", watchdog_tripped ? 1 : 0,
+             ERROR_NAMES[last_error], bad_lines, good_lines);
+  } else {
+    error(seq, E_UNKNOWN);
+    return;
+  }
+  last_valid_ms = millis();
+  watchdog_tripped = false;
+  if (good_lines < 65535) good_lines++;
+  reply("ACK", seq, payload);
+}
+
+void setup() {
+  pinMode(PIN_IN1, OUTPUT);
+  pinMode(PIN_IN2, OUTPUT);
+  pinMode(PIN_IN3, OUTPUT);
+  pinMode(PIN_IN4, OUTPUT);
+  stop_motors();
+  Serial.begin(BAUD);
+  Wire.begin();
+  pca_init();
+  for (uint8_t i = 0; i < N_SERVOS; i++) pca_set_counts(i, servo_counts[i]);
+  last_valid_ms = millis();
+}
+
+void loop() {
+  while (Serial.available() > 0) {
+    char c = (char)Serial.read();
+    if (c == '\r') continue;
+    if (c == '\n') {
+      if (overlong) {
+        error(-1, E_LONG);
+      } else if (bad_char) {
+        error(-1, E_SYNTAX);
+      } else if (line_len > 0) {
+        line[line_len] = 0;
+        handle_line();
+      }
+      line_len = 0;
+      overlong = false;
+      bad_char = false;
+    } else if (line_len < MAX_LINE && !overlong) {
+      if ((uint8_t)c < 0x20 || (uint8_t)c > 0x7E) bad_char = true;  // only printable ASCII
+      line[line_len++] = c;
+    } else {
+      overlong = true;
+    }
+  }
+  if (!watchdog_tripped && millis() - last_valid_ms > WATCHDOG_MS) {
+    stop_motors();  // the servos keep their last pulse: they hold where they are
+    watchdog_tripped = true;
+  }
+}

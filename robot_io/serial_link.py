@@ -1,0 +1,150 @@
+"""The serial link to the Uno: pyserial, sequence numbers and checksums, a timeout on
+every read, retries on a missing ACK, reconnection, and a JSONL log of every line."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import serial
+import serial.tools.list_ports
+
+from robot_io.exceptions import DeviceLostError, DeviceRejectedError, DeviceTimeoutError, PortNotFoundError
+from robot_io.protocol import ProtocolError, Reply, encode, parse_reply
+
+BAUD = 115200
+
+
+def available_ports() -> list[str]:
+    return sorted(p.device for p in serial.tools.list_ports.comports())
+
+
+class LineLog:
+    """Every line sent and received, one JSON object per line: {"t", "dir", "line"}."""
+
+    def __init__(self, path: Path | str | None):
+        self._f = open(path, "a", buffering=1) if path else None  # noqa: SIM115
+
+    def write(self, direction: str, data: bytes) -> None:
+        if self._f is not None:
+            rec = {"t": time.time(), "dir": direction, "line": data.decode("ascii", "replace").rstrip("\n")}
+            self._f.write(json.dumps(rec) + "\n")
+
+    def close(self) -> None:
+        if self._f is not None:
+            self._f.close()
+            self._f = None
+
+
+class SerialLink:
+    """One device on one port. `command()` sends a line and returns its ACK's payload."""
+
+    def __init__(
+        self,
+        port: str,
+        *,
+        timeout_s: float = 0.1,
+        retries: int = 3,
+        log_path: Path | str | None = None,
+        baud: int = BAUD,
+    ):
+        self.port, self.timeout_s, self.retries, self.baud = port, timeout_s, retries, baud
+        self.log = LineLog(log_path)
+        self.seq = 0
+        self.bytes_sent = 0
+        self.ser: serial.Serial | None = None
+        self.open()
+
+    def open(self) -> None:
+        try:
+            self.ser = serial.Serial(
+                self.port, self.baud, timeout=self.timeout_s, write_timeout=self.timeout_s
+            )
+        except (serial.SerialException, OSError) as e:
+            raise PortNotFoundError(self.port, available_ports(), f"cannot be opened ({e})") from None
+
+    def reconnect(self, attempts: int = 3, wait_s: float = 0.5) -> None:
+        """Close and open the port again (after an unplug, say)."""
+        self.close_port()
+        for i in range(attempts):
+            try:
+                self.open()
+                return
+            except PortNotFoundError:
+                if i == attempts - 1:
+                    raise
+                time.sleep(wait_s)
+
+    def close_port(self) -> None:
+        if self.ser is not None:
+            try:
+                self.ser.close()
+            except (serial.SerialException, OSError):
+                pass
+            self.ser = None
+
+    def close(self) -> None:
+        self.close_port()
+        self.log.close()
+
+    def _next_seq(self) -> int:
+        self.seq = (self.seq + 1) % 65536
+        return self.seq
+
+    def _write(self, data: bytes) -> None:
+        try:
+            self.ser.write(data)
+        except (serial.SerialException, OSError) as e:
+            raise DeviceLostError(self.port, str(e)) from None
+        self.bytes_sent += len(data)
+        self.log.write("tx", data)
+
+    def _read_reply(self, seq: int, deadline: float) -> Reply | None:
+        while time.monotonic() < deadline:
+            try:
+                raw = self.ser.readline()
+            except (serial.SerialException, OSError) as e:
+                raise DeviceLostError(self.port, str(e)) from None
+            if not raw:
+                continue
+            self.log.write("rx", raw)
+            try:
+                reply = parse_reply(raw)
+            except ProtocolError:
+                continue
+            if reply.seq == seq:
+                return reply
+        return None
+
+    def command(self, cmd: str, *args: int) -> str:
+        """Send `cmd args`, wait for its reply (retrying on silence); the ACK's payload."""
+        last = None
+        for _attempt in range(self.retries):
+            seq = self._next_seq()
+            line = encode(seq, cmd, *args)
+            self._write(line)
+            reply = self._read_reply(seq, time.monotonic() + self.timeout_s)
+            if reply is None:
+                last = line
+                continue
+            if not reply.ok:
+                raise DeviceRejectedError(line.decode().strip(), reply.payload)
+            return reply.payload
+        raise DeviceTimeoutError(self.port, (last or b"").decode().strip(), self.retries, self.timeout_s)
+
+    def send_raw(self, data: bytes) -> None:
+        """Write bytes as they are (tests and fuzzing)."""
+        self._write(data)
+
+    def read_line(self, timeout_s: float | None = None) -> bytes:
+        deadline = time.monotonic() + (self.timeout_s if timeout_s is None else timeout_s)
+        while time.monotonic() < deadline:
+            try:
+                raw = self.ser.readline()
+            except (serial.SerialException, OSError) as e:
+                raise DeviceLostError(self.port, str(e)) from None
+            if raw:
+                self.log.write("rx", raw)
+                return raw
+        return b""

@@ -1,0 +1,246 @@
+"""The host code against the real firmware, running under simavr."""
+
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from robot_io.drivers import Uno
+from robot_io.emulator import Emulator, wait_for
+from robot_io.exceptions import DeviceRejectedError
+from robot_io.serial_link import SerialLink
+
+FUZZ_LINES = 10_000
+WATCHDOG_S = 0.5
+
+
+def _toolchain():
+    if shutil.which("avr-gcc") is None or not os.path.exists("/usr/include/simavr/sim_avr.h"):
+        if os.environ.get("PEGBOT_REQUIRE_EMULATOR"):
+            pytest.fail("the AVR toolchain or libsimavr is missing but PEGBOT_REQUIRE_EMULATOR is set")
+        pytest.skip("needs gcc-avr, avr-libc, arduino-core-avr, libsimavr-dev, libelf-dev")
+
+
+@pytest.fixture(scope="module")
+def emu():
+    _toolchain()
+    with Emulator(realtime=True) as e:
+        yield e
+
+
+@pytest.fixture
+def uno(emu, params, tmp_path):
+    link = SerialLink(emu.pty, timeout_s=0.2, log_path=tmp_path / "lines.jsonl")
+    yield Uno(link, params)
+    link.close()
+
+
+def last_servo_counts(emu):
+    counts = {}
+    for _, _, (ch, c) in emu.events("SERVO"):
+        counts[int(ch)] = int(c)
+    return counts
+
+
+def test_handshake_and_status(uno):
+    hello = uno.hello()
+    assert hello == {"firmware": "pegbot-fw", "protocol": 1, "compatible": True}
+    status = uno.status()
+    assert set(status) == {"watchdog_tripped", "last_error", "bad_lines", "good_lines"}
+
+
+def test_pulse_widths_reach_the_pca9685(uno, emu, params, rng):
+    for _ in range(5):
+        q = rng.uniform(params.limits.lower, params.limits.upper)
+        frame = uno.set_servos(q)
+        assert wait_for(
+            lambda f=frame: all(
+                last_servo_counts(emu).get(c.channel) == int(f.counts[j])
+                for j, c in enumerate(params.calibrations)
+            )
+        )
+        for j, cal in enumerate(params.calibrations):
+            counts = last_servo_counts(emu)[cal.channel]
+            pulse_us = counts * params.pca9685.tick_s * 1e6
+            assert abs(pulse_us - frame.pulse_us[j]) <= 0.5 * params.pca9685.tick_s * 1e6 + 1e-9
+    # the prescale was written once at boot: 121 for 50 Hz
+    assert ("FE", "79") in [tuple(f) for _, _, f in emu.events("PCA")]
+
+
+def test_commands_outside_the_joint_limits_are_clamped(uno, params):
+    frame = uno.set_servos(params.limits.upper + 1.0)
+    np.testing.assert_allclose(frame.q_clamped, params.limits.upper)
+
+
+def test_motor_duty_and_direction(uno, emu, params):
+    for v in (0.1, -0.2, 0.0, 1.0):
+        duty, _ = uno.set_speed(v)
+        expect_dir = (1, 0) if duty > 0 else (0, 1) if duty < 0 else (0, 0)
+        want = [abs(duty), *expect_dir, abs(duty), *expect_dir]
+        assert wait_for(lambda w=want: [int(x) for x in emu.events("MOTOR")[-1][2]] == w), (
+            v,
+            emu.events("MOTOR")[-1],
+        )
+    assert uno.set_speed(0.01) == (0, 0)  # inside the dead zone
+    assert uno.set_speed(5.0)[0] == params.motors.pwm_max  # clamped
+
+
+@pytest.mark.parametrize(
+    "line, reason",
+    [
+        (b"5 S 100 1500 1500 1500*", "RANGE"),
+        (b"6 M 300 0*", "RANGE"),
+        (b"7 FLY*", "UNKNOWN"),
+        (b"8 S 1500*", "SYNTAX"),
+    ],
+)
+def test_err_replies(uno, line, reason):
+    from robot_io.protocol import checksum
+
+    body = line[:-1].decode()
+    uno.link.send_raw(f"{body}*{checksum(body):02X}\n".encode())
+    reply = uno.link.read_line(0.5)
+    assert reply.startswith(f"ERR {body.split()[0]} {reason}".encode()), reply
+
+
+def test_bad_checksum_overlong_and_garbage(uno):
+    uno.link.send_raw(b"9 HELLO*00\n")
+    assert uno.link.read_line(0.5).startswith(b"ERR 9 CHECKSUM")
+    uno.link.send_raw(b"1 " + b"x" * 100 + b"\n")
+    assert uno.link.read_line(0.5).startswith(b"ERR ? LONG")
+    uno.link.send_raw(bytes([0xFF, 0x00, 0x80]) + b"\n")
+    assert uno.link.read_line(0.5).startswith(b"ERR ? SYNTAX")
+    with pytest.raises(DeviceRejectedError, match="RANGE"):
+        uno.link.command("M", 999, 0)
+    assert uno.hello()["compatible"]
+
+
+@pytest.mark.slow
+def test_fuzz_ten_thousand_random_lines(params, rng):
+    _toolchain()
+    with Emulator(realtime=False) as emu:
+        link = SerialLink(emu.pty, timeout_s=0.5)
+        uno = Uno(link, params)
+        assert uno.hello()["compatible"]
+        answered = 0
+        for i in range(FUZZ_LINES):
+            n = int(rng.integers(1, 90))
+            if i % 2:
+                body = bytes(rng.integers(32, 127, n).astype(np.uint8))  # printable
+            else:
+                body = bytes(rng.integers(0, 256, n).astype(np.uint8)).replace(b"\n", b"")
+            if not body.replace(b"\r", b""):
+                body = b"x"
+            link.send_raw(body + b"\n")
+            reply = link.read_line(0.5)
+            assert reply.startswith(b"ERR"), (body, reply)
+            answered += 1
+        assert answered == FUZZ_LINES
+        assert uno.hello()["compatible"]  # still answers
+        status = uno.status()
+        assert status["bad_lines"] >= min(FUZZ_LINES, 65535) - 10
+        link.close()
+
+
+def test_watchdog_stops_the_motors_500_ms_after_the_host_goes_silent(uno, emu):
+    uno.set_speed(0.2)
+    assert wait_for(lambda: int(emu.events("MOTOR")[-1][2][0]) > 0)
+    t_cmd = emu.events("MOTOR")[-1][0]
+    time.sleep(0.9)  # silence
+    stops = [t for t, _, f in emu.events("MOTOR") if t > t_cmd and int(f[0]) == 0 and int(f[3]) == 0]
+    assert stops, "the motors never stopped"
+    assert WATCHDOG_S * 1e6 <= stops[0] - t_cmd <= WATCHDOG_S * 1e6 + 50_000
+    assert uno.status()["watchdog_tripped"] is True
+    # the servos hold: the watchdog writes nothing to the PCA9685
+    assert not [t for t, _, _ in emu.events("PCA") if stops[0] - 1000 <= t <= stops[0] + 300_000]
+
+
+@pytest.mark.slow
+def test_device_lost_mid_plan_is_a_clear_error(params, tmp_path):
+    _toolchain()
+    plan = tmp_path / "plan.json"
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pegbot",
+            "plan",
+            "--hole",
+            "0",
+            "-0.25",
+            "0.05",
+            "--axis",
+            "0",
+            "-1",
+            "0",
+            "--out",
+            str(plan),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr
+    emu = Emulator(realtime=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pegbot", "execute", str(plan), "--port", emu.pty],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(1.0)
+    emu.stop()
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 4, (out, err)
+    assert "lost the device" in err or "no reply" in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_ping_command(emu):
+    r = subprocess.run(
+        [sys.executable, "-m", "pegbot", "ping", "--port", emu.pty, "--json"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 0, r.stderr
+    import json
+
+    data = json.loads(r.stdout)
+    assert data["firmware"] == "pegbot-fw" and data["protocol"] == 1 and "watchdog_tripped" in data["status"]
+    r = subprocess.run(
+        [sys.executable, "-m", "pegbot", "ping", "--port", "/dev/pegbot-none"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 4 and "ports on this machine" in r.stderr
+
+
+def test_hardware_station_sends_servo_frames_at_50_hz(emu, params):
+    from pydrake.systems.analysis import Simulator
+
+    from robot_io import ports
+    from robot_io.hw_station import build_hardware_station
+
+    link = SerialLink(emu.pty, timeout_s=0.2)
+    uno = Uno(link, params)
+    diagram = build_hardware_station(uno, params)
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    q = params.home_q.copy()
+    q[3] += 0.2
+    diagram.GetInputPort(ports.SERVO_COMMAND).FixValue(ctx, q)
+    diagram.GetInputPort(ports.BASE_VELOCITY).FixValue(ctx, [0.0])
+    n0 = len(emu.events("SERVO"))
+    sim.set_target_realtime_rate(1.0)
+    sim.AdvanceTo(0.5)
+    frames = (len(emu.events("SERVO")) - n0) / 4
+    assert 20 <= frames <= 27  # 50 Hz over 0.5 s
+    echo = diagram.GetOutputPort(ports.SERVO_COMMAND_ECHO).Eval(ctx)
+    assert np.max(np.abs(echo - q)) < 0.01
+    link.close()
