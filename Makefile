@@ -26,6 +26,9 @@ test: lint
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks.kinematics
 	$(BIN)/python -m benchmarks.planning
+	$(BIN)/python -m benchmarks.perception
+	$(BIN)/python -m benchmarks.station
+	$(BIN)/python -m benchmarks.io
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

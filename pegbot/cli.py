@@ -531,7 +531,7 @@ def cmd_execute(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from pegbot.mission import Mission
+    from pegbot.mission import Mission, MissionConfig
     from pegbot.runlog import RunLog
     from perception.exceptions import PerceptionError
     from perception.sources import FolderSource, RealSenseSource
@@ -548,7 +548,8 @@ def cmd_run(args) -> int:
         uno = _open_uno(args, params)
         uno.hello()
         station = HardwareMissionStation(uno, params, camera)
-        result = Mission(station, params, log).run()
+        config = MissionConfig(search_timeout_s=args.search_timeout)
+        result = Mission(station, params, log, config).run()
     except KeyboardInterrupt:
         if station is not None:
             station.stop()
@@ -601,6 +602,12 @@ def _register_io(sub, common) -> None:
                 help="the RealSense, or a folder of colour/depth images",
             )
             p.add_argument("--log", metavar="RUN.jsonl", help="run log (JSON lines, SI units)")
+            p.add_argument(
+                "--search-timeout",
+                type=_finite_float,
+                default=25.0,
+                help="give up the search after this long (s)",
+            )
         p.set_defaults(func=func)
 
 

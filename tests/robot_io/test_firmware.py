@@ -186,13 +186,14 @@ def test_device_lost_mid_plan_is_a_clear_error(params, tmp_path):
     )
     assert r.returncode == 0, r.stderr
     emu = Emulator(realtime=True)
+    n0 = len(emu.events("SERVO"))
     proc = subprocess.Popen(
         [sys.executable, "-m", "pegbot", "execute", str(plan), "--port", emu.pty],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(1.0)
+    assert wait_for(lambda: len(emu.events("SERVO")) > n0 + 4 * 20, timeout_s=120)  # 20 frames played
     emu.stop()
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 4, (out, err)
@@ -244,3 +245,39 @@ def test_hardware_station_sends_servo_frames_at_50_hz(emu, params):
     echo = diagram.GetOutputPort(ports.SERVO_COMMAND_ECHO).Eval(ctx)
     assert np.max(np.abs(echo - q)) < 0.01
     link.close()
+
+
+@pytest.mark.slow
+def test_run_on_the_emulated_board_stops_the_car_when_nothing_is_found(emu, tmp_path):
+    import cv2
+
+    cam = tmp_path / "camera"
+    cam.mkdir()
+    cv2.imwrite(str(cam / "0001.png"), np.full((480, 640, 3), 180, np.uint8))
+    log = tmp_path / "run.jsonl"
+    n0 = len(emu.events("MOTOR"))
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pegbot",
+            "run",
+            "--port",
+            emu.pty,
+            "--camera",
+            str(cam),
+            "--log",
+            str(log),
+            "--search-timeout",
+            "1.0",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr
+    assert "target not found" in r.stdout
+    motors = emu.events("MOTOR")[n0:]
+    assert any(int(f[0]) > 0 and f[1] == "1" for _, _, f in motors)  # it searched, driving ahead
+    assert [int(x) for x in motors[-1][2]] == [0, 0, 0, 0, 0, 0]  # and stopped
+    assert "mission_end" in log.read_text()

@@ -216,6 +216,7 @@ void setup() {
   stop_motors();
   Serial.begin(BAUD);
   Wire.begin();
+  Wire.setClock(400000);  // PCA9685 Fast-mode: a four-servo update in about 0.6 ms
   pca_init();
   for (uint8_t i = 0; i < N_SERVOS; i++) pca_set_counts(i, servo_counts[i]);
   last_valid_ms = millis();
