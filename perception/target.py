@@ -32,7 +32,7 @@ class TargetParams:
     hough: HoughParams = field(default_factory=HoughParams)
     group_distance_px: float = 6.0  # circles whose centres are this close are concentric
     max_candidates: int = 4
-    min_ring_coverage: float = 0.8  # share of the rays on which a ring must be dark
+    min_ring_coverage: float = 0.65  # share of the rays on which a ring must be dark (the peg may hide some)
     min_ring_width_px: float = 1.5
     min_contrast_grey: float = 25.0
     refine_iterations: int = 2

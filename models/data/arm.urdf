@@ -137,15 +137,16 @@
   </joint>
 
   <link name="link4">
-    <!-- 75 mm bracket and the peg (radius 4 mm, 20 mm long) ahead of the wrist; the D435i
-         on a 10 g bracket behind and above the wrist axis, looking along the peg -->
+    <!-- 75 mm bracket (below the link's axis, clear of the camera's view) and the peg
+         (radius 4 mm, 20 mm long) ahead of the wrist; the D435i on a 10 g bracket behind and
+         above the wrist axis, looking along the peg, tilted 0.14 rad down (robot.toml) -->
     <inertial>
-      <origin xyz="-0.0131696 0.0275 0"/>
+      <origin xyz="-0.0131696 0.0239286 0"/>
       <mass value="0.112"/>
-      <inertia ixx="8.96442e-05" ixy="7.49375e-05" ixz="0" iyy="0.000260728" iyz="0" izz="0.000249399"/>
+      <inertia ixx="0.000118216" ixy="9.52054e-05" ixz="0" iyy="0.000260728" iyz="0" izz="0.00027797"/>
     </inertial>
     <visual>
-      <origin xyz="0.0375 0 0"/>
+      <origin xyz="0.0375 -0.02 0"/>
       <geometry><box size="0.075 0.02 0.03"/></geometry>
       <material name="aluminium"/>
     </visual>
@@ -165,7 +166,7 @@
       <material name="peg_brass"/>
     </visual>
     <collision>
-      <origin xyz="0.0375 0 0"/>
+      <origin xyz="0.0375 -0.02 0"/>
       <geometry><box size="0.055 0.02 0.03"/></geometry>
     </collision>
     <collision>

@@ -59,7 +59,7 @@ def test_calibration_round_trip_and_clamp(params, rng):
         ("peg_radius_m = 0.004", "peg_radius_m = 0.004\npeg_colour = 3", "tool.peg_colour"),
         ("direction = -1", "direction = 0", "servos.yaw.direction"),
         ("p_EC = [-0.1195, 0.04, 0.0]", "p_EC = [0.0, 0.0]", "camera.p_EC"),
-        ("R_EC = [[0.0, 0.0, 1.0],", "R_EC = [[0.0, 0.0, 2.0],", "camera.R_EC"),
+        ("R_EC = [[0.0, -0.1395431146442365,", "R_EC = [[0.0, -0.5,", "camera.R_EC"),
         ("supply_voltage_v = 6.0", "supply_voltage_v = 12.0", "servo.supply_voltage_v"),
         ('urdf = "arm.urdf"', 'urdf = "nothere.urdf"', "arm.urdf"),
     ],

@@ -151,9 +151,11 @@ def test_back_projection_inverts_projection(intr, rng):
 def test_to_base_chain(params, kin, rng):
     q = rng.uniform(params.limits.lower, params.limits.upper)
     X_BE, X_EC = kin.fk(q), params.camera.X_EC
-    p_C, n_C = np.array([0.01, -0.02, 0.2]), np.array([0.0, 0.0, 1.0])
+    n_C = X_EC[:3, :3].T @ np.array([1.0, 0.0, 0.0])  # the peg's direction seen from the camera
+    p_C = np.array([0.01, -0.02, 0.2])
     p_B, n_B = to_base(p_C, n_C, X_BE, X_EC)
     X_BC = X_BE @ X_EC
     np.testing.assert_allclose(np.linalg.inv(X_BC) @ np.append(p_B, 1), np.append(p_C, 1), atol=1e-12)
-    # the default mount looks along the peg: n_C = z_C is the tool's direction
     np.testing.assert_allclose(n_B, kin.tool_direction(q), atol=1e-12)
+    # the default mount looks along the peg, tilted down by 0.14 rad
+    assert np.degrees(np.arccos(n_C[2])) == pytest.approx(np.degrees(0.14), abs=1e-9)
