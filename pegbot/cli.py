@@ -611,6 +611,72 @@ def _register_io(sub, common) -> None:
         p.set_defaults(func=func)
 
 
+def cmd_eval(args) -> int:
+    from pegbot.evaluation import EvalSpec, evaluate, write_plots
+
+    if args.episodes < 1:
+        raise UsageError(f"--episodes must be at least 1, got {args.episodes}")
+    if args.workers < 1:
+        raise UsageError(f"--workers must be at least 1, got {args.workers}")
+    spec = EvalSpec(
+        episodes=args.episodes,
+        seed=args.seed,
+        base=_scenario(args.scenario),
+        joint_offset_max_rad=args.joint_offset_max,
+        camera_offset_max_m=args.camera_offset_max,
+        approach=args.approach,
+        servo_mode=args.servo_mode,
+    )
+    ray_address = False if args.ray is None else (args.ray or None)
+    summary = evaluate(spec, args.workers, ray_address, progress=not args.json)
+    out = Path(args.out) if args.out else None
+    if out is not None:
+        try:
+            write_plots(summary, out)
+            (out / "eval.json").write_text(json.dumps(summary, indent=2))
+        except OSError as e:
+            raise UsageError(f"cannot write to {out}: {e.strerror or e}") from None
+    data = {k: v for k, v in summary.items() if k != "episodes_detail"}
+    if args.json:
+        print(json.dumps(data))
+    else:
+        lo, hi = data["ci95"]
+        print(
+            f"{data['successes']}/{data['episodes']} succeeded ({data['success_rate'] * 100:.1f}%, "
+            f"95% CI {lo * 100:.1f}-{hi * 100:.1f}%) with approach {spec.approach} "
+            f"in {data['wall_time_s']:.0f} s"
+        )
+        for reason, n in sorted(data["failures"].items(), key=lambda x: -x[1]):
+            print(f"  {n:4d}  {reason}")
+    return EXIT_OK
+
+
+def _register_eval(sub, common) -> None:
+    p = sub.add_parser("eval", parents=[common], help="Monte-Carlo evaluation of the mission in simulation")
+    p.add_argument("--episodes", type=int, default=20, help="number of randomized episodes (count)")
+    p.add_argument("--scenario", metavar="FILE", help="base scenario TOML (m, rad)")
+    p.add_argument("--seed", type=int, default=0, help="episode i of seed S is always the same (integer)")
+    p.add_argument(
+        "--joint-offset-max", type=_finite_float, default=0.0, help="joint offsets up to this (rad)"
+    )
+    p.add_argument(
+        "--camera-offset-max", type=_finite_float, default=0.0, help="camera mount offsets up to this (m)"
+    )
+    p.add_argument("--approach", choices=["servo", "open-loop"], default="servo", help="final approach")
+    p.add_argument("--servo-mode", choices=["pbvs", "ibvs"], default="pbvs", help="visual servo law")
+    p.add_argument("--workers", type=int, default=2, help="parallel processes or Ray CPUs (count)")
+    p.add_argument(
+        "--ray",
+        nargs="?",
+        const="",
+        metavar="ADDRESS",
+        help="run as Ray tasks (a local cluster without ADDRESS; needs pegbot[ray])",
+    )
+    p.add_argument("--json", action="store_true", help="print the summary as JSON (errors in m)")
+    p.add_argument("--out", metavar="DIR", help="write eval.json and plots there")
+    p.set_defaults(func=cmd_eval)
+
+
 def cmd_demo(args) -> int:
     from pegbot.demo import print_summary, run_demo
 
@@ -635,6 +701,7 @@ REGISTRARS: list[Registrar] = [
     _register_render,
     _register_sim,
     _register_io,
+    _register_eval,
     _register_demo,
 ]
 

@@ -17,11 +17,13 @@ import numpy as np
 from models import RobotParams
 from pegbot.runlog import RunLog
 from perception.geometry import estimate_hole, to_base
+from perception.peg import camera_offset_from_peg, peg_top
 from perception.target import Detection, TargetDetector
 from planning.base_control import BaseController, along_path_offset
 from planning.exceptions import PlanningError
 from planning.kinematics import ArmKinematics
 from planning.verified import VerifiedPlan, VerifiedPlanner
+from planning.visual_servo import VisualServo
 
 
 class MissionStation(Protocol):
@@ -57,6 +59,16 @@ class MissionConfig:
     axis_miss_tol_m: float = 0.006
     max_realigns: int = 2
     search_tilts_rad: tuple[float, ...] = (0.0, 0.3)  # wrist pitch offsets scanned while searching
+    approach: str = "servo"  # "servo": close the loop on the camera from the standoff; "open-loop"
+    servo_mode: str = "pbvs"  # or "ibvs"
+    servo_timeout_s: float = 5.0
+    servo_lost_frames: int = 5  # consecutive frames without the target: back off and report
+    servo_settled_frames: int = 3
+    servo_stall_frames: int = 8  # no better frame for this long: settle on the best one seen
+    servo_final_standoff_m: float = 0.004  # the servo closes in to here; the rest is open-loop
+    servo_closing_speed_m_s: float = 0.03
+    servo_resolution_tol_m: float = 1.3e-3
+    back_off_m: float = 0.03
 
 
 @dataclass
@@ -253,29 +265,168 @@ class Mission:
         self._end(ph, feasible=True, duration_s=vp.plan.duration, plan_wall_s=wall, branch=vp.plan.branch)
         return vp
 
-    def _execute(self, vp: VerifiedPlan) -> None:
-        frames = vp.frames
-        plan = vp.plan
-        dwell = next(p for p in plan.phases if p.name == "dwell")
-        t_mid = dwell.t_start + 0.5 * dwell.traj.duration
-        retract_start = dwell.t_end
-        ph = self._phase("insert", plan_duration_s=plan.duration)
+    def _play(
+        self, vp: VerifiedPlan, t_from: float = 0.0, t_to: float = float("inf"), split_at: float | None = None
+    ):
+        """Send the plan's servo frames with t in [t_from, t_to] at 50 Hz. When `split_at` is
+        given, the "insert" phase ends and "retract" starts there; the evaluation hook runs
+        at the middle of the dwell."""
+        frames, plan = vp.frames, vp.plan
+        dwell = next((p for p in plan.phases if p.name == "dwell"), None)
+        t_mid = None if dwell is None else dwell.t_start + 0.5 * dwell.traj.duration
         evaluated = False
         t_base = self.station.time()
-        for i, (t, q) in enumerate(zip(frames.t, frames.q_commanded, strict=True)):
-            if ph["name"] == "insert" and t >= retract_start:
+        ph = self.phases[-1]
+        sel = [i for i, t in enumerate(frames.t) if t_from - 1e-9 <= t <= t_to + 1e-9]
+        for k, i in enumerate(sel):
+            t, q = frames.t[i], frames.q_commanded[i]
+            if split_at is not None and ph["name"] == "insert" and t >= split_at:
                 self._end(ph)
                 ph = self._phase("retract")
             self.station.command_servos(q)
             self.station.command_base(0.0)
-            dt = (frames.t[i + 1] - t) if i + 1 < len(frames.t) else 0.3
+            dt = (frames.t[sel[k + 1]] - t) if k + 1 < len(sel) else 0.3
             self.station.wait(dt)
-            if not evaluated and t + dt >= t_mid:
+            if t_mid is not None and not evaluated and t + dt >= t_mid:
                 evaluated = True
                 if self.on_insert_depth is not None:
                     self.on_insert_depth(vp)
             if self.station.time() - t_base > plan.duration + 5.0:
                 raise MissionFailed("execution timed out")
+        return ph
+
+    def _execute(self, vp: VerifiedPlan) -> None:
+        plan = vp.plan
+        dwell = next(p for p in plan.phases if p.name == "dwell")
+        ph = self._phase("insert", plan_duration_s=plan.duration, approach="open-loop")
+        ph = self._play(vp, split_at=dwell.t_end)
+        self._end(ph)
+
+    def _back_off(self, q: np.ndarray) -> None:
+        """Withdraw along the tool's axis (model), then go home: never insert blind."""
+        p = self.kin.tool_point(q) - self.config.back_off_m * self.kin.tool_direction(q)
+        try:
+            q_back = self.kin.ik(p, float(self.kin.pitch(q)), q).q
+            self.station.command_servos(q_back)
+            self.station.wait(0.5)
+        except PlanningError:
+            pass
+        self.station.command_servos(self.params.home_q)
+        self.station.wait(0.5)
+
+    def _servo(self, vp: VerifiedPlan) -> np.ndarray:
+        """From the pre-insert pose, close the loop on the camera until the tool's axis
+        points at the hole; returns the configuration reached."""
+        c = self.config
+        ph = self._phase("servo", mode=c.servo_mode)
+        intr = self.params.camera.intrinsics
+        # where the peg appears says where the camera really is on the tool
+        tops = []
+        for _ in range(3):
+            self.station.wait(1.0 / 30.0)
+            top = peg_top(self.station.read_frame().color)
+            if top is not None:
+                tops.append(top)
+        X_EC = self.params.camera.X_EC.copy()
+        offset = np.zeros(3)
+        if tops:
+            offset = camera_offset_from_peg(
+                np.median(tops, axis=0), X_EC, intr, self.params.tool.peg_radius_m
+            )
+            X_EC[:3, 3] += X_EC[:3, :3] @ offset
+        servo = VisualServo(self.kin, X_EC, intr, self.params.velocity_limits(), c.servo_mode)
+        q = self.station.servo_echo()
+        lost = settled = since_best = 0
+        best = None
+        t0 = self.station.time()
+        # first hold the standoff, then close in along the hole's axis, still servoing, to
+        # a few millimetres from the mouth: only that last stretch is open-loop
+        standoff, closing = vp.plan.standoff_m, False
+        dt = 1.0 / 30.0
+        step = None
+        lo, hi = self.params.limits.lower, self.params.limits.upper
+        while self.station.time() - t0 < c.servo_timeout_s:
+            frame = self.station.read_frame()
+            det = self.detector.detect(frame.color)
+            hole = None
+            if det.found and frame.depth_m is not None:
+                hole = estimate_hole(det.target, frame.depth_m, intr)
+            if hole is None:
+                lost += 1
+                if lost >= c.servo_lost_frames:
+                    self._end(ph, converged=False, lost=True)
+                    self._back_off(q)
+                    raise MissionFailed("target lost during the final approach", frames_lost=lost)
+                self.station.wait(dt)
+                continue
+            lost = 0
+            step = servo.step(q, hole.p_C, hole.n_C, standoff)
+            lateral = float(np.hypot(step.position_error_m[1], step.position_error_m[2]))
+            if best is None or lateral < best[1]:
+                best, since_best = (self._servo_command(q), lateral), 0
+            else:
+                since_best += 1
+            settled = settled + 1 if step.converged else 0
+            # at the servos' resolution the loop may hop between two counts: keep the better
+            at_resolution = since_best >= c.servo_stall_frames and best[1] < c.servo_resolution_tol_m
+            if not closing and (settled >= c.servo_settled_frames or at_resolution):
+                closing, settled = True, 0
+            if closing and standoff > c.servo_final_standoff_m:
+                standoff = max(c.servo_final_standoff_m, standoff - c.servo_closing_speed_m_s * dt)
+                best, since_best, at_resolution = None, 0, False
+            elif closing and (settled >= c.servo_settled_frames or at_resolution):
+                q_final = self._servo_command(q) if not at_resolution else best[0]
+                if at_resolution:
+                    self.station.command_servos(q_final)
+                    self.station.wait(0.1)
+                self._end(
+                    ph,
+                    converged=True,
+                    at_resolution=at_resolution,
+                    position_error_m=step.position_error_m,
+                    angle_error_rad=step.angle_error_rad,
+                    image_error_px=step.image_error_px,
+                    camera_offset_m=offset,
+                    servo_s=self.station.time() - t0,
+                )
+                return q_final
+            q = np.clip(q + step.qd * dt, lo, hi)
+            self.station.command_servos(self._servo_command(q))
+            self.station.command_base(0.0)
+            self.station.wait(dt)
+        self._end(
+            ph,
+            converged=False,
+            position_error_m=None if step is None else step.position_error_m,
+            angle_error_rad=None if step is None else step.angle_error_rad,
+        )
+        self._back_off(q)
+        raise MissionFailed("visual servo did not converge", timeout_s=c.servo_timeout_s)
+
+    def _servo_command(self, q: np.ndarray) -> np.ndarray:
+        """The angles of the PCA9685 counts that put the tool nearest where q would, the
+        servos' sag included (what the plan's frames do for a whole plan)."""
+        quantizer = self.planner.quantizer
+        z = np.zeros((1, 4))
+        sag = quantizer.sag(q[None, :], z, z)
+        return quantizer.counts_to_q(quantizer.quantize(q[None, :], True, sag))[0]
+
+    def _execute_servo(self, vp: VerifiedPlan) -> None:
+        plan = vp.plan
+        ph = self._phase("approach", plan_duration_s=plan.phases[0].t_end)
+        self._play(vp, t_to=plan.phases[0].t_end)  # open-loop, to the standoff
+        self._end(ph)
+        q = self._servo(vp)
+        try:
+            line = self.planner.plan_line_from(
+                q, self.config.servo_final_standoff_m + plan.depth_m, plan.depth_m, self.params.home_q
+            )
+        except PlanningError as e:
+            self._back_off(q)
+            raise MissionFailed(f"plan infeasible: {e}") from None
+        ph = self._phase("insert", plan_duration_s=line.plan.duration, approach="servo")
+        dwell = next(p for p in line.plan.phases if p.name == "dwell")
+        ph = self._play(line, split_at=dwell.t_end)
         self._end(ph)
 
     def run(self) -> MissionResult:
@@ -294,7 +445,10 @@ class Mission:
                     break
                 m = self.last_measurement
             vp = self._plan(hole_B, axis_B)
-            self._execute(vp)
+            if self.config.approach == "servo":
+                self._execute_servo(vp)
+            else:
+                self._execute(vp)
             ph = self._phase("done")
             self._end(ph)
             self.station.stop()

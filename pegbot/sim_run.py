@@ -136,17 +136,7 @@ def run_sim_mission(
     if vis is not None:
         vis.StartRecording(set_transforms_while_recording=False)
     mission = Mission(station, params, log, config, planner, on_insert_depth=at_depth)
-    original_execute = mission._execute
-
-    def execute_with_contacts(vp):
-        station.check_contacts = True
-        station.contacts.clear()
-        try:
-            original_execute(vp)
-        finally:
-            station.check_contacts = False
-
-    mission._execute = execute_with_contacts
+    station.check_contacts = True  # any contact between the arm and the world is a collision
     result = mission.run()
     if vis is not None:
         vis.StopRecording()

@@ -291,6 +291,68 @@ class InsertionPlanner:
         hole = HoleTarget(request.hole.p_BH, d)
         return Plan(phases, hole, request.standoff_m, request.depth_m, branch, phi)
 
+    def plan_line_from(
+        self,
+        q0: np.ndarray,
+        length_m: float,
+        inside_m: float,
+        q_return: np.ndarray,
+        dwell_s: float = 0.3,
+        tool_speed_cap_m_s: float = 0.03,
+    ) -> Plan:
+        """Insert straight along the tool's own axis from configuration q0 (where a visual
+        servo left it): `length_m` in total, the last `inside_m` of it inside the hole at
+        the capped speed; dwell, retract the same way, return to q_return."""
+        q0 = np.asarray(q0, dtype=float)
+        p0 = self.kin.tool_point(q0)
+        d = self.kin.tool_direction(q0)
+        phi = float(self.kin.pitch(q0))
+        n = max(3, int(math.ceil(length_m / LINE_STEP_M)) + 1)
+        s = np.union1d(np.linspace(0.0, length_m, n), [length_m - inside_m])
+        pts = p0[None, :] + s[:, None] * d[None, :]
+        q, real, within, _ = self.kin.ik_batch(pts, np.full(len(s), phi), float(q0[0]))
+        b = int(
+            np.nanargmin(np.where(real[0], np.linalg.norm(np.nan_to_num(q[0], nan=1e9) - q0, axis=1), np.inf))
+        )
+        if not (real[:, b].all() and within[:, b].all()):
+            i = int(np.argmin(real[:, b] & within[:, b]))
+            raise InfeasiblePlanError(
+                f"the insertion along the tool's axis leaves the reach or the joint limits "
+                f"{s[i] * 1000:.1f} mm in",
+                constraint="reach" if not real[i, b] else "joint_limits",
+                phase="insert",
+            )
+        q_line = q[:, b]
+        q_line[0] = q0
+        if np.max(np.abs(np.diff(q_line, axis=0))) > MAX_JOINT_STEP_RAD:
+            raise InfeasiblePlanError(
+                "the insertion line crosses a singularity", constraint="joint_limits", phase="insert"
+            )
+        t = 0.0
+        phases = []
+        for name, traj, line, inside in (
+            (
+                "insert",
+                self._line_move(s, q_line, length_m - inside_m, length_m, tool_speed_cap_m_s, "insert"),
+                (p0, d),
+                (length_m - inside_m, length_m),
+            ),
+            ("dwell", PhaseTrajectory.hold(q_line[-1], dwell_s), None, None),
+            (
+                "retract",
+                self._line_move(
+                    length_m - s[::-1], q_line[::-1], 0.0, inside_m, tool_speed_cap_m_s, "retract"
+                ),
+                (p0 + length_m * d, -d),
+                (0.0, inside_m),
+            ),
+            ("return", self._joint_move(q_line[0], q_return, "return"), None, None),
+        ):
+            phases.append(PlanPhase(name, t, traj, line, inside))
+            t += traj.duration
+        hole = HoleTarget(p0 + (length_m - inside_m) * d, d)
+        return Plan(phases, hole, length_m - inside_m, inside_m, BRANCHES[b], phi)
+
     def plan(self, request: InsertionRequest) -> Plan:
         """The shortest feasible plan over the IK branches (and pitches, when free).
 

@@ -78,5 +78,21 @@ class VerifiedPlanner:
         frames = self.quantizer.frames(plan)
         return VerifiedPlan(plan, report, frames)
 
+    def plan_line_from(self, q0, length_m: float, inside_m: float, q_return) -> VerifiedPlan:
+        """A straight insertion along the tool's current axis (after a visual servo), verified
+        for limits and torques (the board's pose is the servo's, not modelled here)."""
+        plan = self.planner.plan_line_from(q0, length_m, inside_m, np.asarray(q_return, dtype=float))
+        report = self.verifier.verify(plan, check_collisions=False)
+        if not report.passed:
+            f = report.failures[0]
+            raise InfeasiblePlanError(
+                f"the insertion fails verification: {f.message}",
+                constraint=f.constraint,
+                phase=f.phase,
+                t=f.t,
+                excess=f.excess,
+            )
+        return VerifiedPlan(plan, report, self.quantizer.frames(plan))
+
     def to_json(self, vp: VerifiedPlan) -> dict:
         return plan_to_json(vp.plan, vp.report, vp.frames, self.dynamics, self.clearance_m)

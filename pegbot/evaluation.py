@@ -1,0 +1,224 @@
+"""Monte-Carlo evaluation: many randomized simulated missions, in parallel on a process
+pool or as Ray tasks. Episode i of seed S is always the same scenario. Units: m, rad, s.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, replace
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+from models.scenario import Scenario, TargetPlacement
+
+# The mission's documented range (README, issue 7)
+TARGET_X_M = (0.3, 2.0)
+LATERAL_M = (0.22, 0.28)
+HEIGHT_M = (0.12, 0.23)
+YAW_RAD = (-0.17, 0.17)
+
+
+@dataclass(frozen=True)
+class EvalSpec:
+    """What to evaluate: the base scenario, the calibration error sizes, the approach."""
+
+    episodes: int
+    seed: int = 0
+    base: Scenario = Scenario()
+    joint_offset_max_rad: float = 0.0
+    camera_offset_max_m: float = 0.0
+    approach: str = "servo"
+    servo_mode: str = "pbvs"
+
+
+def draw_scenario(spec: EvalSpec, i: int) -> Scenario:
+    """Episode i: the target over the documented range, lighting, noise and calibration
+    errors drawn uniformly (joint offsets up to +-joint_offset_max_rad, camera mount offsets
+    up to +-camera_offset_max_m per axis), from a generator seeded by (seed, i)."""
+    rng = np.random.default_rng([spec.seed, i])
+    b = spec.base
+    target = TargetPlacement(
+        x=float(rng.uniform(*TARGET_X_M)),
+        lateral=float(rng.uniform(*LATERAL_M)),
+        height=float(rng.uniform(*HEIGHT_M)),
+        yaw=float(rng.uniform(*YAW_RAD)),
+        present=b.target.present,
+    )
+    return replace(
+        b,
+        seed=int(rng.integers(0, 2**31 - 1)),
+        target=target,
+        light_intensity=float(rng.uniform(0.75, 1.25)),
+        pixel_noise=float(rng.uniform(0.0, 4.0)),
+        depth_noise_m=float(rng.uniform(0.0, 0.002)),
+        joint_offsets=tuple(float(x) for x in rng.uniform(-1, 1, 4) * spec.joint_offset_max_rad),
+        camera_offset=tuple(float(x) for x in rng.uniform(-1, 1, 3) * spec.camera_offset_max_m),
+    )
+
+
+_CACHE: dict = {}
+
+
+def run_episode(spec: EvalSpec, i: int) -> dict:
+    """One episode (in whatever process runs it): the mission on scenario i, judged."""
+    from models import load_robot_params
+    from pegbot.mission import MissionConfig
+    from pegbot.sim_run import run_sim_mission
+    from planning.verified import VerifiedPlanner
+
+    if "params" not in _CACHE:
+        _CACHE["params"] = load_robot_params()
+        _CACHE["planner"] = VerifiedPlanner(_CACHE["params"])
+    scenario = draw_scenario(spec, i)
+    config = MissionConfig(approach=spec.approach, servo_mode=spec.servo_mode)
+    r = run_sim_mission(_CACHE["params"], scenario, planner=_CACHE["planner"], config=config)
+    return {
+        "episode": i,
+        "success": r.success,
+        "reason": r.reason,
+        "hole_estimate_error_m": r.hole_estimate_error_m,
+        "insertion_error_m": r.insertion_error_m,
+        "joint_offset_max_abs_rad": float(np.max(np.abs(scenario.joint_offsets))),
+        "camera_offset_max_abs_m": float(np.max(np.abs(scenario.camera_offset))),
+        "sim_time_s": r.sim_time_s,
+        "wall_time_s": r.wall_time_s,
+    }
+
+
+def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95% Wilson score interval of a success rate k/n."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return (max(0.0, c - h), min(1.0, c + h))
+
+
+def _progress(total: int, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc="episodes", unit="ep", disable=not enabled)
+
+
+def run_pool(spec: EvalSpec, workers: int, progress: bool = True) -> list[dict]:
+    results = []
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+        futures = [pool.submit(run_episode, spec, i) for i in range(spec.episodes)]
+        with _progress(len(futures), progress) as bar:
+            for f in as_completed(futures):
+                results.append(f.result())
+                bar.update(1)
+    return sorted(results, key=lambda r: r["episode"])
+
+
+def run_ray(spec: EvalSpec, address: str | None, workers: int, progress: bool = True) -> list[dict]:
+    """Episodes as Ray tasks on the cluster at `address` (a local one when None)."""
+    try:
+        import ray
+    except ImportError:
+        raise RuntimeError("--ray needs the optional extra: pip install 'pegbot[ray]'") from None
+    kwargs = {"include_dashboard": False, "log_to_driver": False, "ignore_reinit_error": True}
+    if address:
+        ray.init(address=address, **kwargs)
+    else:
+        ray.init(num_cpus=workers, **kwargs)
+    try:
+        task = ray.remote(run_episode)
+        pending = [task.remote(spec, i) for i in range(spec.episodes)]
+        results = []
+        with _progress(len(pending), progress) as bar:
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                results.extend(ray.get(done))
+                bar.update(len(done))
+    finally:
+        ray.shutdown()
+    return sorted(results, key=lambda r: r["episode"])
+
+
+def summarize(spec: EvalSpec, results: list[dict], wall_time_s: float) -> dict:
+    k = sum(r["success"] for r in results)
+    n = len(results)
+    return {
+        "episodes": n,
+        "successes": k,
+        "success_rate": k / n if n else 0.0,
+        "ci95": list(wilson_interval(k, n)),
+        "failures": dict(Counter(r["reason"] for r in results if not r["success"])),
+        "errors_m": {
+            "hole_estimate": [
+                r["hole_estimate_error_m"] for r in results if r["hole_estimate_error_m"] is not None
+            ],
+            "insertion": [r["insertion_error_m"] for r in results if r["insertion_error_m"] is not None],
+        },
+        "wall_time_s": wall_time_s,
+        "approach": spec.approach,
+        "seed": spec.seed,
+        "joint_offset_max_rad": spec.joint_offset_max_rad,
+        "camera_offset_max_m": spec.camera_offset_max_m,
+        "episodes_detail": results,
+    }
+
+
+def evaluate(
+    spec: EvalSpec, workers: int = 2, ray_address: str | None | bool = False, progress: bool = True
+) -> dict:
+    """Run every episode; `ray_address` False: process pool; None or '': local Ray cluster."""
+    t0 = time.perf_counter()
+    if ray_address is False:
+        results = (
+            run_pool(spec, workers, progress)
+            if workers > 1
+            else [run_episode(spec, i) for i in range(spec.episodes)]
+        )
+    else:
+        results = run_ray(spec, ray_address or None, workers, progress)
+    return summarize(spec, results, time.perf_counter() - t0)
+
+
+def write_plots(summary: dict, out_dir: Path) -> list[Path]:
+    """Error histograms and success against the calibration error's size."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    eps = summary["episodes_detail"]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    for ax, key, title in zip(
+        axes, ("hole_estimate", "insertion"), ("hole estimate error", "insertion lateral error"), strict=True
+    ):
+        data = np.array(summary["errors_m"][key]) * 1000
+        ax.hist(data, bins=20, color="tab:blue")
+        ax.set_xlabel(f"{title} (mm)")
+        ax.set_ylabel("episodes")
+    fig.tight_layout()
+    p1 = out_dir / "errors.png"
+    fig.savefig(p1, dpi=100)
+    plt.close(fig)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    ok = np.array([e["success"] for e in eps])
+    for ax, key, scale, label in (
+        (axes[0], "joint_offset_max_abs_rad", 180 / np.pi, "largest joint offset (deg)"),
+        (axes[1], "camera_offset_max_abs_m", 1000, "largest camera offset (mm)"),
+    ):
+        x = np.array([e[key] for e in eps]) * scale
+        ax.scatter(x[ok], np.ones(ok.sum()), marker="|", color="tab:green", s=200, label="success")
+        ax.scatter(x[~ok], np.zeros((~ok).sum()), marker="|", color="tab:red", s=200, label="failure")
+        ax.set_yticks([0, 1], ["failed", "succeeded"])
+        ax.set_xlabel(label)
+    axes[0].legend(loc="center right")
+    fig.suptitle(f"{summary['approach']}: {summary['successes']}/{summary['episodes']} succeeded")
+    fig.tight_layout()
+    p2 = out_dir / "success_vs_calibration.png"
+    fig.savefig(p2, dpi=100)
+    plt.close(fig)
+    return [p1, p2]

@@ -1,0 +1,137 @@
+"""Eye-in-hand visual servoing for the final approach.
+
+The camera rides on the tool, so everything is expressed in the tool frame E, where the
+arm's joint errors do not enter: the hole seen by the camera (p_C, axis n_C) is carried
+into E through the camera mount X_EC (corrected for the mount offset that the peg's image
+reveals), and the goal is the hole's mouth on the tool's axis, `standoff` ahead of the
+tip, with the hole's axis along the tool's. Two control laws, selectable:
+
+- PBVS (position-based): the E-frame twist is lambda * (position error, axis error).
+- IBVS (image-based): the hole's image point (x, y) and its depth Z are driven to the
+  image of the goal point with the point interaction matrix L (the classic
+  v_C = -lambda L^+ (s - s*)); the axis is aligned as in PBVS (a 2.5-D scheme).
+
+Joint velocities come from the arm's Jacobian (damped least squares), within the servo
+speed limits. Units: m, rad, s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planning.kinematics import ArmKinematics
+
+DAMPING = 1e-6
+ROTATION_WEIGHT_M = 0.03  # a radian of axis error weighs like this many metres of position error
+
+
+@dataclass(frozen=True)
+class ServoGains:
+    """Gain (1/s), convergence thresholds (m, rad) and the share of the servo speed to use."""
+
+    gain: float = 8.0
+    lateral_tol_m: float = 1e-3  # about the tool motion of one PCA9685 count; half the clearance
+    axial_tol_m: float = 1e-3
+    angle_tol_rad: float = 0.02
+    speed_share: float = 0.5
+
+
+@dataclass
+class ServoStep:
+    """One control step: joint velocity (rad/s) and the errors it acts on."""
+
+    qd: np.ndarray
+    position_error_m: np.ndarray  # in E
+    angle_error_rad: float
+    image_error_px: float
+    converged: bool
+
+
+def interaction_matrix(x: float, y: float, Z: float) -> np.ndarray:
+    """Point interaction matrix (2 x 6), camera twist [v; w] -> (xdot, ydot), normalised coords."""
+    return np.array(
+        [
+            [-1.0 / Z, 0.0, x / Z, x * y, -(1.0 + x * x), y],
+            [0.0, -1.0 / Z, y / Z, 1.0 + y * y, -x * y, -x],
+        ]
+    )
+
+
+class VisualServo:
+    """PBVS or IBVS for the 4-joint arm, given the hole seen in the camera."""
+
+    def __init__(
+        self,
+        kin: ArmKinematics,
+        X_EC: np.ndarray,
+        intr,
+        speed_limits: np.ndarray,
+        mode: str = "pbvs",
+        gains: ServoGains | None = None,
+    ):
+        if mode not in ("pbvs", "ibvs"):
+            raise ValueError(f"visual servo mode must be 'pbvs' or 'ibvs', got {mode!r}")
+        self.kin, self.X_EC, self.intr, self.mode = kin, np.asarray(X_EC, float), intr, mode
+        self.gains = gains or ServoGains()
+        self.qd_max = self.gains.speed_share * np.asarray(speed_limits, float)
+
+    def _solve(self, J: np.ndarray, twist: np.ndarray) -> np.ndarray:
+        qd = J.T @ np.linalg.solve(J @ J.T + DAMPING * np.eye(J.shape[0]), twist)
+        scale = np.max(np.abs(qd) / self.qd_max)
+        return qd / scale if scale > 1.0 else qd
+
+    def goal_in_E(self, standoff_m: float) -> np.ndarray:
+        ox, oy = self.kin.p_ET
+        return np.array([ox + standoff_m, oy, 0.0])
+
+    def step(self, q: np.ndarray, p_C: np.ndarray, n_C: np.ndarray, standoff_m: float) -> ServoStep:
+        """Joint velocity that moves the tool toward the pre-insert pose seen in this frame."""
+        R_EC, p_EC = self.X_EC[:3, :3], self.X_EC[:3, 3]
+        p_E = R_EC @ p_C + p_EC
+        n_E = R_EC @ n_C
+        n_E /= np.linalg.norm(n_E)
+        goal = self.goal_in_E(standoff_m)
+        e_p = p_E - goal
+        axis_err = np.cross([1.0, 0.0, 0.0], n_E)
+        angle = float(np.arcsin(min(1.0, np.linalg.norm(axis_err))))
+        X_BE = self.kin.fk(q)
+        R_BE = X_BE[:3, :3]
+        J = self.kin.jacobian(q)  # [w; v] of the tool point in B
+        # the E-frame origin's linear velocity equals the tool point's when p_ET = 0;
+        # otherwise shift it: v_E = v_T - w x (R_BE p_ET)
+        r = R_BE @ np.array([*self.kin.p_ET, 0.0])
+        J_E = J.copy()
+        J_E[3:] -= np.cross(J[:3].T, r).T
+        goal_C = np.linalg.solve(self.X_EC, np.append(goal, 1.0))[:3]
+        s = p_C[:2] / p_C[2]
+        s_star = goal_C[:2] / goal_C[2]
+        image_err_px = float(np.hypot((s - s_star)[0] * self.intr.fx, (s - s_star)[1] * self.intr.fy))
+        lam = self.gains.gain
+        w_E = lam * axis_err
+        if self.mode == "pbvs":
+            v_E = lam * e_p
+        else:
+            L = interaction_matrix(s[0], s[1], p_C[2])
+            # depth row: the point's Z must reach the goal's (Zdot = -v_z + y Z w_x - x Z w_y)
+            Lz = np.array([0.0, 0.0, -1.0, s[1] * p_C[2], -s[0] * p_C[2], 0.0])
+            Lfull = np.vstack([L, Lz])
+            e = np.array([*(s - s_star), p_C[2] - goal_C[2]])
+            w_C = R_EC.T @ w_E
+            # the translational part solves the image and depth errors given the rotation
+            A, B = Lfull[:, :3], Lfull[:, 3:]
+            v_C = np.linalg.lstsq(A, -lam * e - B @ w_C, rcond=None)[0]
+            v_E = R_EC @ v_C - np.cross(w_E, p_EC)  # camera origin velocity -> E origin velocity
+        # The arm only points its tool radially: a sideways error can only be taken out by
+        # yawing, which also turns the axis; weigh position over angle so that it is.
+        W = np.array([ROTATION_WEIGHT_M] * 3 + [1.0] * 3)
+        twist_B = np.concatenate([R_BE @ w_E, R_BE @ v_E])
+        qd = self._solve(W[:, None] * J_E, W * twist_B)
+        g = self.gains
+        converged = bool(
+            abs(e_p[0]) < g.axial_tol_m
+            and np.hypot(e_p[1], e_p[2]) < g.lateral_tol_m
+            and angle < g.angle_tol_rad
+        )
+        return ServoStep(qd, e_p, angle, image_err_px, converged)
