@@ -48,6 +48,8 @@ def test_mission_succeeds_on_seeded_scenarios(params, planner, tmp_path):
             "align",
             "measure",
             "plan",
+            "approach",
+            "servo",
             "insert",
             "retract",
             "done",

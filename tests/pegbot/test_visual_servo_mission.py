@@ -1,0 +1,111 @@
+"""The visual-servo approach in the simulated mission."""
+
+import numpy as np
+import pytest
+
+from models.scenario import Scenario, TargetPlacement
+from pegbot.evaluation import EvalSpec, draw_scenario, evaluate, wilson_interval
+from pegbot.mission import Mission, MissionConfig
+from pegbot.runlog import RunLog
+from pegbot.sim_run import SimMissionStation, run_sim_mission
+from planning.verified import VerifiedPlanner
+
+JOINT_OFFSET_MAX_RAD = 0.035  # 2 deg
+CAMERA_OFFSET_MAX_M = 0.003
+
+
+@pytest.fixture(scope="module")
+def planner(params):
+    return VerifiedPlanner(params)
+
+
+class BlindAfterApproach(SimMissionStation):
+    """The camera goes blank once the arm is at the standoff (the target 'leaves the view')."""
+
+    def __init__(self, *a, **k):
+        super().__init__(*a, **k)
+        self.blind = False
+        self.commands = []
+
+    def read_frame(self):
+        frame = super().read_frame()
+        if self.blind:
+            frame.color = np.full_like(frame.color, 170)
+        return frame
+
+    def command_servos(self, q):
+        self.commands.append(np.array(q, dtype=float))
+        super().command_servos(q)
+
+
+@pytest.mark.slow
+def test_target_lost_mid_approach_backs_off_and_reports(params, planner):
+    scenario = Scenario(target=TargetPlacement(x=0.4, lateral=0.25, height=0.16))
+    station = BlindAfterApproach(params, scenario)
+    mission = Mission(station, params, RunLog(), MissionConfig(approach="servo"), planner)
+    original = mission._servo
+
+    def servo_blind(vp):
+        station.blind = True
+        return original(vp)
+
+    mission._servo = servo_blind
+    result = mission.run()
+    assert not result.success and result.reason == "target lost during the final approach"
+    tip = station.tool_tip_in_H()
+    assert tip[2] < -0.02  # backed off: the tip is well out of the hole
+    np.testing.assert_allclose(station.commands[-1], params.home_q, atol=0.02)
+    names = [p["name"] for p in result.phases]
+    assert "servo" in names and names.count("insert") == 0
+
+
+@pytest.mark.slow
+def test_servo_commands_stay_within_the_joint_limits(params, planner):
+    scenario = draw_scenario(EvalSpec(1, 11, Scenario(), JOINT_OFFSET_MAX_RAD, CAMERA_OFFSET_MAX_M), 0)
+    station = BlindAfterApproach(params, scenario)
+    result = Mission(station, params, RunLog(), MissionConfig(approach="servo"), planner).run()
+    q = np.array(station.commands)
+    assert np.all(q >= params.limits.lower - 1e-9) and np.all(q <= params.limits.upper + 1e-9)
+    assert result.reason != "target lost during the final approach"
+
+
+@pytest.mark.slow
+def test_servo_succeeds_where_look_then_move_fails(params, planner):
+    """Seeded scenarios with 2 deg joint offsets and 3 mm camera offsets (episodes of
+    `pegbot eval --seed 0 --joint-offset-max 0.035 --camera-offset-max 0.003`)."""
+    spec = EvalSpec(16, 0, Scenario(), JOINT_OFFSET_MAX_RAD, CAMERA_OFFSET_MAX_M)
+    open_fail, servo_ok = 0, 0
+    for i in SEEDED_EPISODES:
+        scenario = draw_scenario(spec, i)
+        ol = run_sim_mission(params, scenario, planner=planner, config=MissionConfig(approach="open-loop"))
+        vs = run_sim_mission(params, scenario, planner=planner, config=MissionConfig(approach="servo"))
+        open_fail += not ol.success
+        servo_ok += vs.success and not ol.success
+    assert open_fail == len(SEEDED_EPISODES)
+    assert servo_ok == len(SEEDED_EPISODES)
+
+
+SEEDED_EPISODES = (4, 7)
+
+
+def test_wilson_interval():
+    lo, hi = wilson_interval(95, 100)
+    assert lo == pytest.approx(0.888, abs=1e-3) and hi == pytest.approx(0.978, abs=1e-3)
+    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(10, 10)[1] == 1.0
+
+
+def test_episodes_are_reproducible():
+    spec = EvalSpec(3, 42, Scenario(), 0.03, 0.002)
+    assert draw_scenario(spec, 1) == draw_scenario(spec, 1)
+    assert draw_scenario(spec, 1) != draw_scenario(spec, 2)
+    s = draw_scenario(spec, 0)
+    assert max(abs(x) for x in s.joint_offsets) <= 0.03 and max(abs(x) for x in s.camera_offset) <= 0.002
+    assert 0.22 <= s.target.lateral <= 0.28
+
+
+@pytest.mark.slow
+def test_eval_on_a_local_ray_cluster(tmp_path):
+    pytest.importorskip("ray")
+    summary = evaluate(EvalSpec(2, 3, Scenario()), workers=2, ray_address=None, progress=False)
+    assert summary["episodes"] == 2
+    assert set(summary) >= {"successes", "success_rate", "ci95", "failures", "errors_m", "wall_time_s"}
