@@ -67,7 +67,7 @@ class MissionConfig:
     servo_stall_frames: int = 8  # no better frame for this long: settle on the best one seen
     servo_final_standoff_m: float = 0.004  # the servo closes in to here; the rest is open-loop
     servo_closing_speed_m_s: float = 0.03
-    servo_resolution_tol_m: float = 1.3e-3
+    servo_resolution_factor: float = 1.3  # settle on the best frame if it is this near the tolerances
     back_off_m: float = 0.03
 
 
@@ -361,14 +361,20 @@ class Mission:
                 continue
             lost = 0
             step = servo.step(q, hole.p_C, hole.n_C, standoff)
-            lateral = float(np.hypot(step.position_error_m[1], step.position_error_m[2]))
-            if best is None or lateral < best[1]:
-                best, since_best = (self._servo_command(q), lateral), 0
+            g = servo.gains
+            e = step.position_error_m
+            score = max(
+                float(np.hypot(e[1], e[2])) / g.lateral_tol_m,
+                abs(e[0]) / g.axial_tol_m,
+                step.angle_error_rad / g.angle_tol_rad,
+            )  # <= 1: within every tolerance
+            if best is None or score < best[1]:
+                best, since_best = (self._servo_command(q), score), 0
             else:
                 since_best += 1
             settled = settled + 1 if step.converged else 0
             # at the servos' resolution the loop may hop between two counts: keep the better
-            at_resolution = since_best >= c.servo_stall_frames and best[1] < c.servo_resolution_tol_m
+            at_resolution = since_best >= c.servo_stall_frames and best[1] < c.servo_resolution_factor
             if not closing and (settled >= c.servo_settled_frames or at_resolution):
                 closing, settled = True, 0
             if closing and standoff > c.servo_final_standoff_m:

@@ -65,28 +65,21 @@ class VerifiedPlanner:
             axis_miss_tol_m=axis_miss_tol_m,
         )
         plan = self.planner.plan(request)
-        report = self.verifier.verify(plan, check_collisions=check_collisions)
-        if not report.passed:
-            f = report.failures[0]
-            raise InfeasiblePlanError(
-                f"the plan fails verification: {f.message}",
-                constraint=f.constraint,
-                phase=f.phase,
-                t=f.t,
-                excess=f.excess,
-            )
-        frames = self.quantizer.frames(plan)
-        return VerifiedPlan(plan, report, frames)
+        return self._verified(plan, check_collisions)
 
     def plan_line_from(self, q0, length_m: float, inside_m: float, q_return) -> VerifiedPlan:
         """A straight insertion along the tool's current axis (after a visual servo), verified
         for limits and torques (the board's pose is the servo's, not modelled here)."""
         plan = self.planner.plan_line_from(q0, length_m, inside_m, np.asarray(q_return, dtype=float))
-        report = self.verifier.verify(plan, check_collisions=False)
+        return self._verified(plan, check_collisions=False)
+
+    def _verified(self, plan: Plan, check_collisions: bool) -> VerifiedPlan:
+        """Verify `plan` (raising InfeasiblePlanError with the first failure) and sample it."""
+        report = self.verifier.verify(plan, check_collisions=check_collisions)
         if not report.passed:
             f = report.failures[0]
             raise InfeasiblePlanError(
-                f"the insertion fails verification: {f.message}",
+                f"the plan fails verification: {f.message}",
                 constraint=f.constraint,
                 phase=f.phase,
                 t=f.t,

@@ -3,11 +3,12 @@
 import os
 import shutil
 import subprocess
-import sys
 
 import cv2
 import numpy as np
 import pytest
+
+from tests.conftest import DEMO_PLAN_ARGS, run_pegbot
 
 MIN_CAR_PIXELS = 2000  # the blue chassis, seen from the preview's camera at 800x600
 
@@ -56,27 +57,7 @@ def car_pixels(image):
 @pytest.mark.slow
 def test_plan_preview_draws_the_robot(tmp_path):
     html = tmp_path / "preview.html"
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pegbot",
-            "plan",
-            "--hole",
-            "0",
-            "-0.25",
-            "0.05",
-            "--axis",
-            "0",
-            "-1",
-            "0",
-            "--html",
-            str(html),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    r = run_pegbot(*DEMO_PLAN_ARGS, "--html", str(html), timeout=300)
     assert r.returncode == 0, r.stderr
     text = html.read_text()
     assert "<html" in text.lower() and len(text) > 100_000

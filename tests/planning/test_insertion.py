@@ -3,8 +3,6 @@
 import dataclasses
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -15,6 +13,7 @@ from planning.plan_io import load_plan
 from planning.servo_frames import ServoQuantizer
 from planning.trajectories import PhaseTrajectory
 from planning.verified import VerifiedPlanner
+from tests.conftest import DEMO_PLAN_ARGS, run_pegbot
 
 DEVIATION_TOL_M = 1e-4
 N_RANDOM_HOLES = 12
@@ -147,28 +146,13 @@ def test_quantisation(verified, params):
 def test_plan_command_json_and_file(tmp_path):
     out = tmp_path / "plan.json"
     plot = tmp_path / "plan.png"
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pegbot",
-            "plan",
-            "--hole",
-            "0",
-            "-0.25",
-            "0.05",
-            "--axis",
-            "0",
-            "-1",
-            "0",
-            "--json",
-            "--out",
-            str(out),
-            "--plot",
-            str(plot),
-        ],
-        capture_output=True,
-        text=True,
+    r = run_pegbot(
+        *DEMO_PLAN_ARGS,
+        "--json",
+        "--out",
+        str(out),
+        "--plot",
+        str(plot),
         timeout=300,
     )
     assert r.returncode == 0, r.stderr
@@ -194,26 +178,7 @@ def test_plan_command_json_and_file(tmp_path):
 
 
 def test_plan_command_infeasible_exit_3():
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pegbot",
-            "plan",
-            "--hole",
-            "0.1",
-            "-0.25",
-            "0.05",
-            "--axis",
-            "0",
-            "-1",
-            "0",
-            "--json",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    r = run_pegbot("plan", "--hole", "0.1", "-0.25", "0.05", "--axis", "0", "-1", "0", "--json", timeout=300)
     assert r.returncode == 3
     data = json.loads(r.stdout)
     assert data["error"] == "infeasible" and data["constraint"] == "axis"

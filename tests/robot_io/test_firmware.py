@@ -13,6 +13,7 @@ from robot_io.drivers import Uno
 from robot_io.emulator import Emulator, wait_for
 from robot_io.exceptions import DeviceRejectedError
 from robot_io.serial_link import SerialLink
+from tests.conftest import DEMO_PLAN_ARGS, run_pegbot
 
 FUZZ_LINES = 10_000
 WATCHDOG_S = 0.5
@@ -163,27 +164,7 @@ def test_watchdog_stops_the_motors_500_ms_after_the_host_goes_silent(uno, emu):
 def test_device_lost_mid_plan_is_a_clear_error(params, tmp_path):
     _toolchain()
     plan = tmp_path / "plan.json"
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pegbot",
-            "plan",
-            "--hole",
-            "0",
-            "-0.25",
-            "0.05",
-            "--axis",
-            "0",
-            "-1",
-            "0",
-            "--out",
-            str(plan),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    r = run_pegbot(*DEMO_PLAN_ARGS, "--out", str(plan), timeout=300)
     assert r.returncode == 0, r.stderr
     emu = Emulator(realtime=True)
     n0 = len(emu.events("SERVO"))
@@ -202,23 +183,13 @@ def test_device_lost_mid_plan_is_a_clear_error(params, tmp_path):
 
 
 def test_ping_command(emu):
-    r = subprocess.run(
-        [sys.executable, "-m", "pegbot", "ping", "--port", emu.pty, "--json"],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    r = run_pegbot("ping", "--port", emu.pty, "--json", timeout=60)
     assert r.returncode == 0, r.stderr
     import json
 
     data = json.loads(r.stdout)
     assert data["firmware"] == "pegbot-fw" and data["protocol"] == 1 and "watchdog_tripped" in data["status"]
-    r = subprocess.run(
-        [sys.executable, "-m", "pegbot", "ping", "--port", "/dev/pegbot-none"],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    r = run_pegbot("ping", "--port", "/dev/pegbot-none", timeout=60)
     assert r.returncode == 4 and "ports on this machine" in r.stderr
 
 
@@ -256,23 +227,16 @@ def test_run_on_the_emulated_board_stops_the_car_when_nothing_is_found(emu, tmp_
     cv2.imwrite(str(cam / "0001.png"), np.full((480, 640, 3), 180, np.uint8))
     log = tmp_path / "run.jsonl"
     n0 = len(emu.events("MOTOR"))
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pegbot",
-            "run",
-            "--port",
-            emu.pty,
-            "--camera",
-            str(cam),
-            "--log",
-            str(log),
-            "--search-timeout",
-            "1.0",
-        ],
-        capture_output=True,
-        text=True,
+    r = run_pegbot(
+        "run",
+        "--port",
+        emu.pty,
+        "--camera",
+        str(cam),
+        "--log",
+        str(log),
+        "--search-timeout",
+        "1.0",
         timeout=120,
     )
     assert r.returncode == 0, r.stderr
