@@ -390,9 +390,11 @@ def cmd_sim(args) -> int:
     if args.seed is not None:
         scenario = scenario.with_changes(seed=args.seed)
     meshcat = None
-    if args.html:
+    if args.html or args.live:
         meshcat = shared_meshcat()
         meshcat.Delete()
+    if args.live:
+        print(f"pegbot sim: live view at {meshcat.web_url()}", file=sys.stderr, flush=True)
     report = run_sim_mission(params, scenario, log_path=args.log, meshcat=meshcat)
     if args.html:
         look_at_run(meshcat, scenario.p_WH())
@@ -437,6 +439,7 @@ def _register_sim(sub, common) -> None:
     p.add_argument(
         "--log", metavar="RUN.jsonl", help="write the run log (JSON lines, SI units) as the run goes"
     )
+    p.add_argument("--live", action="store_true", help="show the run live in Meshcat (prints its URL)")
     p.set_defaults(func=cmd_sim)
 
 
