@@ -38,14 +38,19 @@ class FrameSource(Protocol):
     def close(self) -> None: ...
 
 
+def _imread(path: Path, flags: int, what: str) -> np.ndarray:
+    if not path.is_file():
+        raise ImageReadError(path, "no such file")
+    img = cv2.imread(str(path), flags)
+    if img is None:
+        raise ImageReadError(path, f"not a readable {what}")
+    return img
+
+
 def read_color(path: Path | str) -> np.ndarray:
     """A PNG/JPEG (grey or colour) as 8-bit BGR."""
     path = Path(path)
-    if not path.is_file():
-        raise ImageReadError(path, "no such file")
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise ImageReadError(path, "not a readable PNG or JPEG image")
+    img = _imread(path, cv2.IMREAD_UNCHANGED, "PNG or JPEG image")
     if img.dtype == np.uint16:
         img = (img / 257).astype(np.uint8)
     if img.ndim == 2:
@@ -60,11 +65,7 @@ def read_depth(
 ) -> np.ndarray:
     """A 16-bit depth PNG (counts of `unit_m`, 0 = invalid) as metres; `shape` (H, W) checked."""
     path = Path(path)
-    if not path.is_file():
-        raise ImageReadError(path, "no such file")
-    img = cv2.imread(str(path), cv2.IMREAD_ANYDEPTH)
-    if img is None:
-        raise ImageReadError(path, "not a readable depth PNG")
+    img = _imread(path, cv2.IMREAD_ANYDEPTH, "depth PNG")
     if img.dtype != np.uint16 or img.ndim != 2:
         raise ImageReadError(
             path, f"depth must be a single-channel 16-bit PNG in mm, got {img.dtype} {img.shape}"
