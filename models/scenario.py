@@ -19,6 +19,20 @@ from models.toml_table import Table, read_toml
 BASE_HEIGHT_M = 0.10  # the arm's base frame B above the floor (SPEC.md)
 
 
+def hole_frame(p: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """Pose (4x4) of a hole frame H at p: z_H along the axis (into the hole), x_H horizontal
+    (x of the parent frame for a vertical axis)."""
+    z = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    x = np.cross([0.0, 0.0, 1.0], z)
+    if np.linalg.norm(x) < 1e-9:
+        x = np.array([1.0, 0.0, 0.0])
+    x /= np.linalg.norm(x)
+    X = np.eye(4)
+    X[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    X[:3, 3] = p
+    return X
+
+
 @dataclass(frozen=True)
 class TargetPlacement:
     """The hole: x (m along the path from the yaw axis at the start), lateral (m to the
@@ -58,13 +72,7 @@ class Scenario:
 
     def X_WH(self) -> np.ndarray:
         """Pose (4x4) of the hole frame H in W: z_H along the axis, x_H horizontal."""
-        z = self.axis_W()
-        x = np.cross([0.0, 0.0, 1.0], z)
-        x /= np.linalg.norm(x)
-        X = np.eye(4)
-        X[:3, :3] = np.column_stack([x, np.cross(z, x), z])
-        X[:3, 3] = self.p_WH()
-        return X
+        return hole_frame(self.p_WH(), self.axis_W())
 
     def with_changes(self, **changes) -> Scenario:
         from dataclasses import replace
@@ -151,6 +159,7 @@ __all__ = [
     "ParameterError",
     "Scenario",
     "TargetPlacement",
+    "hole_frame",
     "load_scenario",
     "scenario_from_dict",
     "scenario_to_toml",

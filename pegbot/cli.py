@@ -511,13 +511,9 @@ def cmd_execute(args) -> int:
         return EXIT_UNREACHABLE
     if args.dry_run:
         mapper = ServoMapper(params)
-        order = [c.channel for c in params.calibrations]
         t, q = servo_frames(samples)
         for k, (ti, qi) in enumerate(zip(t, q, strict=True)):
-            f = mapper.frame(qi)
-            pulses = [0] * 4
-            for j, ch in enumerate(order):
-                pulses[ch] = int(f.pulse_us[j])
+            pulses = mapper.frame(qi).channel_pulse_us
             print(f"{ti:8.3f} s  " + encode(k % 65536 + 1, "S", *pulses).decode().strip())
         print(f"{len(t)} frames at 50 Hz over {samples.t[-1]:.3f} s (dry run: nothing sent)")
         return EXIT_OK

@@ -47,7 +47,6 @@ class Target:
     radii_px: tuple[float, float, float]
     confidence: float
     ellipses: list = field(default_factory=list)
-    ring_edges_px: list = field(default_factory=list)  # (inner, outer) radius per ring
 
     def to_json(self) -> dict:
         return {"uv": self.uv.tolist(), "radii_px": list(self.radii_px), "confidence": self.confidence}
@@ -229,7 +228,7 @@ class TargetDetector:
             confidence = float(np.clip(coverage, 0, 1) * np.clip(contrast / (3 * p.min_contrast_grey), 0, 1))
             ring_radii = tuple(float(0.5 * (s + e)) for s, e in rings)
             # ring radii from the fitted edges when both edges of a ring were fitted
-            best = Target(new_centre, ring_radii, confidence, [f[0] for f in fits], [tuple(r) for r in rings])
+            best = Target(new_centre, ring_radii, confidence, [f[0] for f in fits])
             if np.hypot(*(new_centre - centre)) < RECENTRE_PX:
                 break
             centre = new_centre

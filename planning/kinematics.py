@@ -141,18 +141,6 @@ class ArmKinematics:
         return J
 
     # ----------------------------------------------------------------- inverse
-    def fit_to_limits(self, q: np.ndarray) -> np.ndarray:
-        """Each angle moved by a multiple of 2 pi into its joint range where possible."""
-        t = np.mod(np.asarray(q, dtype=float) + math.pi, _TWO_PI) - math.pi
-        lo = self.limits.lower - LIMIT_TOL_RAD
-        hi = self.limits.upper + LIMIT_TOL_RAD
-        best = t
-        for shift in (_TWO_PI, -_TWO_PI):
-            alt = t + shift
-            take = (alt >= lo) & (alt <= hi) & ~((best >= lo) & (best <= hi))
-            best = np.where(take, alt, best)
-        return best
-
     def ik_batch(self, p_BT: np.ndarray, phi: np.ndarray, yaw_on_axis: float = 0.0):
         """Every branch for many targets at once.
 

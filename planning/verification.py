@@ -9,13 +9,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
 from models import RobotParams
 from models.board import BoardSpec, add_board, load_board
-from models.plant import add_arm, exclude_arm_self_collisions
+from models.plant import X_from_matrix, add_arm, exclude_arm_self_collisions
+from models.scenario import hole_frame
 from planning.dynamics import ArmDynamics
 from planning.insertion import HoleTarget, Plan
 from planning.kinematics import ArmKinematics
@@ -28,13 +29,7 @@ LIMIT_TOL = 1e-9
 
 def X_BH_of(hole: HoleTarget) -> RigidTransform:
     """Pose of the hole frame H in B: z_H along the axis, x_H horizontal."""
-    z = hole.axis_B / np.linalg.norm(hole.axis_B)
-    x = np.cross([0.0, 0.0, 1.0], z)
-    if np.linalg.norm(x) < 1e-9:
-        x = np.array([1.0, 0.0, 0.0])
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    return RigidTransform(RotationMatrix(np.column_stack([x, y, z])), hole.p_BH)
+    return X_from_matrix(hole_frame(hole.p_BH, hole.axis_B))
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ class ServoFrame:
     pulse_us: np.ndarray
     counts: np.ndarray
     q_quantised: np.ndarray
+    channel_pulse_us: tuple[int, int, int, int]  # what the S line carries: channels 0..3 in order
 
 
 class ServoMapper:
@@ -44,7 +45,10 @@ class ServoMapper:
         q_quant = np.array(
             [c.pulse_us_to_joint(self.pca.counts_to_pulse(counts[j]) * 1e6) for j, c in enumerate(self.cals)]
         )
-        return ServoFrame(q, qc, us, counts, q_quant)
+        pulses = [0] * 4
+        for j, cal in enumerate(self.cals):
+            pulses[cal.channel] = int(us[j])
+        return ServoFrame(q, qc, us, counts, q_quant, tuple(pulses))
 
 
 class Uno:
@@ -74,10 +78,7 @@ class Uno:
     def set_servos(self, q: np.ndarray) -> ServoFrame:
         """Clamp to the joint limits and send the four pulse widths in one line."""
         frame = self.mapper.frame(q)
-        pulses = [0] * 4  # the line carries channels 0..3 in order
-        for j, cal in enumerate(self.mapper.cals):
-            pulses[cal.channel] = int(frame.pulse_us[j])
-        self.link.command("S", *pulses)
+        self.link.command("S", *frame.channel_pulse_us)
         self.last_frame = frame
         return frame
 
