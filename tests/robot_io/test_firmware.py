@@ -17,6 +17,8 @@ from tests.conftest import DEMO_PLAN_ARGS, run_pegbot
 
 FUZZ_LINES = 10_000
 WATCHDOG_S = 0.5
+# millis() advances in 1.024 ms ticks and skips one now and then: the watchdog's resolution
+MILLIS_QUANTUM_US = 2048
 
 
 def _toolchain():
@@ -154,7 +156,7 @@ def test_watchdog_stops_the_motors_500_ms_after_the_host_goes_silent(uno, emu):
     time.sleep(0.9)  # silence
     stops = [t for t, _, f in emu.events("MOTOR") if t > t_cmd and int(f[0]) == 0 and int(f[3]) == 0]
     assert stops, "the motors never stopped"
-    assert WATCHDOG_S * 1e6 <= stops[0] - t_cmd <= WATCHDOG_S * 1e6 + 50_000
+    assert WATCHDOG_S * 1e6 - MILLIS_QUANTUM_US <= stops[0] - t_cmd <= WATCHDOG_S * 1e6 + 50_000
     assert uno.status()["watchdog_tripped"] is True
     # the servos hold: the watchdog writes nothing to the PCA9685
     assert not [t for t, _, _ in emu.events("PCA") if stops[0] - 1000 <= t <= stops[0] + 300_000]
