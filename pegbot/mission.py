@@ -17,7 +17,7 @@ import numpy as np
 from models import RobotParams
 from pegbot.runlog import RunLog
 from perception.geometry import estimate_hole, to_base
-from perception.peg import camera_offset_from_peg, peg_top
+from perception.peg import camera_offset_from_peg, observe_peg
 from perception.target import Detection, TargetDetector
 from planning.base_control import BaseController, along_path_offset
 from planning.exceptions import PlanningError
@@ -320,20 +320,20 @@ class Mission:
         c = self.config
         ph = self._phase("servo", mode=c.servo_mode)
         intr = self.params.camera.intrinsics
-        # where the peg appears says where the camera really is on the tool
-        tops = []
+        # where the peg appears (and how far its surface is) says where the camera really is
+        # on the tool
+        offsets = []
         for _ in range(3):
             self.station.wait(1.0 / 30.0)
-            top = peg_top(self.station.read_frame().color)
-            if top is not None:
-                tops.append(top)
+            frame = self.station.read_frame()
+            view = observe_peg(frame.color, frame.depth_m, intr)
+            if view is not None:
+                offsets.append(
+                    camera_offset_from_peg(view, self.params.camera.X_EC, intr, self.params.tool.peg_radius_m)
+                )
         X_EC = self.params.camera.X_EC.copy()
-        offset = np.zeros(3)
-        if tops:
-            offset = camera_offset_from_peg(
-                np.median(tops, axis=0), X_EC, intr, self.params.tool.peg_radius_m
-            )
-            X_EC[:3, 3] += X_EC[:3, :3] @ offset
+        offset = np.median(offsets, axis=0) if offsets else np.zeros(3)
+        X_EC[:3, 3] += X_EC[:3, :3] @ offset
         servo = VisualServo(self.kin, X_EC, intr, self.params.velocity_limits(), c.servo_mode)
         q = self.station.servo_echo()
         lost = settled = since_best = 0

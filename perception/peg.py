@@ -3,13 +3,20 @@ falls says where the camera really sits relative to the tool."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
+
+from perception.geometry import back_project
 
 # The peg's colour in HSV (OpenCV: H 0-180): brass. Paint a real peg so, or change these.
 PEG_HSV_LOW = (10, 90, 60)
 PEG_HSV_HIGH = (35, 255, 255)
 MIN_PEG_PIXELS = 150
+MIN_DEPTH_POINTS = 100  # fewer peg points with depth than this: the image alone
+FIT_ITERATIONS = 10
+TRIM_M = 0.0015  # depth points this far off the fitted surface are dropped (m)
 
 
 def peg_mask(color: np.ndarray, low=PEG_HSV_LOW, high=PEG_HSV_HIGH) -> np.ndarray:
@@ -18,9 +25,7 @@ def peg_mask(color: np.ndarray, low=PEG_HSV_LOW, high=PEG_HSV_HIGH) -> np.ndarra
     return cv2.inRange(hsv, np.array(low, np.uint8), np.array(high, np.uint8))
 
 
-def peg_top(color: np.ndarray, low=PEG_HSV_LOW, high=PEG_HSV_HIGH) -> np.ndarray | None:
-    """Image point (u, v) px of the top of the peg's silhouette (the far end's upper edge, in
-    the default mount): the mean column of its first rows; None when not in view."""
+def _peg_component(color: np.ndarray, low, high) -> np.ndarray | None:
     mask = peg_mask(color, low, high)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(mask)
     if n <= 1:
@@ -28,10 +33,46 @@ def peg_top(color: np.ndarray, low=PEG_HSV_LOW, high=PEG_HSV_HIGH) -> np.ndarray
     k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
     if stats[k, cv2.CC_STAT_AREA] < MIN_PEG_PIXELS:
         return None
-    ys, xs = np.nonzero(labels == k)
+    return labels == k
+
+
+def peg_top(color: np.ndarray, low=PEG_HSV_LOW, high=PEG_HSV_HIGH) -> np.ndarray | None:
+    """Image point (u, v) px of the top of the peg's silhouette (the tip's upper rim, in the
+    default mount): the mean column of its first row, and the row half a pixel up (a pixel
+    is the peg's when its centre is, so the rim lies within the pixel above the first row's
+    centre); None when the peg is not in view."""
+    peg = _peg_component(color, low, high)
+    if peg is None:
+        return None
+    ys, xs = np.nonzero(peg)
     top = ys.min()
-    rows = ys <= top + 1
-    return np.array([float(xs[rows].mean()), float(top)])
+    return np.array([float(xs[ys == top].mean()), float(top) - 0.5])
+
+
+@dataclass(frozen=True)
+class PegView:
+    """The peg in one frame: its silhouette's top (u, v) px and its surface points in C (m),
+    from the depth image (empty without depth)."""
+
+    top_uv: np.ndarray
+    points_C: np.ndarray
+
+
+def observe_peg(color: np.ndarray, depth_m: np.ndarray | None, intr, low=PEG_HSV_LOW, high=PEG_HSV_HIGH):
+    """The peg's silhouette top and, where the depth image has a return, its surface points;
+    None when the peg is not in view."""
+    peg = _peg_component(color, low, high)
+    if peg is None:
+        return None
+    ys, xs = np.nonzero(peg)
+    top = ys.min()
+    top_uv = np.array([float(xs[ys == top].mean()), float(top) - 0.5])
+    points = np.zeros((0, 3))
+    if depth_m is not None:
+        z = depth_m[ys, xs]
+        ok = z > 0
+        points = back_project(xs[ok], ys[ok], z[ok], intr)
+    return PegView(top_uv, points)
 
 
 def predicted_peg_top(
@@ -51,11 +92,59 @@ def predicted_peg_top(
     return np.array([u[i], v[i]]), float(pts_C[i, 2])
 
 
-def camera_offset_from_peg(
-    measured_uv: np.ndarray, X_EC: np.ndarray, intr, peg_radius_m: float
-) -> np.ndarray:
-    """The camera mount's offset (x, y in C, m) that explains where the peg is seen: a point
-    fixed on the tool appears shifted by -offset * f / Z."""
-    uv, z = predicted_peg_top(X_EC, intr, peg_radius_m)
-    d = np.asarray(measured_uv, dtype=float) - uv
-    return np.array([-d[0] * z / intr.fx, -d[1] * z / intr.fy, 0.0])
+def _shifted(X_EC: np.ndarray, offset_C: np.ndarray) -> np.ndarray:
+    X = X_EC.copy()
+    X[:3, 3] += X_EC[:3, :3] @ offset_C
+    return X
+
+
+def _axis_offset_from_depth(points_C: np.ndarray, X_EC: np.ndarray, peg_radius_m: float, p_ET) -> np.ndarray:
+    """The camera offset's part across the peg's axis (in C, m) that puts the measured
+    surface points on the model's cylinder: a circle fit of known radius in the plane
+    across the axis, trimmed of points off the surface."""
+    R_EC, p_EC = X_EC[:3, :3], X_EC[:3, 3]
+    a = R_EC.T @ np.array([1.0, 0.0, 0.0])  # the peg's axis in C
+    b1 = np.cross(a, [0.0, 0.0, 1.0])
+    b1 /= np.linalg.norm(b1)
+    b2 = np.cross(a, b1)
+    B = np.stack([b1, b2])  # (2, 3): coordinates across the axis
+    axis_C = R_EC.T @ (np.array([p_ET[0], p_ET[1], 0.0]) - p_EC)  # a point on the model's axis
+    c0 = B @ axis_C
+    Q = points_C @ B.T
+    c = c0.copy()
+    keep = np.ones(len(Q), bool)
+    for _ in range(FIT_ITERATIONS):
+        d = Q - c
+        rho = np.linalg.norm(d, axis=1)
+        res = rho - peg_radius_m
+        keep = np.abs(res) < max(TRIM_M, 3 * float(np.std(res[keep])) if keep.sum() > 3 else TRIM_M)
+        J = -d[keep] / np.maximum(rho[keep], 1e-9)[:, None]  # d res / d c
+        c = c - np.linalg.lstsq(J, res[keep], rcond=None)[0]
+    # the measured peg is the model's shifted by -offset: c = c0 - B offset
+    return B.T @ (c0 - c)
+
+
+def camera_offset_from_peg(view, X_EC: np.ndarray, intr, peg_radius_m: float, p_ET=(0.0, 0.0)) -> np.ndarray:
+    """The camera mount's offset (in C, m) that explains how the peg is seen.
+
+    `view` is a PegView (or just the silhouette's top (u, v) px). With depth, the surface
+    points give the offset across the peg's axis and the silhouette's top (the tip's rim)
+    its part along the axis: all three components. Without depth, the top alone gives the
+    (x, y) offset, taken as a shift across the optical axis (a point fixed on the tool
+    appears shifted by -offset * f / Z)."""
+    if not isinstance(view, PegView):
+        view = PegView(np.asarray(view, dtype=float), np.zeros((0, 3)))
+    if len(view.points_C) < MIN_DEPTH_POINTS:
+        uv, z = predicted_peg_top(X_EC, intr, peg_radius_m, p_ET)
+        d = view.top_uv - uv
+        return np.array([-d[0] * z / intr.fx, -d[1] * z / intr.fy, 0.0])
+    across = _axis_offset_from_depth(view.points_C, X_EC, peg_radius_m, p_ET)
+    a = X_EC[:3, :3].T @ np.array([1.0, 0.0, 0.0])
+    lam = 0.0
+    h = 1e-4
+    for _ in range(3):  # Gauss-Newton on the shift along the axis, against the silhouette's top
+        uv0, _ = predicted_peg_top(_shifted(X_EC, across + lam * a), intr, peg_radius_m, p_ET)
+        uv1, _ = predicted_peg_top(_shifted(X_EC, across + (lam + h) * a), intr, peg_radius_m, p_ET)
+        g = (uv1 - uv0) / h
+        lam += float(g @ (view.top_uv - uv0) / (g @ g))
+    return across + lam * a
