@@ -23,7 +23,7 @@ from planning.base_control import BaseController, along_path_offset
 from planning.exceptions import PlanningError
 from planning.kinematics import ArmKinematics
 from planning.verified import VerifiedPlan, VerifiedPlanner
-from planning.visual_servo import VisualServo
+from planning.visual_servo import VisualServo, learned_insertion_line
 
 
 class MissionStation(Protocol):
@@ -314,9 +314,10 @@ class Mission:
         self.station.command_servos(self.params.home_q)
         self.station.wait(0.5)
 
-    def _servo(self, vp: VerifiedPlan) -> np.ndarray:
+    def _servo(self, vp: VerifiedPlan) -> tuple[np.ndarray, list]:
         """From the pre-insert pose, close the loop on the camera until the tool's axis
-        points at the hole; returns the configuration reached."""
+        points at the hole; returns the configuration the servos hold (rad) and the samples
+        (configuration held, hole seen in E) taken while closing in."""
         c = self.config
         ph = self._phase("servo", mode=c.servo_mode)
         intr = self.params.camera.intrinsics
@@ -336,8 +337,10 @@ class Mission:
         X_EC[:3, 3] += X_EC[:3, :3] @ offset
         servo = VisualServo(self.kin, X_EC, intr, self.params.velocity_limits(), c.servo_mode)
         q = self.station.servo_echo()
+        q_held = q.copy()  # what the servos hold: the last command, less its sag lead
         lost = settled = since_best = 0
         best = None
+        samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         t0 = self.station.time()
         # first hold the standoff, then close in along the hole's axis, still servoing, to
         # a few millimetres from the mouth: only that last stretch is open-loop
@@ -361,6 +364,8 @@ class Mission:
                 continue
             lost = 0
             step = servo.step(q, hole.p_C, hole.n_C, standoff)
+            if closing:
+                samples.append((q_held, step.p_E, step.n_E))
             g = servo.gains
             e = step.position_error_m
             score = max(
@@ -368,23 +373,23 @@ class Mission:
                 abs(e[0]) / g.axial_tol_m,
                 step.angle_error_rad / g.angle_tol_rad,
             )  # <= 1: within every tolerance
-            if best is None or score < best[1]:
-                best, since_best = (self._servo_command(q), score), 0
+            if best is None or score < best[2]:
+                best, since_best = (*self._servo_command(q), score), 0
             else:
                 since_best += 1
             settled = settled + 1 if step.converged else 0
             # at the servos' resolution the loop may hop between two counts: keep the better
-            at_resolution = since_best >= c.servo_stall_frames and best[1] < c.servo_resolution_factor
+            at_resolution = since_best >= c.servo_stall_frames and best[2] < c.servo_resolution_factor
             if not closing and (settled >= c.servo_settled_frames or at_resolution):
                 closing, settled = True, 0
             if closing and standoff > c.servo_final_standoff_m:
                 standoff = max(c.servo_final_standoff_m, standoff - c.servo_closing_speed_m_s * dt)
                 best, since_best, at_resolution = None, 0, False
             elif closing and (settled >= c.servo_settled_frames or at_resolution):
-                q_final = self._servo_command(q) if not at_resolution else best[0]
                 if at_resolution:
-                    self.station.command_servos(q_final)
+                    self.station.command_servos(best[0])
                     self.station.wait(0.1)
+                    q_held = best[1]
                 self._end(
                     ph,
                     converged=True,
@@ -395,9 +400,10 @@ class Mission:
                     camera_offset_m=offset,
                     servo_s=self.station.time() - t0,
                 )
-                return q_final
+                return q_held, samples
             q = np.clip(q + step.qd * dt, lo, hi)
-            self.station.command_servos(self._servo_command(q))
+            command, q_held = self._servo_command(q)
+            self.station.command_servos(command)
             self.station.command_base(0.0)
             self.station.wait(dt)
         self._end(
@@ -409,24 +415,42 @@ class Mission:
         self._back_off(q)
         raise MissionFailed("visual servo did not converge", timeout_s=c.servo_timeout_s)
 
-    def _servo_command(self, q: np.ndarray) -> np.ndarray:
-        """The angles of the PCA9685 counts that put the tool nearest where q would, the
-        servos' sag included (what the plan's frames do for a whole plan)."""
+    def _servo_command(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The angles (rad) of the PCA9685 counts that put the tool nearest where q would,
+        the servos' sag included (what the plan's frames do for a whole plan), and the
+        configuration that command holds once the servos sag."""
         quantizer = self.planner.quantizer
         z = np.zeros((1, 4))
         sag = quantizer.sag(q[None, :], z, z)
-        return quantizer.counts_to_q(quantizer.quantize(q[None, :], True, sag))[0]
+        command = quantizer.counts_to_q(quantizer.quantize(q[None, :], True, sag))[0]
+        return command, command - sag[0]
 
     def _execute_servo(self, vp: VerifiedPlan) -> None:
         plan = vp.plan
         ph = self._phase("approach", plan_duration_s=plan.phases[0].t_end)
         self._play(vp, t_to=plan.phases[0].t_end)  # open-loop, to the standoff
         self._end(ph)
-        q = self._servo(vp)
+        q, samples = self._servo(vp)
+        learned = learned_insertion_line(self.kin, samples, q, plan.depth_m)
+        self.log.write(
+            "insertion_line",
+            learned=learned is not None,
+            samples=len(samples),
+            rms_m=None if learned is None else learned.rms_m,
+            length_m=None if learned is None else learned.length_m,
+            turn_rad=None
+            if learned is None
+            else float(np.arccos(np.clip(learned.direction_B @ self.kin.tool_direction(q), -1, 1))),
+        )
         try:
-            line = self.planner.plan_line_from(
-                q, self.config.servo_final_standoff_m + plan.depth_m, plan.depth_m, self.params.home_q
-            )
+            if learned is None:
+                line = self.planner.plan_line_from(
+                    q, self.config.servo_final_standoff_m + plan.depth_m, plan.depth_m, self.params.home_q
+                )
+            else:
+                line = self.planner.plan_line_from(
+                    q, learned.length_m, plan.depth_m, self.params.home_q, direction_B=learned.direction_B
+                )
         except PlanningError as e:
             self._back_off(q)
             raise MissionFailed(f"plan infeasible: {e}") from None

@@ -299,13 +299,17 @@ class InsertionPlanner:
         q_return: np.ndarray,
         dwell_s: float = 0.3,
         tool_speed_cap_m_s: float = 0.03,
+        direction_B: np.ndarray | None = None,
     ) -> Plan:
-        """Insert straight along the tool's own axis from configuration q0 (where a visual
-        servo left it): `length_m` in total, the last `inside_m` of it inside the hole at
-        the capped speed; dwell, retract the same way, return to q_return."""
+        """Insert straight from configuration q0 (where a visual servo left it) along
+        `direction_B` (unit, in B; default: the tool's own axis), the tool's pitch held:
+        `length_m` in total, the last `inside_m` of it inside the hole at the capped speed;
+        dwell, retract the same way, return to q_return."""
         q0 = np.asarray(q0, dtype=float)
         p0 = self.kin.tool_point(q0)
-        d = self.kin.tool_direction(q0)
+        d = self.kin.tool_direction(q0) if direction_B is None else np.asarray(direction_B, dtype=float)
+        if not np.isclose(np.linalg.norm(d), 1.0, atol=1e-6):
+            raise ValueError(f"direction_B must be a unit vector, got {d.tolist()}")
         phi = float(self.kin.pitch(q0))
         n = max(3, int(math.ceil(length_m / LINE_STEP_M)) + 1)
         s = np.union1d(np.linspace(0.0, length_m, n), [length_m - inside_m])

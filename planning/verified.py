@@ -67,10 +67,15 @@ class VerifiedPlanner:
         plan = self.planner.plan(request)
         return self._verified(plan, check_collisions)
 
-    def plan_line_from(self, q0, length_m: float, inside_m: float, q_return) -> VerifiedPlan:
-        """A straight insertion along the tool's current axis (after a visual servo), verified
-        for limits and torques (the board's pose is the servo's, not modelled here)."""
-        plan = self.planner.plan_line_from(q0, length_m, inside_m, np.asarray(q_return, dtype=float))
+    def plan_line_from(
+        self, q0, length_m: float, inside_m: float, q_return, direction_B: np.ndarray | None = None
+    ) -> VerifiedPlan:
+        """A straight insertion from q0 along `direction_B` (default: the tool's current axis)
+        after a visual servo, verified for limits and torques (the board's pose is the
+        servo's, not modelled here). Lengths in m."""
+        plan = self.planner.plan_line_from(
+            q0, length_m, inside_m, np.asarray(q_return, dtype=float), direction_B=direction_B
+        )
         return self._verified(plan, check_collisions=False)
 
     def _verified(self, plan: Plan, check_collisions: bool) -> VerifiedPlan:

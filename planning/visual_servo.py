@@ -47,6 +47,8 @@ class ServoStep:
     angle_error_rad: float
     image_error_px: float
     converged: bool
+    p_E: np.ndarray  # the hole's mouth in E (m), as this frame saw it
+    n_E: np.ndarray  # the hole's axis in E (unit)
 
 
 def interaction_matrix(x: float, y: float, Z: float) -> np.ndarray:
@@ -134,4 +136,64 @@ class VisualServo:
             and np.hypot(e_p[1], e_p[2]) < g.lateral_tol_m
             and angle < g.angle_tol_rad
         )
-        return ServoStep(qd, e_p, angle, image_err_px, converged)
+        return ServoStep(qd, e_p, angle, image_err_px, converged, p_E, n_E)
+
+
+@dataclass(frozen=True)
+class InsertionLine:
+    """The straight insertion that the servo's own approach traced: from the tool point
+    now to `end_B` (m, in B as the model reckons it), `length_m` long along `direction_B`."""
+
+    direction_B: np.ndarray
+    end_B: np.ndarray
+    length_m: float
+    rms_m: float  # scatter of the samples about the fitted axis
+    samples: int
+
+
+def learned_insertion_line(
+    kin: ArmKinematics,
+    samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    q_now: np.ndarray,
+    depth_m: float,
+    min_samples: int = 10,
+    min_span_m: float = 0.01,
+    max_rms_m: float = 0.001,
+    max_turn_rad: float = 0.1,
+) -> InsertionLine | None:
+    """The hole's axis in the model's B frame, learned while the servo closed in, and the
+    line from the tool now to `depth_m` inside the hole along it.
+
+    Each sample (q, p_E, n_E) is a configuration the servos held (rad) and the hole the
+    camera saw from there (mouth p_E in m and axis n_E, in E). The point of the seen axis
+    abreast of the tool, carried into B by the model, lies on the axis as the model sees it
+    at that configuration; a fit of these points against the seen standoff gives the line
+    to follow, so a joint offset that bends the model's straight line (a wrist offset turns
+    the tool's axis away from its motion) is followed rather than suffered. None when the
+    samples are too few, too close together or too scattered, or the line turns more than
+    `max_turn_rad` from the tool's axis: then insert along the tool's axis."""
+    if len(samples) < min_samples:
+        return None
+    T_E = np.array([*kin.p_ET, 0.0])
+    A_B, d = [], []
+    for q, p_E, n_E in samples:
+        n = n_E / np.linalg.norm(n_E)
+        A_E = p_E + ((T_E - p_E) @ n) * n  # the seen axis, abreast of the tool
+        X_BE = kin.fk(q)
+        A_B.append(X_BE[:3, :3] @ A_E + X_BE[:3, 3])
+        d.append((p_E - T_E) @ n)  # standoff (m): the mouth's distance ahead of the tool
+    A_B, d = np.array(A_B), np.array(d)
+    if np.ptp(d) < min_span_m:
+        return None
+    D = np.stack([np.ones_like(d), d], 1)
+    coef, *_ = np.linalg.lstsq(D, A_B, rcond=None)
+    rms = float(np.sqrt(np.mean(np.sum((A_B - D @ coef) ** 2, axis=1))))
+    end_B = coef[0] - depth_m * coef[1]  # standoff -depth: that far inside
+    start_B = kin.tool_point(np.asarray(q_now, dtype=float))
+    line = end_B - start_B
+    length = float(np.linalg.norm(line))
+    direction = line / length
+    turn = float(np.arccos(np.clip(direction @ kin.tool_direction(q_now), -1.0, 1.0)))
+    if rms > max_rms_m or turn > max_turn_rad:
+        return None
+    return InsertionLine(direction, end_B, length, rms, len(samples))
