@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from perception.peg import camera_offset_from_peg, predicted_peg_top
-from planning.visual_servo import VisualServo, interaction_matrix
+from planning.visual_servo import VisualServo, interaction_matrix, learned_insertion_line
 
 STANDOFF_M = 0.04
 
@@ -70,3 +70,52 @@ def test_camera_offset_is_read_off_the_peg(params):
 def test_mode_is_checked(params, kin):
     with pytest.raises(ValueError, match="pbvs"):
         VisualServo(kin, params.camera.X_EC, params.camera.intrinsics, params.velocity_limits(), "magic")
+
+
+# The learned line's end lands this near the hole's true axis point at depth (what is left
+# is the true path's curvature over the extrapolated 29 mm); the model's own straight line,
+# with a 2 degree wrist offset, misses it by about depth * offset.
+LEARNED_END_TOL_M = 6e-4
+DEPTH_M = 0.025
+
+
+def test_insertion_line_learned_from_the_approach_follows_the_true_axis(params, kin, rng):
+    from planning.insertion import InsertionPlanner
+
+    planner = InsertionPlanner(params)
+    errs = {}
+    for _ in range(20):
+        delta = rng.uniform(-0.035, 0.035, 4)  # the servos' true horn offsets (rad)
+        delta[3] = 0.035 * rng.choice([-1.0, 1.0])
+        yaw, r, z = rng.uniform(-1.8, -1.3), rng.uniform(0.23, 0.27), rng.uniform(0.04, 0.11)
+        d = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+        p_B = np.array([r * np.cos(yaw), r * np.sin(yaw), z])
+        samples = []
+        q = params.home_q
+        for s in np.linspace(0.04, 0.004, 30):  # a servo that held the true tool on the axis
+            q = kin.ik(p_B - s * d, 0.0, q + delta).q - delta
+            X_BE_true = kin.fk(q + delta)
+            R, p = X_BE_true[:3, :3], X_BE_true[:3, 3]
+            samples.append((q, R.T @ (p_B - p), R.T @ d))
+        line = learned_insertion_line(kin, samples, q, DEPTH_M)
+        assert line is not None and line.rms_m < 1e-4
+        goal_true = p_B + DEPTH_M * d
+        learned = planner.plan_line_from(
+            q, line.length_m, DEPTH_M, params.home_q, direction_B=line.direction_B
+        )
+        model = planner.plan_line_from(q, 0.004 + DEPTH_M, DEPTH_M, params.home_q)
+        for plan in (learned, model):
+            dwell = next(ph for ph in plan.phases if ph.name == "dwell")
+            q_end = plan.evaluate(dwell.t_start)
+            err = float(np.linalg.norm(kin.tool_point(q_end + delta) - goal_true))
+            errs.setdefault(plan is learned, []).append(err)
+    assert max(errs[True]) < LEARNED_END_TOL_M
+    assert np.median(errs[True]) < 0.5 * np.median(errs[False]), errs
+
+
+def test_too_few_or_scattered_samples_fall_back_to_the_tool_axis(kin, params):
+    q = params.home_q
+    X = kin.fk(q)
+    sample = (q, X[:3, :3].T @ np.array([0.0, -0.25, 0.05]), np.array([1.0, 0.0, 0.0]))
+    assert learned_insertion_line(kin, [sample] * 3, q, DEPTH_M) is None  # too few
+    assert learned_insertion_line(kin, [sample] * 20, q, DEPTH_M) is None  # no span of standoffs

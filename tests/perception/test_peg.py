@@ -1,0 +1,52 @@
+"""The camera mount's offset read off the peg, against the simulator's rendered camera."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from models.scenario import Scenario, TargetPlacement
+from perception.peg import camera_offset_from_peg, observe_peg, peg_top
+from robot_io.sim_station import SimCameraSource, build_sim_station, make_simulator
+
+# Across the peg the depth image's thousands of surface points pin the offset down; along
+# it only the tip's rim does, within about a pixel row (0.6 mm of peg at this view).
+ACROSS_TOL_M = 2e-4
+ALONG_TOL_M = 6e-4
+
+
+def _frame(params, offset, depth_noise_m):
+    scenario = replace(
+        Scenario(),
+        target=TargetPlacement(present=False),
+        camera_offset=tuple(offset),
+        depth_noise_m=depth_noise_m,
+        pixel_noise=3.0,
+    )
+    station = build_sim_station(params, scenario)
+    sim, ctx = make_simulator(station, params.home_q)
+    return SimCameraSource(station, sim, ctx).read()
+
+
+@pytest.mark.slow
+def test_offset_in_all_three_axes_from_the_rendered_peg(params, rng):
+    intr, X_EC, r = params.camera.intrinsics, params.camera.X_EC, params.tool.peg_radius_m
+    a_C = X_EC[:3, :3].T @ [1.0, 0.0, 0.0]  # the peg's axis in C
+    for k in range(4):
+        offset = np.zeros(3) if k == 0 else rng.uniform(-0.003, 0.003, 3)
+        frame = _frame(params, offset, depth_noise_m=0.002 * (k % 2))
+        view = observe_peg(frame.color, frame.depth_m, intr)
+        assert view is not None and len(view.points_C) > 1000
+        err = camera_offset_from_peg(view, X_EC, intr, r) - offset
+        along = err @ a_C
+        assert abs(along) < ALONG_TOL_M, (offset, err)
+        assert np.linalg.norm(err - along * a_C) < ACROSS_TOL_M, (offset, err)
+        # without depth only the shift across the optical axis is seen; along it is lost
+        image_only = camera_offset_from_peg(peg_top(frame.color), X_EC, intr, r)
+        assert image_only[2] == 0.0
+
+
+def test_no_peg_in_view_is_none(params):
+    grey = np.full((480, 640, 3), 128, np.uint8)
+    assert observe_peg(grey, np.zeros((480, 640)), params.camera.intrinsics) is None
+    assert peg_top(grey) is None
