@@ -66,7 +66,7 @@ class MissionConfig:
     servo_settled_frames: int = 3
     servo_stall_frames: int = 8  # no better frame for this long: settle on the best one seen
     servo_final_standoff_m: float = 0.004  # the servo closes in to here; the rest is open-loop
-    servo_closing_speed_m_s: float = 0.03
+    servo_closing_speed_m_s: float = 0.05
     servo_resolution_factor: float = 1.3  # settle on the best frame if it is this near the tolerances
     back_off_m: float = 0.03
 

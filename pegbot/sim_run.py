@@ -47,7 +47,7 @@ class SimMissionStation:
             self._record_contacts()
 
     def read_frame(self):
-        return self.camera.frame()
+        return self.camera.lazy_frame()
 
     def command_servos(self, q) -> None:
         self._servo.FixValue(self.ctx, np.asarray(q, dtype=float))

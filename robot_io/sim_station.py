@@ -66,11 +66,12 @@ class CameraNoise(LeafSystem):
         rng = np.random.default_rng(seed)
         self._pix = None
         if pixel_noise > 0:
-            n = np.rint(rng.normal(0.0, pixel_noise, (self.BANK, height, width, 4))).clip(-255, 255)
+            n = rng.standard_normal((self.BANK, height, width, 4), dtype=np.float32) * pixel_noise
+            n = np.rint(n).clip(-255, 255)
             n[..., 3] = 0  # alpha stays opaque
             self._pix = (np.maximum(n, 0).astype(np.uint8), np.maximum(-n, 0).astype(np.uint8))
         self._dep = (
-            rng.normal(0.0, depth_noise_m, (self.BANK, height, width)).astype(np.float32)
+            rng.standard_normal((self.BANK, height, width), dtype=np.float32) * np.float32(depth_noise_m)
             if depth_noise_m > 0
             else None
         )
@@ -332,9 +333,15 @@ def make_simulator(station: SimStation, q0: np.ndarray | None = None) -> tuple[S
 
 def images_to_numpy(color: ImageRgba8U, depth: ImageDepth32F) -> tuple[np.ndarray, np.ndarray]:
     """Drake images -> (BGR uint8 (H, W, 3), depth m (H, W), 0 = no return)."""
-    rgba = color.data
-    bgr = np.ascontiguousarray(rgba[..., 2::-1])
-    return bgr, depth.data[..., 0].astype(np.float64)
+    return _bgr(color), _depth_m(depth)
+
+
+def _bgr(color: ImageRgba8U) -> np.ndarray:
+    return np.ascontiguousarray(color.data[..., 2::-1])
+
+
+def _depth_m(depth: ImageDepth32F) -> np.ndarray:
+    return depth.data[..., 0].astype(np.float64)
 
 
 @dataclass
@@ -346,6 +353,29 @@ class CameraFrame:
     depth_m: np.ndarray
     t: float
     name: str = "sim"
+
+
+class LazyDepthFrame:
+    """A simulated frame whose depth image is rendered only when first read (most frames
+    while searching need none). Reading it after the simulator has moved on is an error:
+    it would be another instant's depth."""
+
+    name = "sim"
+
+    def __init__(self, color: np.ndarray, t: float, render_depth, now):
+        self.color, self.t = color, t
+        self._render, self._now, self._depth = render_depth, now, None
+
+    @property
+    def depth_m(self) -> np.ndarray:
+        if self._depth is None:
+            if self._now() != self.t:
+                raise RuntimeError(
+                    f"the depth of the frame at t = {self.t:.3f} s was first read at "
+                    f"t = {self._now():.3f} s: read it before the simulator advances"
+                )
+            self._depth = self._render()
+        return self._depth
 
 
 class SimCameraSource:
@@ -367,6 +397,16 @@ class SimCameraSource:
             self.station.port(ports.DEPTH_IMAGE).Eval(self.context),
         )
         return CameraFrame(color, depth, self.context.get_time())
+
+    def lazy_frame(self) -> LazyDepthFrame:
+        """The latest frame, its depth rendered on first use (same instant only)."""
+        ctx = self.context
+        return LazyDepthFrame(
+            _bgr(self.station.port(ports.COLOR_IMAGE).Eval(ctx)),
+            ctx.get_time(),
+            lambda: _depth_m(self.station.port(ports.DEPTH_IMAGE).Eval(ctx)),
+            ctx.get_time,
+        )
 
     def close(self) -> None:
         pass
