@@ -17,7 +17,7 @@ import numpy as np
 from models import RobotParams
 from pegbot.runlog import RunLog
 from perception.geometry import estimate_hole, to_base
-from perception.peg import camera_offset_from_peg, observe_peg
+from perception.peg import camera_offset_from_peg, observe_peg, peg_ignore_mask
 from perception.target import Detection, TargetDetector
 from planning.base_control import BaseController, along_path_offset
 from planning.exceptions import PlanningError
@@ -350,10 +350,11 @@ class Mission:
         lo, hi = self.params.limits.lower, self.params.limits.upper
         while self.station.time() - t0 < c.servo_timeout_s:
             frame = self.station.read_frame()
-            det = self.detector.detect(frame.color)
+            ignore = peg_ignore_mask(frame.color)  # the peg is in front of the board
+            det = self.detector.detect(frame.color, ignore)
             hole = None
             if det.found and frame.depth_m is not None:
-                hole = estimate_hole(det.target, frame.depth_m, intr)
+                hole = estimate_hole(det.target, frame.depth_m, intr, ignore)
             if hole is None:
                 lost += 1
                 if lost >= c.servo_lost_frames:

@@ -80,9 +80,12 @@ def fit_plane(
     return n, d, inl
 
 
-def estimate_hole(target: Target, depth_m: np.ndarray, intr: CameraIntrinsics) -> HoleEstimate | None:
-    """Hole mouth and axis from the depth image (m; 0 = no return) over the ring area.
-    None when too few valid depths lie there."""
+def estimate_hole(
+    target: Target, depth_m: np.ndarray, intr: CameraIntrinsics, ignore: np.ndarray | None = None
+) -> HoleEstimate | None:
+    """Hole mouth and axis from the depth image (m; 0 = no return) over the ring area,
+    leaving out the pixels where `ignore` (H, W bool) is set. None when too few valid depths
+    lie there."""
     u0, v0 = target.uv
     r_in = 0.5 * target.radii_px[0]
     r_out = 1.35 * target.radii_px[-1]
@@ -93,6 +96,8 @@ def estimate_hole(target: Target, depth_m: np.ndarray, intr: CameraIntrinsics) -
     z = depth_m[y0:y1, x0:x1]
     rr = np.hypot(uu - u0, vv - v0)
     sel = (rr >= r_in) & (rr <= r_out) & (z > 0) & np.isfinite(z)
+    if ignore is not None:
+        sel &= ~ignore[y0:y1, x0:x1]
     if sel.sum() < 50:
         return None
     pts = back_project(uu[sel], vv[sel], z[sel], intr)

@@ -25,6 +25,14 @@ def peg_mask(color: np.ndarray, low=PEG_HSV_LOW, high=PEG_HSV_HIGH) -> np.ndarra
     return cv2.inRange(hsv, np.array(low, np.uint8), np.array(high, np.uint8))
 
 
+def peg_ignore_mask(color: np.ndarray, margin_px: int = 3, low=PEG_HSV_LOW, high=PEG_HSV_HIGH) -> np.ndarray:
+    """Pixels (H, W bool) of the peg, grown by `margin_px`: what the target's detection and
+    the board's depth must leave out when the peg is in front of the board."""
+    mask = peg_mask(color, low, high)
+    k = 2 * margin_px + 1
+    return cv2.dilate(mask, np.ones((k, k), np.uint8)) > 0
+
+
 def _peg_component(color: np.ndarray, low, high) -> np.ndarray | None:
     mask = peg_mask(color, low, high)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(mask)

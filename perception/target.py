@@ -116,19 +116,21 @@ class TargetDetector:
         self.backend = backend or SeedHough()
         self.params = params or TargetParams()
 
-    def detect(self, image: np.ndarray) -> Detection:
+    def detect(self, image: np.ndarray, ignore: np.ndarray | None = None) -> Detection:
+        """The target in `image`; pixels where `ignore` (H, W bool) is set, such as the arm's
+        own peg in front of the board, count as unseen."""
         t0 = time.perf_counter()
         gray = to_gray(image)
         circles = self.backend.detect(gray, self.params.hough)
         target = None
         for centre, _ in _group(circles, self.params.group_distance_px)[: self.params.max_candidates]:
-            target = self._verify_and_refine(gray, centre)
+            target = self._verify_and_refine(gray, centre, ignore)
             if target is not None:
                 break
         return Detection(target, circles, time.perf_counter() - t0)
 
     # ------------------------------------------------------------------ stages
-    def _polar(self, gray_f: np.ndarray, centre: np.ndarray, r_max: float):
+    def _polar(self, gray_f: np.ndarray, centre: np.ndarray, r_max: float, ignore=None):
         """Image unwrapped around `centre`: rows = angles (N_ANGLES), columns = radius (1 px)."""
         R = int(np.ceil(r_max))
         flags = cv2.WARP_POLAR_LINEAR | cv2.INTER_LINEAR | cv2.WARP_FILL_OUTLIERS
@@ -138,10 +140,18 @@ class TargetDetector:
         x = centre[0] + rr[None, :] * _COS[:, None]
         y = centre[1] + rr[None, :] * _SIN[:, None]
         inside = (x >= 0) & (x <= W - 1) & (y >= 0) & (y <= H - 1)
-        return polar, inside, _ANGLES
+        seen = inside
+        if ignore is not None:
+            xi = np.clip(np.rint(x).astype(int), 0, W - 1)
+            yi = np.clip(np.rint(y).astype(int), 0, H - 1)
+            seen = inside & ~ignore[yi, xi]
+        return polar, inside, seen, _ANGLES
 
-    def _rings(self, polar: np.ndarray, inside: np.ndarray):
-        """Dark rings on the radial profile: [(r_in, r_out)], and the contrast (grey)."""
+    def _rings(self, polar: np.ndarray, inside: np.ndarray, seen: np.ndarray | None = None):
+        """Dark rings on the radial profile: [(r_in, r_out)], and the contrast (grey).
+        `inside`: polar samples within the image; `seen`: those not ignored (an occluder in
+        front of the board hides part of a ring without making it a partial ring)."""
+        seen = inside if seen is None else seen
         p = self.params
         share = np.mean(inside, axis=0)
         n_valid = (
@@ -149,14 +159,19 @@ class TargetDetector:
             if not np.all(share >= p.min_ring_coverage)
             else share.size
         )
-        masked = np.where(inside, polar, np.nan)
-        full = share[:n_valid] == 1.0
-        profile = np.empty(n_valid)
+        masked = np.where(seen, polar, np.nan)
+        full = seen[:, :n_valid].all(axis=0)
+        profile = np.full(n_valid, np.nan)
         profile[full] = np.median(polar[:, :n_valid][:, full], axis=0)
-        if not full.all():
-            profile[~full] = np.nanmedian(masked[:, :n_valid][:, ~full], axis=0)
-        if profile.size < 8:
+        some = ~full & seen[:, :n_valid].any(axis=0)
+        if some.any():
+            profile[some] = np.nanmedian(masked[:, :n_valid][:, some], axis=0)
+        known = np.isfinite(profile)
+        if profile.size < 8 or known.sum() < 8:
             return [], 0.0, None
+        if not known.all():  # radii hidden on every ray: bridge them
+            r = np.arange(n_valid)
+            profile = np.interp(r, r[known], profile[known])
         lo_v, hi_v = np.percentile(profile, 10), np.percentile(profile, 90)
         contrast = float(hi_v - lo_v)
         if contrast < p.min_contrast_grey:
@@ -169,25 +184,26 @@ class TargetDetector:
             # dark somewhere near the ring on most rays (an ellipse wobbles about its median radius)
             w = e - s
             lo, hi = max(1, s - w), min(profile.size, e + w)
-            rays = inside[:, lo:hi].all(axis=1)
-            if not rays.any():
-                continue
-            coverage = np.mean(polar[rays, lo:hi].min(axis=1) < level) * rays.mean()
+            rays = seen[:, lo:hi].all(axis=1)
+            in_image = inside[:, lo:hi].all(axis=1)
+            if rays.sum() < 0.5 * in_image.sum() or not rays.any():
+                continue  # mostly hidden: not enough of it seen to tell
+            coverage = np.mean(polar[rays, lo:hi].min(axis=1) < level) * in_image.mean()
             if coverage >= p.min_ring_coverage:
                 rings.append((int(s), int(e)))
         runs = _runs(profile < level)
         hole = bool(runs and runs[0][0] == 0)
         return rings, contrast, (level, hole, int(runs[0][1]) if hole else 0)
 
-    def _verify_and_refine(self, gray: np.ndarray, centre: np.ndarray) -> Target | None:
+    def _verify_and_refine(self, gray: np.ndarray, centre: np.ndarray, ignore=None) -> Target | None:
         p = self.params
         gray_f = gray.astype(np.float32)
         r_max = p.hough.r_max * 1.15
         centre = np.asarray(centre, dtype=float)
         best = None
         for _ in range(p.refine_iterations):
-            polar, inside, ang = self._polar(gray_f, centre, r_max)
-            rings, contrast, info = self._rings(polar, inside)
+            polar, in_image, inside, ang = self._polar(gray_f, centre, r_max, ignore)
+            rings, contrast, info = self._rings(polar, in_image, inside)
             if len(rings) < 3:
                 return best
             rings = rings[:3]

@@ -17,7 +17,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from models import RobotParams
 
-SERVO_UPDATE_S = 1e-3
+SERVO_UPDATE_S = 2e-3
 
 
 class ServoBank(LeafSystem):

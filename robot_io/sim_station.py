@@ -45,7 +45,7 @@ from models.scenario import Scenario
 from robot_io import ports
 from robot_io.servo_model import ServoBank, TrackMotors
 
-TIME_STEP_S = 1e-3
+TIME_STEP_S = 2e-3
 FLOOR_TOP_M = -0.001  # just below the tracks, so that the car glides on its joint
 CAR_GAINS = (4000.0, 400.0)  # N/m, N s/m: the car follows its motor model closely
 

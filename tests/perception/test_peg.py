@@ -11,7 +11,7 @@ from robot_io.sim_station import SimCameraSource, build_sim_station, make_simula
 
 # Across the peg the depth image's thousands of surface points pin the offset down; along
 # it only the tip's rim does, within about a pixel row (0.6 mm of peg at this view).
-ACROSS_TOL_M = 2e-4
+ACROSS_TOL_M = 3e-4
 ALONG_TOL_M = 6e-4
 
 

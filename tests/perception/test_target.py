@@ -159,3 +159,32 @@ def test_to_base_chain(params, kin, rng):
     np.testing.assert_allclose(n_B, kin.tool_direction(q), atol=1e-12)
     # the default mount looks along the peg, tilted down by 0.14 rad
     assert np.degrees(np.arccos(n_C[2])) == pytest.approx(np.degrees(0.14), abs=1e-9)
+
+
+OCCLUDED_CENTRE_TOL_PX = 0.5
+
+
+def test_the_peg_in_front_of_the_board_is_left_out(intr, board):
+    """The peg, seen from behind, points at the hole: it hides the hole's lower part and a
+    sector of every ring. Ignored, it neither hides the target nor pulls its centre."""
+    import cv2
+
+    from perception.peg import peg_ignore_mask
+
+    view = render_view(intr, board, look_at_board(0.125), ViewOptions(noise_grey=2.0, seed=3))
+    u, v = view.uv_true
+    color = view.color.copy()
+    brass = (40, 150, 200)  # BGR
+    cv2.rectangle(color, (int(u - 20), int(v + 5)), (int(u + 20), 480), brass, -1)
+    cv2.ellipse(color, (int(u), int(v + 5)), (20, 8), 0, 0, 360, brass, -1)
+    ignore = peg_ignore_mask(color)
+    pulled = TargetDetector().detect(color)  # not ignored, its edges pass for the rings'
+    assert not pulled.found or np.linalg.norm(pulled.target.uv - view.uv_true) > 1.0
+    det = TargetDetector().detect(color, ignore)
+    assert det.found
+    assert np.linalg.norm(det.target.uv - view.uv_true) < OCCLUDED_CENTRE_TOL_PX
+    depth = view.depth_m.copy()
+    depth[ignore] = 0.11  # the peg's surface, well in front of the board
+    hole = estimate_hole(det.target, depth, intr, ignore)
+    assert np.linalg.norm(hole.p_C - view.p_C_true) < HOLE_POSITION_TOL_M
+    np.testing.assert_allclose(hole.n_C, view.n_C_true, atol=0.02)
