@@ -1,5 +1,6 @@
 """Every example runs and does what its docstring says."""
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -51,3 +52,28 @@ def test_mission_sim(tmp_path):
     r = run_example("mission_sim.py", "--scenario", str(scn), "--log", str(tmp_path / "run.jsonl"))
     assert r.returncode == 0, r.stderr
     assert "success: True" in r.stdout and "hole estimate error" in r.stdout
+
+
+@pytest.mark.slow
+def test_preview_meshcat(tmp_path):
+    out = tmp_path / "preview.html"
+    r = run_example("preview_meshcat.py", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    html = out.read_text()
+    assert "wrote" in r.stdout and len(html) > 100_000
+    assert "meshcat" in html.lower() and "animation" in html.lower()
+
+
+@pytest.mark.slow
+def test_execute_on_servos_on_the_emulated_uno(tmp_path):
+    from tests.robot_io.test_firmware import _toolchain
+
+    _toolchain()
+    log = tmp_path / "lines.jsonl"
+    r = run_example("execute_on_servos.py", "--log", str(log))
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "pegbot-fw protocol 1: played" in r.stdout and "MISMATCH" not in r.stderr
+    n = int(r.stdout.split("played ")[1].split()[0])
+    records = [json.loads(line) for line in log.read_text().splitlines()]
+    sent = [r for r in records if r["dir"] == "tx" and r["line"].split()[1:2] == ["S"]]
+    assert len(sent) >= n  # every frame went out as an S line (retries may add some)
