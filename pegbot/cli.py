@@ -645,6 +645,12 @@ def cmd_eval(args) -> int:
             f"95% CI {lo * 100:.1f}-{hi * 100:.1f}%) with approach {spec.approach} "
             f"in {data['wall_time_s']:.0f} s"
         )
+        st = data["servo_time_s"]
+        if st is not None:
+            print(
+                f"  visual servo: median {st['median']:.2f} s, longest {st['max']:.2f} s of sim time; "
+                f"{st['share_within_goal'] * 100:.0f}% within {st['goal_s']:.0f} s"
+            )
         for reason, n in sorted(data["failures"].items(), key=lambda x: -x[1]):
             print(f"  {n:4d}  {reason}")
     return EXIT_OK

@@ -77,6 +77,7 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
     scenario = draw_scenario(spec, i)
     config = MissionConfig(approach=spec.approach, servo_mode=spec.servo_mode)
     r = run_sim_mission(_CACHE["params"], scenario, planner=_CACHE["planner"], config=config)
+    servo = [p for p in r.phases if p["name"] == "servo" and p["t_end"] is not None]
     return {
         "episode": i,
         "success": r.success,
@@ -85,6 +86,7 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
         "insertion_error_m": r.insertion_error_m,
         "joint_offset_max_abs_rad": float(np.max(np.abs(scenario.joint_offsets))),
         "camera_offset_max_abs_m": float(np.max(np.abs(scenario.camera_offset))),
+        "servo_time_s": servo[0]["t_end"] - servo[0]["t_start"] if servo else None,
         "sim_time_s": r.sim_time_s,
         "wall_time_s": r.wall_time_s,
     }
@@ -143,6 +145,23 @@ def run_ray(spec: EvalSpec, address: str | None, workers: int, progress: bool = 
     return sorted(results, key=lambda r: r["episode"])
 
 
+SERVO_GOAL_S = 2.0  # the final approach's visual servo should converge within this (sim time)
+
+
+def _servo_times(results: list[dict]) -> dict | None:
+    """The visual servo's phase durations (s of simulated time): median, largest, and the
+    share of the servoed episodes within SERVO_GOAL_S."""
+    t = np.array([r["servo_time_s"] for r in results if r.get("servo_time_s") is not None])
+    if t.size == 0:
+        return None
+    return {
+        "median": float(np.median(t)),
+        "max": float(t.max()),
+        "share_within_goal": float(np.mean(t <= SERVO_GOAL_S)),
+        "goal_s": SERVO_GOAL_S,
+    }
+
+
 def summarize(spec: EvalSpec, results: list[dict], wall_time_s: float) -> dict:
     k = sum(r["success"] for r in results)
     n = len(results)
@@ -158,6 +177,7 @@ def summarize(spec: EvalSpec, results: list[dict], wall_time_s: float) -> dict:
             ],
             "insertion": [r["insertion_error_m"] for r in results if r["insertion_error_m"] is not None],
         },
+        "servo_time_s": _servo_times(results),
         "wall_time_s": wall_time_s,
         "approach": spec.approach,
         "seed": spec.seed,
