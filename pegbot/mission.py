@@ -58,7 +58,9 @@ class MissionConfig:
     min_confidence: float = 0.5
     axis_miss_tol_m: float = 0.006
     max_realigns: int = 2
-    search_tilts_rad: tuple[float, ...] = (0.0, 0.3)  # wrist pitch offsets scanned while searching
+    # wrist pitch offsets scanned while searching, one per control period: level, down for
+    # low holes, up for high ones (beyond +0.3 the forearm's wrist servo enters the view)
+    search_tilts_rad: tuple[float, ...] = (0.0, -0.2, 0.3)
     approach: str = "servo"  # "servo": close the loop on the camera from the standoff; "open-loop"
     servo_mode: str = "pbvs"  # or "ibvs"
     servo_timeout_s: float = 5.0
@@ -67,6 +69,7 @@ class MissionConfig:
     servo_stall_frames: int = 8  # no better frame for this long: settle on the best one seen
     servo_final_standoff_m: float = 0.004  # the servo closes in to here; the rest is open-loop
     servo_closing_speed_m_s: float = 0.05
+    servo_closing_score: float = 3.0  # start closing in once within this many times every tolerance
     servo_resolution_factor: float = 1.3  # settle on the best frame if it is this near the tolerances
     back_off_m: float = 0.03
 
@@ -139,11 +142,12 @@ class Mission:
     def measure(self) -> Measurement | None:
         """Detect the target in the current frame and carry the hole into B."""
         frame = self.station.read_frame()
-        det = self.detector.detect(frame.color)
+        ignore = peg_ignore_mask(frame.color)  # the arm's own peg may stand in front of the board
+        det = self.detector.detect(frame.color, ignore)
         if not det.found or det.target.confidence < self.config.min_confidence or frame.depth_m is None:
             self.last_measurement = Measurement(np.full(3, np.nan), np.full(3, np.nan), math.nan, det, frame)
             return None
-        hole = estimate_hole(det.target, frame.depth_m, self.params.camera.intrinsics)
+        hole = estimate_hole(det.target, frame.depth_m, self.params.camera.intrinsics, ignore)
         if hole is None:
             return None
         q = self.station.servo_echo()
@@ -159,9 +163,13 @@ class Mission:
     def aim(self, m: Measurement) -> None:
         """Point the camera at the hole: the arm's yaw through it (the board is then seen
         from along its axis as the car closes in, so its rings stay round) and the wrist's
-        pitch to bring it to the image's centre row (clear of the tool in the lower part)."""
+        pitch to bring it to the image's centre row (clear of the tool in the lower part),
+        within the search's tilts (beyond them the forearm enters the view)."""
         q = self.params.home_q.copy()
-        lo, hi = self.params.limits.lower, self.params.limits.upper
+        lo, hi = self.params.limits.lower.copy(), self.params.limits.upper.copy()
+        tilts = self.config.search_tilts_rad
+        lo[3] = max(lo[3], q[3] + min(tilts) - 0.05)
+        hi[3] = min(hi[3], q[3] + max(tilts) + 0.05)
         q[0] = float(np.clip(math.atan2(m.p_B[1], m.p_B[0]), lo[0], hi[0]))
         for _ in range(2):
             X_BC = self.kin.fk(q) @ self.params.camera.X_EC
@@ -179,7 +187,7 @@ class Mission:
         while self.station.time() - t0 < c.search_timeout_s:
             # scan: the search pose, then tilted up, so that every hole height is whole in view
             q = self.params.home_q.copy()
-            q[3] += c.search_tilts_rad[(step // 2) % len(c.search_tilts_rad)]
+            q[3] += c.search_tilts_rad[step % len(c.search_tilts_rad)]
             self.station.command_servos(q)
             step += 1
             m = self.measure()
@@ -344,7 +352,7 @@ class Mission:
         t0 = self.station.time()
         # first hold the standoff, then close in along the hole's axis, still servoing, to
         # a few millimetres from the mouth: only that last stretch is open-loop
-        standoff, closing = vp.plan.standoff_m, False
+        standoff, closing, t_closing = vp.plan.standoff_m, False, None
         dt = 1.0 / 30.0
         step = None
         lo, hi = self.params.limits.lower, self.params.limits.upper
@@ -381,8 +389,8 @@ class Mission:
             settled = settled + 1 if step.converged else 0
             # at the servos' resolution the loop may hop between two counts: keep the better
             at_resolution = since_best >= c.servo_stall_frames and best[2] < c.servo_resolution_factor
-            if not closing and (settled >= c.servo_settled_frames or at_resolution):
-                closing, settled = True, 0
+            if not closing and (score <= c.servo_closing_score or at_resolution):
+                closing, settled, t_closing = True, 0, self.station.time() - t0
             if closing and standoff > c.servo_final_standoff_m:
                 standoff = max(c.servo_final_standoff_m, standoff - c.servo_closing_speed_m_s * dt)
                 best, since_best, at_resolution = None, 0, False
@@ -399,6 +407,7 @@ class Mission:
                     angle_error_rad=step.angle_error_rad,
                     image_error_px=step.image_error_px,
                     camera_offset_m=offset,
+                    closing_from_s=t_closing,
                     servo_s=self.station.time() - t0,
                 )
                 return q_held, samples

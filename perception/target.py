@@ -109,6 +109,12 @@ def _crossings(rows: np.ndarray, lo: int, hi: int, rising: bool) -> np.ndarray:
     return np.where(has & ((seg.max(axis=1) - seg.min(axis=1)) > 10.0), out, np.nan)
 
 
+# Of a ring's rays inside the image, at least this share must be clear of the ignored
+# pixels (the peg, seen from behind, points at the hole and hides a wide sector of the
+# inner ring) for the ring to be judged.
+MIN_SEEN_SHARE = 0.25
+
+
 class TargetDetector:
     """Finds the three-ring target in grey or colour images."""
 
@@ -186,7 +192,7 @@ class TargetDetector:
             lo, hi = max(1, s - w), min(profile.size, e + w)
             rays = seen[:, lo:hi].all(axis=1)
             in_image = inside[:, lo:hi].all(axis=1)
-            if rays.sum() < 0.5 * in_image.sum() or not rays.any():
+            if rays.sum() < MIN_SEEN_SHARE * in_image.sum() or not rays.any():
                 continue  # mostly hidden: not enough of it seen to tell
             coverage = np.mean(polar[rays, lo:hi].min(axis=1) < level) * in_image.mean()
             if coverage >= p.min_ring_coverage:
