@@ -5,6 +5,7 @@ pool or as Ray tasks. Episode i of seed S is always the same scenario. Units: m,
 from __future__ import annotations
 
 import math
+import re
 import time
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -145,6 +146,12 @@ def run_ray(spec: EvalSpec, address: str | None, workers: int, progress: bool = 
     return sorted(results, key=lambda r: r["episode"])
 
 
+def failure_kind(reason: str | None) -> str:
+    """A failure's reason with its numbers replaced by N, so that like failures count
+    together ("lateral error N mm beyond the N mm clearance"); each episode keeps its own."""
+    return re.sub(r"(?<![A-Za-z_\d])-?\d+(\.\d+)?", "N", reason or "unknown")
+
+
 SERVO_GOAL_S = 2.0  # the final approach's visual servo should converge within this (sim time)
 
 
@@ -170,7 +177,7 @@ def summarize(spec: EvalSpec, results: list[dict], wall_time_s: float) -> dict:
         "successes": k,
         "success_rate": k / n if n else 0.0,
         "ci95": list(wilson_interval(k, n)),
-        "failures": dict(Counter(r["reason"] for r in results if not r["success"])),
+        "failures": dict(Counter(failure_kind(r["reason"]) for r in results if not r["success"])),
         "errors_m": {
             "hole_estimate": [
                 r["hole_estimate_error_m"] for r in results if r["hole_estimate_error_m"] is not None
