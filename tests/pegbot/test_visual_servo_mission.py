@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from models.scenario import Scenario, TargetPlacement
-from pegbot.evaluation import EvalSpec, draw_scenario, evaluate, wilson_interval
+from pegbot.evaluation import EvalSpec, draw_scenario, evaluate, failure_kind, wilson_interval
 from pegbot.mission import Mission, MissionConfig
 from pegbot.runlog import RunLog
 from pegbot.sim_run import SimMissionStation, run_sim_mission
@@ -109,3 +109,15 @@ def test_eval_on_a_local_ray_cluster(tmp_path):
     summary = evaluate(EvalSpec(2, 3, Scenario()), workers=2, ray_address=None, progress=False)
     assert summary["episodes"] == 2
     assert set(summary) >= {"successes", "success_rate", "ci95", "failures", "errors_m", "wall_time_s"}
+
+
+def test_failures_are_counted_by_kind():
+    assert failure_kind("lateral error 2.01 mm beyond the 2.0 mm clearance") == failure_kind(
+        "lateral error 2.77 mm beyond the 2.0 mm clearance"
+    )
+    assert failure_kind("collision: board / link4 at t = 8.27 s") == "collision: board / link4 at t = N s"
+    assert (
+        failure_kind("peg stopped at -0.1 mm of the planned 25 mm")
+        == "peg stopped at N mm of the planned N mm"
+    )
+    assert failure_kind(None) == "unknown"
