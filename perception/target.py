@@ -115,6 +115,16 @@ def _crossings(rows: np.ndarray, lo: int, hi: int, rising: bool) -> np.ndarray:
 MIN_SEEN_SHARE = 0.25
 
 
+def _column_nanmedian(a: np.ndarray) -> np.ndarray:
+    """np.nanmedian(a, axis=0) for columns with at least one finite value, without the
+    masked-array path numpy takes for small arrays."""
+    s = np.sort(a, axis=0)  # NaN last
+    n = np.sum(np.isfinite(a), axis=0)
+    cols = np.arange(a.shape[1])
+    lo, hi = np.maximum(n - 1, 0) // 2, n // 2
+    return 0.5 * (s[lo, cols] + s[np.minimum(hi, a.shape[0] - 1), cols])
+
+
 class TargetDetector:
     """Finds the three-ring target in grey or colour images."""
 
@@ -147,7 +157,9 @@ class TargetDetector:
         y = centre[1] + rr[None, :] * _SIN[:, None]
         inside = (x >= 0) & (x <= W - 1) & (y >= 0) & (y <= H - 1)
         seen = inside
-        if ignore is not None:
+        x0, x1 = int(max(0, centre[0] - R)), int(min(W, centre[0] + R + 1))
+        y0, y1 = int(max(0, centre[1] - R)), int(min(H, centre[1] + R + 1))
+        if ignore is not None and ignore[y0:y1, x0:x1].any():
             xi = np.clip(np.rint(x).astype(int), 0, W - 1)
             yi = np.clip(np.rint(y).astype(int), 0, H - 1)
             seen = inside & ~ignore[yi, xi]
@@ -171,7 +183,7 @@ class TargetDetector:
         profile[full] = np.median(polar[:, :n_valid][:, full], axis=0)
         some = ~full & seen[:, :n_valid].any(axis=0)
         if some.any():
-            profile[some] = np.nanmedian(masked[:, :n_valid][:, some], axis=0)
+            profile[some] = _column_nanmedian(masked[:, :n_valid][:, some])
         known = np.isfinite(profile)
         if profile.size < 8 or known.sum() < 8:
             return [], 0.0, None

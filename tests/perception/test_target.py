@@ -188,3 +188,13 @@ def test_the_peg_in_front_of_the_board_is_left_out(intr, board):
     hole = estimate_hole(det.target, depth, intr, ignore)
     assert np.linalg.norm(hole.p_C - view.p_C_true) < HOLE_POSITION_TOL_M
     np.testing.assert_allclose(hole.n_C, view.n_C_true, atol=0.02)
+
+
+def test_column_nanmedian_matches_numpy(rng):
+    from perception.target import _column_nanmedian
+
+    for _ in range(100):
+        a = rng.normal(size=(int(rng.integers(1, 60)), int(rng.integers(1, 30))))
+        a[rng.random(a.shape) < 0.5] = np.nan
+        a[0] = rng.normal(size=a.shape[1])  # every column has a value
+        np.testing.assert_allclose(_column_nanmedian(a), np.nanmedian(a, axis=0), rtol=0, atol=1e-12)
