@@ -5,6 +5,7 @@ pool or as Ray tasks. Episode i of seed S is always the same scenario. Units: m,
 from __future__ import annotations
 
 import math
+import os
 import re
 import time
 from collections import Counter
@@ -72,6 +73,9 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
     from pegbot.sim_run import run_sim_mission
     from planning.verified import VerifiedPlanner
 
+    # one render thread per episode: the pool already keeps every core busy (Mesa's
+    # llvmpipe reads this when the first frame is rendered in this process)
+    os.environ.setdefault("LP_NUM_THREADS", "1")
     if "params" not in _CACHE:
         _CACHE["params"] = load_robot_params()
         _CACHE["planner"] = VerifiedPlanner(_CACHE["params"])

@@ -18,6 +18,7 @@ from perception.target import Target
 
 RANSAC_ITERATIONS = 60
 INLIER_TOL_M = 0.002
+MAX_PLANE_POINTS = 4000  # a random subset of the ring area's depths is fitted
 
 
 @dataclass(frozen=True)
@@ -101,8 +102,8 @@ def estimate_hole(
     if sel.sum() < 50:
         return None
     pts = back_project(uu[sel], vv[sel], z[sel], intr)
-    if len(pts) > 4000:
-        pts = pts[np.random.default_rng(1).choice(len(pts), 4000, replace=False)]
+    if len(pts) > MAX_PLANE_POINTS:
+        pts = pts[np.random.default_rng(1).choice(len(pts), MAX_PLANE_POINTS, replace=False)]
     n, d, inl = fit_plane(pts)
     ray = back_project(u0, v0, 1.0, intr)
     p_C = ray * (d / float(n @ ray))
