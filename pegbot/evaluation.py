@@ -8,6 +8,7 @@ import math
 import os
 import re
 import time
+import traceback
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, replace
@@ -81,7 +82,22 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
         _CACHE["planner"] = VerifiedPlanner(_CACHE["params"])
     scenario = draw_scenario(spec, i)
     config = MissionConfig(approach=spec.approach, servo_mode=spec.servo_mode)
-    r = run_sim_mission(_CACHE["params"], scenario, planner=_CACHE["planner"], config=config)
+    try:
+        r = run_sim_mission(_CACHE["params"], scenario, planner=_CACHE["planner"], config=config)
+    except Exception as e:  # a bug in one episode is that episode's failure, not the sweep's
+        return {
+            "episode": i,
+            "success": False,
+            "reason": f"error: {type(e).__name__}: {e}",
+            "traceback": traceback.format_exc(),
+            "hole_estimate_error_m": None,
+            "insertion_error_m": None,
+            "joint_offset_max_abs_rad": float(np.max(np.abs(scenario.joint_offsets))),
+            "camera_offset_max_abs_m": float(np.max(np.abs(scenario.camera_offset))),
+            "servo_time_s": None,
+            "sim_time_s": None,
+            "wall_time_s": None,
+        }
     servo = [p for p in r.phases if p["name"] == "servo" and p["t_end"] is not None]
     return {
         "episode": i,

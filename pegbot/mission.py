@@ -66,7 +66,7 @@ class MissionConfig:
     servo_timeout_s: float = 5.0
     servo_lost_frames: int = 5  # consecutive frames without the target: back off and report
     servo_settled_frames: int = 3
-    servo_stall_frames: int = 6  # no better frame for this long: settle on the best one seen
+    servo_stall_frames: int = 8  # no better frame for this long: settle on the best one seen
     servo_final_standoff_m: float = 0.004  # the servo closes in to here; the rest is open-loop
     servo_closing_speed_m_s: float = 0.05
     servo_closing_score: float = 3.0  # start closing in once within this many times every tolerance
@@ -127,7 +127,6 @@ class Mission:
         self.phases: list[dict] = []
         self.on_insert_depth = on_insert_depth  # called at the deepest point (evaluation hook)
         self.last_measurement: Measurement | None = None
-        self.camera_offset: np.ndarray | None = None  # the mount's offset the peg revealed (C, m)
 
     # ----------------------------------------------------------------- helpers
     def _phase(self, name: str, **fields) -> dict:
@@ -251,22 +250,8 @@ class Mission:
         n /= np.linalg.norm(n)
         offset = along_path_offset(p, n)
         spread = float(np.max(np.linalg.norm(np.array([m.p_B for m in ms]) - p, axis=1)))
-        if c.approach == "servo":  # the peg is in view too: where the camera sits on the tool
-            self.camera_offset = self._camera_offset([m.frame for m in ms])
-        self._end(ph, p_B=p, n_B=n, offset_m=offset, spread_m=spread, camera_offset_m=self.camera_offset)
+        self._end(ph, p_B=p, n_B=n, offset_m=offset, spread_m=spread)
         return p, n, offset
-
-    def _camera_offset(self, frames) -> np.ndarray | None:
-        """The camera mount's offset (in C, m) that the peg reveals, the median over
-        `frames`; None when the peg is in none of them. The peg rides in front of the
-        camera, so any frame shows it: those of the measure phase serve."""
-        intr, X_EC = self.params.camera.intrinsics, self.params.camera.X_EC
-        offsets = []
-        for frame in frames:
-            view = observe_peg(frame.color, frame.depth_m, intr)
-            if view is not None:
-                offsets.append(camera_offset_from_peg(view, X_EC, intr, self.params.tool.peg_radius_m))
-        return np.median(offsets, axis=0) if offsets else None
 
     def _plan(self, p: np.ndarray, n: np.ndarray) -> VerifiedPlan:
         ph = self._phase("plan")
@@ -345,16 +330,18 @@ class Mission:
         ph = self._phase("servo", mode=c.servo_mode)
         intr = self.params.camera.intrinsics
         # where the peg appears (and how far its surface is) says where the camera really is
-        # on the tool: read while measuring, or here if it was not
-        offset = self.camera_offset
-        if offset is None:
-            frames = []
-            for _ in range(3):
-                self.station.wait(1.0 / 30.0)
-                frames.append(self.station.read_frame())
-            offset = self._camera_offset(frames)
-        offset = np.zeros(3) if offset is None else offset
+        # on the tool
+        offsets = []
+        for _ in range(3):
+            self.station.wait(1.0 / 30.0)
+            frame = self.station.read_frame()
+            view = observe_peg(frame.color, frame.depth_m, intr)
+            if view is not None:
+                offsets.append(
+                    camera_offset_from_peg(view, self.params.camera.X_EC, intr, self.params.tool.peg_radius_m)
+                )
         X_EC = self.params.camera.X_EC.copy()
+        offset = np.median(offsets, axis=0) if offsets else np.zeros(3)
         X_EC[:3, 3] += X_EC[:3, :3] @ offset
         servo = VisualServo(self.kin, X_EC, intr, self.params.velocity_limits(), c.servo_mode)
         q = self.station.servo_echo()
