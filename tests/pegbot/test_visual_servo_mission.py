@@ -121,3 +121,24 @@ def test_failures_are_counted_by_kind():
         == "peg stopped at N mm of the planned N mm"
     )
     assert failure_kind(None) == "unknown"
+
+
+@pytest.mark.slow
+def test_eval_on_the_process_pool():
+    summary = evaluate(EvalSpec(2, 3, Scenario()), workers=2, progress=False)
+    assert summary["episodes"] == 2 and [e["episode"] for e in summary["episodes_detail"]] == [0, 1]
+    assert summary["servo_time_s"] is None or summary["servo_time_s"]["max"] > 0
+
+
+def test_an_episode_that_raises_is_a_failure_not_the_end_of_the_sweep(monkeypatch):
+    import pegbot.sim_run
+    from pegbot.evaluation import run_episode
+
+    def broken(*a, **k):
+        raise RuntimeError("the simulator fell over")
+
+    monkeypatch.setattr(pegbot.sim_run, "run_sim_mission", broken)
+    r = run_episode(EvalSpec(1, 3, Scenario()), 0)
+    assert r["success"] is False and r["reason"] == "error: RuntimeError: the simulator fell over"
+    assert "Traceback" in r["traceback"]
+    assert failure_kind(r["reason"]) == r["reason"]
