@@ -65,7 +65,6 @@ def draw_scenario(spec: EvalSpec, i: int) -> Scenario:
 
 
 _CACHE: dict = {}
-EPISODES_PER_WORKER = 50
 
 
 def run_episode(spec: EvalSpec, i: int) -> dict:
@@ -133,12 +132,7 @@ def _progress(total: int, enabled: bool):
 
 def run_pool(spec: EvalSpec, workers: int, progress: bool = True) -> list[dict]:
     results = []
-    # a fresh worker every EPISODES_PER_WORKER episodes: each episode's station leaves
-    # memory behind (about 80 MB), which adds up over a long sweep
-    pool = ProcessPoolExecutor(
-        max_workers=workers, mp_context=get_context("spawn"), max_tasks_per_child=EPISODES_PER_WORKER
-    )
-    with pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
         futures = [pool.submit(run_episode, spec, i) for i in range(spec.episodes)]
         with _progress(len(futures), progress) as bar:
             for f in as_completed(futures):
