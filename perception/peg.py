@@ -49,12 +49,8 @@ def peg_top(color: np.ndarray, low=PEG_HSV_LOW, high=PEG_HSV_HIGH) -> np.ndarray
     default mount): the mean column of its first row, and the row half a pixel up (a pixel
     is the peg's when its centre is, so the rim lies within the pixel above the first row's
     centre); None when the peg is not in view."""
-    peg = _peg_component(color, low, high)
-    if peg is None:
-        return None
-    ys, xs = np.nonzero(peg)
-    top = ys.min()
-    return np.array([float(xs[ys == top].mean()), float(top) - 0.5])
+    view = observe_peg(color, None, None, low, high)
+    return None if view is None else view.top_uv
 
 
 @dataclass(frozen=True)
