@@ -13,13 +13,13 @@ import time
 from pathlib import Path
 
 import numpy as np
+from pegbot.models import load_robot_params
+from pegbot.robot_io.drivers import Uno
+from pegbot.robot_io.emulator import Emulator
+from pegbot.robot_io.protocol import encode
+from pegbot.robot_io.serial_link import BAUD, SerialLink
 
 from benchmarks._common import report
-from models import load_robot_params
-from robot_io.drivers import Uno
-from robot_io.emulator import Emulator
-from robot_io.protocol import encode
-from robot_io.serial_link import BAUD, SerialLink
 
 BYTES_PER_S = BAUD / 10  # 8N1: ten bits a byte
 FRAME_S = 0.02

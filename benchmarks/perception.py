@@ -16,14 +16,14 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from pegbot.models import load_robot_params
+from pegbot.models.board import load_board
+from pegbot.perception.geometry import estimate_hole
+from pegbot.perception.hough import OpenCVHough, SeedHough
+from pegbot.perception.synthetic import ViewOptions, look_at_board, render_view
+from pegbot.perception.target import TargetDetector, _group
 
 from benchmarks._common import pin_one_core, report
-from models import load_robot_params
-from models.board import load_board
-from perception.geometry import estimate_hole
-from perception.hough import OpenCVHough, SeedHough
-from perception.synthetic import ViewOptions, look_at_board, render_view
-from perception.target import TargetDetector, _group
 
 
 def generated_set(intr, board, n_pos: int, n_neg: int):

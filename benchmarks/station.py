@@ -13,12 +13,12 @@ import time
 from pathlib import Path
 
 import numpy as np
+from pegbot.models import load_robot_params
+from pegbot.models.scenario import Scenario, TargetPlacement
+from pegbot.robot_io import ports
+from pegbot.robot_io.stations.simulated import build_sim_station, make_simulator
 
 from benchmarks._common import pin_one_core, report
-from models import load_robot_params
-from models.scenario import Scenario, TargetPlacement
-from robot_io import ports
-from robot_io.sim_station import build_sim_station, make_simulator
 
 
 def run(params, scenario, camera: bool, seconds: float) -> float:

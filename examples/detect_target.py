@@ -15,16 +15,15 @@ import sys
 
 import cv2
 import numpy as np
-
-from models import load_robot_params
-from models.board import load_board
-from perception.annotate import annotate
-from perception.exceptions import PerceptionError
-from perception.geometry import estimate_hole, to_base
-from perception.sources import read_color, read_depth
-from perception.synthetic import ViewOptions, look_at_board, render_view
-from perception.target import TargetDetector
-from planning.kinematics import ArmKinematics
+from pegbot.models import load_robot_params
+from pegbot.models.board import load_board
+from pegbot.perception.annotate import annotate
+from pegbot.perception.exceptions import PerceptionError
+from pegbot.perception.geometry import estimate_hole, to_base
+from pegbot.perception.sources import read_color, read_depth
+from pegbot.perception.synthetic import ViewOptions, look_at_board, render_view
+from pegbot.perception.target import TargetDetector
+from pegbot.planning.kinematics import ArmKinematics
 
 
 def main(argv=None) -> int:

@@ -16,15 +16,14 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-
-from models import load_robot_params
-from planning.exceptions import PlanningError
-from planning.plan_io import load_plan
-from planning.verified import VerifiedPlanner
-from robot_io.drivers import Uno
-from robot_io.exceptions import RobotIOError
-from robot_io.plan_player import check_plan, play
-from robot_io.serial_link import SerialLink
+from pegbot.models import load_robot_params
+from pegbot.planning.exceptions import PlanningError
+from pegbot.planning.plan_io import load_plan
+from pegbot.planning.verified import VerifiedPlanner
+from pegbot.robot_io.drivers import Uno
+from pegbot.robot_io.exceptions import RobotIOError
+from pegbot.robot_io.plan_player import check_plan, play
+from pegbot.robot_io.serial_link import SerialLink
 
 
 def main(argv=None) -> int:
@@ -52,7 +51,7 @@ def main(argv=None) -> int:
     emu = None
     try:
         if args.port is None:
-            from robot_io.emulator import Emulator
+            from pegbot.robot_io.emulator import Emulator
 
             emu = Emulator(realtime=True)
         uno = Uno(SerialLink(args.port or emu.pty, timeout_s=0.2, log_path=args.log), params)

@@ -11,8 +11,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from models import ModelError, load_robot_params
-from models.scenario import load_scenario
+from pegbot.models import ModelError, load_robot_params
+from pegbot.models.scenario import load_scenario
+
 from pegbot.sim_run import run_sim_mission
 
 

@@ -13,11 +13,11 @@ import json
 import sys
 from pathlib import Path
 
-from models import load_robot_params
-from planning.exceptions import PlanningError
-from planning.plan_io import plot_plan
-from planning.verified import VerifiedPlanner
-from planning.workspace import plot_workspace
+from pegbot.models import load_robot_params
+from pegbot.planning.exceptions import PlanningError
+from pegbot.planning.plan_io import plot_plan
+from pegbot.planning.verified import VerifiedPlanner
+from pegbot.planning.workspace import plot_workspace
 
 
 def main(argv=None) -> int:

@@ -11,10 +11,11 @@ import argparse
 import sys
 from pathlib import Path
 
-from models import load_robot_params
+from pegbot.models import load_robot_params
+from pegbot.planning.exceptions import PlanningError
+from pegbot.planning.verified import VerifiedPlanner
+
 from pegbot.preview import write_plan_preview
-from planning.exceptions import PlanningError
-from planning.verified import VerifiedPlanner
 
 
 def main(argv=None) -> int:

@@ -1,7 +1,7 @@
 """The robot's model: URDFs, parameters and their loaders, and the Drake plant builder."""
 
-from models.exceptions import ModelError, ModelFileError, ParameterError
-from models.params import (
+from pegbot.models.exceptions import ModelError, ModelFileError, ParameterError
+from pegbot.models.params import (
     DATA_DIR,
     DEFAULT_PARAMS_FILE,
     N_JOINTS,

@@ -8,9 +8,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
-from models.exceptions import ModelFileError, ParameterError
-from models.toml_table import Table, read_toml
+from pegbot.models.exceptions import ModelFileError, ParameterError
+from pegbot.models.toml_table import Table, read_toml
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 DEFAULT_PARAMS_FILE = DATA_DIR / "robot.toml"
@@ -165,14 +164,6 @@ class PCA9685Spec:
         """Duration of one PWM step (s): 4.88 us at 50 Hz."""
         return 1.0 / (self.actual_frame_hz * self.steps)
 
-    def pulse_to_counts(self, pulse_s: np.ndarray | float) -> np.ndarray:
-        """Pulse width (s) to the nearest whole PCA9685 count."""
-        return np.rint(np.asarray(pulse_s, dtype=float) / self.tick_s).astype(int)
-
-    def counts_to_pulse(self, counts: np.ndarray | int) -> np.ndarray:
-        """PCA9685 counts to pulse width (s)."""
-        return np.asarray(counts, dtype=float) * self.tick_s
-
 
 @dataclass(frozen=True)
 class ServoCalibration:
@@ -229,9 +220,11 @@ class CameraIntrinsics:
 
 @dataclass(frozen=True)
 class CameraSpec:
-    """The RGB-D camera: intrinsics, depth range (m), depth unit (m/count), mount X_EC."""
+    """The RGB-D camera: intrinsics, frame rate (Hz), depth range (m), depth unit (m/count),
+    mount X_EC."""
 
     intrinsics: CameraIntrinsics
+    frame_rate_hz: float
     depth_min_m: float
     depth_max_m: float
     depth_unit_m: float
@@ -488,6 +481,7 @@ def load_robot_params(path: Path | str | None = None) -> RobotParams:
     )
     camera = CameraSpec(
         intrinsics=intr,
+        frame_rate_hz=c.float("frame_rate_hz", positive=True),
         depth_min_m=c.float("depth_min_m", positive=True),
         depth_max_m=c.float("depth_max_m", positive=True),
         depth_unit_m=c.float("depth_unit_m", positive=True),

@@ -12,9 +12,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-
-from models.exceptions import ParameterError
-from models.toml_table import Table, read_toml
+from pegbot.models.exceptions import ParameterError
+from pegbot.models.toml_table import Table, read_toml
 
 BASE_HEIGHT_M = 0.10  # the arm's base frame B above the floor (SPEC.md)
 

@@ -7,7 +7,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from models.exceptions import ModelFileError, ParameterError
+from pegbot.models.exceptions import ModelFileError, ParameterError
 
 
 def read_toml(path: Path | str) -> dict[str, Any]:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from models.scenario import Scenario, TargetPlacement
+from pegbot.models.scenario import Scenario, TargetPlacement
 
 # The mission's documented range (README, issue 7)
 TARGET_X_M = (0.3, 2.0)
@@ -69,10 +69,10 @@ _CACHE: dict = {}
 
 def run_episode(spec: EvalSpec, i: int) -> dict:
     """One episode (in whatever process runs it): the mission on scenario i, judged."""
-    from models import load_robot_params
     from pegbot.mission import MissionConfig
+    from pegbot.models import load_robot_params
+    from pegbot.planning.verified import VerifiedPlanner
     from pegbot.sim_run import run_sim_mission
-    from planning.verified import VerifiedPlanner
 
     # one render thread per episode: the pool already keeps every core busy (Mesa's
     # llvmpipe reads this when the first frame is rendered in this process)

@@ -1,6 +1,6 @@
 """The mission: search -> align -> measure -> plan -> insert -> retract -> done, or failed
 with a reason. It runs unchanged on the simulated or the hardware station, through the
-small `MissionStation` interface. Times in s (the station's clock), lengths in m, angles
+station interface (`pegbot.robot_io.station.Station`). Times in s (the station's clock), lengths in m, angles
 in rad. Every phase has a timeout; every phase's start, end and key numbers go to the run
 log as they happen.
 """
@@ -10,38 +10,20 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Protocol
 
 import numpy as np
 
-from models import RobotParams
+from pegbot.models import RobotParams
+from pegbot.perception.geometry import estimate_hole, to_base
+from pegbot.perception.peg import camera_offset_from_peg, observe_peg, peg_ignore_mask
+from pegbot.perception.target import Detection, TargetDetector
+from pegbot.planning.base_control import BaseController, along_path_offset
+from pegbot.planning.exceptions import PlanningError
+from pegbot.planning.kinematics import ArmKinematics
+from pegbot.planning.verified import VerifiedPlan, VerifiedPlanner
+from pegbot.planning.visual_servo import VisualServo, learned_insertion_line
+from pegbot.robot_io.station import Station
 from pegbot.runlog import RunLog
-from perception.geometry import estimate_hole, to_base
-from perception.peg import camera_offset_from_peg, observe_peg, peg_ignore_mask
-from perception.target import Detection, TargetDetector
-from planning.base_control import BaseController, along_path_offset
-from planning.exceptions import PlanningError
-from planning.kinematics import ArmKinematics
-from planning.verified import VerifiedPlan, VerifiedPlanner
-from planning.visual_servo import VisualServo, learned_insertion_line
-
-
-class MissionStation(Protocol):
-    """What the mission needs from a station (simulated or real)."""
-
-    def time(self) -> float: ...
-
-    def wait(self, dt: float) -> None: ...
-
-    def read_frame(self): ...  # .color (H, W, 3) BGR, .depth_m (H, W) m, .t s
-
-    def command_servos(self, q: np.ndarray) -> None: ...
-
-    def command_base(self, v: float) -> None: ...
-
-    def servo_echo(self) -> np.ndarray: ...
-
-    def stop(self) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -109,7 +91,7 @@ class Mission:
 
     def __init__(
         self,
-        station: MissionStation,
+        station: Station,
         params: RobotParams,
         log: RunLog | None = None,
         config: MissionConfig | None = None,
@@ -127,6 +109,7 @@ class Mission:
         self.phases: list[dict] = []
         self.on_insert_depth = on_insert_depth  # called at the deepest point (evaluation hook)
         self.last_measurement: Measurement | None = None
+        self.frame_s = 1.0 / params.camera.frame_rate_hz  # one camera frame (s)
 
     # ----------------------------------------------------------------- helpers
     def _phase(self, name: str, **fields) -> dict:
@@ -237,7 +220,7 @@ class Mission:
         t0 = self.station.time()
         ms: list[Measurement] = []
         while len(ms) < c.measure_frames and self.station.time() - t0 < c.measure_timeout_s:
-            self.station.wait(1.0 / 30.0)
+            self.station.wait(self.frame_s)
             self.station.command_base(0.0)
             m = self.measure()
             if m is not None:
@@ -333,7 +316,7 @@ class Mission:
         # on the tool
         offsets = []
         for _ in range(3):
-            self.station.wait(1.0 / 30.0)
+            self.station.wait(self.frame_s)
             frame = self.station.read_frame()
             view = observe_peg(frame.color, frame.depth_m, intr)
             if view is not None:
@@ -353,7 +336,7 @@ class Mission:
         # first hold the standoff, then close in along the hole's axis, still servoing, to
         # a few millimetres from the mouth: only that last stretch is open-loop
         standoff, closing, t_closing = vp.plan.standoff_m, False, None
-        dt = 1.0 / 30.0
+        dt = self.frame_s
         step = None
         lo, hi = self.params.limits.lower, self.params.limits.upper
         while self.station.time() - t0 < c.servo_timeout_s:

@@ -10,12 +10,12 @@ from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
-from models import RobotParams
-from models.board import add_board, load_board
-from models.plant import add_arm
 from pegbot.exceptions import UsageError
-from planning.insertion import Plan
-from planning.verification import X_BH_of
+from pegbot.models import RobotParams
+from pegbot.models.board import add_board, load_board
+from pegbot.models.plant import add_arm
+from pegbot.planning.insertion import Plan
+from pegbot.planning.verification import X_BH_of
 
 PREVIEW_RATE_HZ = 30.0
 CAMERA_IN_WORLD = np.array([0.55, 0.35, 0.45])  # m, behind-left of the car, looking at the arm

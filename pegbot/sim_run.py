@@ -1,6 +1,5 @@
-"""The mission in simulation: the simulated station behind the mission's interface, the
-judge of success (from the simulator's truth, never seen by the mission), and the run's
-report and files."""
+"""The mission in simulation: the simulated station, the judge of success beside it (from
+the simulator's truth, never seen by the mission), and the run's report and files."""
 
 from __future__ import annotations
 
@@ -10,61 +9,36 @@ from pathlib import Path
 
 import numpy as np
 
-from models import RobotParams
-from models.scenario import Scenario
 from pegbot.mission import Mission, MissionConfig, MissionResult
+from pegbot.models import RobotParams
+from pegbot.models.scenario import Scenario
+from pegbot.planning.verified import VerifiedPlanner
+from pegbot.robot_io.stations.simulated import SimulatedStation
 from pegbot.runlog import RunLog
-from planning.verified import VerifiedPlanner
-from robot_io import ports
-from robot_io.sim_station import SimCameraSource, build_sim_station, make_simulator
 
 DEPTH_TOL_M = 0.003  # the tip must reach the planned depth within this
 
 
-class SimMissionStation:
-    """The simulated station, stepped by the mission's waits."""
+class SimJudge:
+    """The judge's truth, read from the simulator beside the station (never through the
+    station interface): contacts between the arm and the world after every wait, and the
+    peg's tip in the hole's frame H."""
 
-    def __init__(self, params: RobotParams, scenario: Scenario, meshcat=None):
-        self.params, self.scenario = params, scenario
-        self.station = build_sim_station(params, scenario, meshcat=meshcat)
-        self.sim, self.ctx = make_simulator(self.station)
-        self.camera = SimCameraSource(self.station, self.sim, self.ctx)
-        self._servo = self.station.port(ports.SERVO_COMMAND)
-        self._base = self.station.port(ports.BASE_VELOCITY)
-        plant = self.station.plant
-        self._pc = plant.GetMyContextFromRoot(self.ctx)
+    def __init__(self, station: SimulatedStation):
+        self.station = station
+        self.sim = station.sim_station
+        plant = self.sim.plant
+        self._pc = plant.GetMyContextFromRoot(station.context)
         arm = plant.GetModelInstanceByName("pegbot_arm")
         self._arm_bodies = {int(i) for i in plant.GetBodyIndices(arm)}
         self.contacts: list[dict] = []
-        self.check_contacts = False
 
-    def time(self) -> float:
-        return self.ctx.get_time()
+    def watch_contacts(self) -> None:
+        """Record contacts after every wait of the station from now on."""
+        self.station.listeners.append(self.record_contacts)
 
-    def wait(self, dt: float) -> None:
-        self.sim.AdvanceTo(self.ctx.get_time() + max(0.0, dt))
-        if self.check_contacts:
-            self._record_contacts()
-
-    def read_frame(self):
-        return self.camera.lazy_frame()
-
-    def command_servos(self, q) -> None:
-        self._servo.FixValue(self.ctx, np.asarray(q, dtype=float))
-
-    def command_base(self, v: float) -> None:
-        self._base.FixValue(self.ctx, [float(v)])
-
-    def servo_echo(self) -> np.ndarray:
-        return self.station.port(ports.SERVO_COMMAND_ECHO).Eval(self.ctx).copy()
-
-    def stop(self) -> None:
-        self.command_base(0.0)
-        self.command_servos(self.servo_echo())
-
-    # -------------------------------------------------------- truth (judge only)
-    def _record_contacts(self) -> None:
-        plant = self.station.plant
+    def record_contacts(self) -> None:
+        plant = self.sim.plant
         results = plant.get_contact_results_output_port().Eval(self._pc)
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
@@ -73,14 +47,14 @@ class SimMissionStation:
                 names = sorted(plant.get_body(type(info.bodyA_index())(x)).name() for x in (a, b))
                 force = float(np.linalg.norm(info.contact_force()))
                 if force > 0.05:
-                    self.contacts.append({"t": self.time(), "bodies": names, "force_n": force})
+                    self.contacts.append({"t": self.station.time(), "bodies": names, "force_n": force})
 
     def tool_tip_in_H(self) -> np.ndarray:
         """The peg's tip in the hole's frame H (m): z along the axis (depth), x, y lateral."""
-        X_WE = self.station.X_WE_true(self.ctx)
-        ox, oy = self.params.tool.p_ET
+        X_WE = self.sim.X_WE_true(self.station.context)
+        ox, oy = self.station.params.tool.p_ET
         p_WT = X_WE @ np.array([ox, oy, 0.0, 1.0])
-        return (np.linalg.inv(self.scenario.X_WH()) @ p_WT)[:3]
+        return (np.linalg.inv(self.station.scenario.X_WH()) @ p_WT)[:3]
 
 
 @dataclass
@@ -120,23 +94,26 @@ def run_sim_mission(
     meshcat=None,
     planner: VerifiedPlanner | None = None,
     config: MissionConfig | None = None,
+    station_factory=SimulatedStation,
 ) -> SimReport:
-    """Run the whole mission on the simulated station and judge it from the truth."""
+    """Run the whole mission on the simulated station (`station_factory(params, scenario,
+    meshcat=...)`) and judge it from the truth."""
     t0 = time.perf_counter()
-    station = SimMissionStation(params, scenario, meshcat=meshcat)
+    station = station_factory(params, scenario, meshcat=meshcat)
+    judge = SimJudge(station)
     log = RunLog(log_path)
     log.write("scenario", seed=scenario.seed, p_WH=scenario.p_WH(), axis_W=scenario.axis_W())
     depth_seen: dict = {}
     planner = planner or VerifiedPlanner(params)
 
     def at_depth(vp):
-        depth_seen["tip_H"] = station.tool_tip_in_H()
+        depth_seen["tip_H"] = judge.tool_tip_in_H()
 
-    vis = station.station.visualizer
+    vis = station.sim_station.visualizer
     if vis is not None:
         vis.StartRecording(set_transforms_while_recording=False)
     mission = Mission(station, params, log, config, planner, on_insert_depth=at_depth)
-    station.check_contacts = True  # any contact between the arm and the world is a collision
+    judge.watch_contacts()  # any contact between the arm and the world is a collision
     result = mission.run()
     if vis is not None:
         vis.StopRecording()
@@ -144,7 +121,7 @@ def run_sim_mission(
 
     hole_err = None
     if result.hole_B is not None:
-        X_WB = station.station.X_WB(station.ctx)
+        X_WB = station.sim_station.X_WB(station.context)
         p_W = (X_WB @ np.append(result.hole_B, 1.0))[:3]
         hole_err = float(np.linalg.norm(p_W - scenario.p_WH()))
     ins_err = ins_depth = None
@@ -166,8 +143,8 @@ def run_sim_mission(
                 False,
                 f"lateral error {1000 * ins_err:.2f} mm beyond the {1000 * clearance:.1f} mm clearance",
             )
-        elif station.contacts:
-            c = station.contacts[0]
+        elif judge.contacts:
+            c = judge.contacts[0]
             success, reason = False, f"collision: {' / '.join(c['bodies'])} at t = {c['t']:.2f} s"
     report = SimReport(
         success=success,
@@ -178,7 +155,7 @@ def run_sim_mission(
         insertion_depth_m=ins_depth,
         sim_time_s=station.time(),
         wall_time_s=time.perf_counter() - t0,
-        contacts=list(station.contacts),
+        contacts=list(judge.contacts),
         result=result,
     )
     log.write("judged", **{k: v for k, v in report.to_json().items() if k != "phases"})
@@ -193,8 +170,8 @@ def write_run_files(
     there is something to write; returns the names written."""
     import cv2
 
-    from perception.annotate import annotate
-    from planning.plan_io import plot_plan
+    from pegbot.perception.annotate import annotate
+    from pegbot.planning.plan_io import plot_plan
 
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []

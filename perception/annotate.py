@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-
-from perception.target import Detection
+from pegbot.perception.target import Detection
 
 
 def annotate(image: np.ndarray, detection: Detection) -> np.ndarray:

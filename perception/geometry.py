@@ -12,9 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from models import CameraIntrinsics
-from perception.target import Target
+from pegbot.models import CameraIntrinsics
+from pegbot.perception.target import Target
 
 RANSAC_ITERATIONS = 60
 INLIER_TOL_M = 0.002

@@ -15,8 +15,7 @@ from typing import Protocol
 
 import cv2
 import numpy as np
-
-from perception.exceptions import CameraError, ImageReadError
+from pegbot.perception.exceptions import CameraError, ImageReadError
 
 DEPTH_UNIT_M = 0.001
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")

@@ -13,9 +13,8 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-
-from models import CameraIntrinsics
-from models.board import BoardSpec
+from pegbot.models import CameraIntrinsics
+from pegbot.models.board import BoardSpec
 
 WHITE = 0.92
 DARK = 0.08

@@ -16,8 +16,7 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-
-from perception.hough import Circle, CircleBackend, HoughParams, SeedHough, to_gray
+from pegbot.perception.hough import Circle, CircleBackend, HoughParams, SeedHough, to_gray
 
 N_ANGLES = 360
 _ANGLES = 2 * np.pi * np.arange(N_ANGLES) / N_ANGLES

@@ -14,8 +14,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-from models.params import BaseControlSpec
+from pegbot.models.params import BaseControlSpec
 
 
 def along_path_offset(p_BH: np.ndarray, axis_B: np.ndarray) -> float:

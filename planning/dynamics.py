@@ -9,10 +9,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from pegbot.models import RobotParams
+from pegbot.models.plant import build_arm_plant
 from pydrake.multibody.tree import MultibodyForces
-
-from models import RobotParams
-from models.plant import build_arm_plant
 
 GRAVITY_M_S2 = 9.81
 

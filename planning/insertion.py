@@ -11,12 +11,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from models import RobotParams
-from planning.dynamics import ArmDynamics
-from planning.exceptions import InfeasiblePlanError, InvalidInputError
-from planning.kinematics import BRANCHES, ArmKinematics
-from planning.trajectories import Limits, PhaseTrajectory, spline_path, time_parameterize
+from pegbot.models import RobotParams
+from pegbot.planning.dynamics import ArmDynamics
+from pegbot.planning.exceptions import InfeasiblePlanError, InvalidInputError
+from pegbot.planning.kinematics import BRANCHES, ArmKinematics
+from pegbot.planning.trajectories import Limits, PhaseTrajectory, spline_path, time_parameterize
 
 AXIS_MISS_TOL_M = 1e-4  # default: an axis that misses the yaw axis by less is followed radially
 LINE_STEP_M = 1e-3  # IK sample spacing along the insertion line

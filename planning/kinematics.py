@@ -11,9 +11,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-from models import DHParameters, JointLimits, RobotParams
-from planning.exceptions import InvalidInputError, OutsideJointLimitsError, UnreachableError
+from pegbot.models import DHParameters, JointLimits, RobotParams
+from pegbot.planning.exceptions import InvalidInputError, OutsideJointLimitsError, UnreachableError
 
 BRANCHES = ("front-elbow-down", "front-elbow-up", "back-elbow-down", "back-elbow-up")
 LIMIT_TOL_RAD = 1e-9

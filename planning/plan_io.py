@@ -8,14 +8,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from pegbot.models.servo_codec import ServoCodec
+from pegbot.planning.dynamics import ArmDynamics
+from pegbot.planning.exceptions import PlanningError
+from pegbot.planning.insertion import Plan
+from pegbot.planning.servo_frames import ServoFrames
+from pegbot.planning.verification import VerificationReport
 
-from planning.dynamics import ArmDynamics
-from planning.exceptions import PlanningError
-from planning.insertion import Plan
-from planning.servo_frames import ServoFrames
-from planning.verification import VerificationReport
-
-PLAN_FORMAT = "pegbot-plan/1"
+PLAN_FORMAT = "pegbot-plan/2"  # 2: the servo frames as PCA9685 counts
 SAMPLE_RATE_HZ = 100.0
 
 
@@ -23,11 +23,14 @@ def plan_to_json(
     plan: Plan,
     report: VerificationReport,
     frames: ServoFrames,
+    codec: ServoCodec,
     dynamics: ArmDynamics,
     clearance_m: float,
     rate_hz: float = SAMPLE_RATE_HZ,
 ) -> dict:
-    """The plan, its verification and its samples (t s, q rad, qd rad/s, qdd rad/s^2, tau N m)."""
+    """The plan, its verification, its samples (t s, q rad, qd rad/s, qdd rad/s^2, tau N m)
+    and the servo frames it was verified with: PCA9685 counts per channel at the frame rate,
+    with the codec (tick and calibrations) that gives them their meaning."""
     t, q, qd, qdd = plan.sample(rate_hz)
     tau = dynamics.inverse_dynamics_along(q, qd, qdd)
     return {
@@ -53,6 +56,13 @@ def plan_to_json(
             "qdd": qdd.tolist(),
             "tau": tau.tolist(),
         },
+        "servo_frames": {
+            "rate_hz": codec.pca.frame_hz,
+            "t": frames.t.tolist(),
+            "channels": [int(c) for c in codec.channels],
+            "counts": [list(codec.to_channels(c)) for c in frames.counts],
+            "codec": codec.describe(),
+        },
     }
 
 
@@ -65,6 +75,9 @@ class PlanSamples:
     qd: np.ndarray
     phases: list[dict]
     feasible: bool
+    frame_t: np.ndarray  # (M,) s, the servo frames' times
+    frame_counts: np.ndarray  # (M, 4) PCA9685 counts, joint order
+    codec: dict  # ServoCodec.describe() of the codec the frames were made with
     data: dict
 
     def q_at(self, t: np.ndarray) -> np.ndarray:
@@ -89,7 +102,14 @@ def load_plan(path: Path | str) -> PlanSamples:
         raise PlanFileError(path, f"cannot read: {e.strerror or e}") from None
     except json.JSONDecodeError as e:
         raise PlanFileError(path, f"not JSON: {e}") from None
-    if not isinstance(data, dict) or data.get("format") != PLAN_FORMAT:
+    fmt = data.get("format") if isinstance(data, dict) else None
+    if isinstance(fmt, str) and fmt.startswith("pegbot-plan/") and fmt != PLAN_FORMAT:
+        raise PlanFileError(
+            path,
+            f"written in plan format {fmt!r}, this pegbot reads {PLAN_FORMAT!r} (servo frames as "
+            "PCA9685 counts): plan it again with `pegbot plan --out`",
+        )
+    if fmt != PLAN_FORMAT:
         raise PlanFileError(path, f"not a pegbot plan (expected format {PLAN_FORMAT!r})")
     try:
         s = data["samples"]
@@ -100,7 +120,24 @@ def load_plan(path: Path | str) -> PlanSamples:
         raise PlanFileError(path, f"samples must be t (N,), q and qd (N, 4); got {t.shape}, {q.shape}")
     if not (np.all(np.isfinite(q)) and np.all(np.diff(t) > 0)):
         raise PlanFileError(path, "samples must be finite with increasing times")
-    return PlanSamples(t, q, qd, list(data.get("phases", [])), bool(data.get("feasible", False)), data)
+    try:
+        f = data["servo_frames"]
+        ft = np.asarray(f["t"], dtype=float)
+        counts = np.asarray(f["counts"])
+        channels = [int(c) for c in f["channels"]]
+        codec = dict(f["codec"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise PlanFileError(path, f"bad servo frames: {e}") from None
+    if ft.ndim != 1 or ft.size < 1 or counts.shape != (ft.size, 4) or counts.dtype.kind not in "iu":
+        raise PlanFileError(
+            path, f"servo frames must be t (M,) and integer counts (M, 4); got {counts.shape}"
+        )
+    if not np.all(np.diff(ft) > 0):
+        raise PlanFileError(path, "servo frame times must increase")
+    if sorted(channels) != list(range(4)):
+        raise PlanFileError(path, f"servo frame channels must be 0-3 in some order, got {channels}")
+    phases, feasible = list(data.get("phases", [])), bool(data.get("feasible", False))
+    return PlanSamples(t, q, qd, phases, feasible, ft, counts[:, channels].astype(int), codec, data)
 
 
 def plot_plan(data: dict, path: Path | str, names=("yaw", "shoulder", "elbow", "wrist")) -> None:

@@ -1,7 +1,7 @@
 """What the servos will really do: a plan sampled at the servo frame rate, turned into
-pulse widths through the calibration and into whole PCA9685 counts, and the tool error
-that this quantisation causes. Times in s, angles in rad, tool errors in m; pulse widths
-(us) and counts only in the returned frames, at the servo boundary.
+whole PCA9685 counts by the servo codec (pegbot.models.servo_codec), and the tool error
+that this quantisation causes. Times in s, angles in rad, tool errors in m; counts only in
+the returned frames, at the servo boundary.
 """
 
 from __future__ import annotations
@@ -10,10 +10,10 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
-
-from models import RobotParams
-from planning.insertion import Plan
-from planning.kinematics import ArmKinematics
+from pegbot.models import RobotParams
+from pegbot.models.servo_codec import ServoCodec
+from pegbot.planning.insertion import Plan
+from pegbot.planning.kinematics import ArmKinematics
 
 _CORNERS = np.array(list(itertools.product((0, 1), repeat=4)))  # floor/ceil per joint
 
@@ -24,8 +24,7 @@ class ServoFrames:
 
     t: np.ndarray  # (N,) s
     q_planned: np.ndarray  # (N, 4) rad
-    pulse_us: np.ndarray  # (N, 4) before quantisation (sag lead included)
-    counts: np.ndarray  # (N, 4) PCA9685 counts sent
+    counts: np.ndarray  # (N, 4) PCA9685 counts sent, joint order
     q_commanded: np.ndarray  # (N, 4) rad the counts stand for
     tool_error_m: np.ndarray  # (N,) |p_T(q_commanded - sag) - p_T(q_planned)|
     on_line: np.ndarray  # (N,) bool: frame inside an insert/retract phase
@@ -37,7 +36,7 @@ class ServoFrames:
 
 
 class ServoQuantizer:
-    """Joint angles -> pulse widths -> PCA9685 counts, choosing per frame the rounding
+    """Joint angles -> PCA9685 counts through the servo codec, choosing per frame the rounding
     (floor or ceil per joint) that puts the tool nearest its planned point.
 
     With `dynamics`, each command also leads the plan by the servo's predicted sag: a
@@ -47,19 +46,12 @@ class ServoQuantizer:
     def __init__(self, params: RobotParams, dynamics=None):
         self.params = params
         self.kin = ArmKinematics.from_params(params)
-        self.cals = params.calibrations
-        self.pca = params.pca9685
+        self.codec = ServoCodec.from_params(params)
         self.dynamics = dynamics
-
-    def to_pulse_us(self, q: np.ndarray) -> np.ndarray:
-        """(N, 4) rad -> (N, 4) us, clamped to each servo's pulse range."""
-        q = np.atleast_2d(q)
-        return np.stack([c.joint_to_pulse_us(q[:, j]) for j, c in enumerate(self.cals)], axis=1)
 
     def counts_to_q(self, counts: np.ndarray) -> np.ndarray:
         """(N, 4) PCA9685 counts -> (N, 4) joint angles (rad)."""
-        pulse_us = self.pca.counts_to_pulse(counts) * 1e6
-        return np.stack([c.pulse_us_to_joint(pulse_us[:, j]) for j, c in enumerate(self.cals)], axis=1)
+        return self.codec.decode(np.atleast_2d(counts))
 
     def sag(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """Predicted lag of each servo (rad) behind its command: tau / stiffness."""
@@ -76,18 +68,17 @@ class ServoQuantizer:
         once the servos sag, nearest its planned point."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
         sag = np.zeros_like(q) if sag is None else np.atleast_2d(sag)
-        exact = self.to_pulse_us(q + sag) * 1e-6 / self.pca.tick_s
+        exact = self.codec.exact_counts(q + sag)
         if not best_rounding:
-            return np.rint(exact).astype(int)
-        lo = np.floor(exact).astype(int)
-        cand = lo[:, None, :] + _CORNERS[None, :, :]  # (N, 16, 4)
+            return self.codec.clip_counts(np.rint(exact))
+        cand = self.codec.clip_counts(np.floor(exact)[:, None, :] + _CORNERS[None, :, :])  # (N, 16, 4)
         n = q.shape[0]
         q_c = self.counts_to_q(cand.reshape(-1, 4)).reshape(n, 16, 4) - sag[:, None, :]
         err = np.linalg.norm(self.kin.tool_point(q_c) - self.kin.tool_point(q)[:, None, :], axis=-1)
         return cand[np.arange(n), np.argmin(err, axis=1)]
 
     def frames(self, plan: Plan, best_rounding: bool = True) -> ServoFrames:
-        rate = self.pca.frame_hz
+        rate = self.codec.pca.frame_hz
         n = int(np.floor(plan.duration * rate)) + 1
         t = np.arange(n) / rate
         if t[-1] < plan.duration:
@@ -99,4 +90,4 @@ class ServoQuantizer:
         err = np.linalg.norm(self.kin.tool_point(q_c - sag) - self.kin.tool_point(q), axis=1)
         idx = plan.phase_index(t)
         on_line = np.array([plan.phases[i].line is not None for i in idx])
-        return ServoFrames(t, q, self.to_pulse_us(q + sag), counts, q_c, err, on_line)
+        return ServoFrames(t, q, counts, q_c, err, on_line)

@@ -16,8 +16,7 @@ import numpy as np
 import toppra
 import toppra.algorithm as ta_algo
 import toppra.constraint as ta_constraint
-
-from planning.exceptions import InfeasiblePlanError
+from pegbot.planning.exceptions import InfeasiblePlanError
 
 logging.getLogger("toppra").setLevel(logging.WARNING)
 

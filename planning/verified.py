@@ -5,15 +5,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from models import RobotParams
-from models.board import BoardSpec, load_board
-from planning.dynamics import ArmDynamics
-from planning.exceptions import InfeasiblePlanError
-from planning.insertion import AXIS_MISS_TOL_M, HoleTarget, InsertionPlanner, InsertionRequest, Plan
-from planning.plan_io import plan_to_json
-from planning.servo_frames import ServoFrames, ServoQuantizer
-from planning.verification import PlanVerifier, VerificationReport
+from pegbot.models import RobotParams
+from pegbot.models.board import BoardSpec, load_board
+from pegbot.planning.dynamics import ArmDynamics
+from pegbot.planning.exceptions import InfeasiblePlanError
+from pegbot.planning.insertion import AXIS_MISS_TOL_M, HoleTarget, InsertionPlanner, InsertionRequest, Plan
+from pegbot.planning.plan_io import plan_to_json
+from pegbot.planning.servo_frames import ServoFrames, ServoQuantizer
+from pegbot.planning.verification import PlanVerifier, VerificationReport
 
 
 @dataclass
@@ -93,4 +92,6 @@ class VerifiedPlanner:
         return VerifiedPlan(plan, report, self.quantizer.frames(plan))
 
     def to_json(self, vp: VerifiedPlan) -> dict:
-        return plan_to_json(vp.plan, vp.report, vp.frames, self.dynamics, self.clearance_m)
+        return plan_to_json(
+            vp.plan, vp.report, vp.frames, self.quantizer.codec, self.dynamics, self.clearance_m
+        )

@@ -20,8 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from planning.kinematics import ArmKinematics
+from pegbot.planning.kinematics import ArmKinematics
 
 DAMPING = 1e-6
 ROTATION_WEIGHT_M = 0.03  # a radian of axis error weighs like this many metres of position error

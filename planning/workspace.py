@@ -6,9 +6,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
-from planning.exceptions import InfeasiblePlanError
-from planning.insertion import HoleTarget, InsertionPlanner, InsertionRequest
+from pegbot.planning.exceptions import InfeasiblePlanError
+from pegbot.planning.insertion import HoleTarget, InsertionPlanner, InsertionRequest
 
 
 def insertion_feasibility(

@@ -1,54 +1,27 @@
-"""The servo and motor drivers: joint angles (rad) and car speed (m/s) in, protocol lines
-out. Every command is clamped; pulse widths (us), PCA9685 counts and PWM duties live only
-here, at the boundary."""
+"""The servo and motor drivers: joint angles (rad) or planned PCA9685 counts, and car speed
+(m/s) in, protocol lines out. Every command is clamped; counts and PWM duties live only
+here, at the boundary, and the counts come from the one servo codec
+(pegbot.models.servo_codec)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
-
-from models import RobotParams
-from robot_io.protocol import FIRMWARE_NAME, PROTOCOL_VERSION, parse_status
-from robot_io.serial_link import SerialLink
+from pegbot.models import RobotParams
+from pegbot.models.servo_codec import ServoCodec
+from pegbot.robot_io.exceptions import FirmwareMismatchError
+from pegbot.robot_io.protocol import FIRMWARE_NAME, PROTOCOL_VERSION, parse_status
+from pegbot.robot_io.serial_link import SerialLink
 
 
 @dataclass(frozen=True)
 class ServoFrame:
-    """What one servo command became: angles asked (rad), clamped (rad), pulse widths (us),
-    the PCA9685 counts the firmware will write, and the angles those counts stand for (rad)."""
+    """What one servo command became: the PCA9685 counts sent (joint order) and the angles
+    (rad) those counts stand for."""
 
-    q_asked: np.ndarray
-    q_clamped: np.ndarray
-    pulse_us: np.ndarray
     counts: np.ndarray
-    q_quantised: np.ndarray
-    channel_pulse_us: tuple[int, int, int, int]  # what the S line carries: channels 0..3 in order
-
-
-class ServoMapper:
-    """Joint angles <-> pulse widths through each servo's calibration."""
-
-    def __init__(self, params: RobotParams):
-        self.params = params
-        self.cals = params.calibrations
-        self.pca = params.pca9685
-        self.lower, self.upper = params.limits.lower, params.limits.upper
-
-    def frame(self, q: np.ndarray) -> ServoFrame:
-        q = np.asarray(q, dtype=float)
-        if q.shape != (4,) or not np.all(np.isfinite(q)):
-            raise ValueError(f"servo command must be 4 finite angles (rad), got {q!r}")
-        qc = np.clip(q, self.lower, self.upper)
-        us = np.array([int(round(float(c.joint_to_pulse_us(qc[j])))) for j, c in enumerate(self.cals)])
-        counts = self.pca.pulse_to_counts(us * 1e-6)
-        q_quant = np.array(
-            [c.pulse_us_to_joint(self.pca.counts_to_pulse(counts[j]) * 1e6) for j, c in enumerate(self.cals)]
-        )
-        pulses = [0] * 4
-        for j, cal in enumerate(self.cals):
-            pulses[cal.channel] = int(us[j])
-        return ServoFrame(q, qc, us, counts, q_quant, tuple(pulses))
+    q_commanded: np.ndarray
 
 
 class Uno:
@@ -57,7 +30,7 @@ class Uno:
     def __init__(self, link: SerialLink, params: RobotParams):
         self.link = link
         self.params = params
-        self.mapper = ServoMapper(params)
+        self.codec = ServoCodec.from_params(params)
         self.last_frame: ServoFrame | None = None
         channels = sorted(c.channel for c in params.calibrations)
         if channels != [0, 1, 2, 3]:
@@ -72,15 +45,31 @@ class Uno:
             "compatible": name == FIRMWARE_NAME and version == str(PROTOCOL_VERSION),
         }
 
+    def handshake(self) -> dict:
+        """HELLO, and refuse a board that does not speak this host's protocol."""
+        hello = self.hello()
+        if not hello["compatible"]:
+            raise FirmwareMismatchError(
+                self.link.port, hello["firmware"], hello["protocol"], PROTOCOL_VERSION
+            )
+        return hello
+
     def status(self) -> dict:
         return parse_status(self.link.command("Q"))
 
     def set_servos(self, q: np.ndarray) -> ServoFrame:
-        """Clamp to the joint limits and send the four pulse widths in one line."""
-        frame = self.mapper.frame(q)
-        self.link.command("S", *frame.channel_pulse_us)
-        self.last_frame = frame
-        return frame
+        """Joint angles (rad), clamped to the joint limits, as their nearest counts."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != (4,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"servo command must be 4 finite angles (rad), got {q!r}")
+        return self.set_servo_counts(self.codec.encode(q))
+
+    def set_servo_counts(self, counts: np.ndarray) -> ServoFrame:
+        """Whole PCA9685 counts (joint order), clipped to each servo's pulse range, in one S line."""
+        counts = self.codec.clip_counts(np.asarray(counts))
+        self.link.command("S", *self.codec.to_channels(counts))
+        self.last_frame = ServoFrame(counts, self.codec.decode(counts))
+        return self.last_frame
 
     def set_speed(self, v_m_s: float) -> tuple[int, int]:
         """Car speed (m/s, clamped, dead zone) -> the same signed PWM duty on both tracks."""

@@ -3,29 +3,80 @@ for the tests: `with Emulator() as emu: SerialLink(emu.pty)`."""
 
 from __future__ import annotations
 
+import hashlib
+import os
 import shutil
 import subprocess
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
-from robot_io.exceptions import EmulatorError
+from pegbot.robot_io.exceptions import EmulatorError
 
 FIRMWARE_DIR = Path(__file__).resolve().parent / "firmware"
-ELF = FIRMWARE_DIR / "build" / "pegbot_fw.elf"
-HARNESS = FIRMWARE_DIR / "emulator" / "build" / "harness"
 NEEDS = "gcc-avr avr-libc arduino-core-avr libsimavr-dev libelf-dev pkg-config"
+CACHE_ENV = "PEGBOT_CACHE_DIR"
 
 
-def build(quiet: bool = True) -> None:
-    """`make` the firmware and the harness (both incremental)."""
+@dataclass(frozen=True)
+class Build:
+    """Where one build of the firmware sources lives: the sketch's ELF and the harness."""
+
+    dir: Path
+
+    @property
+    def elf(self) -> Path:
+        return self.dir / "firmware" / "pegbot_fw.elf"
+
+    @property
+    def harness(self) -> Path:
+        return self.dir / "emulator" / "harness"
+
+
+def cache_dir() -> Path:
+    """The user cache that builds go to: $PEGBOT_CACHE_DIR, else $XDG_CACHE_HOME/pegbot,
+    else ~/.cache/pegbot (never the installed package, which may be read-only)."""
+    if os.environ.get(CACHE_ENV):
+        return Path(os.environ[CACHE_ENV])
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "pegbot"
+
+
+def sources_digest() -> str:
+    """SHA-256 of the firmware and harness sources (Makefiles included): one build per version."""
+    h = hashlib.sha256()
+    for f in sorted(FIRMWARE_DIR.rglob("*")):
+        rel = f.relative_to(FIRMWARE_DIR)
+        if f.is_file() and "build" not in rel.parts:
+            h.update(str(rel).encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
+
+
+def current_build() -> Build:
+    """The build of the sources as they are now (it may not exist yet)."""
+    return Build(cache_dir() / f"firmware-{sources_digest()[:16]}")
+
+
+def build() -> Build:
+    """`make` the firmware and the harness into the user cache (incremental); returns the build."""
     if shutil.which("avr-gcc") is None:
         raise EmulatorError(f"avr-gcc not found: apt-get install {NEEDS}")
-    for target in ("all", "emulator"):
-        r = subprocess.run(["make", "-C", str(FIRMWARE_DIR), target], capture_output=True, text=True)
+    out = current_build()
+    steps = (
+        (FIRMWARE_DIR, out.elf.parent, "firmware"),
+        (FIRMWARE_DIR / "emulator", out.harness.parent, "simavr harness"),
+    )
+    for src, dest, what in steps:
+        try:
+            dest.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise EmulatorError(f"cannot create {dest} for the {what} build: {e}; set {CACHE_ENV}") from None
+        r = subprocess.run(["make", "-C", str(src), f"BUILD={dest}"], capture_output=True, text=True)
         if r.returncode != 0:
             tail = (r.stderr or r.stdout).strip().splitlines()[-3:]
-            raise EmulatorError(f"building the firmware ({target}) failed: {' | '.join(tail)}; needs {NEEDS}")
+            raise EmulatorError(f"building the {what} failed: {' | '.join(tail)}; needs {NEEDS}")
+    return out
 
 
 class Emulator:
@@ -34,14 +85,13 @@ class Emulator:
     def __init__(
         self, *, realtime: bool = True, log_path: Path | str | None = None, build_first: bool = True
     ):
-        if build_first:
-            build()
+        fw = build() if build_first else current_build()
         self._tmp = None
         if log_path is None:
             self._tmp = tempfile.TemporaryDirectory(prefix="pegbot-emu-")
             log_path = Path(self._tmp.name) / "events.log"
         self.log_path = Path(log_path)
-        args = [str(HARNESS), str(ELF), "--log", str(self.log_path)]
+        args = [str(fw.harness), str(fw.elf), "--log", str(self.log_path)]
         if not realtime:
             args.append("--free-running")
         self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -93,4 +143,4 @@ def wait_for(predicate, timeout_s: float = 2.0, period_s: float = 0.01) -> bool:
     return predicate()
 
 
-__all__ = ["ELF", "HARNESS", "Emulator", "build", "wait_for"]
+__all__ = ["Build", "Emulator", "build", "cache_dir", "wait_for"]

@@ -45,5 +45,16 @@ class DeviceRejectedError(RobotIOError):
         super().__init__(f"the device rejected {command!r}: {reason}")
 
 
+class FirmwareMismatchError(RobotIOError):
+    """The board answers, but not as pegbot-fw of this host's protocol version."""
+
+    def __init__(self, port: str, firmware: str, protocol, expected: int):
+        self.port, self.firmware, self.protocol, self.expected = port, firmware, protocol, expected
+        super().__init__(
+            f"the board on {port} runs {firmware!r} protocol {protocol}; this pegbot needs pegbot-fw "
+            f"protocol {expected}: flash it (make -C robot_io/firmware flash PORT={port})"
+        )
+
+
 class EmulatorError(RobotIOError):
     """The firmware emulator cannot be built or started."""

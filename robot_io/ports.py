@@ -1,4 +1,4 @@
-"""The station's ports: the same names, types and units on the simulated and the real one.
+"""The simulated station's diagram ports: names, types and units.
 
 Inputs:
     servo_command   (4,) joint angles, rad; held between updates.
@@ -17,5 +17,3 @@ COLOR_IMAGE = "color_image"
 DEPTH_IMAGE = "depth_image"
 SERVO_COMMAND_ECHO = "servo_command_echo"
 TRUE_STATE = "true_state"
-
-CAMERA_RATE_HZ = 30.0

@@ -9,10 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 MAX_LINE = 64  # bytes, without the newline
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 FIRMWARE_NAME = "pegbot-fw"
-PULSE_RANGE_US = (500, 2500)
-MOTOR_RANGE = (-255, 255)
 
 
 class ProtocolError(ValueError):

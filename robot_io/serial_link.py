@@ -9,9 +9,13 @@ from pathlib import Path
 
 import serial
 import serial.tools.list_ports
-
-from robot_io.exceptions import DeviceLostError, DeviceRejectedError, DeviceTimeoutError, PortNotFoundError
-from robot_io.protocol import ProtocolError, Reply, encode, parse_reply
+from pegbot.robot_io.exceptions import (
+    DeviceLostError,
+    DeviceRejectedError,
+    DeviceTimeoutError,
+    PortNotFoundError,
+)
+from pegbot.robot_io.protocol import ProtocolError, Reply, encode, parse_reply
 
 BAUD = 115200
 

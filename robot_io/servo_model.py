@@ -1,8 +1,8 @@
 """Hobby servos and track motors as Drake systems, for the simulated station.
 
-ServoBank: joint angle commands (rad) -> clamped to the joint limits -> pulse widths
-through each servo's calibration -> whole PCA9685 counts at the servo frame rate (50 Hz)
--> the angle those counts stand for, reached by a setpoint that moves at the servo's
+ServoBank: joint angle commands (rad) -> clamped to the joint limits -> whole PCA9685
+counts through the servo codec, at the servo frame rate (50 Hz) -> the angle those counts
+stand for, reached by a setpoint that moves at the servo's
 speed and ignores changes inside its dead band. Its output is the desired state of the
 plant's PD-controlled joint actuators (torque saturated at the stall torque there).
 
@@ -13,9 +13,9 @@ state of the car's prismatic joint.
 from __future__ import annotations
 
 import numpy as np
+from pegbot.models import RobotParams
+from pegbot.models.servo_codec import ServoCodec
 from pydrake.systems.framework import BasicVector, LeafSystem
-
-from models import RobotParams
 
 SERVO_UPDATE_S = 2e-3
 
@@ -27,7 +27,7 @@ class ServoBank(LeafSystem):
     def __init__(self, params: RobotParams, q0: np.ndarray, joint_offsets=(0.0, 0.0, 0.0, 0.0)):
         super().__init__()
         self.params = params
-        self.lower, self.upper = params.limits.lower, params.limits.upper
+        self.codec = ServoCodec.from_params(params)
         self.offsets = np.asarray(joint_offsets, dtype=float)
         self.speed = params.servo.no_load_speed()
         self.dead_band_rad = np.array(
@@ -45,13 +45,7 @@ class ServoBank(LeafSystem):
 
     def quantise(self, q: np.ndarray) -> np.ndarray:
         """The angles (rad) that the nearest PCA9685 counts of `q` (clamped) stand for."""
-        q = np.clip(np.asarray(q, dtype=float), self.lower, self.upper)
-        pca = self.params.pca9685
-        out = np.empty(4)
-        for j, cal in enumerate(self.params.calibrations):
-            counts = pca.pulse_to_counts(cal.joint_to_pulse_us(q[j]) * 1e-6)
-            out[j] = cal.pulse_us_to_joint(pca.counts_to_pulse(counts) * 1e6)
-        return out
+        return self.codec.quantise(q)
 
     def _frame(self, context, state):
         x = state.get_mutable_vector().get_mutable_value()

@@ -5,9 +5,8 @@ import sys
 
 import numpy as np
 import pytest
-
-from models import load_robot_params
-from planning.kinematics import ArmKinematics
+from pegbot.models import load_robot_params
+from pegbot.planning.kinematics import ArmKinematics
 
 
 @pytest.fixture(scope="session")

@@ -5,8 +5,7 @@ import re
 
 import numpy as np
 import pytest
-
-from models import DEFAULT_PARAMS_FILE, ModelFileError, ParameterError, load_robot_params
+from pegbot.models import DEFAULT_PARAMS_FILE, ModelFileError, ParameterError, load_robot_params
 
 
 def _write_variant(tmp_path, old: str, new: str):

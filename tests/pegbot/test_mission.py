@@ -6,12 +6,12 @@ import sys
 
 import numpy as np
 import pytest
+from pegbot.models.scenario import Scenario, TargetPlacement
+from pegbot.planning.base_control import BaseController, along_path_offset
+from pegbot.planning.verified import VerifiedPlanner
 
-from models.scenario import Scenario, TargetPlacement
 from pegbot.mission import MissionConfig
 from pegbot.sim_run import run_sim_mission
-from planning.base_control import BaseController, along_path_offset
-from planning.verified import VerifiedPlanner
 
 HOLE_ESTIMATE_TOL_M = 0.003
 

@@ -2,13 +2,14 @@
 
 import numpy as np
 import pytest
+from pegbot.models.scenario import Scenario, TargetPlacement
+from pegbot.planning.verified import VerifiedPlanner
+from pegbot.robot_io.stations.simulated import SimulatedStation
 
-from models.scenario import Scenario, TargetPlacement
 from pegbot.evaluation import EvalSpec, draw_scenario, evaluate, failure_kind, wilson_interval
 from pegbot.mission import Mission, MissionConfig
 from pegbot.runlog import RunLog
-from pegbot.sim_run import SimMissionStation, run_sim_mission
-from planning.verified import VerifiedPlanner
+from pegbot.sim_run import SimJudge, run_sim_mission
 
 JOINT_OFFSET_MAX_RAD = 0.035  # 2 deg
 CAMERA_OFFSET_MAX_M = 0.003
@@ -19,7 +20,7 @@ def planner(params):
     return VerifiedPlanner(params)
 
 
-class BlindAfterApproach(SimMissionStation):
+class BlindAfterApproach(SimulatedStation):
     """The camera goes blank once the arm is at the standoff (the target 'leaves the view')."""
 
     def __init__(self, *a, **k):
@@ -52,7 +53,7 @@ def test_target_lost_mid_approach_backs_off_and_reports(params, planner):
     mission._servo = servo_blind
     result = mission.run()
     assert not result.success and result.reason == "target lost during the final approach"
-    tip = station.tool_tip_in_H()
+    tip = SimJudge(station).tool_tip_in_H()
     assert tip[2] < -0.02  # backed off: the tip is well out of the hole
     np.testing.assert_allclose(station.commands[-1], params.home_q, atol=0.02)
     names = [p["name"] for p in result.phases]

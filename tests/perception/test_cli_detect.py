@@ -7,10 +7,9 @@ import sys
 import cv2
 import numpy as np
 import pytest
-
-from models.board import load_board
-from perception.sources import write_depth
-from perception.synthetic import ViewOptions, look_at_board, render_view
+from pegbot.models.board import load_board
+from pegbot.perception.sources import write_depth
+from pegbot.perception.synthetic import ViewOptions, look_at_board, render_view
 
 
 def run(*args):

@@ -4,12 +4,11 @@ import dataclasses
 
 import numpy as np
 import pytest
-
-from models.board import load_board
-from perception.geometry import back_project, estimate_hole, project, to_base
-from perception.hough import OpenCVHough, SeedHough
-from perception.synthetic import ViewOptions, look_at_board, render_view
-from perception.target import TargetDetector
+from pegbot.models.board import load_board
+from pegbot.perception.geometry import back_project, estimate_hole, project, to_base
+from pegbot.perception.hough import OpenCVHough, SeedHough
+from pegbot.perception.synthetic import ViewOptions, look_at_board, render_view
+from pegbot.perception.target import TargetDetector
 
 MEDIAN_CENTRE_TOL_PX = 0.2
 WORST_CENTRE_TOL_PX = 0.6
@@ -168,8 +167,7 @@ def test_the_peg_in_front_of_the_board_is_left_out(intr, board):
     """The peg, seen from behind, points at the hole: it hides the hole's lower part and a
     sector of every ring. Ignored, it neither hides the target nor pulls its centre."""
     import cv2
-
-    from perception.peg import peg_ignore_mask
+    from pegbot.perception.peg import peg_ignore_mask
 
     view = render_view(intr, board, look_at_board(0.125), ViewOptions(noise_grey=2.0, seed=3))
     u, v = view.uv_true
@@ -191,7 +189,7 @@ def test_the_peg_in_front_of_the_board_is_left_out(intr, board):
 
 
 def test_column_nanmedian_matches_numpy(rng):
-    from perception.target import _column_nanmedian
+    from pegbot.perception.target import _column_nanmedian
 
     for _ in range(100):
         a = rng.normal(size=(int(rng.integers(1, 60)), int(rng.integers(1, 30))))

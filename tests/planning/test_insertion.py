@@ -6,13 +6,13 @@ import math
 
 import numpy as np
 import pytest
+from pegbot.planning.exceptions import InfeasiblePlanError
+from pegbot.planning.insertion import HoleTarget, InsertionPlanner, InsertionRequest, axis_miss_m
+from pegbot.planning.plan_io import load_plan
+from pegbot.planning.servo_frames import ServoQuantizer
+from pegbot.planning.trajectories import PhaseTrajectory
+from pegbot.planning.verified import VerifiedPlanner
 
-from planning.exceptions import InfeasiblePlanError
-from planning.insertion import HoleTarget, InsertionPlanner, InsertionRequest, axis_miss_m
-from planning.plan_io import load_plan
-from planning.servo_frames import ServoQuantizer
-from planning.trajectories import PhaseTrajectory
-from planning.verified import VerifiedPlanner
 from tests.conftest import DEMO_PLAN_ARGS, run_pegbot
 
 DEVIATION_TOL_M = 1e-4
@@ -138,8 +138,9 @@ def test_quantisation(verified, params):
     assert best.t[1] - best.t[0] == pytest.approx(1 / 50)
     assert best.insertion_error_m <= nearest.insertion_error_m + 1e-12
     assert best.insertion_error_m < verified.clearance_m
-    # each count is within one count of the exact pulse width
-    exact = best.pulse_us * 1e-6 / params.pca9685.tick_s
+    # each count is within one count of the exact one (sag lead included)
+    sag = q.sag(best.q_planned, vp.plan.evaluate(best.t, 1), vp.plan.evaluate(best.t, 2))
+    exact = q.codec.exact_counts(best.q_planned + sag)
     assert np.all(np.abs(best.counts - exact) <= 1.0)
 
 

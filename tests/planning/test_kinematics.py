@@ -4,9 +4,8 @@ import math
 
 import numpy as np
 import pytest
-
-from planning.exceptions import InvalidInputError, OutsideJointLimitsError, UnreachableError
-from planning.kinematics import BRANCHES, ArmKinematics
+from pegbot.planning.exceptions import InvalidInputError, OutsideJointLimitsError, UnreachableError
+from pegbot.planning.kinematics import BRANCHES, ArmKinematics
 
 ANGLE_TOL_RAD = 1e-8
 POS_TOL_M = 1e-9

@@ -2,9 +2,8 @@
 
 import numpy as np
 import pytest
-
-from perception.peg import camera_offset_from_peg, predicted_peg_top
-from planning.visual_servo import VisualServo, interaction_matrix, learned_insertion_line
+from pegbot.perception.peg import camera_offset_from_peg, predicted_peg_top
+from pegbot.planning.visual_servo import VisualServo, interaction_matrix, learned_insertion_line
 
 STANDOFF_M = 0.04
 
@@ -80,7 +79,7 @@ DEPTH_M = 0.025
 
 
 def test_insertion_line_learned_from_the_approach_follows_the_true_axis(params, kin, rng):
-    from planning.insertion import InsertionPlanner
+    from pegbot.planning.insertion import InsertionPlanner
 
     planner = InsertionPlanner(params)
     errs = {}

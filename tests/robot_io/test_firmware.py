@@ -8,11 +8,12 @@ import time
 
 import numpy as np
 import pytest
+from pegbot.robot_io.drivers import Uno
+from pegbot.robot_io.emulator import Emulator, wait_for
+from pegbot.robot_io.exceptions import DeviceRejectedError
+from pegbot.robot_io.protocol import PROTOCOL_VERSION
+from pegbot.robot_io.serial_link import SerialLink
 
-from robot_io.drivers import Uno
-from robot_io.emulator import Emulator, wait_for
-from robot_io.exceptions import DeviceRejectedError
-from robot_io.serial_link import SerialLink
 from tests.conftest import DEMO_PLAN_ARGS, run_pegbot
 
 FUZZ_LINES = 10_000
@@ -51,7 +52,7 @@ def last_servo_counts(emu):
 
 def test_handshake_and_status(uno):
     hello = uno.hello()
-    assert hello == {"firmware": "pegbot-fw", "protocol": 1, "compatible": True}
+    assert hello == {"firmware": "pegbot-fw", "protocol": PROTOCOL_VERSION, "compatible": True}
     status = uno.status()
     assert set(status) == {"watchdog_tripped", "last_error", "bad_lines", "good_lines"}
 
@@ -66,17 +67,20 @@ def test_pulse_widths_reach_the_pca9685(uno, emu, params, rng):
                 for j, c in enumerate(params.calibrations)
             )
         )
-        for j, cal in enumerate(params.calibrations):
-            counts = last_servo_counts(emu)[cal.channel]
-            pulse_us = counts * params.pca9685.tick_s * 1e6
-            assert abs(pulse_us - frame.pulse_us[j]) <= 0.5 * params.pca9685.tick_s * 1e6 + 1e-9
+        # the counts stand for the asked angles within half a count
+        written = np.array([last_servo_counts(emu)[c.channel] for c in params.calibrations])
+        half_count = 0.5 * np.abs(uno.codec.decode(written + 1) - uno.codec.decode(written))
+        assert np.all(np.abs(uno.codec.decode(written) - q) <= half_count + 1e-12)
     # the prescale was written once at boot: 121 for 50 Hz
     assert ("FE", "79") in [tuple(f) for _, _, f in emu.events("PCA")]
 
 
 def test_commands_outside_the_joint_limits_are_clamped(uno, params):
     frame = uno.set_servos(params.limits.upper + 1.0)
-    np.testing.assert_allclose(frame.q_clamped, params.limits.upper)
+    one_count = np.abs(uno.codec.decode(frame.counts + 1) - frame.q_commanded)
+    # the nearest count inside the servo's pulse range: within one count of the limit, not beyond
+    assert np.all(np.abs(frame.q_commanded - params.limits.upper) <= one_count + 1e-12)
+    assert params.limits.contains(frame.q_commanded)
 
 
 def test_motor_duty_and_direction(uno, emu, params):
@@ -102,7 +106,7 @@ def test_motor_duty_and_direction(uno, emu, params):
     ],
 )
 def test_err_replies(uno, line, reason):
-    from robot_io.protocol import checksum
+    from pegbot.robot_io.protocol import checksum
 
     body = line[:-1].decode()
     uno.link.send_raw(f"{body}*{checksum(body):02X}\n".encode())
@@ -190,33 +194,31 @@ def test_ping_command(emu):
     import json
 
     data = json.loads(r.stdout)
-    assert data["firmware"] == "pegbot-fw" and data["protocol"] == 1 and "watchdog_tripped" in data["status"]
+    assert (
+        data["firmware"] == "pegbot-fw"
+        and data["protocol"] == PROTOCOL_VERSION
+        and "watchdog_tripped" in data["status"]
+    )
     r = run_pegbot("ping", "--port", "/dev/pegbot-none", timeout=60)
     assert r.returncode == 4 and "ports on this machine" in r.stderr
 
 
-def test_hardware_station_sends_servo_frames_at_50_hz(emu, params):
-    from pydrake.systems.analysis import Simulator
-
-    from robot_io import ports
-    from robot_io.hw_station import build_hardware_station
+def test_hardware_station_sends_servo_frames_at_the_frame_rate(emu, params):
+    from pegbot.robot_io.station import Station
+    from pegbot.robot_io.stations.hardware import HardwareStation
 
     link = SerialLink(emu.pty, timeout_s=0.2)
-    uno = Uno(link, params)
-    diagram = build_hardware_station(uno, params)
-    sim = Simulator(diagram)
-    ctx = sim.get_mutable_context()
+    station = HardwareStation(Uno(link, params), params, camera=None)
+    assert isinstance(station, Station)
     q = params.home_q.copy()
     q[3] += 0.2
-    diagram.GetInputPort(ports.SERVO_COMMAND).FixValue(ctx, q)
-    diagram.GetInputPort(ports.BASE_VELOCITY).FixValue(ctx, [0.0])
+    station.command_servos(q)
     n0 = len(emu.events("SERVO"))
-    sim.set_target_realtime_rate(1.0)
-    sim.AdvanceTo(0.5)
+    station.wait(0.5)
     frames = (len(emu.events("SERVO")) - n0) / 4
-    assert 20 <= frames <= 27  # 50 Hz over 0.5 s
-    echo = diagram.GetOutputPort(ports.SERVO_COMMAND_ECHO).Eval(ctx)
-    assert np.max(np.abs(echo - q)) < 0.01
+    assert 0.5 * params.pca9685.frame_hz * 0.8 <= frames <= 0.5 * params.pca9685.frame_hz * 1.1
+    one_count = np.abs(station.uno.codec.decode(station.uno.last_frame.counts + 1) - station.servo_echo())
+    assert np.all(np.abs(station.servo_echo() - q) <= 0.5 * one_count + 1e-12)
     link.close()
 
 

@@ -2,13 +2,12 @@
 
 import numpy as np
 import pytest
-
-from models import ParameterError
-from models.scenario import Scenario, TargetPlacement, load_scenario, scenario_to_toml
-from perception.geometry import estimate_hole, project, to_base
-from perception.target import TargetDetector
-from robot_io import ports
-from robot_io.sim_station import SimCameraSource, build_sim_station, make_simulator
+from pegbot.models import ParameterError
+from pegbot.models.scenario import Scenario, TargetPlacement, load_scenario, scenario_to_toml
+from pegbot.perception.geometry import estimate_hole, project, to_base
+from pegbot.perception.target import TargetDetector
+from pegbot.robot_io import ports
+from pegbot.robot_io.stations.simulated import SimCameraSource, build_sim_station, make_simulator
 
 UV_TOL_PX = 1.0
 HOLE_TOL_M = 0.003

@@ -7,7 +7,7 @@
 #include <Wire.h>
 
 #define FW_NAME "pegbot-fw"
-#define PROTOCOL_VERSION 1
+#define PROTOCOL_VERSION 2
 #define BAUD 115200
 #define MAX_LINE 64
 #define WATCHDOG_MS 500UL
@@ -18,8 +18,9 @@
 #define PCA_LED0_ON_L 0x06
 #define PCA_PRESCALE_50HZ 121  // round(25 MHz / (4096 * 50 Hz)) - 1
 #define N_SERVOS 4
-#define PULSE_MIN_US 500
-#define PULSE_MAX_US 2500
+// the whole counts of 500 us and 2500 us at 50 Hz (4.88 us each): the servos' safe range
+#define COUNT_MIN 102
+#define COUNT_MAX 512
 
 // L298N: ENA/ENB are PWM pins (timer 0), IN1..IN4 set each motor's direction
 #define PIN_ENA 5
@@ -66,11 +67,6 @@ static void pca_init() {
   pca_write(PCA_MODE1, 0x20);  // wake, register auto-increment
   delayMicroseconds(500);
   pca_write(PCA_MODE1, 0xA0);  // restart
-}
-
-// pulse width (us) -> PCA9685 counts at 50 Hz: us * 25 MHz / (1e6 * (prescale + 1)), rounded
-static uint16_t us_to_counts(uint16_t us) {
-  return (uint16_t)(((uint32_t)us * 25UL + (PCA_PRESCALE_50HZ + 1) / 2) / (PCA_PRESCALE_50HZ + 1));
 }
 
 static void set_motor(uint8_t en, uint8_t in_a, uint8_t in_b, int speed) {
@@ -174,16 +170,17 @@ static void handle_line() {
     if (!at_end(args)) { error(seq, E_SYNTAX); return; }
     snprintf(payload, sizeof payload, "%s %d", FW_NAME, PROTOCOL_VERSION);
   } else if (strcmp(cmd, "S") == 0) {
-    long us[N_SERVOS];
+    // the counts are written as they come: the host's servo codec chose them
+    long counts[N_SERVOS];
     for (uint8_t i = 0; i < N_SERVOS; i++) {
-      if (!parse_int(&args, &us[i])) { error(seq, E_SYNTAX); return; }
+      if (!parse_int(&args, &counts[i])) { error(seq, E_SYNTAX); return; }
     }
     if (!at_end(args)) { error(seq, E_SYNTAX); return; }
     for (uint8_t i = 0; i < N_SERVOS; i++) {
-      if (us[i] < PULSE_MIN_US || us[i] > PULSE_MAX_US) { error(seq, E_RANGE); return; }
+      if (counts[i] < COUNT_MIN || counts[i] > COUNT_MAX) { error(seq, E_RANGE); return; }
     }
     for (uint8_t i = 0; i < N_SERVOS; i++) {
-      servo_counts[i] = us_to_counts((uint16_t)us[i]);
+      servo_counts[i] = (uint16_t)counts[i];
       pca_set_counts(i, servo_counts[i]);
     }
     payload[0] = 0;

@@ -1,6 +1,6 @@
 """The simulated station: the car, the arm and the target board in one Drake diagram, with
-the camera rendered by VTK. Its ports are those of `robot_io.ports`, the same as the
-hardware station's.
+the camera rendered by VTK (`build_sim_station`, ports named in `robot_io.ports`), and
+`SimulatedStation`, that diagram behind the station interface (`robot_io.station`).
 
 The car rides a prismatic joint along W's x axis; the arm's joints are PD-controlled
 actuators (stiffness and damping from robot.toml, torque clamped at the servo's stall
@@ -15,6 +15,13 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from pegbot.models import RobotParams
+from pegbot.models.board import BoardSpec, add_board, load_board
+from pegbot.models.plant import X_from_matrix, add_arm, exclude_arm_self_collisions
+from pegbot.models.scenario import Scenario
+from pegbot.robot_io import ports
+from pegbot.robot_io.servo_model import ServoBank, TrackMotors
+from pegbot.robot_io.station import Frame
 from pydrake.common.value import Value
 from pydrake.geometry import (
     Box,
@@ -38,13 +45,6 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.sensors import CameraInfo, ImageDepth32F, ImageRgba8U, RgbdSensor
 
-from models import RobotParams
-from models.board import BoardSpec, add_board, load_board
-from models.plant import X_from_matrix, add_arm, exclude_arm_self_collisions
-from models.scenario import Scenario
-from robot_io import ports
-from robot_io.servo_model import ServoBank, TrackMotors
-
 TIME_STEP_S = 2e-3
 FLOOR_TOP_M = -0.001  # just below the tracks, so that the car glides on its joint
 CAR_GAINS = (4000.0, 400.0)  # N/m, N s/m: the car follows its motor model closely
@@ -59,10 +59,18 @@ class CameraNoise(LeafSystem):
     BANK = 8
 
     def __init__(
-        self, width: int, height: int, pixel_noise: float, depth_noise_m: float, depth_range, seed: int
+        self,
+        width: int,
+        height: int,
+        pixel_noise: float,
+        depth_noise_m: float,
+        depth_range,
+        seed: int,
+        frame_rate_hz: float,
     ):
         super().__init__()
         self.depth_min, self.depth_max = depth_range
+        self.frame_rate_hz = frame_rate_hz
         rng = np.random.default_rng(seed)
         self._pix = None
         if pixel_noise > 0:
@@ -85,7 +93,7 @@ class CameraNoise(LeafSystem):
         )
 
     def _k(self, context) -> int:
-        return int(round(context.get_time() * ports.CAMERA_RATE_HZ)) % self.BANK
+        return int(round(context.get_time() * self.frame_rate_hz)) % self.BANK
 
     def _out_color(self, context, output):
         img = self._color.Eval(context).data
@@ -281,6 +289,7 @@ def build_sim_station(
                 scenario.depth_noise_m,
                 depth_range,
                 scenario.seed,
+                params.camera.frame_rate_hz,
             )
         )
         builder.Connect(rgbd.GetOutputPort("color"), noise.GetInputPort("color_in"))
@@ -293,7 +302,7 @@ def build_sim_station(
             builder,
             scene_graph,
             meshcat,
-            MeshcatVisualizerParams(role=Role.kIllustration, publish_period=1 / 30),
+            MeshcatVisualizerParams(role=Role.kIllustration, publish_period=1 / params.camera.frame_rate_hz),
         )
     diagram = builder.Build()
     arm_idx = np.array([plant.GetJointByName(n, arm).position_start() for n in params.joint_names])
@@ -344,69 +353,77 @@ def _depth_m(depth: ImageDepth32F) -> np.ndarray:
     return depth.data[..., 0].astype(np.float64)
 
 
-@dataclass
-class CameraFrame:
-    """A camera frame as plain data: colour (H, W, 3) uint8 BGR, depth (H, W) m (0 = no
-    return), time t (s). Same fields as perception's frames."""
-
-    color: np.ndarray
-    depth_m: np.ndarray
-    t: float
-    name: str = "sim"
-
-
-class LazyDepthFrame:
-    """A simulated frame whose depth image is rendered only when first read (most frames
-    while searching need none). Reading it after the simulator has moved on is an error:
-    it would be another instant's depth."""
-
-    name = "sim"
-
-    def __init__(self, color: np.ndarray, t: float, render_depth, now):
-        self.color, self.t = color, t
-        self._render, self._now, self._depth = render_depth, now, None
-
-    @property
-    def depth_m(self) -> np.ndarray:
-        if self._depth is None:
-            if self._now() != self.t:
-                raise RuntimeError(
-                    f"the depth of the frame at t = {self.t:.3f} s was first read at "
-                    f"t = {self._now():.3f} s: read it before the simulator advances"
-                )
-            self._depth = self._render()
-        return self._depth
-
-
 class SimCameraSource:
     """The simulated station's camera as a frame source: each read advances the simulator
-    to the next camera frame (1/30 s) and returns what the camera saw."""
+    to the next camera frame and returns what the camera saw."""
 
     def __init__(self, station: SimStation, simulator: Simulator, context):
         self.station, self.simulator, self.context = station, simulator, context
 
-    def read(self, timeout_s: float = 1.0) -> CameraFrame:
-        t = self.context.get_time() + 1.0 / ports.CAMERA_RATE_HZ
+    def read(self, timeout_s: float = 1.0) -> Frame:
+        t = self.context.get_time() + 1.0 / self.station.params.camera.frame_rate_hz
         self.simulator.AdvanceTo(t)
         return self.frame()
 
-    def frame(self) -> CameraFrame:
+    def frame(self) -> Frame:
         """The latest frame, without advancing time."""
         color, depth = images_to_numpy(
             self.station.port(ports.COLOR_IMAGE).Eval(self.context),
             self.station.port(ports.DEPTH_IMAGE).Eval(self.context),
         )
-        return CameraFrame(color, depth, self.context.get_time())
+        return Frame(color, self.context.get_time(), depth, name="sim")
 
-    def lazy_frame(self) -> LazyDepthFrame:
+    def lazy_frame(self) -> Frame:
         """The latest frame, its depth rendered on first use (same instant only)."""
         ctx = self.context
-        return LazyDepthFrame(
+        return Frame(
             _bgr(self.station.port(ports.COLOR_IMAGE).Eval(ctx)),
             ctx.get_time(),
-            lambda: _depth_m(self.station.port(ports.DEPTH_IMAGE).Eval(ctx)),
-            ctx.get_time,
+            name="sim",
+            render_depth=lambda: _depth_m(self.station.port(ports.DEPTH_IMAGE).Eval(ctx)),
+            clock=ctx.get_time,
         )
 
     def close(self) -> None:
         pass
+
+
+class SimulatedStation:
+    """The simulated robot behind the station interface, stepped by the mission's waits.
+    The simulator's truth stays out of the interface: `sim_station`, `simulator` and
+    `context` are there for a judge beside it, which may watch every wait through
+    `listeners` (callables run after each advance)."""
+
+    def __init__(self, params: RobotParams, scenario: Scenario, meshcat: Meshcat | None = None):
+        self.params, self.scenario = params, scenario
+        self.sim_station = build_sim_station(params, scenario, meshcat=meshcat)
+        self.simulator, self.context = make_simulator(self.sim_station)
+        self.camera = SimCameraSource(self.sim_station, self.simulator, self.context)
+        self._servo = self.sim_station.port(ports.SERVO_COMMAND)
+        self._base = self.sim_station.port(ports.BASE_VELOCITY)
+        self._echo = self.sim_station.port(ports.SERVO_COMMAND_ECHO)
+        self.listeners: list = []
+
+    def time(self) -> float:
+        return self.context.get_time()
+
+    def wait(self, dt: float) -> None:
+        self.simulator.AdvanceTo(self.context.get_time() + max(0.0, dt))
+        for listener in self.listeners:
+            listener()
+
+    def read_frame(self) -> Frame:
+        return self.camera.lazy_frame()
+
+    def command_servos(self, q) -> None:
+        self._servo.FixValue(self.context, np.asarray(q, dtype=float))
+
+    def command_base(self, v: float) -> None:
+        self._base.FixValue(self.context, [float(v)])
+
+    def servo_echo(self) -> np.ndarray:
+        return self._echo.Eval(self.context).copy()
+
+    def stop(self) -> None:
+        self.command_base(0.0)
+        self.command_servos(self.servo_echo())

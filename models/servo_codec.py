@@ -1,0 +1,80 @@
+"""The one servo codec: joint angles (rad) <-> whole PCA9685 counts, through each servo's
+two-point calibration and the PCA9685's clock. The planner, the simulated station, the
+driver and the firmware protocol all go through it, so what the board receives is what
+was planned and verified. Counts are the only thing on the wire; pulse widths (us) appear
+only inside this module and the calibration it reads.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+
+import numpy as np
+from pegbot.models.params import PCA9685Spec, RobotParams, ServoCalibration
+
+
+class ServoCodec:
+    """Angles (..., 4) rad in joint order <-> counts (..., 4) in joint order, or per channel."""
+
+    def __init__(self, calibrations: tuple[ServoCalibration, ...], pca: PCA9685Spec, lower, upper):
+        self.calibrations = tuple(calibrations)
+        self.pca = pca
+        self.lower = np.asarray(lower, dtype=float)
+        self.upper = np.asarray(upper, dtype=float)
+        self.channels = np.array([c.channel for c in self.calibrations])
+        tick_us = pca.tick_s * 1e6
+        # whole counts whose pulses stay inside each servo's calibrated pulse range
+        self.count_min = np.array([int(np.ceil(c.pulse_min_us / tick_us - 1e-9)) for c in self.calibrations])
+        self.count_max = np.array([int(np.floor(c.pulse_max_us / tick_us + 1e-9)) for c in self.calibrations])
+
+    @classmethod
+    def from_params(cls, params: RobotParams) -> ServoCodec:
+        return cls(params.calibrations, params.pca9685, params.limits.lower, params.limits.upper)
+
+    def clamp(self, q: np.ndarray) -> np.ndarray:
+        """`q` (..., 4) rad clipped to the joint limits."""
+        return np.clip(np.asarray(q, dtype=float), self.lower, self.upper)
+
+    def exact_counts(self, q: np.ndarray) -> np.ndarray:
+        """Fractional counts (..., 4) for angles `q` (rad), clamped to the joint limits and to
+        each servo's pulse range."""
+        q = self.clamp(q)
+        us = np.stack([c.joint_to_pulse_us(q[..., j]) for j, c in enumerate(self.calibrations)], axis=-1)
+        return us * 1e-6 / self.pca.tick_s
+
+    def clip_counts(self, counts: np.ndarray) -> np.ndarray:
+        """Counts (..., 4) clipped to each servo's pulse range (int)."""
+        return np.clip(np.asarray(counts), self.count_min, self.count_max).astype(int)
+
+    def encode(self, q: np.ndarray) -> np.ndarray:
+        """Nearest whole counts (..., 4) for angles `q` (rad), clamped."""
+        return self.clip_counts(np.rint(self.exact_counts(q)))
+
+    def decode(self, counts: np.ndarray) -> np.ndarray:
+        """Joint angles (..., 4) rad that counts (..., 4) in joint order stand for."""
+        us = np.asarray(counts, dtype=float) * self.pca.tick_s * 1e6
+        return np.stack([c.pulse_us_to_joint(us[..., j]) for j, c in enumerate(self.calibrations)], axis=-1)
+
+    def quantise(self, q: np.ndarray) -> np.ndarray:
+        """The angles (rad) that the nearest counts of `q` stand for."""
+        return self.decode(self.encode(q))
+
+    def to_channels(self, counts: np.ndarray) -> tuple[int, ...]:
+        """Counts in joint order (4,) -> counts of PCA9685 channels 0..3, as the S line carries them."""
+        out = [0] * len(self.calibrations)
+        for j, ch in enumerate(self.channels):
+            out[int(ch)] = int(counts[j])
+        return tuple(out)
+
+    def from_channels(self, channel_counts) -> np.ndarray:
+        """Counts of PCA9685 channels (indexable by channel) -> counts in joint order (4,)."""
+        return np.array([int(channel_counts[int(ch)]) for ch in self.channels])
+
+    def describe(self) -> dict:
+        """What the counts mean, as JSON data: the PCA9685's tick (s) and each calibration.
+        Two codecs with equal descriptions turn the same counts into the same angles."""
+        return {"tick_s": self.pca.tick_s, "calibrations": [asdict(c) for c in self.calibrations]}
+
+    def pulse_us(self, counts: np.ndarray) -> np.ndarray:
+        """Pulse widths (us) of counts: for display at the servo boundary only."""
+        return np.asarray(counts, dtype=float) * self.pca.tick_s * 1e6

@@ -1,0 +1,1 @@
+"""The `pegbot` subcommands, one module per command group."""

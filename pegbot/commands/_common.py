@@ -1,0 +1,53 @@
+"""What every `pegbot` subcommand shares: exit statuses, output, argument types."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from pegbot.models import load_robot_params
+from pegbot.planning.kinematics import ArmKinematics
+
+EXIT_OK = 0
+EXIT_USAGE = 2
+EXIT_UNREACHABLE = 3
+EXIT_DEVICE = 4
+
+
+def emit(data: dict, as_json: bool, text: str) -> None:
+    print(json.dumps(data) if as_json else text)
+
+
+def angles(values: Sequence[float], degrees: bool) -> np.ndarray:
+    q = np.array(values, dtype=float)
+    return np.radians(q) if degrees else q
+
+
+def kinematics(args) -> ArmKinematics:
+    return ArmKinematics.from_params(load_robot_params(args.params))
+
+
+def finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+    return value
+
+
+def load_scenario_arg(path):
+    from pegbot.models.scenario import load_scenario
+
+    return load_scenario(path)
+
+
+def device_errors():
+    from pegbot.robot_io.exceptions import RobotIOError
+
+    return RobotIOError

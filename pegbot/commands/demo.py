@@ -1,0 +1,26 @@
+"""`pegbot demo`: what `make demo` runs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pegbot.commands._common import (
+    EXIT_OK,
+)
+
+
+def cmd_demo(args) -> int:
+    from pegbot.demo import print_summary, run_demo
+
+    out = Path(args.out)
+    report = run_demo(out, args.params)
+    print_summary(report, out)
+    return EXIT_OK
+
+
+def register(sub, common) -> None:
+    p = sub.add_parser(
+        "demo", parents=[common], help="run the demo and write its report (SI units) under --out"
+    )
+    p.add_argument("--out", default="out/demo", metavar="DIR", help="output folder (default: out/demo)")
+    p.set_defaults(func=cmd_demo)

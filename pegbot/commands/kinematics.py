@@ -1,0 +1,132 @@
+"""`pegbot fk`, `ik` and `model`: the arm's kinematics and its URDF (m, rad)."""
+
+from __future__ import annotations
+
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from pegbot.commands._common import (
+    EXIT_OK,
+    EXIT_UNREACHABLE,
+    angles,
+    emit,
+    finite_float,
+    kinematics,
+)
+from pegbot.exceptions import UsageError
+from pegbot.models import load_robot_params
+from pegbot.planning.exceptions import OutsideJointLimitsError, UnreachableError
+
+
+def cmd_fk(args) -> int:
+    k = kinematics(args)
+    q = angles(args.q, args.degrees)
+    X = k.fk(q)
+    data = {"p_BE": X[:3, 3].tolist(), "phi": float(k.pitch(q)), "X_BE": X.tolist()}
+    p = X[:3, 3]
+    text = f"p_BE = [{p[0]:.6f}, {p[1]:.6f}, {p[2]:.6f}] m, phi = {data['phi']:.6f} rad\n" + "\n".join(
+        "  " + " ".join(f"{v: .6f}" for v in row) for row in X
+    )
+    emit(data, args.json, text)
+    return EXIT_OK
+
+
+def _solution_json(s) -> dict:
+    return {"q": s.q.tolist(), "within_limits": s.within_limits, "branch": s.branch}
+
+
+def cmd_ik(args) -> int:
+    k = kinematics(args)
+    p = np.array(args.xyz, dtype=float)
+    near = angles(args.near, args.degrees) if args.near is not None else None
+    try:
+        if args.phi is None:
+            res = k.ik_free_pitch(p)
+            if near is not None:
+                res = k.ik(p, res.phi, near)
+        else:
+            phi = math.radians(args.phi) if args.degrees else args.phi
+            res = k.ik(p, phi, near)
+    except UnreachableError as e:
+        emit({"error": "unreachable", "message": str(e), "miss_m": e.miss_m}, args.json, f"error: {e}")
+        return EXIT_UNREACHABLE
+    except OutsideJointLimitsError as e:
+        data = {
+            "error": "outside_limits",
+            "message": str(e),
+            "excess_rad": e.excess_rad,
+            "solutions": [_solution_json(s) for s in e.solutions],
+        }
+        emit(data, args.json, f"error: {e}")
+        return EXIT_UNREACHABLE
+    out = np.degrees(res.q) if args.degrees else res.q
+    unit = "deg" if args.degrees else "rad"
+    data = {
+        "q": res.q.tolist(),
+        "phi": res.phi,
+        "branch": res.branch,
+        "solutions": [_solution_json(s) for s in res.solutions],
+    }
+    lines = [f"q = [{', '.join(f'{v:.6f}' for v in out)}] {unit} ({res.branch}, phi = {res.phi:.6f} rad)"]
+    for s in res.solutions:
+        qs = np.degrees(s.q) if args.degrees else s.q
+        mark = "within limits" if s.within_limits else "outside limits"
+        lines.append(f"  {s.branch:17s} [{', '.join(f'{v:.6f}' for v in qs)}] {unit}  {mark}")
+    emit(data, args.json, "\n".join(lines))
+    return EXIT_OK
+
+
+def cmd_model(args) -> int:
+    params = load_robot_params(args.params)
+    out = Path(args.urdf)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(params.arm_urdf, out)
+    except OSError as e:
+        raise UsageError(f"cannot write {out}: {e.strerror or e}") from None
+    print(f"wrote {out} (from {params.arm_urdf})")
+    return EXIT_OK
+
+
+def register(sub, common) -> None:
+    p = sub.add_parser("fk", parents=[common], help="forward kinematics: joint angles -> tool pose (m, rad)")
+    p.add_argument(
+        "q", nargs=4, type=finite_float, metavar="Q", help="joint angles q1..q4 (rad; deg with --degrees)"
+    )
+    p.add_argument("--degrees", action="store_true", help="angles in degrees instead of rad")
+    p.add_argument("--json", action="store_true", help="print JSON {p_BE (m), phi (rad), X_BE (4x4, m)}")
+    p.set_defaults(func=cmd_fk)
+
+    p = sub.add_parser(
+        "ik", parents=[common], help="inverse kinematics: tool point (m) -> every branch (rad)"
+    )
+    p.add_argument(
+        "xyz", nargs=3, type=finite_float, metavar="X", help="tool point X Y Z in the base frame B (m)"
+    )
+    p.add_argument(
+        "--phi",
+        type=finite_float,
+        help="tool pitch q2+q3+q4 (rad; deg with --degrees); "
+        "default: the pitch with the best joint-limit margin",
+    )
+    p.add_argument(
+        "--near",
+        nargs=4,
+        type=finite_float,
+        metavar="Q",
+        help="choose the solution nearest these angles (rad)",
+    )
+    p.add_argument("--degrees", action="store_true", help="angles (--phi, --near, output) in degrees")
+    p.add_argument(
+        "--json", action="store_true", help="print JSON {q (rad), solutions: [{q, within_limits, branch}]}"
+    )
+    p.set_defaults(func=cmd_ik)
+
+    p = sub.add_parser("model", parents=[common], help="write the arm's URDF in use (lengths m, masses kg)")
+    p.add_argument(
+        "--urdf", required=True, metavar="PATH", help="where to write the URDF (lengths in m, masses in kg)"
+    )
+    p.set_defaults(func=cmd_model)

@@ -1,0 +1,104 @@
+"""`pegbot plan`: a time-optimal, verified insertion plan (m, rad, s)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from pegbot.commands._common import (
+    EXIT_OK,
+    EXIT_UNREACHABLE,
+    emit,
+    finite_float,
+)
+from pegbot.exceptions import UsageError
+from pegbot.models import load_robot_params
+
+
+def cmd_plan(args) -> int:
+    from pegbot.planning.exceptions import InfeasiblePlanError
+    from pegbot.planning.plan_io import plot_plan
+    from pegbot.planning.verified import VerifiedPlanner
+
+    params = load_robot_params(args.params)
+    planner = VerifiedPlanner(params)
+    q_from = np.array(args.q_from) if args.q_from is not None else None
+    try:
+        vp = planner.plan(args.hole, args.axis, q_from, standoff_m=args.standoff, depth_m=args.depth)
+    except InfeasiblePlanError as e:
+        emit(e.to_json(), args.json, f"infeasible: {e}")
+        return EXIT_UNREACHABLE
+    data = planner.to_json(vp)
+    for path, what in ((args.out, "plan"), (args.plot, "plot")):
+        if path is None:
+            continue
+        try:
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
+            if what == "plan":
+                Path(path).write_text(json.dumps(data))
+            else:
+                plot_plan(data, path, params.joint_names)
+        except OSError as e:
+            raise UsageError(f"cannot write {path}: {e.strerror or e}") from None
+    if args.html:
+        from pegbot.preview import write_plan_preview
+
+        write_plan_preview(params, vp.plan, args.html)
+    if args.json:
+        print(json.dumps(data))
+    else:
+        r = data["peak_ratio"]
+        print(
+            f"feasible plan: {data['duration_s']:.3f} s ({vp.plan.branch}, pitch {vp.plan.phi:.4f} rad)\n"
+            + "".join(
+                f"  {p['name']:9s} {p['t_start']:7.3f} -> {p['t_end']:7.3f} s\n" for p in data["phases"]
+            )
+            + f"  peak/limit: velocity {r['velocity']:.3f}, acceleration {r['acceleration']:.3f}, "
+            f"torque {r['torque']:.3f}\n"
+            f"  insertion deviation {data['insertion_deviation_m'] * 1000:.2e} mm; PCA9685 quantisation "
+            f"{data['quantisation_error_m'] * 1000:.3f} mm; clearance {data['clearance_m'] * 1000:.1f} mm"
+            + "".join(f"\n  wrote {p}" for p in (args.out, args.plot, args.html) if p)
+        )
+    return EXIT_OK
+
+
+def register(sub, common) -> None:
+    p = sub.add_parser(
+        "plan", parents=[common], help="plan, verify and sample a time-optimal insertion (m, rad, s)"
+    )
+    p.add_argument(
+        "--hole",
+        nargs=3,
+        type=finite_float,
+        required=True,
+        metavar="X",
+        help="centre of the hole's mouth in the base frame B (m)",
+    )
+    p.add_argument(
+        "--axis",
+        nargs=3,
+        type=finite_float,
+        metavar="A",
+        help="hole axis, into the hole (unitless; default: horizontal radial, pitch free within 0.2 rad)",
+    )
+    p.add_argument(
+        "--from",
+        dest="q_from",
+        nargs=4,
+        type=finite_float,
+        metavar="Q",
+        help="start (and end) configuration (rad; default: the home pose of robot.toml)",
+    )
+    p.add_argument(
+        "--standoff", type=finite_float, default=0.04, help="pre-insert distance from the mouth (m)"
+    )
+    p.add_argument("--depth", type=finite_float, default=0.025, help="insertion depth (m)")
+    p.add_argument("--json", action="store_true", help="print the plan as JSON (SI units)")
+    p.add_argument("--out", metavar="PLAN.json", help="write the plan JSON for `pegbot execute`")
+    p.add_argument("--plot", metavar="PLOT.png", help="plot q (rad), qd (rad/s), tau (N m) against limits")
+    p.add_argument(
+        "--html", metavar="PREVIEW.html", help="write a Meshcat preview of the plan (self-contained HTML)"
+    )
+    p.set_defaults(func=cmd_plan)

@@ -1,0 +1,184 @@
+"""`pegbot emulate`, `ping`, `execute` and `run`: the Uno (real or emulated) and the real robot."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from pegbot.commands._common import (
+    EXIT_DEVICE,
+    EXIT_OK,
+    EXIT_UNREACHABLE,
+    device_errors,
+    emit,
+    finite_float,
+)
+from pegbot.exceptions import UsageError
+from pegbot.models import load_robot_params
+
+
+def cmd_emulate(args) -> int:
+    import signal
+
+    from pegbot.robot_io.emulator import Emulator
+
+    with Emulator(realtime=not args.free_running, log_path=args.log) as emu:
+        print(f"PTY {emu.pty}", flush=True)
+        print(
+            f"pegbot emulate: pegbot-fw under simavr; event log {emu.log_path}; Ctrl-C to stop",
+            file=sys.stderr,
+        )
+        signal.signal(signal.SIGTERM, lambda *a: (_ for _ in ()).throw(KeyboardInterrupt()))
+        try:
+            while emu.alive():
+                time.sleep(0.5)
+        except KeyboardInterrupt:
+            pass
+    return EXIT_OK
+
+
+def _open_uno(args, params):
+    from pegbot.robot_io.drivers import Uno
+    from pegbot.robot_io.serial_link import SerialLink
+
+    link = SerialLink(args.port, timeout_s=args.timeout, log_path=getattr(args, "log", None))
+    return Uno(link, params)
+
+
+def cmd_ping(args) -> int:
+    params = load_robot_params(args.params)
+    try:
+        uno = _open_uno(args, params)
+        hello = uno.hello()
+        status = uno.status()
+    except device_errors() as e:
+        print(f"pegbot ping: error: {e}", file=sys.stderr)
+        return EXIT_DEVICE
+    data = {"firmware": hello["firmware"], "protocol": hello["protocol"], "status": status}
+    emit(data, args.json, f"{hello['firmware']} protocol {hello['protocol']} on {args.port}; status {status}")
+    uno.link.close()
+    return EXIT_OK
+
+
+def cmd_execute(args) -> int:
+    from pegbot.models.servo_codec import ServoCodec
+    from pegbot.planning.plan_io import PlanFileError, load_plan
+    from pegbot.robot_io.plan_player import check_plan, play
+    from pegbot.robot_io.protocol import encode
+
+    params = load_robot_params(args.params)
+    try:
+        samples = load_plan(args.plan)
+    except PlanFileError as e:
+        raise UsageError(str(e)) from None
+    problems = check_plan(samples, params)
+    if problems:
+        print(f"pegbot execute: refusing {args.plan}: " + "; ".join(problems), file=sys.stderr)
+        return EXIT_UNREACHABLE
+    rate = params.pca9685.frame_hz
+    if args.dry_run:
+        codec = ServoCodec.from_params(params)
+        for k, (ti, counts) in enumerate(zip(samples.frame_t, samples.frame_counts, strict=True)):
+            line = encode(k % 65536 + 1, "S", *codec.to_channels(counts)).decode().strip()
+            print(f"{ti:8.3f} s  {line}")
+        n = len(samples.frame_t)
+        print(f"{n} frames at {rate:g} Hz over {samples.t[-1]:.3f} s (dry run: nothing sent)")
+        return EXIT_OK
+    if args.port is None:
+        raise UsageError("--port is needed to play a plan (or --dry-run to print its lines)")
+    try:
+        uno = _open_uno(args, params)
+        uno.handshake()
+        n = play(samples, uno.set_servo_counts)
+        uno.stop()
+    except device_errors() as e:
+        print(f"pegbot execute: error: {e}", file=sys.stderr)
+        return EXIT_DEVICE
+    print(f"played {n} servo frames at {rate:g} Hz over {samples.t[-1]:.3f} s on {args.port}")
+    return EXIT_OK
+
+
+def cmd_run(args) -> int:
+    from pegbot.mission import Mission, MissionConfig
+    from pegbot.perception.exceptions import PerceptionError
+    from pegbot.perception.sources import FolderSource, RealSenseSource
+    from pegbot.robot_io.stations.hardware import HardwareStation
+    from pegbot.runlog import RunLog
+
+    params = load_robot_params(args.params)
+    try:
+        intr = params.camera.intrinsics
+        camera = (
+            RealSenseSource(intr.width, intr.height, round(params.camera.frame_rate_hz))
+            if args.camera == "realsense"
+            else FolderSource(args.camera)
+        )
+    except PerceptionError as e:
+        raise UsageError(str(e)) from None
+    log = RunLog(args.log)
+    station = None
+    try:
+        uno = _open_uno(args, params)
+        uno.handshake()
+        station = HardwareStation(uno, params, camera)
+        config = MissionConfig(search_timeout_s=args.search_timeout)
+        result = Mission(station, params, log, config).run()
+    except KeyboardInterrupt:
+        if station is not None:
+            station.stop()
+        log.write("interrupted")
+        print("pegbot run: interrupted: motors stopped, servos holding", file=sys.stderr)
+        return 130
+    except device_errors() as e:
+        log.write("device_error", message=str(e))
+        print(f"pegbot run: error: {e}", file=sys.stderr)
+        return EXIT_DEVICE
+    finally:
+        log.close()
+    verdict = "done" if result.success else f"failed: {result.reason}"
+    print(f"mission {verdict}; phases: " + ", ".join(p["name"] for p in result.phases))
+    return EXIT_OK
+
+
+def register(sub, common) -> None:
+    p = sub.add_parser(
+        "emulate", parents=[common], help="run pegbot-fw under simavr; print 'PTY <path>' first"
+    )
+    p.add_argument("--log", metavar="EVENTS.log", help="event log of PCA9685 writes and motor pins (t in us)")
+    p.add_argument("--free-running", action="store_true", help="do not pace the emulated clock to real time")
+    p.set_defaults(func=cmd_emulate)
+
+    for name, func, text in (
+        ("ping", cmd_ping, "handshake with the board: firmware, protocol version, status"),
+        ("execute", cmd_execute, "play a plan (pegbot plan --out) on the servos at 50 Hz"),
+        ("run", cmd_run, "the mission on the real robot (m, rad, s)"),
+    ):
+        p = sub.add_parser(name, parents=[common], help=text)
+        if name == "execute":
+            p.add_argument(
+                "plan", metavar="PLAN.json", help="a plan written by `pegbot plan --out` (SI units)"
+            )
+            p.add_argument(
+                "--dry-run", action="store_true", help="print the lines it would send; send nothing"
+            )
+        p.add_argument(
+            "--port", required=name != "execute", help="serial port of the Uno, or the emulator's pty"
+        )
+        p.add_argument("--timeout", type=finite_float, default=0.1, help="reply timeout per attempt (s)")
+        if name == "ping":
+            p.add_argument("--json", action="store_true", help="print JSON {firmware, protocol, status}")
+        if name == "run":
+            p.add_argument(
+                "--camera",
+                default="realsense",
+                metavar="realsense|DIR",
+                help="the RealSense, or a folder of colour/depth images",
+            )
+            p.add_argument("--log", metavar="RUN.jsonl", help="run log (JSON lines, SI units)")
+            p.add_argument(
+                "--search-timeout",
+                type=finite_float,
+                default=25.0,
+                help="give up the search after this long (s)",
+            )
+        p.set_defaults(func=func)

@@ -1,0 +1,127 @@
+"""`pegbot render` and `sim`: the simulated camera and the mission in simulation (m, rad, s)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from pegbot.commands._common import (
+    EXIT_OK,
+    finite_float,
+    load_scenario_arg,
+)
+from pegbot.exceptions import UsageError
+from pegbot.models import load_robot_params
+
+
+def cmd_render(args) -> int:
+    import cv2
+
+    from pegbot.robot_io.stations.simulated import SimCameraSource, build_sim_station, make_simulator
+
+    params = load_robot_params(args.params)
+    scenario = load_scenario_arg(args.scenario)
+    q = np.array(args.q) if args.q is not None else params.home_q
+    if not params.limits.contains(q):
+        raise UsageError(f"--q {q.tolist()} rad is outside the joint limits")
+    station = build_sim_station(params, scenario, q0=q)
+    sim, context = make_simulator(station, q)
+    frame = SimCameraSource(station, sim, context).read()
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise UsageError(f"cannot create {out}: {e.strerror or e}") from None
+    from pegbot.perception.sources import write_depth
+
+    cv2.imwrite(str(out / "color.png"), frame.color)
+    write_depth(out / "depth.png", frame.depth_m, params.camera.depth_unit_m)
+    X_WC = station.X_WC_true(context)
+    info = {"q": q.tolist(), "t": frame.t, "X_WC": X_WC.tolist(), "p_WH": scenario.p_WH().tolist()}
+    (out / "camera.json").write_text(json.dumps(info, indent=2))
+    print(f"wrote {out / 'color.png'}, {out / 'depth.png'} (16-bit mm) and {out / 'camera.json'}")
+    return EXIT_OK
+
+
+def _register_render(sub, common) -> None:
+    p = sub.add_parser(
+        "render", parents=[common], help="render the simulated camera's colour and depth (mm) images"
+    )
+    p.add_argument(
+        "--scenario", metavar="FILE", help="scenario TOML (m, rad; default: the built-in scenario)"
+    )
+    p.add_argument(
+        "--q", nargs=4, type=finite_float, metavar="Q", help="arm configuration (rad; default: home)"
+    )
+    p.add_argument("--out", default="out/render", metavar="DIR", help="output folder (default: out/render)")
+    p.set_defaults(func=cmd_render)
+
+
+def cmd_sim(args) -> int:
+    from pegbot.preview import look_at_run, shared_meshcat
+    from pegbot.sim_run import run_sim_mission
+
+    params = load_robot_params(args.params)
+    scenario = load_scenario_arg(args.scenario)
+    if args.seed is not None:
+        scenario = scenario.with_changes(seed=args.seed)
+    meshcat = None
+    if args.html or args.live:
+        meshcat = shared_meshcat()
+        meshcat.Delete()
+    if args.live:
+        print(f"pegbot sim: live view at {meshcat.web_url()}", file=sys.stderr, flush=True)
+    report = run_sim_mission(params, scenario, log_path=args.log, meshcat=meshcat)
+    if args.html:
+        look_at_run(meshcat, scenario.p_WH())
+        html = Path(args.html)
+        try:
+            html.parent.mkdir(parents=True, exist_ok=True)
+            html.write_text(meshcat.StaticHtml())
+        except OSError as e:
+            raise UsageError(f"cannot write {html}: {e.strerror or e}") from None
+    data = report.to_json()
+    data.pop("contacts", None)
+    if args.json:
+        print(json.dumps(data))
+    else:
+        print(_sim_summary(data))
+    return EXIT_OK
+
+
+def _mm(x) -> str:
+    return "n/a" if x is None else f"{x * 1000:.2f} mm"
+
+
+def _sim_summary(data: dict) -> str:
+    verdict = "SUCCESS" if data["success"] else f"FAILED ({data['reason']})"
+    phases = ", ".join(f"{p['name']} {p['t_start']:.1f}-{p['t_end']:.1f} s" for p in data["phases"])
+    return (
+        f"mission: {verdict}\n  phases: {phases}\n"
+        f"  hole estimate error {_mm(data['hole_estimate_error_m'])}, "
+        f"insertion lateral error {_mm(data['insertion_error_m'])}\n"
+        f"  {data['sim_time_s']:.1f} s simulated in {data['wall_time_s']:.1f} s"
+    )
+
+
+def _register_sim(sub, common) -> None:
+    p = sub.add_parser("sim", parents=[common], help="run the whole mission in simulation (m, rad, s)")
+    p.add_argument(
+        "--scenario", metavar="FILE", help="scenario TOML (m, rad; default: the built-in scenario)"
+    )
+    p.add_argument("--seed", type=int, help="override the scenario's seed (integer)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON (m, s)")
+    p.add_argument("--html", metavar="PREVIEW.html", help="save the Meshcat recording of the run")
+    p.add_argument(
+        "--log", metavar="RUN.jsonl", help="write the run log (JSON lines, SI units) as the run goes"
+    )
+    p.add_argument("--live", action="store_true", help="show the run live in Meshcat (prints its URL)")
+    p.set_defaults(func=cmd_sim)
+
+
+def register(sub, common) -> None:
+    _register_render(sub, common)
+    _register_sim(sub, common)

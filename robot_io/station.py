@@ -1,0 +1,70 @@
+"""The station interface: what the mission drives, the same on every backend
+(`pegbot.robot_io.stations`: simulated, hardware). Times in s on the station's own clock,
+angles in rad, speeds in m/s; frames carry colour (BGR) and depth in m (0 = no return).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+
+class Frame:
+    """One camera frame: colour (H, W, 3) uint8 BGR, depth (H, W) m (0 = no return, None
+    when the camera gave none), time t (s) on the station's clock.
+
+    A simulated frame may render its depth only when first read (`render_depth`); reading
+    it once the station's clock has moved on (`clock() != t`) is an error, because it would
+    be another instant's depth."""
+
+    def __init__(
+        self,
+        color: np.ndarray,
+        t: float,
+        depth_m: np.ndarray | None = None,
+        *,
+        name: str = "",
+        render_depth: Callable[[], np.ndarray] | None = None,
+        clock: Callable[[], float] | None = None,
+    ):
+        self.color, self.t, self.name = color, t, name
+        self._depth, self._render, self._clock = depth_m, render_depth, clock
+
+    @property
+    def depth_m(self) -> np.ndarray | None:
+        if self._depth is None and self._render is not None:
+            if self._clock is not None and self._clock() != self.t:
+                raise RuntimeError(
+                    f"the depth of the frame at t = {self.t:.3f} s was first read at "
+                    f"t = {self._clock():.3f} s: read it before the station's clock advances"
+                )
+            self._depth = self._render()
+        return self._depth
+
+
+@runtime_checkable
+class Station(Protocol):
+    """A robot the mission can drive: simulated, real, or firmware in the loop."""
+
+    def time(self) -> float:
+        """The station's clock (s)."""
+
+    def wait(self, dt: float) -> None:
+        """Let `dt` seconds pass, the last commands held (and kept alive)."""
+
+    def read_frame(self) -> Frame | None:
+        """The latest camera frame (None when the camera has given none yet)."""
+
+    def command_servos(self, q: np.ndarray) -> None:
+        """Joint angles (4,) rad, clamped to the limits and quantised by the servo codec."""
+
+    def command_base(self, v: float) -> None:
+        """Car speed along its path (m/s, positive ahead), clamped by the motor model."""
+
+    def servo_echo(self) -> np.ndarray:
+        """The angles (4,) rad that the servos were last told, after clamping and quantisation."""
+
+    def stop(self) -> None:
+        """Stop the car at once; the servos hold where they are."""

@@ -1,0 +1,1 @@
+"""The station backends behind `pegbot.robot_io.station.Station`: simulated, hardware."""

@@ -1,0 +1,71 @@
+"""The hardware station: the real robot (the Uno over its serial link, and a camera source)
+behind the station interface, on the wall clock. Every wait keeps sending the servo frame
+and the base command at the PCA9685's frame rate, which also feeds the firmware's 500 ms
+watchdog; every camera read has a timeout.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from pegbot.models import RobotParams
+from pegbot.robot_io.drivers import Uno
+from pegbot.robot_io.station import Frame
+
+CAMERA_TIMEOUT_S = 1.0
+
+
+class HardwareStation:
+    """The real robot: `uno` drives the servos and the tracks, `camera` is a frame source
+    (`read(timeout_s)` returning an object with color, depth_m, t and name, or None)."""
+
+    def __init__(self, uno: Uno, params: RobotParams, camera):
+        self.uno, self.params, self.camera = uno, params, camera
+        self.frame_s = 1.0 / params.pca9685.frame_hz
+        self._q = params.home_q.copy()
+        self._v = 0.0
+        self._t0 = time.monotonic()
+        self._frame: Frame | None = None
+        self._send()
+
+    def _send(self) -> None:
+        self._next_send = time.monotonic() + self.frame_s
+        self.uno.set_servos(self._q)
+        self.uno.set_speed(self._v)
+
+    def time(self) -> float:
+        return time.monotonic() - self._t0
+
+    def wait(self, dt: float) -> None:
+        end = time.monotonic() + max(0.0, dt)
+        while True:
+            now = time.monotonic()
+            if now >= end:
+                return
+            if now >= self._next_send:
+                self._send()  # one frame per period, whatever the round trips took
+            time.sleep(max(0.0, min(self._next_send, end) - time.monotonic()))
+
+    def read_frame(self) -> Frame | None:
+        f = self.camera.read(timeout_s=CAMERA_TIMEOUT_S)
+        if f is not None:
+            self._frame = Frame(f.color, self.time(), f.depth_m, name=f.name)
+        return self._frame
+
+    def command_servos(self, q) -> None:
+        self._q = np.asarray(q, dtype=float)
+        self.uno.set_servos(self._q)
+
+    def command_base(self, v: float) -> None:
+        self._v = float(v)
+        self.uno.set_speed(self._v)
+
+    def servo_echo(self) -> np.ndarray:
+        f = self.uno.last_frame
+        return self._q.copy() if f is None else f.q_commanded.copy()
+
+    def stop(self) -> None:
+        self._v = 0.0
+        self.uno.stop()
+        self.uno.set_servos(self.servo_echo())
