@@ -15,8 +15,6 @@ import numpy as np
 from pegbot.models.exceptions import ParameterError
 from pegbot.models.toml_table import Table, read_toml
 
-BASE_HEIGHT_M = 0.10  # the arm's base frame B above the floor (SPEC.md)
-
 
 def hole_frame(p: np.ndarray, axis: np.ndarray) -> np.ndarray:
     """Pose (4x4) of a hole frame H at p: z_H along the axis (into the hole), x_H horizontal
@@ -154,7 +152,6 @@ def scenario_to_toml(s: Scenario) -> str:
 
 
 __all__ = [
-    "BASE_HEIGHT_M",
     "ParameterError",
     "Scenario",
     "TargetPlacement",

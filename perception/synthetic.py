@@ -117,8 +117,3 @@ def render_view(
         depth = np.where(depth > 0, depth + rng.normal(0.0, o.depth_noise_m, depth.shape), 0.0)
     uv = np.array([intr.fx * p[0] / p[2] + intr.cx, intr.fy * p[1] / p[2] + intr.cy])
     return View(color, depth, uv, p.copy(), n.copy())
-
-
-def depth_to_png_mm(depth_m: np.ndarray) -> np.ndarray:
-    """Depth (m) as the RealSense's 16-bit millimetres (0 = invalid)."""
-    return np.clip(np.rint(depth_m * 1000.0), 0, 65535).astype(np.uint16)

@@ -8,7 +8,7 @@ line must cross the yaw axis; `axis_miss_m` says by how much it does not.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from pegbot.models import RobotParams
@@ -17,6 +17,8 @@ from pegbot.planning.exceptions import InfeasiblePlanError, InvalidInputError
 from pegbot.planning.kinematics import BRANCHES, ArmKinematics
 from pegbot.planning.trajectories import Limits, PhaseTrajectory, spline_path, time_parameterize
 
+STANDOFF_M = 0.04  # default pre-insert distance from the hole's mouth
+DEPTH_M = 0.025  # default insertion depth
 AXIS_MISS_TOL_M = 1e-4  # default: an axis that misses the yaw axis by less is followed radially
 LINE_STEP_M = 1e-3  # IK sample spacing along the insertion line
 JOINT_MOVE_GRID = 80
@@ -69,8 +71,8 @@ class InsertionRequest:
 
     hole: HoleTarget
     q_start: np.ndarray
-    standoff_m: float = 0.04
-    depth_m: float = 0.025
+    standoff_m: float = STANDOFF_M
+    depth_m: float = DEPTH_M
     dwell_s: float = 0.3
     tool_speed_cap_m_s: float = 0.03
     free_pitch_rad: float = 0.2
@@ -103,7 +105,6 @@ class Plan:
     depth_m: float
     branch: str
     phi: float
-    candidates: list[dict] = field(default_factory=list)
 
     @property
     def duration(self) -> float:
@@ -133,6 +134,15 @@ class Plan:
 
     def phase_table(self) -> list[dict]:
         return [{"name": p.name, "t_start": p.t_start, "t_end": p.t_end} for p in self.phases]
+
+
+def _timeline(items: list[tuple]) -> list[PlanPhase]:
+    """(name, trajectory, line, inside) items back to back from t = 0."""
+    phases, t = [], 0.0
+    for name, traj, line, inside in items:
+        phases.append(PlanPhase(name, t, traj, line, inside))
+        t += traj.duration
+    return phases
 
 
 class InsertionPlanner:
@@ -238,7 +248,12 @@ class InsertionPlanner:
         s = np.linspace(0.0, 1.0, 5)
         path = spline_path(s, q0[None, :] + s[:, None] * (q1 - q0)[None, :])
         return time_parameterize(
-            path, self.limits, self.dyn.inverse_dynamics, gridpoints=JOINT_MOVE_GRID, phase=phase
+            path,
+            self.limits,
+            self.dyn.inverse_dynamics,
+            gridpoints=JOINT_MOVE_GRID,
+            phase=phase,
+            joint_names=self.joint_names,
         )
 
     def _line_move(self, s, q_line, inside_from: float, inside_to: float, cap: float, phase: str):
@@ -255,37 +270,46 @@ class InsertionPlanner:
             tool_speed=(lambda si: 1.0, cap_at),
             gridpoints=grid,
             phase=phase,
+            joint_names=self.joint_names,
         )
+
+    def _insert_to_return(
+        self, s, q_line, p0, d, inside: tuple[float, float], dwell_s: float, cap: float, q_return
+    ) -> list[tuple]:
+        """insert -> dwell -> retract -> return along the line p0 + s d (s in m, q_line its
+        IK samples), inside the hole over s in `inside` (m) at the capped tool speed (m/s)."""
+        L = s[-1]
+        depth = inside[1] - inside[0]
+        return [
+            ("insert", self._line_move(s, q_line, *inside, cap, "insert"), (p0, d), inside),
+            ("dwell", PhaseTrajectory.hold(q_line[-1], dwell_s), None, None),
+            (
+                "retract",
+                self._line_move(L - s[::-1], q_line[::-1], 0.0, depth, cap, "retract"),
+                (p0 + L * d, -d),
+                (0.0, depth),
+            ),
+            ("return", self._joint_move(q_line[0], q_return, "return"), None, None),
+        ]
 
     def _build(self, request: InsertionRequest, option) -> Plan:
         d, phi, branch, s, p0, q_line = option
         L = s[-1]
-        t = 0.0
-        phases = []
-
-        def add(name, traj, line=None, inside=None):
-            nonlocal t
-            phases.append(PlanPhase(name, t, traj, line, inside))
-            t += traj.duration
-
-        add("approach", self._joint_move(request.q_start, q_line[0], "approach"))
-        add(
-            "insert",
-            self._line_move(s, q_line, request.standoff_m, L, request.tool_speed_cap_m_s, "insert"),
-            (p0, d),
-            (request.standoff_m, L),
+        phases = _timeline(
+            [
+                ("approach", self._joint_move(request.q_start, q_line[0], "approach"), None, None),
+                *self._insert_to_return(
+                    s,
+                    q_line,
+                    p0,
+                    d,
+                    (request.standoff_m, L),
+                    request.dwell_s,
+                    request.tool_speed_cap_m_s,
+                    request.q_start,
+                ),
+            ]
         )
-        add("dwell", PhaseTrajectory.hold(q_line[-1], request.dwell_s))
-        s_back = L - s[::-1]
-        add(
-            "retract",
-            self._line_move(
-                s_back, q_line[::-1], 0.0, request.depth_m, request.tool_speed_cap_m_s, "retract"
-            ),
-            (p0 + L * d, -d),
-            (0.0, request.depth_m),
-        )
-        add("return", self._joint_move(q_line[0], request.q_start, "return"))
         # the axis followed: the hole's own, or the chosen one when the pitch was free
         hole = HoleTarget(request.hole.p_BH, d)
         return Plan(phases, hole, request.standoff_m, request.depth_m, branch, phi)
@@ -331,28 +355,11 @@ class InsertionPlanner:
             raise InfeasiblePlanError(
                 "the insertion line crosses a singularity", constraint="joint_limits", phase="insert"
             )
-        t = 0.0
-        phases = []
-        for name, traj, line, inside in (
-            (
-                "insert",
-                self._line_move(s, q_line, length_m - inside_m, length_m, tool_speed_cap_m_s, "insert"),
-                (p0, d),
-                (length_m - inside_m, length_m),
-            ),
-            ("dwell", PhaseTrajectory.hold(q_line[-1], dwell_s), None, None),
-            (
-                "retract",
-                self._line_move(
-                    length_m - s[::-1], q_line[::-1], 0.0, inside_m, tool_speed_cap_m_s, "retract"
-                ),
-                (p0 + length_m * d, -d),
-                (0.0, inside_m),
-            ),
-            ("return", self._joint_move(q_line[0], q_return, "return"), None, None),
-        ):
-            phases.append(PlanPhase(name, t, traj, line, inside))
-            t += traj.duration
+        phases = _timeline(
+            self._insert_to_return(
+                s, q_line, p0, d, (length_m - inside_m, length_m), dwell_s, tool_speed_cap_m_s, q_return
+            )
+        )
         hole = HoleTarget(p0 + (length_m - inside_m) * d, d)
         return Plan(phases, hole, length_m - inside_m, inside_m, BRANCHES[b], phi)
 
@@ -388,7 +395,6 @@ class InsertionPlanner:
             except InfeasiblePlanError as e:
                 failures.append(e)
                 continue
-            plan.candidates = []
             if best is None or plan.duration < best.duration:
                 best = plan
         if best is None:

@@ -140,7 +140,7 @@ def load_plan(path: Path | str) -> PlanSamples:
     return PlanSamples(t, q, qd, phases, feasible, ft, counts[:, channels].astype(int), codec, data)
 
 
-def plot_plan(data: dict, path: Path | str, names=("yaw", "shoulder", "elbow", "wrist")) -> None:
+def plot_plan(data: dict, path: Path | str, names: tuple[str, ...]) -> None:
     """q, qd and tau against their limits, phases shaded; written as PNG."""
     import matplotlib
 

@@ -8,7 +8,6 @@ and optionally a cap on the tool's speed (m/s).
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -17,8 +16,6 @@ import toppra
 import toppra.algorithm as ta_algo
 import toppra.constraint as ta_constraint
 from pegbot.planning.exceptions import InfeasiblePlanError
-
-logging.getLogger("toppra").setLevel(logging.WARNING)
 
 InverseDynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
@@ -70,7 +67,7 @@ def time_parameterize(
     tool_speed: tuple[Callable[[float], float], Callable[[float], float]] | None = None,
     gridpoints: int | np.ndarray = 100,
     phase: str = "",
-    joint_names: tuple[str, ...] = ("yaw", "shoulder", "elbow", "wrist"),
+    joint_names: tuple[str, ...] = (),
 ) -> PhaseTrajectory:
     """Fastest rest-to-rest timing of `path` (toppra, constant acceleration between grid points).
 
@@ -79,6 +76,7 @@ def time_parameterize(
             cap(s), the cap on the tool's speed (m/s, inf for none) at s; enforced as a
             path-velocity bound.
         gridpoints: number of uniform grid points, or the grid itself.
+        joint_names: names for the error messages (default: "joint 1".."joint N").
     Raises:
         InfeasiblePlanError naming the limit, where it fails (time into the phase) and by
         how much.
@@ -115,17 +113,25 @@ def time_parameterize(
     return PhaseTrajectory(float(traj.duration), lambda t, order: traj(t, order))
 
 
+def grid_times(grid: np.ndarray, sd: np.ndarray) -> np.ndarray:
+    """Time (s) at each grid point of toppra's path-velocity profile `sd` (ds/dt at the grid
+    points), with constant acceleration between them: dt = 2 ds / (sd_i + sd_i+1)."""
+    ds = np.diff(np.asarray(grid, dtype=float))
+    v = np.asarray(sd, dtype=float)
+    return np.concatenate([[0.0], np.cumsum(2.0 * ds / np.maximum(v[:-1] + v[1:], 1e-12))])
+
+
 def _diagnose(path, grid, limits, inv_dyn, kinematic_constraints, phase, joint_names) -> InfeasiblePlanError:
     """Find why toppra found no timing: a static torque beyond the limit, at the time a
     plan without the torque limit would reach it."""
     q = path(grid)
-    t_at = np.full(len(grid), np.nan)
+    names = joint_names or tuple(f"joint {j + 1}" for j in range(path.dof))
     inst = ta_algo.TOPPRA(kinematic_constraints, path, gridpoints=grid, parametrizer="ParametrizeConstAccel")
-    traj = inst.compute_trajectory(0.0, 0.0)
-    if traj is not None:
-        ts = np.linspace(0.0, traj.duration, 20 * len(grid))
-        s_of_t = np.interp(ts, np.linspace(0, traj.duration, len(grid)), grid)
-        t_at = np.interp(grid, s_of_t, ts)
+    t_at = (
+        grid_times(inst.problem_data.gridpoints, inst.problem_data.sd_vec)
+        if inst.compute_trajectory(0.0, 0.0) is not None
+        else np.full(len(grid), np.nan)
+    )
     if inv_dyn is not None:
         zero = np.zeros(path.dof)
         tau_g = np.array([inv_dyn(qi, zero, zero) for qi in q])
@@ -134,7 +140,7 @@ def _diagnose(path, grid, limits, inv_dyn, kinematic_constraints, phase, joint_n
         if excess[i, j] > 0:
             t = None if np.isnan(t_at[i]) else float(t_at[i])
             return InfeasiblePlanError(
-                f"phase '{phase}': holding the arm needs {abs(tau_g[i, j]):.3f} N m at the {joint_names[j]} "
+                f"phase '{phase}': holding the arm needs {abs(tau_g[i, j]):.3f} N m at the {names[j]} "
                 f"joint, {excess[i, j]:.3f} N m over its {limits.torque[j]:.3f} N m limit"
                 + (f" (at t = {t:.3f} s into the phase)" if t is not None else "")
                 + "; raise the supply voltage, lighten the arm or move the target closer",
@@ -142,7 +148,7 @@ def _diagnose(path, grid, limits, inv_dyn, kinematic_constraints, phase, joint_n
                 phase=phase,
                 t=t,
                 excess=float(excess[i, j]),
-                joint=joint_names[j],
+                joint=names[j],
             )
     return InfeasiblePlanError(
         f"phase '{phase}': no timing satisfies the velocity, acceleration and torque limits together "

@@ -9,7 +9,15 @@ from pegbot.models import RobotParams
 from pegbot.models.board import BoardSpec, load_board
 from pegbot.planning.dynamics import ArmDynamics
 from pegbot.planning.exceptions import InfeasiblePlanError
-from pegbot.planning.insertion import AXIS_MISS_TOL_M, HoleTarget, InsertionPlanner, InsertionRequest, Plan
+from pegbot.planning.insertion import (
+    AXIS_MISS_TOL_M,
+    DEPTH_M,
+    STANDOFF_M,
+    HoleTarget,
+    InsertionPlanner,
+    InsertionRequest,
+    Plan,
+)
 from pegbot.planning.plan_io import plan_to_json
 from pegbot.planning.servo_frames import ServoFrames, ServoQuantizer
 from pegbot.planning.verification import PlanVerifier, VerificationReport
@@ -45,8 +53,8 @@ class VerifiedPlanner:
         axis_B=None,
         q_start=None,
         *,
-        standoff_m: float = 0.04,
-        depth_m: float = 0.025,
+        standoff_m: float = STANDOFF_M,
+        depth_m: float = DEPTH_M,
         check_collisions: bool = True,
         axis_miss_tol_m: float = AXIS_MISS_TOL_M,
     ) -> VerifiedPlan:

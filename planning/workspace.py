@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 from pegbot.planning.exceptions import InfeasiblePlanError
-from pegbot.planning.insertion import HoleTarget, InsertionPlanner, InsertionRequest
+from pegbot.planning.insertion import DEPTH_M, STANDOFF_M, HoleTarget, InsertionPlanner, InsertionRequest
 
 
 def insertion_feasibility(
@@ -16,8 +16,8 @@ def insertion_feasibility(
     heights_m: np.ndarray,
     pitch_rad: float = 0.0,
     yaw_rad: float = -math.pi / 2,
-    standoff_m: float = 0.04,
-    depth_m: float = 0.025,
+    standoff_m: float = STANDOFF_M,
+    depth_m: float = DEPTH_M,
 ) -> np.ndarray:
     """(len(heights), len(radii)) bool: a full insertion at the hole (radius m from the yaw
     axis, height m above B), its axis pitched by `pitch_rad`, fits the joint limits and

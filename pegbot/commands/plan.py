@@ -15,6 +15,7 @@ from pegbot.commands._common import (
 )
 from pegbot.exceptions import UsageError
 from pegbot.models import load_robot_params
+from pegbot.planning.insertion import DEPTH_M, STANDOFF_M
 
 
 def cmd_plan(args) -> int:
@@ -92,9 +93,9 @@ def register(sub, common) -> None:
         help="start (and end) configuration (rad; default: the home pose of robot.toml)",
     )
     p.add_argument(
-        "--standoff", type=finite_float, default=0.04, help="pre-insert distance from the mouth (m)"
+        "--standoff", type=finite_float, default=STANDOFF_M, help="pre-insert distance from the mouth (m)"
     )
-    p.add_argument("--depth", type=finite_float, default=0.025, help="insertion depth (m)")
+    p.add_argument("--depth", type=finite_float, default=DEPTH_M, help="insertion depth (m)")
     p.add_argument("--json", action="store_true", help="print the plan as JSON (SI units)")
     p.add_argument("--out", metavar="PLAN.json", help="write the plan JSON for `pegbot execute`")
     p.add_argument("--plot", metavar="PLOT.png", help="plot q (rad), qd (rad/s), tau (N m) against limits")

@@ -199,14 +199,19 @@ class RenderedCamera(LeafSystem):
         intr = params.camera.intrinsics
         # Drake puts pixel centres at i + 0.5; the intrinsics (OpenCV, RealSense) at i.
         info = CameraInfo(intr.width, intr.height, intr.fx, intr.fy, intr.cx + 0.5, intr.cy + 0.5)
-        core = RenderCameraCore("vtk", info, ClippingRange(0.01, 10.0), RigidTransform())
+        # colour sees everything from 1 cm; depth only within the sensor's range
+        d_min, d_max = params.camera.depth_min_m, params.camera.depth_max_m
+        color_core = RenderCameraCore(
+            "vtk", info, ClippingRange(0.01, max(10.0, 2 * d_max)), RigidTransform()
+        )
+        depth_core = RenderCameraCore("vtk", info, ClippingRange(0.5 * d_min, 1.01 * d_max), RigidTransform())
         tool_body = plant.GetFrameByName(params.tool_frame, arm).body()
         sensor = builder.AddSystem(
             RgbdSensor(
                 plant.GetBodyFrameIdOrThrow(tool_body.index()),
                 X_EC_true,
-                ColorRenderCamera(core, False),
-                DepthRenderCamera(core, DepthRange(0.011, 9.9)),
+                ColorRenderCamera(color_core, False),
+                DepthRenderCamera(depth_core, DepthRange(d_min, d_max)),
             )
         )
         builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
