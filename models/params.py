@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 from pegbot.models.exceptions import ModelFileError, ParameterError
-from pegbot.models.toml_table import Table, read_toml
+from pegbot.models.toml_table import FieldError, Table, param, read_dataclass, read_toml
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 DEFAULT_PARAMS_FILE = DATA_DIR / "robot.toml"
@@ -20,9 +20,18 @@ N_JOINTS = 4
 class DHParameters:
     """Standard (distal) DH table: row i = (alpha_i rad, a_i m, d_i m); theta_i is joint i."""
 
-    alpha: tuple[float, ...]
-    a: tuple[float, ...]
-    d: tuple[float, ...]
+    alpha: tuple[float, ...] = param("rad", n=N_JOINTS)
+    a: tuple[float, ...] = param("m", n=N_JOINTS)
+    d: tuple[float, ...] = param("m", n=N_JOINTS)
+
+    def __post_init__(self):
+        """The analytic kinematics need a yaw joint then three parallel pitch joints."""
+        if not math.isclose(self.alpha[0], math.pi / 2, abs_tol=1e-12):
+            raise FieldError("alpha", f"alpha_1 must be pi/2 (yaw then pitch), got {self.alpha[0]}")
+        if any(abs(x) > 1e-12 for x in self.alpha[1:]) or any(abs(x) > 1e-12 for x in self.d[1:]):
+            raise FieldError("", "joints 2-4 must be parallel: alpha_2..4 = 0 and d_2..4 = 0")
+        if abs(self.a[0]) > 1e-12 or any(x <= 0.0 for x in self.a[1:]):
+            raise FieldError("a", f"need a_1 = 0 and a_2..4 > 0 (m), got {list(self.a)}")
 
     @property
     def l1(self) -> float:
@@ -67,18 +76,34 @@ class JointLimits:
 class ServoSpec:
     """Hobby-servo figures: torque and speed against supply voltage, and usable shares."""
 
-    model: str
-    voltages_v: tuple[float, ...]
-    stall_torque_nm: tuple[float, ...]
-    no_load_speed_rad_s: tuple[float, ...]
-    supply_voltage_v: float
-    usable_torque_fraction: float
-    usable_speed_fraction: float
-    acceleration_limit_rad_s2: float
-    dead_band_us: float
-    mass_kg: float
-    stiffness_nm_per_rad: float
-    damping_nms_per_rad: float
+    model: str = param()
+    voltages_v: tuple[float, ...] = param("V", positive=True)
+    stall_torque_nm: tuple[float, ...] = param("N m", positive=True)
+    no_load_speed_rad_s: tuple[float, ...] = param("rad/s", positive=True)
+    supply_voltage_v: float = param("V", positive=True)
+    usable_torque_fraction: float = param(positive=True)
+    usable_speed_fraction: float = param(positive=True)
+    acceleration_limit_rad_s2: float = param("rad/s^2", positive=True)
+    dead_band_us: float = param("us")
+    mass_kg: float = param("kg", positive=True)
+    stiffness_nm_per_rad: float = param("N m/rad", positive=True)
+    damping_nms_per_rad: float = param("N m s/rad", positive=True)
+
+    def __post_init__(self):
+        n = len(self.voltages_v)
+        if n < 1 or len(self.stall_torque_nm) != n or len(self.no_load_speed_rad_s) != n:
+            raise FieldError(
+                "voltages_v", "voltages_v, stall_torque_nm and no_load_speed_rad_s need equal lengths"
+            )
+        if list(self.voltages_v) != sorted(self.voltages_v):
+            raise FieldError("voltages_v", f"must be increasing, got {list(self.voltages_v)}")
+        for name in ("usable_torque_fraction", "usable_speed_fraction"):
+            if getattr(self, name) > 1.0:
+                raise FieldError(name, f"must be in (0, 1], got {getattr(self, name)}")
+        try:
+            self.stall_torque()
+        except ValueError as e:
+            raise FieldError("supply_voltage_v", str(e)) from None
 
     def _interp(self, values: tuple[float, ...], voltage_v: float | None) -> float:
         v = self.supply_voltage_v if voltage_v is None else float(voltage_v)
@@ -111,11 +136,17 @@ class ServoSpec:
 class MotorSpec:
     """The track motors seen from the car: top speed (m/s), dead zone (m/s), lag (s), PWM."""
 
-    max_speed_m_s: float
-    dead_zone_m_s: float
-    time_constant_s: float
-    pwm_max: int
-    pwm_dead_zone: int
+    max_speed_m_s: float = param("m/s", positive=True)
+    dead_zone_m_s: float = param("m/s")
+    time_constant_s: float = param("s", positive=True)
+    pwm_max: int = param()
+    pwm_dead_zone: int = param()
+
+    def __post_init__(self):
+        if not 0 <= self.dead_zone_m_s < self.max_speed_m_s:
+            raise FieldError("dead_zone_m_s", f"must be in [0, max_speed_m_s), got {self.dead_zone_m_s}")
+        if not 0 <= self.pwm_dead_zone < self.pwm_max <= 255:
+            raise FieldError("pwm_dead_zone", "need 0 <= pwm_dead_zone < pwm_max <= 255")
 
     def speed_to_pwm(self, v_m_s: float) -> tuple[int, int]:
         """Signed speed (m/s) -> (PWM duty 0..pwm_max, direction +1 ahead / -1 back), clamped;
@@ -132,22 +163,26 @@ class MotorSpec:
 class BaseControlSpec:
     """Base alignment: gain (1/s), dead band (m), speeds (m/s), lost-target timeout (s)."""
 
-    gain_per_s: float
-    dead_band_m: float
-    max_speed_m_s: float
-    min_speed_m_s: float
-    search_speed_m_s: float
-    lost_timeout_s: float
+    gain_per_s: float = param("1/s", positive=True)
+    dead_band_m: float = param("m", positive=True)
+    max_speed_m_s: float = param("m/s", positive=True)
+    min_speed_m_s: float = param("m/s")
+    search_speed_m_s: float = param("m/s", positive=True)
+    lost_timeout_s: float = param("s", positive=True)
+
+    def __post_init__(self):
+        if not 0 <= self.min_speed_m_s <= self.max_speed_m_s:
+            raise FieldError("min_speed_m_s", "must be in [0, max_speed_m_s]")
 
 
 @dataclass(frozen=True)
 class PCA9685Spec:
     """PCA9685 PWM board: internal oscillator (Hz), steps per period, frame rate (Hz)."""
 
-    oscillator_hz: float
-    steps: int
-    frame_hz: float
-    i2c_address: int
+    oscillator_hz: float = param("Hz", positive=True)
+    steps: int = param()
+    frame_hz: float = param("Hz", positive=True)
+    i2c_address: int = param(choices=tuple(range(0x08, 0x78)))
 
     @property
     def prescale(self) -> int:
@@ -174,13 +209,19 @@ class ServoCalibration:
     """
 
     joint: str
-    channel: int
-    pulse_us: tuple[float, float]
-    horn_angle_rad: tuple[float, float]
-    direction: int
-    joint_zero_horn_rad: float
-    pulse_min_us: float
-    pulse_max_us: float
+    channel: int = param(choices=tuple(range(16)))
+    pulse_us: tuple[float, ...] = param("us", n=2)
+    horn_angle_rad: tuple[float, ...] = param("rad", n=2)
+    direction: int = param(choices=(-1, 1))
+    joint_zero_horn_rad: float = param("rad")
+    pulse_min_us: float = param("us", positive=True)
+    pulse_max_us: float = param("us", positive=True)
+
+    def __post_init__(self):
+        if self.pulse_us[0] == self.pulse_us[1] or self.horn_angle_rad[0] == self.horn_angle_rad[1]:
+            raise FieldError("pulse_us", "the two calibration points must differ in pulse and angle")
+        if self.pulse_min_us >= self.pulse_max_us:
+            raise FieldError("pulse_min_us", f"must be below pulse_max_us ({self.pulse_max_us})")
 
     @property
     def us_per_rad(self) -> float:
@@ -206,12 +247,12 @@ class ServoCalibration:
 class CameraIntrinsics:
     """Pinhole intrinsics (px) of the colour stream."""
 
-    width: int
-    height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
+    width: int = param("px")
+    height: int = param("px")
+    fx: float = param("px", positive=True)
+    fy: float = param("px", positive=True)
+    cx: float = param("px")
+    cy: float = param("px")
 
     @property
     def K(self) -> np.ndarray:
@@ -224,13 +265,17 @@ class CameraSpec:
     mount X_EC."""
 
     intrinsics: CameraIntrinsics
-    frame_rate_hz: float
-    depth_min_m: float
-    depth_max_m: float
-    depth_unit_m: float
-    mass_kg: float
-    R_EC: np.ndarray
-    p_EC: np.ndarray
+    frame_rate_hz: float = param("Hz", positive=True)
+    depth_min_m: float = param("m", positive=True)
+    depth_max_m: float = param("m", positive=True)
+    depth_unit_m: float = param("m", positive=True)
+    mass_kg: float = param("kg", positive=True)
+    R_EC: np.ndarray = param(kind="rotation")
+    p_EC: np.ndarray = param("m", n=3)
+
+    def __post_init__(self):
+        if self.depth_min_m >= self.depth_max_m:
+            raise FieldError("depth_min_m", f"must be below depth_max_m ({self.depth_max_m})")
 
     @property
     def X_EC(self) -> np.ndarray:
@@ -245,9 +290,9 @@ class CameraSpec:
 class ToolSpec:
     """The peg: tool point in E's x-y plane (m), radius and length (m)."""
 
-    p_ET: tuple[float, float]
-    peg_radius_m: float
-    peg_length_m: float
+    p_ET: tuple[float, ...] = param("m", n=2)
+    peg_radius_m: float = param("m", positive=True)
+    peg_length_m: float = param("m", positive=True)
 
 
 @dataclass(frozen=True)
@@ -313,49 +358,6 @@ def read_joint_limits(urdf: Path, joint_names: tuple[str, ...]) -> JointLimits:
     return JointLimits(tuple(joint_names), lower, upper, vel, eff)
 
 
-def _rotation(t: Table, name: str) -> np.ndarray:
-    rows = t._get(name, Table._MISSING)
-    if not isinstance(rows, list) or len(rows) != 3:
-        raise t.error(name, f"must be a 3x3 list of rows, got {rows!r}")
-    R = np.array([Table({"r": r}, t.file).floats("r", 3) for r in rows])
-    if not np.allclose(R.T @ R, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
-        raise t.error(name, f"must be a rotation matrix (orthonormal, det +1), got {R.tolist()}")
-    return R
-
-
-def _calibration(t: Table, joint: str) -> ServoCalibration:
-    pulse = t.floats("pulse_us", 2)
-    horn = t.floats("horn_angle_rad", 2)
-    if pulse[0] == pulse[1] or horn[0] == horn[1]:
-        raise t.error("pulse_us", "the two calibration points must differ in pulse and angle")
-    cal = ServoCalibration(
-        joint=joint,
-        channel=t.int("channel", choices=tuple(range(16))),
-        pulse_us=pulse,
-        horn_angle_rad=horn,
-        direction=t.int("direction", choices=(-1, 1)),
-        joint_zero_horn_rad=t.float("joint_zero_horn_rad"),
-        pulse_min_us=t.float("pulse_min_us", positive=True),
-        pulse_max_us=t.float("pulse_max_us", positive=True),
-    )
-    if cal.pulse_min_us >= cal.pulse_max_us:
-        raise t.error("pulse_min_us", f"must be below pulse_max_us ({cal.pulse_max_us})")
-    t.finish()
-    return cal
-
-
-def _check_dh_structure(path: Path, dh: DHParameters) -> None:
-    """The analytic kinematics need a yaw joint then three parallel pitch joints."""
-    if not math.isclose(dh.alpha[0], math.pi / 2, abs_tol=1e-12):
-        raise ParameterError(
-            path, "arm.dh.alpha", f"alpha_1 must be pi/2 (yaw then pitch), got {dh.alpha[0]}"
-        )
-    if any(abs(x) > 1e-12 for x in dh.alpha[1:]) or any(abs(x) > 1e-12 for x in dh.d[1:]):
-        raise ParameterError(path, "arm.dh", "joints 2-4 must be parallel: alpha_2..4 = 0 and d_2..4 = 0")
-    if abs(dh.a[0]) > 1e-12 or any(x <= 0.0 for x in dh.a[1:]):
-        raise ParameterError(path, "arm.dh.a", f"need a_1 = 0 and a_2..4 > 0 (m), got {list(dh.a)}")
-
-
 def load_robot_params(path: Path | str | None = None) -> RobotParams:
     """Read a robot parameter file (default: the packaged `robot.toml`) and its URDF.
 
@@ -372,7 +374,7 @@ def load_robot_params(path: Path | str | None = None) -> RobotParams:
     tool_frame = arm.str("tool_frame")
     home_q = np.array(arm.floats("home_q", 4))
     dh_t = arm.table("dh")
-    dh = DHParameters(dh_t.floats("alpha", 4), dh_t.floats("a", 4), dh_t.floats("d", 4))
+    dh = read_dataclass(DHParameters, dh_t)
     dh_t.finish()
     arm.finish()
     if not arm_urdf.is_file():
@@ -390,73 +392,20 @@ def load_robot_params(path: Path | str | None = None) -> RobotParams:
     if not car_urdf.is_file():
         raise ParameterError(path, "car.urdf", f"file {car_urdf} does not exist")
 
-    s = root.table("servo")
-    servo = ServoSpec(
-        model=s.str("model"),
-        voltages_v=s.floats("voltages_v"),
-        stall_torque_nm=s.floats("stall_torque_nm"),
-        no_load_speed_rad_s=s.floats("no_load_speed_rad_s"),
-        supply_voltage_v=s.float("supply_voltage_v", positive=True),
-        usable_torque_fraction=s.float("usable_torque_fraction", positive=True),
-        usable_speed_fraction=s.float("usable_speed_fraction", positive=True),
-        acceleration_limit_rad_s2=s.float("acceleration_limit_rad_s2", positive=True),
-        dead_band_us=s.float("dead_band_us"),
-        mass_kg=s.float("mass_kg", positive=True),
-        stiffness_nm_per_rad=s.float("stiffness_nm_per_rad", positive=True),
-        damping_nms_per_rad=s.float("damping_nms_per_rad", positive=True),
-    )
-    n = len(servo.voltages_v)
-    if n < 1 or len(servo.stall_torque_nm) != n or len(servo.no_load_speed_rad_s) != n:
-        raise s.error("voltages_v", "voltages_v, stall_torque_nm and no_load_speed_rad_s need equal lengths")
-    if list(servo.voltages_v) != sorted(servo.voltages_v):
-        raise s.error("voltages_v", f"must be increasing, got {list(servo.voltages_v)}")
-    for name in ("usable_torque_fraction", "usable_speed_fraction"):
-        if getattr(servo, name) > 1.0:
-            raise s.error(name, f"must be in (0, 1], got {getattr(servo, name)}")
-    try:
-        servo.stall_torque()
-    except ValueError as e:
-        raise s.error("supply_voltage_v", str(e)) from None
-    s.finish()
-
-    m = root.table("motors")
-    motors = MotorSpec(
-        max_speed_m_s=m.float("max_speed_m_s", positive=True),
-        dead_zone_m_s=m.float("dead_zone_m_s"),
-        time_constant_s=m.float("time_constant_s", positive=True),
-        pwm_max=m.int("pwm_max"),
-        pwm_dead_zone=m.int("pwm_dead_zone"),
-    )
-    if not 0 <= motors.dead_zone_m_s < motors.max_speed_m_s:
-        raise m.error("dead_zone_m_s", f"must be in [0, max_speed_m_s), got {motors.dead_zone_m_s}")
-    if not 0 <= motors.pwm_dead_zone < motors.pwm_max <= 255:
-        raise m.error("pwm_dead_zone", "need 0 <= pwm_dead_zone < pwm_max <= 255")
-    m.finish()
-
-    b = root.table("base_control")
-    base_control = BaseControlSpec(
-        gain_per_s=b.float("gain_per_s", positive=True),
-        dead_band_m=b.float("dead_band_m", positive=True),
-        max_speed_m_s=b.float("max_speed_m_s", positive=True),
-        min_speed_m_s=b.float("min_speed_m_s"),
-        search_speed_m_s=b.float("search_speed_m_s", positive=True),
-        lost_timeout_s=b.float("lost_timeout_s", positive=True),
+    servo, motors, base_control, pca = (
+        _read_table(root, name, cls)
+        for name, cls in (
+            ("servo", ServoSpec),
+            ("motors", MotorSpec),
+            ("base_control", BaseControlSpec),
+            ("pca9685", PCA9685Spec),
+        )
     )
     for name in ("max_speed_m_s", "search_speed_m_s"):
         if getattr(base_control, name) > motors.max_speed_m_s:
-            raise b.error(name, f"must not exceed motors.max_speed_m_s ({motors.max_speed_m_s})")
-    if not 0 <= base_control.min_speed_m_s <= base_control.max_speed_m_s:
-        raise b.error("min_speed_m_s", "must be in [0, max_speed_m_s]")
-    b.finish()
-
-    p = root.table("pca9685")
-    pca = PCA9685Spec(
-        oscillator_hz=p.float("oscillator_hz", positive=True),
-        steps=p.int("steps"),
-        frame_hz=p.float("frame_hz", positive=True),
-        i2c_address=p.int("i2c_address", choices=tuple(range(0x08, 0x78))),
-    )
-    p.finish()
+            raise ParameterError(
+                path, f"base_control.{name}", f"must not exceed motors.max_speed_m_s ({motors.max_speed_m_s})"
+            )
 
     servos = root.tables("servos")
     missing = [j for j in joint_names if j not in servos]
@@ -465,42 +414,21 @@ def load_robot_params(path: Path | str | None = None) -> RobotParams:
     extra = [k for k in servos if k not in joint_names]
     if extra:
         raise ParameterError(path, f"servos.{extra[0]}", f"unknown joint; joints are {list(joint_names)}")
-    calibrations = tuple(_calibration(servos[j], j) for j in joint_names)
+    calibrations = []
+    for j in joint_names:
+        calibrations.append(read_dataclass(ServoCalibration, servos[j], joint=j))
+        servos[j].finish()
+    calibrations = tuple(calibrations)
     channels = [c.channel for c in calibrations]
     if len(set(channels)) != len(channels):
         raise ParameterError(path, "servos.*.channel", f"channels must differ, got {channels}")
 
     c = root.table("camera")
-    intr = CameraIntrinsics(
-        width=c.int("width"),
-        height=c.int("height"),
-        fx=c.float("fx", positive=True),
-        fy=c.float("fy", positive=True),
-        cx=c.float("cx"),
-        cy=c.float("cy"),
-    )
-    camera = CameraSpec(
-        intrinsics=intr,
-        frame_rate_hz=c.float("frame_rate_hz", positive=True),
-        depth_min_m=c.float("depth_min_m", positive=True),
-        depth_max_m=c.float("depth_max_m", positive=True),
-        depth_unit_m=c.float("depth_unit_m", positive=True),
-        mass_kg=c.float("mass_kg", positive=True),
-        R_EC=_rotation(c, "R_EC"),
-        p_EC=np.array(c.floats("p_EC", 3)),
-    )
+    camera = read_dataclass(CameraSpec, c, intrinsics=read_dataclass(CameraIntrinsics, c))
     c.finish()
-
-    t = root.table("tool")
-    tool = ToolSpec(
-        p_ET=t.floats("p_ET", 2),
-        peg_radius_m=t.float("peg_radius_m", positive=True),
-        peg_length_m=t.float("peg_length_m", positive=True),
-    )
-    t.finish()
+    tool = _read_table(root, "tool", ToolSpec)
     root.finish()
 
-    _check_dh_structure(path, dh)
     return RobotParams(
         file=path,
         joint_names=joint_names,
@@ -520,3 +448,11 @@ def load_robot_params(path: Path | str | None = None) -> RobotParams:
         camera=camera,
         tool=tool,
     )
+
+
+def _read_table(root: Table, name: str, cls):
+    """Dataclass `cls` read from table `name`, every key of which it must use."""
+    t = root.table(name)
+    value = read_dataclass(cls, t)
+    t.finish()
+    return value

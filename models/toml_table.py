@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
+import typing
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from pegbot.models.exceptions import ModelFileError, ParameterError
 
 
@@ -120,3 +123,72 @@ class Table:
         for name in self.data:
             if name not in self._used:
                 raise self.error(name, "unknown key; check its spelling against the documentation")
+
+
+class FieldError(ValueError):
+    """A cross-field check of a parameter dataclass failed (raised in `__post_init__`);
+    `read_dataclass` turns it into a `ParameterError` naming the file and the dotted key."""
+
+    def __init__(self, field: str, reason: str):
+        self.field, self.reason = field, reason
+        super().__init__(f"{field}: {reason}")
+
+
+def param(
+    unit: str = "", *, positive: bool = False, choices: tuple = (), n: int | None = None, kind: str = ""
+):
+    """A dataclass field read from TOML: its unit (for messages), whether it must be > 0,
+    the allowed values, the length of a list, and `kind="rotation"` for a 3x3 rotation."""
+    meta = {"unit": unit, "positive": positive, "choices": choices, "n": n, "kind": kind}
+    return dataclasses.field(metadata={"toml": meta})
+
+
+def read_dataclass(cls, table: Table, **given):
+    """An instance of dataclass `cls` whose `param()` fields are read from `table` by their
+    annotated types (float, int, str, tuple of floats or strs, numpy array); `given` fills
+    the others. Every error names the file and the dotted key."""
+    hints = typing.get_type_hints(cls)
+    values = dict(given)
+    for f in dataclasses.fields(cls):
+        meta = f.metadata.get("toml")
+        if meta is None or f.name in values:
+            continue
+        values[f.name] = _read_field(table, f.name, hints[f.name], meta)
+    try:
+        return cls(**values)
+    except FieldError as e:
+        key = table.key(e.field) if e.field else table.prefix
+        raise ParameterError(table.file, key, e.reason) from None
+
+
+def _read_field(t: Table, name: str, hint, meta: dict):
+    unit = f" ({meta['unit']})" if meta["unit"] else ""
+    if meta["kind"] == "rotation":
+        return _rotation(t, name)
+    if hint is float:
+        return t.float(name, positive=meta["positive"])
+    if hint is int:
+        return t.int(name, choices=meta["choices"])
+    if hint is str:
+        return t.str(name)
+    args = typing.get_args(hint)
+    if hint is np.ndarray:
+        return np.array(t.floats(name, meta["n"]))
+    if typing.get_origin(hint) is tuple and args and args[0] is str:
+        return t.strs(name, meta["n"])
+    if typing.get_origin(hint) is tuple and args and args[0] is float:
+        values = t.floats(name, meta["n"])
+        if meta["positive"] and any(v <= 0.0 for v in values):
+            raise t.error(name, f"must hold numbers > 0{unit}, got {list(values)}")
+        return values
+    raise TypeError(f"no TOML reader for field {name!r} of type {hint!r}")
+
+
+def _rotation(t: Table, name: str) -> np.ndarray:
+    rows = t._get(name, Table._MISSING)
+    if not isinstance(rows, list) or len(rows) != 3:
+        raise t.error(name, f"must be a 3x3 list of rows, got {rows!r}")
+    R = np.array([Table({"r": r}, t.file).floats("r", 3) for r in rows])
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
+        raise t.error(name, f"must be a rotation matrix (orthonormal, det +1), got {R.tolist()}")
+    return R

@@ -61,6 +61,11 @@ def test_calibration_round_trip_and_clamp(params, rng):
         ("R_EC = [[0.0, -0.1395431146442365,", "R_EC = [[0.0, -0.5,", "camera.R_EC"),
         ("supply_voltage_v = 6.0", "supply_voltage_v = 12.0", "servo.supply_voltage_v"),
         ('urdf = "arm.urdf"', 'urdf = "nothere.urdf"', "arm.urdf"),
+        # cross-field checks of the dataclasses name the key too
+        ("depth_min_m = 0.10", "depth_min_m = 5.0", "camera.depth_min_m"),
+        ("alpha = [1.5707963267948966,", "alpha = [1.0,", "arm.dh.alpha"),
+        ("dead_zone_m_s = 0.02", "dead_zone_m_s = 0.5", "motors.dead_zone_m_s"),
+        ("frame_rate_hz = 30.0", "frame_rate_hz = 0.0", "camera.frame_rate_hz"),
     ],
 )
 def test_bad_key_names_key_and_file(tmp_path, old, new, key):
