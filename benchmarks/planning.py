@@ -69,8 +69,8 @@ def main(argv=None) -> int:
         rep_fast = vp.verifier.verify(plan, check_collisions=False)
         t4 = time.perf_counter()
         # references on the insertion line of the chosen branch, same limits
-        option = next(o for o in options if o[2] == plan.branch)
-        s, q_line = option[3], option[5]
+        option = next(o for o in options if o.branch == plan.branch)
+        s, q_line = option.s, option.q_line
         path = spline_path(s, q_line)
         grid = np.linspace(s[0], s[-1], LINE_GRID)
         t5 = time.perf_counter()

@@ -1,7 +1,8 @@
 """Plan an insertion and play it on the servos: the Uno firmware under simavr by default,
 or a real board with --port. Afterwards, the PCA9685 counts the firmware wrote (read back
-from the emulator's event log) are compared with the plan. Units: m, rad, s; pulse widths
-in microseconds only at the servo boundary.
+from the emulator's event log) are compared with the plan's verified frames, and carried
+through the servo codec, the servos' sag and the forward kinematics to where they put the
+tool. Units: m, rad, s; PCA9685 counts only at the servo boundary.
 
     python examples/execute_on_servos.py                 # on the emulated Uno
     python examples/execute_on_servos.py --port /dev/ttyACM0
@@ -55,9 +56,8 @@ def main(argv=None) -> int:
 
             emu = Emulator(realtime=True)
         uno = Uno(SerialLink(args.port or emu.pty, timeout_s=0.2, log_path=args.log), params)
-        hello = uno.hello()
-        sent = []
-        n = play(samples, lambda q: sent.append(uno.set_servos(q)))
+        hello = uno.handshake()
+        n = play(samples, uno.set_servo_counts)
         uno.stop()
         uno.link.close()
     except RobotIOError as e:
@@ -66,23 +66,38 @@ def main(argv=None) -> int:
     finally:
         if emu is not None:
             emu.stop()
+    rate = params.pca9685.frame_hz
     print(
         f"{hello['firmware']} protocol {hello['protocol']}: "
-        f"played {n} frames at 50 Hz over {samples.t[-1]:.3f} s"
+        f"played {n} frames at {rate:g} Hz over {samples.t[-1]:.3f} s"
     )
-    tick_us = params.pca9685.tick_s * 1e6
-    planned = np.array([f.pulse_us for f in sent])
-    print(f"  pulse widths {planned.min():.0f}-{planned.max():.0f} us; one PCA9685 count = {tick_us:.2f} us")
+    codec = uno.codec
+    print(
+        f"  counts {samples.frame_counts.min()}-{samples.frame_counts.max()}; one PCA9685 count = "
+        f"{codec.pca.tick_s * 1e6:.2f} us"
+    )
     if emu is not None:
         written = {}
         for _, _, (ch, c) in emu.events("SERVO"):
             written.setdefault(int(ch), []).append(int(c))
-        last = np.array([written[cal.channel][-1] for cal in params.calibrations])
-        expected = sent[-1].counts
-        print(f"  last frame: firmware wrote counts {last.tolist()}, the plan asked {expected.tolist()}")
-        print(f"  frames seen by the PCA9685: {min(len(v) for v in written.values())} per channel")
-        if not np.array_equal(last, expected):
-            print("  MISMATCH between the plan and what the firmware wrote", file=sys.stderr)
+        got = np.array([written[int(ch)][-n:] for ch in codec.channels]).T  # (n, 4), joint order
+        same = np.array_equal(got, samples.frame_counts)
+        print(f"  the PCA9685 received {'exactly' if same else 'NOT'} the {n} frames that were verified")
+        # the tool where those counts put it, the servos' sag included, against the plan
+        sag = planner.quantizer.sag(
+            vp.frames.q_planned, vp.plan.evaluate(vp.frames.t, 1), vp.plan.evaluate(vp.frames.t, 2)
+        )
+        kin = planner.quantizer.kin
+        err = np.linalg.norm(
+            kin.tool_point(codec.decode(got) - sag) - kin.tool_point(vp.frames.q_planned), axis=1
+        )
+        worst = float(err[vp.frames.on_line].max())
+        print(
+            f"  tool off its planned path inside the hole: {worst * 1000:.3f} mm "
+            f"(the plan's quantisation figure {vp.frames.insertion_error_m * 1000:.3f} mm)"
+        )
+        if not same:
+            print("  MISMATCH between the plan and what the PCA9685 received", file=sys.stderr)
             return 1
     return 0
 

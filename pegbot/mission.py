@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -21,7 +21,7 @@ from pegbot.planning.base_control import BaseController, along_path_offset
 from pegbot.planning.exceptions import PlanningError
 from pegbot.planning.kinematics import ArmKinematics
 from pegbot.planning.verified import VerifiedPlan, VerifiedPlanner
-from pegbot.planning.visual_servo import VisualServo, learned_insertion_line
+from pegbot.planning.visual_servo import AxisSample, ServoStep, VisualServo, learned_insertion_line
 from pegbot.robot_io.station import Station
 from pegbot.runlog import RunLog
 
@@ -65,6 +65,82 @@ class Measurement:
     offset_m: float
     detection: Detection
     frame: object
+
+
+@dataclass
+class HoleEstimate:
+    """The hole as the measure phase settled on it: mouth p_B (m) and axis n_B (unit) in B,
+    and its offset along the car's path (m)."""
+
+    p_B: np.ndarray
+    n_B: np.ndarray
+    offset_m: float
+
+
+@dataclass(frozen=True)
+class ServoCommand:
+    """The servo command (rad) whose PCA9685 counts put the tool nearest where q would, the
+    configuration it holds once the servos sag (rad), and the score of the frame it answered."""
+
+    command: np.ndarray
+    held: np.ndarray
+    score: float = math.inf
+
+
+@dataclass
+class ServoApproach:
+    """The visual servo's approach from the standoff, frame by frame: the configuration the
+    law integrates (`q`, rad) and the one the servos hold (`q_held`: the last command less
+    its sag lead), the standoff it servos to (m, shrinking once closing in), the counters of
+    lost, converged and no-better frames, the best command so far, and the axis samples
+    taken while closing in."""
+
+    config: MissionConfig
+    q: np.ndarray
+    q_held: np.ndarray
+    standoff_m: float
+    dt: float  # one frame (s)
+    lost: int = 0
+    settled: int = 0
+    since_best: int = 0
+    best: ServoCommand | None = None
+    at_resolution: bool = False
+    closing: bool = False
+    t_closing: float | None = None
+    step: ServoStep | None = None
+    samples: list[AxisSample] = field(default_factory=list)
+
+    def lose_frame(self) -> bool:
+        """One more frame without the hole; True once the target counts as lost."""
+        self.lost += 1
+        return self.lost >= self.config.servo_lost_frames
+
+    def observe(self, step: ServoStep, score: float, command_for, t: float) -> bool:
+        """Take one frame's step (its tolerance score, `command_for(q) -> ServoCommand`, the
+        time since the approach began, s); True when the approach is done: converged at the
+        final standoff, or at the servos' resolution (then `best` is the command to hold)."""
+        c = self.config
+        self.lost, self.step = 0, step
+        if self.closing:
+            self.samples.append(AxisSample(self.q_held, step.p_E, step.n_E))
+        if self.best is None or score < self.best.score:
+            self.best, self.since_best = replace(command_for(self.q), score=score), 0
+        else:
+            self.since_best += 1
+        self.settled = self.settled + 1 if step.converged else 0
+        # at the servos' resolution the loop may hop between two counts: keep the better
+        self.at_resolution = (
+            self.since_best >= c.servo_stall_frames and self.best.score < c.servo_resolution_factor
+        )
+        if not self.closing and (score <= c.servo_closing_score or self.at_resolution):
+            self.closing, self.settled, self.t_closing = True, 0, t
+        if self.closing and self.standoff_m > c.servo_final_standoff_m:
+            self.standoff_m = max(
+                c.servo_final_standoff_m, self.standoff_m - c.servo_closing_speed_m_s * self.dt
+            )
+            self.best, self.since_best, self.at_resolution = None, 0, False
+            return False
+        return self.closing and (self.settled >= c.servo_settled_frames or self.at_resolution)
 
 
 @dataclass
@@ -213,7 +289,7 @@ class Mission:
         self._end(ph, aligned=False)
         raise MissionFailed("alignment timed out", timeout_s=c.align_timeout_s)
 
-    def _measure(self) -> tuple[np.ndarray, np.ndarray, float]:
+    def _measure(self) -> HoleEstimate:
         ph = self._phase("measure", frames=self.config.measure_frames)
         c = self.config
         self.station.command_base(0.0)
@@ -234,7 +310,7 @@ class Mission:
         offset = along_path_offset(p, n)
         spread = float(np.max(np.linalg.norm(np.array([m.p_B for m in ms]) - p, axis=1)))
         self._end(ph, p_B=p, n_B=n, offset_m=offset, spread_m=spread)
-        return p, n, offset
+        return HoleEstimate(p, n, offset)
 
     def _plan(self, p: np.ndarray, n: np.ndarray) -> VerifiedPlan:
         ph = self._phase("plan")
@@ -305,15 +381,10 @@ class Mission:
         self.station.command_servos(self.params.home_q)
         self.station.wait(0.5)
 
-    def _servo(self, vp: VerifiedPlan) -> tuple[np.ndarray, list]:
-        """From the pre-insert pose, close the loop on the camera until the tool's axis
-        points at the hole; returns the configuration the servos hold (rad) and the samples
-        (configuration held, hole seen in E) taken while closing in."""
-        c = self.config
-        ph = self._phase("servo", mode=c.servo_mode)
+    def _camera_mount(self) -> tuple[np.ndarray, np.ndarray]:
+        """X_EC corrected by where the peg appears (and how far its surface is) in a few
+        frames, and that correction (m, in C): the camera's true place on the tool."""
         intr = self.params.camera.intrinsics
-        # where the peg appears (and how far its surface is) says where the camera really is
-        # on the tool
         offsets = []
         for _ in range(3):
             self.station.wait(self.frame_s)
@@ -326,104 +397,92 @@ class Mission:
         X_EC = self.params.camera.X_EC.copy()
         offset = np.median(offsets, axis=0) if offsets else np.zeros(3)
         X_EC[:3, 3] += X_EC[:3, :3] @ offset
-        servo = VisualServo(self.kin, X_EC, intr, self.params.velocity_limits(), c.servo_mode)
+        return X_EC, offset
+
+    def _see_hole(self):
+        """The hole in the current frame (camera frame), the peg masked out; None if unseen."""
+        frame = self.station.read_frame()
+        ignore = peg_ignore_mask(frame.color)  # the peg is in front of the board
+        det = self.detector.detect(frame.color, ignore)
+        if not det.found or frame.depth_m is None:
+            return None
+        return estimate_hole(det.target, frame.depth_m, self.params.camera.intrinsics, ignore)
+
+    def _servo(self, vp: VerifiedPlan) -> ServoApproach:
+        """From the pre-insert pose, close the loop on the camera until the tool's axis
+        points at the hole: first hold the standoff, then close in along the hole's axis,
+        still servoing, to a few millimetres from the mouth (only that last stretch is
+        open-loop). Returns the approach's end state (what the servos hold, the samples)."""
+        c = self.config
+        ph = self._phase("servo", mode=c.servo_mode)
+        X_EC, offset = self._camera_mount()
+        servo = VisualServo(
+            self.kin, X_EC, self.params.camera.intrinsics, self.params.velocity_limits(), c.servo_mode
+        )
         q = self.station.servo_echo()
-        q_held = q.copy()  # what the servos hold: the last command, less its sag lead
-        lost = settled = since_best = 0
-        best = None
-        samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-        t0 = self.station.time()
-        # first hold the standoff, then close in along the hole's axis, still servoing, to
-        # a few millimetres from the mouth: only that last stretch is open-loop
-        standoff, closing, t_closing = vp.plan.standoff_m, False, None
-        dt = self.frame_s
-        step = None
+        state = ServoApproach(c, q, q.copy(), vp.plan.standoff_m, self.frame_s)
         lo, hi = self.params.limits.lower, self.params.limits.upper
+        t0 = self.station.time()
         while self.station.time() - t0 < c.servo_timeout_s:
-            frame = self.station.read_frame()
-            ignore = peg_ignore_mask(frame.color)  # the peg is in front of the board
-            det = self.detector.detect(frame.color, ignore)
-            hole = None
-            if det.found and frame.depth_m is not None:
-                hole = estimate_hole(det.target, frame.depth_m, intr, ignore)
+            hole = self._see_hole()
             if hole is None:
-                lost += 1
-                if lost >= c.servo_lost_frames:
+                if state.lose_frame():
                     self._end(ph, converged=False, lost=True)
-                    self._back_off(q)
-                    raise MissionFailed("target lost during the final approach", frames_lost=lost)
-                self.station.wait(dt)
+                    self._back_off(state.q)
+                    raise MissionFailed("target lost during the final approach", frames_lost=state.lost)
+                self.station.wait(state.dt)
                 continue
-            lost = 0
-            step = servo.step(q, hole.p_C, hole.n_C, standoff)
-            if closing:
-                samples.append((q_held, step.p_E, step.n_E))
-            g = servo.gains
-            e = step.position_error_m
-            score = max(
-                float(np.hypot(e[1], e[2])) / g.lateral_tol_m,
-                abs(e[0]) / g.axial_tol_m,
-                step.angle_error_rad / g.angle_tol_rad,
-            )  # <= 1: within every tolerance
-            if best is None or score < best[2]:
-                best, since_best = (*self._servo_command(q), score), 0
-            else:
-                since_best += 1
-            settled = settled + 1 if step.converged else 0
-            # at the servos' resolution the loop may hop between two counts: keep the better
-            at_resolution = since_best >= c.servo_stall_frames and best[2] < c.servo_resolution_factor
-            if not closing and (score <= c.servo_closing_score or at_resolution):
-                closing, settled, t_closing = True, 0, self.station.time() - t0
-            if closing and standoff > c.servo_final_standoff_m:
-                standoff = max(c.servo_final_standoff_m, standoff - c.servo_closing_speed_m_s * dt)
-                best, since_best, at_resolution = None, 0, False
-            elif closing and (settled >= c.servo_settled_frames or at_resolution):
-                if at_resolution:
-                    self.station.command_servos(best[0])
+            step = servo.step(state.q, hole.p_C, hole.n_C, state.standoff_m)
+            score = step.tolerance_score(servo.gains)
+            if state.observe(step, score, self._servo_command, self.station.time() - t0):
+                if state.at_resolution:
+                    self.station.command_servos(state.best.command)
                     self.station.wait(0.1)
-                    q_held = best[1]
+                    state.q_held = state.best.held
                 self._end(
                     ph,
                     converged=True,
-                    at_resolution=at_resolution,
+                    at_resolution=state.at_resolution,
                     position_error_m=step.position_error_m,
                     angle_error_rad=step.angle_error_rad,
                     image_error_px=step.image_error_px,
                     camera_offset_m=offset,
-                    closing_from_s=t_closing,
+                    closing_from_s=state.t_closing,
                     servo_s=self.station.time() - t0,
                 )
-                return q_held, samples
-            q = np.clip(q + step.qd * dt, lo, hi)
-            command, q_held = self._servo_command(q)
-            self.station.command_servos(command)
+                return state
+            state.q = np.clip(state.q + step.qd * state.dt, lo, hi)
+            cmd = self._servo_command(state.q)
+            state.q_held = cmd.held
+            self.station.command_servos(cmd.command)
             self.station.command_base(0.0)
-            self.station.wait(dt)
+            self.station.wait(state.dt)
+        step = state.step
         self._end(
             ph,
             converged=False,
             position_error_m=None if step is None else step.position_error_m,
             angle_error_rad=None if step is None else step.angle_error_rad,
         )
-        self._back_off(q)
+        self._back_off(state.q)
         raise MissionFailed("visual servo did not converge", timeout_s=c.servo_timeout_s)
 
-    def _servo_command(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The angles (rad) of the PCA9685 counts that put the tool nearest where q would,
-        the servos' sag included (what the plan's frames do for a whole plan), and the
-        configuration that command holds once the servos sag."""
+    def _servo_command(self, q: np.ndarray) -> ServoCommand:
+        """The command for q: the PCA9685 counts that put the tool nearest where q would,
+        the servos' sag included (what the plan's frames do for a whole plan)."""
         quantizer = self.planner.quantizer
         z = np.zeros((1, 4))
         sag = quantizer.sag(q[None, :], z, z)
         command = quantizer.counts_to_q(quantizer.quantize(q[None, :], True, sag))[0]
-        return command, command - sag[0]
+        return ServoCommand(command, command - sag[0])
 
     def _execute_servo(self, vp: VerifiedPlan) -> None:
         plan = vp.plan
         ph = self._phase("approach", plan_duration_s=plan.phases[0].t_end)
         self._play(vp, t_to=plan.phases[0].t_end)  # open-loop, to the standoff
         self._end(ph)
-        q, samples = self._servo(vp)
+        approach = self._servo(vp)
+        q, samples = approach.q_held, approach.samples
         learned = learned_insertion_line(self.kin, samples, q, plan.depth_m)
         self.log.write(
             "insertion_line",
@@ -460,9 +519,10 @@ class Mission:
             m = self._search()
             for attempt in range(self.config.max_realigns + 1):
                 self._align(m)
-                hole_B, axis_B, offset = self._measure()
+                hole = self._measure()
+                hole_B, axis_B = hole.p_B, hole.n_B
                 if (
-                    abs(offset) < 2 * self.params.base_control.dead_band_m
+                    abs(hole.offset_m) < 2 * self.params.base_control.dead_band_m
                     or attempt == self.config.max_realigns
                 ):
                     break

@@ -80,6 +80,20 @@ class InsertionRequest:
     axis_miss_tol_m: float = AXIS_MISS_TOL_M  # followed along the radial line through the mouth
 
 
+@dataclass(frozen=True)
+class LineOption:
+    """One way to follow the insertion line: its direction (unit, in B), the tool's pitch
+    phi (rad), the IK branch, the samples s (m along the line from p0, m) and their joint
+    angles q_line (N, 4) rad."""
+
+    direction: np.ndarray
+    phi: float
+    branch: str
+    s: np.ndarray
+    p0: np.ndarray
+    q_line: np.ndarray
+
+
 @dataclass
 class PlanPhase:
     """One phase of a plan; `line` = (p_start (m), direction) for straight tool motions."""
@@ -171,8 +185,8 @@ class InsertionPlanner:
         return s, p0, p0[None, :] + s[:, None] * direction[None, :]
 
     def line_options(self, request: InsertionRequest):
-        """(direction, phi, branch, s, p0, q_line) for every kinematically feasible option,
-        and the errors of those that are not."""
+        """A LineOption for every kinematically feasible way to follow the line, and the
+        errors (kind, excess, s, branch) of those that are not."""
         hole = request.hole
         a = hole.axis_B
         miss = axis_miss_m(hole.p_BH, a)
@@ -237,7 +251,7 @@ class InsertionPlanner:
                         continue
                     if np.max(np.abs(np.diff(qb, axis=0))) > MAX_JOINT_STEP_RAD:
                         continue
-                    options.append((d, phi, BRANCHES[b], s, p0, qb))
+                    options.append(LineOption(d, phi, BRANCHES[b], s, p0, qb))
         return options, errors
 
     # ------------------------------------------------------------- planning
@@ -292,18 +306,16 @@ class InsertionPlanner:
             ("return", self._joint_move(q_line[0], q_return, "return"), None, None),
         ]
 
-    def _build(self, request: InsertionRequest, option) -> Plan:
-        d, phi, branch, s, p0, q_line = option
-        L = s[-1]
+    def _build(self, request: InsertionRequest, o: LineOption) -> Plan:
         phases = _timeline(
             [
-                ("approach", self._joint_move(request.q_start, q_line[0], "approach"), None, None),
+                ("approach", self._joint_move(request.q_start, o.q_line[0], "approach"), None, None),
                 *self._insert_to_return(
-                    s,
-                    q_line,
-                    p0,
-                    d,
-                    (request.standoff_m, L),
+                    o.s,
+                    o.q_line,
+                    o.p0,
+                    o.direction,
+                    (request.standoff_m, o.s[-1]),
                     request.dwell_s,
                     request.tool_speed_cap_m_s,
                     request.q_start,
@@ -311,8 +323,8 @@ class InsertionPlanner:
             ]
         )
         # the axis followed: the hole's own, or the chosen one when the pitch was free
-        hole = HoleTarget(request.hole.p_BH, d)
-        return Plan(phases, hole, request.standoff_m, request.depth_m, branch, phi)
+        hole = HoleTarget(request.hole.p_BH, o.direction)
+        return Plan(phases, hole, request.standoff_m, request.depth_m, o.branch, o.phi)
 
     def plan_line_from(
         self,

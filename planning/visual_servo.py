@@ -49,6 +49,26 @@ class ServoStep:
     p_E: np.ndarray  # the hole's mouth in E (m), as this frame saw it
     n_E: np.ndarray  # the hole's axis in E (unit)
 
+    def tolerance_score(self, gains: ServoGains) -> float:
+        """The largest of the lateral, axial and angle errors over their tolerances: <= 1
+        means within every tolerance."""
+        e = self.position_error_m
+        return max(
+            float(np.hypot(e[1], e[2])) / gains.lateral_tol_m,
+            abs(e[0]) / gains.axial_tol_m,
+            self.angle_error_rad / gains.angle_tol_rad,
+        )
+
+
+@dataclass(frozen=True)
+class AxisSample:
+    """What the servo saw from one held configuration: q (rad), the hole's mouth p_E (m)
+    and axis n_E (unit), in E."""
+
+    q: np.ndarray
+    p_E: np.ndarray
+    n_E: np.ndarray
+
 
 def interaction_matrix(x: float, y: float, Z: float) -> np.ndarray:
     """Point interaction matrix (2 x 6), camera twist [v; w] -> (xdot, ydot), normalised coords."""
@@ -152,7 +172,7 @@ class InsertionLine:
 
 def learned_insertion_line(
     kin: ArmKinematics,
-    samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    samples: list[AxisSample],
     q_now: np.ndarray,
     depth_m: float,
     min_samples: int = 10,
@@ -175,8 +195,9 @@ def learned_insertion_line(
         return None
     T_E = np.array([*kin.p_ET, 0.0])
     A_B, d = [], []
-    for q, p_E, n_E in samples:
-        n = n_E / np.linalg.norm(n_E)
+    for sample in samples:
+        q, p_E = sample.q, sample.p_E
+        n = sample.n_E / np.linalg.norm(sample.n_E)
         A_E = p_E + ((T_E - p_E) @ n) * n  # the seen axis, abreast of the tool
         X_BE = kin.fk(q)
         A_B.append(X_BE[:3, :3] @ A_E + X_BE[:3, 3])

@@ -39,7 +39,7 @@ def insertion_feasibility(
                 options, _ = planner.line_options(req)
             except InfeasiblePlanError:
                 continue
-            for *_, q_line in options:
+            for q_line in (o.q_line for o in options):
                 tau = np.array([planner.dyn.gravity_torque(q) for q in q_line[:: max(1, len(q_line) // 8)]])
                 if np.all(np.abs(tau) <= tau_lim):
                     ok[i, j] = True

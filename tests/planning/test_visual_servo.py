@@ -3,7 +3,12 @@
 import numpy as np
 import pytest
 from pegbot.perception.peg import camera_offset_from_peg, predicted_peg_top
-from pegbot.planning.visual_servo import VisualServo, interaction_matrix, learned_insertion_line
+from pegbot.planning.visual_servo import (
+    AxisSample,
+    VisualServo,
+    interaction_matrix,
+    learned_insertion_line,
+)
 
 STANDOFF_M = 0.04
 
@@ -95,7 +100,7 @@ def test_insertion_line_learned_from_the_approach_follows_the_true_axis(params, 
             q = kin.ik(p_B - s * d, 0.0, q + delta).q - delta
             X_BE_true = kin.fk(q + delta)
             R, p = X_BE_true[:3, :3], X_BE_true[:3, 3]
-            samples.append((q, R.T @ (p_B - p), R.T @ d))
+            samples.append(AxisSample(q, R.T @ (p_B - p), R.T @ d))
         line = learned_insertion_line(kin, samples, q, DEPTH_M)
         assert line is not None and line.rms_m < 1e-4
         goal_true = p_B + DEPTH_M * d
@@ -115,6 +120,6 @@ def test_insertion_line_learned_from_the_approach_follows_the_true_axis(params, 
 def test_too_few_or_scattered_samples_fall_back_to_the_tool_axis(kin, params):
     q = params.home_q
     X = kin.fk(q)
-    sample = (q, X[:3, :3].T @ np.array([0.0, -0.25, 0.05]), np.array([1.0, 0.0, 0.0]))
+    sample = AxisSample(q, X[:3, :3].T @ np.array([0.0, -0.25, 0.05]), np.array([1.0, 0.0, 0.0]))
     assert learned_insertion_line(kin, [sample] * 3, q, DEPTH_M) is None  # too few
     assert learned_insertion_line(kin, [sample] * 20, q, DEPTH_M) is None  # no span of standoffs
