@@ -22,7 +22,6 @@ from pegbot.robot_io.serial_link import BAUD, SerialLink
 from benchmarks._common import report
 
 BYTES_PER_S = BAUD / 10  # 8N1: ten bits a byte
-FRAME_S = 0.02
 
 
 def main(argv=None) -> int:
@@ -31,6 +30,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, help="JSON output path")
     args = ap.parse_args(argv)
     params = load_robot_params()
+    frame_s = 1.0 / params.pca9685.frame_hz
     rows = []
     with Emulator(realtime=True) as emu:
         link = SerialLink(emu.pty, timeout_s=0.5)
@@ -59,15 +59,15 @@ def main(argv=None) -> int:
                 }
             )
         link.close()
-    servo_line = encode(65535, "S", 2500, 2500, 2500, 2500)  # the longest servo line
+    servo_line = encode(65535, "S", 512, 512, 512, 512)  # the longest servo line (counts)
     ack = b"ACK 65535*XX\n"
     motor_line = encode(65535, "M", -255, -255)
     frame_bytes = len(servo_line) + len(motor_line)
     extra = {
         "servo_line_bytes": len(servo_line),
-        "servo_line_share_of_20ms_frame": len(servo_line) / BYTES_PER_S / FRAME_S,
+        "servo_line_share_of_frame": len(servo_line) / BYTES_PER_S / frame_s,
         "servo_plus_motor_bytes_per_frame": frame_bytes,
-        "servo_plus_motor_share_of_frame": frame_bytes / BYTES_PER_S / FRAME_S,
+        "servo_plus_motor_share_of_frame": frame_bytes / BYTES_PER_S / frame_s,
         "ack_bytes": len(ack),
         "budget_bytes_per_s": BYTES_PER_S,
     }
