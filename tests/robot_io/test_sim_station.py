@@ -136,3 +136,25 @@ def test_camera_sees_the_rings_where_the_pinhole_model_puts_them(params, kin):
         assert np.linalg.norm(p_W - scenario.p_WH()) < HOLE_TOL_M
         assert np.degrees(np.arccos(np.clip(n_B @ scenario.axis_W(), -1, 1))) < 2.0
         assert np.all(frame.depth_m >= 0)
+
+
+def test_the_simulated_station_is_a_station_and_keeps_the_truth_out(params):
+    from pegbot.models.scenario import Scenario
+    from pegbot.robot_io.station import Station
+    from pegbot.robot_io.stations.simulated import SimulatedStation
+
+    scenario = Scenario()
+    station = SimulatedStation(params, scenario)
+    assert isinstance(station, Station)
+    t0 = station.time()
+    station.command_servos(params.home_q)
+    station.wait(0.1)
+    assert abs(station.time() - t0 - 0.1) < 1e-9
+    frame = station.read_frame()
+    assert frame.color.shape == (params.camera.intrinsics.height, params.camera.intrinsics.width, 3)
+    depth = frame.depth_m
+    valid = depth[depth > 0]
+    noise = 6 * scenario.depth_noise_m  # the noise is added to depths inside the range
+    assert valid.min() >= params.camera.depth_min_m - noise
+    assert valid.max() <= params.camera.depth_max_m + noise
+    assert not any(hasattr(station, name) for name in ("contacts", "tool_tip_in_H"))
