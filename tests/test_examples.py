@@ -66,13 +66,16 @@ def test_preview_meshcat(tmp_path):
 
 @pytest.mark.slow
 def test_execute_on_servos_on_the_emulated_uno(tmp_path):
+    from pegbot.robot_io.protocol import PROTOCOL_VERSION
+
     from tests.robot_io.test_firmware import _toolchain
 
     _toolchain()
     log = tmp_path / "lines.jsonl"
     r = run_example("execute_on_servos.py", "--log", str(log))
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "pegbot-fw protocol 1: played" in r.stdout and "MISMATCH" not in r.stderr
+    assert f"pegbot-fw protocol {PROTOCOL_VERSION}: played" in r.stdout and "MISMATCH" not in r.stderr
+    assert "received exactly the" in r.stdout
     n = int(r.stdout.split("played ")[1].split()[0])
     records = [json.loads(line) for line in log.read_text().splitlines()]
     sent = [r for r in records if r["dir"] == "tx" and r["line"].split()[1:2] == ["S"]]

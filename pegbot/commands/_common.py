@@ -27,7 +27,7 @@ def angles(values: Sequence[float], degrees: bool) -> np.ndarray:
     return np.radians(q) if degrees else q
 
 
-def kinematics(args) -> ArmKinematics:
+def arm_kinematics(args) -> ArmKinematics:
     return ArmKinematics.from_params(load_robot_params(args.params))
 
 

@@ -12,9 +12,9 @@ from pegbot.commands._common import (
     EXIT_OK,
     EXIT_UNREACHABLE,
     angles,
+    arm_kinematics,
     emit,
     finite_float,
-    kinematics,
 )
 from pegbot.exceptions import UsageError
 from pegbot.models import load_robot_params
@@ -22,7 +22,7 @@ from pegbot.planning.exceptions import OutsideJointLimitsError, UnreachableError
 
 
 def cmd_fk(args) -> int:
-    k = kinematics(args)
+    k = arm_kinematics(args)
     q = angles(args.q, args.degrees)
     X = k.fk(q)
     data = {"p_BE": X[:3, 3].tolist(), "phi": float(k.pitch(q)), "X_BE": X.tolist()}
@@ -39,7 +39,7 @@ def _solution_json(s) -> dict:
 
 
 def cmd_ik(args) -> int:
-    k = kinematics(args)
+    k = arm_kinematics(args)
     p = np.array(args.xyz, dtype=float)
     near = angles(args.near, args.degrees) if args.near is not None else None
     try:
