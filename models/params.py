@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -88,6 +89,8 @@ class ServoSpec:
     mass_kg: float = param("kg", positive=True)
     stiffness_nm_per_rad: float = param("N m/rad", positive=True)
     damping_nms_per_rad: float = param("N m s/rad", positive=True)
+    backlash_rad: float = param("rad")
+    backlash_hold_nm: float = param("N m", positive=True)
 
     def __post_init__(self):
         n = len(self.voltages_v)
@@ -255,8 +258,77 @@ class CameraIntrinsics:
     cy: float = param("px")
 
     @property
+    def size(self) -> tuple[int, int]:
+        """(width, height) px."""
+        return self.width, self.height
+
+    @property
     def K(self) -> np.ndarray:
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class DepthStreamSpec:
+    """The D435i's depth stream: a stereo pair (left imager = depth origin D, the right one
+    `baseline_m` along +x of D) with its own profile (W x H px, frame rate), field of view,
+    minimum range per profile ("Min-Z"), sub-pixel matching precision, and where D sits in
+    the colour camera's frame C (m)."""
+
+    profile: str = param()
+    frame_rate_hz: float = param("Hz", positive=True)
+    hfov_rad: float = param("rad", positive=True)
+    baseline_m: float = param("m", positive=True)
+    subpixel: float = param("px", positive=True)
+    edge_jump_m: float = param("m", positive=True)
+    p_CD: np.ndarray = param("m", n=3)
+    min_z_m: dict[str, float] = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.profile not in self.min_z_m:
+            raise FieldError("profile", f"{self.profile!r} is not one of the profiles {sorted(self.min_z_m)}")
+        if not 0 < self.hfov_rad < math.pi:
+            raise FieldError("hfov_rad", f"must be in (0, pi), got {self.hfov_rad}")
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height) px of the profile in use."""
+        w, h = self.profile.split("x")
+        return int(w), int(h)
+
+    @property
+    def min_z(self) -> float:
+        """Minimum range (m) of the profile in use: nearer surfaces give no depth."""
+        return self.min_z_m[self.profile]
+
+    @property
+    def intrinsics(self) -> CameraIntrinsics:
+        """Square-pixel intrinsics of the depth stream, from its horizontal field of view."""
+        w, h = self.size
+        f = 0.5 * w / math.tan(0.5 * self.hfov_rad)
+        return CameraIntrinsics(w, h, f, f, 0.5 * (w - 1), 0.5 * (h - 1))
+
+    def rms_error_m(self, z_m):
+        """RMS depth error (m) at range z (m): z^2 * subpixel / (f_px * baseline)."""
+        return np.asarray(z_m, dtype=float) ** 2 * self.subpixel / (self.intrinsics.fx * self.baseline_m)
+
+
+@dataclass(frozen=True)
+class ColorStreamSpec:
+    """The colour sensor: rolling shutter (rows read out over `readout_s`), auto-exposure
+    (exposure time within [exposure_min_s, exposure_max_s], then analogue gain up to
+    gain_max, aiming at a mean grey level of `target_grey`), and the exposure at which the
+    simulator's renderer gives its nominal image."""
+
+    readout_s: float = param("s", positive=True)
+    exposure_min_s: float = param("s", positive=True)
+    exposure_max_s: float = param("s", positive=True)
+    gain_max: float = param(positive=True)
+    target_grey: float = param("grey level", positive=True)
+    nominal_exposure_s: float = param("s", positive=True)
+
+    def __post_init__(self):
+        if self.exposure_min_s >= self.exposure_max_s:
+            raise FieldError("exposure_min_s", f"must be below exposure_max_s ({self.exposure_max_s})")
 
 
 @dataclass(frozen=True)
@@ -265,8 +337,9 @@ class CameraSpec:
     mount X_EC."""
 
     intrinsics: CameraIntrinsics
+    depth: DepthStreamSpec
+    color: ColorStreamSpec
     frame_rate_hz: float = param("Hz", positive=True)
-    depth_min_m: float = param("m", positive=True)
     depth_max_m: float = param("m", positive=True)
     depth_unit_m: float = param("m", positive=True)
     mass_kg: float = param("kg", positive=True)
@@ -274,8 +347,15 @@ class CameraSpec:
     p_EC: np.ndarray = param("m", n=3)
 
     def __post_init__(self):
-        if self.depth_min_m >= self.depth_max_m:
-            raise FieldError("depth_min_m", f"must be below depth_max_m ({self.depth_max_m})")
+        if self.depth.min_z >= self.depth_max_m:
+            raise FieldError(
+                "depth_max_m", f"must be beyond the depth profile's Min-Z ({self.depth.min_z} m)"
+            )
+
+    @property
+    def depth_min_m(self) -> float:
+        """The depth stream's minimum range (m) in the profile in use."""
+        return self.depth.min_z
 
     @property
     def X_EC(self) -> np.ndarray:
@@ -424,7 +504,19 @@ def load_robot_params(path: Path | str | None = None) -> RobotParams:
         raise ParameterError(path, "servos.*.channel", f"channels must differ, got {channels}")
 
     c = root.table("camera")
-    camera = read_dataclass(CameraSpec, c, intrinsics=read_dataclass(CameraIntrinsics, c))
+    d = c.table("depth")
+    mz = d.table("min_z_m")
+    min_z = {k: mz.float(k, positive=True) for k in list(mz.data)}
+    mz.finish()
+    depth = read_dataclass(DepthStreamSpec, d, min_z_m=min_z)
+    d.finish()
+    camera = read_dataclass(
+        CameraSpec,
+        c,
+        intrinsics=read_dataclass(CameraIntrinsics, c),
+        depth=depth,
+        color=_read_table(c, "color", ColorStreamSpec),
+    )
     c.finish()
     tool = _read_table(root, "tool", ToolSpec)
     root.finish()

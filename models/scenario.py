@@ -44,6 +44,32 @@ class TargetPlacement:
 
 
 @dataclass(frozen=True)
+class Flaws:
+    """How the simulated robot differs from an ideal one, beyond its calibration errors.
+    The defaults are the real robot's (README, "The simulated robot's flaws", gives the
+    sources and the ranges `pegbot eval` draws from); `Flaws.ideal()` is for unit tests.
+
+    camera_ideal: True renders depth from the colour camera's pose with constant noise
+        (`Scenario.depth_noise_m`), no stereo effects, no exposure, blur or rolling shutter.
+    servo_backlash_rad: gear play of each servo (rad): the horn follows its gear within it.
+    oscillator_scale: the PCA9685's true oscillator over the nominal 25 MHz: every pulse is
+        shorter by this factor.
+    track_slip: share of the commanded travel that the tracks lose (0-1).
+    heading_drift_rad_per_m: the car's heading turns by this much per metre travelled (rad/m).
+    """
+
+    camera_ideal: bool = False
+    servo_backlash_rad: float = 0.0175
+    oscillator_scale: float = 1.005
+    track_slip: float = 0.05
+    heading_drift_rad_per_m: float = 0.005
+
+    @classmethod
+    def ideal(cls) -> Flaws:
+        return cls(True, 0.0, 1.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A simulated world."""
 
@@ -55,6 +81,7 @@ class Scenario:
     light_intensity: float = 1.0
     joint_offsets: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     camera_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    flaws: Flaws = field(default_factory=Flaws)
     file: Path | None = None
 
     def p_WH(self) -> np.ndarray:
@@ -98,12 +125,34 @@ def scenario_from_dict(data: dict, file: Path | str = "<scenario>") -> Scenario:
     c = root.table("car", {})
     start_x = c.float("start_x", d.car_start_x)
     c.finish()
+    f = d.flaws
     cam = root.table("camera", {})
     depth_noise = cam.float("depth_noise_m", d.depth_noise_m)
     pixel_noise = cam.float("pixel_noise", d.pixel_noise)
     if depth_noise < 0 or pixel_noise < 0:
         raise cam.error("depth_noise_m" if depth_noise < 0 else "pixel_noise", "must be >= 0")
+    camera_ideal = _flag(cam, "ideal")
     cam.finish()
+    sv = root.table("servos", {})
+    backlash = 0.0 if _flag(sv, "ideal") else sv.float("backlash_rad", f.servo_backlash_rad)
+    if not 0 <= backlash < 0.2:
+        raise sv.error("backlash_rad", f"must be in [0, 0.2) rad, got {backlash}")
+    sv.finish()
+    pca = root.table("pca9685", {})
+    scale = 1.0 if _flag(pca, "ideal") else pca.float("oscillator_scale", f.oscillator_scale, positive=True)
+    if not 0.8 <= scale <= 1.2:
+        raise pca.error("oscillator_scale", f"must be within 0.8-1.2 (boards differ by a few %), got {scale}")
+    pca.finish()
+    tr = root.table("tracks", {})
+    tracks_ideal = _flag(tr, "ideal")
+    slip = 0.0 if tracks_ideal else tr.float("slip", f.track_slip)
+    drift = 0.0 if tracks_ideal else tr.float("heading_drift_rad_per_m", f.heading_drift_rad_per_m)
+    if not 0 <= slip < 1:
+        raise tr.error("slip", f"must be in [0, 1), got {slip}")
+    if abs(drift) > 0.2:
+        raise tr.error("heading_drift_rad_per_m", f"must be within +-0.2 rad/m, got {drift}")
+    tr.finish()
+    flaws = Flaws(camera_ideal, backlash, scale, slip, drift)
     light = root.table("lighting", {})
     intensity = light.float("intensity", d.light_intensity, positive=True)
     light.finish()
@@ -121,8 +170,16 @@ def scenario_from_dict(data: dict, file: Path | str = "<scenario>") -> Scenario:
         light_intensity=intensity,
         joint_offsets=joint_offsets,
         camera_offset=camera_offset,
+        flaws=flaws,
         file=Path(file) if file != "<scenario>" else None,
     )
+
+
+def _flag(t: Table, name: str) -> bool:
+    value = t._get(name, False)
+    if not isinstance(value, bool):
+        raise t.error(name, f"must be true or false, got {value!r}")
+    return value
 
 
 def load_scenario(path: Path | str | None = None) -> Scenario:
@@ -131,6 +188,10 @@ def load_scenario(path: Path | str | None = None) -> Scenario:
         return Scenario()
     path = Path(path)
     return scenario_from_dict(read_toml(path), path)
+
+
+def _toml_bool(b: bool) -> str:
+    return "true" if b else "false"
 
 
 def scenario_to_toml(s: Scenario) -> str:
@@ -144,7 +205,12 @@ def scenario_to_toml(s: Scenario) -> str:
         f"seed = {s.seed}\n\n[target]\nx = {t.x!r}\nlateral = {t.lateral!r}\nheight = {t.height!r}\n"
         f"yaw = {t.yaw!r}\npresent = {'true' if t.present else 'false'}\n\n"
         f"[car]\nstart_x = {s.car_start_x!r}\n\n"
-        f"[camera]\ndepth_noise_m = {s.depth_noise_m!r}\npixel_noise = {s.pixel_noise!r}\n\n"
+        f"[camera]\nideal = {_toml_bool(s.flaws.camera_ideal)}\ndepth_noise_m = {s.depth_noise_m!r}\n"
+        f"pixel_noise = {s.pixel_noise!r}\n\n"
+        f"[servos]\nbacklash_rad = {s.flaws.servo_backlash_rad!r}\n\n"
+        f"[pca9685]\noscillator_scale = {s.flaws.oscillator_scale!r}\n\n"
+        f"[tracks]\nslip = {s.flaws.track_slip!r}\n"
+        f"heading_drift_rad_per_m = {s.flaws.heading_drift_rad_per_m!r}\n\n"
         f"[lighting]\nintensity = {s.light_intensity!r}\n\n"
         f"[calibration_error]\njoint_offsets = {arr(s.joint_offsets)}\n"
         f"camera_offset = {arr(s.camera_offset)}\n"
@@ -153,6 +219,7 @@ def scenario_to_toml(s: Scenario) -> str:
 
 __all__ = [
     "ParameterError",
+    "Flaws",
     "Scenario",
     "TargetPlacement",
     "hole_frame",

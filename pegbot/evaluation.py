@@ -17,13 +17,20 @@ from pathlib import Path
 
 import numpy as np
 
-from pegbot.models.scenario import Scenario, TargetPlacement
+from pegbot.models.scenario import Flaws, Scenario, TargetPlacement
 
 # The mission's documented range (README, issue 7)
 TARGET_X_M = (0.3, 2.0)
 LATERAL_M = (0.22, 0.28)
 HEIGHT_M = (0.12, 0.23)
 YAW_RAD = (-0.17, 0.17)
+# The robot's flaws (README, "The simulated robot's flaws"): MG996R gear play 0.5-1.5 deg;
+# a PCA9685 within 1% of the board the servo calibration was measured on; tracks losing up
+# to 10% of their travel and turning up to 0.9 deg over the longest (2 m) search
+BACKLASH_RAD = (0.0087, 0.0262)
+OSCILLATOR_SCALE = (0.99, 1.01)
+TRACK_SLIP = (0.0, 0.10)
+HEADING_DRIFT_RAD_PER_M = (-0.008, 0.008)
 
 
 @dataclass(frozen=True)
@@ -39,10 +46,27 @@ class EvalSpec:
     servo_mode: str = "pbvs"
 
 
+def draw_flaws(rng: np.random.Generator, base: Flaws) -> Flaws:
+    """The robot's flaws drawn uniformly over their documented ranges (README); an ideal
+    part of `base` stays ideal."""
+    if base == Flaws.ideal():
+        return base
+    return Flaws(
+        camera_ideal=base.camera_ideal,
+        servo_backlash_rad=float(rng.uniform(*BACKLASH_RAD)) if base.servo_backlash_rad > 0 else 0.0,
+        oscillator_scale=float(rng.uniform(*OSCILLATOR_SCALE)) if base.oscillator_scale != 1.0 else 1.0,
+        track_slip=float(rng.uniform(*TRACK_SLIP)) if base.track_slip > 0 else 0.0,
+        heading_drift_rad_per_m=float(rng.uniform(*HEADING_DRIFT_RAD_PER_M))
+        if base.heading_drift_rad_per_m != 0
+        else 0.0,
+    )
+
+
 def draw_scenario(spec: EvalSpec, i: int) -> Scenario:
-    """Episode i: the target over the documented range, lighting, noise and calibration
-    errors drawn uniformly (joint offsets up to +-joint_offset_max_rad, camera mount offsets
-    up to +-camera_offset_max_m per axis), from a generator seeded by (seed, i)."""
+    """Episode i: the target over the documented range, lighting, noise, the robot's flaws
+    and calibration errors drawn uniformly (joint offsets up to +-joint_offset_max_rad,
+    camera mount offsets up to +-camera_offset_max_m per axis), from a generator seeded by
+    (seed, i)."""
     rng = np.random.default_rng([spec.seed, i])
     b = spec.base
     target = TargetPlacement(
@@ -61,6 +85,7 @@ def draw_scenario(spec: EvalSpec, i: int) -> Scenario:
         depth_noise_m=float(rng.uniform(0.0, 0.002)),
         joint_offsets=tuple(float(x) for x in rng.uniform(-1, 1, 4) * spec.joint_offset_max_rad),
         camera_offset=tuple(float(x) for x in rng.uniform(-1, 1, 3) * spec.camera_offset_max_m),
+        flaws=draw_flaws(rng, b.flaws),
     )
 
 

@@ -16,6 +16,7 @@ MIN_PEG_PIXELS = 150
 MIN_DEPTH_POINTS = 100  # fewer peg points with depth than this: the image alone
 FIT_ITERATIONS = 10
 TRIM_M = 0.0015  # depth points this far off the fitted surface are dropped (m)
+END_FACE_MARGIN_M = 0.002  # depth points this near the peg's near end are its end face (m)
 
 
 def peg_mask(color: np.ndarray, low=PEG_HSV_LOW, high=PEG_HSV_HIGH) -> np.ndarray:
@@ -101,10 +102,13 @@ def _shifted(X_EC: np.ndarray, offset_C: np.ndarray) -> np.ndarray:
     return X
 
 
-def _axis_offset_from_depth(points_C: np.ndarray, X_EC: np.ndarray, peg_radius_m: float, p_ET) -> np.ndarray:
+def _axis_offset_from_depth(
+    points_C: np.ndarray, X_EC: np.ndarray, peg_radius_m: float, p_ET, peg_length_m: float | None
+) -> np.ndarray:
     """The camera offset's part across the peg's axis (in C, m) that puts the measured
     surface points on the model's cylinder: a circle fit of known radius in the plane
-    across the axis, trimmed of points off the surface."""
+    across the axis, trimmed of points off the surface. With `peg_length_m`, points on the
+    peg's near end face (seen from behind) are left out: they are not on the cylinder."""
     R_EC, p_EC = X_EC[:3, :3], X_EC[:3, 3]
     a = R_EC.T @ np.array([1.0, 0.0, 0.0])  # the peg's axis in C
     b1 = np.cross(a, [0.0, 0.0, 1.0])
@@ -113,6 +117,11 @@ def _axis_offset_from_depth(points_C: np.ndarray, X_EC: np.ndarray, peg_radius_m
     B = np.stack([b1, b2])  # (2, 3): coordinates across the axis
     axis_C = R_EC.T @ (np.array([p_ET[0], p_ET[1], 0.0]) - p_EC)  # a point on the model's axis
     c0 = B @ axis_C
+    if peg_length_m is not None:
+        s = (points_C - axis_C) @ a  # along the axis from the tip (m, < 0 toward the camera)
+        side = s > -peg_length_m + END_FACE_MARGIN_M
+        if side.sum() >= MIN_DEPTH_POINTS:
+            points_C = points_C[side]
     Q = points_C @ B.T
     c = c0.copy()
     keep = np.ones(len(Q), bool)
@@ -127,10 +136,13 @@ def _axis_offset_from_depth(points_C: np.ndarray, X_EC: np.ndarray, peg_radius_m
     return B.T @ (c0 - c)
 
 
-def camera_offset_from_peg(view, X_EC: np.ndarray, intr, peg_radius_m: float, p_ET=(0.0, 0.0)) -> np.ndarray:
+def camera_offset_from_peg(
+    view, X_EC: np.ndarray, intr, peg_radius_m: float, p_ET=(0.0, 0.0), peg_length_m: float | None = None
+) -> np.ndarray:
     """The camera mount's offset (in C, m) that explains how the peg is seen.
 
-    `view` is a PegView (or just the silhouette's top (u, v) px). With depth, the surface
+    `view` is a PegView (or just the silhouette's top (u, v) px). With depth (the D435i's
+    424x240 profile sees the peg, 108-126 mm away, beyond its 105 mm Min-Z), the surface
     points give the offset across the peg's axis and the silhouette's top (the tip's rim)
     its part along the axis: all three components. Without depth, the top alone gives the
     (x, y) offset, taken as a shift across the optical axis (a point fixed on the tool
@@ -141,7 +153,7 @@ def camera_offset_from_peg(view, X_EC: np.ndarray, intr, peg_radius_m: float, p_
         uv, z = predicted_peg_top(X_EC, intr, peg_radius_m, p_ET)
         d = view.top_uv - uv
         return np.array([-d[0] * z / intr.fx, -d[1] * z / intr.fy, 0.0])
-    across = _axis_offset_from_depth(view.points_C, X_EC, peg_radius_m, p_ET)
+    across = _axis_offset_from_depth(view.points_C, X_EC, peg_radius_m, p_ET, peg_length_m)
     a = X_EC[:3, :3].T @ np.array([1.0, 0.0, 0.0])
     lam = 0.0
     h = 1e-4

@@ -2,18 +2,25 @@
 
 ServoBank: joint angle commands (rad) -> clamped to the joint limits -> whole PCA9685
 counts through the servo codec, at the servo frame rate (50 Hz) -> the angle those counts
-stand for, reached by a setpoint that moves at the servo's
-speed and ignores changes inside its dead band. Its output is the desired state of the
-plant's PD-controlled joint actuators (torque saturated at the stall torque there).
+stand for, reached by a setpoint that moves at the servo's speed and ignores changes inside
+its dead band; the horn sits within the gears' backlash (a play of `backlash_rad`) of the
+setpoint: against the side that gravity presses it to (the holding torque of the arm as it
+stands, from the arm's own MultibodyPlant), and, where gravity does not load the joint (the
+yaw), wherever the setpoint's last move left it: the same command then lands differently
+from either side. The board's oscillator may run fast by `oscillator_scale`: every pulse, and so
+every angle the servo reaches, is that of counts / scale. Its output is the desired state
+of the plant's PD-controlled joint actuators (torque saturated at the stall torque there).
 
-TrackMotors: a speed command (m/s) -> clamped, dead zone, first-order lag -> the desired
-state of the car's prismatic joint.
+TrackMotors: a speed command (m/s) -> clamped, dead zone, first-order lag -> the tracks,
+which lose `slip` of their travel and turn the car's heading by `heading_drift_rad_per_m`
+per metre -> the desired state (x, y, heading) of the car's planar joints.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from pegbot.models import RobotParams
+from pegbot.models.plant import build_arm_plant
 from pegbot.models.servo_codec import ServoCodec
 from pydrake.systems.framework import BasicVector, LeafSystem
 
@@ -22,22 +29,35 @@ SERVO_UPDATE_S = 2e-3
 
 class ServoBank(LeafSystem):
     """Four servos. Inputs: servo_command (4, rad). Outputs: desired_state (8: q, v of the
-    true joints, i.e. with the calibration error added), servo_command_echo (4, rad)."""
+    true joints, i.e. with the calibration error added), servo_command_echo (4, rad: the
+    angles the commanded counts stand for, as the host reckons them)."""
 
-    def __init__(self, params: RobotParams, q0: np.ndarray, joint_offsets=(0.0, 0.0, 0.0, 0.0)):
+    def __init__(
+        self,
+        params: RobotParams,
+        q0: np.ndarray,
+        joint_offsets=(0.0, 0.0, 0.0, 0.0),
+        backlash_rad: float = 0.0,
+        oscillator_scale: float = 1.0,
+    ):
         super().__init__()
         self.params = params
         self.codec = ServoCodec.from_params(params)
         self.offsets = np.asarray(joint_offsets, dtype=float)
+        self.half_play = 0.5 * float(backlash_rad)
+        self.oscillator_scale = float(oscillator_scale)
+        self._arm_q = self.DeclareVectorInputPort("arm_q", 4)
+        arm = build_arm_plant(params)
+        self._arm_plant, self._arm_context = arm.plant, arm.plant.CreateDefaultContext()
         self.speed = params.servo.no_load_speed()
         self.dead_band_rad = np.array(
             [params.servo.dead_band_us / abs(c.us_per_rad) for c in params.calibrations]
         )
         q0 = np.asarray(q0, dtype=float)
-        echo0 = self.quantise(q0)
+        echo0, true0 = self.quantise(q0), self.true_angles(q0)
         self._cmd = self.DeclareVectorInputPort("servo_command", BasicVector(q0))
-        # state: [echo (4) | goal (4) | setpoint (4) | setpoint rate (4)]
-        self._state = self.DeclareDiscreteState(np.concatenate([echo0, echo0, echo0, np.zeros(4)]))
+        # state: [echo (4) | goal (4) | setpoint (4) | horn rate (4) | horn (4)]
+        self._state = self.DeclareDiscreteState(np.concatenate([echo0, true0, true0, np.zeros(4), true0]))
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / params.pca9685.frame_hz, 0.0, self._frame)
         self.DeclarePeriodicDiscreteUpdateEvent(SERVO_UPDATE_S, 0.0, self._move)
         self.DeclareVectorOutputPort("desired_state", 8, self._desired, {self.xd_ticket()})
@@ -47,41 +67,67 @@ class ServoBank(LeafSystem):
         """The angles (rad) that the nearest PCA9685 counts of `q` (clamped) stand for."""
         return self.codec.quantise(q)
 
+    def holding_torque(self, q_true: np.ndarray) -> np.ndarray:
+        """The torque (N m) each servo applies to hold the arm at rest at `q_true` (rad)."""
+        self._arm_plant.SetPositions(self._arm_context, q_true)
+        return -self._arm_plant.CalcGravityGeneralizedForces(self._arm_context)
+
+    def true_angles(self, q: np.ndarray) -> np.ndarray:
+        """The angles (rad) the servos really go to for command `q`: those of its counts'
+        pulses, shortened by the board's oscillator scale."""
+        return self.codec.decode(self.codec.encode(q) / self.oscillator_scale)
+
     def _frame(self, context, state):
         x = state.get_mutable_vector().get_mutable_value()
         cmd = self._cmd.Eval(context)
         if not np.all(np.isfinite(cmd)):
             return  # a garbled command is ignored: the servos hold
-        echo = self.quantise(cmd)
-        x[0:4] = echo
-        move = np.abs(echo - x[4:8]) > 0.5 * self.dead_band_rad
-        x[4:8] = np.where(move, echo, x[4:8])
+        x[0:4] = self.quantise(cmd)
+        goal = self.true_angles(cmd)
+        move = np.abs(goal - x[4:8]) > 0.5 * self.dead_band_rad
+        x[4:8] = np.where(move, goal, x[4:8])
 
     def _move(self, context, state):
         x = state.get_mutable_vector().get_mutable_value()
         goal, sp = x[4:8], x[8:12]
         step = np.clip(goal - sp, -self.speed * SERVO_UPDATE_S, self.speed * SERVO_UPDATE_S)
         x[8:12] = sp + step
-        x[12:16] = step / SERVO_UPDATE_S
+        tau = self.holding_torque(self._arm_q.Eval(context))
+        hold = self.params.servo.backlash_hold_nm
+        # a servo pushing its joint forward holds it at the back of the play, and vice versa
+        pressed = np.where(tau > hold, x[8:12] - self.half_play, x[8:12] + self.half_play)
+        horn = np.where(
+            np.abs(tau) > hold,
+            pressed,
+            np.clip(x[16:20], x[8:12] - self.half_play, x[8:12] + self.half_play),
+        )
+        x[12:16] = (horn - x[16:20]) / SERVO_UPDATE_S
+        x[16:20] = horn
 
     def _desired(self, context, output):
         x = context.get_discrete_state_vector().get_value()
-        output.SetFromVector(np.concatenate([x[8:12] + self.offsets, x[12:16]]))
+        output.SetFromVector(np.concatenate([x[16:20] + self.offsets, x[12:16]]))
 
     def _echo(self, context, output):
         output.SetFromVector(context.get_discrete_state_vector().get_value()[0:4])
 
 
 class TrackMotors(LeafSystem):
-    """Input: base_velocity (1, m/s). Output: desired_state (2: x m, v m/s) of the car."""
+    """Input: base_velocity (1, m/s). Output: desired_state (6: x m, y m, heading rad, and
+    their rates) of the car's planar joints."""
 
-    def __init__(self, params: RobotParams, x0: float):
+    def __init__(
+        self, params: RobotParams, x0: float, slip: float = 0.0, heading_drift_rad_per_m: float = 0.0
+    ):
         super().__init__()
         self.m = params.motors
+        self.keep = 1.0 - float(slip)
+        self.drift = float(heading_drift_rad_per_m)
         self._cmd = self.DeclareVectorInputPort("base_velocity", BasicVector([0.0]))
-        self.DeclareDiscreteState(np.array([x0, 0.0]))
+        # state: [x, y, heading, motor speed]
+        self.DeclareDiscreteState(np.array([x0, 0.0, 0.0, 0.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(SERVO_UPDATE_S, 0.0, self._update)
-        self.DeclareVectorOutputPort("desired_state", 2, self._out, {self.xd_ticket()})
+        self.DeclareVectorOutputPort("desired_state", 6, self._out, {self.xd_ticket()})
 
     def effective_speed(self, v_cmd: float) -> float:
         """The speed (m/s) the motors settle at for a command: clamped, 0 inside the dead zone."""
@@ -90,11 +136,16 @@ class TrackMotors(LeafSystem):
         v = float(np.clip(v_cmd, -self.m.max_speed_m_s, self.m.max_speed_m_s))
         return 0.0 if abs(v) < self.m.dead_zone_m_s else v
 
+    def _rates(self, x) -> np.ndarray:
+        v = x[3] * self.keep  # the tracks' travel, slip lost
+        return np.array([v * np.cos(x[2]), v * np.sin(x[2]), self.drift * abs(v)])
+
     def _update(self, context, state):
         x = state.get_mutable_vector().get_mutable_value()
         target = self.effective_speed(float(self._cmd.Eval(context)[0]))
-        x[1] += (target - x[1]) * SERVO_UPDATE_S / self.m.time_constant_s
-        x[0] += x[1] * SERVO_UPDATE_S
+        x[3] += (target - x[3]) * SERVO_UPDATE_S / self.m.time_constant_s
+        x[0:3] += self._rates(x) * SERVO_UPDATE_S
 
     def _out(self, context, output):
-        output.SetFromVector(context.get_discrete_state_vector().get_value())
+        x = context.get_discrete_state_vector().get_value()
+        output.SetFromVector(np.concatenate([x[0:3], self._rates(x)]))

@@ -10,6 +10,7 @@ import numpy as np
 
 from pegbot.commands._common import (
     EXIT_OK,
+    emit,
     finite_float,
     load_scenario_arg,
 )
@@ -42,7 +43,20 @@ def cmd_render(args) -> int:
     X_WC = station.X_WC_true(context)
     info = {"q": q.tolist(), "t": frame.t, "X_WC": X_WC.tolist(), "p_WH": scenario.p_WH().tolist()}
     (out / "camera.json").write_text(json.dumps(info, indent=2))
-    print(f"wrote {out / 'color.png'}, {out / 'depth.png'} (16-bit mm) and {out / 'camera.json'}")
+    cam = params.camera
+    w, h = cam.intrinsics.size if scenario.flaws.camera_ideal else cam.depth.size
+    data = {
+        "color": str(out / "color.png"),
+        "depth": str(out / "depth.png"),
+        "camera": str(out / "camera.json"),
+        "depth_profile": f"{w}x{h}",
+        "depth_min_m": cam.depth_min_m,
+    }
+    text = (
+        f"wrote {out / 'color.png'}, {out / 'depth.png'} (16-bit mm, 0 = no depth; profile {w}x{h}, "
+        f"Min-Z {cam.depth_min_m} m) and {out / 'camera.json'}"
+    )
+    emit(data, args.json, text)
     return EXIT_OK
 
 
@@ -57,6 +71,11 @@ def _register_render(sub, common) -> None:
         "--q", nargs=4, type=finite_float, metavar="Q", help="arm configuration (rad; default: home)"
     )
     p.add_argument("--out", default="out/render", metavar="DIR", help="output folder (default: out/render)")
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print JSON {color, depth, depth_profile (WxH px), depth_min_m (m)}",
+    )
     p.set_defaults(func=cmd_render)
 
 

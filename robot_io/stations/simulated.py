@@ -22,6 +22,14 @@ from pegbot.models.scenario import Scenario
 from pegbot.robot_io import ports
 from pegbot.robot_io.servo_model import ServoBank, TrackMotors
 from pegbot.robot_io.station import Frame
+from pegbot.robot_io.stations.d435 import (
+    AutoExposure,
+    DepthAligner,
+    image_flow_px_s,
+    measure_depth,
+    motion_blur,
+    rolling_shutter,
+)
 from pydrake.common.value import Value
 from pydrake.geometry import (
     Box,
@@ -40,9 +48,10 @@ from pydrake.geometry import (
 )
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, CoulombFriction, DiscreteContactApproximation
-from pydrake.multibody.tree import PdControllerGains, PrismaticJoint
+from pydrake.multibody.tree import PdControllerGains, PrismaticJoint, RevoluteJoint, SpatialInertia
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import MatrixGain
 from pydrake.systems.sensors import CameraInfo, ImageDepth32F, ImageRgba8U, RgbdSensor
 
 TIME_STEP_S = 2e-3
@@ -51,10 +60,10 @@ CAR_GAINS = (4000.0, 400.0)  # N/m, N s/m: the car follows its motor model close
 
 
 class CameraNoise(LeafSystem):
-    """Adds pixel noise (grey levels) and depth noise (m) to the rendered images, and sets
-    depth to 0 where there is no return (nothing within the sensor's range). The noise
-    comes from a bank of seeded frames, picked by the frame's time: deterministic, and
-    cheap enough for 30 Hz."""
+    """The ideal camera (Flaws.camera_ideal, for unit tests): adds pixel noise (grey levels)
+    and constant depth noise (m) to the rendered images, and sets depth to 0 where there is
+    no return (nothing within the sensor's range). The noise comes from a bank of seeded
+    frames, picked by the frame's time: deterministic, and cheap enough for 30 Hz."""
 
     BANK = 8
 
@@ -162,12 +171,30 @@ class SimStation:
         return self.plant.GetFrameByName(self.params.base_frame).CalcPoseInWorld(pc).GetAsMatrix4()
 
 
+CAR_JOINTS = ("car_x", "car_y", "car_heading")
+
+
 def _add_world(builder, params: RobotParams, scenario: Scenario, board: BoardSpec, time_step: float):
-    """The car on its prismatic joint, the arm on the car, the floor and the board."""
+    """The car on its planar joints (x, y along W, then its heading about z), the arm on
+    the car, the floor and the board."""
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
     arm, car, _ = add_arm(plant, params, with_car=True, weld_car=False)
     car_frame = plant.GetBodyByName("car", car).body_frame()
-    car_joint = plant.AddJoint(PrismaticJoint("car_x", plant.world_frame(), car_frame, [1.0, 0.0, 0.0]))
+    sliders = [
+        plant.AddRigidBody(name, car, SpatialInertia.SolidSphereWithMass(0.01, 0.01))
+        for name in ("car_slider_x", "car_slider_y")
+    ]
+    parent = plant.world_frame()
+    joints = []
+    for name, child, axis in zip(
+        CAR_JOINTS,
+        [sliders[0].body_frame(), sliders[1].body_frame(), car_frame],
+        ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]),
+        strict=True,
+    ):
+        kind = RevoluteJoint if name == "car_heading" else PrismaticJoint
+        joints.append(plant.AddJoint(kind(name, parent, child, axis)))
+        parent = child
     if scenario.target.present:
         add_board(plant, board, X_from_matrix(scenario.X_WH()))
     X_floor = RigidTransform([0, 0, FLOOR_TOP_M - 0.005])
@@ -176,16 +203,30 @@ def _add_world(builder, params: RobotParams, scenario: Scenario, board: BoardSpe
     plant.RegisterVisualGeometry(
         plant.world_body(), X_floor, floor, "floor_visual", np.array([0.55, 0.5, 0.45, 1.0])
     )
-    return plant, scene_graph, arm, car, car_joint
+    return plant, scene_graph, arm, car, joints
+
+
+def _camera_info(intr) -> CameraInfo:
+    # Drake puts pixel centres at i + 0.5; the intrinsics (OpenCV, RealSense) at i.
+    return CameraInfo(intr.width, intr.height, intr.fx, intr.fy, intr.cx + 0.5, intr.cy + 0.5)
 
 
 class RenderedCamera(LeafSystem):
     """The RGB-D camera, rendered by VTK in a private copy of the world whose poses are set
     from the simulated plant's state only when a frame is read: the render engine then
-    costs nothing while the simulation steps. Input: the plant's state. Outputs: colour
-    and depth (m) images as the sensor renders them."""
+    costs nothing while the simulation steps. Input: the plant's state. Outputs: the colour
+    image at C, the true ranges (m) as the depth origin D sees them (in the depth stream's
+    own profile; with `ideal_depth`, from C at the colour image's size), and the camera's
+    velocity [w_C, v_C] (rad/s, m/s, in C)."""
 
-    def __init__(self, params: RobotParams, scenario: Scenario, board: BoardSpec, X_EC_true: RigidTransform):
+    def __init__(
+        self,
+        params: RobotParams,
+        scenario: Scenario,
+        board: BoardSpec,
+        X_EC_true: RigidTransform,
+        ideal_depth: bool,
+    ):
         super().__init__()
         builder = DiagramBuilder()
         plant, scene_graph, arm, _, _ = _add_world(builder, params, scenario, board, 0.0)
@@ -196,22 +237,21 @@ class RenderedCamera(LeafSystem):
             LightParameter(type="directional", frame="world", direction=[0.3, -0.2, -1.0], intensity=0.5 * k),
         ]
         scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams(lights=lights)))
-        intr = params.camera.intrinsics
-        # Drake puts pixel centres at i + 0.5; the intrinsics (OpenCV, RealSense) at i.
-        info = CameraInfo(intr.width, intr.height, intr.fx, intr.fy, intr.cx + 0.5, intr.cy + 0.5)
-        # colour sees everything from 1 cm; depth only within the sensor's range
-        d_min, d_max = params.camera.depth_min_m, params.camera.depth_max_m
+        cam = params.camera
+        depth_intr = cam.intrinsics if ideal_depth else cam.depth.intrinsics
+        X_CD = RigidTransform() if ideal_depth else RigidTransform(np.asarray(cam.depth.p_CD))
+        far = 2 * cam.depth_max_m
         color_core = RenderCameraCore(
-            "vtk", info, ClippingRange(0.01, max(10.0, 2 * d_max)), RigidTransform()
+            "vtk", _camera_info(cam.intrinsics), ClippingRange(0.01, far), RigidTransform()
         )
-        depth_core = RenderCameraCore("vtk", info, ClippingRange(0.5 * d_min, 1.01 * d_max), RigidTransform())
+        depth_core = RenderCameraCore("vtk", _camera_info(depth_intr), ClippingRange(0.01, far), X_CD)
         tool_body = plant.GetFrameByName(params.tool_frame, arm).body()
         sensor = builder.AddSystem(
             RgbdSensor(
                 plant.GetBodyFrameIdOrThrow(tool_body.index()),
                 X_EC_true,
                 ColorRenderCamera(color_core, False),
-                DepthRenderCamera(depth_core, DepthRange(d_min, d_max)),
+                DepthRenderCamera(depth_core, DepthRange(0.011, 0.99 * far)),
             )
         )
         builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
@@ -220,11 +260,15 @@ class RenderedCamera(LeafSystem):
         self._plant, self._sensor = plant, sensor
         self._plant_context = plant.GetMyMutableContextFromRoot(self._context)
         self._sensor_context = sensor.GetMyContextFromRoot(self._context)
+        self._tool_frame = tool_body.body_frame()
+        self._X_EC = X_EC_true
         self._nq = plant.num_positions()
         self._state = self.DeclareVectorInputPort("plant_state", plant.num_multibody_states())
-        w, h = intr.width, intr.height
+        w, h = cam.intrinsics.width, cam.intrinsics.height
+        dw, dh = depth_intr.width, depth_intr.height
         self.DeclareAbstractOutputPort("color", lambda: Value(ImageRgba8U(w, h)), self._color)
-        self.DeclareAbstractOutputPort("depth", lambda: Value(ImageDepth32F(w, h)), self._depth)
+        self.DeclareAbstractOutputPort("depth", lambda: Value(ImageDepth32F(dw, dh)), self._depth)
+        self.DeclareVectorOutputPort("velocity", 6, self._velocity)
 
     def _pose(self, context) -> None:
         self._plant.SetPositions(self._plant_context, self._state.Eval(context)[: self._nq])
@@ -236,6 +280,83 @@ class RenderedCamera(LeafSystem):
     def _depth(self, context, output):
         self._pose(context)
         output.set_value(self._sensor.depth_image_32F_output_port().Eval(self._sensor_context))
+
+    def _velocity(self, context, output):
+        self._plant.SetPositionsAndVelocities(self._plant_context, self._state.Eval(context))
+        X_WE = self._tool_frame.CalcPoseInWorld(self._plant_context)
+        V_WE = self._tool_frame.CalcSpatialVelocityInWorld(self._plant_context)
+        R_WC = X_WE.rotation() @ self._X_EC.rotation()
+        p_EC_W = X_WE.rotation() @ self._X_EC.translation()
+        v_W = V_WE.translational() + np.cross(V_WE.rotational(), p_EC_W)
+        R_CW = R_WC.inverse()
+        output.SetFromVector(np.concatenate([R_CW @ V_WE.rotational(), R_CW @ v_W]))
+
+
+class D435iEffects(LeafSystem):
+    """What the real D435i makes of the rendered images (pegbot.robot_io.stations.d435):
+    the depth stream measured by the stereo pair and aligned to colour; the colour image
+    exposed by its auto-exposure, blurred by the motion during the exposure, sheared by the
+    rolling shutter, with sensor noise growing with the gain. Noise comes from a bank of
+    seeded frames picked by the frame's time: deterministic and cheap."""
+
+    BANK = 8
+    FLOW_RANGE_M = 0.3  # range (m) at which the motion's image speed is taken when no depth
+
+    def __init__(self, params: RobotParams, pixel_noise: float, seed: int):
+        super().__init__()
+        cam = params.camera
+        self.cam = cam
+        intr, dintr = cam.intrinsics, cam.depth.intrinsics
+        self.frame_rate_hz = cam.frame_rate_hz
+        rng = np.random.default_rng(seed)
+        self._pix = rng.standard_normal(
+            (self.BANK, intr.height, intr.width, 1), dtype=np.float32
+        ) * np.float32(pixel_noise)
+        self._dep = rng.standard_normal((self.BANK, dintr.height, dintr.width))
+        self.aligner = DepthAligner(dintr, intr, cam.depth.p_CD, 0.5 * cam.depth.edge_jump_m)
+        self.exposure = AutoExposure(cam.color)
+        self._last_color_t = None
+        self._color = self.DeclareAbstractInputPort("color_in", Value(ImageRgba8U(intr.width, intr.height)))
+        self._depth = self.DeclareAbstractInputPort(
+            "depth_in", Value(ImageDepth32F(dintr.width, dintr.height))
+        )
+        self._vel = self.DeclareVectorInputPort("velocity", 6)
+        w, h = intr.width, intr.height
+        self.DeclareAbstractOutputPort(ports.COLOR_IMAGE, lambda: Value(ImageRgba8U(w, h)), self._out_color)
+        self.DeclareAbstractOutputPort(ports.DEPTH_IMAGE, lambda: Value(ImageDepth32F(w, h)), self._out_depth)
+
+    def _k(self, context) -> int:
+        return int(round(context.get_time() * self.frame_rate_hz)) % self.BANK
+
+    def _out_color(self, context, output):
+        rgba = self._color.Eval(context).data
+        img = rgba[..., :3].astype(np.float32)
+        t = context.get_time()
+        if self._last_color_t != t:  # one exposure decision per frame
+            self._last_color_t = t
+            self._exposure_s, self._gain = self.exposure.update(float(img.mean()))
+        k = self._exposure_s / self.cam.color.nominal_exposure_s * self._gain
+        vel = self._vel.Eval(context)
+        flow = image_flow_px_s(vel[3:], vel[:3], self.FLOW_RANGE_M, self.cam.intrinsics)
+        img = motion_blur(img * k, flow * self._exposure_s)
+        img = rolling_shutter(img, flow, self.cam.color.readout_s)
+        img = img + self._pix[self._k(context)] * np.float32(np.sqrt(self._gain))
+        out = output.get_mutable_value().mutable_data
+        out[..., :3] = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+        out[..., 3] = 255
+
+    def _out_depth(self, context, output):
+        z = self._depth.Eval(context).data[..., 0].astype(np.float64)
+        z_D = measure_depth(z, self.cam.depth, self.cam.depth_max_m, self._dep[self._k(context)])
+        output.get_mutable_value().mutable_data[..., 0] = self.aligner(z_D)
+
+
+def _selector(plant, arm, params) -> np.ndarray:
+    """(4, nx) matrix picking the arm's joint angles out of the plant's state."""
+    S = np.zeros((4, plant.num_multibody_states()))
+    for j, name in enumerate(params.joint_names):
+        S[j, plant.GetJointByName(name, arm).position_start()] = 1.0
+    return S
 
 
 def build_sim_station(
@@ -251,9 +372,9 @@ def build_sim_station(
     board = board or load_board()
     q0 = params.home_q if q0 is None else np.asarray(q0, dtype=float)
     builder = DiagramBuilder()
-    plant, scene_graph, arm, car, car_joint = _add_world(builder, params, scenario, board, TIME_STEP_S)
+    plant, scene_graph, arm, car, car_joints = _add_world(builder, params, scenario, board, TIME_STEP_S)
     plant.set_discrete_contact_approximation(DiscreteContactApproximation.kLagged)
-    car_act = plant.AddJointActuator("car_x_motor", car_joint, 1e4)
+    car_acts = [plant.AddJointActuator(f"{j.name()}_motor", j, 1e4) for j in car_joints]
     stall = params.servo.stall_torque()
     for name in params.joint_names:
         plant.AddJointActuator(f"{name}_servo", plant.GetJointByName(name, arm), stall)
@@ -263,15 +384,24 @@ def build_sim_station(
         plant.GetJointActuatorByName(f"{name}_servo").set_controller_gains(
             PdControllerGains(p=params.servo.stiffness_nm_per_rad, d=params.servo.damping_nms_per_rad)
         )
-    plant.get_joint_actuator(car_act.index()).set_controller_gains(
-        PdControllerGains(p=CAR_GAINS[0], d=CAR_GAINS[1])
-    )
+    for act in car_acts:
+        plant.get_joint_actuator(act.index()).set_controller_gains(
+            PdControllerGains(p=CAR_GAINS[0], d=CAR_GAINS[1])
+        )
 
-    servos = builder.AddSystem(ServoBank(params, q0, scenario.joint_offsets))
+    f = scenario.flaws
+    servos = builder.AddSystem(
+        ServoBank(params, q0, scenario.joint_offsets, f.servo_backlash_rad, f.oscillator_scale)
+    )
     servos.set_name("servos")
-    motors = builder.AddSystem(TrackMotors(params, scenario.car_start_x))
+    motors = builder.AddSystem(
+        TrackMotors(params, scenario.car_start_x, f.track_slip, f.heading_drift_rad_per_m)
+    )
     motors.set_name("track_motors")
     builder.Connect(servos.GetOutputPort("desired_state"), plant.get_desired_state_input_port(arm))
+    arm_q = builder.AddSystem(MatrixGain(_selector(plant, arm, params)))
+    builder.Connect(plant.get_state_output_port(), arm_q.get_input_port())
+    builder.Connect(arm_q.get_output_port(), servos.GetInputPort("arm_q"))
     builder.Connect(motors.GetOutputPort("desired_state"), plant.get_desired_state_input_port(car))
     builder.ExportInput(servos.GetInputPort("servo_command"), ports.SERVO_COMMAND)
     builder.ExportInput(motors.GetInputPort("base_velocity"), ports.BASE_VELOCITY)
@@ -282,21 +412,26 @@ def build_sim_station(
     X_EC_true = X_from_matrix(params.camera.X_EC) @ RigidTransform(np.asarray(scenario.camera_offset))
     if camera:
         intr = params.camera.intrinsics
-        rgbd = builder.AddSystem(RenderedCamera(params, scenario, board, X_EC_true))
+        ideal = scenario.flaws.camera_ideal
+        rgbd = builder.AddSystem(RenderedCamera(params, scenario, board, X_EC_true, ideal_depth=ideal))
         rgbd.set_name("camera")
         builder.Connect(plant.get_state_output_port(), rgbd.GetInputPort("plant_state"))
-        depth_range = (params.camera.depth_min_m, params.camera.depth_max_m)
-        noise = builder.AddSystem(
-            CameraNoise(
-                intr.width,
-                intr.height,
-                scenario.pixel_noise,
-                scenario.depth_noise_m,
-                depth_range,
-                scenario.seed,
-                params.camera.frame_rate_hz,
+        if ideal:
+            depth_range = (params.camera.depth_min_m, params.camera.depth_max_m)
+            noise = builder.AddSystem(
+                CameraNoise(
+                    intr.width,
+                    intr.height,
+                    scenario.pixel_noise,
+                    scenario.depth_noise_m,
+                    depth_range,
+                    scenario.seed,
+                    params.camera.frame_rate_hz,
+                )
             )
-        )
+        else:
+            noise = builder.AddSystem(D435iEffects(params, scenario.pixel_noise, scenario.seed))
+            builder.Connect(rgbd.GetOutputPort("velocity"), noise.GetInputPort("velocity"))
         builder.Connect(rgbd.GetOutputPort("color"), noise.GetInputPort("color_in"))
         builder.Connect(rgbd.GetOutputPort("depth"), noise.GetInputPort("depth_in"))
         builder.ExportOutput(noise.GetOutputPort(ports.COLOR_IMAGE), ports.COLOR_IMAGE)
@@ -323,7 +458,7 @@ def build_sim_station(
         meshcat,
         visualizer,
         arm_idx,
-        car_joint.position_start(),
+        car_joints[0].position_start(),
         X_EC_true,
     )
 
@@ -336,7 +471,7 @@ def make_simulator(station: SimStation, q0: np.ndarray | None = None) -> tuple[S
     context = sim.get_mutable_context()
     pc = station.plant.GetMyMutableContextFromRoot(context)
     q = station.plant.GetPositions(pc)
-    q[station.arm_q_indices] = station.servos.quantise(q0) + np.asarray(scenario.joint_offsets)
+    q[station.arm_q_indices] = station.servos.true_angles(q0) + np.asarray(scenario.joint_offsets)
     q[station.car_q_index] = scenario.car_start_x
     station.plant.SetPositions(pc, q)
     station.port(ports.SERVO_COMMAND).FixValue(context, q0)

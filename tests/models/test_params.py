@@ -62,7 +62,9 @@ def test_calibration_round_trip_and_clamp(params, rng):
         ("supply_voltage_v = 6.0", "supply_voltage_v = 12.0", "servo.supply_voltage_v"),
         ('urdf = "arm.urdf"', 'urdf = "nothere.urdf"', "arm.urdf"),
         # cross-field checks of the dataclasses name the key too
-        ("depth_min_m = 0.10", "depth_min_m = 5.0", "camera.depth_min_m"),
+        ("depth_max_m = 3.0", "depth_max_m = 0.1", "camera.depth_max_m"),
+        ('profile = "424x240"', 'profile = "400x300"', "camera.depth.profile"),
+        ('"424x240" = 0.105', '"424x240" = -0.105', "camera.depth.min_z_m.424x240"),
         ("alpha = [1.5707963267948966,", "alpha = [1.0,", "arm.dh.alpha"),
         ("dead_zone_m_s = 0.02", "dead_zone_m_s = 0.5", "motors.dead_zone_m_s"),
         ("frame_rate_hz = 30.0", "frame_rate_hz = 0.0", "camera.frame_rate_hz"),

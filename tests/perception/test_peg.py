@@ -4,7 +4,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from pegbot.models.scenario import Scenario, TargetPlacement
+from pegbot.models.scenario import Flaws, Scenario, TargetPlacement
 from pegbot.perception.peg import camera_offset_from_peg, observe_peg, peg_top
 from pegbot.robot_io.stations.simulated import SimCameraSource, build_sim_station, make_simulator
 
@@ -14,13 +14,14 @@ ACROSS_TOL_M = 3e-4
 ALONG_TOL_M = 6e-4
 
 
-def _frame(params, offset, depth_noise_m):
+def _frame(params, offset, depth_noise_m, camera_ideal):
     scenario = replace(
         Scenario(),
         target=TargetPlacement(present=False),
         camera_offset=tuple(offset),
         depth_noise_m=depth_noise_m,
         pixel_noise=3.0,
+        flaws=replace(Flaws(), camera_ideal=camera_ideal),
     )
     station = build_sim_station(params, scenario)
     sim, ctx = make_simulator(station, params.home_q)
@@ -28,15 +29,18 @@ def _frame(params, offset, depth_noise_m):
 
 
 @pytest.mark.slow
-def test_offset_in_all_three_axes_from_the_rendered_peg(params, rng):
+@pytest.mark.parametrize("camera_ideal, min_points", [(True, 900), (False, 300)])
+def test_offset_in_all_three_axes_from_the_rendered_peg(params, rng, camera_ideal, min_points):
+    """The ideal camera gives depth on the whole peg; the D435i at its 424x240 profile on the
+    part beyond its Min-Z and outside the depth edges: enough for the same tolerances."""
     intr, X_EC, r = params.camera.intrinsics, params.camera.X_EC, params.tool.peg_radius_m
     a_C = X_EC[:3, :3].T @ [1.0, 0.0, 0.0]  # the peg's axis in C
     for k in range(4):
         offset = np.zeros(3) if k == 0 else rng.uniform(-0.003, 0.003, 3)
-        frame = _frame(params, offset, depth_noise_m=0.002 * (k % 2))
+        frame = _frame(params, offset, depth_noise_m=0.002 * (k % 2), camera_ideal=camera_ideal)
         view = observe_peg(frame.color, frame.depth_m, intr)
-        assert view is not None and len(view.points_C) > 1000
-        err = camera_offset_from_peg(view, X_EC, intr, r) - offset
+        assert view is not None and len(view.points_C) > min_points
+        err = camera_offset_from_peg(view, X_EC, intr, r, params.tool.p_ET, params.tool.peg_length_m) - offset
         along = err @ a_C
         assert abs(along) < ALONG_TOL_M, (offset, err)
         assert np.linalg.norm(err - along * a_C) < ACROSS_TOL_M, (offset, err)

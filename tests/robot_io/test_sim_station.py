@@ -1,9 +1,11 @@
 """The simulated station: scenario files, servos, motors, and the rendered camera."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from pegbot.models import ParameterError
-from pegbot.models.scenario import Scenario, TargetPlacement, load_scenario, scenario_to_toml
+from pegbot.models.scenario import Flaws, Scenario, TargetPlacement, load_scenario, scenario_to_toml
 from pegbot.perception.geometry import estimate_hole, project, to_base
 from pegbot.perception.target import TargetDetector
 from pegbot.robot_io import ports
@@ -62,7 +64,7 @@ def test_the_hole_frame():
 
 
 def test_held_servo_command_within_quantisation(params, rng):
-    station = build_sim_station(params, Scenario(), camera=False)
+    station = build_sim_station(params, Scenario(flaws=Flaws.ideal()), camera=False)
     sim, ctx = make_simulator(station)
     half_count = (
         0.5 * params.pca9685.tick_s * 1e6 / np.array([abs(c.us_per_rad) for c in params.calibrations])
@@ -81,7 +83,7 @@ def test_held_servo_command_within_quantisation(params, rng):
 
 def test_calibration_error_reaches_the_robot_not_the_echo(params):
     offsets = (0.0, 0.02, -0.01, 0.0)
-    station = build_sim_station(params, Scenario(joint_offsets=offsets), camera=False)
+    station = build_sim_station(params, Scenario(joint_offsets=offsets, flaws=Flaws.ideal()), camera=False)
     sim, ctx = make_simulator(station)
     sim.AdvanceTo(1.0)
     echo = station.port(ports.SERVO_COMMAND_ECHO).Eval(ctx)
@@ -89,7 +91,7 @@ def test_calibration_error_reaches_the_robot_not_the_echo(params):
 
 
 def test_track_motors_lag_dead_zone_and_saturation(params):
-    station = build_sim_station(params, Scenario(car_start_x=-1.0), camera=False)
+    station = build_sim_station(params, Scenario(car_start_x=-1.0, flaws=Flaws.ideal()), camera=False)
     sim, ctx = make_simulator(station)
     v = station.port(ports.BASE_VELOCITY)
     v.FixValue(ctx, [0.01])  # inside the dead zone
@@ -105,6 +107,69 @@ def test_track_motors_lag_dead_zone_and_saturation(params):
     sim.AdvanceTo(5.0)
     speed = station.plant.GetVelocities(station.plant.GetMyContextFromRoot(ctx))[station.car_q_index]
     assert speed == pytest.approx(-0.1, abs=0.005)
+
+
+def _settle(station, sim, ctx, q, t=1.0):
+    station.port(ports.SERVO_COMMAND).FixValue(ctx, q)
+    sim.AdvanceTo(ctx.get_time() + t)
+    return station.true_arm_q(ctx)
+
+
+def test_backlash_hysteresis_where_gravity_does_not_load_the_joint(params):
+    play = 0.02
+    flaws = replace(Flaws.ideal(), servo_backlash_rad=play)
+    station = build_sim_station(params, Scenario(flaws=flaws), camera=False)
+    sim, ctx = make_simulator(station)
+    q = np.array([-1.2, 1.9, -1.8, 0.1])
+    step = np.array([0.15, 0.15, 0.0, 0.0])
+    _settle(station, sim, ctx, q - step)
+    from_below = _settle(station, sim, ctx, q)
+    _settle(station, sim, ctx, q + step)
+    from_above = _settle(station, sim, ctx, q)
+    # the yaw (no gravity load) stops half the play short on the side it came from
+    assert from_above[0] - from_below[0] == pytest.approx(play, abs=2e-3)
+    # the shoulder hangs on the side gravity presses it to, whichever way it came
+    tau = station.servos.holding_torque(from_below)
+    assert abs(tau[1]) > 0.1
+    assert from_above[1] == pytest.approx(from_below[1], abs=1e-3)
+    ideal = build_sim_station(params, Scenario(flaws=Flaws.ideal()), camera=False)
+    sim_i, ctx_i = make_simulator(ideal)
+    no_play = _settle(ideal, sim_i, ctx_i, q)
+    assert from_below[1] - no_play[1] == pytest.approx(-np.sign(tau[1]) * play / 2, abs=1e-3)
+
+
+def test_a_fast_oscillator_shortens_every_pulse_by_its_scale(params):
+    scale = 1.02
+    station = build_sim_station(
+        params, Scenario(flaws=replace(Flaws.ideal(), oscillator_scale=scale)), camera=False
+    )
+    sim, ctx = make_simulator(station)
+    q = np.array([-1.2, 1.9, -1.8, 0.1])
+    got = _settle(station, sim, ctx, q, 1.5)
+    codec = station.servos.codec
+    tick_us = params.pca9685.tick_s * 1e6
+    for j, cal in enumerate(params.calibrations):
+        pulse_us = codec.encode(q)[j] * tick_us / scale  # what the servo really receives
+        (p0, p1), (h0, h1) = cal.pulse_us, cal.horn_angle_rad
+        want = (h0 + (pulse_us - p0) * (h1 - h0) / (p1 - p0) - cal.joint_zero_horn_rad) / cal.direction
+        assert got[j] == pytest.approx(want, abs=0.004)  # sag and dead band
+
+
+def test_slipping_tracks_lose_travel_and_drift_in_heading(params):
+    slip, drift = 0.1, 0.05
+    flaws = replace(Flaws.ideal(), track_slip=slip, heading_drift_rad_per_m=drift)
+    station = build_sim_station(params, Scenario(flaws=flaws), camera=False)
+    sim, ctx = make_simulator(station)
+    station.port(ports.BASE_VELOCITY).FixValue(ctx, [0.2])
+    sim.AdvanceTo(4.0)
+    tau = params.motors.time_constant_s
+    travel = 0.2 * (1 - slip) * (4.0 - tau * (1 - np.exp(-4.0 / tau)))
+    X_WB = station.X_WB(ctx)
+    heading = np.arctan2(X_WB[1, 0], X_WB[0, 0])
+    assert heading == pytest.approx(drift * travel, rel=0.03)
+    # along an arc of curvature `drift`: chord from the start
+    chord = 2 * np.sin(drift * travel / 2) / drift
+    assert np.hypot(X_WB[0, 3], X_WB[1, 3]) == pytest.approx(chord, rel=0.02)
 
 
 @pytest.mark.slow

@@ -1,0 +1,113 @@
+"""The simulated D435i's effects against closed forms."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from pegbot.robot_io.stations.d435 import (
+    AutoExposure,
+    DepthAligner,
+    depth_edges,
+    image_flow_px_s,
+    measure_depth,
+    motion_blur,
+    rolling_shutter,
+    stereo_shadow,
+)
+
+BAND_TOL_PX = 1.0
+RMS_TOL = 0.05  # relative, for 50,000 samples
+
+
+@pytest.fixture
+def depth_spec(params):
+    return params.camera.depth
+
+
+def test_min_z_per_profile_and_no_valid_depth_nearer(depth_spec, params):
+    datasheet = {"424x240": 0.105, "480x270": 0.120, "640x360": 0.150, "640x480": 0.175, "848x480": 0.195}
+    for profile, min_z in datasheet.items():
+        spec = replace(depth_spec, profile=profile)
+        assert spec.min_z == min_z
+        w, h = spec.size
+        z = np.linspace(0.05, 0.5, w * h).reshape(h, w)[:, ::1]
+        z = np.sort(z, axis=1)  # smooth ramps: no edges, no shadow
+        out = measure_depth(
+            z, spec, params.camera.depth_max_m, np.random.default_rng(0).standard_normal(z.shape)
+        )
+        assert out[out > 0].min() >= min_z
+
+
+def test_the_shadow_beside_a_near_object_is_as_wide_as_the_disparity_step(depth_spec):
+    fx, b = depth_spec.intrinsics.fx, depth_spec.baseline_m
+    z_near, z_far = 0.12, 0.30
+    z = np.full((20, 400), z_far)
+    z[:, 200:240] = z_near  # a post in front of a wall
+    shadow = stereo_shadow(z, fx, b)
+    cols = np.nonzero(shadow[10])[0]
+    width = fx * b * (1 / z_near - 1 / z_far)  # the disparity step, px
+    assert cols.max() == 199  # the band lies on the post's left (the right imager's blind side)
+    assert len(cols) == pytest.approx(width, abs=BAND_TOL_PX)
+    assert not shadow[:, 200:].any()
+
+
+def test_depth_noise_grows_with_the_square_of_the_range(depth_spec, params):
+    rng = np.random.default_rng(1)
+    for z0 in (0.15, 0.3, 0.6):
+        z = np.full((200, 250), z0)
+        out = measure_depth(z, depth_spec, params.camera.depth_max_m, rng.standard_normal(z.shape))
+        rms = np.sqrt(np.mean((out[out > 0] - z0) ** 2))
+        want = z0**2 * depth_spec.subpixel / (depth_spec.intrinsics.fx * depth_spec.baseline_m)
+        assert rms == pytest.approx(want, rel=RMS_TOL)
+
+
+def test_depth_steps_have_no_depth(depth_spec):
+    z = np.full((10, 10), 0.3)
+    z[:, 5:] = 0.5
+    edge = depth_edges(z, depth_spec.edge_jump_m)
+    assert edge[:, 4].all() and edge[:, 5].all() and not edge[:, :4].any() and not edge[:, 6:].any()
+
+
+def test_alignment_puts_a_plane_on_the_colour_pixels_with_the_parallax(depth_spec, params):
+    dintr, cintr = depth_spec.intrinsics, params.camera.intrinsics
+    z0 = 0.25
+    # a wall at z0 with a square window (no surface) seen by the depth camera
+    u, v = np.meshgrid(np.arange(dintr.width), np.arange(dintr.height))
+    X = (u - dintr.cx) / dintr.fx * z0
+    z_D = np.where(np.abs(X) < 0.02, 0.0, z0)
+    aligned = DepthAligner(dintr, cintr, depth_spec.p_CD, 0.01)(z_D)
+    # where the window's left edge lands in colour: X_C = X_D + p_CD, at the same range
+    uc, vc = np.meshgrid(np.arange(cintr.width), np.arange(cintr.height))
+    X_C = (uc - cintr.cx) / cintr.fx * z0
+    window_C = np.abs(X_C - depth_spec.p_CD[0]) < 0.02
+    inside = window_C & (np.abs(X_C - depth_spec.p_CD[0]) < 0.018)
+    outside = ~window_C & (np.abs(np.abs(X_C - depth_spec.p_CD[0]) - 0.02) > 0.002)
+    in_view = (np.abs(X_C) < 0.2) & (np.abs((vc - cintr.cy) / cintr.fy * z0) < 0.1)
+    assert np.all(aligned[inside & in_view] == 0)
+    np.testing.assert_allclose(aligned[outside & in_view], z0)
+
+
+def test_auto_exposure_settles_on_the_target_then_adds_gain(params):
+    spec = params.camera.color
+    ae = AutoExposure(spec)
+    e, g = ae.update(55.0)  # the first frame starts converged
+    assert e * g / spec.nominal_exposure_s * 55.0 == pytest.approx(spec.target_grey)
+    for _ in range(30):
+        e, g = ae.update(1.0)  # a dark scene: longest exposure, then gain
+    assert e == pytest.approx(spec.exposure_max_s) and g == pytest.approx(spec.gain_max)
+
+
+def test_motion_blur_and_rolling_shutter_follow_the_image_motion(params):
+    intr = params.camera.intrinsics
+    flow = image_flow_px_s(np.array([0.25, 0.0, 0.0]), np.zeros(3), 0.25, intr)
+    assert flow == pytest.approx([-intr.fx, 0.0])  # 0.25 m/s sideways at 0.25 m: fx px/s
+    img = np.zeros((101, 101), np.float32)
+    img[:, 50] = 1.0
+    streak = flow * 0.01  # a 10 ms exposure: about 6 px
+    blurred = motion_blur(img, streak)
+    row = blurred[50]
+    assert np.count_nonzero(row > 1e-6) == pytest.approx(abs(streak[0]), abs=2)
+    assert row.sum() == pytest.approx(1.0, rel=1e-5)
+    sheared = rolling_shutter(img, np.array([1000.0, 0.0]), 0.02)
+    top, bottom = np.argmax(sheared[5]), np.argmax(sheared[95])
+    assert bottom - top == pytest.approx(1000.0 * 0.02 * 90 / 101, abs=1.5)
