@@ -83,16 +83,13 @@ def main(argv=None) -> int:
         got = np.array([written[int(ch)][-n:] for ch in codec.channels]).T  # (n, 4), joint order
         same = np.array_equal(got, samples.frame_counts)
         print(f"  the PCA9685 received {'exactly' if same else 'NOT'} the {n} frames that were verified")
-        # the tool where those counts put it, the servos' sag and play included, against the plan
-        lead = planner.quantizer.lead(
-            vp.frames.q_planned,
-            vp.plan.evaluate(vp.frames.t, 1),
-            vp.plan.evaluate(vp.frames.t, 2),
-            vp.frames.lags,
+        # the tool where those counts put it, the servos' sag included, against the plan
+        sag = planner.quantizer.sag(
+            vp.frames.q_planned, vp.plan.evaluate(vp.frames.t, 1), vp.plan.evaluate(vp.frames.t, 2)
         )
         kin = planner.quantizer.kin
         err = np.linalg.norm(
-            kin.tool_point(codec.decode(got) - lead) - kin.tool_point(vp.frames.q_planned), axis=1
+            kin.tool_point(codec.decode(got) - sag) - kin.tool_point(vp.frames.q_planned), axis=1
         )
         worst = float(err[vp.frames.on_line].max())
         print(

@@ -89,7 +89,6 @@ class ServoSpec:
     mass_kg: float = param("kg", positive=True)
     stiffness_nm_per_rad: float = param("N m/rad", positive=True)
     damping_nms_per_rad: float = param("N m s/rad", positive=True)
-    backlash_rad: float = param("rad")
     backlash_hold_nm: float = param("N m", positive=True)
 
     def __post_init__(self):

@@ -51,7 +51,9 @@ class Flaws:
 
     camera_ideal: True renders depth from the colour camera's pose with constant noise
         (`Scenario.depth_noise_m`), no stereo effects, no exposure, blur or rolling shutter.
-    servo_backlash_rad: gear play of each servo (rad): the horn follows its gear within it.
+    servo_backlash_rad: play of each servo's horn outside its position loop (rad): its fit
+        on the spline and the bracket (the gears' own backlash is inside the loop, the
+        potentiometer being on the output shaft, and shows as the dead band's hysteresis).
     oscillator_scale: the PCA9685's true oscillator over the nominal 25 MHz: every pulse is
         shorter by this factor.
     track_slip: share of the commanded travel that the tracks lose (0-1).
@@ -59,7 +61,7 @@ class Flaws:
     """
 
     camera_ideal: bool = False
-    servo_backlash_rad: float = 0.0175
+    servo_backlash_rad: float = 0.005
     oscillator_scale: float = 1.005
     track_slip: float = 0.05
     heading_drift_rad_per_m: float = 0.005

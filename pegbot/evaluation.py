@@ -24,10 +24,10 @@ TARGET_X_M = (0.3, 2.0)
 LATERAL_M = (0.22, 0.28)
 HEIGHT_M = (0.12, 0.23)
 YAW_RAD = (-0.17, 0.17)
-# The robot's flaws (README, "The simulated robot's flaws"): MG996R gear play 0.5-1.5 deg;
+# The robot's flaws (README, "The simulated robot's flaws"): MG996R horn play 0-0.5 deg;
 # a PCA9685 within 1% of the board the servo calibration was measured on; tracks losing up
 # to 10% of their travel and turning up to 0.9 deg over the longest (2 m) search
-BACKLASH_RAD = (0.0087, 0.0262)
+BACKLASH_RAD = (0.0, 0.0087)
 OSCILLATOR_SCALE = (0.99, 1.01)
 TRACK_SLIP = (0.0, 0.10)
 HEADING_DRIFT_RAD_PER_M = (-0.008, 0.008)

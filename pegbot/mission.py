@@ -79,11 +79,9 @@ class HoleEstimate:
 
 @dataclass(frozen=True)
 class ServoCommand:
-    """The servo command (rad) whose PCA9685 counts put the tool nearest where q (rad) would,
-    the configuration it holds once the servos sag (rad), and the score of the frame it
-    answered."""
+    """The servo command (rad) whose PCA9685 counts put the tool nearest where q would, the
+    configuration it holds once the servos sag (rad), and the score of the frame it answered."""
 
-    q: np.ndarray
     command: np.ndarray
     held: np.ndarray
     score: float = math.inf
@@ -145,31 +143,6 @@ class ServoApproach:
         return self.closing and (self.settled >= c.servo_settled_frames or self.at_resolution)
 
 
-class HornModel:
-    """Where the servos' horns are, as far as the model can tell, through the gears' play
-    (rad): a joint that gravity loads hangs on the side it is pressed to; another moves only
-    when its setpoint pushes it from one side of the play. `lag` is each setpoint's lead
-    over its horn, in half plays: what the next plan's frames start from."""
-
-    def __init__(self, quantizer, play_rad: float):
-        self.quantizer, self.half = quantizer, 0.5 * play_rad
-        self.horn: np.ndarray | None = None
-        self.lag: np.ndarray | None = None
-
-    def reset(self, horn: np.ndarray, lag: np.ndarray) -> None:
-        self.horn, self.lag = np.array(horn, dtype=float), np.array(lag, dtype=float)
-
-    def after(self, setpoint: np.ndarray) -> np.ndarray:
-        """The horns (rad) once the servos go to `setpoint` (rad, sag taken off)."""
-        if self.horn is None or self.half <= 0:
-            return setpoint
-        loaded, sign = self.quantizer.loaded(setpoint)
-        free = np.clip(self.horn, setpoint - self.half, setpoint + self.half)
-        self.horn = np.where(loaded[0], setpoint - self.half * sign[0], free)
-        self.lag = (setpoint - self.horn) / self.half
-        return self.horn.copy()
-
-
 @dataclass
 class MissionResult:
     success: bool
@@ -213,7 +186,6 @@ class Mission:
         self.on_insert_depth = on_insert_depth  # called at the deepest point (evaluation hook)
         self.last_measurement: Measurement | None = None
         self.frame_s = 1.0 / params.camera.frame_rate_hz  # one camera frame (s)
-        self._horn = HornModel(self.planner.quantizer, params.servo.backlash_rad)
 
     # ----------------------------------------------------------------- helpers
     def _phase(self, name: str, **fields) -> dict:
@@ -466,10 +438,9 @@ class Mission:
             score = step.tolerance_score(servo.gains)
             if state.observe(step, score, self._servo_command, self.station.time() - t0):
                 if state.at_resolution:
-                    best = self._servo_command(state.best.q)  # the horns go back through their play
-                    self.station.command_servos(best.command)
+                    self.station.command_servos(state.best.command)
                     self.station.wait(0.1)
-                    state.q_held = best.held
+                    state.q_held = state.best.held
                 self._end(
                     ph,
                     converged=True,
@@ -500,21 +471,18 @@ class Mission:
 
     def _servo_command(self, q: np.ndarray) -> ServoCommand:
         """The command for q: the PCA9685 counts that put the tool nearest where q would,
-        the servos' sag included (what the plan's frames do for a whole plan), and where
-        the horns then hold, through their play (the loop sees the truth, so no play lead)."""
+        the servos' sag included (what the plan's frames do for a whole plan)."""
         quantizer = self.planner.quantizer
         z = np.zeros((1, 4))
         sag = quantizer.sag(q[None, :], z, z)
         command = quantizer.counts_to_q(quantizer.quantize(q[None, :], True, sag))[0]
-        return ServoCommand(q.copy(), command, self._horn.after(command - sag[0]))
+        return ServoCommand(command, command - sag[0])
 
     def _execute_servo(self, vp: VerifiedPlan) -> None:
         plan = vp.plan
         ph = self._phase("approach", plan_duration_s=plan.phases[0].t_end)
         self._play(vp, t_to=plan.phases[0].t_end)  # open-loop, to the standoff
         self._end(ph)
-        k = min(int(np.searchsorted(vp.frames.t, plan.phases[0].t_end - 1e-9)), len(vp.frames.t) - 1)
-        self._horn.reset(vp.frames.q_planned[k], vp.frames.lags[k])
         approach = self._servo(vp)
         q, samples = approach.q_held, approach.samples
         learned = learned_insertion_line(self.kin, samples, q, plan.depth_m)
@@ -531,20 +499,11 @@ class Mission:
         try:
             if learned is None:
                 line = self.planner.plan_line_from(
-                    q,
-                    self.config.servo_final_standoff_m + plan.depth_m,
-                    plan.depth_m,
-                    self.params.home_q,
-                    lag0=self._horn.lag,
+                    q, self.config.servo_final_standoff_m + plan.depth_m, plan.depth_m, self.params.home_q
                 )
             else:
                 line = self.planner.plan_line_from(
-                    q,
-                    learned.length_m,
-                    plan.depth_m,
-                    self.params.home_q,
-                    direction_B=learned.direction_B,
-                    lag0=self._horn.lag,
+                    q, learned.length_m, plan.depth_m, self.params.home_q, direction_B=learned.direction_B
                 )
         except PlanningError as e:
             self._back_off(q)

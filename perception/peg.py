@@ -16,7 +16,9 @@ MIN_PEG_PIXELS = 150
 MIN_DEPTH_POINTS = 100  # fewer peg points with depth than this: the image alone
 FIT_ITERATIONS = 10
 TRIM_M = 0.0015  # depth points this far off the fitted surface are dropped (m)
-END_FACE_MARGIN_M = 0.002  # depth points this near the peg's near end are its end face (m)
+END_FACE_MARGIN_M = (
+    0.004  # depth points this near the peg's near end are its end face (m; the mount may be 3 mm off)
+)
 
 
 def peg_mask(color: np.ndarray, low=PEG_HSV_LOW, high=PEG_HSV_HIGH) -> np.ndarray:
@@ -125,11 +127,16 @@ def _axis_offset_from_depth(
     Q = points_C @ B.T
     c = c0.copy()
     keep = np.ones(len(Q), bool)
-    for _ in range(FIT_ITERATIONS):
+    for k in range(FIT_ITERATIONS):
         d = Q - c
         rho = np.linalg.norm(d, axis=1)
         res = rho - peg_radius_m
-        keep = np.abs(res) < max(TRIM_M, 3 * float(np.std(res[keep])) if keep.sum() > 3 else TRIM_M)
+        if k == 0:  # the model's circle may be a mount offset away: trim about the median
+            med = float(np.median(res))
+            mad = float(np.median(np.abs(res - med)))
+            keep = np.abs(res - med) < max(TRIM_M, 3 * 1.4826 * mad)
+        else:
+            keep = np.abs(res) < max(TRIM_M, 3 * float(np.std(res[keep])) if keep.sum() > 3 else TRIM_M)
         J = -d[keep] / np.maximum(rho[keep], 1e-9)[:, None]  # d res / d c
         c = c - np.linalg.lstsq(J, res[keep], rcond=None)[0]
     # the measured peg is the model's shifted by -offset: c = c0 - B offset

@@ -15,7 +15,6 @@ from pegbot.models.servo_codec import ServoCodec
 from pegbot.planning.insertion import Plan
 from pegbot.planning.kinematics import ArmKinematics
 
-MOVING_RAD_S = 1e-3  # a joint slower than this is at rest (rad/s)
 _CORNERS = np.array(list(itertools.product((0, 1), repeat=4)))  # floor/ceil per joint
 
 
@@ -27,9 +26,8 @@ class ServoFrames:
     q_planned: np.ndarray  # (N, 4) rad
     counts: np.ndarray  # (N, 4) PCA9685 counts sent, joint order
     q_commanded: np.ndarray  # (N, 4) rad the counts stand for
-    tool_error_m: np.ndarray  # (N,) |p_T(q_commanded - lead) - p_T(q_planned)|
+    tool_error_m: np.ndarray  # (N,) |p_T(q_commanded - sag) - p_T(q_planned)|
     on_line: np.ndarray  # (N,) bool: frame inside an insert/retract phase
-    lags: np.ndarray  # (N, 4) in [-1, 1]: each command's lead over its horn, in half plays
 
     @property
     def insertion_error_m(self) -> float:
@@ -43,10 +41,7 @@ class ServoQuantizer:
 
     With `dynamics`, each command also leads the plan by the servo's predicted sag: a
     hobby servo's position loop is a stiff spring (robot.toml servo.stiffness_nm_per_rad),
-    so holding torque tau costs tau / stiffness of angle; the command adds it back. And by
-    half the gears' play (servo.backlash_rad) on the side each horn is pressed to: the side
-    gravity presses a loaded joint to (holding torque beyond servo.backlash_hold_nm), else
-    the side of the joint's last move; a reversal then takes the play up at once."""
+    so holding torque tau costs tau / stiffness of angle; the command adds it back."""
 
     def __init__(self, params: RobotParams, dynamics=None):
         self.params = params
@@ -65,67 +60,34 @@ class ServoQuantizer:
         tau = self.dynamics.inverse_dynamics_along(q, qd, qdd)
         return tau / self.params.servo.stiffness_nm_per_rad
 
-    def loaded(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(N, 4) bool: joints that gravity loads beyond servo.backlash_hold_nm at q, and the
-        sign of their holding torque."""
-        q = np.atleast_2d(q)
-        if self.dynamics is None:
-            return np.zeros(q.shape, bool), np.zeros(q.shape)
-        tau = np.array([self.dynamics.gravity_torque(qi) for qi in q])
-        return np.abs(tau) > self.params.servo.backlash_hold_nm, np.sign(tau)
-
-    def backlash_lags(self, q: np.ndarray, qd: np.ndarray, lag0=None) -> np.ndarray:
-        """(N, 4) in [-1, 1]: how far (in half plays) each command must lead its horn: the
-        sign of the holding torque where gravity loads the joint, else +-1 while it moves up
-        or down, else as before (from `lag0`, default the sign of the first move ahead)."""
-        q, qd = np.atleast_2d(q), np.atleast_2d(qd)
-        lags = np.where(np.abs(qd) > MOVING_RAD_S, np.sign(qd), 0.0)
-        loaded, sign = self.loaded(q)
-        lags = np.where(loaded, sign, lags)
-        first = np.array([next((v for v in lags[:, j] if v != 0), 1.0) for j in range(4)])
-        last = first if lag0 is None else np.asarray(lag0, dtype=float)
-        out = np.empty(q.shape)
-        for i in range(len(q)):  # a joint at rest keeps its lag
-            last = np.where(lags[i] != 0, lags[i], last)
-            out[i] = last
-        return out
-
-    def lead(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, lags: np.ndarray) -> np.ndarray:
-        """What each command adds to the wanted angle (rad): the sag, and the lag over the
-        horn (in half plays) that the gears' play needs."""
-        return self.sag(q, qd, qdd) + 0.5 * self.params.servo.backlash_rad * np.atleast_2d(lags)
-
     def quantize(
-        self, q: np.ndarray, best_rounding: bool = True, lead: np.ndarray | None = None
+        self, q: np.ndarray, best_rounding: bool = True, sag: np.ndarray | None = None
     ) -> np.ndarray:
-        """Counts (N, 4) for joint angles (N, 4) rad (plus the `lead`: sag and play): nearest count
+        """Counts (N, 4) for joint angles (N, 4) rad (plus the predicted `sag`): nearest count
         per joint, or, with `best_rounding`, the floor/ceil combination that puts the tool,
-        once the servos sag and take up their play, nearest its planned point."""
+        once the servos sag, nearest its planned point."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
-        lead = np.zeros_like(q) if lead is None else np.atleast_2d(lead)
-        exact = self.codec.exact_counts(q + lead)
+        sag = np.zeros_like(q) if sag is None else np.atleast_2d(sag)
+        exact = self.codec.exact_counts(q + sag)
         if not best_rounding:
             return self.codec.clip_counts(np.rint(exact))
         cand = self.codec.clip_counts(np.floor(exact)[:, None, :] + _CORNERS[None, :, :])  # (N, 16, 4)
         n = q.shape[0]
-        q_c = self.counts_to_q(cand.reshape(-1, 4)).reshape(n, 16, 4) - lead[:, None, :]
+        q_c = self.counts_to_q(cand.reshape(-1, 4)).reshape(n, 16, 4) - sag[:, None, :]
         err = np.linalg.norm(self.kin.tool_point(q_c) - self.kin.tool_point(q)[:, None, :], axis=-1)
         return cand[np.arange(n), np.argmin(err, axis=1)]
 
-    def frames(self, plan: Plan, best_rounding: bool = True, lag0=None) -> ServoFrames:
-        """The plan at the servo frame rate; `lag0` (in [-1, 1] per joint) is how far each
-        command leads its horn at the start, in half plays (default: that of its first move)."""
+    def frames(self, plan: Plan, best_rounding: bool = True) -> ServoFrames:
         rate = self.codec.pca.frame_hz
         n = int(np.floor(plan.duration * rate)) + 1
         t = np.arange(n) / rate
         if t[-1] < plan.duration:
             t = np.append(t, plan.duration)
-        q, qd = plan.evaluate(t), plan.evaluate(t, 1)
-        lags = self.backlash_lags(q, qd, lag0)
-        lead = self.lead(q, qd, plan.evaluate(t, 2), lags)
-        counts = self.quantize(q, best_rounding, lead)
+        q = plan.evaluate(t)
+        sag = self.sag(q, plan.evaluate(t, 1), plan.evaluate(t, 2))
+        counts = self.quantize(q, best_rounding, sag)
         q_c = self.counts_to_q(counts)
-        err = np.linalg.norm(self.kin.tool_point(q_c - lead) - self.kin.tool_point(q), axis=1)
+        err = np.linalg.norm(self.kin.tool_point(q_c - sag) - self.kin.tool_point(q), axis=1)
         idx = plan.phase_index(t)
         on_line = np.array([plan.phases[i].line is not None for i in idx])
-        return ServoFrames(t, q, counts, q_c, err, on_line, lags)
+        return ServoFrames(t, q, counts, q_c, err, on_line)

@@ -75,24 +75,17 @@ class VerifiedPlanner:
         return self._verified(plan, check_collisions)
 
     def plan_line_from(
-        self,
-        q0,
-        length_m: float,
-        inside_m: float,
-        q_return,
-        direction_B: np.ndarray | None = None,
-        lag0=None,
+        self, q0, length_m: float, inside_m: float, q_return, direction_B: np.ndarray | None = None
     ) -> VerifiedPlan:
         """A straight insertion from q0 along `direction_B` (default: the tool's current axis)
         after a visual servo, verified for limits and torques (the board's pose is the
-        servo's, not modelled here); `lag0` is how far the servos' commands lead their horns
-        at q0, in half plays (ServoQuantizer.backlash_lags). Lengths in m."""
+        servo's, not modelled here). Lengths in m."""
         plan = self.planner.plan_line_from(
             q0, length_m, inside_m, np.asarray(q_return, dtype=float), direction_B=direction_B
         )
-        return self._verified(plan, check_collisions=False, lag0=lag0)
+        return self._verified(plan, check_collisions=False)
 
-    def _verified(self, plan: Plan, check_collisions: bool, lag0=None) -> VerifiedPlan:
+    def _verified(self, plan: Plan, check_collisions: bool) -> VerifiedPlan:
         """Verify `plan` (raising InfeasiblePlanError with the first failure) and sample it."""
         report = self.verifier.verify(plan, check_collisions=check_collisions)
         if not report.passed:
@@ -104,7 +97,7 @@ class VerifiedPlanner:
                 t=f.t,
                 excess=f.excess,
             )
-        return VerifiedPlan(plan, report, self.quantizer.frames(plan, lag0=lag0))
+        return VerifiedPlan(plan, report, self.quantizer.frames(plan))
 
     def to_json(self, vp: VerifiedPlan) -> dict:
         return plan_to_json(

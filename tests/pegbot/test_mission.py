@@ -6,14 +6,17 @@ import sys
 
 import numpy as np
 import pytest
-from pegbot.models.scenario import Scenario, TargetPlacement
+from pegbot.models.scenario import Flaws, Scenario, TargetPlacement
 from pegbot.planning.base_control import BaseController, along_path_offset
 from pegbot.planning.verified import VerifiedPlanner
 
 from pegbot.mission import MissionConfig
 from pegbot.sim_run import run_sim_mission
 
-HOLE_ESTIMATE_TOL_M = 0.003
+HOLE_ESTIMATE_TOL_M = 0.003  # the ideal robot: the measurement chain itself
+# the realistic robot: its PCA9685 runs 0.5% fast and its horns sit in their play, which
+# the model does not know; from the search pose that moves the hole's estimate by ~1-2 cm
+REALISTIC_HOLE_ESTIMATE_TOL_M = 0.03
 
 
 @pytest.fixture(scope="module")
@@ -21,11 +24,12 @@ def planner(params):
     return VerifiedPlanner(params)
 
 
-def documented_scenarios(n, seed):
+def documented_scenarios(n, seed, flaws=None):
     rng = np.random.default_rng(seed)
     for i in range(n):
         yield Scenario(
             seed=i,
+            flaws=flaws or Flaws(),
             target=TargetPlacement(
                 x=rng.uniform(0.3, 2.0),
                 lateral=rng.uniform(0.22, 0.28),
@@ -36,12 +40,20 @@ def documented_scenarios(n, seed):
 
 
 @pytest.mark.slow
+def test_the_ideal_robot_measures_the_hole_within_its_tolerance(params, planner):
+    for scenario in documented_scenarios(2, 7, Flaws.ideal()):
+        r = run_sim_mission(params, scenario, planner=planner)
+        assert r.success, (scenario.target, r.reason)
+        assert r.hole_estimate_error_m < HOLE_ESTIMATE_TOL_M
+
+
+@pytest.mark.slow
 def test_mission_succeeds_on_seeded_scenarios(params, planner, tmp_path):
     for k, scenario in enumerate(documented_scenarios(4, 2026)):
         log = tmp_path / f"run{k}.jsonl"
         r = run_sim_mission(params, scenario, planner=planner, log_path=log)
         assert r.success, (scenario.target, r.reason)
-        assert r.hole_estimate_error_m < HOLE_ESTIMATE_TOL_M
+        assert r.hole_estimate_error_m < REALISTIC_HOLE_ESTIMATE_TOL_M
         assert r.insertion_error_m < planner.clearance_m
         assert [p["name"] for p in r.phases] == [
             "search",

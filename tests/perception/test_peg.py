@@ -53,3 +53,21 @@ def test_no_peg_in_view_is_none(params):
     grey = np.full((480, 640, 3), 128, np.uint8)
     assert observe_peg(grey, np.zeros((480, 640)), params.camera.intrinsics) is None
     assert peg_top(grey) is None
+
+
+def test_depth_points_a_whole_mount_offset_away_are_still_fitted(params, rng):
+    """Points on the peg's side seen through a mount 3 mm off in every axis: every point is
+    farther from the model's circle than the trimming band at first."""
+    X_EC, r, L = params.camera.X_EC, params.tool.peg_radius_m, params.tool.peg_length_m
+    offset = np.array([0.003, -0.003, 0.003])
+    X_true = X_EC.copy()
+    X_true[:3, 3] += X_EC[:3, :3] @ offset
+    X_CE = np.linalg.inv(X_true)
+    s, t = rng.uniform(-L + 0.005, -0.002, 600), rng.uniform(np.pi, 2 * np.pi, 600)  # the upper half
+    pts_E = np.stack([s, r * np.cos(t), -r * np.sin(t)], 1)
+    pts_C = pts_E @ X_CE[:3, :3].T + X_CE[:3, 3] + rng.normal(0.0, 1e-4, (600, 3))
+    from pegbot.perception.peg import PegView, predicted_peg_top
+
+    top, _ = predicted_peg_top(X_true, params.camera.intrinsics, r)
+    est = camera_offset_from_peg(PegView(top, pts_C), X_EC, params.camera.intrinsics, r, (0.0, 0.0), L)
+    np.testing.assert_allclose(est, offset, atol=ACROSS_TOL_M)

@@ -138,14 +138,10 @@ def test_quantisation(verified, params):
     assert best.t[1] - best.t[0] == pytest.approx(1 / 50)
     assert best.insertion_error_m <= nearest.insertion_error_m + 1e-12
     assert best.insertion_error_m < verified.clearance_m
-    # each count is within one count of the exact one (the sag and play lead included)
-    t = best.t
-    lead = q.lead(best.q_planned, vp.plan.evaluate(t, 1), vp.plan.evaluate(t, 2), best.lags)
-    exact = q.codec.exact_counts(best.q_planned + lead)
+    # each count is within one count of the exact one (sag lead included)
+    sag = q.sag(best.q_planned, vp.plan.evaluate(best.t, 1), vp.plan.evaluate(best.t, 2))
+    exact = q.codec.exact_counts(best.q_planned + sag)
     assert np.all(np.abs(best.counts - exact) <= 1.0)
-    # the play lead is half the play, on the side of each joint's motion (no dynamics here)
-    moving = np.abs(vp.plan.evaluate(t, 1)) > 0.05
-    assert np.all(best.lags[moving] == np.sign(vp.plan.evaluate(t, 1))[moving])
 
 
 def test_plan_command_json_and_file(tmp_path):

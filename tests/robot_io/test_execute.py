@@ -47,13 +47,11 @@ def test_execute_on_the_emulated_uno_sends_the_verified_counts(demo, plan_path, 
     n = len(vp.frames.t)
     got = np.array([written[int(ch)][-n:] for ch in codec.channels]).T  # joint order
     np.testing.assert_array_equal(got, vp.frames.counts)
-    # where those register values put the tool: decoded, less the servos' sag and play lead, through FK
+    # where those register values put the tool: decoded, less the servos' sag, through FK
     q_planned = vp.frames.q_planned
-    lead = planner.quantizer.lead(
-        q_planned, vp.plan.evaluate(vp.frames.t, 1), vp.plan.evaluate(vp.frames.t, 2), vp.frames.lags
-    )
+    sag = planner.quantizer.sag(q_planned, vp.plan.evaluate(vp.frames.t, 1), vp.plan.evaluate(vp.frames.t, 2))
     kin = planner.quantizer.kin
-    p_tool = kin.tool_point(codec.decode(got) - lead)
+    p_tool = kin.tool_point(codec.decode(got) - sag)
     on_line = vp.frames.on_line
     err = np.linalg.norm(p_tool - kin.tool_point(q_planned), axis=1)[on_line]
     assert err.max() <= vp.frames.insertion_error_m + FIGURE_TOL_M
