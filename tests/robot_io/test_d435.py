@@ -111,3 +111,26 @@ def test_motion_blur_and_rolling_shutter_follow_the_image_motion(params):
     sheared = rolling_shutter(img, np.array([1000.0, 0.0]), 0.02)
     top, bottom = np.argmax(sheared[5]), np.argmax(sheared[95])
     assert bottom - top == pytest.approx(1000.0 * 0.02 * 90 / 101, abs=1.5)
+
+
+@pytest.mark.slow
+def test_render_json_names_the_profile_and_no_depth_is_nearer_than_min_z(tmp_path, params):
+    import json
+
+    import cv2
+
+    from tests.conftest import run_pegbot
+
+    r = run_pegbot("render", "--out", tmp_path, "--json", timeout=300)
+    assert r.returncode == 0, r.stderr
+    data = json.loads(r.stdout)
+    assert data["depth_profile"] == params.camera.depth.profile
+    assert data["depth_min_m"] == params.camera.depth.min_z
+    depth_mm = cv2.imread(data["depth"], cv2.IMREAD_UNCHANGED)
+    assert depth_mm.dtype == np.uint16 and (depth_mm == 0).any()
+    assert depth_mm[depth_mm > 0].min() >= round(1000 * data["depth_min_m"])
+    assert cv2.imread(data["color"]).shape == (
+        params.camera.intrinsics.height,
+        params.camera.intrinsics.width,
+        3,
+    )
