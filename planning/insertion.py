@@ -12,13 +12,12 @@ from dataclasses import dataclass
 
 import numpy as np
 from pegbot.models import RobotParams
+from pegbot.planning.defaults import DEPTH_M, STANDOFF_M
 from pegbot.planning.dynamics import ArmDynamics
 from pegbot.planning.exceptions import InfeasiblePlanError, InvalidInputError
 from pegbot.planning.kinematics import BRANCHES, ArmKinematics
 from pegbot.planning.trajectories import Limits, PhaseTrajectory, spline_path, time_parameterize
 
-STANDOFF_M = 0.04  # default pre-insert distance from the hole's mouth
-DEPTH_M = 0.025  # default insertion depth
 AXIS_MISS_TOL_M = 1e-4  # default: an axis that misses the yaw axis by less is followed radially
 LINE_STEP_M = 1e-3  # IK sample spacing along the insertion line
 JOINT_MOVE_GRID = 80

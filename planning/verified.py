@@ -7,12 +7,11 @@ from dataclasses import dataclass
 import numpy as np
 from pegbot.models import RobotParams
 from pegbot.models.board import BoardSpec, load_board
+from pegbot.planning.defaults import DEPTH_M, STANDOFF_M
 from pegbot.planning.dynamics import ArmDynamics
 from pegbot.planning.exceptions import InfeasiblePlanError
 from pegbot.planning.insertion import (
     AXIS_MISS_TOL_M,
-    DEPTH_M,
-    STANDOFF_M,
     HoleTarget,
     InsertionPlanner,
     InsertionRequest,

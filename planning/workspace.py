@@ -6,8 +6,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from pegbot.planning.defaults import DEPTH_M, STANDOFF_M
 from pegbot.planning.exceptions import InfeasiblePlanError
-from pegbot.planning.insertion import DEPTH_M, STANDOFF_M, HoleTarget, InsertionPlanner, InsertionRequest
+from pegbot.planning.insertion import HoleTarget, InsertionPlanner, InsertionRequest
 
 
 def insertion_feasibility(

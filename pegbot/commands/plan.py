@@ -15,7 +15,7 @@ from pegbot.commands._common import (
 )
 from pegbot.exceptions import UsageError
 from pegbot.models import load_robot_params
-from pegbot.planning.insertion import DEPTH_M, STANDOFF_M
+from pegbot.planning.defaults import DEPTH_M, STANDOFF_M
 
 
 def cmd_plan(args) -> int:
