@@ -92,15 +92,15 @@ class ServoBank(LeafSystem):
         goal, sp = x[4:8], x[8:12]
         step = np.clip(goal - sp, -self.speed * SERVO_UPDATE_S, self.speed * SERVO_UPDATE_S)
         x[8:12] = sp + step
-        tau = self.holding_torque(self._arm_q.Eval(context))
-        hold = self.params.servo.backlash_hold_nm
-        # a servo pushing its joint forward holds it at the back of the play, and vice versa
-        pressed = np.where(tau > hold, x[8:12] - self.half_play, x[8:12] + self.half_play)
-        horn = np.where(
-            np.abs(tau) > hold,
-            pressed,
-            np.clip(x[16:20], x[8:12] - self.half_play, x[8:12] + self.half_play),
-        )
+        horn = x[8:12].copy()
+        if self.half_play > 0:
+            tau = self.holding_torque(self._arm_q.Eval(context))
+            hold = self.params.servo.backlash_hold_nm
+            # a servo pushing its joint forward holds it at the back of the play, and vice versa
+            pressed = np.where(tau > hold, horn - self.half_play, horn + self.half_play)
+            horn = np.where(
+                np.abs(tau) > hold, pressed, np.clip(x[16:20], horn - self.half_play, horn + self.half_play)
+            )
         x[12:16] = (horn - x[16:20]) / SERVO_UPDATE_S
         x[16:20] = horn
 

@@ -2,7 +2,7 @@
 the camera rendered by VTK (`build_sim_station`, ports named in `robot_io.ports`), and
 `SimulatedStation`, that diagram behind the station interface (`robot_io.station`).
 
-The car rides a prismatic joint along W's x axis; the arm's joints are PD-controlled
+The car rides planar joints (x, y along W, its heading about z); the arm's joints are PD-controlled
 actuators (stiffness and damping from robot.toml, torque clamped at the servo's stall
 torque) following the ServoBank's setpoints; the scenario's calibration errors (joint
 offsets, camera mount offset) are applied here and nowhere in the models that planning
