@@ -181,7 +181,8 @@ def test_camera_sees_the_rings_where_the_pinhole_model_puts_them(params, kin):
         TargetPlacement(x=0.015, lateral=0.27, height=0.13, yaw=0.15),
         TargetPlacement(x=-0.01, lateral=0.22, height=0.19, yaw=-0.12),
     ):
-        scenario = Scenario(target=target)
+        # the D435i as it is; the arm as its model says (this checks the camera's chain)
+        scenario = Scenario(target=target, flaws=replace(Flaws.ideal(), camera_ideal=False))
         station = build_sim_station(params, scenario)
         sim, ctx = make_simulator(station)
         frame = SimCameraSource(station, sim, ctx).read()
