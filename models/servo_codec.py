@@ -74,7 +74,3 @@ class ServoCodec:
         """What the counts mean, as JSON data: the PCA9685's tick (s) and each calibration.
         Two codecs with equal descriptions turn the same counts into the same angles."""
         return {"tick_s": self.pca.tick_s, "calibrations": [asdict(c) for c in self.calibrations]}
-
-    def pulse_us(self, counts: np.ndarray) -> np.ndarray:
-        """Pulse widths (us) of counts: for display at the servo boundary only."""
-        return np.asarray(counts, dtype=float) * self.pca.tick_s * 1e6

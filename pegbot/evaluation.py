@@ -48,9 +48,7 @@ class EvalSpec:
 
 def draw_flaws(rng: np.random.Generator, base: Flaws) -> Flaws:
     """The robot's flaws drawn uniformly over their documented ranges (README); an ideal
-    part of `base` stays ideal."""
-    if base == Flaws.ideal():
-        return base
+    part of `base` (no play, a nominal oscillator, no slip or drift) stays ideal."""
     return Flaws(
         camera_ideal=base.camera_ideal,
         servo_backlash_rad=float(rng.uniform(*BACKLASH_RAD)) if base.servo_backlash_rad > 0 else 0.0,

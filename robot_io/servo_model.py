@@ -47,8 +47,9 @@ class ServoBank(LeafSystem):
         self.half_play = 0.5 * float(backlash_rad)
         self.oscillator_scale = float(oscillator_scale)
         self._arm_q = self.DeclareVectorInputPort("arm_q", 4)
-        arm = build_arm_plant(params)
-        self._arm_plant, self._arm_context = arm.plant, arm.plant.CreateDefaultContext()
+        if self.half_play > 0:  # the arm's own model, for the load that presses each horn
+            arm = build_arm_plant(params)
+            self._arm_plant, self._arm_context = arm.plant, arm.plant.CreateDefaultContext()
         self.speed = params.servo.no_load_speed()
         self.dead_band_rad = np.array(
             [params.servo.dead_band_us / abs(c.us_per_rad) for c in params.calibrations]
@@ -56,8 +57,11 @@ class ServoBank(LeafSystem):
         q0 = np.asarray(q0, dtype=float)
         echo0, true0 = self.quantise(q0), self.true_angles(q0)
         self._cmd = self.DeclareVectorInputPort("servo_command", BasicVector(q0))
-        # state: [echo (4) | goal (4) | setpoint (4) | horn rate (4) | horn (4)]
-        self._state = self.DeclareDiscreteState(np.concatenate([echo0, true0, true0, np.zeros(4), true0]))
+        tau0 = self.holding_torque(true0 + self.offsets) if self.half_play > 0 else np.zeros(4)
+        # state: [echo (4) | goal (4) | setpoint (4) | horn rate (4) | horn (4) | holding torque (4)]
+        self._state = self.DeclareDiscreteState(
+            np.concatenate([echo0, true0, true0, np.zeros(4), true0, tau0])
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / params.pca9685.frame_hz, 0.0, self._frame)
         self.DeclarePeriodicDiscreteUpdateEvent(SERVO_UPDATE_S, 0.0, self._move)
         self.DeclareVectorOutputPort("desired_state", 8, self._desired, {self.xd_ticket()})
@@ -79,6 +83,8 @@ class ServoBank(LeafSystem):
 
     def _frame(self, context, state):
         x = state.get_mutable_vector().get_mutable_value()
+        if self.half_play > 0:  # the load changes slowly: read it once a frame, not every step
+            x[20:24] = self.holding_torque(self._arm_q.Eval(context))
         cmd = self._cmd.Eval(context)
         if not np.all(np.isfinite(cmd)):
             return  # a garbled command is ignored: the servos hold
@@ -94,7 +100,7 @@ class ServoBank(LeafSystem):
         x[8:12] = sp + step
         horn = x[8:12].copy()
         if self.half_play > 0:
-            tau = self.holding_torque(self._arm_q.Eval(context))
+            tau = x[20:24]
             hold = self.params.servo.backlash_hold_nm
             # a servo pushing its joint forward holds it at the back of the play, and vice versa
             pressed = np.where(tau > hold, horn - self.half_play, horn + self.half_play)

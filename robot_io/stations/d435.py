@@ -127,7 +127,7 @@ class DepthAligner:
                 todo = todo[seen[todo]]
             if todo.size == 0:
                 break
-        return out.reshape(self.shape).astype(np.float64)
+        return out.reshape(self.shape)
 
 
 class AutoExposure:
