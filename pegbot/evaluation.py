@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 import os
 import re
+import resource
 import time
 import traceback
 from collections import Counter
@@ -120,6 +121,7 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
             "servo_time_s": None,
             "sim_time_s": None,
             "wall_time_s": None,
+            "peak_rss_mb": peak_rss_mb(),
         }
     servo = [p for p in r.phases if p["name"] == "servo" and p["t_end"] is not None]
     return {
@@ -133,7 +135,14 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
         "servo_time_s": servo[0]["t_end"] - servo[0]["t_start"] if servo else None,
         "sim_time_s": r.sim_time_s,
         "wall_time_s": r.wall_time_s,
+        "peak_rss_mb": peak_rss_mb(),
     }
+
+
+def peak_rss_mb() -> float:
+    """The largest resident memory (MiB) this process has held so far (Linux: ru_maxrss
+    is in KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -229,6 +238,8 @@ def summarize(spec: EvalSpec, results: list[dict], wall_time_s: float) -> dict:
         },
         "servo_time_s": _servo_times(results),
         "wall_time_s": wall_time_s,
+        # the largest resident memory any worker reached (MiB), at the end of its episodes
+        "peak_rss_mb": max((r.get("peak_rss_mb") or 0.0 for r in results), default=None),
         "approach": spec.approach,
         "seed": spec.seed,
         "joint_offset_max_rad": spec.joint_offset_max_rad,

@@ -127,16 +127,15 @@ def _axis_offset_from_depth(
     Q = points_C @ B.T
     c = c0.copy()
     keep = np.ones(len(Q), bool)
-    for k in range(FIT_ITERATIONS):
+    for _ in range(FIT_ITERATIONS):
         d = Q - c
         rho = np.linalg.norm(d, axis=1)
         res = rho - peg_radius_m
-        if k == 0:  # the model's circle may be a mount offset away: trim about the median
-            med = float(np.median(res))
-            mad = float(np.median(np.abs(res - med)))
-            keep = np.abs(res - med) < max(TRIM_M, 3 * 1.4826 * mad)
-        else:
-            keep = np.abs(res) < max(TRIM_M, 3 * float(np.std(res[keep])) if keep.sum() > 3 else TRIM_M)
+        # the circle may still be a mount offset (or a step's overshoot) away: trim about
+        # the median, never about zero, so that a step too far does not lose every point
+        med = float(np.median(res))
+        mad = float(np.median(np.abs(res - med)))
+        keep = np.abs(res - med) < max(TRIM_M, 3 * 1.4826 * mad)
         J = -d[keep] / np.maximum(rho[keep], 1e-9)[:, None]  # d res / d c
         c = c - np.linalg.lstsq(J, res[keep], rcond=None)[0]
     # the measured peg is the model's shifted by -offset: c = c0 - B offset

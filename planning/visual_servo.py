@@ -17,6 +17,8 @@ speed limits. Units: m, rad, s.
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -179,6 +181,7 @@ def learned_insertion_line(
     min_span_m: float = 0.01,
     max_rms_m: float = 0.001,
     max_turn_rad: float = 0.1,
+    hold_yaw: bool = True,
 ) -> InsertionLine | None:
     """The hole's axis in the model's B frame, learned while the servo closed in, and the
     line from the tool now to `depth_m` inside the hole along it.
@@ -190,7 +193,12 @@ def learned_insertion_line(
     to follow, so a joint offset that bends the model's straight line (a wrist offset turns
     the tool's axis away from its motion) is followed rather than suffered. None when the
     samples are too few, too close together or too scattered, or the line turns more than
-    `max_turn_rad` from the tool's axis: then insert along the tool's axis."""
+    `max_turn_rad` from the tool's axis: then insert along the tool's axis.
+
+    With `hold_yaw`, only the fit's part in the vertical plane of the tool's axis (the
+    pitch joints' plane) is followed: sideways the line stays on the tool's axis, so the yaw
+    servo, whose one PCA9685 count moves the tip some 2 mm, holds the count the servo
+    settled on instead of stepping (and the fit's sideways scatter is not extrapolated)."""
     if len(samples) < min_samples:
         return None
     T_E = np.array([*kin.p_ET, 0.0])
@@ -210,6 +218,10 @@ def learned_insertion_line(
     rms = float(np.sqrt(np.mean(np.sum((A_B - D @ coef) ** 2, axis=1))))
     end_B = coef[0] - depth_m * coef[1]  # standoff -depth: that far inside
     start_B = kin.tool_point(np.asarray(q_now, dtype=float))
+    if hold_yaw:  # onto the vertical plane through the yaw axis and the tool point
+        yaw = math.atan2(start_B[1], start_B[0])
+        h = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
+        end_B = end_B - ((end_B - start_B) @ h) * h
     line = end_B - start_B
     length = float(np.linalg.norm(line))
     direction = line / length

@@ -46,7 +46,7 @@ def cmd_eval(args) -> int:
         print(
             f"{data['successes']}/{data['episodes']} succeeded ({data['success_rate'] * 100:.1f}%, "
             f"95% CI {lo * 100:.1f}-{hi * 100:.1f}%) with approach {spec.approach} "
-            f"in {data['wall_time_s']:.0f} s"
+            f"in {data['wall_time_s']:.0f} s; workers' peak memory {data['peak_rss_mb']:.0f} MiB"
         )
         st = data["servo_time_s"]
         if st is not None:

@@ -110,6 +110,7 @@ def test_eval_on_a_local_ray_cluster(tmp_path):
     summary = evaluate(EvalSpec(2, 3, Scenario()), workers=2, ray_address=None, progress=False)
     assert summary["episodes"] == 2
     assert set(summary) >= {"successes", "success_rate", "ci95", "failures", "errors_m", "wall_time_s"}
+    assert summary["peak_rss_mb"] > 100.0  # a worker holds Drake, VTK and a station at least
 
 
 def test_failures_are_counted_by_kind():

@@ -71,3 +71,32 @@ def test_depth_points_a_whole_mount_offset_away_are_still_fitted(params, rng):
     top, _ = predicted_peg_top(X_true, params.camera.intrinsics, r)
     est = camera_offset_from_peg(PegView(top, pts_C), X_EC, params.camera.intrinsics, r, (0.0, 0.0), L)
     np.testing.assert_allclose(est, offset, atol=ACROSS_TOL_M)
+
+
+def test_a_narrow_arc_of_depth_points_is_fitted_without_losing_them(params, rng):
+    """What the D435i leaves of the peg once its depth edges and Min-Z are cut away: a strip
+    of the side that faces the camera, seen through a mount some 4 mm off. The first
+    Gauss-Newton step on such a strip overshoots; the fit must not lose its points there."""
+    from pegbot.perception.peg import PegView, predicted_peg_top
+
+    X_EC, r, L = params.camera.X_EC, params.tool.peg_radius_m, params.tool.peg_length_m
+    offset = np.array([-0.0026, -0.0028, -0.0014])
+    X_true = X_EC.copy()
+    X_true[:3, 3] += X_EC[:3, :3] @ offset
+    X_CE = np.linalg.inv(X_true)
+    s, t = rng.uniform(-L + 0.005, -0.002, 3000), rng.uniform(0.0, 2 * np.pi, 3000)
+    pts_E = np.stack([s, r * np.cos(t), r * np.sin(t)], 1)
+    normals_E = np.stack([np.zeros_like(t), np.cos(t), np.sin(t)], 1)
+    pts_C = pts_E @ X_CE[:3, :3].T + X_CE[:3, 3]
+    normals_C = normals_E @ X_CE[:3, :3].T
+    a_C = X_EC[:3, :3].T @ [1.0, 0.0, 0.0]
+    toward = -(pts_C - np.outer(pts_C @ a_C, a_C))  # toward the camera, across the axis
+    toward /= np.linalg.norm(toward, axis=1, keepdims=True)
+    facing = np.einsum("ij,ij->i", normals_C, toward) > np.cos(np.radians(35))  # inside the edges
+    pts_C = pts_C[facing] + rng.normal(0.0, 1e-4, (int(facing.sum()), 3))
+    top, _ = predicted_peg_top(X_true, params.camera.intrinsics, r)
+    assert len(pts_C) > 300
+    est = camera_offset_from_peg(PegView(top, pts_C), X_EC, params.camera.intrinsics, r, (0.0, 0.0), L)
+    err = est - offset
+    assert np.linalg.norm(err - (err @ a_C) * a_C) < ACROSS_TOL_M, (est, offset)
+    assert abs(err @ a_C) < ALONG_TOL_M, (est, offset)

@@ -123,3 +123,30 @@ def test_too_few_or_scattered_samples_fall_back_to_the_tool_axis(kin, params):
     sample = AxisSample(q, X[:3, :3].T @ np.array([0.0, -0.25, 0.05]), np.array([1.0, 0.0, 0.0]))
     assert learned_insertion_line(kin, [sample] * 3, q, DEPTH_M) is None  # too few
     assert learned_insertion_line(kin, [sample] * 20, q, DEPTH_M) is None  # no span of standoffs
+
+
+def test_learned_line_holds_the_yaw_and_follows_the_pitch_plane(params, kin, rng):
+    """Sideways scatter in what the camera saw (1 mm across, in the horizontal) is not
+    extrapolated into the hole: the line stays in the vertical plane through the yaw axis
+    and the tool, while its part in that plane is the fit's, as without `hold_yaw`."""
+    delta = np.array([0.0, 0.02, -0.02, 0.035])
+    yaw, r, z = -1.5, 0.25, 0.08
+    d = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+    side = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
+    p_B = np.array([r * np.cos(yaw), r * np.sin(yaw), z])
+    samples, q = [], params.home_q
+    for s in np.linspace(0.04, 0.004, 30):
+        q = kin.ik(p_B - s * d, 0.0, q + delta).q - delta
+        X = kin.fk(q + delta)
+        seen = p_B + rng.uniform(-0.001, 0.001) * side  # the mouth, seen sideways off
+        samples.append(AxisSample(q, X[:3, :3].T @ (seen - X[:3, 3]), X[:3, :3].T @ d))
+    held = learned_insertion_line(kin, samples, q, DEPTH_M, max_rms_m=0.002)
+    free = learned_insertion_line(kin, samples, q, DEPTH_M, max_rms_m=0.002, hold_yaw=False)
+    assert held is not None and free is not None
+    start = kin.tool_point(q)
+    h = np.array([-start[1], start[0], 0.0]) / np.hypot(start[0], start[1])
+    assert abs(held.direction_B @ h) < 1e-12 and abs((held.end_B - start) @ h) < 1e-12
+    # in the pitch plane both lines end at the same point
+    np.testing.assert_allclose(
+        held.end_B - (held.end_B @ h) * h, free.end_B - (free.end_B @ h) * h, atol=1e-12
+    )
