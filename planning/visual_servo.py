@@ -18,7 +18,6 @@ speed limits. Units: m, rad, s.
 from __future__ import annotations
 
 import math
-
 from dataclasses import dataclass
 
 import numpy as np
