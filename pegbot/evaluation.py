@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import math
 import os
+import queue
 import re
 import resource
+import threading
 import time
 import traceback
 from collections import Counter
@@ -109,20 +111,7 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
     try:
         r = run_sim_mission(_CACHE["params"], scenario, planner=_CACHE["planner"], config=config)
     except Exception as e:  # a bug in one episode is that episode's failure, not the sweep's
-        return {
-            "episode": i,
-            "success": False,
-            "reason": f"error: {type(e).__name__}: {e}",
-            "traceback": traceback.format_exc(),
-            "hole_estimate_error_m": None,
-            "insertion_error_m": None,
-            "joint_offset_max_abs_rad": float(np.max(np.abs(scenario.joint_offsets))),
-            "camera_offset_max_abs_m": float(np.max(np.abs(scenario.camera_offset))),
-            "servo_time_s": None,
-            "sim_time_s": None,
-            "wall_time_s": None,
-            "peak_rss_mb": peak_rss_mb(),
-        }
+        return _error_record(spec, i, f"{type(e).__name__}: {e}", traceback.format_exc())
     servo = [p for p in r.phases if p["name"] == "servo" and p["t_end"] is not None]
     return {
         "episode": i,
@@ -136,6 +125,27 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
         "sim_time_s": r.sim_time_s,
         "wall_time_s": r.wall_time_s,
         "peak_rss_mb": peak_rss_mb(),
+        "pid": os.getpid(),
+    }
+
+
+def _error_record(spec: EvalSpec, i: int, error: str, tb: str) -> dict:
+    """Episode i's record when it raised instead of ending (its scenario redrawn)."""
+    scenario = draw_scenario(spec, i)
+    return {
+        "episode": i,
+        "success": False,
+        "reason": f"error: {error}",
+        "traceback": tb,
+        "hole_estimate_error_m": None,
+        "insertion_error_m": None,
+        "joint_offset_max_abs_rad": float(np.max(np.abs(scenario.joint_offsets))),
+        "camera_offset_max_abs_m": float(np.max(np.abs(scenario.camera_offset))),
+        "servo_time_s": None,
+        "sim_time_s": None,
+        "wall_time_s": None,
+        "peak_rss_mb": peak_rss_mb(),
+        "pid": os.getpid(),
     }
 
 
@@ -162,14 +172,55 @@ def _progress(total: int, enabled: bool):
     return tqdm(total=total, desc="episodes", unit="ep", disable=not enabled)
 
 
-def run_pool(spec: EvalSpec, workers: int, progress: bool = True) -> list[dict]:
-    results = []
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-        futures = [pool.submit(run_episode, spec, i) for i in range(spec.episodes)]
-        with _progress(len(futures), progress) as bar:
-            for f in as_completed(futures):
-                results.append(f.result())
-                bar.update(1)
+# pydrake 1.51 never frees a diagram that holds a Python LeafSystem (RobotLocomotion/drake
+# #23161, fixed after 1.51): every episode's station (plant, scene graph, renderer) stays in
+# its process, some 50-70 MB each. So no process runs more than this many episodes.
+EPISODES_PER_PROCESS = 8
+
+
+def _batches(episodes: int, workers: int, per_process: int) -> list[list[int]]:
+    """Episode indices in consecutive batches of at most `per_process`, and small enough
+    that every one of the `workers` gets one."""
+    size = max(1, min(per_process, math.ceil(episodes / max(workers, 1))))
+    return [list(range(i, min(i + size, episodes))) for i in range(0, episodes, size)]
+
+
+def run_pool(
+    spec: EvalSpec, workers: int, progress: bool = True, per_process: int = EPISODES_PER_PROCESS
+) -> list[dict]:
+    """Every episode on `workers` processes at a time. Each batch of at most `per_process`
+    episodes runs in a fresh process that ends with the batch (no worker recycling inside
+    a pool, which deadlocked Python 3.11's executor once): a worker's memory is bounded by
+    its batch. A process that dies fails its batch's remaining episodes, not the sweep."""
+    pending: queue.SimpleQueue = queue.SimpleQueue()
+    for batch in _batches(spec.episodes, workers, per_process):
+        pending.put(batch)
+    results: list[dict] = []
+    lock = threading.Lock()
+
+    def slot(bar) -> None:
+        while True:
+            try:
+                batch = pending.get_nowait()
+            except queue.Empty:
+                return
+            with ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn")) as pool:
+                futures = {pool.submit(run_episode, spec, i): i for i in batch}
+                for f in as_completed(futures):
+                    try:
+                        r = f.result()
+                    except Exception as e:  # the process died (BrokenProcessPool) or could not start
+                        r = _error_record(spec, futures[f], f"worker process failed: {e}", "")
+                    with lock:
+                        results.append(r)
+                        bar.update(1)
+
+    with _progress(spec.episodes, progress) as bar:
+        threads = [threading.Thread(target=slot, args=(bar,)) for _ in range(max(1, workers))]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
     return sorted(results, key=lambda r: r["episode"])
 
 
@@ -185,7 +236,7 @@ def run_ray(spec: EvalSpec, address: str | None, workers: int, progress: bool = 
     else:
         ray.init(num_cpus=workers, **kwargs)
     try:
-        task = ray.remote(run_episode)
+        task = ray.remote(max_calls=EPISODES_PER_PROCESS)(run_episode)  # fresh workers, as run_pool
         pending = [task.remote(spec, i) for i in range(spec.episodes)]
         results = []
         with _progress(len(pending), progress) as bar:
@@ -254,11 +305,7 @@ def evaluate(
     """Run every episode; `ray_address` False: process pool; None or '': local Ray cluster."""
     t0 = time.perf_counter()
     if ray_address is False:
-        results = (
-            run_pool(spec, workers, progress)
-            if workers > 1
-            else [run_episode(spec, i) for i in range(spec.episodes)]
-        )
+        results = run_pool(spec, workers, progress)
     else:
         results = run_ray(spec, ray_address or None, workers, progress)
     return summarize(spec, results, time.perf_counter() - t0)

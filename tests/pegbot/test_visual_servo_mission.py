@@ -1,5 +1,7 @@
 """The visual-servo approach in the simulated mission."""
 
+from collections import Counter
+
 import numpy as np
 import pytest
 from pegbot.models.scenario import Scenario, TargetPlacement
@@ -110,7 +112,6 @@ def test_eval_on_a_local_ray_cluster(tmp_path):
     summary = evaluate(EvalSpec(2, 3, Scenario()), workers=2, ray_address=None, progress=False)
     assert summary["episodes"] == 2
     assert set(summary) >= {"successes", "success_rate", "ci95", "failures", "errors_m", "wall_time_s"}
-    assert summary["peak_rss_mb"] > 100.0  # a worker holds Drake, VTK and a station at least
 
 
 def test_failures_are_counted_by_kind():
@@ -130,6 +131,28 @@ def test_eval_on_the_process_pool():
     summary = evaluate(EvalSpec(2, 3, Scenario()), workers=2, progress=False)
     assert summary["episodes"] == 2 and [e["episode"] for e in summary["episodes_detail"]] == [0, 1]
     assert summary["servo_time_s"] is None or summary["servo_time_s"]["max"] > 0
+    assert summary["peak_rss_mb"] > 100.0  # a worker holds Drake, VTK and a station at least
+
+
+@pytest.mark.slow
+def test_no_worker_process_runs_more_than_its_batch():
+    """pydrake 1.51 keeps every station a process built: a process ends after its batch."""
+    from pegbot.evaluation import run_pool
+
+    results = run_pool(EvalSpec(3, 5, Scenario()), workers=1, progress=False, per_process=2)
+    assert [r["episode"] for r in results] == [0, 1, 2]
+    by_pid = Counter(r["pid"] for r in results)
+    assert sorted(by_pid.values()) == [1, 2], by_pid
+
+
+def test_batches_cover_every_episode_once_and_feed_every_worker():
+    from pegbot.evaluation import _batches
+
+    for episodes, workers, per in ((200, 2, 8), (2, 2, 8), (7, 3, 2), (1, 4, 8)):
+        batches = _batches(episodes, workers, per)
+        assert sorted(i for b in batches for i in b) == list(range(episodes))
+        assert max(len(b) for b in batches) <= per
+        assert len(batches) >= min(workers, episodes)
 
 
 def test_an_episode_that_raises_is_a_failure_not_the_end_of_the_sweep(monkeypatch):
