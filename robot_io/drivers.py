@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from pegbot.models import RobotParams
 from pegbot.models.servo_codec import ServoCodec
-from pegbot.robot_io.exceptions import FirmwareMismatchError
+from pegbot.robot_io.exceptions import DeviceTimeoutError, FirmwareMismatchError
 from pegbot.robot_io.protocol import FIRMWARE_NAME, PROTOCOL_VERSION, parse_status
 from pegbot.robot_io.serial_link import SerialLink
 
@@ -46,8 +46,18 @@ class Uno:
         }
 
     def handshake(self) -> dict:
-        """HELLO, and refuse a board that does not speak this host's protocol."""
-        hello = self.hello()
+        """HELLO at each of the link's rates in turn, fastest first (a board built for
+        another rate reads garbage and stays silent), and refuse a board that does not
+        speak this host's protocol. The link stays at the rate that answered."""
+        for i, baud in enumerate(self.link.bauds):
+            if self.link.baud != baud:
+                self.link.set_baud(baud)
+            try:
+                hello = self.hello()
+                break
+            except DeviceTimeoutError:
+                if i == len(self.link.bauds) - 1:
+                    raise
         if not hello["compatible"]:
             raise FirmwareMismatchError(
                 self.link.port, hello["firmware"], hello["protocol"], PROTOCOL_VERSION

@@ -17,6 +17,7 @@ from pegbot.robot_io.exceptions import EmulatorError
 FIRMWARE_DIR = Path(__file__).resolve().parent / "firmware"
 NEEDS = "gcc-avr avr-libc arduino-core-avr libsimavr-dev libelf-dev pkg-config"
 CACHE_ENV = "PEGBOT_CACHE_DIR"
+FIRMWARE_BAUD = 1_000_000  # the firmware Makefile's default rate (baud)
 
 
 @dataclass(frozen=True)
@@ -53,16 +54,18 @@ def sources_digest() -> str:
     return h.hexdigest()
 
 
-def current_build() -> Build:
-    """The build of the sources as they are now (it may not exist yet)."""
-    return Build(cache_dir() / f"firmware-{sources_digest()[:16]}")
+def current_build(baud: int = FIRMWARE_BAUD) -> Build:
+    """The build of the sources as they are now, its serial at `baud` (it may not exist yet)."""
+    suffix = "" if baud == FIRMWARE_BAUD else f"-{baud}"
+    return Build(cache_dir() / f"firmware-{sources_digest()[:16]}{suffix}")
 
 
-def build() -> Build:
-    """`make` the firmware and the harness into the user cache (incremental); returns the build."""
+def build(baud: int = FIRMWARE_BAUD) -> Build:
+    """`make` the firmware (its serial at `baud`) and the harness into the user cache
+    (incremental); returns the build."""
     if shutil.which("avr-gcc") is None:
         raise EmulatorError(f"avr-gcc not found: apt-get install {NEEDS}")
-    out = current_build()
+    out = current_build(baud)
     steps = (
         (FIRMWARE_DIR, out.elf.parent, "firmware"),
         (FIRMWARE_DIR / "emulator", out.harness.parent, "simavr harness"),
@@ -72,7 +75,8 @@ def build() -> Build:
             dest.mkdir(parents=True, exist_ok=True)
         except OSError as e:
             raise EmulatorError(f"cannot create {dest} for the {what} build: {e}; set {CACHE_ENV}") from None
-        r = subprocess.run(["make", "-C", str(src), f"BUILD={dest}"], capture_output=True, text=True)
+        cmd = ["make", "-C", str(src), f"BUILD={dest}", f"BAUD={int(baud)}"]
+        r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:
             tail = (r.stderr or r.stdout).strip().splitlines()[-3:]
             raise EmulatorError(f"building the {what} failed: {' | '.join(tail)}; needs {NEEDS}")
@@ -80,12 +84,19 @@ def build() -> Build:
 
 
 class Emulator:
-    """The firmware running under simavr: `pty` is the serial port, `log_path` the event log."""
+    """The firmware running under simavr: `pty` is the serial port, `log_path` the event log,
+    `baud` the rate the firmware was built for (a host at another rate reads garbage)."""
 
     def __init__(
-        self, *, realtime: bool = True, log_path: Path | str | None = None, build_first: bool = True
+        self,
+        *,
+        realtime: bool = True,
+        log_path: Path | str | None = None,
+        build_first: bool = True,
+        baud: int = FIRMWARE_BAUD,
     ):
-        fw = build() if build_first else current_build()
+        fw = build(baud) if build_first else current_build(baud)
+        self.baud = baud
         self._tmp = None
         if log_path is None:
             self._tmp = tempfile.TemporaryDirectory(prefix="pegbot-emu-")

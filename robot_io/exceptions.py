@@ -19,11 +19,13 @@ class PortNotFoundError(RobotIOError):
 class DeviceTimeoutError(RobotIOError):
     """No valid reply to a command after every retry."""
 
-    def __init__(self, port: str, command: str, attempts: int, timeout_s: float):
+    def __init__(self, port: str, command: str, attempts: int, timeout_s: float, baud: int | None = None):
         self.port, self.command, self.attempts, self.timeout_s = port, command, attempts, timeout_s
+        self.baud = baud
+        at = f" at {baud} baud" if baud else ""
         super().__init__(
-            f"no reply from {port} to {command!r} after {attempts} attempts of {timeout_s:.3f} s; "
-            "is the board powered, flashed with pegbot-fw and at 115200 baud?"
+            f"no reply from {port} to {command!r} after {attempts} attempts of {timeout_s:.3f} s{at}; "
+            "is the board powered and flashed with pegbot-fw (1,000,000 baud, or 115,200)?"
         )
 
 

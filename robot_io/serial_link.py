@@ -17,7 +17,9 @@ from pegbot.robot_io.exceptions import (
 )
 from pegbot.robot_io.protocol import ProtocolError, Reply, encode, parse_reply
 
-BAUD = 115200
+# The rates the host tries, fastest first (baud): pegbot-fw's default, then the rate of
+# boards flashed before it (and of USB bridges that cannot do 1,000,000).
+BAUDS = (1_000_000, 115_200)
 
 
 def available_ports() -> list[str]:
@@ -51,9 +53,13 @@ class SerialLink:
         timeout_s: float = 0.1,
         retries: int = 3,
         log_path: Path | str | None = None,
-        baud: int = BAUD,
+        bauds: tuple[int, ...] = BAUDS,
     ):
-        self.port, self.timeout_s, self.retries, self.baud = port, timeout_s, retries, baud
+        if not bauds or any(int(b) <= 0 for b in bauds):
+            raise ValueError(f"bauds must be positive rates (baud), got {bauds!r}")
+        self.port, self.timeout_s, self.retries = port, timeout_s, retries
+        self.bauds = tuple(int(b) for b in bauds)
+        self.baud = self.bauds[0]
         self.log = LineLog(log_path)
         self.seq = 0
         self.bytes_sent = 0
@@ -67,6 +73,15 @@ class SerialLink:
             )
         except (serial.SerialException, OSError) as e:
             raise PortNotFoundError(self.port, available_ports(), f"cannot be opened ({e})") from None
+
+    def set_baud(self, baud: int) -> None:
+        """Talk at another rate (baud) from now on, on the open port."""
+        try:
+            self.ser.baudrate = int(baud)
+        except (serial.SerialException, OSError, ValueError) as e:
+            raise DeviceLostError(self.port, f"cannot set {baud} baud: {e}") from None
+        self.baud = int(baud)
+        self.ser.reset_input_buffer()
 
     def reconnect(self, attempts: int = 3, wait_s: float = 0.5) -> None:
         """Close and open the port again (after an unplug, say)."""
@@ -135,7 +150,9 @@ class SerialLink:
             if not reply.ok:
                 raise DeviceRejectedError(line.decode().strip(), reply.payload)
             return reply.payload
-        raise DeviceTimeoutError(self.port, (last or b"").decode().strip(), self.retries, self.timeout_s)
+        raise DeviceTimeoutError(
+            self.port, (last or b"").decode().strip(), self.retries, self.timeout_s, self.baud
+        )
 
     def send_raw(self, data: bytes) -> None:
         """Write bytes as they are (tests and fuzzing)."""

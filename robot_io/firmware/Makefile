@@ -1,6 +1,7 @@
 # Build the pegbot firmware for the Arduino Uno (ATmega328P, 16 MHz) with Debian's gcc-avr,
 # avr-libc and arduino-core-avr; no Arduino IDE needed.
-#   make                 build build/pegbot_fw.elf and .hex
+#   make                 build build/pegbot_fw.elf and .hex (serial at 1,000,000 baud)
+#   make BAUD=115200     the same at another rate (the host tries 1,000,000, then 115,200)
 #   make flash PORT=/dev/ttyACM0   upload with avrdude (the Uno's bootloader, 115200 baud)
 #   make emulator        build the simavr harness (needs libsimavr-dev, libelf-dev)
 ARDUINO ?= /usr/share/arduino/hardware/arduino/avr
@@ -8,9 +9,10 @@ CORE := $(ARDUINO)/cores/arduino
 VARIANT := $(ARDUINO)/variants/standard
 WIRE := $(ARDUINO)/libraries/Wire/src
 BUILD ?= build
+BAUD ?= 1000000
 MCU := atmega328p
 FLAGS := -mmcu=$(MCU) -DF_CPU=16000000L -DARDUINO=10819 -DARDUINO_AVR_UNO -DARDUINO_ARCH_AVR \
-         -Os -flto -ffunction-sections -fdata-sections -I$(CORE) -I$(VARIANT) -I$(WIRE) -I$(WIRE)/utility
+         -DBAUD=$(BAUD)UL -Os -flto -ffunction-sections -fdata-sections -I$(CORE) -I$(VARIANT) -I$(WIRE) -I$(WIRE)/utility
 CFLAGS := $(FLAGS) -std=gnu11
 CXXFLAGS := $(FLAGS) -std=gnu++11 -fno-exceptions -fno-threadsafe-statics -DDECIMAL_DIG=__DECIMAL_DIG__
 CC := avr-gcc

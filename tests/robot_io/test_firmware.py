@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from pegbot.robot_io.drivers import Uno
 from pegbot.robot_io.emulator import Emulator, wait_for
-from pegbot.robot_io.exceptions import DeviceRejectedError
+from pegbot.robot_io.exceptions import DeviceRejectedError, DeviceTimeoutError
 from pegbot.robot_io.protocol import PROTOCOL_VERSION
 from pegbot.robot_io.serial_link import SerialLink
 
@@ -55,6 +55,33 @@ def test_handshake_and_status(uno):
     assert hello == {"firmware": "pegbot-fw", "protocol": PROTOCOL_VERSION, "compatible": True}
     status = uno.status()
     assert set(status) == {"watchdog_tripped", "last_error", "bad_lines", "good_lines"}
+
+
+def test_the_link_runs_at_the_firmware_default_rate(uno, emu):
+    uno.handshake()
+    assert emu.baud == 1_000_000 and uno.link.baud == 1_000_000
+
+
+def test_a_board_built_for_115200_is_found_by_falling_back(params):
+    """pegbot-fw built at 115,200 baud (a board flashed before, or a slow USB bridge): the
+    host's first HELLO at 1,000,000 reads garbage, the second rate answers."""
+    _toolchain()
+    with Emulator(baud=115_200) as slow:
+        link = SerialLink(slow.pty, timeout_s=0.2)
+        try:
+            hello = Uno(link, params).handshake()
+            assert hello["compatible"] and link.baud == 115_200
+        finally:
+            link.close()
+
+
+def test_a_host_at_the_wrong_rate_gets_no_reply_that_says_so(emu, params):
+    link = SerialLink(emu.pty, timeout_s=0.1, bauds=(115_200,))
+    try:
+        with pytest.raises(DeviceTimeoutError, match="at 115200 baud"):
+            Uno(link, params).handshake()
+    finally:
+        link.close()
 
 
 def test_pulse_widths_reach_the_pca9685(uno, emu, params, rng):

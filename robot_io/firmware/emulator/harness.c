@@ -13,6 +13,10 @@
  *   <t_us> SERVO <channel> <counts>    a channel's OFF count, once its 4 bytes are written
  *   <t_us> MOTOR <dutyA> <in1> <in2> <dutyB> <in3> <in4>   on every change
  * t_us is emulated time (microseconds). By default the emulation is paced to real time.
+ *
+ * The UART's rate is the firmware's (UBRR0, U2X0); the host's is the pty's (what pyserial
+ * set). When they differ by more than 3%, as on a real wire, every byte arrives garbled
+ * (high bit set, never a newline) in both directions.
  */
 #define _GNU_SOURCE
 #include <errno.h>
@@ -40,6 +44,10 @@
 #define IO_OCR0B 0x48
 #define IO_PORTB 0x25
 #define IO_PORTD 0x2B
+#define IO_UCSR0A 0xC0
+#define IO_UBRR0L 0xC4
+#define IO_UBRR0H 0xC5
+#define U2X0_BIT 0x02
 #define SAMPLE_US 100
 #define INBUF 8192
 
@@ -58,6 +66,36 @@ static avr_irq_t *twi_irq;
 static int motor_last[6] = {-1, -1, -1, -1, -1, -1};
 
 static unsigned long long now_us(void) { return avr->cycle / (avr->frequency / 1000000); }
+
+/* ---------------------------------------------------------------- the two ends' rates */
+static int rates_match = 1;
+
+static long host_baud(void) {
+  struct termios t;
+  if (tcgetattr(pty_master, &t) != 0) return 0;
+  static const struct { speed_t code; long baud; } table[] = {
+      {B9600, 9600}, {B19200, 19200}, {B38400, 38400}, {B57600, 57600}, {B115200, 115200},
+      {B230400, 230400}, {B460800, 460800}, {B500000, 500000}, {B576000, 576000},
+      {B921600, 921600}, {B1000000, 1000000}, {B1152000, 1152000}, {B1500000, 1500000},
+      {B2000000, 2000000}};
+  speed_t s = cfgetospeed(&t);
+  for (size_t i = 0; i < sizeof table / sizeof table[0]; i++)
+    if (table[i].code == s) return table[i].baud;
+  return 0;
+}
+
+static long firmware_baud(void) {
+  unsigned ubrr = avr->data[IO_UBRR0L] | ((avr->data[IO_UBRR0H] & 0x0F) << 8);
+  unsigned div = (avr->data[IO_UCSR0A] & U2X0_BIT) ? 8 : 16;
+  return (long)(avr->frequency / (div * (ubrr + 1)));
+}
+
+static void check_rates(void) {
+  long h = host_baud(), f = firmware_baud();
+  rates_match = h > 0 && labs(h - f) * 100 <= 3 * h;
+}
+
+static unsigned char on_the_wire(unsigned char c) { return rates_match ? c : (unsigned char)(0x80 | (c >> 1)); }
 
 static void logf_event(const char *fmt, ...) {
   if (!event_log) return;
@@ -80,7 +118,8 @@ static void on_signal(int sig) { (void)sig; running = 0; }
 /* ---------------------------------------------------------------- UART <-> pty */
 static void uart_out_hook(struct avr_irq_t *irq, uint32_t value, void *param) {
   (void)irq; (void)param;
-  unsigned char c = (unsigned char)value;
+  check_rates();
+  unsigned char c = on_the_wire((unsigned char)value);
   if (pty_master >= 0 && write(pty_master, &c, 1) < 0 && errno != EAGAIN) { /* host gone: drop */ }
 }
 static void uart_xon_hook(struct avr_irq_t *irq, uint32_t value, void *param) { (void)irq; (void)value; (void)param; uart_xon = 1; }
@@ -92,7 +131,8 @@ static void pump_input(void) {
     ssize_t n = read(pty_master, inbuf + in_tail, INBUF - in_tail);
     if (n > 0) in_tail += (size_t)n;
   }
-  while (uart_xon && in_head < in_tail) avr_raise_irq(uart_in, inbuf[in_head++]);
+  if (in_head < in_tail) check_rates();
+  while (uart_xon && in_head < in_tail) avr_raise_irq(uart_in, on_the_wire(inbuf[in_head++]));
 }
 
 /* ---------------------------------------------------------------- PCA9685 on TWI */
@@ -212,13 +252,13 @@ int main(int argc, char **argv) {
       fprintf(stderr, "firmware stopped (state %d) at %llu us\n", state, now_us());
       return 3;
     }
-    if ((++iter & 0x3FF) == 0) {
+    if ((++iter & 0xFF) == 0) {
       pump_input();
       if (realtime) {
         clock_gettime(CLOCK_MONOTONIC, &t);
         long long wall_us = (t.tv_sec - t0.tv_sec) * 1000000LL + (t.tv_nsec - t0.tv_nsec) / 1000;
         long long ahead = (long long)now_us() - wall_us;
-        if (ahead > 500) usleep((useconds_t)ahead);
+        if (ahead > 200) usleep((useconds_t)ahead);
       }
     }
   }

@@ -1,5 +1,6 @@
 // pegbot firmware for the Arduino Uno: the host's line protocol (robot_io/PROTOCOL.md) over
-// USB serial at 115200 baud, four MG996R servos through a PCA9685 (I2C, 50 Hz) and the two
+// USB serial at BAUD (1,000,000 by default: exact at 16 MHz, U2X, UBRR 1; `make BAUD=115200`
+// for a USB bridge that cannot), four MG996R servos through a PCA9685 (I2C, 50 Hz) and the two
 // track motors through an L298N. It never blocks: bytes are parsed as they arrive, and a
 // watchdog stops the motors (and holds the servos where they are) when no valid command
 // has arrived for 500 ms.
@@ -8,7 +9,9 @@
 
 #define FW_NAME "pegbot-fw"
 #define PROTOCOL_VERSION 2
-#define BAUD 115200
+#ifndef BAUD
+#define BAUD 1000000UL
+#endif
 #define MAX_LINE 64
 #define WATCHDOG_MS 500UL
 
