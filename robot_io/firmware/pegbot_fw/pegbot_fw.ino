@@ -169,6 +169,7 @@ static void handle_line() {
   *p = 0;
   char *args = p + (saved ? 1 : 0);
   char payload[40];
+  bool write_servos = false;
   if (strcmp(cmd, "HELLO") == 0) {
     if (!at_end(args)) { error(seq, E_SYNTAX); return; }
     snprintf(payload, sizeof payload, "%s %d", FW_NAME, PROTOCOL_VERSION);
@@ -182,10 +183,8 @@ static void handle_line() {
     for (uint8_t i = 0; i < N_SERVOS; i++) {
       if (counts[i] < COUNT_MIN || counts[i] > COUNT_MAX) { error(seq, E_RANGE); return; }
     }
-    for (uint8_t i = 0; i < N_SERVOS; i++) {
-      servo_counts[i] = (uint16_t)counts[i];
-      pca_set_counts(i, servo_counts[i]);
-    }
+    for (uint8_t i = 0; i < N_SERVOS; i++) servo_counts[i] = (uint16_t)counts[i];
+    write_servos = true;  // after the ACK: the reply's bytes leave while the I2C writes run
     payload[0] = 0;
   } else if (strcmp(cmd, "M") == 0) {
     long left, right;
@@ -206,6 +205,9 @@ static void handle_line() {
   watchdog_tripped = false;
   if (good_lines < 65535) good_lines++;
   reply("ACK", seq, payload);
+  if (write_servos) {
+    for (uint8_t i = 0; i < N_SERVOS; i++) pca_set_counts(i, servo_counts[i]);
+  }
 }
 
 void setup() {
