@@ -13,6 +13,7 @@ from pegbot.models import load_robot_params
 from pegbot.planning.kinematics import ArmKinematics
 
 EXIT_OK = 0
+EXIT_MISSION_FAILED = 1  # sim, run, demo: the mission ended without inserting the peg
 EXIT_USAGE = 2
 EXIT_UNREACHABLE = 3
 EXIT_DEVICE = 4

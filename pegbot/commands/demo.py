@@ -4,9 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pegbot.commands._common import (
-    EXIT_OK,
-)
+from pegbot.commands._common import EXIT_MISSION_FAILED, EXIT_OK
 
 
 def cmd_demo(args) -> int:
@@ -15,7 +13,7 @@ def cmd_demo(args) -> int:
     out = Path(args.out)
     report = run_demo(out, args.params)
     print_summary(report, out)
-    return EXIT_OK
+    return EXIT_OK if report["success"] else EXIT_MISSION_FAILED
 
 
 def register(sub, common) -> None:

@@ -7,6 +7,7 @@ import time
 
 from pegbot.commands._common import (
     EXIT_DEVICE,
+    EXIT_MISSION_FAILED,
     EXIT_OK,
     EXIT_UNREACHABLE,
     device_errors,
@@ -137,7 +138,7 @@ def cmd_run(args) -> int:
         log.close()
     verdict = "done" if result.success else f"failed: {result.reason}"
     print(f"mission {verdict}; phases: " + ", ".join(p["name"] for p in result.phases))
-    return EXIT_OK
+    return EXIT_OK if result.success else EXIT_MISSION_FAILED
 
 
 def register(sub, common) -> None:

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from pegbot.commands._common import (
+    EXIT_MISSION_FAILED,
     EXIT_OK,
     emit,
     finite_float,
@@ -108,7 +109,7 @@ def cmd_sim(args) -> int:
         print(json.dumps(data))
     else:
         print(_sim_summary(data))
-    return EXIT_OK
+    return EXIT_OK if report.success else EXIT_MISSION_FAILED
 
 
 def _mm(x) -> str:

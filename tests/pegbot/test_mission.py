@@ -183,3 +183,19 @@ def test_sim_command(tmp_path):
         timeout=120,
     )
     assert r.returncode == 2 and "target.width" in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.slow
+def test_sim_exits_1_when_the_mission_fails(tmp_path):
+    """No board in the scene: the search times out; the command itself did its job."""
+    scn = tmp_path / "empty.toml"
+    scn.write_text("[target]\npresent = false\n")
+    r = subprocess.run(
+        [sys.executable, "-m", "pegbot", "sim", "--scenario", str(scn), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 1, r.stderr
+    data = json.loads(r.stdout)
+    assert data["success"] is False and data["reason"] == "target not found"

@@ -270,7 +270,7 @@ def test_run_on_the_emulated_board_stops_the_car_when_nothing_is_found(emu, tmp_
         "1.0",
         timeout=120,
     )
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == 1, r.stderr  # the mission failed: not an error of the command
     assert "target not found" in r.stdout
     motors = emu.events("MOTOR")[n0:]
     assert any(int(f[0]) > 0 and f[1] == "1" for _, _, f in motors)  # it searched, driving ahead
