@@ -5,6 +5,7 @@ here, at the boundary, and the counts come from the one servo codec
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -13,6 +14,10 @@ from pegbot.models.servo_codec import ServoCodec
 from pegbot.robot_io.exceptions import DeviceTimeoutError, FirmwareMismatchError
 from pegbot.robot_io.protocol import FIRMWARE_NAME, PROTOCOL_VERSION, parse_status
 from pegbot.robot_io.serial_link import SerialLink
+
+# A stock Uno's optiboot starts the sketch about 1 s after the reset that opening the port
+# causes; older bootloaders wait up to 2 s. The host says HELLO for this long per rate (s).
+BOOT_TIMEOUT_S = 2.5
 
 
 @dataclass(frozen=True)
@@ -45,19 +50,29 @@ class Uno:
             "compatible": name == FIRMWARE_NAME and version == str(PROTOCOL_VERSION),
         }
 
-    def handshake(self) -> dict:
-        """HELLO at each of the link's rates in turn, fastest first (a board built for
-        another rate reads garbage and stays silent), and refuse a board that does not
-        speak this host's protocol. The link stays at the rate that answered."""
-        for i, baud in enumerate(self.link.bauds):
+    def connect(self, boot_timeout_s: float = BOOT_TIMEOUT_S) -> dict:
+        """HELLO until the board answers, at each of the link's rates in turn, fastest first:
+        opening the port resets an Uno (DTR) and its bootloader holds the sketch for up to
+        about a second (`boot_timeout_s` per rate, s); a board built for another rate reads
+        garbage and stays silent. The link stays at the rate that answered. Returns HELLO's
+        fields, compatible or not."""
+        attempts = 0
+        for baud in self.link.bauds:
             if self.link.baud != baud:
                 self.link.set_baud(baud)
-            try:
-                hello = self.hello()
-                break
-            except DeviceTimeoutError:
-                if i == len(self.link.bauds) - 1:
-                    raise
+            deadline = time.monotonic() + boot_timeout_s
+            while True:
+                try:
+                    return self.hello()
+                except DeviceTimeoutError:
+                    attempts += self.link.retries
+                    if time.monotonic() >= deadline:
+                        break
+        raise DeviceTimeoutError(self.link.port, "HELLO", attempts, self.link.timeout_s, self.link.bauds)
+
+    def handshake(self, boot_timeout_s: float = BOOT_TIMEOUT_S) -> dict:
+        """`connect`, and refuse a board that does not speak this host's protocol."""
+        hello = self.connect(boot_timeout_s)
         if not hello["compatible"]:
             raise FirmwareMismatchError(
                 self.link.port, hello["firmware"], hello["protocol"], PROTOCOL_VERSION

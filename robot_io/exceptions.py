@@ -19,10 +19,18 @@ class PortNotFoundError(RobotIOError):
 class DeviceTimeoutError(RobotIOError):
     """No valid reply to a command after every retry."""
 
-    def __init__(self, port: str, command: str, attempts: int, timeout_s: float, baud: int | None = None):
+    def __init__(
+        self,
+        port: str,
+        command: str,
+        attempts: int,
+        timeout_s: float,
+        baud: int | tuple[int, ...] | None = None,
+    ):
         self.port, self.command, self.attempts, self.timeout_s = port, command, attempts, timeout_s
         self.baud = baud
-        at = f" at {baud} baud" if baud else ""
+        rates = baud if isinstance(baud, tuple) else (baud,) if baud else ()
+        at = f" at {' and '.join(str(b) for b in rates)} baud" if rates else ""
         super().__init__(
             f"no reply from {port} to {command!r} after {attempts} attempts of {timeout_s:.3f} s{at}; "
             "is the board powered and flashed with pegbot-fw (1,000,000 baud, or 115,200)?"

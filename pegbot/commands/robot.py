@@ -50,7 +50,7 @@ def cmd_ping(args) -> int:
     params = load_robot_params(args.params)
     try:
         uno = _open_uno(args, params)
-        hello = uno.hello()
+        hello = uno.connect()
         status = uno.status()
     except device_errors() as e:
         print(f"pegbot ping: error: {e}", file=sys.stderr)

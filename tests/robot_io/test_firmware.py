@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 import pytest
-from pegbot.robot_io.drivers import Uno
+from pegbot.robot_io.drivers import BOOT_TIMEOUT_S, Uno
 from pegbot.robot_io.emulator import Emulator, wait_for
 from pegbot.robot_io.exceptions import DeviceRejectedError, DeviceTimeoutError
 from pegbot.robot_io.protocol import PROTOCOL_VERSION
@@ -39,7 +39,9 @@ def emu():
 @pytest.fixture
 def uno(emu, params, tmp_path):
     link = SerialLink(emu.pty, timeout_s=0.2, log_path=tmp_path / "lines.jsonl")
-    yield Uno(link, params)
+    board = Uno(link, params)
+    board.connect()  # opening the port reset the board: wait for its sketch
+    yield board
     link.close()
 
 
@@ -55,6 +57,23 @@ def test_handshake_and_status(uno):
     assert hello == {"firmware": "pegbot-fw", "protocol": PROTOCOL_VERSION, "compatible": True}
     status = uno.status()
     assert set(status) == {"watchdog_tripped", "last_error", "bad_lines", "good_lines"}
+
+
+def test_opening_the_port_resets_the_board_and_the_host_waits_for_its_boot(emu, params):
+    """As the Uno's DTR line does: the sketch starts again after the bootloader's second;
+    a HELLO sent at once is lost, `connect` keeps saying it until the board answers."""
+    resets = len(emu.events("RESET"))
+    link = SerialLink(emu.pty, timeout_s=0.2)
+    try:
+        board = Uno(link, params)
+        with pytest.raises(DeviceTimeoutError):
+            board.hello()  # three attempts within 0.6 s: the bootloader still holds the sketch
+        t = time.monotonic()
+        assert board.connect()["compatible"]
+        assert time.monotonic() - t < BOOT_TIMEOUT_S
+    finally:
+        link.close()
+    assert len(emu.events("RESET")) == resets + 1
 
 
 def test_the_link_runs_at_the_firmware_default_rate(uno, emu):
@@ -159,7 +178,7 @@ def test_fuzz_ten_thousand_random_lines(params, rng):
     with Emulator(realtime=False) as emu:
         link = SerialLink(emu.pty, timeout_s=0.5)
         uno = Uno(link, params)
-        assert uno.hello()["compatible"]
+        assert uno.connect()["compatible"]
         answered = 0
         for i in range(FUZZ_LINES):
             n = int(rng.integers(1, 90))
@@ -235,7 +254,9 @@ def test_hardware_station_sends_servo_frames_at_the_frame_rate(emu, params):
     from pegbot.robot_io.stations.hardware import HardwareStation
 
     link = SerialLink(emu.pty, timeout_s=0.2)
-    station = HardwareStation(Uno(link, params), params, camera=None)
+    uno = Uno(link, params)
+    uno.handshake()
+    station = HardwareStation(uno, params, camera=None)
     assert isinstance(station, Station)
     q = params.home_q.copy()
     q[3] += 0.2

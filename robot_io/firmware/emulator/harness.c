@@ -4,11 +4,12 @@
  * /dev/ttyACM0. It models a PCA9685 on the I2C bus (address 0x40) and logs every register
  * write, and watches the L298N's PWM (timer 0) and direction pins.
  *
- *   harness FIRMWARE.elf [--log FILE] [--free-running]
+ *   harness FIRMWARE.elf [--log FILE] [--free-running] [--boot-delay-ms MS]
  *
  * stdout carries exactly one line, "PTY <path>", once the device is ready; everything
  * else (libsimavr's messages) goes to stderr. The event log has one line per event:
- *   <t_us> BOOT
+ *   <t_us> BOOT                        power-on
+ *   <t_us> RESET                       the host opened the port (DTR): the board resets
  *   <t_us> PCA <reg> <value>           a register write (hex)
  *   <t_us> SERVO <channel> <counts>    a channel's OFF count, once its 4 bytes are written
  *   <t_us> MOTOR <dutyA> <in1> <in2> <dutyB> <in3> <in4>   on every change
@@ -17,10 +18,15 @@
  * The UART's rate is the firmware's (UBRR0, U2X0); the host's is the pty's (what pyserial
  * set). When they differ by more than 3%, as on a real wire, every byte arrives garbled
  * (high bit set, never a newline) in both directions.
+ *
+ * Opening the port resets the board, as the Uno's DTR line does: the sketch starts again
+ * after the bootloader's wait (--boot-delay-ms, default 1000: a stock Uno's optiboot), and
+ * bytes sent meanwhile are lost to the bootloader. Emulated time runs on across the reset.
  */
 #define _GNU_SOURCE
 #include <errno.h>
 #include <fcntl.h>
+#include <poll.h>
 #include <pty.h>
 #include <signal.h>
 #include <stdarg.h>
@@ -65,7 +71,8 @@ static int pca_selected, pca_index, pca_reg;
 static avr_irq_t *twi_irq;
 static int motor_last[6] = {-1, -1, -1, -1, -1, -1};
 
-static unsigned long long now_us(void) { return avr->cycle / (avr->frequency / 1000000); }
+static unsigned long long t_base_us; /* emulated time before the last reset */
+static unsigned long long now_us(void) { return t_base_us + avr->cycle / (avr->frequency / 1000000); }
 
 /* ---------------------------------------------------------------- the two ends' rates */
 static int rates_match = 1;
@@ -186,16 +193,61 @@ static avr_cycle_count_t sample_motors(avr_t *a, avr_cycle_count_t when, void *p
   return when + avr_usec_to_cycles(a, SAMPLE_US);
 }
 
+/* ---------------------------------------------------------------- DTR: reset on open */
+static int host_open;
+static long boot_delay_ms = 1000;
+static int realtime = 1;
+static struct timespec t0;
+
+static void reset_for_host(void) {
+  unsigned long long t = now_us();
+  avr_reset(avr);
+  memset(motor_last, 0xFF, sizeof motor_last);
+  avr_cycle_timer_register_usec(avr, SAMPLE_US, sample_motors, NULL); /* avr_reset drops timers */
+  t_base_us = t + (unsigned long long)boot_delay_ms * 1000ULL - avr->cycle / (avr->frequency / 1000000);
+  logf_event("RESET");
+  if (realtime) { /* the bootloader's wait, on the wall clock too; what arrives meanwhile is lost */
+    struct timespec until, now;
+    clock_gettime(CLOCK_MONOTONIC, &until);
+    until.tv_sec += boot_delay_ms / 1000;
+    until.tv_nsec += (boot_delay_ms % 1000) * 1000000L;
+    if (until.tv_nsec >= 1000000000L) { until.tv_sec++; until.tv_nsec -= 1000000000L; }
+    unsigned char junk[256];
+    do {
+      while (read(pty_master, junk, sizeof junk) > 0) {}
+      usleep(1000);
+      clock_gettime(CLOCK_MONOTONIC, &now);
+    } while (running && (now.tv_sec < until.tv_sec || (now.tv_sec == until.tv_sec && now.tv_nsec < until.tv_nsec)));
+    /* keep the pacing: emulated time jumped by the delay, so does the wall clock's origin */
+    long long wall_us = (now.tv_sec - t0.tv_sec) * 1000000LL + (now.tv_nsec - t0.tv_nsec) / 1000;
+    long long lag = (long long)now_us() - wall_us;
+    t0.tv_sec += lag / 1000000LL;
+    t0.tv_nsec += (lag % 1000000LL) * 1000L;
+    while (t0.tv_nsec < 0) { t0.tv_nsec += 1000000000L; t0.tv_sec--; }
+    while (t0.tv_nsec >= 1000000000L) { t0.tv_nsec -= 1000000000L; t0.tv_sec++; }
+  }
+  in_head = in_tail = 0;
+  uart_xon = 1;
+}
+
+static void watch_host(void) {
+  struct pollfd pfd = {pty_master, POLLIN, 0};
+  poll(&pfd, 1, 0);
+  int open_now = !(pfd.revents & POLLHUP);
+  if (open_now && !host_open) reset_for_host();
+  host_open = open_now;
+}
+
 int main(int argc, char **argv) {
   const char *elf = NULL, *log_path = NULL;
-  int realtime = 1;
   for (int i = 1; i < argc; i++) {
     if (!strcmp(argv[i], "--log") && i + 1 < argc) log_path = argv[++i];
     else if (!strcmp(argv[i], "--free-running")) realtime = 0;
+    else if (!strcmp(argv[i], "--boot-delay-ms") && i + 1 < argc) boot_delay_ms = atol(argv[++i]);
     else if (argv[i][0] != '-' && !elf) elf = argv[i];
-    else { fprintf(stderr, "usage: %s FIRMWARE.elf [--log FILE] [--free-running]\n", argv[0]); return 2; }
+    else { fprintf(stderr, "usage: %s FIRMWARE.elf [--log FILE] [--free-running] [--boot-delay-ms MS]\n", argv[0]); return 2; }
   }
-  if (!elf) { fprintf(stderr, "usage: %s FIRMWARE.elf [--log FILE] [--free-running]\n", argv[0]); return 2; }
+  if (!elf) { fprintf(stderr, "usage: %s FIRMWARE.elf [--log FILE] [--free-running] [--boot-delay-ms MS]\n", argv[0]); return 2; }
   avr_global_logger_set(quiet_logger);
   elf_firmware_t fw;
   memset(&fw, 0, sizeof fw);
@@ -218,6 +270,7 @@ int main(int argc, char **argv) {
   tcgetattr(slave, &tio);
   cfmakeraw(&tio);
   tcsetattr(slave, TCSANOW, &tio);
+  close(slave); /* from now on the master sees POLLHUP while no host holds the port */
   fcntl(pty_master, F_SETFL, fcntl(pty_master, F_GETFL) | O_NONBLOCK);
 
   uint32_t flags = 0;
@@ -243,7 +296,7 @@ int main(int argc, char **argv) {
   printf("PTY %s\n", name);
   fflush(stdout);
 
-  struct timespec t0, t;
+  struct timespec t;
   clock_gettime(CLOCK_MONOTONIC, &t0);
   unsigned long iter = 0;
   while (running) {
@@ -253,6 +306,7 @@ int main(int argc, char **argv) {
       return 3;
     }
     if ((++iter & 0xFF) == 0) {
+      if ((iter & 0xFFF) == 0) watch_host();
       pump_input();
       if (realtime) {
         clock_gettime(CLOCK_MONOTONIC, &t);
