@@ -42,7 +42,7 @@ def _open_uno(args, params):
     from pegbot.robot_io.drivers import Uno
     from pegbot.robot_io.serial_link import SerialLink
 
-    link = SerialLink(args.port, timeout_s=args.timeout, log_path=getattr(args, "log", None))
+    link = SerialLink(args.port, timeout_s=args.timeout, log_path=getattr(args, "serial_log", None))
     return Uno(link, params)
 
 
@@ -166,6 +166,12 @@ def register(sub, common) -> None:
             "--port", required=name != "execute", help="serial port of the Uno, or the emulator's pty"
         )
         p.add_argument("--timeout", type=finite_float, default=0.1, help="reply timeout per attempt (s)")
+        p.add_argument(
+            "--serial-log",
+            metavar="LINES.jsonl",
+            help='every line sent and received, as it goes: {"t": s since the epoch, '
+            '"dir": "tx"|"rx", "line"}',
+        )
         if name == "ping":
             p.add_argument("--json", action="store_true", help="print JSON {firmware, protocol, status}")
         if name == "run":
@@ -175,7 +181,12 @@ def register(sub, common) -> None:
                 metavar="realsense|DIR",
                 help="the RealSense, or a folder of colour/depth images",
             )
-            p.add_argument("--log", metavar="RUN.jsonl", help="run log (JSON lines, SI units)")
+            p.add_argument(
+                "--log",
+                metavar="RUN.jsonl",
+                help='the mission\'s events, as they happen: {"event", "wall_time": s since the epoch, '
+                '"t": s since the run began, ...} (SI units)',
+            )
             p.add_argument(
                 "--search-timeout",
                 type=finite_float,

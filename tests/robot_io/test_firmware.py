@@ -277,7 +277,7 @@ def test_run_on_the_emulated_board_stops_the_car_when_nothing_is_found(emu, tmp_
     cam = tmp_path / "camera"
     cam.mkdir()
     cv2.imwrite(str(cam / "0001.png"), np.full((480, 640, 3), 180, np.uint8))
-    log = tmp_path / "run.jsonl"
+    log, lines = tmp_path / "run.jsonl", tmp_path / "lines.jsonl"
     n0 = len(emu.events("MOTOR"))
     r = run_pegbot(
         "run",
@@ -287,6 +287,8 @@ def test_run_on_the_emulated_board_stops_the_car_when_nothing_is_found(emu, tmp_
         str(cam),
         "--log",
         str(log),
+        "--serial-log",
+        str(lines),
         "--search-timeout",
         "1.0",
         timeout=120,
@@ -296,4 +298,12 @@ def test_run_on_the_emulated_board_stops_the_car_when_nothing_is_found(emu, tmp_
     motors = emu.events("MOTOR")[n0:]
     assert any(int(f[0]) > 0 and f[1] == "1" for _, _, f in motors)  # it searched, driving ahead
     assert [int(x) for x in motors[-1][2]] == [0, 0, 0, 0, 0, 0]  # and stopped
-    assert "mission_end" in log.read_text()
+    import json
+
+    events = [json.loads(x) for x in log.read_text().splitlines()]
+    serial = [json.loads(x) for x in lines.read_text().splitlines()]
+    assert events[-1]["event"] == "mission_end" and all("dir" not in e for e in events)
+    assert {x["dir"] for x in serial} == {"tx", "rx"} and any(" M " in x["line"] for x in serial)
+    # one clock: the lines sent during the mission lie between its first and last event
+    during = [x["t"] for x in serial if " M " in x["line"]]
+    assert events[0]["wall_time"] - 5.0 <= min(during) and max(during) <= events[-1]["wall_time"] + 1.0
