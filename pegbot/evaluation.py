@@ -129,8 +129,9 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
     }
 
 
-def _error_record(spec: EvalSpec, i: int, error: str, tb: str) -> dict:
-    """Episode i's record when it raised instead of ending (its scenario redrawn)."""
+def _error_record(spec: EvalSpec, i: int, error: str, tb: str, in_worker: bool = True) -> dict:
+    """Episode i's record when it raised instead of ending (its scenario redrawn); made
+    outside the worker (`in_worker` False: it died), it has no worker memory or pid."""
     scenario = draw_scenario(spec, i)
     return {
         "episode": i,
@@ -144,8 +145,8 @@ def _error_record(spec: EvalSpec, i: int, error: str, tb: str) -> dict:
         "servo_time_s": None,
         "sim_time_s": None,
         "wall_time_s": None,
-        "peak_rss_mb": peak_rss_mb(),
-        "pid": os.getpid(),
+        "peak_rss_mb": peak_rss_mb() if in_worker else None,
+        "pid": os.getpid() if in_worker else None,
     }
 
 
@@ -210,13 +211,13 @@ def run_pool(
                     try:
                         r = f.result()
                     except Exception as e:  # the process died (BrokenProcessPool) or could not start
-                        r = _error_record(spec, futures[f], f"worker process failed: {e}", "")
+                        r = _error_record(spec, futures[f], f"worker process failed: {e}", "", False)
                     with lock:
                         results.append(r)
                         bar.update(1)
 
     with _progress(spec.episodes, progress) as bar:
-        threads = [threading.Thread(target=slot, args=(bar,)) for _ in range(max(1, workers))]
+        threads = [threading.Thread(target=slot, args=(bar,), daemon=True) for _ in range(max(1, workers))]
         for t in threads:
             t.start()
         for t in threads:
