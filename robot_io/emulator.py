@@ -54,18 +54,40 @@ def sources_digest() -> str:
     return h.hexdigest()
 
 
-def current_build(baud: int = FIRMWARE_BAUD) -> Build:
-    """The build of the sources as they are now, its serial at `baud` (it may not exist yet)."""
-    suffix = "" if baud == FIRMWARE_BAUD else f"-{baud}"
-    return Build(cache_dir() / f"firmware-{sources_digest()[:16]}{suffix}")
+def make_vars(params=None, baud: int = FIRMWARE_BAUD) -> dict[str, int]:
+    """The firmware Makefile's variables for a robot (`params`, default: the packaged
+    robot.toml): its serial rate (baud), the PCA9685 prescale, the whole counts of the
+    servos' safe pulse range and the count nearest 1500 us (every servo's pulse at power-on)."""
+    from pegbot.models import load_robot_params
+    from pegbot.models.servo_codec import ServoCodec
+
+    params = params or load_robot_params()
+    codec = ServoCodec.from_params(params)
+    tick_us = params.pca9685.tick_s * 1e6
+    return {
+        "BAUD": int(baud),
+        "PRESCALE": int(params.pca9685.prescale),
+        "COUNT_MIN": int(codec.count_min.min()),
+        "COUNT_MAX": int(codec.count_max.max()),
+        "COUNT_START": round(1500.0 / tick_us),
+    }
 
 
-def build(baud: int = FIRMWARE_BAUD) -> Build:
-    """`make` the firmware (its serial at `baud`) and the harness into the user cache
-    (incremental); returns the build."""
+def current_build(variables: dict[str, int] | None = None) -> Build:
+    """The build of the sources as they are now with these Makefile variables (default:
+    `make_vars()`); it may not exist yet."""
+    variables = variables or make_vars()
+    key = hashlib.sha256(repr(sorted(variables.items())).encode()).hexdigest()[:8]
+    return Build(cache_dir() / f"firmware-{sources_digest()[:16]}-{key}")
+
+
+def build(variables: dict[str, int] | None = None) -> Build:
+    """`make` the firmware (with these Makefile variables, default `make_vars()`) and the
+    harness into the user cache (incremental); returns the build."""
     if shutil.which("avr-gcc") is None:
         raise EmulatorError(f"avr-gcc not found: apt-get install {NEEDS}")
-    out = current_build(baud)
+    variables = variables or make_vars()
+    out = current_build(variables)
     steps = (
         (FIRMWARE_DIR, out.elf.parent, "firmware"),
         (FIRMWARE_DIR / "emulator", out.harness.parent, "simavr harness"),
@@ -75,7 +97,7 @@ def build(baud: int = FIRMWARE_BAUD) -> Build:
             dest.mkdir(parents=True, exist_ok=True)
         except OSError as e:
             raise EmulatorError(f"cannot create {dest} for the {what} build: {e}; set {CACHE_ENV}") from None
-        cmd = ["make", "-C", str(src), f"BUILD={dest}", f"BAUD={int(baud)}"]
+        cmd = ["make", "-C", str(src), f"BUILD={dest}", *(f"{k}={v}" for k, v in variables.items())]
         r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:
             tail = (r.stderr or r.stdout).strip().splitlines()[-3:]
@@ -85,7 +107,8 @@ def build(baud: int = FIRMWARE_BAUD) -> Build:
 
 class Emulator:
     """The firmware running under simavr: `pty` is the serial port, `log_path` the event log,
-    `baud` the rate the firmware was built for (a host at another rate reads garbage)."""
+    `baud` the rate the firmware was built for (a host at another rate reads garbage), its
+    PCA9685 figures those of `params` (default: the packaged robot.toml)."""
 
     def __init__(
         self,
@@ -94,8 +117,10 @@ class Emulator:
         log_path: Path | str | None = None,
         build_first: bool = True,
         baud: int = FIRMWARE_BAUD,
+        params=None,
     ):
-        fw = build(baud) if build_first else current_build(baud)
+        variables = make_vars(params, baud)
+        fw = build(variables) if build_first else current_build(variables)
         self.baud = baud
         self._tmp = None
         if log_path is None:
@@ -155,3 +180,24 @@ def wait_for(predicate, timeout_s: float = 2.0, period_s: float = 0.01) -> bool:
 
 
 __all__ = ["Build", "Emulator", "build", "cache_dir", "wait_for"]
+
+
+def main(argv=None) -> int:
+    """`python -m pegbot.robot_io.emulator --make-vars [ROBOT.toml]`: the firmware Makefile's
+    variables for a robot.toml, to pass to `make -C robot_io/firmware flash`."""
+    import argparse
+
+    from pegbot.models import load_robot_params
+
+    ap = argparse.ArgumentParser(description=main.__doc__.splitlines()[0])
+    ap.add_argument("--make-vars", action="store_true", help="print NAME=value for make (baud, counts)")
+    ap.add_argument("params", nargs="?", metavar="ROBOT.toml", help="default: the packaged robot.toml")
+    args = ap.parse_args(argv)
+    if not args.make_vars:
+        ap.error("nothing to do: pass --make-vars")
+    print(" ".join(f"{k}={v}" for k, v in make_vars(load_robot_params(args.params)).items()))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

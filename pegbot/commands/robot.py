@@ -23,7 +23,8 @@ def cmd_emulate(args) -> int:
 
     from pegbot.robot_io.emulator import Emulator
 
-    with Emulator(realtime=not args.free_running, log_path=args.log) as emu:
+    params = load_robot_params(args.params)  # the firmware is built with its PCA9685 figures
+    with Emulator(realtime=not args.free_running, log_path=args.log, params=params) as emu:
         print(f"PTY {emu.pty}", flush=True)
         print(
             f"pegbot emulate: pegbot-fw under simavr; event log {emu.log_path}; Ctrl-C to stop",

@@ -2,6 +2,10 @@
 # avr-libc and arduino-core-avr; no Arduino IDE needed.
 #   make                 build build/pegbot_fw.elf and .hex (serial at 1,000,000 baud)
 #   make BAUD=115200     the same at another rate (the host tries 1,000,000, then 115,200)
+#   make PRESCALE=121 COUNT_MIN=103 COUNT_MAX=512 COUNT_START=307
+#                        the PCA9685's figures; the defaults are the packaged robot.toml's
+#                        (`python -m pegbot.robot_io.emulator --make-vars [ROBOT.toml]` prints
+#                        those of another robot.toml)
 #   make flash PORT=/dev/ttyACM0   upload with avrdude (the Uno's bootloader, 115200 baud)
 #   make emulator        build the simavr harness (needs libsimavr-dev, libelf-dev)
 ARDUINO ?= /usr/share/arduino/hardware/arduino/avr
@@ -10,9 +14,14 @@ VARIANT := $(ARDUINO)/variants/standard
 WIRE := $(ARDUINO)/libraries/Wire/src
 BUILD ?= build
 BAUD ?= 1000000
+PRESCALE ?= 121
+COUNT_MIN ?= 103
+COUNT_MAX ?= 512
+COUNT_START ?= 307
 MCU := atmega328p
 FLAGS := -mmcu=$(MCU) -DF_CPU=16000000L -DARDUINO=10819 -DARDUINO_AVR_UNO -DARDUINO_ARCH_AVR \
-         -DBAUD=$(BAUD)UL -Os -flto -ffunction-sections -fdata-sections -I$(CORE) -I$(VARIANT) -I$(WIRE) -I$(WIRE)/utility
+         -DBAUD=$(BAUD)UL -DPCA_PRESCALE_VALUE=$(PRESCALE) -DCOUNT_MIN=$(COUNT_MIN) \
+         -DCOUNT_MAX=$(COUNT_MAX) -DCOUNT_START=$(COUNT_START) -Os -flto -ffunction-sections -fdata-sections -I$(CORE) -I$(VARIANT) -I$(WIRE) -I$(WIRE)/utility
 CFLAGS := $(FLAGS) -std=gnu11
 CXXFLAGS := $(FLAGS) -std=gnu++11 -fno-exceptions -fno-threadsafe-statics -DDECIMAL_DIG=__DECIMAL_DIG__
 CC := avr-gcc

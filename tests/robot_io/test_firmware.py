@@ -5,11 +5,12 @@ import shutil
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 from pegbot.robot_io.drivers import BOOT_TIMEOUT_S, Uno
-from pegbot.robot_io.emulator import Emulator, wait_for
+from pegbot.robot_io.emulator import Emulator, make_vars, wait_for
 from pegbot.robot_io.exceptions import DeviceRejectedError, DeviceTimeoutError
 from pegbot.robot_io.protocol import PROTOCOL_VERSION
 from pegbot.robot_io.serial_link import SerialLink
@@ -307,3 +308,26 @@ def test_run_on_the_emulated_board_stops_the_car_when_nothing_is_found(emu, tmp_
     # one clock: the lines sent during the mission lie between its first and last event
     during = [x["t"] for x in serial if " M " in x["line"]]
     assert events[0]["wall_time"] - 5.0 <= min(during) and max(during) <= events[-1]["wall_time"] + 1.0
+
+
+def test_the_makefile_defaults_are_the_packaged_robot_toml_figures(params):
+    """`make flash` without variables must build what robot.toml describes; another
+    robot.toml's figures are what `--make-vars` prints."""
+    import re
+
+    makefile = (Path(__file__).resolve().parents[2] / "robot_io" / "firmware" / "Makefile").read_text()
+    defaults = {k: int(v) for k, v in re.findall(r"^([A-Z_]+) \?= (\d+)$", makefile, re.M)}
+    assert make_vars(params) == defaults
+    assert make_vars(params)["PRESCALE"] == 121 and make_vars(params)["COUNT_START"] == 307
+
+
+def test_a_robot_at_another_frame_rate_gets_its_own_firmware(params, tmp_path):
+    """robot.toml at 60 Hz: the emulated PCA9685 is given that prescale at boot."""
+    from dataclasses import replace
+
+    _toolchain()
+    fast = replace(params, pca9685=replace(params.pca9685, frame_hz=60.0))
+    with Emulator(params=fast) as emu:
+        assert wait_for(lambda: any(f[0] == "FE" for _, _, f in emu.events("PCA")), timeout_s=5.0)
+        written = [int(f[1], 16) for _, _, f in emu.events("PCA") if f[0] == "FE"]
+    assert written[-1] == fast.pca9685.prescale == 101

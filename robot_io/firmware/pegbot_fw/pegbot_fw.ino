@@ -19,11 +19,22 @@
 #define PCA_MODE1 0x00
 #define PCA_PRESCALE 0xFE
 #define PCA_LED0_ON_L 0x06
-#define PCA_PRESCALE_50HZ 121  // round(25 MHz / (4096 * 50 Hz)) - 1
+// The PCA9685's figures come from robot.toml at build time (the Makefile's defaults are the
+// packaged robot.toml's; `pegbot emulate` passes the ones of the --params in use).
+#ifndef PCA_PRESCALE_VALUE
+#define PCA_PRESCALE_VALUE 121  // round(25 MHz / (4096 * 50 Hz)) - 1
+#endif
 #define N_SERVOS 4
-// the whole counts of 500 us and 2500 us at 50 Hz (4.88 us each): the servos' safe range
-#define COUNT_MIN 102
+// the whole counts inside 500-2500 us at 50 Hz (4.88 us each): the servos' safe range
+#ifndef COUNT_MIN
+#define COUNT_MIN 103
+#endif
+#ifndef COUNT_MAX
 #define COUNT_MAX 512
+#endif
+#ifndef COUNT_START
+#define COUNT_START 307  // 1500 us: every servo's pulse at power-on
+#endif
 
 // L298N: ENA/ENB are PWM pins (timer 0), IN1..IN4 set each motor's direction
 #define PIN_ENA 5
@@ -45,7 +56,7 @@ static bool watchdog_tripped = false;
 static uint8_t last_error = E_NONE;
 static uint16_t bad_lines = 0;
 static uint16_t good_lines = 0;
-static uint16_t servo_counts[N_SERVOS] = {307, 307, 307, 307};
+static uint16_t servo_counts[N_SERVOS] = {COUNT_START, COUNT_START, COUNT_START, COUNT_START};
 
 static void pca_write(uint8_t reg, uint8_t value) {
   Wire.beginTransmission(PCA_ADDR);
@@ -66,7 +77,7 @@ static void pca_set_counts(uint8_t channel, uint16_t off) {
 
 static void pca_init() {
   pca_write(PCA_MODE1, 0x10);  // sleep, to set the prescaler
-  pca_write(PCA_PRESCALE, PCA_PRESCALE_50HZ);
+  pca_write(PCA_PRESCALE, PCA_PRESCALE_VALUE);
   pca_write(PCA_MODE1, 0x20);  // wake, register auto-increment
   delayMicroseconds(500);
   pca_write(PCA_MODE1, 0xA0);  // restart
