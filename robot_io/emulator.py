@@ -13,11 +13,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pegbot.robot_io.exceptions import EmulatorError
+from pegbot.robot_io.serial_link import BAUDS
 
 FIRMWARE_DIR = Path(__file__).resolve().parent / "firmware"
 NEEDS = "gcc-avr avr-libc arduino-core-avr libsimavr-dev libelf-dev pkg-config"
 CACHE_ENV = "PEGBOT_CACHE_DIR"
-FIRMWARE_BAUD = 1_000_000  # the firmware Makefile's default rate (baud)
+FIRMWARE_BAUD = BAUDS[0]  # the firmware's default rate (baud) is the one the host tries first
 
 
 @dataclass(frozen=True)
@@ -179,7 +180,7 @@ def wait_for(predicate, timeout_s: float = 2.0, period_s: float = 0.01) -> bool:
     return predicate()
 
 
-__all__ = ["Build", "Emulator", "build", "cache_dir", "wait_for"]
+__all__ = ["Build", "Emulator", "build", "cache_dir", "make_vars", "wait_for"]
 
 
 def main(argv=None) -> int:

@@ -15,7 +15,7 @@ from pegbot.robot_io.exceptions import DeviceRejectedError, DeviceTimeoutError
 from pegbot.robot_io.protocol import PROTOCOL_VERSION
 from pegbot.robot_io.serial_link import SerialLink
 
-from tests.conftest import DEMO_PLAN_ARGS, run_pegbot
+from tests.conftest import run_pegbot
 
 FUZZ_LINES = 10_000
 WATCHDOG_S = 0.5
@@ -214,11 +214,9 @@ def test_watchdog_stops_the_motors_500_ms_after_the_host_goes_silent(uno, emu):
 
 
 @pytest.mark.slow
-def test_device_lost_mid_plan_is_a_clear_error(params, tmp_path):
+def test_device_lost_mid_plan_is_a_clear_error(params, plan_file):
     _toolchain()
-    plan = tmp_path / "plan.json"
-    r = run_pegbot(*DEMO_PLAN_ARGS, "--out", str(plan), timeout=300)
-    assert r.returncode == 0, r.stderr
+    plan = plan_file  # written by `pegbot plan --out`, which must exit 0
     emu = Emulator(realtime=True)
     n0 = len(emu.events("SERVO"))
     proc = subprocess.Popen(
@@ -321,7 +319,7 @@ def test_the_makefile_defaults_are_the_packaged_robot_toml_figures(params):
     assert make_vars(params)["PRESCALE"] == 121 and make_vars(params)["COUNT_START"] == 307
 
 
-def test_a_robot_at_another_frame_rate_gets_its_own_firmware(params, tmp_path):
+def test_a_robot_at_another_frame_rate_gets_its_own_firmware(params):
     """robot.toml at 60 Hz: the emulated PCA9685 is given that prescale at boot."""
     from dataclasses import replace
 

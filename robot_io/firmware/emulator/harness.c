@@ -197,7 +197,6 @@ static avr_cycle_count_t sample_motors(avr_t *a, avr_cycle_count_t when, void *p
 static int host_open;
 static long boot_delay_ms = 1000;
 static int realtime = 1;
-static struct timespec t0;
 
 static void reset_for_host(void) {
   unsigned long long t = now_us();
@@ -218,14 +217,7 @@ static void reset_for_host(void) {
       usleep(1000);
       clock_gettime(CLOCK_MONOTONIC, &now);
     } while (running && (now.tv_sec < until.tv_sec || (now.tv_sec == until.tv_sec && now.tv_nsec < until.tv_nsec)));
-    /* keep the pacing: emulated time jumped by the delay, so does the wall clock's origin */
-    long long wall_us = (now.tv_sec - t0.tv_sec) * 1000000LL + (now.tv_nsec - t0.tv_nsec) / 1000;
-    long long lag = (long long)now_us() - wall_us;
-    t0.tv_sec += lag / 1000000LL;
-    t0.tv_nsec += (lag % 1000000LL) * 1000L;
-    while (t0.tv_nsec < 0) { t0.tv_nsec += 1000000000L; t0.tv_sec--; }
-    while (t0.tv_nsec >= 1000000000L) { t0.tv_nsec -= 1000000000L; t0.tv_sec++; }
-  }
+  } /* emulated time jumped by the same delay: the pacing needs no adjustment */
   in_head = in_tail = 0;
   uart_xon = 1;
 }
@@ -296,7 +288,7 @@ int main(int argc, char **argv) {
   printf("PTY %s\n", name);
   fflush(stdout);
 
-  struct timespec t;
+  struct timespec t0, t;
   clock_gettime(CLOCK_MONOTONIC, &t0);
   unsigned long iter = 0;
   while (running) {
