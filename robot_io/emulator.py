@@ -181,24 +181,3 @@ def wait_for(predicate, timeout_s: float = 2.0, period_s: float = 0.01) -> bool:
 
 
 __all__ = ["Build", "Emulator", "build", "cache_dir", "make_vars", "wait_for"]
-
-
-def main(argv=None) -> int:
-    """`python -m pegbot.robot_io.emulator --make-vars [ROBOT.toml]`: the firmware Makefile's
-    variables for a robot.toml, to pass to `make -C robot_io/firmware flash`."""
-    import argparse
-
-    from pegbot.models import load_robot_params
-
-    ap = argparse.ArgumentParser(description=main.__doc__.splitlines()[0])
-    ap.add_argument("--make-vars", action="store_true", help="print NAME=value for make (baud, counts)")
-    ap.add_argument("params", nargs="?", metavar="ROBOT.toml", help="default: the packaged robot.toml")
-    args = ap.parse_args(argv)
-    if not args.make_vars:
-        ap.error("nothing to do: pass --make-vars")
-    print(" ".join(f"{k}={v}" for k, v in make_vars(load_robot_params(args.params)).items()))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -30,6 +30,8 @@ class LineLog:
     """Every line sent and received, one JSON object per line: {"t", "dir", "line"}."""
 
     def __init__(self, path: Path | str | None):
+        if path:
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
         self._f = open(path, "a", buffering=1) if path else None  # noqa: SIM115
 
     def write(self, direction: str, data: bytes) -> None:

@@ -21,9 +21,12 @@ from pegbot.models import load_robot_params
 def cmd_emulate(args) -> int:
     import signal
 
-    from pegbot.robot_io.emulator import Emulator
+    from pegbot.robot_io.emulator import Emulator, make_vars
 
     params = load_robot_params(args.params)  # the firmware is built with its PCA9685 figures
+    if args.make_vars:
+        print(" ".join(f"{k}={v}" for k, v in make_vars(params).items()))
+        return EXIT_OK
     with Emulator(realtime=not args.free_running, log_path=args.log, params=params) as emu:
         print(f"PTY {emu.pty}", flush=True)
         print(
@@ -43,7 +46,11 @@ def _open_uno(args, params):
     from pegbot.robot_io.drivers import Uno
     from pegbot.robot_io.serial_link import SerialLink
 
-    link = SerialLink(args.port, timeout_s=args.timeout, log_path=getattr(args, "serial_log", None))
+    serial_log = getattr(args, "serial_log", None)
+    try:
+        link = SerialLink(args.port, timeout_s=args.timeout, log_path=serial_log)
+    except OSError as e:
+        raise UsageError(f"cannot write the serial log {serial_log}: {e.strerror or e}") from None
     return Uno(link, params)
 
 
@@ -148,6 +155,12 @@ def register(sub, common) -> None:
     )
     p.add_argument("--log", metavar="EVENTS.log", help="event log of PCA9685 writes and motor pins (t in us)")
     p.add_argument("--free-running", action="store_true", help="do not pace the emulated clock to real time")
+    p.add_argument(
+        "--make-vars",
+        action="store_true",
+        help="only print the firmware Makefile's variables for --params (baud, PCA9685 prescale and "
+        "counts), for `make -C robot_io/firmware flash`",
+    )
     p.set_defaults(func=cmd_emulate)
 
     for name, func, text in (

@@ -4,8 +4,8 @@
 #   make BAUD=115200     the same at another rate (the host tries 1,000,000, then 115,200)
 #   make PRESCALE=121 COUNT_MIN=103 COUNT_MAX=512 COUNT_START=307
 #                        the PCA9685's figures; the defaults are the packaged robot.toml's
-#                        (`python -m pegbot.robot_io.emulator --make-vars [ROBOT.toml]` prints
-#                        those of another robot.toml)
+#                        (`pegbot emulate --make-vars --params ROBOT.toml` prints those of
+#                        another robot.toml)
 #   make flash PORT=/dev/ttyACM0   upload with avrdude (the Uno's bootloader, 115200 baud)
 #   make emulator        build the simavr harness (needs libsimavr-dev, libelf-dev)
 ARDUINO ?= /usr/share/arduino/hardware/arduino/avr

@@ -246,6 +246,8 @@ def test_ping_command(emu):
     )
     r = run_pegbot("ping", "--port", "/dev/pegbot-none", timeout=60)
     assert r.returncode == 4 and "ports on this machine" in r.stderr
+    r = run_pegbot("ping", "--port", emu.pty, "--serial-log", "/proc/pegbot/lines.jsonl", timeout=60)
+    assert r.returncode == 2 and "cannot write the serial log" in r.stderr and "Traceback" not in r.stderr
 
 
 def test_hardware_station_sends_servo_frames_at_the_frame_rate(emu, params):
@@ -317,6 +319,10 @@ def test_the_makefile_defaults_are_the_packaged_robot_toml_figures(params):
     defaults = {k: int(v) for k, v in re.findall(r"^([A-Z_]+) \?= (\d+)$", makefile, re.M)}
     assert make_vars(params) == defaults
     assert make_vars(params)["PRESCALE"] == 121 and make_vars(params)["COUNT_START"] == 307
+    r = run_pegbot("emulate", "--make-vars", timeout=60)
+    assert r.returncode == 0 and r.stdout.split() == [f"{k}={v}" for k, v in defaults.items()], r.stderr
+    r = run_pegbot("emulate", "--make-vars", "--params", "/nonexistent/robot.toml", timeout=60)
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "robot.toml" in r.stderr
 
 
 def test_a_robot_at_another_frame_rate_gets_its_own_firmware(params):
