@@ -395,6 +395,14 @@ class RobotParams:
     calibrations: tuple[ServoCalibration, ...]
     camera: CameraSpec
     tool: ToolSpec
+    calibration_file: Path | None = None
+    uncalibrated: RobotParams | None = None
+
+    @property
+    def as_built(self) -> RobotParams:
+        """The robot as drawn in robot.toml, without the calibration overlay: what the
+        simulator builds its world from (the scenario's errors come on top of it)."""
+        return self.uncalibrated if self.uncalibrated is not None else self
 
     def velocity_limits(self) -> np.ndarray:
         """Per-joint speed a plan may use (rad/s): servo speed at the supply voltage, capped by
@@ -437,14 +445,47 @@ def read_joint_limits(urdf: Path, joint_names: tuple[str, ...]) -> JointLimits:
     return JointLimits(tuple(joint_names), lower, upper, vel, eff)
 
 
-def load_robot_params(path: Path | str | None = None) -> RobotParams:
-    """Read a robot parameter file (default: the packaged `robot.toml`) and its URDF.
+def load_robot_params(path: Path | str | None = None, calibration: Path | str | None = None) -> RobotParams:
+    """Read a robot parameter file (default: the packaged `robot.toml`) and its URDF, with
+    the overlay `calibration` (a calibration.toml, `pegbot.models.calibration`) on top when
+    given.
 
     Raises `ParameterError` naming the key and the file for a missing, unknown or
     wrong key, and `ModelFileError` for an unreadable file.
     """
     path = Path(path) if path is not None else DEFAULT_PARAMS_FILE
-    root = Table(read_toml(path), path)
+    data = read_toml(path)
+    params = params_from_dict(data, path)
+    if calibration is None:
+        return params
+    from pegbot.models.calibration import overlay
+
+    cal_path = Path(calibration)
+    merged = overlay(data, read_toml(cal_path), cal_path, params)
+    try:
+        calibrated = params_from_dict(merged, path)
+    except ParameterError as e:
+        raise ParameterError(cal_path, e.key, e.reason) from None
+    return dataclasses.replace(calibrated, calibration_file=cal_path, uncalibrated=params)
+
+
+def calibrated_params(params: RobotParams, tables: dict, source: Path | str = "<calibration>") -> RobotParams:
+    """`params`' robot as drawn with the overlay `tables` (calibration.toml's keys, as a
+    dict) laid over it: what a calibration file would give, without writing one."""
+    from pegbot.models.calibration import overlay
+
+    base = params.as_built
+    merged = overlay(read_toml(base.file), tables, Path(source), base)
+    try:
+        out = params_from_dict(merged, base.file)
+    except ParameterError as e:
+        raise ParameterError(source, e.key, e.reason) from None
+    return dataclasses.replace(out, uncalibrated=base)
+
+
+def params_from_dict(data: dict, path: Path) -> RobotParams:
+    """Validate robot parameters given as a dict (the parsed robot.toml at `path`)."""
+    root = Table(data, path)
 
     arm = root.table("arm")
     joint_names = arm.strs("joint_names", N_JOINTS)

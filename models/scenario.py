@@ -83,6 +83,7 @@ class Scenario:
     light_intensity: float = 1.0
     joint_offsets: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     camera_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    camera_rotation: tuple[float, float, float] = (0.0, 0.0, 0.0)
     flaws: Flaws = field(default_factory=Flaws)
     file: Path | None = None
 
@@ -99,6 +100,13 @@ class Scenario:
     def X_WH(self) -> np.ndarray:
         """Pose (4x4) of the hole frame H in W: z_H along the axis, x_H horizontal."""
         return hole_frame(self.p_WH(), self.axis_W())
+
+    def X_CC_error(self) -> np.ndarray:
+        """X_CC' (4x4): the true camera frame C' in the model's C, from the mount's offset
+        (m) and rotation vector (rad), both in C."""
+        from pegbot.models.calibration import X_CC_error
+
+        return X_CC_error(self.camera_offset, self.camera_rotation)
 
     def with_changes(self, **changes) -> Scenario:
         from dataclasses import replace
@@ -161,6 +169,11 @@ def scenario_from_dict(data: dict, file: Path | str = "<scenario>") -> Scenario:
     cal = root.table("calibration_error", {})
     joint_offsets = cal.floats("joint_offsets", 4, d.joint_offsets)
     camera_offset = cal.floats("camera_offset", 3, d.camera_offset)
+    camera_rotation = cal.floats("camera_rotation", 3, d.camera_rotation)
+    if np.linalg.norm(camera_rotation) > 0.35:
+        raise cal.error(
+            "camera_rotation", f"must be under 0.35 rad (20 deg) in all, got {list(camera_rotation)}"
+        )
     cal.finish()
     root.finish()
     return Scenario(
@@ -172,6 +185,7 @@ def scenario_from_dict(data: dict, file: Path | str = "<scenario>") -> Scenario:
         light_intensity=intensity,
         joint_offsets=joint_offsets,
         camera_offset=camera_offset,
+        camera_rotation=camera_rotation,
         flaws=flaws,
         file=Path(file) if file != "<scenario>" else None,
     )
@@ -216,6 +230,7 @@ def scenario_to_toml(s: Scenario) -> str:
         f"[lighting]\nintensity = {s.light_intensity!r}\n\n"
         f"[calibration_error]\njoint_offsets = {arr(s.joint_offsets)}\n"
         f"camera_offset = {arr(s.camera_offset)}\n"
+        f"camera_rotation = {arr(s.camera_rotation)}\n"
     )
 
 

@@ -6,7 +6,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from pegbot.commands import demo, detect, evaluate, kinematics, plan, robot, sim
+from pegbot.commands import calibrate, demo, detect, evaluate, kinematics, plan, robot, sim
 from pegbot.commands._common import EXIT_DEVICE, EXIT_USAGE, device_errors
 from pegbot.exceptions import PegbotError
 from pegbot.models import ModelError
@@ -22,7 +22,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 # the subcommands in the order `pegbot --help` lists them
-COMMAND_GROUPS = (kinematics, plan, detect, sim, robot, evaluate, demo)
+COMMAND_GROUPS = (kinematics, plan, detect, sim, robot, calibrate, evaluate, demo)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -31,6 +31,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--params",
         metavar="ROBOT.toml",
         help="robot parameter file (SI units; default: the packaged robot.toml)",
+    )
+    common.add_argument(
+        "--calibration",
+        metavar="FILE",
+        help="calibration overlay of robot.toml (rad, m, us; 'none': none; default: "
+        "$PEGBOT_CALIBRATION, else ~/.config/pegbot/calibration.toml when present)",
     )
     parser = _Parser(
         prog="pegbot",

@@ -95,3 +95,28 @@ class InfeasiblePlanError(PlanningError):
             "excess": self.excess,
             "joint": self.joint,
         }
+
+
+class CalibrationError(PlanningError):
+    """A kinematic calibration cannot give a trustworthy result.
+
+    Attributes:
+        reason: what went wrong ("views", "converge", "residual", "observability").
+        value: the offending figure (views in sight, RMS residual px, ...); limit: the bound
+            it broke.
+    """
+
+    def __init__(self, message: str, *, reason: str, value: float | None = None, limit: float | None = None):
+        self.reason = reason
+        self.value = None if value is None else float(value)
+        self.limit = None if limit is None else float(limit)
+        super().__init__(message)
+
+    def to_json(self) -> dict:
+        return {
+            "error": "calibration",
+            "message": str(self),
+            "reason": self.reason,
+            "value": self.value,
+            "limit": self.limit,
+        }

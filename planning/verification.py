@@ -114,6 +114,11 @@ class CollisionChecker:
         X_WH = X_WB @ X_BH_of(hole)
         self.plant.SetFreeBodyPose(self.plant_context, self._board_body, X_WH)
 
+    def set_pose_in_B(self, X_BH: np.ndarray) -> None:
+        """Place the board so that its hole frame is at X_BH (4x4, m, in B)."""
+        X_WB = self._frame_B.CalcPoseInWorld(self.plant_context)
+        self.plant.SetFreeBodyPose(self.plant_context, self._board_body, X_WB @ X_from_matrix(X_BH))
+
     def min_distance(self, q: np.ndarray) -> tuple[float, list[str]]:
         """Smallest signed distance (m) between the arm and anything else at q, and the
         names of the pairs in contact (distance < 0)."""

@@ -30,7 +30,8 @@ SERVO_UPDATE_S = 2e-3
 class ServoBank(LeafSystem):
     """Four servos. Inputs: servo_command (4, rad). Outputs: desired_state (8: q, v of the
     true joints, i.e. with the calibration error added), servo_command_echo (4, rad: the
-    angles the commanded counts stand for, as the host reckons them)."""
+    angles the commanded counts stand for, as the host reckons them). `params` is the host's
+    model (its calibration included); `params.as_built` is the robot the counts drive."""
 
     def __init__(
         self,
@@ -43,6 +44,9 @@ class ServoBank(LeafSystem):
         super().__init__()
         self.params = params
         self.codec = ServoCodec.from_params(params)
+        # the host's model turns commands into counts; the servos as built turn counts into
+        # horn angles (they differ when `params` carries a calibration)
+        self.built_codec = ServoCodec.from_params(params.as_built)
         self.offsets = np.asarray(joint_offsets, dtype=float)
         self.half_play = 0.5 * float(backlash_rad)
         self.oscillator_scale = float(oscillator_scale)
@@ -78,8 +82,8 @@ class ServoBank(LeafSystem):
 
     def true_angles(self, q: np.ndarray) -> np.ndarray:
         """The angles (rad) the servos really go to for command `q`: those of its counts'
-        pulses, shortened by the board's oscillator scale."""
-        return self.codec.decode(self.codec.encode(q) / self.oscillator_scale)
+        pulses, shortened by the board's oscillator scale, through the servos as built."""
+        return self.built_codec.decode(self.codec.encode(q) / self.oscillator_scale)
 
     def _frame(self, context, state):
         x = state.get_mutable_vector().get_mutable_value()

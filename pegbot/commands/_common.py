@@ -28,8 +28,26 @@ def angles(values: Sequence[float], degrees: bool) -> np.ndarray:
     return np.radians(q) if degrees else q
 
 
+def calibration_path(args):
+    """The calibration file in force: --calibration (\"none\": none), else the default
+    location (pegbot.models.calibration) when a file is there."""
+    from pathlib import Path
+
+    from pegbot.models.calibration import default_calibration_path
+
+    given = getattr(args, "calibration", None)
+    if given is None:
+        return default_calibration_path()
+    return None if given.lower() == "none" else Path(given)
+
+
+def load_params(args):
+    """robot.toml (--params) with the calibration in force laid over it."""
+    return load_robot_params(args.params, calibration_path(args))
+
+
 def arm_kinematics(args) -> ArmKinematics:
-    return ArmKinematics.from_params(load_robot_params(args.params))
+    return ArmKinematics.from_params(load_params(args))
 
 
 def finite_float(text: str) -> float:

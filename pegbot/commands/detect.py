@@ -5,9 +5,9 @@ from __future__ import annotations
 from pegbot.commands._common import (
     EXIT_OK,
     emit,
+    load_params,
 )
 from pegbot.exceptions import UsageError
-from pegbot.models import load_robot_params
 
 
 def cmd_detect(args) -> int:
@@ -20,7 +20,7 @@ def cmd_detect(args) -> int:
     from pegbot.perception.sources import read_color, read_depth
     from pegbot.perception.target import TargetDetector
 
-    params = load_robot_params(args.params)
+    params = load_params(args)
     intr = params.camera.intrinsics
     try:
         color = read_color(args.image)

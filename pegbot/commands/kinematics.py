@@ -15,9 +15,9 @@ from pegbot.commands._common import (
     arm_kinematics,
     emit,
     finite_float,
+    load_params,
 )
 from pegbot.exceptions import UsageError
-from pegbot.models import load_robot_params
 from pegbot.planning.exceptions import OutsideJointLimitsError, UnreachableError
 
 
@@ -80,14 +80,41 @@ def cmd_ik(args) -> int:
 
 
 def cmd_model(args) -> int:
-    params = load_robot_params(args.params)
-    out = Path(args.urdf)
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(params.arm_urdf, out)
-    except OSError as e:
-        raise UsageError(f"cannot write {out}: {e.strerror or e}") from None
-    print(f"wrote {out} (from {params.arm_urdf})")
+    from pegbot.models.calibration import CALIBRATION_ENV, META_TABLE
+    from pegbot.models.toml_table import read_toml
+
+    params = load_params(args)
+    cal = params.calibration_file
+    meta = read_toml(cal).get(META_TABLE, {}) if cal is not None else {}
+    data = {
+        "robot": str(params.file),
+        "arm_urdf": str(params.arm_urdf),
+        "car_urdf": str(params.car_urdf),
+        "calibration": str(cal) if cal is not None else None,
+        "calibration_summary": meta,
+    }
+    lines = [
+        f"robot parameters: {params.file}",
+        f"arm URDF: {params.arm_urdf}",
+        f"car URDF: {params.car_urdf}",
+    ]
+    if cal is None:
+        lines.append(
+            f"calibration: none (--calibration FILE, ${CALIBRATION_ENV} or ~/.config/pegbot/calibration.toml)"
+        )
+    else:
+        what = ", ".join(f"{k} {v}" for k, v in meta.items() if isinstance(v, (int, float, str)))
+        lines.append(f"calibration: {cal}" + (f" ({what})" if what else ""))
+    if args.urdf:
+        out = Path(args.urdf)
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(params.arm_urdf, out)
+        except OSError as e:
+            raise UsageError(f"cannot write {out}: {e.strerror or e}") from None
+        lines.append(f"wrote {out} (from {params.arm_urdf})")
+        data["urdf_written"] = str(out)
+    emit(data, args.json, "\n".join(lines))
     return EXIT_OK
 
 
@@ -125,8 +152,15 @@ def register(sub, common) -> None:
     )
     p.set_defaults(func=cmd_ik)
 
-    p = sub.add_parser("model", parents=[common], help="write the arm's URDF in use (lengths m, masses kg)")
+    p = sub.add_parser(
+        "model",
+        parents=[common],
+        help="the model files in force (robot.toml, URDFs, calibration); --urdf writes the arm's",
+    )
     p.add_argument(
-        "--urdf", required=True, metavar="PATH", help="where to write the URDF (lengths in m, masses in kg)"
+        "--urdf", metavar="PATH", help="also write the arm's URDF there (lengths in m, masses in kg)"
+    )
+    p.add_argument(
+        "--json", action="store_true", help="print JSON {robot, arm_urdf, car_urdf, calibration, ...}"
     )
     p.set_defaults(func=cmd_model)

@@ -12,9 +12,9 @@ from pegbot.commands._common import (
     EXIT_UNREACHABLE,
     emit,
     finite_float,
+    load_params,
 )
 from pegbot.exceptions import UsageError
-from pegbot.models import load_robot_params
 from pegbot.planning.defaults import DEPTH_M, STANDOFF_M
 
 
@@ -23,7 +23,7 @@ def cmd_plan(args) -> int:
     from pegbot.planning.plan_io import plot_plan
     from pegbot.planning.verified import VerifiedPlanner
 
-    params = load_robot_params(args.params)
+    params = load_params(args)
     planner = VerifiedPlanner(params)
     q_from = np.array(args.q_from) if args.q_from is not None else None
     try:

@@ -13,9 +13,9 @@ from pegbot.commands._common import (
     device_errors,
     emit,
     finite_float,
+    load_params,
 )
 from pegbot.exceptions import UsageError
-from pegbot.models import load_robot_params
 
 
 def cmd_emulate(args) -> int:
@@ -23,7 +23,7 @@ def cmd_emulate(args) -> int:
 
     from pegbot.robot_io.emulator import Emulator, make_vars
 
-    params = load_robot_params(args.params)  # the firmware is built with its PCA9685 figures
+    params = load_params(args)  # the firmware is built with its PCA9685 figures
     if args.make_vars:
         print(" ".join(f"{k}={v}" for k, v in make_vars(params).items()))
         return EXIT_OK
@@ -55,7 +55,7 @@ def _open_uno(args, params):
 
 
 def cmd_ping(args) -> int:
-    params = load_robot_params(args.params)
+    params = load_params(args)
     try:
         uno = _open_uno(args, params)
         hello = uno.connect()
@@ -75,7 +75,7 @@ def cmd_execute(args) -> int:
     from pegbot.robot_io.plan_player import check_plan, play
     from pegbot.robot_io.protocol import encode
 
-    params = load_robot_params(args.params)
+    params = load_params(args)
     try:
         samples = load_plan(args.plan)
     except PlanFileError as e:
@@ -114,7 +114,7 @@ def cmd_run(args) -> int:
     from pegbot.robot_io.stations.hardware import HardwareStation
     from pegbot.runlog import RunLog
 
-    params = load_robot_params(args.params)
+    params = load_params(args)
     try:
         intr = params.camera.intrinsics
         camera = (

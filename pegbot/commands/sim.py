@@ -13,10 +13,10 @@ from pegbot.commands._common import (
     EXIT_OK,
     emit,
     finite_float,
+    load_params,
     load_scenario_arg,
 )
 from pegbot.exceptions import UsageError
-from pegbot.models import load_robot_params
 
 
 def cmd_render(args) -> int:
@@ -24,7 +24,7 @@ def cmd_render(args) -> int:
 
     from pegbot.robot_io.stations.simulated import SimCameraSource, build_sim_station, make_simulator
 
-    params = load_robot_params(args.params)
+    params = load_params(args)
     scenario = load_scenario_arg(args.scenario)
     q = np.array(args.q) if args.q is not None else params.home_q
     if not params.limits.contains(q):
@@ -84,7 +84,7 @@ def cmd_sim(args) -> int:
     from pegbot.preview import look_at_run, shared_meshcat
     from pegbot.sim_run import run_sim_mission
 
-    params = load_robot_params(args.params)
+    params = load_params(args)
     scenario = load_scenario_arg(args.scenario)
     if args.seed is not None:
         scenario = scenario.with_changes(seed=args.seed)

@@ -5,8 +5,10 @@ the camera rendered by VTK (`build_sim_station`, ports named in `robot_io.ports`
 The car rides planar joints (x, y along W, its heading about z); the arm's joints are PD-controlled
 actuators (stiffness and damping from robot.toml, torque clamped at the servo's stall
 torque) following the ServoBank's setpoints; the scenario's calibration errors (joint
-offsets, camera mount offset) are applied here and nowhere in the models that planning
-and perception use.
+offsets, camera mount offset and rotation) are applied here and nowhere in the models that
+planning and perception use. With a calibrated `params`, the world is built from
+`params.as_built` (robot.toml as drawn) and only the host's side (the servo codec that
+turns commands into counts) uses the calibration.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import cv2
 import numpy as np
 from pegbot.models import RobotParams
 from pegbot.models.board import BoardSpec, add_board, load_board
+from pegbot.models.charuco import X_HK, CharucoSpec, add_charuco
 from pegbot.models.plant import X_from_matrix, add_arm, exclude_arm_self_collisions
 from pegbot.models.scenario import Scenario
 from pegbot.robot_io import ports
@@ -174,9 +177,11 @@ class SimStation:
 CAR_JOINTS = ("car_x", "car_y", "car_heading")
 
 
-def _add_world(builder, params: RobotParams, scenario: Scenario, board: BoardSpec, time_step: float):
+def _add_world(
+    builder, params: RobotParams, scenario: Scenario, board: BoardSpec, time_step: float, charuco=None
+):
     """The car on its planar joints (x, y along W, then its heading about z), the arm on
-    the car, the floor and the board."""
+    the car, the floor and the board (the ChArUco board `charuco` in its place, if given)."""
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
     arm, car, _ = add_arm(plant, params, with_car=True, weld_car=False)
     car_frame = plant.GetBodyByName("car", car).body_frame()
@@ -195,7 +200,9 @@ def _add_world(builder, params: RobotParams, scenario: Scenario, board: BoardSpe
         kind = RevoluteJoint if name == "car_heading" else PrismaticJoint
         joints.append(plant.AddJoint(kind(name, parent, child, axis)))
         parent = child
-    if scenario.target.present:
+    if scenario.target.present and charuco is not None:
+        add_charuco(plant, charuco, X_from_matrix(scenario.X_WH() @ X_HK(charuco)))
+    elif scenario.target.present:
         add_board(plant, board, X_from_matrix(scenario.X_WH()))
     X_floor = RigidTransform([0, 0, FLOOR_TOP_M - 0.005])
     floor = Box(6.0, 3.0, 0.01)
@@ -226,10 +233,11 @@ class RenderedCamera(LeafSystem):
         board: BoardSpec,
         X_EC_true: RigidTransform,
         ideal_depth: bool,
+        charuco: CharucoSpec | None = None,
     ):
         super().__init__()
         builder = DiagramBuilder()
-        plant, scene_graph, arm, _, _ = _add_world(builder, params, scenario, board, 0.0)
+        plant, scene_graph, arm, _, _ = _add_world(builder, params, scenario, board, 0.0, charuco)
         plant.Finalize()
         k = scenario.light_intensity
         lights = [
@@ -367,12 +375,16 @@ def build_sim_station(
     meshcat: Meshcat | None = None,
     q0: np.ndarray | None = None,
     board: BoardSpec | None = None,
+    charuco: CharucoSpec | None = None,
 ) -> SimStation:
-    """Build the simulated station for `scenario`; the arm starts at `q0` (default: home)."""
+    """Build the simulated station for `scenario`; the arm starts at `q0` (default: home).
+    With `charuco`, that calibration board stands where the scenario's target board would."""
     board = board or load_board()
     q0 = params.home_q if q0 is None else np.asarray(q0, dtype=float)
     builder = DiagramBuilder()
-    plant, scene_graph, arm, car, car_joints = _add_world(builder, params, scenario, board, TIME_STEP_S)
+    plant, scene_graph, arm, car, car_joints = _add_world(
+        builder, params, scenario, board, TIME_STEP_S, charuco
+    )
     plant.set_discrete_contact_approximation(DiscreteContactApproximation.kLagged)
     car_acts = [plant.AddJointActuator(f"{j.name()}_motor", j, 1e4) for j in car_joints]
     stall = params.servo.stall_torque()
@@ -409,15 +421,18 @@ def build_sim_station(
     builder.ExportOutput(plant.get_state_output_port(), ports.TRUE_STATE)
 
     # the camera rides on the tool frame E (a body welded to link 4), with the mount error
-    X_EC_true = X_from_matrix(params.camera.X_EC) @ RigidTransform(np.asarray(scenario.camera_offset))
+    built = params.as_built  # the world, the camera included, is the robot as built
+    X_EC_true = X_from_matrix(built.camera.X_EC @ scenario.X_CC_error())
     if camera:
-        intr = params.camera.intrinsics
+        intr = built.camera.intrinsics
         ideal = scenario.flaws.camera_ideal
-        rgbd = builder.AddSystem(RenderedCamera(params, scenario, board, X_EC_true, ideal_depth=ideal))
+        rgbd = builder.AddSystem(
+            RenderedCamera(built, scenario, board, X_EC_true, ideal_depth=ideal, charuco=charuco)
+        )
         rgbd.set_name("camera")
         builder.Connect(plant.get_state_output_port(), rgbd.GetInputPort("plant_state"))
         if ideal:
-            depth_range = (params.camera.depth_min_m, params.camera.depth_max_m)
+            depth_range = (built.camera.depth_min_m, built.camera.depth_max_m)
             noise = builder.AddSystem(
                 CameraNoise(
                     intr.width,
@@ -426,11 +441,11 @@ def build_sim_station(
                     scenario.depth_noise_m,
                     depth_range,
                     scenario.seed,
-                    params.camera.frame_rate_hz,
+                    built.camera.frame_rate_hz,
                 )
             )
         else:
-            noise = builder.AddSystem(D435iEffects(params, scenario.pixel_noise, scenario.seed))
+            noise = builder.AddSystem(D435iEffects(built, scenario.pixel_noise, scenario.seed))
             builder.Connect(rgbd.GetOutputPort("velocity"), noise.GetInputPort("velocity"))
         builder.Connect(rgbd.GetOutputPort("color"), noise.GetInputPort("color_in"))
         builder.Connect(rgbd.GetOutputPort("depth"), noise.GetInputPort("depth_in"))
@@ -534,9 +549,15 @@ class SimulatedStation:
     `context` are there for a judge beside it, which may watch every wait through
     `listeners` (callables run after each advance)."""
 
-    def __init__(self, params: RobotParams, scenario: Scenario, meshcat: Meshcat | None = None):
+    def __init__(
+        self,
+        params: RobotParams,
+        scenario: Scenario,
+        meshcat: Meshcat | None = None,
+        charuco: CharucoSpec | None = None,
+    ):
         self.params, self.scenario = params, scenario
-        self.sim_station = build_sim_station(params, scenario, meshcat=meshcat)
+        self.sim_station = build_sim_station(params, scenario, meshcat=meshcat, charuco=charuco)
         self.simulator, self.context = make_simulator(self.sim_station)
         self.camera = SimCameraSource(self.sim_station, self.simulator, self.context)
         self._servo = self.sim_station.port(ports.SERVO_COMMAND)

@@ -1,0 +1,238 @@
+"""calibration.toml: what a robot's measurement changes in its model, as an overlay of
+robot.toml.
+
+The file holds robot.toml keys (and only those that a measurement may change, with the
+shapes robot.toml gives them) plus a `[calibration]` table saying what was measured:
+
+    [calibration]                  # written by `pegbot calibrate`; read for information
+    method = "arm"                 # or "servo"
+    views = 20
+    residual_px = 0.31             # RMS reprojection error of the views (px)
+    joint_offsets_rad = [...]      # the estimates the overlay applies (true - model)
+    ...
+    [servos.elbow]
+    joint_zero_horn_rad = 2.97     # rad
+    pulse_us = [503.1, 2512.4]     # us at horn_angle_rad, commanded
+    [camera]
+    R_EC = [[...], [...], [...]]
+    p_EC = [...]                   # m
+
+Sign conventions (those of the scenario's `[calibration_error]`): a joint offset is the
+true joint angle minus the model's (rad); the camera's offset t (m) and rotation r (rad,
+a rotation vector) are the true camera frame C' in the model's C, X_CC' = [R(r) | t].
+
+Where a command looks for the file when `--calibration` is not given:
+`$PEGBOT_CALIBRATION` when set (an empty value: none), else
+`$XDG_CONFIG_HOME/pegbot/calibration.toml` (`~/.config/pegbot/calibration.toml`), when
+that file exists.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+from pegbot.models.exceptions import ParameterError
+
+CALIBRATION_ENV = "PEGBOT_CALIBRATION"
+CALIBRATABLE = {
+    "servos": ("pulse_us", "horn_angle_rad", "joint_zero_horn_rad"),
+    "camera": ("R_EC", "p_EC", "width", "height", "fx", "fy", "cx", "cy"),
+}
+META_TABLE = "calibration"
+
+
+def default_calibration_path() -> Path | None:
+    """The calibration file a command reads without `--calibration`, or None (see the
+    module's docstring for the order)."""
+    env = os.environ.get(CALIBRATION_ENV)
+    if env is not None:
+        return Path(env) if env.strip() else None
+    base = os.environ.get("XDG_CONFIG_HOME") or str(Path.home() / ".config")
+    path = Path(base) / "pegbot" / "calibration.toml"
+    return path if path.is_file() else None
+
+
+def overlay(base: dict, cal: dict, cal_file: Path, params) -> dict:
+    """robot.toml's dict `base` with the calibration file's keys put over it. Every key must
+    be one a calibration may change (`CALIBRATABLE`), for a joint of `params`, with the
+    base's shape and type; else `ParameterError` naming the calibration file and the key."""
+    merged = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
+    for name, value in cal.items():
+        if name == META_TABLE:
+            if not isinstance(value, dict):
+                raise ParameterError(cal_file, name, "must be a table")
+            continue
+        if name not in CALIBRATABLE:
+            raise ParameterError(
+                cal_file, name, f"a calibration may change only {sorted(CALIBRATABLE)} (and [{META_TABLE}])"
+            )
+        if not isinstance(value, dict):
+            raise ParameterError(cal_file, name, "must be a table")
+        if name == "servos":
+            merged["servos"] = {j: dict(t) for j, t in base["servos"].items()}
+            for joint, table in value.items():
+                if joint not in params.joint_names:
+                    raise ParameterError(
+                        cal_file,
+                        f"servos.{joint}",
+                        f"no such joint; the robot's are {list(params.joint_names)}",
+                    )
+                if not isinstance(table, dict):
+                    raise ParameterError(cal_file, f"servos.{joint}", "must be a table")
+                _put(merged["servos"][joint], table, CALIBRATABLE["servos"], cal_file, f"servos.{joint}")
+        else:
+            _put(merged[name], value, CALIBRATABLE[name], cal_file, name)
+    return merged
+
+
+def _put(target: dict, source: dict, allowed: tuple[str, ...], file: Path, prefix: str) -> None:
+    for key, value in source.items():
+        dotted = f"{prefix}.{key}"
+        if key not in allowed:
+            raise ParameterError(file, dotted, f"not a calibrated key; allowed here: {list(allowed)}")
+        want = np.shape(target[key])
+        try:
+            got = np.shape(np.asarray(value, dtype=float))
+        except (TypeError, ValueError):
+            raise ParameterError(file, dotted, f"must be numbers shaped as robot.toml's {want}") from None
+        if got != want or isinstance(value, bool):
+            raise ParameterError(
+                file, dotted, f"has shape {got}, robot.toml's has {want}; was the file made for this robot?"
+            )
+        if not np.all(np.isfinite(np.asarray(value, dtype=float))):
+            raise ParameterError(file, dotted, f"must be finite, got {value!r}")
+        if isinstance(target[key], int) and not isinstance(value, int):
+            raise ParameterError(file, dotted, f"must be an integer, got {value!r}")
+        target[key] = value
+
+
+def rotation_vector_matrix(r) -> np.ndarray:
+    """The rotation (3x3) of rotation vector `r` (rad; axis times angle)."""
+    r = np.asarray(r, dtype=float)
+    angle = float(np.linalg.norm(r))
+    if angle < 1e-15:
+        return np.eye(3)
+    k = r / angle
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * K @ K
+
+
+def X_CC_error(offset_m, rotation_rad) -> np.ndarray:
+    """X_CC' (4x4): the true camera frame C' in the model's C, from an offset (m, in C) and
+    a rotation vector (rad, in C)."""
+    X = np.eye(4)
+    X[:3, :3] = rotation_vector_matrix(rotation_rad)
+    X[:3, 3] = np.asarray(offset_m, dtype=float)
+    return X
+
+
+def arm_overlay(
+    params,
+    joint_offsets_rad,
+    camera_offset_m,
+    camera_rotation_rad,
+    oscillator_scale: float = 1.0,
+) -> dict:
+    """The robot.toml keys that make `params`' model the measured robot: each servo's
+    horn zero moved by its joint offset (true = model + offset, so the horn angle for a
+    joint angle q is that the model gave for q - offset), its pulses scaled by the PCA9685's
+    measured oscillator scale (the board's pulses are that much shorter than commanded), and
+    the camera mount X_EC' = X_EC X_CC'."""
+    delta = np.asarray(joint_offsets_rad, dtype=float)
+    servos = {}
+    for j, c in enumerate(params.calibrations):
+        servos[c.joint] = {
+            "joint_zero_horn_rad": float(c.joint_zero_horn_rad - c.direction * delta[j]),
+            "pulse_us": [float(p * oscillator_scale) for p in c.pulse_us],
+        }
+    X = params.camera.X_EC @ X_CC_error(camera_offset_m, camera_rotation_rad)
+    U, _, Vt = np.linalg.svd(X[:3, :3])  # exactly orthonormal, as robot.toml's check wants
+    R = U @ Vt
+    return {
+        "servos": servos,
+        "camera": {"R_EC": [[float(x) for x in row] for row in R], "p_EC": [float(x) for x in X[:3, 3]]},
+    }
+
+
+def servo_overlay(joint: str, pulse_us, horn_angle_rad) -> dict:
+    """The robot.toml keys of a two-point servo calibration: pulses (us, commanded) at two
+    horn angles (rad)."""
+    return {
+        "servos": {
+            joint: {
+                "pulse_us": [float(p) for p in pulse_us],
+                "horn_angle_rad": [float(a) for a in horn_angle_rad],
+            }
+        }
+    }
+
+
+def merge_overlays(*overlays: dict) -> dict:
+    """Overlays combined, later keys over earlier ones (tables merged key by key)."""
+    out: dict = {}
+    for o in overlays:
+        for name, table in o.items():
+            if not isinstance(table, dict):
+                out[name] = table
+                continue
+            dest = out.setdefault(name, {})
+            for k, v in table.items():
+                if isinstance(v, dict):
+                    dest.setdefault(k, {}).update(v)
+                else:
+                    dest[k] = v
+    return out
+
+
+def current_overlay(params) -> dict:
+    """The calibration file in force for `params` (its keys), or {} without one."""
+    if params.calibration_file is None:
+        return {}
+    from pegbot.models.toml_table import read_toml
+
+    return {k: v for k, v in read_toml(params.calibration_file).items() if k != META_TABLE}
+
+
+def write_calibration(path: Path | str, tables: dict, meta: dict) -> Path:
+    """Write calibration.toml at `path` (its folder made): the header, `[calibration]`
+    with `meta` and the overlay `tables`."""
+    import tomli_w
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    body = tomli_w.dumps({META_TABLE: _plain(meta), **_plain(tables)})
+    header = (
+        "# pegbot calibration: an overlay of robot.toml (pegbot.models.calibration).\n"
+        "# Units: rad, m, us (pulses, commanded). Written by `pegbot calibrate`.\n\n"
+    )
+    path.write_text(header + body)
+    return path
+
+
+def _plain(value):
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items() if v is not None}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+__all__ = [
+    "CALIBRATION_ENV",
+    "X_CC_error",
+    "arm_overlay",
+    "current_overlay",
+    "default_calibration_path",
+    "merge_overlays",
+    "overlay",
+    "rotation_vector_matrix",
+    "servo_overlay",
+    "write_calibration",
+]

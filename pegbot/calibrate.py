@@ -1,0 +1,285 @@
+"""`pegbot calibrate arm`: the arm's kinematic and hand-eye calibration, run through the
+station interface (the simulated robot or the real one alike).
+
+The car stands in front of a ChArUco board (`models/data/charuco.toml`). From the home
+pose the board is found; candidate poses around home that keep the arm clear of the
+board and the car, within the joint limits and the torque budget, are scored on how much
+they tell about the unknowns (`planning.calibration.choose_poses`); the arm visits the
+chosen ones at no more than the plan's speed limits (the yaw joint always approached from
+one side, so that its play sits where gravity would press it), the car drives `travel_m` along its path
+halfway, and each view gives the board's corners and the peg's place in the image.
+The solve (`planning.calibration.solve`) runs twice: the peg's sightings are fitted again
+through the first solve's camera mount.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pegbot.arm_motion import move_arm
+from pegbot.models import RobotParams
+from pegbot.models.calibration import arm_overlay
+from pegbot.models.charuco import X_HK, CharucoSpec
+from pegbot.models.servo_codec import ServoCodec
+from pegbot.perception.charuco import CharucoFinder
+from pegbot.perception.peg import camera_offset_from_peg, observe_peg
+from pegbot.planning.calibration import (
+    BoardView,
+    CalibrationModel,
+    Intrinsics,
+    choose_poses,
+    initial_guess,
+    solve,
+)
+from pegbot.planning.dynamics import ArmDynamics
+from pegbot.planning.exceptions import CalibrationError
+
+APPROACH_RAD = 0.03  # every joint comes to each pose from this far on one side
+# poses keep this far inside the joint limits (rad): an uncalibrated joint may be half a
+# spline tooth (7.2 deg) off, and a joint against its stop is not where its servo says
+LIMIT_MARGIN_RAD = 0.13
+
+
+@dataclass(frozen=True)
+class ArmCalibrationConfig:
+    """Views (count), the car's travel between its two stops (m), candidate poses (count)
+    drawn around home within `spread_rad` (4,) rad per joint, the settling time before a
+    view (s), the clearance a pose keeps from the board and the car (m), the seed."""
+
+    views: int = 20
+    travel_m: float = 0.08
+    candidates: int = 300
+    spread_rad: tuple[float, float, float, float] = (0.30, 0.30, 0.40, 0.40)
+    settle_s: float = 0.4
+    clearance_m: float = 0.015  # (the collision checker looks no further than 0.02 m)
+    estimate_oscillator: bool = True
+    seed: int = 0
+
+
+@dataclass
+class ArmCalibrationRun:
+    """The result, the overlay that applies it to the model, and what was seen."""
+
+    result: object
+    overlay: dict
+    views: list = field(default_factory=list)
+    peg_sightings: int = 0
+    sim_time_s: float = 0.0
+    peg_tips_C: np.ndarray | None = None
+
+
+def calibration_model(params: RobotParams, spec: CharucoSpec, stops: int = 2) -> CalibrationModel:
+    """The measurement model for `params`' arm, mount, intrinsics and servos."""
+    from pegbot.planning.kinematics import ArmKinematics
+
+    i = params.camera.intrinsics
+    ox, oy = params.tool.p_ET
+    return CalibrationModel(
+        ArmKinematics.from_params(params),
+        params.camera.X_EC,
+        Intrinsics(i.fx, i.fy, i.cx, i.cy, i.width, i.height),
+        spec.corners_K(),
+        np.array([c.us_per_rad for c in params.calibrations]),
+        np.array([ox, oy, 0.0]),
+        stops,
+    )
+
+
+def candidate_poses(params: RobotParams, X_BK: np.ndarray, spec: CharucoSpec, config: ArmCalibrationConfig):
+    """Poses (M, 4) rad around home `LIMIT_MARGIN_RAD` inside the joint limits, under the torque budget (the
+    arm held still) and at least `clearance_m` from the board (standing at X_BK) and the car."""
+    from pegbot.models.board import load_board
+    from pegbot.planning.dynamics import ArmDynamics
+    from pegbot.planning.verification import CollisionChecker
+
+    rng = np.random.default_rng(config.seed)
+    lo, hi = params.limits.lower, params.limits.upper
+    q = params.home_q + rng.uniform(-1, 1, (config.candidates * 3, 4)) * np.asarray(config.spread_rad)
+    q = q[np.all((q >= lo + LIMIT_MARGIN_RAD) & (q <= hi - LIMIT_MARGIN_RAD), axis=1)]
+    dyn = ArmDynamics(params)
+    tau_max = params.torque_limits()
+    q = np.array([x for x in q if np.all(np.abs(dyn.gravity_torque(x)) <= tau_max)])
+    checker = CollisionChecker(params, load_board())
+    checker.set_pose_in_B(X_BK @ np.linalg.inv(X_HK(spec)))
+    keep = [x for x in q if checker.min_distance(x)[0] >= config.clearance_m]
+    return np.array(keep[: config.candidates])
+
+
+def calibrate_arm(
+    station, params: RobotParams, spec: CharucoSpec, config: ArmCalibrationConfig | None = None, log=None
+) -> ArmCalibrationRun:
+    """Run the whole procedure on `station` (the car already parked in front of the board)
+    and solve. Raises CalibrationError (no board at home, too few views, a bad fit)."""
+    config = config or ArmCalibrationConfig()
+    finder = CharucoFinder(spec)
+    codec = ServoCodec.from_params(params)
+    model = calibration_model(params, spec)
+    dyn = ArmDynamics(params)
+    t0 = station.time()
+
+    def note(event, **data):
+        if log is not None:
+            log.write(event, **data)
+
+    q = move_arm(station, params, params.home_q, settle_s=config.settle_s)
+    first = _capture(station, params, codec, finder, 0, dyn)
+    if first is None:
+        raise CalibrationError(
+            "the ChArUco board is not in view at the home pose: park the car with the board "
+            "0.2-0.3 m to the side the camera looks at",
+            reason="views",
+            value=0,
+            limit=1,
+        )
+    view0, _ = first
+    x_guess = initial_guess(model, [view0])
+    X_BK = model.split(x_guess)
+    X_BK = _board_pose(X_BK)
+    candidates = candidate_poses(params, X_BK, spec, config)
+    note("calibration_candidates", count=len(candidates))
+    picks = choose_poses(model, x_guess, candidates, config.views, np.array([0.0, config.travel_m]))
+    views, pegs = [], []
+    stop_now = 0
+    for n, (stop, q_view) in enumerate(picks):
+        if stop != stop_now:
+            q = move_arm(station, params, params.home_q, settle_s=0.1)
+            _drive(station, params, config.travel_m * (stop - stop_now))
+            stop_now = stop
+        side = approach_sides(dyn, q_view, yaw_side=1.0 if n % 2 == 0 else -1.0)
+        move_arm(station, params, q_view - side * APPROACH_RAD, settle_s=0.0)
+        q = move_arm(station, params, q_view, settle_s=config.settle_s)
+        seen = _capture(station, params, codec, finder, stop, dyn, side)
+        if seen is None:
+            note("calibration_view", stop=stop, q=q, corners=0)
+            continue
+        view, peg = seen
+        views.append(view)
+        if peg is not None:
+            pegs.append(peg)
+        note("calibration_view", stop=stop, q=q, corners=len(view.ids))
+    move_arm(station, params, params.home_q, settle_s=0.1)
+
+    peg_fit = _PegFit(params, pegs)
+    tips = peg_fit.tips(params.camera.X_EC)
+    result = solve(model, views, tips, estimate_oscillator=config.estimate_oscillator)
+    if len(tips):
+        X_ref = model.X_EC_true(_x_of(model, result))
+        tips = peg_fit.tips(X_ref)
+        result = solve(
+            model, views, tips, x0=_x_of(model, result), estimate_oscillator=config.estimate_oscillator
+        )
+    note("calibration_result", **result.to_json())
+    overlay = arm_overlay(
+        params,
+        result.joint_offsets_rad,
+        result.camera_offset_m,
+        result.camera_rotation_rad,
+        result.oscillator_scale,
+    )
+    return ArmCalibrationRun(result, overlay, views, len(tips), station.time() - t0, tips)
+
+
+def _board_pose(parts: dict) -> np.ndarray:
+    from pegbot.planning.calibration import _pose, rotvec_to_matrix
+
+    return _pose(rotvec_to_matrix(parts["board_rotation_rad"]), parts["board_position_m"])
+
+
+def _x_of(model: CalibrationModel, r) -> np.ndarray:
+    from pegbot.planning.calibration import _SLICES, N_FIXED_PARAMS, matrix_to_rotvec
+
+    x = np.zeros(model.n_params)
+    x[_SLICES["joint_offsets_rad"]] = r.joint_offsets_rad
+    x[_SLICES["camera_rotation_rad"]] = r.camera_rotation_rad
+    x[_SLICES["camera_offset_m"]] = r.camera_offset_m
+    x[_SLICES["pulse_gain"]] = 1.0 / r.oscillator_scale - 1.0
+    x[_SLICES["half_play_rad"]] = r.half_play_rad
+    x[_SLICES["board_rotation_rad"]] = matrix_to_rotvec(r.X_BK[:3, :3])
+    x[_SLICES["board_position_m"]] = r.X_BK[:3, 3]
+    x[N_FIXED_PARAMS:] = r.car_travel_m[1:]
+    return x
+
+
+def approach_sides(dyn, q: np.ndarray, yaw_side: float = 1.0) -> np.ndarray:
+    """The side (4,) each joint comes to `q` from: +1 from below where the arm's weight
+    loads its servo forward (holding torque >= 0), -1 from above: the horn then rests on the
+    same side of its play whether gravity presses it or not. The yaw, which gravity does not
+    load, comes from `yaw_side`: views from both sides measure the play."""
+    side = np.where(dyn.gravity_torque(q) >= 0.0, 1.0, -1.0)
+    side[0] = yaw_side
+    return side
+
+
+def _capture(
+    station, params: RobotParams, codec: ServoCodec, finder: CharucoFinder, stop: int, dyn=None, side=None
+):
+    """The board's corners and the peg (a PegView, or None) at the current pose, or None if
+    the board is not seen."""
+    frame = station.read_frame()
+    if frame is None:
+        return None
+    seen = finder.find(frame.color)
+    if seen is None:
+        return None
+    q_model = station.servo_echo()
+    pulse = codec.encode(q_model) * params.pca9685.tick_s * 1e6
+    peg = observe_peg(frame.color, frame.depth_m, params.camera.intrinsics)
+    sag = np.zeros(4) if dyn is None else joint_sag(dyn, params, q_model)
+    side = np.ones(4) if side is None else side
+    return BoardView(stop, q_model, pulse, seen.ids, seen.corners_px, sag, side), peg
+
+
+def joint_sag(dyn, params: RobotParams, q: np.ndarray) -> np.ndarray:
+    """How far (rad) the arm's weight bends each joint from its setpoint q: the generalized
+    gravity force over the servo's stiffness (the servo pushes back by k per rad)."""
+    return -dyn.gravity_torque(q) / params.servo.stiffness_nm_per_rad
+
+
+def _drive(station, params: RobotParams, distance_m: float) -> None:
+    """Drive the car `distance_m` along its path (m) at the search speed, then stop and settle;
+    the distance travelled is not trusted (the tracks slip): the solve estimates it."""
+    v = params.base_control.search_speed_m_s * 0.5
+    station.command_base(np.sign(distance_m) * v)
+    station.wait(abs(distance_m) / v)
+    station.command_base(0.0)
+    station.wait(4 * params.motors.time_constant_s)
+
+
+class _PegFit:
+    """The peg's tip in C from each view's PegView, through a given camera mount."""
+
+    def __init__(self, params: RobotParams, peg_views: list):
+        tool = params.tool
+        self.params = params
+        self.peg_views = peg_views
+        self.p_E = np.array([tool.p_ET[0], tool.p_ET[1], 0.0, 1.0])
+
+    def tips(self, X_EC_ref: np.ndarray) -> np.ndarray:
+        intr, tool = self.params.camera.intrinsics, self.params.tool
+        out = []
+        for view in self.peg_views:
+            o = camera_offset_from_peg(view, X_EC_ref, intr, tool.peg_radius_m, tool.p_ET, tool.peg_length_m)
+            X = X_EC_ref.copy()
+            X[:3, 3] += X_EC_ref[:3, :3] @ o
+            out.append((np.linalg.inv(X) @ self.p_E)[:3])
+        return np.array(out).reshape(-1, 3)
+
+
+def sim_calibration_scenario(scenario):
+    """The scenario's robot (its errors and flaws) parked in front of the board: the board
+    (a ChArUco board in the simulator) right beside the arm's yaw axis at the start."""
+    from dataclasses import replace
+
+    return replace(scenario, target=replace(scenario.target, x=0.0, present=True))
+
+
+__all__ = [
+    "ArmCalibrationConfig",
+    "ArmCalibrationRun",
+    "calibrate_arm",
+    "calibration_model",
+    "candidate_poses",
+    "sim_calibration_scenario",
+]

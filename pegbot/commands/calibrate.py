@@ -1,0 +1,261 @@
+"""`pegbot calibrate arm|board|gauge`: measuring the robot (rad, m, us)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from pegbot.commands._common import (
+    EXIT_DEVICE,
+    EXIT_MISSION_FAILED,
+    EXIT_OK,
+    device_errors,
+    emit,
+    finite_float,
+    load_params,
+    load_scenario_arg,
+)
+from pegbot.exceptions import UsageError
+
+
+def cmd_calibrate_arm(args) -> int:
+    import json
+
+    from pegbot.calibrate import ArmCalibrationConfig, calibrate_arm, sim_calibration_scenario
+    from pegbot.models.calibration import current_overlay, merge_overlays, write_calibration
+    from pegbot.models.charuco import load_charuco
+    from pegbot.planning.exceptions import CalibrationError
+
+    params = load_params(args)
+    spec = load_charuco(args.board)
+    if args.views < 8:
+        raise UsageError(f"--views must be at least 8 (count), got {args.views}")
+    if not 0.02 <= abs(args.travel) <= 0.3:
+        raise UsageError(f"--travel must be 0.02-0.3 m in size, got {args.travel}")
+    config = ArmCalibrationConfig(views=args.views, travel_m=args.travel, seed=args.seed)
+    station, closer = _station(args, params, spec, sim_calibration_scenario)
+    try:
+        run = calibrate_arm(station, params, spec, config)
+    except CalibrationError as e:
+        station.stop()
+        if args.json:
+            print(json.dumps(e.to_json()))
+        print(f"pegbot calibrate arm: {e}", file=sys.stderr)
+        return EXIT_MISSION_FAILED
+    except device_errors() as e:
+        print(f"pegbot calibrate arm: error: {e}", file=sys.stderr)
+        return EXIT_DEVICE
+    finally:
+        closer()
+    r = run.result
+    meta = {
+        "method": "arm",
+        "views": r.views,
+        "corners": r.corners,
+        "residual_px": r.residual_px,
+        "joint_offsets_rad": r.joint_offsets_rad,
+        "camera_offset_m": r.camera_offset_m,
+        "camera_rotation_rad": r.camera_rotation_rad,
+        "oscillator_scale": r.oscillator_scale,
+        "servo_play_rad": 2 * r.half_play_rad,
+        "std": {k: v for k, v in r.std.items() if k != "car_travel_m"},
+        "source": "simulation" if args.sim else str(args.port),
+    }
+    out = Path(args.out)
+    try:
+        write_calibration(out, merge_overlays(current_overlay(params), run.overlay), meta)
+    except OSError as e:
+        raise UsageError(f"cannot write {out}: {e.strerror or e}") from None
+    data = r.to_json() | {"out": str(out), "peg_sightings": run.peg_sightings, "sim_time_s": run.sim_time_s}
+    deg = np.degrees
+    text = (
+        f"wrote {out}: {r.views} views, {r.residual_px:.2f} px RMS\n"
+        f"  joint offsets (deg): {np.round(deg(r.joint_offsets_rad), 3).tolist()} "
+        f"+- {np.round(deg(r.std['joint_offsets_rad']), 3).tolist()}\n"
+        f"  camera offset (mm): {np.round(1000 * r.camera_offset_m, 2).tolist()} "
+        f"+- {np.round(1000 * r.std['camera_offset_m'], 2).tolist()}\n"
+        f"  camera rotation (deg): {np.round(deg(r.camera_rotation_rad), 3).tolist()} "
+        f"+- {np.round(deg(r.std['camera_rotation_rad']), 3).tolist()}\n"
+        f"  PCA9685 oscillator scale: {r.oscillator_scale:.5f}; "
+        f"servo play: {1000 * 2 * r.half_play_rad:.2f} mrad"
+    )
+    for name, why in r.held.items():
+        text += f"\n  held: {name}: {why}"
+    emit(data, args.json, text)
+    return EXIT_OK
+
+
+def _station(args, params, spec, parked):
+    """The simulated robot parked in front of the ChArUco board (--sim), or the real one."""
+    if args.sim:
+        from pegbot.robot_io.stations.simulated import SimulatedStation
+
+        scenario = parked(load_scenario_arg(args.scenario))
+        return SimulatedStation(params, scenario, charuco=spec), lambda: None
+    if args.port is None:
+        raise UsageError("--port is needed for the real robot (or --sim for the simulated one)")
+    from pegbot.commands.robot import _open_uno
+    from pegbot.perception.exceptions import PerceptionError
+    from pegbot.perception.sources import RealSenseSource
+    from pegbot.robot_io.stations.hardware import HardwareStation
+
+    intr = params.camera.intrinsics
+    try:
+        camera = RealSenseSource(intr.width, intr.height, round(params.camera.frame_rate_hz))
+    except PerceptionError as e:
+        raise UsageError(str(e)) from None
+    uno = _open_uno(args, params)
+    uno.handshake()
+    station = HardwareStation(uno, params, camera)
+
+    def close():
+        station.stop()
+        uno.link.close()
+
+    return station, close
+
+
+def cmd_calibrate_board(args) -> int:
+    from pegbot.models.charuco import load_charuco
+
+    spec = load_charuco(args.board)
+    out = Path(args.out)
+    w, h = spec.size_m
+    margin = 0.01
+    _pdf(
+        out,
+        spec.image(px_per_m=20000, margin_m=margin),
+        w + 2 * margin,
+        h + 2 * margin,
+        f"pegbot ChArUco {spec.squares_x}x{spec.squares_y}, square {1000 * spec.square_m:g} mm, "
+        f"marker {1000 * spec.marker_m:g} mm, {spec.dictionary}: print at 100 %, check a square",
+    )
+    emit(
+        {"out": str(out), "width_m": w, "height_m": h},
+        args.json,
+        f"wrote {out} ({1000 * w:g} x {1000 * h:g} mm board)",
+    )
+    return EXIT_OK
+
+
+def cmd_calibrate_gauge(args) -> int:
+    if not 0.02 <= args.radius <= 0.08:
+        raise UsageError(f"--radius must be 0.02-0.08 m to fit an A4 page, got {args.radius}")
+    out = Path(args.out)
+    _gauge(out, args.radius)
+    emit(
+        {"out": str(out), "radius_m": args.radius},
+        args.json,
+        f"wrote {out} (angle gauge, radius {1000 * args.radius:g} mm)",
+    )
+    return EXIT_OK
+
+
+def _pdf(out: Path, image: np.ndarray, width_m: float, height_m: float, caption: str) -> None:
+    """`image` on an A4 page at its true size (m), with a caption under it."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(210 / 25.4, 297 / 25.4))
+    left, bottom = (0.21 - width_m) / 2 / 0.21, (0.297 - height_m) / 2 / 0.297
+    ax = fig.add_axes([left, bottom, width_m / 0.21, height_m / 0.297])
+    ax.imshow(image, cmap="gray", vmin=0, vmax=255, interpolation="nearest")
+    ax.set_axis_off()
+    fig.text(0.5, bottom - 0.02, caption, ha="center", va="top", fontsize=7)
+    fig.text(0.5, 0.04, "A4 page (210 x 297 mm); print without scaling", ha="center", fontsize=6)
+    _save(fig, out)
+
+
+def _gauge(out: Path, radius_m: float) -> None:
+    """A half-circle protractor (ticks every degree, long every 5, numbered every 15) of
+    `radius_m`, centre marked: hold the horn's axis on the centre, read its arm's angle."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(210 / 25.4, 297 / 25.4))
+    s = 1000 * radius_m
+    size = 1.25 * s
+    w_mm, h_mm = 210.0, 297.0
+    ax = fig.add_axes(
+        [(w_mm / 2 - size) / w_mm, (h_mm / 2 - size / 2) / h_mm, 2 * size / w_mm, 1.25 * size / h_mm]
+    )
+    ax.set_xlim(-size, size)
+    ax.set_ylim(-0.25 * size, size)
+    ax.set_aspect("equal")
+    ax.set_axis_off()
+    for deg in range(0, 181):
+        a = np.radians(deg)
+        r0 = s * (0.85 if deg % 5 == 0 else 0.92)
+        ax.plot(
+            [r0 * np.cos(a), s * np.cos(a)], [r0 * np.sin(a), s * np.sin(a)], "k-", lw=0.3 if deg % 5 else 0.6
+        )
+        if deg % 15 == 0:
+            ax.text(
+                0.78 * s * np.cos(a), 0.78 * s * np.sin(a), f"{deg}", ha="center", va="center", fontsize=6
+            )
+        if deg % 45 == 0:
+            ax.plot([0, s * np.cos(a)], [0, s * np.sin(a)], "k-", lw=0.25)
+    ax.plot([-s, s], [0, 0], "k-", lw=0.5)
+    ax.plot(0, 0, "k+", ms=12)
+    ax.text(0, -0.12 * s, f"pegbot angle gauge, radius {s:g} mm: print at 100 %", ha="center", fontsize=7)
+    _save(fig, out)
+
+
+def _save(fig, out: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(out)
+    except OSError as e:
+        raise UsageError(f"cannot write {out}: {e.strerror or e}") from None
+    finally:
+        plt.close(fig)
+
+
+def register(sub, common) -> None:
+    p = sub.add_parser(
+        "calibrate", help="measure the robot: the arm and camera, the board and gauge to print"
+    )
+    cal = p.add_subparsers(dest="what", required=True, metavar="WHAT")
+
+    a = cal.add_parser(
+        "arm",
+        parents=[common],
+        help="kinematic and hand-eye calibration from views of a ChArUco board (writes calibration.toml)",
+    )
+    a.add_argument("--sim", action="store_true", help="calibrate the simulated robot of --scenario")
+    a.add_argument(
+        "--scenario", metavar="FILE", help="with --sim: the robot's errors and flaws (TOML, m, rad)"
+    )
+    a.add_argument("--port", help="the Uno's serial port (real robot)")
+    a.add_argument("--timeout", type=finite_float, default=0.1, help="serial reply timeout per attempt (s)")
+    a.add_argument("--board", metavar="CHARUCO.toml", help="the ChArUco board (default: the packaged one; m)")
+    a.add_argument("--views", type=int, default=20, help="views to take (count, at least 8)")
+    a.add_argument(
+        "--travel", type=finite_float, default=0.08, help="the car's travel between its two stops (m)"
+    )
+    a.add_argument("--seed", type=int, default=0, help="seed of the candidate poses (integer)")
+    a.add_argument("--out", default="calibration.toml", metavar="FILE", help="where to write the calibration")
+    a.add_argument("--json", action="store_true", help="print JSON {joint_offsets_rad, camera_offset_m, ...}")
+    a.set_defaults(func=cmd_calibrate_arm)
+
+    b = cal.add_parser("board", parents=[common], help="write the ChArUco board to print (PDF, true size)")
+    b.add_argument("--board", metavar="CHARUCO.toml", help="the ChArUco board (default: the packaged one; m)")
+    b.add_argument("--out", required=True, metavar="FILE.pdf", help="where to write it")
+    b.add_argument("--json", action="store_true", help="print JSON {out, width_m, height_m}")
+    b.set_defaults(func=cmd_calibrate_board)
+
+    g = cal.add_parser(
+        "gauge", parents=[common], help="write a printable angle gauge for the servo horns (PDF)"
+    )
+    g.add_argument("--out", required=True, metavar="FILE.pdf", help="where to write it")
+    g.add_argument("--radius", type=finite_float, default=0.06, help="the gauge's radius (m)")
+    g.add_argument("--json", action="store_true", help="print JSON {out, radius_m}")
+    g.set_defaults(func=cmd_calibrate_gauge)

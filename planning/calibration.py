@@ -1,0 +1,560 @@
+"""Kinematic and hand-eye calibration: the four joint offsets, the camera's mount, the
+PCA9685's oscillator and the board's pose, from views of a ChArUco board taken with the
+arm at chosen poses and the car at two or more stops along its path.
+
+The model of view i, taken at car stop k(i) with the joints commanded through counts whose
+pulses are P_i (us) and whose angles, as the model reckons them, are q_i (rad):
+
+    q_true = q_i + delta + P_i * g / u + sag_i - a_i * b
+                            (u: each servo's us per rad, signed; g = true pulse / commanded
+                            pulse - 1; sag_i: the weight's bend, known; a_i = +1 for a joint
+                            that came from below, -1 from above; b: half the servos' play)
+    X_BC'  = X_BE(q_true) X_EC X_CC'(r, t)       (the camera as mounted)
+    X_BK   = T(-s_k x_B) X_BK0                   (the car moved s_k along its x axis)
+    uv     = project(X_BC'^-1 X_BK p_K)          (each corner p_K of the board, px)
+
+and, for each sighting of the peg in the camera's own view, the peg's tip in C:
+p_C = X_CC'^-1 X_EC^-1 p_ET. A robust (soft-L1) least squares over the reprojection errors
+(px) and the peg's (scaled by its scatter) gives every unknown with its standard deviation.
+
+What the views cannot tell apart, and what the procedure does about it:
+- the yaw offset and the board turned about the vertical: at one car stop, every view of a
+  yaw offset is a view of a turned board. The car's travel along its own x axis moves the
+  board along x_B, which the arm sees turned by the yaw offset: two stops or more separate
+  them (the travel itself is an unknown: the tracks slip). With one stop, the yaw offset is
+  held at 0 and the result says so.
+- the wrist offset and the camera's rotation about the wrist axis: the camera rides on the
+  last link, so the board's views see only their sum (and the camera's swing about the
+  axis). The peg is fixed to the same link and seen by the camera: its place in C pins the
+  mount and so the wrist offset. Without peg sightings, the wrist offset is held at 0 and
+  the camera's mount absorbs it.
+- the oscillator's scale and the joint offsets: a pulse too short by a share g turns every
+  joint by P g / u, mostly a constant (an offset) and partly proportional to the pulse: it is
+  told apart by views that spread every joint over its range, and weakly; its standard
+  deviation says how well.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pegbot.planning.exceptions import CalibrationError
+from pegbot.planning.kinematics import ArmKinematics
+
+MIN_VIEWS = 8  # fewer views with the board in sight: no calibration
+MAX_RESIDUAL_PX = 1.5  # RMS reprojection error beyond this: the model does not fit
+OUTLIER_VIEW_PX = 3.0  # a view fitting worse than this (RMS px) is dropped and the solve rerun
+# the peg's sightings are never trusted beyond this (m, per axis of C): across the optical
+# axis the peg's depth points pin it to some 0.02 mm in simulation; along it, the silhouette's
+# top alone, biased by the camera's rotation by up to ~1 mm
+PEG_SIGMA_FLOOR_M = np.array([1e-4, 1e-4, 2e-3])
+LOSS_SCALE_PX = 1.0  # soft-L1: residuals beyond this count linearly
+
+PARAMETERS = (
+    ("joint_offsets_rad", 4),
+    ("camera_rotation_rad", 3),
+    ("camera_offset_m", 3),
+    ("pulse_gain", 1),
+    ("half_play_rad", 1),
+    ("board_rotation_rad", 3),
+    ("board_position_m", 3),
+)
+_SLICES = {}
+_i = 0
+for _name, _n in PARAMETERS:
+    _SLICES[_name] = slice(_i, _i + _n)
+    _i += _n
+N_FIXED_PARAMS = _i
+
+
+def rotvec_to_matrix(r: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) of rotation vectors r (..., 3) rad (Rodrigues)."""
+    r = np.asarray(r, dtype=float)
+    th = np.linalg.norm(r, axis=-1)[..., None, None]
+    K = np.zeros(r.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -r[..., 2], r[..., 1], -r[..., 0]
+    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = r[..., 2], -r[..., 1], r[..., 0]
+    small = th < 1e-12
+    ths = np.where(small, 1.0, th)
+    A = np.where(small, 1.0, np.sin(ths) / ths)
+    B = np.where(small, 0.5, (1 - np.cos(ths)) / ths**2)
+    return np.eye(3) + A * K + B * K @ K
+
+
+def matrix_to_rotvec(R: np.ndarray) -> np.ndarray:
+    """Rotation vector (3,) rad of a rotation matrix."""
+    c = np.clip((np.trace(R) - 1) / 2, -1.0, 1.0)
+    th = np.arccos(c)
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if th < 1e-9:
+        return 0.5 * w
+    return th / (2 * np.sin(th)) * w
+
+
+def _pose(R: np.ndarray, p: np.ndarray) -> np.ndarray:
+    X = np.zeros(R.shape[:-2] + (4, 4))
+    X[..., :3, :3] = R
+    X[..., :3, 3] = p
+    X[..., 3, 3] = 1.0
+    return X
+
+
+@dataclass(frozen=True)
+class BoardView:
+    """One view: the car's stop (0, 1, ...), the joint angles the commanded counts stand for
+    in the model (4,) rad, their pulses (4,) us, the board's corners seen: ids (N,) and
+    image points (N, 2) px, and how far the arm's weight bends each joint away from its
+    servo's setpoint (4,) rad (holding torque over the servo's stiffness), and the side
+    each joint came to its pose from (4,): +1 from below (where its holding torque is >= 0),
+    -1 from above; the horn then rests at the same side of its play as gravity presses it."""
+
+    stop: int
+    q_model: np.ndarray
+    pulse_us: np.ndarray
+    ids: np.ndarray
+    corners_px: np.ndarray
+    sag_rad: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    approach: np.ndarray = field(default_factory=lambda: np.ones(4))
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+
+
+class CalibrationModel:
+    """The measurement model above, for the arm `kin`, the nominal mount `X_EC` (4x4), the
+    colour intrinsics, the board's corners in K (N, 3) m, each servo's us per rad (4,)
+    and the peg's tip in E (3,) m."""
+
+    def __init__(
+        self,
+        kin: ArmKinematics,
+        X_EC: np.ndarray,
+        intrinsics: Intrinsics,
+        corners_K: np.ndarray,
+        us_per_rad: np.ndarray,
+        p_E_tip: np.ndarray,
+        stops: int,
+    ):
+        self.kin = kin
+        self.X_EC = np.asarray(X_EC, dtype=float)
+        self.intr = intrinsics
+        self.corners_K = np.asarray(corners_K, dtype=float)
+        self.us_per_rad = np.asarray(us_per_rad, dtype=float)
+        self.p_E_tip = np.asarray(p_E_tip, dtype=float)
+        self.stops = int(stops)
+        self.n_params = N_FIXED_PARAMS + self.stops - 1
+
+    def split(self, x: np.ndarray) -> dict:
+        out = {name: x[s] for name, s in _SLICES.items()}
+        out["car_travel_m"] = np.concatenate([[0.0], x[N_FIXED_PARAMS:]])
+        return out
+
+    def X_EC_true(self, x: np.ndarray) -> np.ndarray:
+        s = self.split(x)
+        return self.X_EC @ _pose(rotvec_to_matrix(s["camera_rotation_rad"]), s["camera_offset_m"])
+
+    def X_CK(
+        self,
+        x: np.ndarray,
+        stop: np.ndarray,
+        q_model: np.ndarray,
+        pulse_us: np.ndarray,
+        sag_rad=0.0,
+        approach=1.0,
+    ) -> np.ndarray:
+        """Board poses in the camera (V, 4, 4) for views at `stop` (V,), q_model (V, 4) rad,
+        pulse_us (V, 4), sag_rad (V, 4) rad, approach (V, 4) +-1."""
+        s = self.split(x)
+        q = (
+            q_model
+            + s["joint_offsets_rad"]
+            + pulse_us * s["pulse_gain"][0] / self.us_per_rad
+            + sag_rad
+            - approach * s["half_play_rad"][0]
+        )
+        X_BC = self.kin.fk(q) @ self.X_EC_true(x)
+        X_BK0 = _pose(rotvec_to_matrix(s["board_rotation_rad"]), s["board_position_m"])
+        X_BK = np.repeat(X_BK0[None], len(stop), axis=0)
+        X_BK[:, 0, 3] -= s["car_travel_m"][np.asarray(stop, dtype=int)]
+        return np.linalg.inv(X_BC) @ X_BK
+
+    def project(self, X_CK: np.ndarray, ids=None) -> tuple[np.ndarray, np.ndarray]:
+        """Image points (V, N, 2) px and depths (V, N) m of the board's corners (all, or `ids`)."""
+        P = self.corners_K if ids is None else self.corners_K[ids]
+        p = np.einsum("...ij,nj->...ni", X_CK[..., :3, :3], P) + X_CK[..., None, :3, 3]
+        z = p[..., 2]
+        zs = np.where(np.abs(z) < 1e-9, 1e-9, z)
+        uv = np.stack(
+            [self.intr.fx * p[..., 0] / zs + self.intr.cx, self.intr.fy * p[..., 1] / zs + self.intr.cy], -1
+        )
+        return uv, z
+
+    def peg_tip_C(self, x: np.ndarray) -> np.ndarray:
+        """The peg's tip in C (3,) m as the mount `x` has it."""
+        X = np.linalg.inv(self.X_EC_true(x))
+        return X[:3, :3] @ self.p_E_tip + X[:3, 3]
+
+
+@dataclass
+class ArmCalibration:
+    """The solve's result: estimates (the scenario's sign conventions: true - model), their
+    standard deviations, what was held fixed and why, and how well the views fit."""
+
+    joint_offsets_rad: np.ndarray
+    camera_offset_m: np.ndarray
+    camera_rotation_rad: np.ndarray
+    oscillator_scale: float
+    half_play_rad: float
+    X_BK: np.ndarray
+    car_travel_m: np.ndarray
+    std: dict
+    residual_px: float
+    peg_residual_m: float | None
+    views: int
+    corners: int
+    held: dict = field(default_factory=dict)
+    nfev: int = 0
+    view_rms_px: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    dropped_views: list = field(default_factory=list)
+
+    def to_json(self) -> dict:
+        return {
+            "joint_offsets_rad": self.joint_offsets_rad.tolist(),
+            "camera_offset_m": self.camera_offset_m.tolist(),
+            "camera_rotation_rad": self.camera_rotation_rad.tolist(),
+            "oscillator_scale": self.oscillator_scale,
+            "servo_play_rad": 2 * self.half_play_rad,
+            "std": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in self.std.items()},
+            "residual_px": self.residual_px,
+            "peg_residual_m": self.peg_residual_m,
+            "views": self.views,
+            "corners": self.corners,
+            "car_travel_m": self.car_travel_m.tolist(),
+            "held": self.held,
+            "dropped_views": self.dropped_views,
+        }
+
+
+def _solve_once(
+    model: CalibrationModel,
+    views: list[BoardView],
+    peg_tips_C: np.ndarray | None = None,
+    x0: np.ndarray | None = None,
+    estimate_oscillator: bool = True,
+    min_views: int = MIN_VIEWS,
+    max_residual_px: float = MAX_RESIDUAL_PX,
+) -> ArmCalibration:
+    """Estimate the unknowns from `views` and the peg's sightings (M, 3) m in C; `x0` the
+    starting point (default: no errors, the board from the first view). Raises
+    CalibrationError when there are fewer than `min_views` views, the solve does not
+    converge or its RMS reprojection error exceeds `max_residual_px`."""
+    from scipy.optimize import least_squares
+
+    if len(views) < min_views:
+        raise CalibrationError(
+            f"{len(views)} views with the board in sight, at least {min_views} needed: "
+            "park the car so that the board is in view at the home pose, light it evenly",
+            reason="views",
+            value=len(views),
+            limit=min_views,
+        )
+    stops = sorted({v.stop for v in views})
+    held = {}
+    if len(stops) < 2:
+        held["joint_offsets_rad[0]"] = "one car stop: the yaw offset cannot be told from a turned board"
+    if peg_tips_C is None or len(peg_tips_C) == 0:
+        held["joint_offsets_rad[3]"] = "no sighting of the peg: the camera's mount absorbs the wrist offset"
+    if not estimate_oscillator:
+        held["pulse_gain"] = "not estimated"
+    x_init = initial_guess(model, views) if x0 is None else np.asarray(x0, dtype=float).copy()
+    free = np.ones(model.n_params, bool)
+    if "joint_offsets_rad[0]" in held:
+        free[0] = False
+    if "joint_offsets_rad[3]" in held:
+        free[3] = False
+    if "pulse_gain" in held:
+        free[_SLICES["pulse_gain"]] = False
+
+    stop = np.array([v.stop for v in views])
+    qm = np.array([v.q_model for v in views])
+    pu = np.array([v.pulse_us for v in views])
+    sag = np.array([v.sag_rad for v in views])
+    side = np.array([v.approach for v in views])
+    ids = [np.asarray(v.ids, dtype=int) for v in views]
+    obs = [np.asarray(v.corners_px, dtype=float) for v in views]
+    n_corners = sum(len(i) for i in ids)
+    peg = None if peg_tips_C is None or len(peg_tips_C) == 0 else np.asarray(peg_tips_C, dtype=float)
+    if peg is not None:
+        peg_mean = peg.mean(axis=0)
+        peg_sigma = np.maximum(
+            peg.std(axis=0, ddof=1) if len(peg) > 1 else PEG_SIGMA_FLOOR_M, PEG_SIGMA_FLOOR_M
+        )
+        # the mean of M sightings, weighted by its own standard error
+        peg_weight = np.sqrt(len(peg)) / peg_sigma
+
+    def full(xf):
+        x = x_init.copy()
+        x[free] = xf
+        return x
+
+    def reproj(x):
+        X_CK = model.X_CK(x, stop, qm, pu, sag, side)
+        out = []
+        for k in range(len(views)):
+            uv, _ = model.project(X_CK[k], ids[k])
+            out.append((uv - obs[k]).ravel())
+        return np.concatenate(out)
+
+    def fun(xf):
+        x = full(xf)
+        r = reproj(x)
+        if peg is not None:
+            r = np.concatenate([r, (model.peg_tip_C(x) - peg_mean) * peg_weight])
+        return r
+
+    # The starting point may be degrees off, where the reprojection errors have local minima:
+    # first the board's pose in each view (PnP) against the model's (mm and 10 mrad count
+    # alike), whose basin is wide; then the corners with a wide robust scale; then with the
+    # pixel-level one (a few bad corners do not pull the fit).
+    X_obs = np.array([_pnp(model, v) for v in views])
+
+    def fun_pose(xf):
+        x = full(xf)
+        X = model.X_CK(x, stop, qm, pu, sag, side)
+        rot = np.array([matrix_to_rotvec(a[:3, :3].T @ b[:3, :3]) for a, b in zip(X, X_obs, strict=True)])
+        r = np.concatenate([(rot * 100.0).ravel(), ((X[:, :3, 3] - X_obs[:, :3, 3]) * 1000.0).ravel()])
+        if peg is not None:
+            r = np.concatenate([r, (model.peg_tip_C(x) - peg_mean) * 1000.0])
+        return r
+
+    opts = dict(method="trf", x_scale="jac", ftol=1e-12, xtol=1e-12, gtol=1e-12, max_nfev=300)
+    sol = least_squares(fun_pose, x_init[free], loss="linear", **opts)
+    sol = least_squares(fun, sol.x, loss="soft_l1", f_scale=30.0, **opts)
+    sol = least_squares(fun, sol.x, loss="soft_l1", f_scale=LOSS_SCALE_PX, **opts)
+    if not sol.success and sol.status <= 0:
+        raise CalibrationError(
+            f"the solve did not converge ({sol.message}); take views that spread the joints wider",
+            reason="converge",
+        )
+    x = full(sol.x)
+    r = reproj(x)
+    rms = float(np.sqrt(np.mean(r**2)))
+    bounds = np.cumsum([0] + [2 * len(i) for i in ids])
+    view_rms = np.array([np.sqrt(np.mean(r[a:b] ** 2)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)])
+    if rms > max_residual_px:
+        raise CalibrationError(
+            f"the views fit the model to {rms:.2f} px RMS (at most {max_residual_px} px): a loose "
+            "horn, a board that moved or a wrong intrinsics file; the file was not written",
+            reason="residual",
+            value=rms,
+            limit=max_residual_px,
+        )
+    J = sol.jac
+    dof = max(1, len(sol.fun) - len(sol.x))
+    sigma2 = float(np.sum(fun(sol.x) ** 2) / dof)
+    try:
+        cov = np.linalg.inv(J.T @ J) * sigma2
+        sd_free = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    except np.linalg.LinAlgError:
+        sd_free = np.full(len(sol.x), np.inf)
+    sd = np.zeros(model.n_params)
+    sd[free] = sd_free
+    parts, sds = model.split(x), model.split(sd)
+    g = float(parts["pulse_gain"][0])
+    peg_res = None
+    if peg is not None:
+        peg_res = float(np.linalg.norm(model.peg_tip_C(x) - peg_mean))
+    X_BK = _pose(rotvec_to_matrix(parts["board_rotation_rad"]), parts["board_position_m"])
+    return ArmCalibration(
+        joint_offsets_rad=parts["joint_offsets_rad"].copy(),
+        camera_offset_m=parts["camera_offset_m"].copy(),
+        camera_rotation_rad=parts["camera_rotation_rad"].copy(),
+        oscillator_scale=1.0 / (1.0 + g),
+        half_play_rad=float(parts["half_play_rad"][0]),
+        X_BK=X_BK,
+        car_travel_m=parts["car_travel_m"],
+        std={
+            "joint_offsets_rad": sds["joint_offsets_rad"].copy(),
+            "camera_offset_m": sds["camera_offset_m"].copy(),
+            "camera_rotation_rad": sds["camera_rotation_rad"].copy(),
+            "oscillator_scale": float(sds["pulse_gain"][0]),
+            "half_play_rad": float(sds["half_play_rad"][0]),
+            "car_travel_m": sds["car_travel_m"][1:].copy(),
+        },
+        residual_px=rms,
+        peg_residual_m=peg_res,
+        views=len(views),
+        corners=n_corners,
+        held=held,
+        nfev=int(sol.nfev),
+        view_rms_px=view_rms,
+    )
+
+
+def _pnp(model: CalibrationModel, v: BoardView) -> np.ndarray:
+    """The board's pose in the camera (4x4) from one view's corners alone."""
+    import cv2
+
+    K = np.array([[model.intr.fx, 0, model.intr.cx], [0, model.intr.fy, model.intr.cy], [0, 0, 1.0]])
+    ok, rvec, tvec = cv2.solvePnP(model.corners_K[v.ids], np.asarray(v.corners_px), K, None)
+    if not ok:
+        raise CalibrationError("a view's board pose cannot be found (PnP failed)", reason="views")
+    return _pose(rotvec_to_matrix(rvec.ravel()), tvec.ravel())
+
+
+def solve(
+    model: CalibrationModel,
+    views: list[BoardView],
+    peg_tips_C: np.ndarray | None = None,
+    x0: np.ndarray | None = None,
+    estimate_oscillator: bool = True,
+    min_views: int = MIN_VIEWS,
+    max_residual_px: float = MAX_RESIDUAL_PX,
+    outlier_view_px: float = OUTLIER_VIEW_PX,
+) -> ArmCalibration:
+    """Estimate the unknowns from `views` and the peg's sightings (M, 3) m in C; `x0` the
+    starting point (default: no errors, the board from the first view). Views that fit
+    worse than `outlier_view_px` RMS (a joint against something, a bad detection) are
+    dropped, the worst first, and the solve rerun; the result lists them. Raises
+    CalibrationError when fewer than `min_views` views remain, the solve does not converge
+    or its RMS reprojection error exceeds `max_residual_px`."""
+    views = list(views)
+    dropped: list[int] = []
+    index = list(range(len(views)))
+    while True:
+        result = _solve_once(model, views, peg_tips_C, x0, estimate_oscillator, min_views, np.inf)
+        worst = int(np.argmax(result.view_rms_px))
+        if result.view_rms_px[worst] <= outlier_view_px:
+            break
+        dropped.append(index.pop(worst))
+        views.pop(worst)
+    result.dropped_views = sorted(dropped)
+    if result.residual_px > max_residual_px:
+        raise CalibrationError(
+            f"the views fit the model to {result.residual_px:.2f} px RMS (at most {max_residual_px} px): "
+            "a loose horn, a board that moved or a wrong intrinsics file; the file was not written",
+            reason="residual",
+            value=result.residual_px,
+            limit=max_residual_px,
+        )
+    return result
+
+
+def initial_guess(model: CalibrationModel, views: list[BoardView]) -> np.ndarray:
+    """No errors; the board at each stop from its first view there (PnP through the
+    model's arm and mount), the car's travel from the difference."""
+    import cv2
+
+    K = np.array([[model.intr.fx, 0, model.intr.cx], [0, model.intr.fy, model.intr.cy], [0, 0, 1.0]])
+    x = np.zeros(model.n_params)
+    first: dict[int, np.ndarray] = {}
+    for v in views:
+        if v.stop in first:
+            continue
+        ok, rvec, tvec = cv2.solvePnP(model.corners_K[v.ids], np.asarray(v.corners_px), K, None)
+        if not ok:
+            continue
+        X_CK = _pose(rotvec_to_matrix(rvec.ravel()), tvec.ravel())
+        first[v.stop] = model.kin.fk(np.asarray(v.q_model)) @ model.X_EC @ X_CK
+    if 0 not in first:
+        raise CalibrationError("the board's pose cannot be found in the first view", reason="views")
+    X0 = first[0]
+    x[_SLICES["board_rotation_rad"]] = matrix_to_rotvec(X0[:3, :3])
+    x[_SLICES["board_position_m"]] = X0[:3, 3]
+    for k in range(1, model.stops):
+        if k in first:
+            x[N_FIXED_PARAMS + k - 1] = X0[0, 3] - first[k][0, 3]
+    return x
+
+
+def choose_poses(
+    model: CalibrationModel,
+    x_guess: np.ndarray,
+    candidates_q: np.ndarray,
+    n_views: int,
+    stop_travel_m: np.ndarray,
+    min_visible: float = 0.7,
+    margin_px: float = 30.0,
+    depth_range_m: tuple[float, float] = (0.15, 0.6),
+) -> list[tuple[int, np.ndarray]]:
+    """Pick `n_views` (stop, q) from the candidate poses (M, 4) rad at each stop (the car
+    travelled `stop_travel_m` (K,) m, the first 0) that make the unknowns best observable:
+    greedy D-optimal design on the reprojection Jacobian at `x_guess` (the board where it
+    was first seen, no errors). A candidate counts only where at least `min_visible` of the
+    board's corners fall `margin_px` inside the image, within `depth_range_m`."""
+    x = np.asarray(x_guess, dtype=float).copy()
+    x[N_FIXED_PARAMS:] = np.asarray(stop_travel_m, dtype=float)[1:]
+    cand = np.asarray(candidates_q, dtype=float)
+    options = [(k, q) for k in range(model.stops) for q in cand]
+    stop = np.array([k for k, _ in options])
+    qm = np.array([q for _, q in options])
+    pu = np.zeros_like(qm)
+    uv, z = model.project(model.X_CK(x, stop, qm, pu))
+    w, h = model.intr.width, model.intr.height
+    inside = (
+        (uv[..., 0] > margin_px)
+        & (uv[..., 0] < w - margin_px)
+        & (uv[..., 1] > margin_px)
+        & (uv[..., 1] < h - margin_px)
+        & (z > depth_range_m[0])
+        & (z < depth_range_m[1])
+    )
+    ok = inside.mean(axis=1) >= min_visible
+    if ok.sum() < n_views:
+        raise CalibrationError(
+            f"only {int(ok.sum())} candidate poses see the board, {n_views} wanted: park the car "
+            "0.2-0.3 m from the board, facing it from the side the camera looks at",
+            reason="views",
+            value=int(ok.sum()),
+            limit=n_views,
+        )
+    idx = np.flatnonzero(ok)
+    # Jacobian rows of each usable option, by central differences on every parameter
+    n = model.n_params
+    J = np.zeros((len(idx), uv.shape[1] * 2, n))
+    for j in range(n):
+        step = 1e-6
+        xp, xm = x.copy(), x.copy()
+        xp[j] += step
+        xm[j] -= step
+        up, _ = model.project(model.X_CK(xp, stop[idx], qm[idx], pu[idx]))
+        um, _ = model.project(model.X_CK(xm, stop[idx], qm[idx], pu[idx]))
+        J[:, :, j] = ((up - um) / (2 * step)).reshape(len(idx), -1)
+    J *= np.repeat(inside[idx], 2, axis=1)[..., None]
+    info = np.eye(n) * 1e-6
+    chosen: list[int] = []
+    for _ in range(n_views):
+        best, best_gain = -1, -np.inf
+        for c in range(len(idx)):
+            if c in chosen:
+                continue
+            gain = np.linalg.slogdet(info + J[c].T @ J[c])[1]
+            if gain > best_gain:
+                best, best_gain = c, gain
+        chosen.append(best)
+        info = info + J[best].T @ J[best]
+    picks = sorted(((int(stop[idx[c]]), qm[idx[c]]) for c in chosen), key=lambda s: s[0])
+    return picks
+
+
+__all__ = [
+    "MAX_RESIDUAL_PX",
+    "MIN_VIEWS",
+    "ArmCalibration",
+    "BoardView",
+    "CalibrationModel",
+    "Intrinsics",
+    "choose_poses",
+    "initial_guess",
+    "matrix_to_rotvec",
+    "rotvec_to_matrix",
+    "solve",
+]
