@@ -8,8 +8,9 @@ they tell about the unknowns (`planning.calibration.choose_poses`); the arm visi
 chosen ones at no more than the plan's speed limits (the yaw joint always approached from
 one side, so that its play sits where gravity would press it), the car drives `travel_m` along its path
 halfway, and each view gives the board's corners and the peg's place in the image.
-The solve (`planning.calibration.solve`) runs twice: the peg's sightings are fitted again
-through the first solve's camera mount.
+The peg is fitted (`perception.peg.camera_offset_from_peg`) through the model's camera
+mount, then through each solve's, until its tip settles; where the solve cannot make it
+agree with the board's views, it is left out and the wrist offset held.
 """
 
 from __future__ import annotations
@@ -40,6 +41,9 @@ APPROACH_RAD = 0.03  # every joint comes to each pose from this far on one side
 # poses keep this far inside the joint limits (rad): an uncalibrated joint may be half a
 # spline tooth (7.2 deg) off, and a joint against its stop is not where its servo says
 LIMIT_MARGIN_RAD = 0.13
+PEG_ROUNDS = 5  # the peg refitted through each solve's mount at most this often
+PEG_SETTLED_M = 2e-5  # ... until its tip moves less than this (m)
+PEG_MAX_RESIDUAL_M = 5e-4  # a peg further than this from the solve's (m): its sightings are dropped
 
 
 @dataclass(frozen=True)
@@ -161,15 +165,34 @@ def calibrate_arm(
         note("calibration_view", stop=stop, q=q, corners=len(view.ids))
     move_arm(station, params, params.home_q, settle_s=0.1)
 
+    # The board alone sees the wrist offset and the mount only together: solve without the
+    # peg (the wrist held), then find the wrist offset whose mount puts the peg where it is
+    # seen (`split_wrist`), then solve with the peg from there, refitting it through each
+    # solve's mount until it settles.
+    result = solve(model, views, None, estimate_oscillator=config.estimate_oscillator)
     peg_fit = _PegFit(params, pegs)
-    tips = peg_fit.tips(params.camera.X_EC)
-    result = solve(model, views, tips, estimate_oscillator=config.estimate_oscillator)
-    if len(tips):
-        X_ref = model.X_EC_true(_x_of(model, result))
-        tips = peg_fit.tips(X_ref)
-        result = solve(
-            model, views, tips, x0=_x_of(model, result), estimate_oscillator=config.estimate_oscillator
-        )
+    tips = np.zeros((0, 3))
+    if pegs:
+        x0 = split_wrist(model, params, _x_of(model, result), peg_fit)
+        X_ref = model.X_EC_true(x0)
+        for _ in range(PEG_ROUNDS):
+            new = peg_fit.tips(X_ref)
+            trial = solve(model, views, new, x0=x0, estimate_oscillator=config.estimate_oscillator)
+            x0 = _x_of(model, trial)
+            X_ref = model.X_EC_true(x0)
+            moved = np.max(np.abs(new.mean(axis=0) - tips.mean(axis=0))) if len(tips) else np.inf
+            tips, peg_result = new, trial
+            if moved < PEG_SETTLED_M:
+                break
+        if peg_result.peg_residual_m <= PEG_MAX_RESIDUAL_M:
+            result = peg_result
+        else:
+            note("calibration_peg_dropped", residual_m=peg_result.peg_residual_m)
+            result.held["joint_offsets_rad[3]"] = (
+                "the peg's sightings disagree with the board's views: "
+                "the camera's mount absorbs the wrist offset"
+            )
+            tips = np.zeros((0, 3))
     note("calibration_result", **result.to_json())
     overlay = arm_overlay(
         params,
@@ -179,6 +202,49 @@ def calibrate_arm(
         result.oscillator_scale,
     )
     return ArmCalibrationRun(result, overlay, views, len(tips), station.time() - t0, tips)
+
+
+WRIST_SEARCH_RAD = np.radians(np.arange(-10.0, 10.5, 0.5))  # wrist offsets tried (rad)
+
+
+def split_wrist(model: CalibrationModel, params: RobotParams, x_board: np.ndarray, peg_fit) -> np.ndarray:
+    """From a board-only solution (the wrist offset held at 0, the mount absorbing it), the
+    parameters with the wrist offset h that makes the peg appear where its mount predicts.
+    Turning joint 4 by h moves E by X_EE' = Tx(-a4) Rz(h) Tx(a4) (DH, constant), so the same
+    camera in B sits at X_E'C = Tx(-a4) Rz(-h) Tx(a4) X_EC on the turned link: each h gives
+    its mount, through which the peg is fitted; the peg's mismatch across the optical axis is
+    least at the true h (a 1-D search, then its parabola's vertex)."""
+    from pegbot.planning.calibration import _SLICES, matrix_to_rotvec
+
+    a4 = params.dh.a[3]
+    X_EC_board = model.X_EC_true(x_board)
+    p_E = np.append(model.p_E_tip, 1.0)
+
+    def mount(h):
+        T = np.eye(4)
+        T[:3, :3] = [[np.cos(h), np.sin(h), 0], [-np.sin(h), np.cos(h), 0], [0, 0, 1]]  # Rz(-h)
+        Tm, Tp = np.eye(4), np.eye(4)
+        Tm[0, 3], Tp[0, 3] = -a4, a4
+        return Tm @ T @ Tp @ X_EC_board
+
+    def mismatch(h):
+        X = mount(h)
+        seen = peg_fit.tips(X).mean(axis=0)
+        predicted = (np.linalg.inv(X) @ p_E)[:3]
+        return float(np.linalg.norm((seen - predicted)[:2]))
+
+    cost = np.array([mismatch(h) for h in WRIST_SEARCH_RAD])
+    k = int(np.clip(np.argmin(cost), 1, len(cost) - 2))
+    c0, c1, c2 = cost[k - 1 : k + 2]
+    step = WRIST_SEARCH_RAD[1] - WRIST_SEARCH_RAD[0]
+    curv = c0 - 2 * c1 + c2
+    h = WRIST_SEARCH_RAD[k] + (0.5 * step * (c0 - c2) / curv if curv > 0 else 0.0)
+    x = x_board.copy()
+    x[_SLICES["joint_offsets_rad"].start + 3] += h
+    X_err = np.linalg.inv(model.X_EC) @ mount(h)
+    x[_SLICES["camera_rotation_rad"]] = matrix_to_rotvec(X_err[:3, :3])
+    x[_SLICES["camera_offset_m"]] = X_err[:3, 3]
+    return x
 
 
 def _board_pose(parts: dict) -> np.ndarray:
@@ -267,12 +333,19 @@ class _PegFit:
         return np.array(out).reshape(-1, 3)
 
 
+# where the procedure wants the board (README): beside the arm's yaw axis, 0.25 m to the
+# side the camera looks at, its centre 0.15 m above the floor, facing the path squarely
+CALIBRATION_BOARD = {"x": 0.0, "lateral": 0.25, "height": 0.15, "yaw": 0.0}
+
+
 def sim_calibration_scenario(scenario):
-    """The scenario's robot (its errors and flaws) parked in front of the board: the board
-    (a ChArUco board in the simulator) right beside the arm's yaw axis at the start."""
+    """The scenario's robot (its errors and flaws) parked in front of the board: a ChArUco
+    board in the simulator, where `CALIBRATION_BOARD` puts it."""
     from dataclasses import replace
 
-    return replace(scenario, target=replace(scenario.target, x=0.0, present=True))
+    from pegbot.models.scenario import TargetPlacement
+
+    return replace(scenario, target=TargetPlacement(**CALIBRATION_BOARD, present=True))
 
 
 __all__ = [

@@ -47,6 +47,9 @@ class EvalSpec:
     camera_offset_max_m: float = 0.0
     approach: str = "servo"
     servo_mode: str = "pbvs"
+    camera_rotation_max_rad: float = 0.0
+    calibrate: bool = False
+    calibration_file: str | None = None
 
 
 def draw_flaws(rng: np.random.Generator, base: Flaws) -> Flaws:
@@ -77,7 +80,7 @@ def draw_scenario(spec: EvalSpec, i: int) -> Scenario:
         yaw=float(rng.uniform(*YAW_RAD)),
         present=b.target.present,
     )
-    return replace(
+    scenario = replace(
         b,
         seed=int(rng.integers(0, 2**31 - 1)),
         target=target,
@@ -88,6 +91,9 @@ def draw_scenario(spec: EvalSpec, i: int) -> Scenario:
         camera_offset=tuple(float(x) for x in rng.uniform(-1, 1, 3) * spec.camera_offset_max_m),
         flaws=draw_flaws(rng, b.flaws),
     )
+    # drawn last, so that the other draws of episode i stay those of earlier versions
+    rotation = tuple(float(x) for x in rng.uniform(-1, 1, 3) * spec.camera_rotation_max_rad)
+    return replace(scenario, camera_rotation=rotation)
 
 
 _CACHE: dict = {}
@@ -104,12 +110,16 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
     # llvmpipe reads this when the first frame is rendered in this process)
     os.environ.setdefault("LP_NUM_THREADS", "1")
     if "params" not in _CACHE:
-        _CACHE["params"] = load_robot_params()
+        _CACHE["params"] = load_robot_params(None, spec.calibration_file)
         _CACHE["planner"] = VerifiedPlanner(_CACHE["params"])
     scenario = draw_scenario(spec, i)
     config = MissionConfig(approach=spec.approach, servo_mode=spec.servo_mode)
+    params, planner, calibration = _CACHE["params"], _CACHE["planner"], None
     try:
-        r = run_sim_mission(_CACHE["params"], scenario, planner=_CACHE["planner"], config=config)
+        if spec.calibrate:
+            params, calibration = calibrate_episode(params, scenario)
+            planner = VerifiedPlanner(params)
+        r = run_sim_mission(params, scenario, planner=planner, config=config)
     except Exception as e:  # a bug in one episode is that episode's failure, not the sweep's
         return _error_record(spec, i, f"{type(e).__name__}: {e}", traceback.format_exc())
     servo = [p for p in r.phases if p["name"] == "servo" and p["t_end"] is not None]
@@ -126,7 +136,39 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
         "wall_time_s": r.wall_time_s,
         "peak_rss_mb": peak_rss_mb(),
         "pid": os.getpid(),
+        "calibration": calibration,
     }
+
+
+def calibrate_episode(params, scenario: Scenario):
+    """`pegbot calibrate arm --sim` on the episode's robot (its errors and flaws, parked in
+    front of the ChArUco board), and the params it gives with what it recovered: the
+    estimates' largest errors against the scenario's truth (rad, m) and its fit (px). A
+    calibration that fails leaves the model as it was (recorded)."""
+    from pegbot.calibrate import calibrate_arm, sim_calibration_scenario
+    from pegbot.models.charuco import load_charuco
+    from pegbot.models.params import calibrated_params
+    from pegbot.planning.exceptions import CalibrationError
+    from pegbot.robot_io.stations.simulated import SimulatedStation
+
+    spec = load_charuco()
+    station = SimulatedStation(params, sim_calibration_scenario(scenario), charuco=spec)
+    try:
+        run = calibrate_arm(station, params, spec)
+    except CalibrationError as e:
+        return params, {"error": str(e)}
+    r = run.result
+    record = {
+        "joint_offset_error_max_rad": float(np.max(np.abs(r.joint_offsets_rad - scenario.joint_offsets))),
+        "camera_offset_error_max_m": float(np.max(np.abs(r.camera_offset_m - scenario.camera_offset))),
+        "camera_rotation_error_max_rad": float(
+            np.max(np.abs(r.camera_rotation_rad - scenario.camera_rotation))
+        ),
+        "residual_px": r.residual_px,
+        "views": r.views,
+        "held": sorted(r.held),
+    }
+    return calibrated_params(params, run.overlay), record
 
 
 def _error_record(spec: EvalSpec, i: int, error: str, tb: str, in_worker: bool = True) -> dict:
@@ -296,6 +338,8 @@ def summarize(spec: EvalSpec, results: list[dict], wall_time_s: float) -> dict:
         "seed": spec.seed,
         "joint_offset_max_rad": spec.joint_offset_max_rad,
         "camera_offset_max_m": spec.camera_offset_max_m,
+        "camera_rotation_max_rad": spec.camera_rotation_max_rad,
+        "calibrate": spec.calibrate,
         "episodes_detail": results,
     }
 

@@ -44,10 +44,20 @@ from pegbot.planning.kinematics import ArmKinematics
 
 MIN_VIEWS = 8  # fewer views with the board in sight: no calibration
 MAX_RESIDUAL_PX = 1.5  # RMS reprojection error beyond this: the model does not fit
-OUTLIER_VIEW_PX = 3.0  # a view fitting worse than this (RMS px) is dropped and the solve rerun
+# standard deviations beyond these: the estimate is reported as poorly determined
+WELL_DETERMINED = {
+    "yaw_rad": np.radians(0.5),
+    "pitch_rad": np.radians(0.3),
+    "camera_m": 1e-3,
+    "camera_rad": np.radians(0.3),
+}
+# a view fitting worse than this (RMS px) and than OUTLIER_VIEW_RATIO times the median view
+# is dropped and the solve rerun (a joint against something, a bad detection)
+OUTLIER_VIEW_PX = 1.0
+OUTLIER_VIEW_RATIO = 4.0
 # the peg's sightings are never trusted beyond this (m, per axis of C): across the optical
-# axis the peg's depth points pin it to some 0.02 mm in simulation; along it, the silhouette's
-# top alone, biased by the camera's rotation by up to ~1 mm
+# axis its depth points pin it to some 0.02 mm in simulation; along it, the silhouette's top
+# alone, biased by the camera's rotation by up to ~1 mm
 PEG_SIGMA_FLOOR_M = np.array([1e-4, 1e-4, 2e-3])
 LOSS_SCALE_PX = 1.0  # soft-L1: residuals beyond this count linearly
 
@@ -224,6 +234,7 @@ class ArmCalibration:
     nfev: int = 0
     view_rms_px: np.ndarray = field(default_factory=lambda: np.zeros(0))
     dropped_views: list = field(default_factory=list)
+    poorly_determined: list = field(default_factory=list)
 
     def to_json(self) -> dict:
         return {
@@ -240,6 +251,7 @@ class ArmCalibration:
             "car_travel_m": self.car_travel_m.tolist(),
             "held": self.held,
             "dropped_views": self.dropped_views,
+            "poorly_determined": self.poorly_determined,
         }
 
 
@@ -252,7 +264,8 @@ def _solve_once(
     min_views: int = MIN_VIEWS,
     max_residual_px: float = MAX_RESIDUAL_PX,
 ) -> ArmCalibration:
-    """Estimate the unknowns from `views` and the peg's sightings (M, 3) m in C; `x0` the
+    """Estimate the unknowns from `views` and the peg's tip seen in C (M, 3) m, one per
+    sighting; `x0` the
     starting point (default: no errors, the board from the first view). Raises
     CalibrationError when there are fewer than `min_views` views, the solve does not
     converge or its RMS reprojection error exceeds `max_residual_px`."""
@@ -371,7 +384,7 @@ def _solve_once(
     g = float(parts["pulse_gain"][0])
     peg_res = None
     if peg is not None:
-        peg_res = float(np.linalg.norm(model.peg_tip_C(x) - peg_mean))
+        peg_res = float(np.linalg.norm((model.peg_tip_C(x) - peg_mean)[:2]))  # across the optical axis
     X_BK = _pose(rotvec_to_matrix(parts["board_rotation_rad"]), parts["board_position_m"])
     return ArmCalibration(
         joint_offsets_rad=parts["joint_offsets_rad"].copy(),
@@ -420,10 +433,12 @@ def solve(
     max_residual_px: float = MAX_RESIDUAL_PX,
     outlier_view_px: float = OUTLIER_VIEW_PX,
 ) -> ArmCalibration:
-    """Estimate the unknowns from `views` and the peg's sightings (M, 3) m in C; `x0` the
+    """Estimate the unknowns from `views` and the peg's tip seen in C (M, 3) m, one per
+    sighting; `x0` the
     starting point (default: no errors, the board from the first view). Views that fit
-    worse than `outlier_view_px` RMS (a joint against something, a bad detection) are
-    dropped, the worst first, and the solve rerun; the result lists them. Raises
+    worse than `outlier_view_px` RMS and OUTLIER_VIEW_RATIO times the median view (a joint
+    against something, a bad detection) are dropped, the worst first, and the solve rerun;
+    the result lists them. Raises
     CalibrationError when fewer than `min_views` views remain, the solve does not converge
     or its RMS reprojection error exceeds `max_residual_px`."""
     views = list(views)
@@ -432,11 +447,26 @@ def solve(
     while True:
         result = _solve_once(model, views, peg_tips_C, x0, estimate_oscillator, min_views, np.inf)
         worst = int(np.argmax(result.view_rms_px))
-        if result.view_rms_px[worst] <= outlier_view_px:
+        limit = max(outlier_view_px, OUTLIER_VIEW_RATIO * float(np.median(result.view_rms_px)))
+        if result.view_rms_px[worst] <= limit:
             break
         dropped.append(index.pop(worst))
         views.pop(worst)
     result.dropped_views = sorted(dropped)
+    sd = result.std
+    checks = [
+        ("joint_offsets_rad[0]", sd["joint_offsets_rad"][0], WELL_DETERMINED["yaw_rad"]),
+        *(
+            (f"joint_offsets_rad[{j}]", sd["joint_offsets_rad"][j], WELL_DETERMINED["pitch_rad"])
+            for j in (1, 2, 3)
+        ),
+        *((f"camera_offset_m[{j}]", sd["camera_offset_m"][j], WELL_DETERMINED["camera_m"]) for j in range(3)),
+        *(
+            (f"camera_rotation_rad[{j}]", sd["camera_rotation_rad"][j], WELL_DETERMINED["camera_rad"])
+            for j in range(3)
+        ),
+    ]
+    result.poorly_determined = [name for name, value, bound in checks if value > bound]
     if result.residual_px > max_residual_px:
         raise CalibrationError(
             f"the views fit the model to {result.residual_px:.2f} px RMS (at most {max_residual_px} px): "

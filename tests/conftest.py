@@ -1,5 +1,6 @@
 """Shared fixtures: the packaged robot parameters and its kinematics."""
 
+import os
 import subprocess
 import sys
 
@@ -7,6 +8,9 @@ import numpy as np
 import pytest
 from pegbot.models import load_robot_params
 from pegbot.planning.kinematics import ArmKinematics
+
+# a calibration file in the user's default location must not change what the tests see
+os.environ["PEGBOT_CALIBRATION"] = ""
 
 
 @pytest.fixture(scope="session")

@@ -83,6 +83,11 @@ def cmd_calibrate_arm(args) -> int:
     )
     for name, why in r.held.items():
         text += f"\n  held: {name}: {why}"
+    if r.poorly_determined:
+        text += (
+            f"\n  poorly determined (standard deviation beyond the goal): {', '.join(r.poorly_determined)}; "
+            "take more views (--views) or another --seed"
+        )
     emit(data, args.json, text)
     return EXIT_OK
 

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from pegbot.commands._common import (
     EXIT_OK,
+    calibration_path,
     finite_float,
     load_scenario_arg,
 )
@@ -28,6 +29,9 @@ def cmd_eval(args) -> int:
         camera_offset_max_m=args.camera_offset_max,
         approach=args.approach,
         servo_mode=args.servo_mode,
+        camera_rotation_max_rad=args.camera_rotation_max,
+        calibrate=args.calibrate,
+        calibration_file=None if calibration_path(args) is None else str(calibration_path(args)),
     )
     ray_address = False if args.ray is None else (args.ray or None)
     summary = evaluate(spec, args.workers, ray_address, progress=not args.json)
@@ -69,6 +73,17 @@ def register(sub, common) -> None:
     )
     p.add_argument(
         "--camera-offset-max", type=finite_float, default=0.0, help="camera mount offsets up to this (m)"
+    )
+    p.add_argument(
+        "--camera-rotation-max",
+        type=finite_float,
+        default=0.0,
+        help="camera mount rotations up to this per axis (rad)",
+    )
+    p.add_argument(
+        "--calibrate",
+        action="store_true",
+        help="calibrate each episode's robot first (pegbot calibrate arm --sim) and run with the result",
     )
     p.add_argument("--approach", choices=["servo", "open-loop"], default="servo", help="final approach")
     p.add_argument("--servo-mode", choices=["pbvs", "ibvs"], default="pbvs", help="visual servo law")
