@@ -6,7 +6,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from pegbot.commands import calibrate, demo, detect, evaluate, kinematics, plan, robot, sim
+from pegbot.commands import calibrate, demo, detect, evaluate, jog, kinematics, plan, robot, sim
 from pegbot.commands._common import EXIT_DEVICE, EXIT_USAGE, device_errors
 from pegbot.exceptions import PegbotError
 from pegbot.models import ModelError
@@ -22,7 +22,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 # the subcommands in the order `pegbot --help` lists them
-COMMAND_GROUPS = (kinematics, plan, detect, sim, robot, calibrate, evaluate, demo)
+COMMAND_GROUPS = (kinematics, plan, detect, sim, robot, jog, calibrate, evaluate, demo)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from pegbot.robot_io.exceptions import EmulatorError
 from pegbot.robot_io.serial_link import BAUDS
+from pegbot.robot_io.stations.hardware import BOOT_PULSE_US
 
 FIRMWARE_DIR = Path(__file__).resolve().parent / "firmware"
 NEEDS = "gcc-avr avr-libc arduino-core-avr libsimavr-dev libelf-dev pkg-config"
@@ -70,7 +71,7 @@ def make_vars(params=None, baud: int = FIRMWARE_BAUD) -> dict[str, int]:
         "PRESCALE": int(params.pca9685.prescale),
         "COUNT_MIN": int(codec.count_min.min()),
         "COUNT_MAX": int(codec.count_max.max()),
-        "COUNT_START": round(1500.0 / tick_us),
+        "COUNT_START": round(BOOT_PULSE_US / tick_us),
     }
 
 

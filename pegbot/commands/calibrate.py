@@ -251,6 +251,10 @@ def register(sub, common) -> None:
     a.add_argument("--json", action="store_true", help="print JSON {joint_offsets_rad, camera_offset_m, ...}")
     a.set_defaults(func=cmd_calibrate_arm)
 
+    from pegbot.commands.jog import register_calibrate
+
+    register_calibrate(cal, common)
+
     b = cal.add_parser("board", parents=[common], help="write the ChArUco board to print (PDF, true size)")
     b.add_argument("--board", metavar="CHARUCO.toml", help="the ChArUco board (default: the packaged one; m)")
     b.add_argument("--out", required=True, metavar="FILE.pdf", help="where to write it")

@@ -111,7 +111,8 @@ def cmd_run(args) -> int:
     from pegbot.mission import Mission, MissionConfig
     from pegbot.perception.exceptions import PerceptionError
     from pegbot.perception.sources import FolderSource, RealSenseSource
-    from pegbot.robot_io.stations.hardware import HardwareStation
+    from pegbot.arm_motion import move_arm
+    from pegbot.robot_io.stations.hardware import HardwareStation, boot_pose
     from pegbot.runlog import RunLog
 
     params = load_params(args)
@@ -129,7 +130,10 @@ def cmd_run(args) -> int:
     try:
         uno = _open_uno(args, params)
         uno.handshake()
-        station = HardwareStation(uno, params, camera)
+        # the servos sit at the firmware's start pulse after the reset: bring the arm home
+        # from there at the speed limits instead of jumping
+        station = HardwareStation(uno, params, camera, q0=boot_pose(params))
+        move_arm(station, params, params.home_q)
         config = MissionConfig(search_timeout_s=args.search_timeout)
         result = Mission(station, params, log, config).run()
     except KeyboardInterrupt:

@@ -14,16 +14,29 @@ from pegbot.robot_io.drivers import Uno
 from pegbot.robot_io.station import Frame
 
 CAMERA_TIMEOUT_S = 1.0
+BOOT_PULSE_US = 1500.0  # the firmware drives every channel here from its start (COUNT_START)
+
+
+def boot_pose(params: RobotParams) -> np.ndarray:
+    """The joint angles (rad, clamped to the limits) of the firmware's start pulse on every
+    servo: where the arm is after the board resets."""
+    from pegbot.models.servo_codec import ServoCodec
+
+    codec = ServoCodec.from_params(params)
+    counts = np.full(4, round(BOOT_PULSE_US * 1e-6 / params.pca9685.tick_s))
+    return codec.clamp(codec.decode(counts))
 
 
 class HardwareStation:
     """The real robot: `uno` drives the servos and the tracks, `camera` is a frame source
-    (`read(timeout_s)` returning an object with color, depth_m, t and name, or None)."""
+    (`read(timeout_s)` returning an object with color, depth_m, t and name, or None). The
+    first servo frame holds `q0` (rad; default home): `boot_pose` is where a freshly reset
+    board's servos are, from which a move at the speed limit starts without a jump."""
 
-    def __init__(self, uno: Uno, params: RobotParams, camera):
+    def __init__(self, uno: Uno, params: RobotParams, camera, q0=None):
         self.uno, self.params, self.camera = uno, params, camera
         self.frame_s = 1.0 / params.pca9685.frame_hz
-        self._q = params.home_q.copy()
+        self._q = params.home_q.copy() if q0 is None else np.asarray(q0, dtype=float).copy()
         self._v = 0.0
         self._t0 = time.monotonic()
         self._frame: Frame | None = None

@@ -335,3 +335,21 @@ def test_a_robot_at_another_frame_rate_gets_its_own_firmware(params):
         assert wait_for(lambda: any(f[0] == "FE" for _, _, f in emu.events("PCA")), timeout_s=5.0)
         written = [int(f[1], 16) for _, _, f in emu.events("PCA") if f[0] == "FE"]
     assert written[-1] == fast.pca9685.prescale == 101
+
+
+def test_jog_moves_from_the_boot_pulse_at_no_more_than_the_speed_limit(emu, params):
+    from pegbot.models.servo_codec import ServoCodec
+
+    n0 = len(emu.events("SERVO"))
+    r = run_pegbot("jog", "--port", emu.pty, "--joint", "shoulder", "--to", "2.2", "--json")
+    assert r.returncode == 0, r.stderr
+    codec = ServoCodec.from_params(params)
+    j = 1
+    channel = params.calibrations[j].channel
+    counts = [int(c) for _, _, (ch, c) in emu.events("SERVO")[n0:] if int(ch) == channel]
+    boot = make_vars(params)["COUNT_START"]
+    assert counts[0] == boot  # the first frame holds the board's start pulse: no jump
+    assert counts[-1] == codec.encode(np.array([0, 2.2, 0, 0]))[j]
+    us_per_rad = abs(params.calibrations[j].us_per_rad)
+    per_frame = params.velocity_limits()[j] / params.pca9685.frame_hz * us_per_rad / (params.pca9685.tick_s * 1e6)
+    assert max(abs(b - a) for a, b in zip(counts, counts[1:])) <= per_frame + 1
