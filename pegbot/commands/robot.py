@@ -108,10 +108,10 @@ def cmd_execute(args) -> int:
 
 
 def cmd_run(args) -> int:
+    from pegbot.arm_motion import move_arm
     from pegbot.mission import Mission, MissionConfig
     from pegbot.perception.exceptions import PerceptionError
     from pegbot.perception.sources import FolderSource, RealSenseSource
-    from pegbot.arm_motion import move_arm
     from pegbot.robot_io.stations.hardware import HardwareStation, boot_pose
     from pegbot.runlog import RunLog
 

@@ -351,5 +351,6 @@ def test_jog_moves_from_the_boot_pulse_at_no_more_than_the_speed_limit(emu, para
     assert counts[0] == boot  # the first frame holds the board's start pulse: no jump
     assert counts[-1] == codec.encode(np.array([0, 2.2, 0, 0]))[j]
     us_per_rad = abs(params.calibrations[j].us_per_rad)
-    per_frame = params.velocity_limits()[j] / params.pca9685.frame_hz * us_per_rad / (params.pca9685.tick_s * 1e6)
-    assert max(abs(b - a) for a, b in zip(counts, counts[1:])) <= per_frame + 1
+    rad_per_frame = params.velocity_limits()[j] / params.pca9685.frame_hz
+    per_frame = rad_per_frame * us_per_rad / (params.pca9685.tick_s * 1e6)  # counts
+    assert max(abs(b - a) for a, b in zip(counts, counts[1:], strict=False)) <= per_frame + 1
