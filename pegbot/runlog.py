@@ -20,6 +20,8 @@ def _plain(x):
         return {k: _plain(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
         return [_plain(v) for v in x]
+    if isinstance(x, Path):
+        return str(x)
     return x
 
 

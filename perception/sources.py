@@ -135,10 +135,77 @@ class FolderSource:
         self._it = iter(())
 
 
-class RealSenseSource:
-    """An Intel RealSense (D435i) with depth aligned to colour, through `pyrealsense2`."""
+INTRINSICS_TOL_PX = 2.0  # the device's and the model's intrinsics may differ this much (px)
 
-    def __init__(self, width: int = 640, height: int = 480, fps: int = 30):
+
+@dataclass(frozen=True)
+class DeviceCalibration:
+    """What a RealSense says of itself: colour and depth intrinsics (width, height px; fx,
+    fy, cx, cy px; distortion model and coefficients) and the depth-to-colour extrinsic
+    (rotation 3x3 row-major, translation m)."""
+
+    color: dict
+    depth: dict
+    R_color_depth: list
+    p_color_depth_m: list
+    depth_scale_m: float
+
+    def to_json(self) -> dict:
+        return {
+            "color": self.color,
+            "depth": self.depth,
+            "R_color_depth": self.R_color_depth,
+            "p_color_depth_m": self.p_color_depth_m,
+            "depth_scale_m": self.depth_scale_m,
+        }
+
+    def mismatches(
+        self, color_intrinsics, depth_size: tuple[int, int], tol_px: float = INTRINSICS_TOL_PX
+    ) -> list:
+        """How the device differs from the model (robot.toml's colour intrinsics and depth
+        profile size): one sentence each, empty when they agree."""
+        out = []
+        c = self.color
+        if (c["width"], c["height"]) != tuple(color_intrinsics.size):
+            out.append(f"colour stream {c['width']}x{c['height']}, robot.toml {color_intrinsics.size}")
+        if (self.depth["width"], self.depth["height"]) != tuple(depth_size):
+            out.append(
+                f"depth stream {self.depth['width']}x{self.depth['height']}, robot.toml {tuple(depth_size)}"
+            )
+        for key, ours in (
+            ("fx", color_intrinsics.fx),
+            ("fy", color_intrinsics.fy),
+            ("cx", color_intrinsics.cx),
+            ("cy", color_intrinsics.cy),
+        ):
+            if abs(c[key] - ours) > tol_px:
+                out.append(f"colour {key} {c[key]:.3f} px, robot.toml {ours:.3f} px")
+        return out
+
+
+def _intrinsics(stream_profile) -> dict:
+    i = stream_profile.as_video_stream_profile().get_intrinsics()
+    return {
+        "width": int(i.width),
+        "height": int(i.height),
+        "fx": float(i.fx),
+        "fy": float(i.fy),
+        "cx": float(i.ppx),
+        "cy": float(i.ppy),
+        "model": str(i.model),
+        "coeffs": [float(x) for x in i.coeffs],
+    }
+
+
+class RealSenseSource:
+    """An Intel RealSense (D435i) with depth aligned to colour, through `pyrealsense2`: the
+    colour stream at width x height, the depth stream at its own profile `depth_size`
+    (its Min-Z depends on it: robot.toml's camera.depth.profile). `device` holds what the
+    camera says of its own intrinsics and extrinsic (`DeviceCalibration`)."""
+
+    def __init__(
+        self, width: int = 640, height: int = 480, fps: int = 30, depth_size: tuple[int, int] = (424, 240)
+    ):
         try:
             import pyrealsense2 as rs
         except ImportError:
@@ -149,13 +216,23 @@ class RealSenseSource:
         self.pipeline = rs.pipeline()
         config = rs.config()
         config.enable_stream(rs.stream.color, width, height, rs.format.bgr8, fps)
-        config.enable_stream(rs.stream.depth, width, height, rs.format.z16, fps)
+        config.enable_stream(rs.stream.depth, int(depth_size[0]), int(depth_size[1]), rs.format.z16, fps)
         try:
             profile = self.pipeline.start(config)
         except RuntimeError as e:
             raise CameraError(f"cannot start the RealSense: {e}; is it plugged in (USB 3)?") from None
         self.depth_scale_m = profile.get_device().first_depth_sensor().get_depth_scale()
         self.align = rs.align(rs.stream.color)
+        color, depth = profile.get_stream(rs.stream.color), profile.get_stream(rs.stream.depth)
+        ext = depth.get_extrinsics_to(color)
+        R = np.array(ext.rotation, dtype=float).reshape(3, 3).T  # librealsense: column-major
+        self.device = DeviceCalibration(
+            _intrinsics(color),
+            _intrinsics(depth),
+            R.tolist(),
+            [float(x) for x in ext.translation],
+            float(self.depth_scale_m),
+        )
 
     def read(self, timeout_s: float = 1.0) -> Frame | None:
         try:

@@ -70,3 +70,31 @@ def device_errors():
     from pegbot.robot_io.exceptions import RobotIOError
 
     return RobotIOError
+
+
+def open_realsense(params, log=None, command: str = "run"):
+    """The RealSense at robot.toml's colour size and depth profile; what the device says of
+    its intrinsics and extrinsic goes to `log` (event "camera_device"), and where it differs
+    from robot.toml a warning says so (`pegbot calibrate camera` writes the device's
+    intrinsics into calibration.toml)."""
+    import sys
+
+    from pegbot.exceptions import UsageError
+    from pegbot.perception.exceptions import PerceptionError
+    from pegbot.perception.sources import RealSenseSource
+
+    intr = params.camera.intrinsics
+    try:
+        camera = RealSenseSource(
+            intr.width, intr.height, round(params.camera.frame_rate_hz), depth_size=params.camera.depth.size
+        )
+    except PerceptionError as e:
+        raise UsageError(str(e)) from None
+    problems = camera.device.mismatches(intr, params.camera.depth.size)
+    if log is not None:
+        log.write("camera_device", **camera.device.to_json(), mismatches=problems)
+    for p in problems:
+        print(
+            f"pegbot {command}: warning: the camera reports {p}; run pegbot calibrate camera", file=sys.stderr
+        )
+    return camera

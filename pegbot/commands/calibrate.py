@@ -101,25 +101,51 @@ def _station(args, params, spec, parked):
         return SimulatedStation(params, scenario, charuco=spec), lambda: None
     if args.port is None:
         raise UsageError("--port is needed for the real robot (or --sim for the simulated one)")
+    from pegbot.arm_motion import move_arm
+    from pegbot.commands._common import open_realsense
     from pegbot.commands.robot import _open_uno
-    from pegbot.perception.exceptions import PerceptionError
-    from pegbot.perception.sources import RealSenseSource
-    from pegbot.robot_io.stations.hardware import HardwareStation
+    from pegbot.robot_io.stations.hardware import HardwareStation, boot_pose
 
-    intr = params.camera.intrinsics
-    try:
-        camera = RealSenseSource(intr.width, intr.height, round(params.camera.frame_rate_hz))
-    except PerceptionError as e:
-        raise UsageError(str(e)) from None
+    camera = open_realsense(params, None, "calibrate arm")
     uno = _open_uno(args, params)
     uno.handshake()
-    station = HardwareStation(uno, params, camera)
+    station = HardwareStation(uno, params, camera, q0=boot_pose(params))
+    move_arm(station, params, params.home_q)
 
     def close():
         station.stop()
         uno.link.close()
 
     return station, close
+
+
+def cmd_calibrate_camera(args) -> int:
+    """The RealSense's own colour intrinsics into calibration.toml's [camera]."""
+    from pegbot.commands._common import open_realsense
+    from pegbot.models.calibration import current_overlay, merge_overlays, write_calibration
+
+    params = load_params(args)
+    camera = open_realsense(params, None, "calibrate camera")
+    try:
+        device = camera.device
+    finally:
+        camera.close()
+    c = device.color
+    tables = merge_overlays(
+        current_overlay(params), {"camera": {k: c[k] for k in ("width", "height", "fx", "fy", "cx", "cy")}}
+    )
+    out = Path(args.out)
+    try:
+        write_calibration(out, tables, {"method": "camera", **device.to_json()})
+    except OSError as e:
+        raise UsageError(f"cannot write {out}: {e.strerror or e}") from None
+    emit(
+        {"out": str(out), **device.to_json()},
+        args.json,
+        f"wrote {out}: colour fx {c['fx']:.3f} fy {c['fy']:.3f} "
+        f"cx {c['cx']:.3f} cy {c['cy']:.3f} px ({c['width']}x{c['height']})",
+    )
+    return EXIT_OK
 
 
 def cmd_calibrate_board(args) -> int:
@@ -254,6 +280,13 @@ def register(sub, common) -> None:
     from pegbot.commands.jog import register_calibrate
 
     register_calibrate(cal, common)
+
+    c = cal.add_parser(
+        "camera", parents=[common], help="the RealSense's own intrinsics (px) into calibration.toml"
+    )
+    c.add_argument("--out", default="calibration.toml", metavar="FILE", help="where to write the calibration")
+    c.add_argument("--json", action="store_true", help="print JSON {out, color, depth, ...} (px, m)")
+    c.set_defaults(func=cmd_calibrate_camera)
 
     b = cal.add_parser("board", parents=[common], help="write the ChArUco board to print (PDF, true size)")
     b.add_argument("--board", metavar="CHARUCO.toml", help="the ChArUco board (default: the packaged one; m)")

@@ -14,6 +14,7 @@ from pegbot.commands._common import (
     emit,
     finite_float,
     load_params,
+    open_realsense,
 )
 from pegbot.exceptions import UsageError
 
@@ -111,21 +112,20 @@ def cmd_run(args) -> int:
     from pegbot.arm_motion import move_arm
     from pegbot.mission import Mission, MissionConfig
     from pegbot.perception.exceptions import PerceptionError
-    from pegbot.perception.sources import FolderSource, RealSenseSource
+    from pegbot.perception.sources import FolderSource
     from pegbot.robot_io.stations.hardware import HardwareStation, boot_pose
     from pegbot.runlog import RunLog
 
     params = load_params(args)
-    try:
-        intr = params.camera.intrinsics
-        camera = (
-            RealSenseSource(intr.width, intr.height, round(params.camera.frame_rate_hz))
-            if args.camera == "realsense"
-            else FolderSource(args.camera)
-        )
-    except PerceptionError as e:
-        raise UsageError(str(e)) from None
     log = RunLog(args.log)
+    log.write("model", robot=params.file, calibration=params.calibration_file)
+    if args.camera == "realsense":
+        camera = open_realsense(params, log, "run")
+    else:
+        try:
+            camera = FolderSource(args.camera)
+        except PerceptionError as e:
+            raise UsageError(str(e)) from None
     station = None
     try:
         uno = _open_uno(args, params)
