@@ -41,6 +41,21 @@ APPROACH_RAD = 0.03  # every joint comes to each pose from this far on one side
 # poses keep this far inside the joint limits (rad): an uncalibrated joint may be half a
 # spline tooth (7.2 deg) off, and a joint against its stop is not where its servo says
 LIMIT_MARGIN_RAD = 0.13
+# where the arm looks for the board (rad, added to home): home, then a little up, down and
+# to either side
+FIND_BOARD_RAD = [np.zeros(4)] + [
+    np.array(d)
+    for d in (
+        [0.1, 0, 0, 0],
+        [-0.1, 0, 0, 0],
+        [0, 0, 0, 0.1],
+        [0, 0, 0, -0.1],
+        [0.1, 0, 0, 0.1],
+        [-0.1, 0, 0, 0.1],
+        [0.1, 0, 0, -0.1],
+        [-0.1, 0, 0, -0.1],
+    )
+]
 PEG_ROUNDS = 5  # the peg refitted through each solve's mount at most this often
 PEG_SETTLED_M = 2e-5  # ... until its tip moves less than this (m)
 PEG_MAX_RESIDUAL_M = 5e-4  # a peg further than this from the solve's (m): its sightings are dropped
@@ -91,16 +106,25 @@ def calibration_model(params: RobotParams, spec: CharucoSpec, stops: int = 2) ->
     )
 
 
-def candidate_poses(params: RobotParams, X_BK: np.ndarray, spec: CharucoSpec, config: ArmCalibrationConfig):
-    """Poses (M, 4) rad around home `LIMIT_MARGIN_RAD` inside the joint limits, under the torque budget (the
-    arm held still) and at least `clearance_m` from the board (standing at X_BK) and the car."""
+def candidate_poses(
+    params: RobotParams,
+    X_BK: np.ndarray,
+    spec: CharucoSpec,
+    config: ArmCalibrationConfig,
+    centre=None,
+    scale=1.0,
+):
+    """Poses (M, 4) rad around `centre` (default home) within `scale` times the spread,
+    `LIMIT_MARGIN_RAD` inside the joint limits, under the torque budget (the arm held still)
+    and at least `clearance_m` from the board (standing at X_BK) and the car."""
     from pegbot.models.board import load_board
     from pegbot.planning.dynamics import ArmDynamics
     from pegbot.planning.verification import CollisionChecker
 
     rng = np.random.default_rng(config.seed)
     lo, hi = params.limits.lower, params.limits.upper
-    q = params.home_q + rng.uniform(-1, 1, (config.candidates * 3, 4)) * np.asarray(config.spread_rad)
+    centre = params.home_q if centre is None else np.asarray(centre, dtype=float)
+    q = centre + scale * rng.uniform(-1, 1, (config.candidates * 3, 4)) * np.asarray(config.spread_rad)
     q = q[np.all((q >= lo + LIMIT_MARGIN_RAD) & (q <= hi - LIMIT_MARGIN_RAD), axis=1)]
     dyn = ArmDynamics(params)
     tau_max = params.torque_limits()
@@ -127,23 +151,43 @@ def calibrate_arm(
         if log is not None:
             log.write(event, **data)
 
-    q = move_arm(station, params, params.home_q, settle_s=config.settle_s)
-    first = _capture(station, params, codec, finder, 0, dyn)
+    first = None
+    for dq in FIND_BOARD_RAD:  # home first, then around it: an uncalibrated arm may look past it
+        q = move_arm(station, params, params.home_q + dq, settle_s=config.settle_s)
+        first = _capture(station, params, codec, finder, 0, dyn)
+        if first is not None:
+            break
     if first is None:
         raise CalibrationError(
-            "the ChArUco board is not in view at the home pose: park the car with the board "
-            "0.2-0.3 m to the side the camera looks at",
+            "the ChArUco board is not in view from the home pose or around it: park the car with "
+            "the board 0.2-0.3 m to the side the camera looks at",
             reason="views",
             value=0,
             limit=1,
         )
     view0, _ = first
+    for _ in range(CENTRE_ROUNDS):  # turn the camera until the board sits in the image's middle
+        dq = centring_step(model, view0)
+        if np.max(np.abs(dq)) < 0.01:
+            break
+        move_arm(station, params, view0.q_model + dq, settle_s=config.settle_s)
+        seen = _capture(station, params, codec, finder, 0, dyn)
+        if seen is None:
+            break
+        view0 = seen[0]
     x_guess = initial_guess(model, [view0])
     X_BK = model.split(x_guess)
     X_BK = _board_pose(X_BK)
-    candidates = candidate_poses(params, X_BK, spec, config)
-    note("calibration_candidates", count=len(candidates))
-    picks = choose_poses(model, x_guess, candidates, config.views, np.array([0.0, config.travel_m]))
+    # around where the board was found; closer around it when few poses there see it
+    for scale in (1.0, 0.6, 0.35):
+        candidates = candidate_poses(params, X_BK, spec, config, centre=view0.q_model, scale=scale)
+        note("calibration_candidates", count=len(candidates), spread_scale=scale)
+        try:
+            picks = choose_poses(model, x_guess, candidates, config.views, np.array([0.0, config.travel_m]))
+            break
+        except CalibrationError:
+            if scale == 0.35:
+                raise
     views, pegs = [], []
     stop_now = 0
     for n, (stop, q_view) in enumerate(picks):
@@ -205,6 +249,39 @@ def calibrate_arm(
 
 
 WRIST_SEARCH_RAD = np.radians(np.arange(-10.0, 10.5, 0.5))  # wrist offsets tried (rad)
+
+
+CENTRE_ROUNDS = 3
+CENTRE_STEP_MAX_RAD = 0.2
+
+
+def centring_step(model: CalibrationModel, view: BoardView) -> np.ndarray:
+    """The yaw and wrist turn (4,) rad that brings the seen corners' centre to the image's
+    centre: the corners' centre in C (from the view's own PnP), and the model's image
+    Jacobian of that point in B with respect to q1 and q4, at most CENTRE_STEP_MAX_RAD."""
+    from pegbot.planning.calibration import _pnp
+
+    X_CK = _pnp(model, view)
+    p_C = X_CK[:3, :3] @ model.corners_K[view.ids].mean(axis=0) + X_CK[:3, 3]
+    X_BC = model.kin.fk(view.q_model) @ model.X_EC
+    p_B = X_BC[:3, :3] @ p_C + X_BC[:3, 3]
+    i = model.intr
+
+    def uv(q):
+        X = np.linalg.inv(model.kin.fk(q) @ model.X_EC)
+        p = X[:3, :3] @ p_B + X[:3, 3]
+        return np.array([i.fx * p[0] / p[2] + i.cx, i.fy * p[1] / p[2] + i.cy])
+
+    u0 = uv(view.q_model)
+    J = np.zeros((2, 2))
+    for col, j in enumerate((0, 3)):
+        dq = np.zeros(4)
+        dq[j] = 1e-4
+        J[:, col] = (uv(view.q_model + dq) - u0) / 1e-4
+    step = np.linalg.lstsq(J, np.array([i.cx, i.cy]) - u0, rcond=None)[0]
+    out = np.zeros(4)
+    out[[0, 3]] = np.clip(step, -CENTRE_STEP_MAX_RAD, CENTRE_STEP_MAX_RAD)
+    return out
 
 
 def split_wrist(model: CalibrationModel, params: RobotParams, x_board: np.ndarray, peg_fit) -> np.ndarray:

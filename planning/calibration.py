@@ -93,13 +93,11 @@ def rotvec_to_matrix(r: np.ndarray) -> np.ndarray:
 
 
 def matrix_to_rotvec(R: np.ndarray) -> np.ndarray:
-    """Rotation vector (3,) rad of a rotation matrix."""
-    c = np.clip((np.trace(R) - 1) / 2, -1.0, 1.0)
-    th = np.arccos(c)
-    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    if th < 1e-9:
-        return 0.5 * w
-    return th / (2 * np.sin(th)) * w
+    """Rotation vector (3,) rad of a rotation matrix (any angle up to pi)."""
+    from scipy.spatial.transform import Rotation
+
+    U, _, Vt = np.linalg.svd(np.asarray(R, dtype=float))
+    return Rotation.from_matrix(U @ Vt).as_rotvec()
 
 
 def _pose(R: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -335,8 +333,8 @@ def _solve_once(
 
     # The starting point may be degrees off, where the reprojection errors have local minima:
     # first the board's pose in each view (PnP) against the model's (mm and 10 mrad count
-    # alike), whose basin is wide; then the corners with a wide robust scale; then with the
-    # pixel-level one (a few bad corners do not pull the fit).
+    # alike, robustly: a view's PnP may be off), whose basin is wide; then the corners with a
+    # wide robust scale; then with the pixel-level one (a few bad corners do not pull the fit).
     X_obs = np.array([_pnp(model, v) for v in views])
 
     def fun_pose(xf):
@@ -349,7 +347,7 @@ def _solve_once(
         return r
 
     opts = dict(method="trf", x_scale="jac", ftol=1e-12, xtol=1e-12, gtol=1e-12, max_nfev=300)
-    sol = least_squares(fun_pose, x_init[free], loss="linear", **opts)
+    sol = least_squares(fun_pose, x_init[free], loss="soft_l1", f_scale=5.0, **opts)
     sol = least_squares(fun, sol.x, loss="soft_l1", f_scale=30.0, **opts)
     sol = least_squares(fun, sol.x, loss="soft_l1", f_scale=LOSS_SCALE_PX, **opts)
     if not sol.success and sol.status <= 0:
@@ -413,14 +411,33 @@ def _solve_once(
 
 
 def _pnp(model: CalibrationModel, v: BoardView) -> np.ndarray:
-    """The board's pose in the camera (4x4) from one view's corners alone."""
+    """The board's pose in the camera (4x4) from one view's corners alone: the planar
+    solutions (IPPE, both mirror poses) and the iterative one, the best reprojecting."""
     import cv2
 
     K = np.array([[model.intr.fx, 0, model.intr.cx], [0, model.intr.fy, model.intr.cy], [0, 0, 1.0]])
-    ok, rvec, tvec = cv2.solvePnP(model.corners_K[v.ids], np.asarray(v.corners_px), K, None)
-    if not ok:
+    obj, img = model.corners_K[v.ids], np.asarray(v.corners_px, dtype=float)
+    best, best_err = None, np.inf
+    candidates = []
+    try:
+        n, rvecs, tvecs, _ = cv2.solvePnPGeneric(obj, img, K, None, flags=cv2.SOLVEPNP_IPPE)
+        candidates += list(zip(rvecs, tvecs, strict=True))
+    except cv2.error:
+        pass
+    ok, rvec, tvec = cv2.solvePnP(obj, img, K, None)
+    if ok:
+        candidates.append((rvec, tvec))
+    for rvec, tvec in candidates:
+        if not (np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec))) or tvec.ravel()[2] <= 0:
+            continue
+        X = _pose(rotvec_to_matrix(rvec.ravel()), tvec.ravel())
+        uv, _ = model.project(X, v.ids)
+        err = float(np.sqrt(np.mean((uv - img) ** 2)))
+        if err < best_err:
+            best, best_err = X, err
+    if best is None:
         raise CalibrationError("a view's board pose cannot be found (PnP failed)", reason="views")
-    return _pose(rotvec_to_matrix(rvec.ravel()), tvec.ravel())
+    return best
 
 
 def solve(
