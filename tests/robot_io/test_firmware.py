@@ -77,6 +77,24 @@ def test_opening_the_port_resets_the_board_and_the_host_waits_for_its_boot(emu, 
     assert len(emu.events("RESET")) == resets + 1
 
 
+def test_a_port_closed_and_opened_again_at_once_resets_the_board_again(emu, params):
+    """A real Uno resets on every open (DTR), however soon after the last close: a HELLO
+    right after reopening a running board's port is lost in the bootloader's wait."""
+    link = SerialLink(emu.pty, timeout_s=0.2)
+    try:
+        assert Uno(link, params).connect()["compatible"]  # the board runs its sketch
+    finally:
+        link.close()
+    resets = len(emu.events("RESET"))
+    link = SerialLink(emu.pty, timeout_s=0.2)  # at once: no time for the emulator to look
+    try:
+        with pytest.raises(DeviceTimeoutError):
+            Uno(link, params).hello()
+    finally:
+        link.close()
+    assert len(emu.events("RESET")) > resets
+
+
 def test_the_link_runs_at_the_firmware_default_rate(uno, emu):
     uno.handshake()
     assert emu.baud == 1_000_000 and uno.link.baud == 1_000_000

@@ -33,6 +33,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/inotify.h>
 #include <termios.h>
 #include <time.h>
 #include <unistd.h>
@@ -222,11 +223,27 @@ static void reset_for_host(void) {
   uart_xon = 1;
 }
 
+/* Every open of the pty's slave is a reset, as DTR makes it on a real Uno: counted by
+   inotify (a host that closes and opens the port again between two looks at POLLHUP would
+   be missed otherwise); POLLHUP's open-to-closed state is the fallback without inotify. */
+static int open_watch = -1;
+
 static void watch_host(void) {
   struct pollfd pfd = {pty_master, POLLIN, 0};
   poll(&pfd, 1, 0);
   int open_now = !(pfd.revents & POLLHUP);
-  if (open_now && !host_open) reset_for_host();
+  int opened = 0;
+  if (open_watch >= 0) {
+    char buf[4096] __attribute__((aligned(__alignof__(struct inotify_event))));
+    ssize_t n;
+    while ((n = read(open_watch, buf, sizeof buf)) > 0) {
+      for (char *p = buf; p < buf + n; p += sizeof(struct inotify_event) + ((struct inotify_event *)p)->len)
+        if (((struct inotify_event *)p)->mask & IN_OPEN) opened = 1;
+    }
+  } else {
+    opened = open_now && !host_open;
+  }
+  if (opened) reset_for_host();
   host_open = open_now;
 }
 
@@ -263,6 +280,11 @@ int main(int argc, char **argv) {
   cfmakeraw(&tio);
   tcsetattr(slave, TCSANOW, &tio);
   close(slave); /* from now on the master sees POLLHUP while no host holds the port */
+  open_watch = inotify_init1(IN_NONBLOCK);
+  if (open_watch >= 0 && inotify_add_watch(open_watch, name, IN_OPEN) < 0) {
+    close(open_watch);
+    open_watch = -1;
+  }
   fcntl(pty_master, F_SETFL, fcntl(pty_master, F_GETFL) | O_NONBLOCK);
 
   uint32_t flags = 0;
