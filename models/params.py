@@ -384,6 +384,7 @@ class RobotParams:
     base_frame: str
     tool_frame: str
     home_q: np.ndarray
+    park_q: np.ndarray
     dh: DHParameters
     limits: JointLimits
     car_urdf: Path
@@ -493,6 +494,7 @@ def params_from_dict(data: dict, path: Path) -> RobotParams:
     base_frame = arm.str("base_frame")
     tool_frame = arm.str("tool_frame")
     home_q = np.array(arm.floats("home_q", 4))
+    park_q = np.array(arm.floats("park_q", 4, tuple(home_q)))
     dh_t = arm.table("dh")
     dh = read_dataclass(DHParameters, dh_t)
     dh_t.finish()
@@ -500,10 +502,11 @@ def params_from_dict(data: dict, path: Path) -> RobotParams:
     if not arm_urdf.is_file():
         raise ParameterError(path, "arm.urdf", f"file {arm_urdf} does not exist")
     limits = read_joint_limits(arm_urdf, joint_names)
-    if not limits.contains(home_q):
-        raise ParameterError(
-            path, "arm.home_q", f"{home_q.tolist()} rad lies outside the URDF's joint limits"
-        )
+    for name, q in (("home_q", home_q), ("park_q", park_q)):
+        if not limits.contains(q):
+            raise ParameterError(
+                path, f"arm.{name}", f"{q.tolist()} rad lies outside the URDF's joint limits"
+            )
 
     car = root.table("car")
     car_urdf = (path.parent / car.str("urdf")).resolve()
@@ -568,6 +571,7 @@ def params_from_dict(data: dict, path: Path) -> RobotParams:
         base_frame=base_frame,
         tool_frame=tool_frame,
         home_q=home_q,
+        park_q=park_q,
         dh=dh,
         limits=limits,
         car_urdf=car_urdf,

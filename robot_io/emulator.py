@@ -14,7 +14,6 @@ from pathlib import Path
 
 from pegbot.robot_io.exceptions import EmulatorError
 from pegbot.robot_io.serial_link import BAUDS
-from pegbot.robot_io.stations.hardware import BOOT_PULSE_US
 
 FIRMWARE_DIR = Path(__file__).resolve().parent / "firmware"
 NEEDS = "gcc-avr avr-libc arduino-core-avr libsimavr-dev libelf-dev pkg-config"
@@ -59,20 +58,32 @@ def sources_digest() -> str:
 def make_vars(params=None, baud: int = FIRMWARE_BAUD) -> dict[str, int]:
     """The firmware Makefile's variables for a robot (`params`, default: the packaged
     robot.toml): its serial rate (baud), the PCA9685 prescale, the whole counts of the
-    servos' safe pulse range and the count nearest 1500 us (every servo's pulse at power-on)."""
+    servos' safe pulse range, and the slew limit per servo line (counts): the most the
+    plan's speed limit moves any servo in one frame, rounded up, plus one count."""
     from pegbot.models import load_robot_params
     from pegbot.models.servo_codec import ServoCodec
 
     params = params or load_robot_params()
     codec = ServoCodec.from_params(params)
-    tick_us = params.pca9685.tick_s * 1e6
     return {
         "BAUD": int(baud),
         "PRESCALE": int(params.pca9685.prescale),
         "COUNT_MIN": int(codec.count_min.min()),
         "COUNT_MAX": int(codec.count_max.max()),
-        "COUNT_START": round(BOOT_PULSE_US / tick_us),
+        "SLEW_COUNTS": slew_counts(params),
     }
+
+
+def slew_counts(params) -> int:
+    """The firmware's slew limit (counts per servo line, one line a frame): the plan's speed
+    limit (rad/s) over one PCA9685 frame, in counts of the steepest servo, rounded up, plus
+    one for the rounding of each frame's counts."""
+    import math
+
+    tick_us = params.pca9685.tick_s * 1e6
+    per_frame = params.velocity_limits() / params.pca9685.frame_hz  # rad
+    steepest = max(abs(c.us_per_rad) for c in params.calibrations)
+    return int(math.ceil(float(per_frame.max()) * steepest / tick_us)) + 1
 
 
 def current_build(variables: dict[str, int] | None = None) -> Build:

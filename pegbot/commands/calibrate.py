@@ -104,15 +104,16 @@ def _station(args, params, spec, parked):
     from pegbot.arm_motion import move_arm
     from pegbot.commands._common import open_realsense
     from pegbot.commands.robot import _open_uno
-    from pegbot.robot_io.stations.hardware import HardwareStation, boot_pose
+    from pegbot.robot_io.stations.hardware import HardwareStation, park_pose
 
     camera = open_realsense(params, None, "calibrate arm")
     uno = _open_uno(args, params)
     uno.handshake()
-    station = HardwareStation(uno, params, camera, q0=boot_pose(params))
+    station = HardwareStation(uno, params, camera, q0=park_pose(params))
     move_arm(station, params, params.home_q)
 
     def close():
+        move_arm(station, params, park_pose(params))
         station.stop()
         uno.link.close()
 

@@ -12,8 +12,8 @@ from pegbot.exceptions import UsageError
 
 def open_jog_station(args, params):
     """(station, start pose (rad), close): the simulated robot (--sim) at home, or the board
-    on --port, whose servos sit at the firmware's start pulse after the reset that opening
-    the port causes."""
+    on --port, whose first frame after the reset that opening the port causes (its outputs
+    off until then) is the park pose, where the arm was left."""
     if args.sim:
         from pegbot.commands._common import load_scenario_arg
         from pegbot.robot_io.stations.simulated import SimulatedStation
@@ -23,11 +23,11 @@ def open_jog_station(args, params):
     if args.port is None:
         raise UsageError("--port is needed for the robot (or --sim for the simulated one)")
     from pegbot.commands.robot import _open_uno
-    from pegbot.robot_io.stations.hardware import HardwareStation, boot_pose
+    from pegbot.robot_io.stations.hardware import HardwareStation, park_pose
 
     uno = _open_uno(args, params)
     uno.handshake()
-    q0 = boot_pose(params)
+    q0 = park_pose(params)
     station = HardwareStation(uno, params, camera=None, q0=q0)
 
     def close():

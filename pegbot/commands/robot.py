@@ -113,7 +113,7 @@ def cmd_run(args) -> int:
     from pegbot.mission import Mission, MissionConfig
     from pegbot.perception.exceptions import PerceptionError
     from pegbot.perception.sources import FolderSource
-    from pegbot.robot_io.stations.hardware import HardwareStation, boot_pose
+    from pegbot.robot_io.stations.hardware import HardwareStation, park_pose
     from pegbot.runlog import RunLog
 
     params = load_params(args)
@@ -130,12 +130,15 @@ def cmd_run(args) -> int:
     try:
         uno = _open_uno(args, params)
         uno.handshake()
-        # the servos sit at the firmware's start pulse after the reset: bring the arm home
-        # from there at the speed limits instead of jumping
-        station = HardwareStation(uno, params, camera, q0=boot_pose(params))
+        # the board's outputs are off after the reset: its first frame is the park pose, where
+        # the arm was left; home from there, and back there at the end, at the speed limits
+        station = HardwareStation(uno, params, camera, q0=park_pose(params))
         move_arm(station, params, params.home_q)
         config = MissionConfig(search_timeout_s=args.search_timeout)
         result = Mission(station, params, log, config).run()
+        station.command_base(0.0)
+        move_arm(station, params, park_pose(params))
+        log.write("parked", q=park_pose(params))
     except KeyboardInterrupt:
         if station is not None:
             station.stop()
@@ -153,7 +156,41 @@ def cmd_run(args) -> int:
     return EXIT_OK if result.success else EXIT_MISSION_FAILED
 
 
+def cmd_park(args) -> int:
+    from pegbot.robot_io.stations.hardware import HardwareStation, park_pose
+
+    params = load_params(args)
+    try:
+        uno = _open_uno(args, params)
+        uno.handshake()
+        station = HardwareStation(uno, params, camera=None, q0=park_pose(params))
+        station.wait(args.hold)
+        station.stop()
+        uno.link.close()
+    except device_errors() as e:
+        print(f"pegbot park: error: {e}", file=sys.stderr)
+        return EXIT_DEVICE
+    q = park_pose(params)
+    emit(
+        {"park_q": q.tolist()},
+        args.json,
+        f"arm held at its park pose {[round(float(x), 4) for x in q]} rad on {args.port}",
+    )
+    return EXIT_OK
+
+
 def register(sub, common) -> None:
+    p = sub.add_parser(
+        "park",
+        parents=[common],
+        help="hold the arm at its park pose (robot.toml arm.park_q, rad) before power-off",
+    )
+    p.add_argument("--port", required=True, help="the Uno's serial port")
+    p.add_argument("--timeout", type=finite_float, default=0.1, help="serial reply timeout per attempt (s)")
+    p.add_argument("--hold", type=finite_float, default=1.0, help="how long to hold it (s)")
+    p.add_argument("--json", action="store_true", help="print JSON {park_q (rad)}")
+    p.set_defaults(func=cmd_park)
+
     p = sub.add_parser(
         "emulate", parents=[common], help="run pegbot-fw under simavr; print 'PTY <path>' first"
     )

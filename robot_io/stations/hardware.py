@@ -14,24 +14,20 @@ from pegbot.robot_io.drivers import Uno
 from pegbot.robot_io.station import Frame
 
 CAMERA_TIMEOUT_S = 1.0
-BOOT_PULSE_US = 1500.0  # the firmware drives every channel here from its start (COUNT_START)
 
 
-def boot_pose(params: RobotParams) -> np.ndarray:
-    """The joint angles (rad, clamped to the limits) of the firmware's start pulse on every
-    servo: where the arm is after the board resets."""
-    from pegbot.models.servo_codec import ServoCodec
-
-    codec = ServoCodec.from_params(params)
-    counts = np.full(4, round(BOOT_PULSE_US * 1e-6 / params.pca9685.tick_s))
-    return codec.clamp(codec.decode(counts))
+def park_pose(params: RobotParams) -> np.ndarray:
+    """The arm's park pose (rad, robot.toml arm.park_q): the first servo frame after the
+    board's reset (its outputs are off until then), where the arm was left."""
+    return np.clip(params.park_q, params.limits.lower, params.limits.upper)
 
 
 class HardwareStation:
     """The real robot: `uno` drives the servos and the tracks, `camera` is a frame source
     (`read(timeout_s)` returning an object with color, depth_m, t and name, or None). The
-    first servo frame holds `q0` (rad; default home): `boot_pose` is where a freshly reset
-    board's servos are, from which a move at the speed limit starts without a jump."""
+    first servo frame holds `q0` (rad; default home): `park_pose`, where the arm was left
+    when the board (its outputs off after the reset) gets its first frame, from which a move
+    at the speed limit starts without a jump."""
 
     def __init__(self, uno: Uno, params: RobotParams, camera, q0=None):
         self.uno, self.params, self.camera = uno, params, camera

@@ -18,6 +18,7 @@ from pegbot.robot_io.serial_link import SerialLink
 from tests.conftest import run_pegbot
 
 FUZZ_LINES = 10_000
+FULL_OFF = 4096  # the event log's count for an output held low (no pulse)
 WATCHDOG_S = 0.5
 # millis() advances in 1.024 ms ticks and skips one now and then: the watchdog's resolution
 MILLIS_QUANTUM_US = 2048
@@ -125,7 +126,8 @@ def test_a_host_at_the_wrong_rate_gets_no_reply_that_says_so(emu, params):
 def test_pulse_widths_reach_the_pca9685(uno, emu, params, rng):
     for _ in range(5):
         q = rng.uniform(params.limits.lower, params.limits.upper)
-        frame = uno.set_servos(q)
+        for _ in range(40):  # one line a frame, as the host sends them: the slew limit spreads a jump
+            frame = uno.set_servos(q)
         assert wait_for(
             lambda f=frame: all(
                 last_servo_counts(emu).get(c.channel) == int(f.counts[j])
@@ -321,7 +323,8 @@ def test_run_on_the_emulated_board_stops_the_car_when_nothing_is_found(emu, tmp_
 
     events = [json.loads(x) for x in log.read_text().splitlines()]
     serial = [json.loads(x) for x in lines.read_text().splitlines()]
-    assert events[-1]["event"] == "mission_end" and all("dir" not in e for e in events)
+    assert [e["event"] for e in events[-2:]] == ["mission_end", "parked"]  # the arm left at park
+    assert all("dir" not in e for e in events)
     assert {x["dir"] for x in serial} == {"tx", "rx"} and any(" M " in x["line"] for x in serial)
     # one clock: the lines sent during the mission lie between its first and last event
     during = [x["t"] for x in serial if " M " in x["line"]]
@@ -336,7 +339,7 @@ def test_the_makefile_defaults_are_the_packaged_robot_toml_figures(params):
     makefile = (Path(__file__).resolve().parents[2] / "robot_io" / "firmware" / "Makefile").read_text()
     defaults = {k: int(v) for k, v in re.findall(r"^([A-Z_]+) \?= (\d+)$", makefile, re.M)}
     assert make_vars(params) == defaults
-    assert make_vars(params)["PRESCALE"] == 121 and make_vars(params)["COUNT_START"] == 307
+    assert make_vars(params)["PRESCALE"] == 121 and make_vars(params)["SLEW_COUNTS"] == 17
     r = run_pegbot("emulate", "--make-vars", timeout=60)
     assert r.returncode == 0 and r.stdout.split() == [f"{k}={v}" for k, v in defaults.items()], r.stderr
     r = run_pegbot("emulate", "--make-vars", "--params", "/nonexistent/robot.toml", timeout=60)
@@ -355,7 +358,7 @@ def test_a_robot_at_another_frame_rate_gets_its_own_firmware(params):
     assert written[-1] == fast.pca9685.prescale == 101
 
 
-def test_jog_moves_from_the_boot_pulse_at_no_more_than_the_speed_limit(emu, params):
+def test_jog_moves_from_the_park_pose_at_no_more_than_the_speed_limit(emu, params):
     from pegbot.models.servo_codec import ServoCodec
 
     n0 = len(emu.events("SERVO"))
@@ -364,11 +367,59 @@ def test_jog_moves_from_the_boot_pulse_at_no_more_than_the_speed_limit(emu, para
     codec = ServoCodec.from_params(params)
     j = 1
     channel = params.calibrations[j].channel
-    counts = [int(c) for _, _, (ch, c) in emu.events("SERVO")[n0:] if int(ch) == channel]
-    boot = make_vars(params)["COUNT_START"]
-    assert counts[0] == boot  # the first frame holds the board's start pulse: no jump
+    counts = [
+        int(c) for _, _, (ch, c) in emu.events("SERVO")[n0:] if int(ch) == channel and int(c) != FULL_OFF
+    ]
+    assert counts[0] == codec.encode(params.park_q)[j]  # the first frame holds the park pose: no jump
     assert counts[-1] == codec.encode(np.array([0, 2.2, 0, 0]))[j]
     us_per_rad = abs(params.calibrations[j].us_per_rad)
     rad_per_frame = params.velocity_limits()[j] / params.pca9685.frame_hz
     per_frame = rad_per_frame * us_per_rad / (params.pca9685.tick_s * 1e6)  # counts
     assert max(abs(b - a) for a, b in zip(counts, counts[1:], strict=False)) <= per_frame + 1
+
+
+def test_from_boot_the_outputs_are_off_and_no_pulse_jumps_more_than_the_slew_limit(emu, params):
+    """The board starts with every servo output off; the first count a servo gets is written
+    as it comes, each later one at most SLEW_COUNTS from the last, however far the host asks."""
+    slew = make_vars(params)["SLEW_COUNTS"]
+    link = SerialLink(emu.pty, timeout_s=0.2)
+    try:
+        n0 = len(emu.events("SERVO"))
+        uno = Uno(link, params)
+        uno.connect()  # opening the port reset the board
+        boot = emu.events("SERVO")[n0:]
+        assert {int(ch) for _, _, (ch, c) in boot} == {0, 1, 2, 3}
+        assert all(int(c) == FULL_OFF for _, _, (ch, c) in boot)
+        uno.set_servos(params.park_q)
+        far = params.park_q.copy()
+        far[2] = params.limits.upper[2]  # the elbow asked to swing ~170 deg at once
+        sent = uno.set_servos(far).counts
+        for _ in range(60):
+            uno.set_servos(far)
+        assert wait_for(lambda: last_servo_counts(emu)[params.calibrations[2].channel] == sent[2])
+    finally:
+        link.close()
+    writes = emu.events("SERVO")[n0:]
+    for ch in range(4):
+        counts = [int(c) for _, _, (k, c) in writes if int(k) == ch and int(c) != FULL_OFF]
+        assert counts, ch
+        assert max((abs(b - a) for a, b in zip(counts, counts[1:], strict=False)), default=0) <= slew
+    first = [
+        int(c) for _, _, (k, c) in writes if int(k) == params.calibrations[2].channel and int(c) != FULL_OFF
+    ]
+    assert first[0] == uno.codec.encode(params.park_q)[2]  # the first count as it came
+    assert len(first) >= abs(int(sent[2]) - first[0]) / slew  # the swing took that many lines
+
+
+def test_park_holds_the_park_pose(emu, params):
+    n0 = len(emu.events("SERVO"))
+    r = run_pegbot("park", "--port", emu.pty, "--hold", "0.2", "--json")
+    assert r.returncode == 0, r.stderr
+    from pegbot.models.servo_codec import ServoCodec
+
+    counts = ServoCodec.from_params(params).encode(params.park_q)
+    want = {c.channel: int(k) for c, k in zip(params.calibrations, counts, strict=True)}
+    last = {}
+    for _, _, (ch, c) in emu.events("SERVO")[n0:]:
+        last[int(ch)] = int(c)
+    assert last == want

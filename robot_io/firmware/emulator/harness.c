@@ -12,6 +12,7 @@
  *   <t_us> RESET                       the host opened the port (DTR): the board resets
  *   <t_us> PCA <reg> <value>           a register write (hex)
  *   <t_us> SERVO <channel> <counts>    a channel's OFF count, once its 4 bytes are written
+ *                                      (4096: full off, the output held low)
  *   <t_us> MOTOR <dutyA> <in1> <in2> <dutyB> <in3> <in4>   on every change
  * t_us is emulated time (microseconds). By default the emulation is paced to real time.
  *
@@ -167,7 +168,8 @@ static void twi_hook(struct avr_irq_t *irq, uint32_t value, void *param) {
       logf_event("PCA %02X %02X", pca_reg & 0xFF, v.u.twi.data);
       if (pca_reg >= 0x06 && pca_reg < 0x06 + 4 * 16 && (pca_reg - 0x06) % 4 == 3) {
         int ch = (pca_reg - 0x06) / 4;
-        int counts = pca_regs[pca_reg - 1] | ((pca_regs[pca_reg] & 0x0F) << 8);
+        /* bit 12 (LEDn_OFF_H bit 4) is "full off": logged as 4096, no pulse at all */
+        int counts = pca_regs[pca_reg - 1] | ((pca_regs[pca_reg] & 0x1F) << 8);
         logf_event("SERVO %d %d", ch, counts);
       }
       if (pca_regs[0x00] & 0x20) pca_reg++; /* MODE1.AI: auto-increment */

@@ -3,7 +3,11 @@
 // for a USB bridge that cannot), four MG996R servos through a PCA9685 (I2C, 50 Hz) and the two
 // track motors through an L298N. It never blocks: bytes are parsed as they arrive, and a
 // watchdog stops the motors (and holds the servos where they are) when no valid command
-// has arrived for 500 ms.
+// has arrived for 500 ms. It starts with every servo output off (no pulse: the servo holds
+// nothing and goes nowhere); a servo's first S count is written as it comes (the host's
+// park pose, where the arm was left), and from then on each S line moves a servo by at most
+// SLEW_COUNTS: more than the plan's speed limit allows in one 20 ms frame, so verified plans
+// pass unchanged while a blind jump is spread over frames.
 #include <Arduino.h>
 #include <Wire.h>
 
@@ -32,9 +36,10 @@
 #ifndef COUNT_MAX
 #define COUNT_MAX 512
 #endif
-#ifndef COUNT_START
-#define COUNT_START 307  // 1500 us: every servo's pulse at power-on
+#ifndef SLEW_COUNTS
+#define SLEW_COUNTS 17  // per S line: the plan's 5.98 rad/s over 20 ms is 15.6 counts
 #endif
+#define PCA_FULL_OFF 0x1000  // LEDn_OFF bit 12: the output held low
 
 // L298N: ENA/ENB are PWM pins (timer 0), IN1..IN4 set each motor's direction
 #define PIN_ENA 5
@@ -56,7 +61,8 @@ static bool watchdog_tripped = false;
 static uint8_t last_error = E_NONE;
 static uint16_t bad_lines = 0;
 static uint16_t good_lines = 0;
-static uint16_t servo_counts[N_SERVOS] = {COUNT_START, COUNT_START, COUNT_START, COUNT_START};
+static uint16_t servo_counts[N_SERVOS] = {PCA_FULL_OFF, PCA_FULL_OFF, PCA_FULL_OFF, PCA_FULL_OFF};
+static bool servo_on[N_SERVOS] = {false, false, false, false};
 
 static void pca_write(uint8_t reg, uint8_t value) {
   Wire.beginTransmission(PCA_ADDR);
@@ -185,7 +191,7 @@ static void handle_line() {
     if (!at_end(args)) { error(seq, E_SYNTAX); return; }
     snprintf(payload, sizeof payload, "%s %d", FW_NAME, PROTOCOL_VERSION);
   } else if (strcmp(cmd, "S") == 0) {
-    // the counts are written as they come: the host's servo codec chose them
+    // the host's servo codec chose the counts; the slew limit only caps a jump
     long counts[N_SERVOS];
     for (uint8_t i = 0; i < N_SERVOS; i++) {
       if (!parse_int(&args, &counts[i])) { error(seq, E_SYNTAX); return; }
@@ -194,7 +200,16 @@ static void handle_line() {
     for (uint8_t i = 0; i < N_SERVOS; i++) {
       if (counts[i] < COUNT_MIN || counts[i] > COUNT_MAX) { error(seq, E_RANGE); return; }
     }
-    for (uint8_t i = 0; i < N_SERVOS; i++) servo_counts[i] = (uint16_t)counts[i];
+    for (uint8_t i = 0; i < N_SERVOS; i++) {
+      long c = counts[i];
+      if (servo_on[i]) {  // at most SLEW_COUNTS from the last count written
+        long last = (long)servo_counts[i];
+        if (c > last + SLEW_COUNTS) c = last + SLEW_COUNTS;
+        if (c < last - SLEW_COUNTS) c = last - SLEW_COUNTS;
+      }
+      servo_counts[i] = (uint16_t)c;
+      servo_on[i] = true;
+    }
     write_servos = true;  // after the ACK: the reply's bytes leave while the I2C writes run
     payload[0] = 0;
   } else if (strcmp(cmd, "M") == 0) {
