@@ -55,6 +55,22 @@ class DeviceRejectedError(RobotIOError):
         super().__init__(f"the device rejected {command!r}: {reason}")
 
 
+class DeviceResetError(DeviceRejectedError):
+    """The board restarted under the host (a brown-out, a reset): it refuses servo and motor
+    lines until it is greeted again, so that nothing is sent to it blind."""
+
+    def __init__(self, port: str, command: str):
+        self.port = port
+        DeviceRejectedError.__init__(self, command, "RESET")
+        self.args = (
+            f"the board on {port} restarted (a brown-out or a reset: check the servos' supply); "
+            "its servo outputs are off and the motors stopped; run the command again",
+        )
+
+    def __str__(self) -> str:
+        return self.args[0]
+
+
 class FirmwareMismatchError(RobotIOError):
     """The board answers, but not as pegbot-fw of this host's protocol version."""
 

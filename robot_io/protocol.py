@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 MAX_LINE = 64  # bytes, without the newline
-PROTOCOL_VERSION = 2
+PROTOCOL_VERSION = 3
 FIRMWARE_NAME = "pegbot-fw"
 
 

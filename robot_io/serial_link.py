@@ -12,6 +12,7 @@ import serial.tools.list_ports
 from pegbot.robot_io.exceptions import (
     DeviceLostError,
     DeviceRejectedError,
+    DeviceResetError,
     DeviceTimeoutError,
     PortNotFoundError,
 )
@@ -150,6 +151,8 @@ class SerialLink:
                 last = line
                 continue
             if not reply.ok:
+                if reply.payload.split(" ", 1)[0] == "RESET":
+                    raise DeviceResetError(self.port, line.decode().strip())
                 raise DeviceRejectedError(line.decode().strip(), reply.payload)
             return reply.payload
         raise DeviceTimeoutError(

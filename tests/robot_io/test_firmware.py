@@ -423,3 +423,28 @@ def test_park_holds_the_park_pose(emu, params):
     for _, _, (ch, c) in emu.events("SERVO")[n0:]:
         last[int(ch)] = int(c)
     assert last == want
+
+
+def test_a_board_that_restarts_under_the_host_refuses_to_be_driven_blind(emu, params):
+    """A second open of the port resets the board as DTR does (a brown-out does the same):
+    once its sketch is back, servo and motor lines get ERR RESET until a HELLO."""
+    from pegbot.robot_io.exceptions import DeviceResetError
+
+    link = SerialLink(emu.pty, timeout_s=0.2)
+    try:
+        uno = Uno(link, params)
+        uno.connect()
+        uno.set_servos(params.park_q)
+        resets = len(emu.events("RESET"))
+        os.close(os.open(emu.pty, os.O_RDWR | os.O_NOCTTY))  # the board resets under the host
+        assert wait_for(lambda: len(emu.events("RESET")) > resets)
+        time.sleep(1.3)  # the bootloader's wait
+        with pytest.raises(DeviceResetError) as e:
+            uno.set_servos(params.home_q)
+        assert "restarted" in str(e.value)
+        with pytest.raises(DeviceResetError):
+            uno.set_speed(0.1)
+        assert uno.connect()["compatible"]  # greeted again: it may be driven
+        uno.set_servos(params.park_q)
+    finally:
+        link.close()

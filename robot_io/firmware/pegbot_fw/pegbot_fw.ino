@@ -12,7 +12,7 @@
 #include <Wire.h>
 
 #define FW_NAME "pegbot-fw"
-#define PROTOCOL_VERSION 2
+#define PROTOCOL_VERSION 3
 #ifndef BAUD
 #define BAUD 1000000UL
 #endif
@@ -49,8 +49,11 @@
 #define PIN_IN3 12
 #define PIN_IN4 13
 
-enum ErrorCode { E_NONE = 0, E_CHECKSUM, E_SYNTAX, E_RANGE, E_LONG, E_UNKNOWN };
-static const char *const ERROR_NAMES[] = {"NONE", "CHECKSUM", "SYNTAX", "RANGE", "LONG", "UNKNOWN"};
+enum ErrorCode { E_NONE = 0, E_CHECKSUM, E_SYNTAX, E_RANGE, E_LONG, E_UNKNOWN, E_RESET };
+static const char *const ERROR_NAMES[] = {"NONE", "CHECKSUM", "SYNTAX", "RANGE", "LONG", "UNKNOWN", "RESET"};
+// false from boot until a HELLO: S and M are refused (ERR RESET) so that a host whose board
+// restarted under it (a brown-out, a reset) learns so instead of sending a blind jump
+static bool greeted = false;
 
 static char line[MAX_LINE + 1];
 static uint8_t line_len = 0;
@@ -190,6 +193,10 @@ static void handle_line() {
   if (strcmp(cmd, "HELLO") == 0) {
     if (!at_end(args)) { error(seq, E_SYNTAX); return; }
     snprintf(payload, sizeof payload, "%s %d", FW_NAME, PROTOCOL_VERSION);
+    greeted = true;
+  } else if (!greeted && (strcmp(cmd, "S") == 0 || strcmp(cmd, "M") == 0)) {
+    error(seq, E_RESET);
+    return;
   } else if (strcmp(cmd, "S") == 0) {
     // the host's servo codec chose the counts; the slew limit only caps a jump
     long counts[N_SERVOS];
