@@ -192,6 +192,22 @@ def _error_record(spec: EvalSpec, i: int, error: str, tb: str, in_worker: bool =
     }
 
 
+PARENT_CHECK_S = 1.0
+
+
+def exit_with_parent(parent_pid: int) -> None:
+    """In a worker: end this process within PARENT_CHECK_S (s) of the sweep's process
+    ending (killed, interrupted), instead of running its batch on for nobody."""
+
+    def watch() -> None:
+        while True:
+            time.sleep(PARENT_CHECK_S)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="exit-with-parent").start()
+
+
 def peak_rss_mb() -> float:
     """The largest resident memory (MiB) this process has held so far (Linux: ru_maxrss
     is in KiB)."""
@@ -247,7 +263,12 @@ def run_pool(
                 batch = pending.get_nowait()
             except queue.Empty:
                 return
-            with ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn")) as pool:
+            with ProcessPoolExecutor(
+                max_workers=1,
+                mp_context=get_context("spawn"),
+                initializer=exit_with_parent,
+                initargs=(os.getpid(),),
+            ) as pool:
                 futures = {pool.submit(run_episode, spec, i): i for i in batch}
                 for f in as_completed(futures):
                     try:
