@@ -80,3 +80,11 @@ def test_execute_on_servos_on_the_emulated_uno(tmp_path):
     records = [json.loads(line) for line in log.read_text().splitlines()]
     sent = [r for r in records if r["dir"] == "tx" and r["line"].split()[1:2] == ["S"]]
     assert len(sent) >= n  # every frame went out as an S line (retries may add some)
+
+
+@pytest.mark.slow
+def test_calibrate_arm_sim(tmp_path):
+    out = tmp_path / "calibration.toml"
+    r = run_example("calibrate_arm_sim.py", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "joint offsets (deg)" in r.stdout and out.is_file()
