@@ -42,9 +42,9 @@ APPROACH_RAD = 0.03  # every joint comes to each pose from this far on one side
 # spline tooth (7.2 deg) off, and a joint against its stop is not where its servo says
 LIMIT_MARGIN_RAD = 0.13
 # where the arm looks for the board (rad, added to home): home, then a little up, down and
-# to either side
+# to either side, then further (the pitch joints' offsets may add up to some 20 deg)
 FIND_BOARD_RAD = [np.zeros(4)] + [
-    np.array(d)
+    np.array(d, dtype=float)
     for d in (
         [0.1, 0, 0, 0],
         [-0.1, 0, 0, 0],
@@ -54,6 +54,16 @@ FIND_BOARD_RAD = [np.zeros(4)] + [
         [-0.1, 0, 0, 0.1],
         [0.1, 0, 0, -0.1],
         [-0.1, 0, 0, -0.1],
+        [0, 0, 0, -0.2],
+        [0, 0, 0, 0.2],
+        [0, 0, 0, -0.3],
+        [0, 0, 0, 0.3],
+        [0.15, 0, 0, -0.2],
+        [-0.15, 0, 0, -0.2],
+        [0.15, 0, 0, 0.2],
+        [-0.15, 0, 0, 0.2],
+        [0.2, 0, 0, 0],
+        [-0.2, 0, 0, 0],
     )
 ]
 PEG_ROUNDS = 5  # the peg refitted through each solve's mount at most this often
