@@ -233,8 +233,14 @@ def _progress(total: int, enabled: bool):
 
 # pydrake 1.51 never frees a diagram that holds a Python LeafSystem (RobotLocomotion/drake
 # #23161, fixed after 1.51): every episode's station (plant, scene graph, renderer) stays in
-# its process, some 50-70 MB each. So no process runs more than this many episodes.
+# its process, some 50-70 MB each. So no process runs more than this many stations.
 EPISODES_PER_PROCESS = 8
+
+
+def episodes_per_process(spec: EvalSpec) -> int:
+    """Episodes one process runs: EPISODES_PER_PROCESS stations' worth (an episode that
+    calibrates its robot first builds two)."""
+    return max(1, EPISODES_PER_PROCESS // (2 if spec.calibrate else 1))
 
 
 def _batches(episodes: int, workers: int, per_process: int) -> list[list[int]]:
@@ -245,12 +251,14 @@ def _batches(episodes: int, workers: int, per_process: int) -> list[list[int]]:
 
 
 def run_pool(
-    spec: EvalSpec, workers: int, progress: bool = True, per_process: int = EPISODES_PER_PROCESS
+    spec: EvalSpec, workers: int, progress: bool = True, per_process: int | None = None
 ) -> list[dict]:
     """Every episode on `workers` processes at a time. Each batch of at most `per_process`
     episodes runs in a fresh process that ends with the batch (no worker recycling inside
     a pool, which deadlocked Python 3.11's executor once): a worker's memory is bounded by
-    its batch. A process that dies fails its batch's remaining episodes, not the sweep."""
+    its batch (default `episodes_per_process(spec)`). A process that dies fails its batch's
+    remaining episodes, not the sweep."""
+    per_process = episodes_per_process(spec) if per_process is None else per_process
     pending: queue.SimpleQueue = queue.SimpleQueue()
     for batch in _batches(spec.episodes, workers, per_process):
         pending.put(batch)
@@ -300,7 +308,7 @@ def run_ray(spec: EvalSpec, address: str | None, workers: int, progress: bool = 
     else:
         ray.init(num_cpus=workers, **kwargs)
     try:
-        task = ray.remote(max_calls=EPISODES_PER_PROCESS)(run_episode)  # fresh workers, as run_pool
+        task = ray.remote(max_calls=episodes_per_process(spec))(run_episode)  # fresh workers, as run_pool
         pending = [task.remote(spec, i) for i in range(spec.episodes)]
         results = []
         with _progress(len(pending), progress) as bar:

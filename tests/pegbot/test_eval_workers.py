@@ -52,3 +52,14 @@ def test_killing_the_sweep_ends_its_workers():
     while time.monotonic() < deadline and any(_alive(w) for w in workers):
         time.sleep(0.2)
     assert not any(_alive(w) for w in workers)
+
+
+def test_an_episode_that_calibrates_counts_as_two_stations_in_a_batch():
+    from pegbot.evaluation import EPISODES_PER_PROCESS, EvalSpec, _batches, episodes_per_process
+
+    plain, calibrating = EvalSpec(200), EvalSpec(200, calibrate=True)
+    assert episodes_per_process(plain) == EPISODES_PER_PROCESS
+    assert episodes_per_process(calibrating) == EPISODES_PER_PROCESS // 2
+    batches = _batches(200, 2, episodes_per_process(calibrating))
+    assert sorted(i for b in batches for i in b) == list(range(200))
+    assert max(len(b) for b in batches) == EPISODES_PER_PROCESS // 2
