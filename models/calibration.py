@@ -29,7 +29,6 @@ that file exists.
 
 from __future__ import annotations
 
-import math
 import os
 from pathlib import Path
 
@@ -110,23 +109,32 @@ def _put(target: dict, source: dict, allowed: tuple[str, ...], file: Path, prefi
 
 
 def rotation_vector_matrix(r) -> np.ndarray:
-    """The rotation (3x3) of rotation vector `r` (rad; axis times angle)."""
+    """The rotations (..., 3, 3) of rotation vectors `r` (..., 3) rad: axis times angle
+    (Rodrigues)."""
     r = np.asarray(r, dtype=float)
-    angle = float(np.linalg.norm(r))
-    if angle < 1e-15:
-        return np.eye(3)
-    k = r / angle
-    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * K @ K
+    th = np.linalg.norm(r, axis=-1)[..., None, None]
+    K = np.zeros(r.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -r[..., 2], r[..., 1], -r[..., 0]
+    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = r[..., 2], -r[..., 1], r[..., 0]
+    small = th < 1e-12
+    ths = np.where(small, 1.0, th)
+    A = np.where(small, 1.0, np.sin(ths) / ths)
+    B = np.where(small, 0.5, (1 - np.cos(ths)) / ths**2)
+    return np.eye(3) + A * K + B * K @ K
+
+
+def rotvec_pose(rotation_rad, p_m) -> np.ndarray:
+    """The pose (4x4) [R(rotation_rad) | p_m]: a rotation vector (rad) and a translation (m)."""
+    X = np.eye(4)
+    X[:3, :3] = rotation_vector_matrix(rotation_rad)
+    X[:3, 3] = np.asarray(p_m, dtype=float)
+    return X
 
 
 def X_CC_error(offset_m, rotation_rad) -> np.ndarray:
     """X_CC' (4x4): the true camera frame C' in the model's C, from an offset (m, in C) and
     a rotation vector (rad, in C)."""
-    X = np.eye(4)
-    X[:3, :3] = rotation_vector_matrix(rotation_rad)
-    X[:3, 3] = np.asarray(offset_m, dtype=float)
-    return X
+    return rotvec_pose(rotation_rad, offset_m)
 
 
 def arm_overlay(
@@ -233,6 +241,7 @@ __all__ = [
     "merge_overlays",
     "overlay",
     "rotation_vector_matrix",
+    "rotvec_pose",
     "servo_overlay",
     "write_calibration",
 ]

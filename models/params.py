@@ -455,19 +455,12 @@ def load_robot_params(path: Path | str | None = None, calibration: Path | str | 
     wrong key, and `ModelFileError` for an unreadable file.
     """
     path = Path(path) if path is not None else DEFAULT_PARAMS_FILE
-    data = read_toml(path)
-    params = params_from_dict(data, path)
+    params = params_from_dict(read_toml(path), path)
     if calibration is None:
         return params
-    from pegbot.models.calibration import overlay
-
     cal_path = Path(calibration)
-    merged = overlay(data, read_toml(cal_path), cal_path, params)
-    try:
-        calibrated = params_from_dict(merged, path)
-    except ParameterError as e:
-        raise ParameterError(cal_path, e.key, e.reason) from None
-    return dataclasses.replace(calibrated, calibration_file=cal_path, uncalibrated=params)
+    calibrated = calibrated_params(params, read_toml(cal_path), cal_path)
+    return dataclasses.replace(calibrated, calibration_file=cal_path)
 
 
 def calibrated_params(params: RobotParams, tables: dict, source: Path | str = "<calibration>") -> RobotParams:

@@ -21,6 +21,7 @@ import numpy as np
 
 from pegbot.arm_motion import move_arm
 from pegbot.models import RobotParams
+from pegbot.models.board import load_board
 from pegbot.models.calibration import arm_overlay
 from pegbot.models.charuco import X_HK, CharucoSpec
 from pegbot.models.servo_codec import ServoCodec
@@ -36,6 +37,7 @@ from pegbot.planning.calibration import (
 )
 from pegbot.planning.dynamics import ArmDynamics
 from pegbot.planning.exceptions import CalibrationError
+from pegbot.planning.verification import CollisionChecker
 
 APPROACH_RAD = 0.03  # every joint comes to each pose from this far on one side
 # poses keep this far inside the joint limits (rad): an uncalibrated joint may be half a
@@ -116,31 +118,18 @@ def calibration_model(params: RobotParams, spec: CharucoSpec, stops: int = 2) ->
     )
 
 
-def candidate_poses(
-    params: RobotParams,
-    X_BK: np.ndarray,
-    spec: CharucoSpec,
-    config: ArmCalibrationConfig,
-    centre=None,
-    scale=1.0,
-):
+def candidate_poses(params: RobotParams, dyn, checker, config: ArmCalibrationConfig, centre=None, scale=1.0):
     """Poses (M, 4) rad around `centre` (default home) within `scale` times the spread,
-    `LIMIT_MARGIN_RAD` inside the joint limits, under the torque budget (the arm held still)
-    and at least `clearance_m` from the board (standing at X_BK) and the car."""
-    from pegbot.models.board import load_board
-    from pegbot.planning.dynamics import ArmDynamics
-    from pegbot.planning.verification import CollisionChecker
-
+    `LIMIT_MARGIN_RAD` inside the joint limits, under the torque budget (the arm held still,
+    `dyn` an ArmDynamics) and at least `clearance_m` from the board and the car (`checker`, a
+    CollisionChecker with the board placed)."""
     rng = np.random.default_rng(config.seed)
     lo, hi = params.limits.lower, params.limits.upper
     centre = params.home_q if centre is None else np.asarray(centre, dtype=float)
     q = centre + scale * rng.uniform(-1, 1, (config.candidates * 3, 4)) * np.asarray(config.spread_rad)
     q = q[np.all((q >= lo + LIMIT_MARGIN_RAD) & (q <= hi - LIMIT_MARGIN_RAD), axis=1)]
-    dyn = ArmDynamics(params)
     tau_max = params.torque_limits()
     q = np.array([x for x in q if np.all(np.abs(dyn.gravity_torque(x)) <= tau_max)])
-    checker = CollisionChecker(params, load_board())
-    checker.set_pose_in_B(X_BK @ np.linalg.inv(X_HK(spec)))
     keep = [x for x in q if checker.min_distance(x)[0] >= config.clearance_m]
     return np.array(keep[: config.candidates])
 
@@ -186,11 +175,11 @@ def calibrate_arm(
             break
         view0 = seen[0]
     x_guess = initial_guess(model, [view0])
-    X_BK = model.split(x_guess)
-    X_BK = _board_pose(X_BK)
+    checker = CollisionChecker(params, load_board())
+    checker.set_pose_in_B(model.X_BK(x_guess) @ np.linalg.inv(X_HK(spec)))
     # around where the board was found; closer around it when few poses there see it
     for scale in (1.0, 0.6, 0.35):
-        candidates = candidate_poses(params, X_BK, spec, config, centre=view0.q_model, scale=scale)
+        candidates = candidate_poses(params, dyn, checker, config, centre=view0.q_model, scale=scale)
         note("calibration_candidates", count=len(candidates), spread_scale=scale)
         try:
             picks = choose_poses(model, x_guess, candidates, config.views, np.array([0.0, config.travel_m]))
@@ -227,12 +216,12 @@ def calibrate_arm(
     peg_fit = _PegFit(params, pegs)
     tips = np.zeros((0, 3))
     if pegs:
-        x0 = split_wrist(model, params, _x_of(model, result), peg_fit)
+        x0 = split_wrist(model, model.pack(result), peg_fit)
         X_ref = model.X_EC_true(x0)
         for _ in range(PEG_ROUNDS):
             new = peg_fit.tips(X_ref)
             trial = solve(model, views, new, x0=x0, estimate_oscillator=config.estimate_oscillator)
-            x0 = _x_of(model, trial)
+            x0 = model.pack(trial)
             X_ref = model.X_EC_true(x0)
             moved = np.max(np.abs(new.mean(axis=0) - tips.mean(axis=0))) if len(tips) else np.inf
             tips, peg_result = new, trial
@@ -294,28 +283,16 @@ def centring_step(model: CalibrationModel, view: BoardView) -> np.ndarray:
     return out
 
 
-def split_wrist(model: CalibrationModel, params: RobotParams, x_board: np.ndarray, peg_fit) -> np.ndarray:
+def split_wrist(model: CalibrationModel, x_board: np.ndarray, peg_fit) -> np.ndarray:
     """From a board-only solution (the wrist offset held at 0, the mount absorbing it), the
-    parameters with the wrist offset h that makes the peg appear where its mount predicts.
-    Turning joint 4 by h moves E by X_EE' = Tx(-a4) Rz(h) Tx(a4) (DH, constant), so the same
-    camera in B sits at X_E'C = Tx(-a4) Rz(-h) Tx(a4) X_EC on the turned link: each h gives
-    its mount, through which the peg is fitted; the peg's mismatch across the optical axis is
-    least at the true h (a 1-D search, then its parabola's vertex)."""
-    from pegbot.planning.calibration import _SLICES, matrix_to_rotvec
-
-    a4 = params.dh.a[3]
-    X_EC_board = model.X_EC_true(x_board)
+    parameters with the wrist offset h that makes the peg appear where its mount predicts:
+    every h gives a mount with the same views of the board (`CalibrationModel.wrist_turned`),
+    through which the peg is fitted; the peg's mismatch across the optical axis is least at
+    the true h (a 1-D search, then its parabola's vertex)."""
     p_E = np.append(model.p_E_tip, 1.0)
 
-    def mount(h):
-        T = np.eye(4)
-        T[:3, :3] = [[np.cos(h), np.sin(h), 0], [-np.sin(h), np.cos(h), 0], [0, 0, 1]]  # Rz(-h)
-        Tm, Tp = np.eye(4), np.eye(4)
-        Tm[0, 3], Tp[0, 3] = -a4, a4
-        return Tm @ T @ Tp @ X_EC_board
-
     def mismatch(h):
-        X = mount(h)
+        X = model.X_EC_true(model.wrist_turned(x_board, h))
         seen = peg_fit.tips(X).mean(axis=0)
         predicted = (np.linalg.inv(X) @ p_E)[:3]
         return float(np.linalg.norm((seen - predicted)[:2]))
@@ -326,33 +303,7 @@ def split_wrist(model: CalibrationModel, params: RobotParams, x_board: np.ndarra
     step = WRIST_SEARCH_RAD[1] - WRIST_SEARCH_RAD[0]
     curv = c0 - 2 * c1 + c2
     h = WRIST_SEARCH_RAD[k] + (0.5 * step * (c0 - c2) / curv if curv > 0 else 0.0)
-    x = x_board.copy()
-    x[_SLICES["joint_offsets_rad"].start + 3] += h
-    X_err = np.linalg.inv(model.X_EC) @ mount(h)
-    x[_SLICES["camera_rotation_rad"]] = matrix_to_rotvec(X_err[:3, :3])
-    x[_SLICES["camera_offset_m"]] = X_err[:3, 3]
-    return x
-
-
-def _board_pose(parts: dict) -> np.ndarray:
-    from pegbot.planning.calibration import _pose, rotvec_to_matrix
-
-    return _pose(rotvec_to_matrix(parts["board_rotation_rad"]), parts["board_position_m"])
-
-
-def _x_of(model: CalibrationModel, r) -> np.ndarray:
-    from pegbot.planning.calibration import _SLICES, N_FIXED_PARAMS, matrix_to_rotvec
-
-    x = np.zeros(model.n_params)
-    x[_SLICES["joint_offsets_rad"]] = r.joint_offsets_rad
-    x[_SLICES["camera_rotation_rad"]] = r.camera_rotation_rad
-    x[_SLICES["camera_offset_m"]] = r.camera_offset_m
-    x[_SLICES["pulse_gain"]] = 1.0 / r.oscillator_scale - 1.0
-    x[_SLICES["half_play_rad"]] = r.half_play_rad
-    x[_SLICES["board_rotation_rad"]] = matrix_to_rotvec(r.X_BK[:3, :3])
-    x[_SLICES["board_position_m"]] = r.X_BK[:3, 3]
-    x[N_FIXED_PARAMS:] = r.car_travel_m[1:]
-    return x
+    return model.wrist_turned(x_board, h)
 
 
 def approach_sides(dyn, q: np.ndarray, yaw_side: float = 1.0) -> np.ndarray:

@@ -87,7 +87,7 @@ class Jogger:
         """Act on one key (see KEY_HELP); False on quit."""
         if k in ("q", "Q", "\x03", "\x04"):
             return False
-        if k in "1234" and k:
+        if k in ("1", "2", "3", "4"):
             self.joint = int(k) - 1
         elif k in ("+", "=", "UP"):
             self.nudge(+1)

@@ -39,6 +39,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from pegbot.models.calibration import rotvec_pose
 from pegbot.planning.exceptions import CalibrationError
 from pegbot.planning.kinematics import ArmKinematics
 
@@ -78,34 +79,12 @@ for _name, _n in PARAMETERS:
 N_FIXED_PARAMS = _i
 
 
-def rotvec_to_matrix(r: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) of rotation vectors r (..., 3) rad (Rodrigues)."""
-    r = np.asarray(r, dtype=float)
-    th = np.linalg.norm(r, axis=-1)[..., None, None]
-    K = np.zeros(r.shape[:-1] + (3, 3))
-    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -r[..., 2], r[..., 1], -r[..., 0]
-    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = r[..., 2], -r[..., 1], r[..., 0]
-    small = th < 1e-12
-    ths = np.where(small, 1.0, th)
-    A = np.where(small, 1.0, np.sin(ths) / ths)
-    B = np.where(small, 0.5, (1 - np.cos(ths)) / ths**2)
-    return np.eye(3) + A * K + B * K @ K
-
-
 def matrix_to_rotvec(R: np.ndarray) -> np.ndarray:
     """Rotation vector (3,) rad of a rotation matrix (any angle up to pi)."""
     from scipy.spatial.transform import Rotation
 
     U, _, Vt = np.linalg.svd(np.asarray(R, dtype=float))
     return Rotation.from_matrix(U @ Vt).as_rotvec()
-
-
-def _pose(R: np.ndarray, p: np.ndarray) -> np.ndarray:
-    X = np.zeros(R.shape[:-2] + (4, 4))
-    X[..., :3, :3] = R
-    X[..., :3, 3] = p
-    X[..., 3, 3] = 1.0
-    return X
 
 
 @dataclass(frozen=True)
@@ -167,7 +146,47 @@ class CalibrationModel:
 
     def X_EC_true(self, x: np.ndarray) -> np.ndarray:
         s = self.split(x)
-        return self.X_EC @ _pose(rotvec_to_matrix(s["camera_rotation_rad"]), s["camera_offset_m"])
+        return self.X_EC @ rotvec_pose(s["camera_rotation_rad"], s["camera_offset_m"])
+
+    def X_BK(self, x: np.ndarray) -> np.ndarray:
+        """The board's pose (4x4) in B at the first stop."""
+        s = self.split(x)
+        return rotvec_pose(s["board_rotation_rad"], s["board_position_m"])
+
+    @property
+    def K(self) -> np.ndarray:
+        """The colour camera's matrix (3x3, px)."""
+        i = self.intr
+        return np.array([[i.fx, 0.0, i.cx], [0.0, i.fy, i.cy], [0.0, 0.0, 1.0]])
+
+    def pack(self, r: ArmCalibration) -> np.ndarray:
+        """The parameter vector of a result (the inverse of `split`)."""
+        x = np.zeros(self.n_params)
+        x[_SLICES["joint_offsets_rad"]] = r.joint_offsets_rad
+        x[_SLICES["camera_rotation_rad"]] = r.camera_rotation_rad
+        x[_SLICES["camera_offset_m"]] = r.camera_offset_m
+        x[_SLICES["pulse_gain"]] = 1.0 / r.oscillator_scale - 1.0
+        x[_SLICES["half_play_rad"]] = r.half_play_rad
+        x[_SLICES["board_rotation_rad"]] = matrix_to_rotvec(r.X_BK[:3, :3])
+        x[_SLICES["board_position_m"]] = r.X_BK[:3, 3]
+        x[N_FIXED_PARAMS:] = r.car_travel_m[1:]
+        return x
+
+    def wrist_turned(self, x: np.ndarray, h: float) -> np.ndarray:
+        """`x` with the wrist offset larger by h (rad) and the mount that keeps the camera
+        where it was in B: turning joint 4 by h moves E by X_EE' = Tx(-a4) Rz(h) Tx(a4) (DH,
+        constant), so the camera sits at X_E'C = Tx(-a4) Rz(-h) Tx(a4) X_EC on the turned link;
+        every view of the board stays the same."""
+        a4 = self.kin.dh.a[3]
+        Tm, Tp = np.eye(4), np.eye(4)
+        Tm[0, 3], Tp[0, 3] = -a4, a4
+        X_EC = Tm @ rotvec_pose([0.0, 0.0, -h], [0.0, 0.0, 0.0]) @ Tp @ self.X_EC_true(x)
+        X_err = np.linalg.inv(self.X_EC) @ X_EC
+        out = np.array(x, dtype=float).copy()
+        out[_SLICES["joint_offsets_rad"].start + 3] += h
+        out[_SLICES["camera_rotation_rad"]] = matrix_to_rotvec(X_err[:3, :3])
+        out[_SLICES["camera_offset_m"]] = X_err[:3, 3]
+        return out
 
     def X_CK(
         self,
@@ -189,8 +208,7 @@ class CalibrationModel:
             - approach * s["half_play_rad"][0]
         )
         X_BC = self.kin.fk(q) @ self.X_EC_true(x)
-        X_BK0 = _pose(rotvec_to_matrix(s["board_rotation_rad"]), s["board_position_m"])
-        X_BK = np.repeat(X_BK0[None], len(stop), axis=0)
+        X_BK = np.repeat(self.X_BK(x)[None], len(stop), axis=0)
         X_BK[:, 0, 3] -= s["car_travel_m"][np.asarray(stop, dtype=int)]
         return np.linalg.inv(X_BC) @ X_BK
 
@@ -256,17 +274,12 @@ class ArmCalibration:
 def _solve_once(
     model: CalibrationModel,
     views: list[BoardView],
-    peg_tips_C: np.ndarray | None = None,
-    x0: np.ndarray | None = None,
-    estimate_oscillator: bool = True,
-    min_views: int = MIN_VIEWS,
-    max_residual_px: float = MAX_RESIDUAL_PX,
+    peg_tips_C: np.ndarray | None,
+    x0: np.ndarray | None,
+    estimate_oscillator: bool,
+    min_views: int,
 ) -> ArmCalibration:
-    """Estimate the unknowns from `views` and the peg's tip seen in C (M, 3) m, one per
-    sighting; `x0` the
-    starting point (default: no errors, the board from the first view). Raises
-    CalibrationError when there are fewer than `min_views` views, the solve does not
-    converge or its RMS reprojection error exceeds `max_residual_px`."""
+    """One robust solve over `views` (see `solve`), however well it fits."""
     from scipy.optimize import least_squares
 
     if len(views) < min_views:
@@ -360,14 +373,6 @@ def _solve_once(
     rms = float(np.sqrt(np.mean(r**2)))
     bounds = np.cumsum([0] + [2 * len(i) for i in ids])
     view_rms = np.array([np.sqrt(np.mean(r[a:b] ** 2)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)])
-    if rms > max_residual_px:
-        raise CalibrationError(
-            f"the views fit the model to {rms:.2f} px RMS (at most {max_residual_px} px): a loose "
-            "horn, a board that moved or a wrong intrinsics file; the file was not written",
-            reason="residual",
-            value=rms,
-            limit=max_residual_px,
-        )
     J = sol.jac
     dof = max(1, len(sol.fun) - len(sol.x))
     sigma2 = float(np.sum(fun(sol.x) ** 2) / dof)
@@ -383,14 +388,13 @@ def _solve_once(
     peg_res = None
     if peg is not None:
         peg_res = float(np.linalg.norm((model.peg_tip_C(x) - peg_mean)[:2]))  # across the optical axis
-    X_BK = _pose(rotvec_to_matrix(parts["board_rotation_rad"]), parts["board_position_m"])
     return ArmCalibration(
         joint_offsets_rad=parts["joint_offsets_rad"].copy(),
         camera_offset_m=parts["camera_offset_m"].copy(),
         camera_rotation_rad=parts["camera_rotation_rad"].copy(),
         oscillator_scale=1.0 / (1.0 + g),
         half_play_rad=float(parts["half_play_rad"][0]),
-        X_BK=X_BK,
+        X_BK=model.X_BK(x),
         car_travel_m=parts["car_travel_m"],
         std={
             "joint_offsets_rad": sds["joint_offsets_rad"].copy(),
@@ -415,7 +419,7 @@ def _pnp(model: CalibrationModel, v: BoardView) -> np.ndarray:
     solutions (IPPE, both mirror poses) and the iterative one, the best reprojecting."""
     import cv2
 
-    K = np.array([[model.intr.fx, 0, model.intr.cx], [0, model.intr.fy, model.intr.cy], [0, 0, 1.0]])
+    K = model.K
     obj, img = model.corners_K[v.ids], np.asarray(v.corners_px, dtype=float)
     best, best_err = None, np.inf
     candidates = []
@@ -430,7 +434,7 @@ def _pnp(model: CalibrationModel, v: BoardView) -> np.ndarray:
     for rvec, tvec in candidates:
         if not (np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec))) or tvec.ravel()[2] <= 0:
             continue
-        X = _pose(rotvec_to_matrix(rvec.ravel()), tvec.ravel())
+        X = rotvec_pose(rvec.ravel(), tvec.ravel())
         uv, _ = model.project(X, v.ids)
         err = float(np.sqrt(np.mean((uv - img) ** 2)))
         if err < best_err:
@@ -462,7 +466,7 @@ def solve(
     dropped: list[int] = []
     index = list(range(len(views)))
     while True:
-        result = _solve_once(model, views, peg_tips_C, x0, estimate_oscillator, min_views, np.inf)
+        result = _solve_once(model, views, peg_tips_C, x0, estimate_oscillator, min_views)
         worst = int(np.argmax(result.view_rms_px))
         limit = max(outlier_view_px, OUTLIER_VIEW_RATIO * float(np.median(result.view_rms_px)))
         if result.view_rms_px[worst] <= limit:
@@ -500,7 +504,7 @@ def initial_guess(model: CalibrationModel, views: list[BoardView]) -> np.ndarray
     model's arm and mount), the car's travel from the difference."""
     import cv2
 
-    K = np.array([[model.intr.fx, 0, model.intr.cx], [0, model.intr.fy, model.intr.cy], [0, 0, 1.0]])
+    K = model.K
     x = np.zeros(model.n_params)
     first: dict[int, np.ndarray] = {}
     for v in views:
@@ -509,7 +513,7 @@ def initial_guess(model: CalibrationModel, views: list[BoardView]) -> np.ndarray
         ok, rvec, tvec = cv2.solvePnP(model.corners_K[v.ids], np.asarray(v.corners_px), K, None)
         if not ok:
             continue
-        X_CK = _pose(rotvec_to_matrix(rvec.ravel()), tvec.ravel())
+        X_CK = rotvec_pose(rvec.ravel(), tvec.ravel())
         first[v.stop] = model.kin.fk(np.asarray(v.q_model)) @ model.X_EC @ X_CK
     if 0 not in first:
         raise CalibrationError("the board's pose cannot be found in the first view", reason="views")
@@ -602,6 +606,5 @@ __all__ = [
     "choose_poses",
     "initial_guess",
     "matrix_to_rotvec",
-    "rotvec_to_matrix",
     "solve",
 ]

@@ -127,3 +127,16 @@ def test_too_few_views_or_a_bad_fit_are_refused(model, params, rng):
     with pytest.raises(CalibrationError) as e:
         solve(model, noisy, None)
     assert e.value.reason == "residual" and e.value.value > e.value.limit
+
+
+def test_turning_the_wrist_with_its_mount_leaves_every_board_view_as_it_was(model, params, rng):
+    """The degeneracy the peg resolves: a wrist offset h with the mount turned back about the
+    wrist axis gives the same board pose in the camera at every pose."""
+    x = _truth(model, params, rng)
+    q = params.home_q + rng.uniform(-0.2, 0.2, (10, 4))
+    stop, pulse = np.zeros(10, int), np.zeros((10, 4))
+    for h in (-0.12, 0.05, 0.1):
+        turned = model.wrist_turned(x, h)
+        assert turned[3] == pytest.approx(x[3] + h)
+        assert np.allclose(model.X_CK(turned, stop, q, pulse), model.X_CK(x, stop, q, pulse), atol=1e-12)
+        assert not np.allclose(model.peg_tip_C(turned), model.peg_tip_C(x), atol=1e-4)  # the peg tells
