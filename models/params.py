@@ -136,13 +136,17 @@ class ServoSpec:
 
 @dataclass(frozen=True)
 class MotorSpec:
-    """The track motors seen from the car: top speed (m/s), dead zone (m/s), lag (s), PWM."""
+    """The track motors seen from the car: top speed (m/s), dead zone (m/s), lag while driven
+    (s) and when the drive is cut (s), PWM, and the firmware's watchdog (s without a valid
+    command before it cuts the drive)."""
 
     max_speed_m_s: float = param("m/s", positive=True)
     dead_zone_m_s: float = param("m/s")
     time_constant_s: float = param("s", positive=True)
+    coast_time_constant_s: float = param("s", positive=True)
     pwm_max: int = param()
     pwm_dead_zone: int = param()
+    watchdog_s: float = param("s", positive=True)
 
     def __post_init__(self):
         if not 0 <= self.dead_zone_m_s < self.max_speed_m_s:
@@ -159,6 +163,17 @@ class MotorSpec:
         span = (abs(v) - self.dead_zone_m_s) / (self.max_speed_m_s - self.dead_zone_m_s)
         duty = int(round(self.pwm_dead_zone + span * (self.pwm_max - self.pwm_dead_zone)))
         return min(duty, self.pwm_max), (1 if v > 0 else -1)
+
+    def pwm_to_speed(self, pwm: float) -> float:
+        """Signed PWM duty (as the L298N sees it: -255..255) -> the speed (m/s) the tracks
+        settle at: 0 below pwm_dead_zone (the motors do not turn), then linear up to
+        max_speed_m_s at pwm_max, the inverse of `speed_to_pwm` on its range."""
+        d = min(abs(float(pwm)), float(self.pwm_max))
+        if d < self.pwm_dead_zone or d == 0:
+            return 0.0
+        span = (d - self.pwm_dead_zone) / (self.pwm_max - self.pwm_dead_zone)
+        v = self.dead_zone_m_s + span * (self.max_speed_m_s - self.dead_zone_m_s)
+        return v if pwm > 0 else -v
 
 
 @dataclass(frozen=True)

@@ -243,20 +243,25 @@ class Mission:
         c = self.config
         t0 = self.station.time()
         step = 0
+        tilts = c.search_tilts_rad
+        speed = self.params.servo.no_load_speed()
         while self.station.time() - t0 < c.search_timeout_s:
-            # scan: the search pose, then tilted up, so that every hole height is whole in view
-            q = self.params.home_q.copy()
-            q[3] += c.search_tilts_rad[step % len(c.search_tilts_rad)]
-            self.station.command_servos(q)
-            step += 1
+            # a frame is measured with the angles the arm was told a wait ago, which it has
+            # reached by then: never with the tilt just commanded, which it has not
             m = self.measure()
             if m is not None:
                 self.aim(m)
                 self._end(ph, found=True, p_B=m.p_B, offset_m=m.offset_m)
                 return m
+            # scan: the search pose, then tilted up, so that every hole height is whole in view
+            q = self.params.home_q.copy()
+            step += 1
+            q[3] += tilts[step % len(tilts)]
+            move_s = abs(tilts[step % len(tilts)] - tilts[(step - 1) % len(tilts)]) / speed
+            self.station.command_servos(q)
             cmd = self.controller.command(None, self.station.time())
             self.station.command_base(cmd.v)
-            self.station.wait(c.control_period_s)
+            self.station.wait(max(c.control_period_s, move_s + 2 * self.frame_s))
         self.station.stop()
         self._end(ph, found=False)
         raise MissionFailed("target not found", searched_s=c.search_timeout_s)

@@ -71,9 +71,16 @@ class SimReport:
     wall_time_s: float
     contacts: list[dict] = field(default_factory=list)
     result: MissionResult | None = None
+    serial: dict | None = None
+    fault: dict | None = None
+
+    @property
+    def device_failed(self) -> bool:
+        """A device error (serial link, board, camera) ended the run."""
+        return self.fault is not None and self.fault.get("error") is not None
 
     def to_json(self) -> dict:
-        return {
+        data = {
             "success": self.success,
             "reason": self.reason,
             "phases": self.phases,
@@ -84,6 +91,11 @@ class SimReport:
             "wall_time_s": self.wall_time_s,
             "contacts": self.contacts[:20],
         }
+        if self.serial is not None:
+            data["serial"] = self.serial
+        if self.fault is not None:
+            data["fault"] = self.fault
+        return data
 
 
 def run_sim_mission(
@@ -118,14 +130,22 @@ def run_sim_mission(
     if vis is not None:
         vis.StopRecording()
         vis.PublishRecording()
+    report = _judged(station, judge, result, depth_seen, planner, scenario, t0)
+    log.write("judged", **{k: v for k, v in report.to_json().items() if k != "phases"})
+    log.close()
+    return report
 
+
+def _judged(station, judge, result, depth_seen, planner, scenario, t0, **extra) -> SimReport:
+    """The report of a run from the simulator's truth: the hole estimate, the peg's depth and
+    lateral error at the planned depth, contacts."""
     hole_err = None
-    if result.hole_B is not None:
+    if result is not None and result.hole_B is not None:
         X_WB = station.sim_station.X_WB(station.context)
         p_W = (X_WB @ np.append(result.hole_B, 1.0))[:3]
         hole_err = float(np.linalg.norm(p_W - scenario.p_WH()))
     ins_err = ins_depth = None
-    success, reason = result.success, result.reason
+    success, reason = (result.success, result.reason) if result is not None else (False, None)
     if "tip_H" in depth_seen:
         tip = depth_seen["tip_H"]
         ins_err, ins_depth = float(np.hypot(tip[0], tip[1])), float(tip[2])
@@ -146,10 +166,10 @@ def run_sim_mission(
         elif judge.contacts:
             c = judge.contacts[0]
             success, reason = False, f"collision: {' / '.join(c['bodies'])} at t = {c['t']:.2f} s"
-    report = SimReport(
+    return SimReport(
         success=success,
         reason=reason,
-        phases=result.phases,
+        phases=result.phases if result is not None else [],
         hole_estimate_error_m=hole_err,
         insertion_error_m=ins_err,
         insertion_depth_m=ins_depth,
@@ -157,10 +177,153 @@ def run_sim_mission(
         wall_time_s=time.perf_counter() - t0,
         contacts=list(judge.contacts),
         result=result,
+        **extra,
     )
+
+
+POST_FAULT_S = 1.0  # after a device error the world runs on this long, the host silent (s)
+MOVING_M_S = 0.01  # the car moves while faster than this (m/s)
+LISTEN_WINDOW_S = 0.05  # the car's speed just before the fault comes from samples this far back (s)
+
+
+def _after_fault(loop, t_fault: float) -> dict:
+    """How the robot behaved after a fault at `t_fault` (s): when the board's motor drive
+    went off for good and when the car stopped (s after the fault), how far the arm moved
+    (rad) while the host was silent, POST_FAULT_S on, and how far in its second half (it
+    holds: nothing)."""
+    sim = loop.sim
+    loop.sync()
+    q_before = sim.sim_station.true_arm_q(sim.context).copy()
+    t_silent = loop.now()
+    loop.advance(0.5 * POST_FAULT_S)
+    loop.sync()
+    q_mid = sim.sim_station.true_arm_q(sim.context).copy()
+    loop.advance(0.5 * POST_FAULT_S)
+    loop.sync()
+    q_after = sim.sim_station.true_arm_q(sim.context)
+    before = [d for t, d in loop.drive if t <= t_fault]
+    off_from = t_fault if not (before and any(before[-1])) else None  # None: the drive is on
+    for t, duties in loop.drive:
+        if t > t_fault:
+            off_from = None if any(duties) else (t if off_from is None else off_from)
+    car = [c for c in loop.car if c[0] >= t_fault - LISTEN_WINDOW_S]
+    moving = [
+        t1
+        for (t0, x0), (t1, x1) in zip(car, car[1:], strict=False)
+        if t1 > t0 and abs(x1 - x0) / (t1 - t0) > MOVING_M_S
+    ]
+    return {
+        "motors_off_after_s": None if off_from is None else off_from - t_fault,
+        "car_stopped_after_s": max(0.0, (moving[-1] if moving else t_fault) - t_fault),
+        "arm_moved_rad": float(np.max(np.abs(q_after - q_before))),
+        "arm_drift_rad": float(np.max(np.abs(q_after - q_mid))),
+        "host_silent_from_s": t_silent,
+    }
+
+
+def run_firmware_mission(
+    params: RobotParams,
+    scenario: Scenario,
+    *,
+    faults=(),
+    log_path: Path | str | None = None,
+    serial_log: Path | str | None = None,
+    meshcat=None,
+    planner: VerifiedPlanner | None = None,
+    config: MissionConfig | None = None,
+    boot_delay_s: float | None = None,
+    timeout_s: float = 0.1,
+) -> SimReport:
+    """The mission through the real robot's host code (`robot_run`: serial link, driver,
+    hardware station) and the real firmware under simavr, on the simulated robot, all on the
+    simulation's clock; `faults` (robot_io.lockstep.Fault) injected on the way. A device
+    error ends the run as on the robot (the car stopped if the board still answers); the
+    world then runs on POST_FAULT_S with the host silent, and the report's `fault` says how
+    the robot behaved."""
+    from pegbot.robot_io.drivers import Uno
+    from pegbot.robot_io.exceptions import RobotIOError
+    from pegbot.robot_io.lockstep import STOCK_BOOT_DELAY_S, FirmwareLoop, FirmwareStation, LockstepBoard
+    from pegbot.robot_io.serial_link import SerialLink
+    from pegbot.robot_io.stations.hardware import park_pose
+    from pegbot.robot_run import run_mission, start_robot, stop_after_fault
+
+    t0 = time.perf_counter()
+    boot = STOCK_BOOT_DELAY_S if boot_delay_s is None else boot_delay_s
+    sim = SimulatedStation(params, scenario, meshcat=meshcat, q0=park_pose(params))
+    board = LockstepBoard(params=params, boot_delay_s=boot)
+    loop = FirmwareLoop(sim, board, faults, seed=scenario.seed)
+    log = RunLog(log_path)
+    log.write("scenario", seed=scenario.seed, p_WH=scenario.p_WH(), axis_W=scenario.axis_W())
+    log.write("firmware", faults=[str(f) for f in faults], boot_delay_s=boot)
+    planner = planner or VerifiedPlanner(params)
+    depth_seen: dict = {}
+    station = result = error = link = None
+    judge = SimJudge(_JudgeView(sim, loop))
+    judge.watch_contacts()
+    vis = sim.sim_station.visualizer
+    if vis is not None:
+        vis.StartRecording(set_transforms_while_recording=False)
+    try:
+        link = SerialLink(
+            "lockstep", timeout_s=timeout_s, log_path=serial_log, clock=loop, opener=loop.open_port
+        )
+        uno = Uno(link, params)
+        station = start_robot(uno, params, loop.camera, FirmwareStation, loop=loop)
+
+        def at_depth(vp):
+            loop.sync()
+            depth_seen["tip_H"] = judge.tool_tip_in_H()
+
+        result = run_mission(station, params, log, config, planner=planner, on_insert_depth=at_depth)
+    except RobotIOError as e:
+        error = e
+        stop_after_fault(station, log, e, t=loop.now())
+    fault = None
+    if loop.injected or error is not None:
+        device = [f for f in loop.injected if f["kind"] != "noise"]
+        t_fault = device[0]["t_s"] if device else loop.now()
+        fault = {"injected": loop.injected, "error": None if error is None else str(error)}
+        if error is not None:
+            fault["error_kind"] = type(error).__name__
+            fault["detected_t_s"] = loop.now()
+            fault.update(_after_fault(loop, t_fault))
+    loop.sync()
+    if vis is not None:
+        vis.StopRecording()
+        vis.PublishRecording()
+    serial_stats = dict(link.stats) if link is not None else {"lines": 0, "errors": 0, "retries": 0}
+    report = _judged(
+        _JudgeView(sim, loop),
+        judge,
+        result,
+        depth_seen,
+        planner,
+        scenario,
+        t0,
+        serial=serial_stats,
+        fault=fault,
+    )
+    if error is not None:
+        report.success, report.reason = False, f"device: {error}"
     log.write("judged", **{k: v for k, v in report.to_json().items() if k != "phases"})
     log.close()
+    if link is not None:
+        link.close()
+    loop.close()
     return report
+
+
+class _JudgeView:
+    """What SimJudge reads of a station, for the simulated robot under a FirmwareLoop."""
+
+    def __init__(self, sim, loop):
+        self.sim_station, self.context = sim.sim_station, sim.context
+        self.params, self.scenario = sim.params, sim.scenario
+        self.listeners = loop.listeners
+        self._loop = loop
+
+    def time(self) -> float:
+        return self._loop.now()
 
 
 def write_run_files(

@@ -5,7 +5,6 @@ here, at the boundary, and the counts come from the one servo codec
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,13 +59,13 @@ class Uno:
         for baud in self.link.bauds:
             if self.link.baud != baud:
                 self.link.set_baud(baud)
-            deadline = time.monotonic() + boot_timeout_s
+            deadline = self.link.clock.now() + boot_timeout_s
             while True:
                 try:
                     return self.hello()
                 except DeviceTimeoutError:
                     attempts += self.link.retries
-                    if time.monotonic() >= deadline:
+                    if self.link.clock.now() >= deadline:
                         break
         raise DeviceTimeoutError(self.link.port, "HELLO", attempts, self.link.timeout_s, self.link.bauds)
 

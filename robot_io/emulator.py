@@ -3,6 +3,7 @@ for the tests: `with Emulator() as emu: SerialLink(emu.pty)`."""
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import os
 import shutil
@@ -58,8 +59,9 @@ def sources_digest() -> str:
 def make_vars(params=None, baud: int = FIRMWARE_BAUD) -> dict[str, int]:
     """The firmware Makefile's variables for a robot (`params`, default: the packaged
     robot.toml): its serial rate (baud), the PCA9685 prescale, the whole counts of the
-    servos' safe pulse range, and the slew limit per servo line (counts): the most the
-    plan's speed limit moves any servo in one frame, rounded up, plus one count."""
+    servos' safe pulse range, the slew limit per servo line (counts): the most the
+    plan's speed limit moves any servo in one frame, rounded up, plus one count, and the
+    motors' watchdog (ms)."""
     from pegbot.models import load_robot_params
     from pegbot.models.servo_codec import ServoCodec
 
@@ -71,6 +73,7 @@ def make_vars(params=None, baud: int = FIRMWARE_BAUD) -> dict[str, int]:
         "COUNT_MIN": int(codec.count_min.min()),
         "COUNT_MAX": int(codec.count_max.max()),
         "SLEW_COUNTS": slew_counts(params),
+        "WATCHDOG_MS": int(round(params.motors.watchdog_s * 1000)),
     }
 
 
@@ -105,16 +108,23 @@ def build(variables: dict[str, int] | None = None) -> Build:
         (FIRMWARE_DIR, out.elf.parent, "firmware"),
         (FIRMWARE_DIR / "emulator", out.harness.parent, "simavr harness"),
     )
-    for src, dest, what in steps:
-        try:
-            dest.mkdir(parents=True, exist_ok=True)
-        except OSError as e:
-            raise EmulatorError(f"cannot create {dest} for the {what} build: {e}; set {CACHE_ENV}") from None
-        cmd = ["make", "-C", str(src), f"BUILD={dest}", *(f"{k}={v}" for k, v in variables.items())]
-        r = subprocess.run(cmd, capture_output=True, text=True)
-        if r.returncode != 0:
-            tail = (r.stderr or r.stdout).strip().splitlines()[-3:]
-            raise EmulatorError(f"building the {what} failed: {' | '.join(tail)}; needs {NEEDS}")
+    try:
+        out.dir.mkdir(parents=True, exist_ok=True)
+        lock = open(out.dir / ".build.lock", "w")  # noqa: SIM115  (held for the build)
+    except OSError as e:
+        raise EmulatorError(f"cannot create {out.dir} for the build: {e}; set {CACHE_ENV}") from None
+    with lock:  # one build at a time: a second process waits, then finds it done
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        for src, dest, what in steps:
+            try:
+                dest.mkdir(parents=True, exist_ok=True)
+            except OSError as e:
+                raise EmulatorError(f"cannot create {dest} for the {what} build: {e}") from None
+            cmd = ["make", "-C", str(src), f"BUILD={dest}", *(f"{k}={v}" for k, v in variables.items())]
+            r = subprocess.run(cmd, capture_output=True, text=True)
+            if r.returncode != 0:
+                tail = (r.stderr or r.stdout).strip().splitlines()[-3:]
+                raise EmulatorError(f"building the {what} failed: {' | '.join(tail)}; needs {NEEDS}")
     return out
 
 

@@ -43,7 +43,7 @@ class DeviceLostError(RobotIOError):
     def __init__(self, port: str, reason: str):
         self.port = port
         super().__init__(
-            f"lost the device on {port}: {reason}; the motors stop on the board's 500 ms watchdog"
+            f"lost the device on {port}: {reason}; the motors stop on the board's 300 ms watchdog"
         )
 
 
@@ -84,3 +84,24 @@ class FirmwareMismatchError(RobotIOError):
 
 class EmulatorError(RobotIOError):
     """The firmware emulator cannot be built or started."""
+
+
+class CameraTimeoutError(RobotIOError):
+    """The camera gave no frame in time while the robot was running."""
+
+    def __init__(self, timeout_s: float):
+        self.timeout_s = timeout_s
+        super().__init__(
+            f"no camera frame within {timeout_s:.1f} s; check the camera's USB 3 cable and port "
+            "(`rs-enumerate-devices` lists it), then run again"
+        )
+
+
+class CameraLostError(RobotIOError):
+    """The camera failed while the robot was running (unplugged, USB error)."""
+
+    def __init__(self, camera: str, reason: str):
+        self.camera, self.reason = camera, reason
+        super().__init__(
+            f"the camera ({camera}) failed: {reason}; reconnect it and run again"
+        )

@@ -4,11 +4,11 @@ every read, retries on a missing ACK, reconnection, and a JSONL log of every lin
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
 import serial
 import serial.tools.list_ports
+from pegbot.robot_io.clock import WALL, Clock
 from pegbot.robot_io.exceptions import (
     DeviceLostError,
     DeviceRejectedError,
@@ -23,21 +23,37 @@ from pegbot.robot_io.protocol import ProtocolError, Reply, encode, parse_reply
 BAUDS = (1_000_000, 115_200)
 
 
+def _pyserial_open(port: str, baud: int, timeout_s: float) -> serial.Serial:
+    return serial.Serial(port, baud, timeout=timeout_s, write_timeout=timeout_s)
+
+
 def available_ports() -> list[str]:
     return sorted(p.device for p in serial.tools.list_ports.comports())
 
 
-class LineLog:
-    """Every line sent and received, one JSON object per line: {"t", "dir", "line"}."""
+# the transmission errors a retry cures: the board saw a corrupted line
+TRANSMISSION_ERRORS = ("CHECKSUM", "SYNTAX", "LONG")
+GARBLED = Reply("ERR", None, "GARBLED")  # a reply line that failed its checksum or syntax
 
-    def __init__(self, path: Path | str | None):
+
+class LineLog:
+    """Every line sent and received, one JSON object per line: {"t", "dir", "line"}, t on
+    the link's clock (`Clock.stamp`: s since the epoch on the real robot, s of simulated
+    time under firmware in the loop)."""
+
+    def __init__(self, path: Path | str | None, clock: Clock = WALL):
         if path:
             Path(path).parent.mkdir(parents=True, exist_ok=True)
         self._f = open(path, "a", buffering=1) if path else None  # noqa: SIM115
+        self.clock = clock
 
     def write(self, direction: str, data: bytes) -> None:
         if self._f is not None:
-            rec = {"t": time.time(), "dir": direction, "line": data.decode("ascii", "replace").rstrip("\n")}
+            rec = {
+                "t": self.clock.stamp(),
+                "dir": direction,
+                "line": data.decode("ascii", "replace").rstrip("\n"),
+            }
             self._f.write(json.dumps(rec) + "\n")
 
     def close(self) -> None:
@@ -47,7 +63,10 @@ class LineLog:
 
 
 class SerialLink:
-    """One device on one port. `command()` sends a line and returns its ACK's payload."""
+    """One device on one port. `command()` sends a line and returns its ACK's payload; a
+    missing or garbled reply, or the board's ERR for a corrupted line, is retried (counted in
+    `stats`). `opener(port, baud, timeout_s)` opens the port (default: pyserial) and `clock`
+    times every reply (default: the wall clock); firmware in the loop passes its own."""
 
     def __init__(
         self,
@@ -57,23 +76,26 @@ class SerialLink:
         retries: int = 3,
         log_path: Path | str | None = None,
         bauds: tuple[int, ...] = BAUDS,
+        clock: Clock = WALL,
+        opener=None,
     ):
         if not bauds or any(int(b) <= 0 for b in bauds):
             raise ValueError(f"bauds must be positive rates (baud), got {bauds!r}")
         self.port, self.timeout_s, self.retries = port, timeout_s, retries
         self.bauds = tuple(int(b) for b in bauds)
         self.baud = self.bauds[0]
-        self.log = LineLog(log_path)
+        self.clock = clock
+        self._opener = opener or _pyserial_open
+        self.log = LineLog(log_path, clock)
         self.seq = 0
         self.bytes_sent = 0
+        self.stats = {"lines": 0, "errors": 0, "retries": 0}
         self.ser: serial.Serial | None = None
         self.open()
 
     def open(self) -> None:
         try:
-            self.ser = serial.Serial(
-                self.port, self.baud, timeout=self.timeout_s, write_timeout=self.timeout_s
-            )
+            self.ser = self._opener(self.port, self.baud, self.timeout_s)
         except (serial.SerialException, OSError) as e:
             raise PortNotFoundError(self.port, available_ports(), f"cannot be opened ({e})") from None
 
@@ -96,7 +118,7 @@ class SerialLink:
             except PortNotFoundError:
                 if i == attempts - 1:
                     raise
-                time.sleep(wait_s)
+                self.clock.sleep(wait_s)
 
     def close_port(self) -> None:
         if self.ser is not None:
@@ -120,10 +142,11 @@ class SerialLink:
         except (serial.SerialException, OSError) as e:
             raise DeviceLostError(self.port, str(e)) from None
         self.bytes_sent += len(data)
+        self.stats["lines"] += 1
         self.log.write("tx", data)
 
     def _read_reply(self, seq: int, deadline: float) -> Reply | None:
-        while time.monotonic() < deadline:
+        while self.clock.now() < deadline:
             try:
                 raw = self.ser.readline()
             except (serial.SerialException, OSError) as e:
@@ -134,25 +157,34 @@ class SerialLink:
             try:
                 reply = parse_reply(raw)
             except ProtocolError:
-                continue
-            if reply.seq == seq:
+                self.stats["errors"] += 1
+                return GARBLED  # most likely this command's reply, corrupted: retry at once
+            if reply.seq == seq or (reply.seq is None and not reply.ok):
                 return reply
         return None
 
     def command(self, cmd: str, *args: int) -> str:
-        """Send `cmd args`, wait for its reply (retrying on silence); the ACK's payload."""
+        """Send `cmd args`, wait for its reply (retrying on silence, a garbled reply or the
+        board's ERR for a corrupted line); the ACK's payload."""
         last = None
-        for _attempt in range(self.retries):
+        for attempt in range(self.retries):
+            if attempt:
+                self.stats["retries"] += 1
             seq = self._next_seq()
             line = encode(seq, cmd, *args)
             self._write(line)
-            reply = self._read_reply(seq, time.monotonic() + self.timeout_s)
-            if reply is None:
+            reply = self._read_reply(seq, self.clock.now() + self.timeout_s)
+            if reply is None or reply is GARBLED:
                 last = line
                 continue
             if not reply.ok:
-                if reply.payload.split(" ", 1)[0] == "RESET":
+                reason = reply.payload.split(" ", 1)[0]
+                if reason == "RESET":
                     raise DeviceResetError(self.port, line.decode().strip())
+                if reason in TRANSMISSION_ERRORS:
+                    self.stats["errors"] += 1
+                    last = line
+                    continue
                 raise DeviceRejectedError(line.decode().strip(), reply.payload)
             return reply.payload
         raise DeviceTimeoutError(
@@ -164,8 +196,8 @@ class SerialLink:
         self._write(data)
 
     def read_line(self, timeout_s: float | None = None) -> bytes:
-        deadline = time.monotonic() + (self.timeout_s if timeout_s is None else timeout_s)
-        while time.monotonic() < deadline:
+        deadline = self.clock.now() + (self.timeout_s if timeout_s is None else timeout_s)
+        while self.clock.now() < deadline:
             try:
                 raw = self.ser.readline()
             except (serial.SerialException, OSError) as e:

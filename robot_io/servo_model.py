@@ -11,7 +11,8 @@ from either side. The board's oscillator may run fast by `oscillator_scale`: eve
 every angle the servo reaches, is that of counts / scale. Its output is the desired state
 of the plant's PD-controlled joint actuators (torque saturated at the stall torque there).
 
-TrackMotors: a speed command (m/s) -> clamped, dead zone, first-order lag -> the tracks,
+TrackMotors: a speed command (m/s) -> clamped, dead zone, first-order lag (a shorter one
+when the drive is cut: the tracks' friction stops the car) -> the tracks,
 which lose `slip` of their travel and turn the car's heading by `heading_drift_rad_per_m`
 per metre -> the desired state (x, y, heading) of the car's planar joints.
 """
@@ -153,7 +154,8 @@ class TrackMotors(LeafSystem):
     def _update(self, context, state):
         x = state.get_mutable_vector().get_mutable_value()
         target = self.effective_speed(float(self._cmd.Eval(context)[0]))
-        x[3] += (target - x[3]) * SERVO_UPDATE_S / self.m.time_constant_s
+        tau = self.m.coast_time_constant_s if target == 0.0 else self.m.time_constant_s
+        x[3] += (target - x[3]) * SERVO_UPDATE_S / tau
         x[0:3] += self._rates(x) * SERVO_UPDATE_S
 
     def _out(self, context, output):

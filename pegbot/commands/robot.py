@@ -109,11 +109,10 @@ def cmd_execute(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from pegbot.arm_motion import move_arm
-    from pegbot.mission import Mission, MissionConfig
+    from pegbot.mission import MissionConfig
     from pegbot.perception.exceptions import PerceptionError
     from pegbot.perception.sources import FolderSource
-    from pegbot.robot_io.stations.hardware import HardwareStation, park_pose
+    from pegbot.robot_run import run_mission, start_robot, stop_after_fault
     from pegbot.runlog import RunLog
 
     params = load_params(args)
@@ -129,16 +128,9 @@ def cmd_run(args) -> int:
     station = None
     try:
         uno = _open_uno(args, params)
-        uno.handshake()
-        # the board's outputs are off after the reset: its first frame is the park pose, where
-        # the arm was left; home from there, and back there at the end, at the speed limits
-        station = HardwareStation(uno, params, camera, q0=park_pose(params))
-        move_arm(station, params, params.home_q)
+        station = start_robot(uno, params, camera)
         config = MissionConfig(search_timeout_s=args.search_timeout)
-        result = Mission(station, params, log, config).run()
-        station.command_base(0.0)
-        move_arm(station, params, park_pose(params))
-        log.write("parked", q=park_pose(params))
+        result = run_mission(station, params, log, config)
     except KeyboardInterrupt:
         if station is not None:
             station.stop()
@@ -146,8 +138,9 @@ def cmd_run(args) -> int:
         print("pegbot run: interrupted: motors stopped, servos holding", file=sys.stderr)
         return 130
     except device_errors() as e:
-        log.write("device_error", message=str(e))
-        print(f"pegbot run: error: {e}", file=sys.stderr)
+        stopped = stop_after_fault(station, log, e)
+        how = "car stopped" if stopped else "the board's watchdog stops the car"
+        print(f"pegbot run: error: {e} ({how})", file=sys.stderr)
         return EXIT_DEVICE
     finally:
         log.close()

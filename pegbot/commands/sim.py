@@ -9,8 +9,10 @@ from pathlib import Path
 import numpy as np
 
 from pegbot.commands._common import (
+    EXIT_DEVICE,
     EXIT_MISSION_FAILED,
     EXIT_OK,
+    device_errors,
     emit,
     finite_float,
     load_params,
@@ -82,19 +84,37 @@ def _register_render(sub, common) -> None:
 
 def cmd_sim(args) -> int:
     from pegbot.preview import look_at_run, shared_meshcat
-    from pegbot.sim_run import run_sim_mission
+    from pegbot.sim_run import run_firmware_mission, run_sim_mission
 
     params = load_params(args)
     scenario = load_scenario_arg(args.scenario)
     if args.seed is not None:
         scenario = scenario.with_changes(seed=args.seed)
+    faults = _faults(args)
     meshcat = None
     if args.html or args.live:
         meshcat = shared_meshcat()
         meshcat.Delete()
     if args.live:
         print(f"pegbot sim: live view at {meshcat.web_url()}", file=sys.stderr, flush=True)
-    report = run_sim_mission(params, scenario, log_path=args.log, meshcat=meshcat)
+    if args.firmware:
+        try:
+            report = run_firmware_mission(
+                params,
+                scenario,
+                faults=faults,
+                log_path=args.log,
+                serial_log=args.serial_log,
+                meshcat=meshcat,
+                boot_delay_s=args.boot_delay,
+            )
+        except OSError as e:
+            raise UsageError(f"cannot write a log: {e.strerror or e} ({e.filename})") from None
+        except device_errors() as e:  # the emulator itself (not a fault in the run)
+            print(f"pegbot sim: error: {e}", file=sys.stderr)
+            return EXIT_DEVICE
+    else:
+        report = run_sim_mission(params, scenario, log_path=args.log, meshcat=meshcat)
     if args.html:
         look_at_run(meshcat, scenario.p_WH())
         html = Path(args.html)
@@ -109,7 +129,27 @@ def cmd_sim(args) -> int:
         print(json.dumps(data))
     else:
         print(_sim_summary(data))
+    if report.device_failed:
+        print(f"pegbot sim: error: {report.fault['error']}", file=sys.stderr)
+        return EXIT_DEVICE
     return EXIT_OK if report.success else EXIT_MISSION_FAILED
+
+
+def _faults(args) -> list:
+    if not args.firmware and (args.serial_log or args.boot_delay is not None):
+        raise UsageError("--serial-log and --boot-delay need --firmware")
+    if args.boot_delay is not None and not 0 <= args.boot_delay <= 10:
+        raise UsageError(f"--boot-delay must be in [0, 10] s, got {args.boot_delay}")
+    if not args.fault:
+        return []
+    if not args.firmware:
+        raise UsageError("--fault needs --firmware (faults are injected on the emulated board's wire)")
+    from pegbot.robot_io.lockstep import Fault
+
+    try:
+        return [Fault.parse(text) for text in args.fault]
+    except ValueError as e:
+        raise UsageError(str(e)) from None
 
 
 def _mm(x) -> str:
@@ -118,13 +158,27 @@ def _mm(x) -> str:
 
 def _sim_summary(data: dict) -> str:
     verdict = "SUCCESS" if data["success"] else f"FAILED ({data['reason']})"
-    phases = ", ".join(f"{p['name']} {p['t_start']:.1f}-{p['t_end']:.1f} s" for p in data["phases"])
-    return (
+    phases = ", ".join(
+        f"{p['name']} {p['t_start']:.1f}-{(p['t_end'] if p['t_end'] is not None else p['t_start']):.1f} s"
+        for p in data["phases"]
+    )
+    text = (
         f"mission: {verdict}\n  phases: {phases}\n"
         f"  hole estimate error {_mm(data['hole_estimate_error_m'])}, "
         f"insertion lateral error {_mm(data['insertion_error_m'])}\n"
         f"  {data['sim_time_s']:.1f} s simulated in {data['wall_time_s']:.1f} s"
     )
+    if "serial" in data:
+        s = data["serial"]
+        text += f"\n  serial: {s['lines']} lines sent, {s['errors']} errors, {s['retries']} retries"
+    f = data.get("fault")
+    if f and f.get("error"):
+        off = f["motors_off_after_s"]
+        text += (
+            f"\n  after the fault: motors off after {'never' if off is None else f'{off:.2f} s'}, "
+            f"car stopped after {f['car_stopped_after_s']:.2f} s, arm moved {f['arm_moved_rad']:.4f} rad"
+        )
+    return text
 
 
 def _register_sim(sub, common) -> None:
@@ -139,6 +193,32 @@ def _register_sim(sub, common) -> None:
         "--log", metavar="RUN.jsonl", help="write the run log (JSON lines, SI units) as the run goes"
     )
     p.add_argument("--live", action="store_true", help="show the run live in Meshcat (prints its URL)")
+    p.add_argument(
+        "--firmware",
+        action="store_true",
+        help="firmware in the loop: the real robot's host code and pegbot-fw under simavr drive the "
+        "simulated robot, on the simulation's clock (needs the firmware toolchain and libsimavr)",
+    )
+    p.add_argument(
+        "--fault",
+        action="append",
+        metavar="KIND@T",
+        help="with --firmware, inject a fault at T s of simulated time: unplug, reset, stall, "
+        "noise:RATE (bytes corrupted with probability RATE per byte, from T on), camera-timeout, "
+        "camera-lost (repeatable)",
+    )
+    p.add_argument(
+        "--serial-log",
+        metavar="LINES.jsonl",
+        help='with --firmware, every line sent and received: {"t": s of simulated time, '
+        '"dir": "tx"|"rx", "line"}',
+    )
+    p.add_argument(
+        "--boot-delay",
+        type=finite_float,
+        metavar="S",
+        help="with --firmware, the bootloader's wait after the port opens (s; default 1.0, a stock Uno's)",
+    )
     p.set_defaults(func=cmd_sim)
 
 

@@ -2,7 +2,7 @@
 # avr-libc and arduino-core-avr; no Arduino IDE needed.
 #   make                 build build/pegbot_fw.elf and .hex (serial at 1,000,000 baud)
 #   make BAUD=115200     the same at another rate (the host tries 1,000,000, then 115,200)
-#   make PRESCALE=121 COUNT_MIN=103 COUNT_MAX=512 SLEW_COUNTS=17
+#   make PRESCALE=121 COUNT_MIN=103 COUNT_MAX=512 SLEW_COUNTS=17 WATCHDOG_MS=300
 #                        the PCA9685's figures; the defaults are the packaged robot.toml's
 #                        (`pegbot emulate --make-vars --params ROBOT.toml` prints those of
 #                        another robot.toml)
@@ -18,10 +18,11 @@ PRESCALE ?= 121
 COUNT_MIN ?= 103
 COUNT_MAX ?= 512
 SLEW_COUNTS ?= 17
+WATCHDOG_MS ?= 300
 MCU := atmega328p
 FLAGS := -mmcu=$(MCU) -DF_CPU=16000000L -DARDUINO=10819 -DARDUINO_AVR_UNO -DARDUINO_ARCH_AVR \
          -DBAUD=$(BAUD)UL -DPCA_PRESCALE_VALUE=$(PRESCALE) -DCOUNT_MIN=$(COUNT_MIN) \
-         -DCOUNT_MAX=$(COUNT_MAX) -DSLEW_COUNTS=$(SLEW_COUNTS) -Os -flto -ffunction-sections -fdata-sections -I$(CORE) -I$(VARIANT) -I$(WIRE) -I$(WIRE)/utility
+         -DCOUNT_MAX=$(COUNT_MAX) -DSLEW_COUNTS=$(SLEW_COUNTS) -DWATCHDOG_MS=$(WATCHDOG_MS)UL -Os -flto -ffunction-sections -fdata-sections -I$(CORE) -I$(VARIANT) -I$(WIRE) -I$(WIRE)/utility
 CFLAGS := $(FLAGS) -std=gnu11
 CXXFLAGS := $(FLAGS) -std=gnu++11 -fno-exceptions -fno-threadsafe-statics -DDECIMAL_DIG=__DECIMAL_DIG__
 CC := avr-gcc

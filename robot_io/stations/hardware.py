@@ -1,16 +1,16 @@
 """The hardware station: the real robot (the Uno over its serial link, and a camera source)
-behind the station interface, on the wall clock. Every wait keeps sending the servo frame
-and the base command at the PCA9685's frame rate, which also feeds the firmware's 500 ms
-watchdog; every camera read has a timeout.
+behind the station interface, on the link's clock (the wall clock; the simulation's under
+firmware in the loop). Every wait keeps sending the servo frame and the base command at the
+PCA9685's frame rate, which also feeds the firmware's 300 ms watchdog; every camera read
+has a timeout, and a camera that gives no frame in time, or fails, is a device error.
 """
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 from pegbot.models import RobotParams
 from pegbot.robot_io.drivers import Uno
+from pegbot.robot_io.exceptions import CameraLostError, CameraTimeoutError
 from pegbot.robot_io.station import Frame
 
 CAMERA_TIMEOUT_S = 1.0
@@ -31,35 +31,44 @@ class HardwareStation:
 
     def __init__(self, uno: Uno, params: RobotParams, camera, q0=None):
         self.uno, self.params, self.camera = uno, params, camera
+        self.clock = uno.link.clock
         self.frame_s = 1.0 / params.pca9685.frame_hz
         self._q = params.home_q.copy() if q0 is None else np.asarray(q0, dtype=float).copy()
         self._v = 0.0
-        self._t0 = time.monotonic()
+        self._t0 = self.clock.now()
         self._frame: Frame | None = None
         self._send()
 
     def _send(self) -> None:
-        self._next_send = time.monotonic() + self.frame_s
+        self._next_send = self.clock.now() + self.frame_s
         self.uno.set_servos(self._q)
         self.uno.set_speed(self._v)
 
     def time(self) -> float:
-        return time.monotonic() - self._t0
+        return self.clock.now() - self._t0
 
     def wait(self, dt: float) -> None:
-        end = time.monotonic() + max(0.0, dt)
+        end = self.clock.now() + max(0.0, dt)
         while True:
-            now = time.monotonic()
+            now = self.clock.now()
             if now >= end:
                 return
             if now >= self._next_send:
                 self._send()  # one frame per period, whatever the round trips took
-            time.sleep(max(0.0, min(self._next_send, end) - time.monotonic()))
+            self.clock.sleep(max(0.0, min(self._next_send, end) - self.clock.now()))
 
     def read_frame(self) -> Frame | None:
-        f = self.camera.read(timeout_s=CAMERA_TIMEOUT_S)
-        if f is not None:
-            self._frame = Frame(f.color, self.time(), f.depth_m, name=f.name)
+        """The camera's next frame, stamped on the station's clock; its depth is read from
+        the source when first used. No frame within CAMERA_TIMEOUT_S, or a failing source:
+        CameraTimeoutError / CameraLostError (the caller stops the car)."""
+        try:
+            f = self.camera.read(timeout_s=CAMERA_TIMEOUT_S)
+        except Exception as e:  # whatever the source raises, the camera is gone  # noqa: BLE001
+            raise CameraLostError(getattr(self.camera, "name", type(self.camera).__name__), str(e)) from None
+        if f is None:
+            raise CameraTimeoutError(CAMERA_TIMEOUT_S)
+        t = self.time()
+        self._frame = Frame(f.color, t, name=f.name, render_depth=lambda: f.depth_m, clock=self.time)
         return self._frame
 
     def command_servos(self, q) -> None:

@@ -547,7 +547,8 @@ class SimulatedStation:
     """The simulated robot behind the station interface, stepped by the mission's waits.
     The simulator's truth stays out of the interface: `sim_station`, `simulator` and
     `context` are there for a judge beside it, which may watch every wait through
-    `listeners` (callables run after each advance)."""
+    `listeners` (callables run after each advance). The arm starts at rest at `q0` (rad,
+    default home)."""
 
     def __init__(
         self,
@@ -555,10 +556,11 @@ class SimulatedStation:
         scenario: Scenario,
         meshcat: Meshcat | None = None,
         charuco: CharucoSpec | None = None,
+        q0: np.ndarray | None = None,
     ):
         self.params, self.scenario = params, scenario
-        self.sim_station = build_sim_station(params, scenario, meshcat=meshcat, charuco=charuco)
-        self.simulator, self.context = make_simulator(self.sim_station)
+        self.sim_station = build_sim_station(params, scenario, meshcat=meshcat, charuco=charuco, q0=q0)
+        self.simulator, self.context = make_simulator(self.sim_station, q0)
         self.camera = SimCameraSource(self.sim_station, self.simulator, self.context)
         self._servo = self.sim_station.port(ports.SERVO_COMMAND)
         self._base = self.sim_station.port(ports.BASE_VELOCITY)

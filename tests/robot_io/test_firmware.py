@@ -19,7 +19,6 @@ from tests.conftest import run_pegbot
 
 FUZZ_LINES = 10_000
 FULL_OFF = 4096  # the event log's count for an output held low (no pulse)
-WATCHDOG_S = 0.5
 # millis() advances in 1.024 ms ticks and skips one now and then: the watchdog's resolution
 MILLIS_QUANTUM_US = 2048
 
@@ -220,7 +219,9 @@ def test_fuzz_ten_thousand_random_lines(params, rng):
         link.close()
 
 
-def test_watchdog_stops_the_motors_500_ms_after_the_host_goes_silent(uno, emu):
+def test_watchdog_stops_the_motors_when_the_host_goes_silent(uno, emu, params):
+    """robot.toml's motors.watchdog_s after the last valid command, on emulated time."""
+    WATCHDOG_S = params.motors.watchdog_s
     uno.set_speed(0.2)
     assert wait_for(lambda: int(emu.events("MOTOR")[-1][2][0]) > 0)
     t_cmd = emu.events("MOTOR")[-1][0]
@@ -297,7 +298,8 @@ def test_run_on_the_emulated_board_stops_the_car_when_nothing_is_found(emu, tmp_
 
     cam = tmp_path / "camera"
     cam.mkdir()
-    cv2.imwrite(str(cam / "0001.png"), np.full((480, 640, 3), 180, np.uint8))
+    for i in range(60):  # more frames than a 1 s search reads
+        cv2.imwrite(str(cam / f"{i:04d}.png"), np.full((480, 640, 3), 180, np.uint8))
     log, lines = tmp_path / "run.jsonl", tmp_path / "lines.jsonl"
     n0 = len(emu.events("MOTOR"))
     r = run_pegbot(
@@ -448,3 +450,28 @@ def test_a_board_that_restarts_under_the_host_refuses_to_be_driven_blind(emu, pa
         uno.set_servos(params.park_q)
     finally:
         link.close()
+
+
+@pytest.mark.slow
+def test_run_stops_the_car_at_once_when_the_camera_gives_no_frame(emu, tmp_path):
+    """A camera that stops giving frames while the car searches: a device error (exit 4,
+    one line, no traceback), the car stopped by the host at once, the run log complete."""
+    import cv2
+
+    cam = tmp_path / "camera"
+    cam.mkdir()
+    for i in range(3):  # the folder runs out after three frames, as a camera that stops
+        cv2.imwrite(str(cam / f"{i:04d}.png"), np.full((480, 640, 3), 180, np.uint8))
+    log = tmp_path / "run.jsonl"
+    n0 = len(emu.events("MOTOR"))
+    r = run_pegbot("run", "--port", emu.pty, "--camera", str(cam), "--log", str(log), timeout=120)
+    assert r.returncode == 4, r.stderr
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert "no camera frame" in r.stderr and "car stopped" in r.stderr
+    motors = emu.events("MOTOR")[n0:]
+    assert any(int(f[0]) > 0 for _, _, f in motors)  # it was driving
+    assert [int(x) for x in motors[-1][2]] == [0, 0, 0, 0, 0, 0]
+    import json
+
+    events = [json.loads(x)["event"] for x in log.read_text().splitlines()]
+    assert events[-2:] == ["device_error", "stopped"]

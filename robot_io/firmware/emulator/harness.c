@@ -4,7 +4,7 @@
  * /dev/ttyACM0. It models a PCA9685 on the I2C bus (address 0x40) and logs every register
  * write, and watches the L298N's PWM (timer 0) and direction pins.
  *
- *   harness FIRMWARE.elf [--log FILE] [--free-running] [--boot-delay-ms MS]
+ *   harness FIRMWARE.elf [--log FILE] [--free-running | --lockstep] [--boot-delay-ms MS]
  *
  * stdout carries exactly one line, "PTY <path>", once the device is ready; everything
  * else (libsimavr's messages) goes to stderr. The event log has one line per event:
@@ -15,6 +15,23 @@
  *                                      (4096: full off, the output held low)
  *   <t_us> MOTOR <dutyA> <in1> <in2> <dutyB> <in3> <in4>   on every change
  * t_us is emulated time (microseconds). By default the emulation is paced to real time.
+ *
+ * --lockstep: no pty and no pacing; the caller owns the clock and drives the board over
+ * stdin/stdout, one line each way (firmware in the loop, `robot_io.lockstep`):
+ *   OPEN <baud>            the host opened the port at that rate: a reset (DTR), then the
+ *                          bootloader's wait, in emulated time
+ *   BAUD <baud>            the host's rate changed
+ *   RUN <t_us> <hex|->     these bytes reach the UART now (at the wire's rate); run the board
+ *                          until emulated time t_us
+ *   FAULT reset            a brown-out: the board restarts (no bootloader wait: optiboot
+ *                          starts the sketch at once after any reset but an external one)
+ *   FAULT hang             the sketch hangs (interrupts off, a jump to itself, as a bus
+ *                          lock-up leaves it); the AVR's hardware watchdog, if set, resets it
+ *   QUIT
+ * and every command but QUIT is answered by one line:
+ *   DONE <t_us> <c0> <c1> <c2> <c3> <dutyA> <in1> <in2> <dutyB> <in3> <in4> <resets> <hex|->
+ * the PCA9685 channels' latched OFF counts (4096: off), the L298N's pins, the resets so far
+ * (DTR, brown-out or watchdog) and the bytes the firmware sent meanwhile.
  *
  * The UART's rate is the firmware's (UBRR0, U2X0); the host's is the pty's (what pyserial
  * set). When they differ by more than 3%, as on a real wire, every byte arrives garbled
@@ -74,12 +91,20 @@ static avr_irq_t *twi_irq;
 static int motor_last[6] = {-1, -1, -1, -1, -1, -1};
 
 static unsigned long long t_base_us; /* emulated time before the last reset */
+static int lockstep;
+static unsigned char outbuf[INBUF];
+static size_t out_len;
+static int servo_latched[4] = {4096, 4096, 4096, 4096};
+static long lockstep_baud;
+static unsigned long long hold_until_us; /* the bootloader holds the sketch until then */
+static unsigned resets;
 static unsigned long long now_us(void) { return t_base_us + avr->cycle / (avr->frequency / 1000000); }
 
 /* ---------------------------------------------------------------- the two ends' rates */
 static int rates_match = 1;
 
 static long host_baud(void) {
+  if (lockstep) return lockstep_baud;
   struct termios t;
   if (tcgetattr(pty_master, &t) != 0) return 0;
   static const struct { speed_t code; long baud; } table[] = {
@@ -129,6 +154,10 @@ static void uart_out_hook(struct avr_irq_t *irq, uint32_t value, void *param) {
   (void)irq; (void)param;
   check_rates();
   unsigned char c = on_the_wire((unsigned char)value);
+  if (lockstep) {
+    if (out_len < INBUF) outbuf[out_len++] = c;
+    return;
+  }
   if (pty_master >= 0 && write(pty_master, &c, 1) < 0 && errno != EAGAIN) { /* host gone: drop */ }
 }
 static void uart_xon_hook(struct avr_irq_t *irq, uint32_t value, void *param) { (void)irq; (void)value; (void)param; uart_xon = 1; }
@@ -171,6 +200,7 @@ static void twi_hook(struct avr_irq_t *irq, uint32_t value, void *param) {
         /* bit 12 (LEDn_OFF_H bit 4) is "full off": logged as 4096, no pulse at all */
         int counts = pca_regs[pca_reg - 1] | ((pca_regs[pca_reg] & 0x1F) << 8);
         logf_event("SERVO %d %d", ch, counts);
+        if (ch < 4) servo_latched[ch] = counts & 0x1000 ? 4096 : counts;
       }
       if (pca_regs[0x00] & 0x20) pca_reg++; /* MODE1.AI: auto-increment */
     }
@@ -183,12 +213,20 @@ static void twi_hook(struct avr_irq_t *irq, uint32_t value, void *param) {
 }
 
 /* ---------------------------------------------------------------- L298N pins */
+static void motor_pins(const avr_t *a, int out[6]) {
+  uint8_t tccr0a = a->data[IO_TCCR0A], portd = a->data[IO_PORTD], portb = a->data[IO_PORTB];
+  out[0] = (tccr0a & 0x20) ? a->data[IO_OCR0B] : ((portd & 0x20) ? 255 : 0); /* D5 = OC0B */
+  out[1] = (portd >> 7) & 1;
+  out[2] = portb & 1;
+  out[3] = (tccr0a & 0x80) ? a->data[IO_OCR0A] : ((portd & 0x40) ? 255 : 0); /* D6 = OC0A */
+  out[4] = (portb >> 4) & 1;
+  out[5] = (portb >> 5) & 1;
+}
+
 static avr_cycle_count_t sample_motors(avr_t *a, avr_cycle_count_t when, void *param) {
   (void)param;
-  uint8_t tccr0a = a->data[IO_TCCR0A], portd = a->data[IO_PORTD], portb = a->data[IO_PORTB];
-  int duty_a = (tccr0a & 0x20) ? a->data[IO_OCR0B] : ((portd & 0x20) ? 255 : 0); /* D5 = OC0B */
-  int duty_b = (tccr0a & 0x80) ? a->data[IO_OCR0A] : ((portd & 0x40) ? 255 : 0); /* D6 = OC0A */
-  int now[6] = {duty_a, (portd >> 7) & 1, portb & 1, duty_b, (portb >> 4) & 1, (portb >> 5) & 1};
+  int now[6];
+  motor_pins(a, now);
   if (memcmp(now, motor_last, sizeof now) != 0) {
     memcpy(motor_last, now, sizeof now);
     logf_event("MOTOR %d %d %d %d %d %d", now[0], now[1], now[2], now[3], now[4], now[5]);
@@ -200,10 +238,26 @@ static avr_cycle_count_t sample_motors(avr_t *a, avr_cycle_count_t when, void *p
 static int host_open;
 static long boot_delay_ms = 1000;
 static int realtime = 1;
+static void rearm(void);
+
+static void rearm(void) { /* after any reset: simavr drops the harness's timers */
+  memset(motor_last, 0xFF, sizeof motor_last);
+  avr_cycle_timer_register_usec(avr, SAMPLE_US, sample_motors, NULL);
+}
 
 static void reset_for_host(void) {
   unsigned long long t = now_us();
   avr_reset(avr);
+  resets++;
+  if (lockstep) { /* the bootloader's wait passes on the caller's clock */
+    t_base_us = t - avr->cycle / (avr->frequency / 1000000);
+    hold_until_us = t + (unsigned long long)boot_delay_ms * 1000ULL;
+    rearm();
+    logf_event("RESET");
+    in_head = in_tail = 0;
+    uart_xon = 1;
+    return;
+  }
   memset(motor_last, 0xFF, sizeof motor_last);
   avr_cycle_timer_register_usec(avr, SAMPLE_US, sample_motors, NULL); /* avr_reset drops timers */
   t_base_us = t + (unsigned long long)boot_delay_ms * 1000ULL - avr->cycle / (avr->frequency / 1000000);
@@ -249,16 +303,127 @@ static void watch_host(void) {
   host_open = open_now;
 }
 
+/* ---------------------------------------------------------------- lockstep */
+static char *hex_out(void) {
+  static char text[2 * INBUF + 2];
+  if (out_len == 0) return strcpy(text, "-");
+  for (size_t i = 0; i < out_len; i++) sprintf(text + 2 * i, "%02X", outbuf[i]);
+  out_len = 0;
+  return text;
+}
+
+static void hex_in(const char *h) {
+  if (!h || h[0] == '-') return;
+  if (in_head == in_tail) in_head = in_tail = 0;
+  for (; h[0] && h[1] && in_tail < INBUF; h += 2) {
+    unsigned v;
+    if (sscanf(h, "%2x", &v) != 1) break;
+    inbuf[in_tail++] = (unsigned char)v;
+  }
+  if (in_head < in_tail) check_rates();
+}
+
+/* a reset inside the run (the AVR's own watchdog): emulated time runs on, timers re-armed */
+static void after_internal_reset(unsigned long long t_before) {
+  t_base_us = t_before - avr->cycle / (avr->frequency / 1000000);
+  resets++;
+  rearm();
+  logf_event("RESET watchdog");
+}
+
+static int run_until(unsigned long long target_us) {
+  const avr_cycle_count_t per_us = avr->frequency / 1000000;
+  while (now_us() < target_us) {
+    if (now_us() < hold_until_us) { /* in the bootloader: what arrives is lost */
+      unsigned long long until = hold_until_us < target_us ? hold_until_us : target_us;
+      t_base_us += until - now_us();
+      in_head = in_tail = 0;
+      continue;
+    }
+    avr_cycle_count_t end = (avr_cycle_count_t)(target_us - t_base_us) * per_us;
+    while (avr->cycle < end) {
+      while (uart_xon && in_head < in_tail) avr_raise_irq(uart_in, on_the_wire(inbuf[in_head++]));
+      avr_cycle_count_t before = avr->cycle;
+      int state = avr_run(avr);
+      if (state == cpu_Done || state == cpu_Crashed) {
+        fprintf(stderr, "firmware stopped (state %d) at %llu us\n", state, now_us());
+        return -1;
+      }
+      if (avr->cycle < before || !avr_cycle_timer_status(avr, sample_motors, NULL)) {
+        after_internal_reset(t_base_us + before / per_us);
+        break;
+      }
+    }
+  }
+  return 0;
+}
+
+static void hang(void) {
+  avr_flashaddr_t at = avr->flashend - 1; /* the flash's last word: rjmp . (0xCFFF) */
+  avr->flash[at] = 0xFF;
+  avr->flash[at + 1] = 0xCF;
+  avr->sreg[S_I] = 0;
+  avr->data[R_SREG] &= (uint8_t)~(1 << S_I);
+  avr->pc = at;
+  logf_event("HANG");
+}
+
+static int lockstep_main(void) {
+  char *cmd = NULL;
+  size_t cap = 0;
+  ssize_t n;
+  while ((n = getline(&cmd, &cap, stdin)) > 0) {
+    cmd[strcspn(cmd, "\r\n")] = 0;
+    char *arg = strchr(cmd, ' ');
+    if (arg) *arg++ = 0;
+    if (!strcmp(cmd, "QUIT")) break;
+    if (!strcmp(cmd, "OPEN")) {
+      lockstep_baud = arg ? atol(arg) : 0;
+      reset_for_host();
+    } else if (!strcmp(cmd, "BAUD")) {
+      lockstep_baud = arg ? atol(arg) : 0;
+    } else if (!strcmp(cmd, "RUN") && arg) {
+      char *bytes = strchr(arg, ' ');
+      if (bytes) *bytes++ = 0;
+      hex_in(bytes);
+      if (run_until(strtoull(arg, NULL, 10)) != 0) return 3;
+    } else if (!strcmp(cmd, "FAULT") && arg && !strcmp(arg, "reset")) {
+      unsigned long long t = now_us();
+      avr_reset(avr);
+      t_base_us = t - avr->cycle / (avr->frequency / 1000000);
+      resets++;
+      rearm();
+      logf_event("RESET brown-out");
+    } else if (!strcmp(cmd, "FAULT") && arg && !strcmp(arg, "hang")) {
+      hang();
+    } else {
+      fprintf(stderr, "unknown command: %s\n", cmd);
+      printf("ERR %s\n", cmd);
+      fflush(stdout);
+      continue;
+    }
+    int m[6];
+    motor_pins(avr, m);
+    printf("DONE %llu %d %d %d %d %d %d %d %d %d %d %u %s\n", now_us(), servo_latched[0], servo_latched[1],
+           servo_latched[2], servo_latched[3], m[0], m[1], m[2], m[3], m[4], m[5], resets, hex_out());
+    fflush(stdout);
+  }
+  free(cmd);
+  if (event_log) fclose(event_log);
+  return 0;
+}
+
 int main(int argc, char **argv) {
   const char *elf = NULL, *log_path = NULL;
   for (int i = 1; i < argc; i++) {
     if (!strcmp(argv[i], "--log") && i + 1 < argc) log_path = argv[++i];
     else if (!strcmp(argv[i], "--free-running")) realtime = 0;
+    else if (!strcmp(argv[i], "--lockstep")) lockstep = 1;
     else if (!strcmp(argv[i], "--boot-delay-ms") && i + 1 < argc) boot_delay_ms = atol(argv[++i]);
     else if (argv[i][0] != '-' && !elf) elf = argv[i];
-    else { fprintf(stderr, "usage: %s FIRMWARE.elf [--log FILE] [--free-running] [--boot-delay-ms MS]\n", argv[0]); return 2; }
+    else { fprintf(stderr, "usage: %s FIRMWARE.elf [--log FILE] [--free-running] [--lockstep] [--boot-delay-ms MS]\n", argv[0]); return 2; }
   }
-  if (!elf) { fprintf(stderr, "usage: %s FIRMWARE.elf [--log FILE] [--free-running] [--boot-delay-ms MS]\n", argv[0]); return 2; }
+  if (!elf) { fprintf(stderr, "usage: %s FIRMWARE.elf [--log FILE] [--free-running] [--lockstep] [--boot-delay-ms MS]\n", argv[0]); return 2; }
   avr_global_logger_set(quiet_logger);
   elf_firmware_t fw;
   memset(&fw, 0, sizeof fw);
@@ -274,20 +439,22 @@ int main(int argc, char **argv) {
     if (!event_log) { perror(log_path); return 1; }
   }
 
-  int slave;
-  char name[256];
-  if (openpty(&pty_master, &slave, name, NULL, NULL) < 0) { perror("openpty"); return 1; }
-  struct termios tio;
-  tcgetattr(slave, &tio);
-  cfmakeraw(&tio);
-  tcsetattr(slave, TCSANOW, &tio);
-  close(slave); /* from now on the master sees POLLHUP while no host holds the port */
-  open_watch = inotify_init1(IN_NONBLOCK);
-  if (open_watch >= 0 && inotify_add_watch(open_watch, name, IN_OPEN) < 0) {
-    close(open_watch);
-    open_watch = -1;
+  char name[256] = "";
+  if (!lockstep) {
+    int slave;
+    if (openpty(&pty_master, &slave, name, NULL, NULL) < 0) { perror("openpty"); return 1; }
+    struct termios tio;
+    tcgetattr(slave, &tio);
+    cfmakeraw(&tio);
+    tcsetattr(slave, TCSANOW, &tio);
+    close(slave); /* from now on the master sees POLLHUP while no host holds the port */
+    open_watch = inotify_init1(IN_NONBLOCK);
+    if (open_watch >= 0 && inotify_add_watch(open_watch, name, IN_OPEN) < 0) {
+      close(open_watch);
+      open_watch = -1;
+    }
+    fcntl(pty_master, F_SETFL, fcntl(pty_master, F_GETFL) | O_NONBLOCK);
   }
-  fcntl(pty_master, F_SETFL, fcntl(pty_master, F_GETFL) | O_NONBLOCK);
 
   uint32_t flags = 0;
   avr_ioctl(avr, AVR_IOCTL_UART_GET_FLAGS('0'), &flags);
@@ -309,6 +476,7 @@ int main(int argc, char **argv) {
   signal(SIGTERM, on_signal);
   signal(SIGPIPE, SIG_IGN);
   logf_event("BOOT");
+  if (lockstep) return lockstep_main();
   printf("PTY %s\n", name);
   fflush(stdout);
 

@@ -3,13 +3,17 @@
 // for a USB bridge that cannot), four MG996R servos through a PCA9685 (I2C, 50 Hz) and the two
 // track motors through an L298N. It never blocks: bytes are parsed as they arrive, and a
 // watchdog stops the motors (and holds the servos where they are) when no valid command
-// has arrived for 500 ms. It starts with every servo output off (no pulse: the servo holds
-// nothing and goes nowhere); a servo's first S count is written as it comes (the host's
+// has arrived for WATCHDOG_MS (robot.toml's motors.watchdog_s). It starts with every servo
+// output off (no pulse: the servo holds nothing and goes nowhere); a servo's first S count is written as it comes (the host's
 // park pose, where the arm was left), and from then on each S line moves a servo by at most
 // SLEW_COUNTS: more than the plan's speed limit allows in one 20 ms frame, so verified plans
-// pass unchanged while a blind jump is spread over frames.
+// pass unchanged while a blind jump is spread over frames. The AVR's own watchdog (250 ms)
+// restarts a sketch that hangs (a locked I2C bus, say): the pins fall back to inputs, which
+// stops the motors, and the board comes back as after any reset (servo outputs off, S and M
+// refused until HELLO).
 #include <Arduino.h>
 #include <Wire.h>
+#include <avr/wdt.h>
 
 #define FW_NAME "pegbot-fw"
 #define PROTOCOL_VERSION 3
@@ -17,7 +21,9 @@
 #define BAUD 1000000UL
 #endif
 #define MAX_LINE 64
-#define WATCHDOG_MS 500UL
+#ifndef WATCHDOG_MS
+#define WATCHDOG_MS 300UL  // robot.toml motors.watchdog_s
+#endif
 
 #define PCA_ADDR 0x40
 #define PCA_MODE1 0x00
@@ -244,6 +250,8 @@ static void handle_line() {
 }
 
 void setup() {
+  MCUSR = 0;
+  wdt_disable();  // a watchdog reset leaves the watchdog on, at its shortest period
   pinMode(PIN_IN1, OUTPUT);
   pinMode(PIN_IN2, OUTPUT);
   pinMode(PIN_IN3, OUTPUT);
@@ -255,9 +263,11 @@ void setup() {
   pca_init();
   for (uint8_t i = 0; i < N_SERVOS; i++) pca_set_counts(i, servo_counts[i]);
   last_valid_ms = millis();
+  wdt_enable(WDTO_250MS);
 }
 
 void loop() {
+  wdt_reset();
   while (Serial.available() > 0) {
     char c = (char)Serial.read();
     if (c == '\r') continue;

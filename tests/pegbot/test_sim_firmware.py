@@ -1,0 +1,146 @@
+"""Firmware in the loop, mission level: `pegbot sim --firmware` runs the real robot's host
+code (serial link, driver, hardware station) and pegbot-fw under simavr on the simulated
+robot; faults injected at random times during the search, the visual servoing and the
+insertion end the run safely (exit 4, the car stopped within 0.6 s, the arm holding, every
+log line kept)."""
+
+import json
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+from pegbot.models.scenario import scenario_to_toml
+
+from pegbot.sim_run import run_firmware_mission, run_sim_mission
+from tests.conftest import run_pegbot
+from tests.pegbot.test_mission import documented_scenarios
+from tests.robot_io.test_firmware import _toolchain
+
+pytestmark = pytest.mark.slow
+
+STOP_WITHIN_S = 0.6  # the car keeps moving at most this long after a fault
+ARM_SETTLE_RAD = 0.15  # the arm may finish the last frame's move (the speed limit over 20 ms, and play)
+ARM_DRIFT_RAD = 2e-3  # and then holds
+FAULT_KINDS = ("unplug", "reset", "stall", "camera-timeout", "camera-lost")
+FAULT_PHASES = ("search", "servo", "insert")
+NOISE_RATE = 1e-4  # bytes corrupted per byte, both ways
+
+
+@pytest.fixture(scope="module")
+def toolchain():
+    _toolchain()
+
+
+@pytest.mark.parametrize("scenario", list(documented_scenarios(2, 2026)), ids=["seeded0", "seeded1"])
+def test_the_mission_through_the_firmware_succeeds_as_in_the_plain_simulation(params, toolchain, scenario):
+    plain = run_sim_mission(params, scenario)
+    fw = run_firmware_mission(params, scenario)
+    assert fw.success == plain.success, (fw.reason, plain.reason)
+    assert fw.serial["lines"] > 500 and fw.fault is None
+    if plain.success:  # the same robot measures the same hole, to the servo frames' timing
+        assert abs(fw.hole_estimate_error_m - plain.hole_estimate_error_m) < 0.005
+
+
+@pytest.fixture(scope="module")
+def clean_run(toolchain, tmp_path_factory):
+    """The built-in scenario through the firmware, without faults: its phases' times."""
+    out = tmp_path_factory.mktemp("clean")
+    r = run_pegbot("sim", "--firmware", "--json", "--serial-log", out / "lines.jsonl", timeout=600)
+    assert r.returncode == 0, r.stderr
+    data = json.loads(r.stdout)
+    assert data["success"] and data["serial"]["lines"] > 500
+    return data
+
+
+def _fault_run(out_dir, fault: str):
+    log, lines = out_dir / "run.jsonl", out_dir / "lines.jsonl"
+    r = run_pegbot(
+        "sim", "--firmware", "--fault", fault, "--json", "--log", log, "--serial-log", lines, timeout=600
+    )
+    return r, log, lines
+
+
+def _fault_times(clean_run):
+    rng = np.random.default_rng(20261213)
+    phases = {p["name"]: p for p in clean_run["phases"]}
+    out = []
+    for kind in FAULT_KINDS:
+        for name in FAULT_PHASES:
+            p = phases[name]
+            t = rng.uniform(p["t_start"] + 0.05, p["t_end"] - 0.05)
+            out.append((kind, name, f"{kind}@{t:.3f}"))
+    return out
+
+
+def test_every_fault_in_every_phase_stops_the_robot_safely(clean_run, tmp_path):
+    cases = _fault_times(clean_run)
+    dirs = []
+    for i, _ in enumerate(cases):
+        d = tmp_path / f"case{i}"
+        d.mkdir()
+        dirs.append(d)
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        results = list(pool.map(lambda c: _fault_run(c[1], c[0][2]), zip(cases, dirs, strict=True)))
+    problems = []
+    for (kind, phase, fault), (r, log, lines) in zip(cases, results, strict=True):
+        where = f"{fault} (during {phase})"
+        if r.returncode != 4 or "Traceback" in r.stderr or len(r.stderr.strip().splitlines()) != 1:
+            problems.append(f"{where}: exit {r.returncode}, stderr {r.stderr!r}")
+            continue
+        data = json.loads(r.stdout)
+        f = data["fault"]
+        assert not data["success"] and data["reason"].startswith("device: ")
+        assert f["injected"][0]["kind"] == kind and f["error"], where
+        if f["motors_off_after_s"] is None or f["motors_off_after_s"] > STOP_WITHIN_S:
+            problems.append(f"{where}: motors off after {f['motors_off_after_s']} s")
+        if f["car_stopped_after_s"] > STOP_WITHIN_S:
+            problems.append(f"{where}: car stopped after {f['car_stopped_after_s']:.3f} s")
+        if f["arm_moved_rad"] > ARM_SETTLE_RAD or f["arm_drift_rad"] > ARM_DRIFT_RAD:
+            problems.append(f"{where}: arm moved {f['arm_moved_rad']:.4f}, drift {f['arm_drift_rad']:.5f} rad")
+        # the run log: complete, in order, each line a JSON object
+        events = [json.loads(x) for x in log.read_text().splitlines()]
+        names = [e["event"] for e in events]
+        assert "device_error" in names and names[-1] == "judged", (where, names[-5:])
+        starts = [e["phase"] for e in events if e["event"] == "phase_start"]
+        ends = [e["phase"] for e in events if e["event"] == "phase_end"]
+        assert starts[: len(ends)] == ends and len(starts) - len(ends) <= 1, where
+        # the serial log: every line sent is there, on the simulation's clock
+        serial = [json.loads(x) for x in lines.read_text().splitlines()]
+        assert sum(x["dir"] == "tx" for x in serial) == data["serial"]["lines"], where
+        t = [x["t"] for x in serial]
+        assert t == sorted(t) and t[-1] <= data["sim_time_s"] + 1e-9, where
+    assert not problems, "\n".join(problems)
+
+
+def test_with_a_noisy_wire_the_mission_succeeds_and_counts_its_retries(toolchain, tmp_path):
+    r, log, lines = _fault_run(tmp_path, f"noise:{NOISE_RATE}@0")
+    assert r.returncode == 0, r.stderr
+    data = json.loads(r.stdout)
+    assert data["success"], data["reason"]
+    assert data["serial"]["errors"] >= 1 and data["serial"]["retries"] >= data["serial"]["errors"]
+    serial = [json.loads(x) for x in lines.read_text().splitlines()]
+    assert sum(x["dir"] == "tx" for x in serial) == data["serial"]["lines"]
+
+
+def test_bad_fault_arguments_are_usage_errors(tmp_path):
+    for args in (
+        ("--firmware", "--fault", "melt@3"),
+        ("--firmware", "--fault", "noise@1"),
+        ("--fault", "unplug@3"),
+        ("--serial-log", str(tmp_path / "x.jsonl")),
+        ("--firmware", "--boot-delay", "-1"),
+    ):
+        r = run_pegbot("sim", *args, timeout=120)
+        assert r.returncode == 2, (args, r.stderr)
+        assert "Traceback" not in r.stderr and "error" in r.stderr, args
+
+
+def test_a_scenario_file_runs_through_the_firmware(params, toolchain, tmp_path):
+    """The held-out placement closest to the board's edge (README's documented scenarios)."""
+    scenario = next(iter(documented_scenarios(1, 7)))
+    path = tmp_path / "scenario.toml"
+    path.write_text(scenario_to_toml(scenario))
+    r = run_pegbot("sim", "--firmware", "--scenario", path, "--json", timeout=600)
+    data = json.loads(r.stdout)
+    assert r.returncode == (0 if data["success"] else 1), r.stderr
+    assert data["serial"]["lines"] > 100
