@@ -29,6 +29,7 @@ bench: $(STAMP)
 	$(BIN)/python -m benchmarks.perception
 	$(BIN)/python -m benchmarks.station
 	$(BIN)/python -m benchmarks.io
+	$(BIN)/python -m benchmarks.firmware
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

@@ -80,3 +80,84 @@ def look_at_run(meshcat: Meshcat, p_W_target: np.ndarray) -> None:
     p = np.asarray(p_W_target, dtype=float)
     meshcat.SetProperty("/Background", "visible", False)
     meshcat.SetCameraPose(p + np.array([0.55, 0.6, 0.3]), p + np.array([0.0, 0.1, -0.05]))
+
+
+LIVE_RATE_HZ = 30.0  # the live view's refresh (Hz of the station's clock)
+COMMANDED_OPACITY = 0.35  # the commanded arm is drawn see-through over the echoed one
+
+
+class LiveArmView:
+    """The robot as its host knows it, live in Meshcat: the echoed arm (the angles the servos
+    were last told, after clamping and quantisation; on the car) solid, and the commanded
+    arm (what the mission asked) see-through over it. No camera and no truth: on the real
+    robot nothing else is known (the car is drawn where the arm's base is, not where it
+    has driven). `show(q_commanded, q_echo)` (rad) redraws both."""
+
+    def __init__(self, params: RobotParams, meshcat: Meshcat):
+        self.params, self.meshcat = params, meshcat
+        self._views = []
+        for prefix in ("echoed", "commanded"):
+            builder = DiagramBuilder()
+            plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+            arm, _, _ = add_arm(plant, params, with_car=True)
+            plant.Finalize()
+            MeshcatVisualizer.AddToBuilder(
+                builder,
+                scene_graph,
+                meshcat,
+                MeshcatVisualizerParams(
+                    role=Role.kIllustration, prefix=prefix, delete_on_initialization_event=False
+                ),
+            )
+            diagram = builder.Build()
+            context = diagram.CreateDefaultContext()
+            idx = np.array([plant.GetJointByName(n, arm).position_start() for n in params.joint_names])
+            self._views.append((diagram, plant, context, plant.GetMyMutableContextFromRoot(context), idx))
+        meshcat.SetProperty("commanded", "modulated_opacity", COMMANDED_OPACITY)
+        self.shown: tuple[np.ndarray, np.ndarray] | None = None
+
+    def show(self, q_commanded, q_echo, t: float = 0.0) -> None:
+        for (diagram, plant, context, pc, idx), q in zip(self._views, (q_echo, q_commanded), strict=True):
+            qp = plant.GetPositions(pc)
+            qp[idx] = np.asarray(q, dtype=float)
+            plant.SetPositions(pc, qp)
+            context.SetTime(float(t))
+            diagram.ForcedPublish(context)
+        self.shown = (np.asarray(q_commanded, dtype=float).copy(), np.asarray(q_echo, dtype=float).copy())
+
+    def positions(self, which: str) -> np.ndarray:
+        """The joint angles (rad) drawn for "echoed" or "commanded"."""
+        _, plant, _, pc, idx = self._views[0 if which == "echoed" else 1]
+        return plant.GetPositions(pc)[idx]
+
+
+class LiveStation:
+    """A station that draws itself in a LiveArmView as it runs (at most LIVE_RATE_HZ on its
+    clock): every call passes through to `station` unchanged."""
+
+    def __init__(self, station, view: LiveArmView):
+        self._station, self.view = station, view
+        self._q = np.asarray(station.servo_echo(), dtype=float)
+        self._next = -np.inf
+
+    def __getattr__(self, name):
+        return getattr(self._station, name)
+
+    def _draw(self, force: bool = False) -> None:
+        t = self._station.time()
+        if force or t >= self._next:
+            self._next = t + 1.0 / LIVE_RATE_HZ
+            self.view.show(self._q, self._station.servo_echo(), t)
+
+    def command_servos(self, q) -> None:
+        self._q = np.asarray(q, dtype=float)
+        self._station.command_servos(q)
+        self._draw()
+
+    def wait(self, dt: float) -> None:
+        self._station.wait(dt)
+        self._draw()
+
+    def stop(self) -> None:
+        self._station.stop()
+        self._draw(force=True)

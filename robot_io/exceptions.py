@@ -102,6 +102,4 @@ class CameraLostError(RobotIOError):
 
     def __init__(self, camera: str, reason: str):
         self.camera, self.reason = camera, reason
-        super().__init__(
-            f"the camera ({camera}) failed: {reason}; reconnect it and run again"
-        )
+        super().__init__(f"the camera ({camera}) failed: {reason}; reconnect it and run again")

@@ -125,10 +125,18 @@ def cmd_run(args) -> int:
             camera = FolderSource(args.camera)
         except PerceptionError as e:
             raise UsageError(str(e)) from None
+    live = None
+    if args.live:
+        from pegbot.preview import LiveArmView, shared_meshcat
+
+        meshcat = shared_meshcat()
+        meshcat.Delete()
+        live = LiveArmView(params, meshcat)
+        print(f"pegbot run: live view at {meshcat.web_url()}", file=sys.stderr, flush=True)
     station = None
     try:
         uno = _open_uno(args, params)
-        station = start_robot(uno, params, camera)
+        station = start_robot(uno, params, camera, live=live)
         config = MissionConfig(search_timeout_s=args.search_timeout)
         result = run_mission(station, params, log, config)
     except KeyboardInterrupt:
@@ -240,5 +248,11 @@ def register(sub, common) -> None:
                 type=finite_float,
                 default=25.0,
                 help="give up the search after this long (s)",
+            )
+            p.add_argument(
+                "--live",
+                action="store_true",
+                help="show the arm in Meshcat as it runs (prints its URL): the angles the servos were "
+                "told, solid, and those the mission commanded, see-through (rad)",
             )
         p.set_defaults(func=func)

@@ -67,3 +67,45 @@ def test_plan_preview_draws_the_robot(tmp_path):
     blank = tmp_path / "blank.html"
     blank.write_text("<html><body style='background:white'></body></html>")
     assert car_pixels(screenshot(blank, tmp_path / "blank.png", tmp_path)) == 0
+
+
+class _FakeStation:
+    """A station whose servos echo the command quantised to 0.01 rad, on a counted clock."""
+
+    def __init__(self, q0):
+        self.t, self.q = 0.0, np.asarray(q0, dtype=float)
+
+    def time(self):
+        return self.t
+
+    def wait(self, dt):
+        self.t += dt
+
+    def command_servos(self, q):
+        self.q = np.round(np.asarray(q, dtype=float), 2)
+
+    def servo_echo(self):
+        return self.q.copy()
+
+    def stop(self):
+        pass
+
+
+def test_the_live_view_draws_the_commanded_and_the_echoed_arm(params):
+    from pegbot.preview import LIVE_RATE_HZ, LiveArmView, LiveStation, shared_meshcat
+
+    meshcat = shared_meshcat()
+    meshcat.Delete()
+    view = LiveArmView(params, meshcat)
+    station = LiveStation(_FakeStation(params.home_q), view)
+    q = params.home_q + np.array([0.123, -0.0449, 0.2, 0.0])
+    station.command_servos(q)
+    np.testing.assert_allclose(view.positions("commanded"), q, atol=1e-12)
+    np.testing.assert_allclose(view.positions("echoed"), np.round(q, 2), atol=1e-12)
+    assert meshcat.HasPath("/drake/commanded") and meshcat.HasPath("/drake/echoed")
+    # at most LIVE_RATE_HZ on the station's clock: a command within the period is not drawn
+    station.command_servos(params.home_q)
+    np.testing.assert_allclose(view.positions("commanded"), q, atol=1e-12)
+    station.wait(1.0 / LIVE_RATE_HZ)
+    np.testing.assert_allclose(view.positions("commanded"), params.home_q, atol=1e-12)
+    assert station.time() == pytest.approx(1.0 / LIVE_RATE_HZ)  # everything else passes through

@@ -464,10 +464,11 @@ def test_run_stops_the_car_at_once_when_the_camera_gives_no_frame(emu, tmp_path)
         cv2.imwrite(str(cam / f"{i:04d}.png"), np.full((480, 640, 3), 180, np.uint8))
     log = tmp_path / "run.jsonl"
     n0 = len(emu.events("MOTOR"))
-    r = run_pegbot("run", "--port", emu.pty, "--camera", str(cam), "--log", str(log), timeout=120)
+    r = run_pegbot("run", "--port", emu.pty, "--camera", str(cam), "--log", str(log), "--live", timeout=120)
     assert r.returncode == 4, r.stderr
-    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
-    assert "no camera frame" in r.stderr and "car stopped" in r.stderr
+    live, error = r.stderr.strip().splitlines()  # the live view's address, then the error
+    assert live.startswith("pegbot run: live view at http") and "Traceback" not in r.stderr
+    assert "no camera frame" in error and "car stopped" in error
     motors = emu.events("MOTOR")[n0:]
     assert any(int(f[0]) > 0 for _, _, f in motors)  # it was driving
     assert [int(x) for x in motors[-1][2]] == [0, 0, 0, 0, 0, 0]
