@@ -74,11 +74,12 @@ def main(argv=None) -> int:
         path = spline_path(s, q_line)
         grid = np.linspace(s[0], s[-1], LINE_GRID)
         t5 = time.perf_counter()
-        ours = time_parameterize(path, planner.limits, planner.dyn.inverse_dynamics, gridpoints=grid).duration
+        inv_dyn = planner.dyn.inverse_dynamics_along
+        ours = time_parameterize(path, planner.limits, inv_dyn, gridpoints=grid).duration
         t6 = time.perf_counter()
         drake = drake_toppra(plant, s, q_line, planner.limits, grid)
         t7 = time.perf_counter()
-        fine = time_parameterize(path, planner.limits, planner.dyn.inverse_dynamics, gridpoints=2000).duration
+        fine = time_parameterize(path, planner.limits, inv_dyn, gridpoints=2000).duration
         rows.append(
             {
                 "hole_B": "[" + ", ".join(f"{v:.3f}" for v in p) + "]",

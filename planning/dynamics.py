@@ -11,9 +11,11 @@ from dataclasses import dataclass
 import numpy as np
 from pegbot.models import RobotParams
 from pegbot.models.plant import build_arm_plant
+from pegbot.planning.rnea import SerialChain
 from pydrake.multibody.tree import MultibodyForces
 
 GRAVITY_M_S2 = 9.81
+CHAIN_CHECK_TOL_NM = 1e-9  # the batched chain must agree with Drake this well, else Drake is used
 
 
 @dataclass(frozen=True)
@@ -43,6 +45,22 @@ class ArmDynamics:
         self._idx = arm.joint_position_indices()
         if not np.array_equal(self._idx, np.arange(4)) or self.plant.num_velocities() != 4:
             raise RuntimeError(f"expected a 4-joint arm plant, got position indices {self._idx}")
+        self.chain = self._checked_chain(params)
+
+    def _checked_chain(self, params: RobotParams) -> SerialChain | None:
+        """The batched recursive Newton-Euler chain of this plant, if it reproduces Drake's
+        inverse dynamics on a few seeded states (a plant with damping, rotor inertia or
+        another shape falls back to Drake, point by point)."""
+        try:
+            chain = SerialChain.from_plant(self.plant, list(params.joint_names))
+        except ValueError:
+            return None
+        rng = np.random.default_rng(0)
+        x = rng.uniform(-2.0, 2.0, (3, 8, 4)) * np.array([1.0, 5.0, 20.0])[:, None, None]
+        ref = np.array([self.inverse_dynamics(a, b, c) for a, b, c in zip(*x, strict=True)])
+        if np.max(np.abs(chain.inverse_dynamics(*x) - ref)) > CHAIN_CHECK_TOL_NM:
+            return None
+        return chain
 
     def inverse_dynamics(self, q, qd, qdd) -> np.ndarray:
         """Joint torques (N m) for one state (q rad, qd rad/s) and acceleration (rad/s^2)."""
@@ -53,8 +71,11 @@ class ArmDynamics:
         return self.plant.CalcInverseDynamics(ctx, np.asarray(qdd, dtype=float), self._forces)
 
     def inverse_dynamics_along(self, q, qd, qdd) -> np.ndarray:
-        """Torques (N, 4) along a sampled trajectory (each argument (N, 4))."""
+        """Torques (N, 4) N m along a sampled trajectory (each argument (N, 4)), all at once
+        (the batched chain; Drake point by point when the chain is not this plant's)."""
         q, qd, qdd = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (q, qd, qdd))
+        if self.chain is not None:
+            return self.chain.inverse_dynamics(q, qd, qdd)
         return np.array([self.inverse_dynamics(a, b, c) for a, b, c in zip(q, qd, qdd, strict=True)])
 
     def gravity_torque(self, q) -> np.ndarray:

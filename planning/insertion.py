@@ -263,7 +263,7 @@ class InsertionPlanner:
         return time_parameterize(
             path,
             self.limits,
-            self.dyn.inverse_dynamics,
+            self.dyn.inverse_dynamics_along,
             gridpoints=JOINT_MOVE_GRID,
             phase=phase,
             joint_names=self.joint_names,
@@ -279,7 +279,7 @@ class InsertionPlanner:
         return time_parameterize(
             path,
             self.limits,
-            self.dyn.inverse_dynamics,
+            self.dyn.inverse_dynamics_along,
             tool_speed=(lambda si: 1.0, cap_at),
             gridpoints=grid,
             phase=phase,

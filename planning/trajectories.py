@@ -16,8 +16,35 @@ import toppra
 import toppra.algorithm as ta_algo
 import toppra.constraint as ta_constraint
 from pegbot.planning.exceptions import InfeasiblePlanError
+from toppra.constraint import canlinear_colloc_to_interpolate
 
+# joint torques (N, dof) N m for states q, qd, qdd (each (N, dof): rad, rad/s, rad/s^2)
 InverseDynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+
+
+class BatchedTorqueConstraint(ta_constraint.JointTorqueConstraint):
+    """toppra's joint torque constraint |tau| <= tau_lim, its coefficients along the grid
+    (tau = a(s) s_dd + b(s) s_d^2 + c(s)) from three batched inverse-dynamics calls over
+    every grid point instead of three calls per point."""
+
+    def __init__(self, inv_dyn_along: InverseDynamics, tau_lim: np.ndarray):
+        super().__init__(None, tau_lim, np.zeros(np.shape(tau_lim)[0]))
+        self.inv_dyn_along = inv_dyn_along
+
+    def compute_constraint_params(self, path, gridpoints):
+        if path.dof != self.get_dof():
+            raise ValueError(f"constraint dof ({self.get_dof()}) differs from the path's ({path.dof})")
+        p, ps, pss = path.eval(gridpoints), path.evald(gridpoints), path.evaldd(gridpoints)
+        zero = np.zeros_like(p)
+        c = self.inv_dyn_along(p, zero, zero)
+        a = self.inv_dyn_along(p, zero, ps) - c
+        b = self.inv_dyn_along(p, ps, pss) - c
+        dof = path.dof
+        F = np.vstack([np.eye(dof), -np.eye(dof)])
+        g = np.concatenate([self.tau_lim[:, 1], -self.tau_lim[:, 0]])
+        if self.discretization_type == ta_constraint.DiscretizationType.Collocation:
+            return a, b, c, F, g, None, None
+        return canlinear_colloc_to_interpolate(a, b, c, F, g, None, None, gridpoints, identical=True)
 
 
 @dataclass(frozen=True)
@@ -105,7 +132,7 @@ def time_parameterize(
         constraints.append(ta_constraint.JointVelocityConstraintVarying(vlim_func))
     if inv_dyn is not None:
         taulim = np.stack([-k * limits.torque, k * limits.torque], axis=1)
-        constraints.append(ta_constraint.JointTorqueConstraint(inv_dyn, taulim, np.zeros(path.dof)))
+        constraints.append(BatchedTorqueConstraint(inv_dyn, taulim))
     instance = ta_algo.TOPPRA(constraints, path, gridpoints=grid, parametrizer="ParametrizeConstAccel")
     traj = instance.compute_trajectory(0.0, 0.0)
     if traj is None:
@@ -133,8 +160,7 @@ def _diagnose(path, grid, limits, inv_dyn, kinematic_constraints, phase, joint_n
         else np.full(len(grid), np.nan)
     )
     if inv_dyn is not None:
-        zero = np.zeros(path.dof)
-        tau_g = np.array([inv_dyn(qi, zero, zero) for qi in q])
+        tau_g = inv_dyn(q, np.zeros_like(q), np.zeros_like(q))
         excess = np.abs(tau_g) - limits.torque
         i, j = np.unravel_index(np.argmax(excess), excess.shape)
         if excess[i, j] > 0:
