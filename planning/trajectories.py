@@ -24,8 +24,8 @@ InverseDynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
 class BatchedTorqueConstraint(ta_constraint.JointTorqueConstraint):
     """toppra's joint torque constraint |tau| <= tau_lim, its coefficients along the grid
-    (tau = a(s) s_dd + b(s) s_d^2 + c(s)) from three batched inverse-dynamics calls over
-    every grid point instead of three calls per point."""
+    (tau = a(s) s_dd + b(s) s_d^2 + c(s)) from one batched inverse-dynamics call over
+    every grid point, three states each, instead of three calls per point."""
 
     def __init__(self, inv_dyn_along: InverseDynamics, tau_lim: np.ndarray):
         super().__init__(None, tau_lim, np.zeros(np.shape(tau_lim)[0]))
@@ -35,10 +35,13 @@ class BatchedTorqueConstraint(ta_constraint.JointTorqueConstraint):
         if path.dof != self.get_dof():
             raise ValueError(f"constraint dof ({self.get_dof()}) differs from the path's ({path.dof})")
         p, ps, pss = path.eval(gridpoints), path.evald(gridpoints), path.evaldd(gridpoints)
-        zero = np.zeros_like(p)
-        c = self.inv_dyn_along(p, zero, zero)
-        a = self.inv_dyn_along(p, zero, ps) - c
-        b = self.inv_dyn_along(p, ps, pss) - c
+        zero, n = np.zeros_like(p), len(p)
+        # c = tau(q, 0, 0), a = tau(q, 0, q') - c, b = tau(q, q', q'') - c: one call of 3N states
+        tau = self.inv_dyn_along(
+            np.vstack([p, p, p]), np.vstack([zero, zero, ps]), np.vstack([zero, ps, pss])
+        )
+        c = tau[:n]
+        a, b = tau[n : 2 * n] - c, tau[2 * n :] - c
         dof = path.dof
         F = np.vstack([np.eye(dof), -np.eye(dof)])
         g = np.concatenate([self.tau_lim[:, 1], -self.tau_lim[:, 0]])
