@@ -265,7 +265,7 @@ def run_firmware_mission(
         vis.StartRecording(set_transforms_while_recording=False)
     try:
         link = SerialLink(
-            "lockstep", timeout_s=timeout_s, log_path=serial_log, clock=loop, opener=loop.open_port
+            "emulated-uno", timeout_s=timeout_s, log_path=serial_log, clock=loop, opener=loop.open_port
         )
         uno = Uno(link, params)
         station = start_robot(uno, params, loop.camera, FirmwareStation, loop=loop)

@@ -51,7 +51,11 @@ class Reply:
 
 def parse_reply(line: bytes | str) -> Reply:
     """Parse one reply line (with or without its newline)."""
-    text = line.decode("ascii", errors="replace") if isinstance(line, bytes) else line
+    try:
+        text = line.decode("ascii") if isinstance(line, bytes) else line
+        text.encode("ascii")
+    except UnicodeError:
+        raise ProtocolError(f"not ASCII: {line!r}") from None
     text = text.rstrip("\r\n")
     body, star, cs = text.rpartition("*")
     if not star or len(cs) != 2:

@@ -139,8 +139,17 @@ def test_every_fault_in_every_phase_stops_the_robot_safely(clean_run, tmp_path):
     assert not problems, "\n".join(problems)
 
 
-def test_with_a_noisy_wire_the_mission_succeeds_and_counts_its_retries(toolchain, tmp_path):
-    r, log, lines = _fault_run(tmp_path, f"noise:{NOISE_RATE}@0")
+@pytest.mark.parametrize(("rate", "from_phase"), [(NOISE_RATE, None), (10 * NOISE_RATE, "plan")])
+def test_with_a_noisy_wire_the_mission_succeeds_and_counts_its_retries(clean_run, tmp_path, rate, from_phase):
+    """Noise all along, or ten times as much from the plan on (through the visual servoing
+    and the insertion: the search and the alignment, timed differently by the retries, may
+    otherwise take a marginal scenario elsewhere)."""
+    t = (
+        0.0
+        if from_phase is None
+        else next(p["t_start"] for p in clean_run["phases"] if p["name"] == from_phase)
+    )
+    r, log, lines = _fault_run(tmp_path, f"noise:{rate}@{t:.3f}")
     assert r.returncode == 0, r.stderr
     data = json.loads(r.stdout)
     assert data["success"], data["reason"]

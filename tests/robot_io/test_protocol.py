@@ -35,3 +35,20 @@ def test_status():
         "bad_lines": 3,
         "good_lines": 10,
     }
+
+
+def test_every_single_bit_flip_of_a_reply_is_a_protocol_error():
+    """A corrupted byte (a flipped bit, the high bit set: the wire's noise) never parses into
+    another reply, and never raises anything but ProtocolError (a hex digit's case may flip:
+    the same checksum)."""
+    body = "ACK 154 pegbot-fw 3"
+    good = f"{body}*{checksum(body):02X}\n".encode()
+    reply = parse_reply(good)
+    for i in range(len(good) - 1):  # the newline ends the line: flipping it leaves no line
+        for bit in range(8):
+            bad = bytearray(good)
+            bad[i] ^= 1 << bit
+            try:
+                assert parse_reply(bytes(bad)) == reply, bytes(bad)
+            except ProtocolError:
+                pass
