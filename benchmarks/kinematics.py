@@ -70,6 +70,10 @@ def main(argv=None) -> int:
 
     # inverse kinematics
     t_ik1 = best_time(lambda: kin.ik(P[0], phi[0]), number=2000)
+    p0, phi0, near0 = P[0], float(phi[0]), 0.5 * (lo + hi)
+    t_ikn = best_time(lambda: kin.ik_nearest(p0, phi0, near0), number=20000)
+    p0l, near0l = p0.tolist(), near0.tolist()
+    t_iknl = best_time(lambda: kin.ik_nearest(p0l, phi0, near0l), number=20000)
     t_all1 = best_time(lambda: kin.ik_all(P[0], phi[0]), number=2000)
     t_ikN = best_time(lambda: kin.ik_batch(P, phi), repeat=3)
     q_b, real, within, _ = kin.ik_batch(P, phi)
@@ -92,6 +96,8 @@ def main(argv=None) -> int:
             err_ours = max(err_ours, float(np.abs(kin.tool_point(s.q) - P[i]).max()))
     rows += [
         {"what": "IK single, chosen solution", "per_call_us": t_ik1 * 1e6, "per_s": 1 / t_ik1},
+        {"what": "IK single, ik_nearest (arrays in)", "per_call_us": t_ikn * 1e6, "per_s": 1 / t_ikn},
+        {"what": "IK single, ik_nearest (floats in)", "per_call_us": t_iknl * 1e6, "per_s": 1 / t_iknl},
         {"what": "IK single, all branches", "per_call_us": t_all1 * 1e6, "per_s": 1 / t_all1},
         {"what": "IK single, Drake numerical (reference)", "per_call_us": t_dik * 1e6, "per_s": 1 / t_dik},
         {"what": f"IK batch {args.n} targets", "per_call_us": t_ikN / args.n * 1e6, "per_s": args.n / t_ikN},
@@ -103,6 +109,8 @@ def main(argv=None) -> int:
     ]
     extra = {
         "ik_single_speedup_vs_drake": t_dik / t_ik1,
+        "ik_nearest_speedup_vs_drake": t_dik / t_ikn,
+        "ik_nearest_floats_speedup_vs_drake": t_dik / t_iknl,
         "fk_single_speedup_vs_drake": t_dfk1 / t_tp1,
         "batched_ik_solutions_per_s": n_solutions / t_ikN,
         "batched_ik_targets_per_s": args.n / t_ikN,

@@ -59,6 +59,16 @@ class ArmKinematics:
         self._d = np.array(dh.d)
         self._lo = tuple(float(x) - LIMIT_TOL_RAD for x in limits.lower)
         self._hi = tuple(float(x) + LIMIT_TOL_RAD for x in limits.upper)
+        l2, l3 = dh.l2, dh.l3
+        self._ik_consts = (
+            dh.l1,
+            dh.l4 + self.p_ET[0],
+            self.p_ET[1],
+            l2,
+            l3,
+            l2 * l2 + l3 * l3,
+            2.0 * l2 * l3,
+        )
 
     @classmethod
     def from_params(cls, params: RobotParams) -> ArmKinematics:
@@ -295,6 +305,59 @@ class ArmKinematics:
         else:
             best = max(inside, key=lambda s: float(self.limits.margin(s.q)))
         return IKResult(best.q, float(phi), solutions, best.branch)
+
+    def ik_nearest(self, p_BT, phi: float, q_near) -> tuple[float, float, float, float]:
+        """The solution inside the joint limits nearest `q_near` (rad), as a tuple (rad):
+        the same closed form, wrapping and choice as `ik(p_BT, phi, q_near)`, in scalar
+        arithmetic and without the list of every solution (for single calls in a loop). A
+        target out of reach or outside the limits raises as `ik` does."""
+        X, Y, Z = p_BT[0], p_BT[1], p_BT[2]
+        n0, n1, n2, n3 = q_near[0], q_near[1], q_near[2], q_near[3]
+        lo0, lo1, lo2, lo3 = self._lo
+        hi0, hi1, hi2, hi3 = self._hi
+        l1, lx, oy, l2, l3, l23, two_l2l3 = self._ik_consts
+        pi, two_pi = math.pi, _TWO_PI
+        h = math.hypot(X, Y)
+        yaw = math.atan2(Y, X) if h > 1e-12 else float(n0)
+        cphi, sphi = math.cos(phi), math.sin(phi)
+        zw = Z - l1 - lx * sphi - oy * cphi
+        r0 = oy * sphi - lx * cphi
+        best, best_d = None, math.inf
+        for rw, q1 in ((h + r0, yaw), (r0 - h, yaw + pi)):
+            D = (rw * rw + zw * zw - l23) / two_l2l3
+            if D > 1.0 or D < -1.0:
+                if abs(D) > 1.0 + 1e-12:
+                    continue
+                D = 1.0 if D > 0 else -1.0
+            q1 = (q1 + pi) % two_pi - pi
+            if not lo0 <= q1 <= hi0:
+                q1 = q1 + two_pi if lo0 <= q1 + two_pi <= hi0 else q1 - two_pi
+                if not lo0 <= q1 <= hi0:
+                    continue
+            s3 = math.sqrt(1.0 - D * D)
+            a_w = math.atan2(zw, rw)
+            q3_abs = math.acos(D)
+            for sign in (1.0, -1.0):
+                q3 = sign * q3_abs
+                if not lo2 <= q3 <= hi2:
+                    continue
+                q2 = (a_w - math.atan2(sign * l3 * s3, l2 + l3 * D) + pi) % two_pi - pi
+                if not lo1 <= q2 <= hi1:
+                    q2 = q2 + two_pi if lo1 <= q2 + two_pi <= hi1 else q2 - two_pi
+                    if not lo1 <= q2 <= hi1:
+                        continue
+                q4 = (phi - q2 - q3 + pi) % two_pi - pi
+                if not lo3 <= q4 <= hi3:
+                    q4 = q4 + two_pi if lo3 <= q4 + two_pi <= hi3 else q4 - two_pi
+                    if not lo3 <= q4 <= hi3:
+                        continue
+                d = (q1 - n0) ** 2 + (q2 - n1) ** 2 + (q3 - n2) ** 2 + (q4 - n3) ** 2
+                if d < best_d:
+                    best, best_d = (q1, q2, q3, q4), d
+        if best is None:  # out of reach, or outside the limits: ik says which and by how much
+            found = self.ik(p_BT, phi, q_near).q
+            raise RuntimeError(f"ik_nearest found nothing where ik found {found} for {p_BT}, {phi}")
+        return best
 
     def ik_free_pitch(
         self,

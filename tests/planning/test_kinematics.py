@@ -147,3 +147,24 @@ def test_tool_offset_is_honoured(params, rng):
 
 def test_branch_names():
     assert BRANCHES == ("front-elbow-down", "front-elbow-up", "back-elbow-down", "back-elbow-up")
+
+
+def test_the_single_call_path_chooses_what_ik_chooses(kin, params, rng):
+    """ik_nearest against ik(..., q_near): the same solution to the last bit of its closed
+    form, over targets from random configurations and random nearby starts."""
+    lo, hi = params.limits.lower, params.limits.upper
+    for q in rng.uniform(lo, hi, (500, 4)):
+        p, phi = kin.tool_point(q), float(kin.pitch(q))
+        q_near = np.clip(q + rng.normal(0.0, 0.5, 4), lo, hi)
+        want = kin.ik(p, phi, q_near).q
+        got = np.array(kin.ik_nearest(p, phi, q_near))
+        np.testing.assert_allclose(got, want, atol=1e-12)
+        np.testing.assert_allclose(kin.tool_point(got), p, atol=POS_TOL_M)
+
+
+def test_the_single_call_path_raises_as_ik_does(kin, params):
+    with pytest.raises(UnreachableError) as info:
+        kin.ik_nearest([1.0, 0.0, 0.023], 0.0, params.home_q)
+    assert info.value.miss_m == pytest.approx(1.0 - 0.095 - 0.2704, abs=1e-12)
+    with pytest.raises(OutsideJointLimitsError):
+        kin.ik_nearest([0.0, 0.2, 0.05], 0.0, params.home_q)
