@@ -91,6 +91,14 @@ def main(argv=None) -> int:
             near = min(sols, key=lambda s: np.linalg.norm(np.angle(np.exp(1j * (s.q - q)))))
             agree = max(agree, float(np.abs(kin.tool_point(near.q) - kin.tool_point(q)).max()))
     t_dik = (time.perf_counter() - t0) / m
+    # ik_nearest over the same targets Drake was timed on (a mean, as Drake's), where reachable
+    targets = [(P[i], float(phi[i])) for i in range(m)]
+
+    def ik_nearest_all():
+        for p_i, phi_i in targets:
+            kin.ik_nearest(p_i, phi_i, near0)
+
+    t_ikn_set = best_time(ik_nearest_all, repeat=5) / m
     for i in range(m):
         for s in kin.ik_all(P[i], phi[i]):
             err_ours = max(err_ours, float(np.abs(kin.tool_point(s.q) - P[i]).max()))
@@ -100,6 +108,11 @@ def main(argv=None) -> int:
         {"what": "IK single, ik_nearest (floats in)", "per_call_us": t_iknl * 1e6, "per_s": 1 / t_iknl},
         {"what": "IK single, all branches", "per_call_us": t_all1 * 1e6, "per_s": 1 / t_all1},
         {"what": "IK single, Drake numerical (reference)", "per_call_us": t_dik * 1e6, "per_s": 1 / t_dik},
+        {
+            "what": f"IK single, ik_nearest on Drake's {m} targets",
+            "per_call_us": t_ikn_set * 1e6,
+            "per_s": 1 / t_ikn_set,
+        },
         {"what": f"IK batch {args.n} targets", "per_call_us": t_ikN / args.n * 1e6, "per_s": args.n / t_ikN},
         {
             "what": f"IK batch, real solutions ({n_solutions})",
@@ -111,6 +124,7 @@ def main(argv=None) -> int:
         "ik_single_speedup_vs_drake": t_dik / t_ik1,
         "ik_nearest_speedup_vs_drake": t_dik / t_ikn,
         "ik_nearest_floats_speedup_vs_drake": t_dik / t_iknl,
+        "ik_nearest_same_targets_speedup_vs_drake": t_dik / t_ikn_set,
         "fk_single_speedup_vs_drake": t_dfk1 / t_tp1,
         "batched_ik_solutions_per_s": n_solutions / t_ikN,
         "batched_ik_targets_per_s": args.n / t_ikN,

@@ -311,8 +311,13 @@ class ArmKinematics:
         the same closed form, wrapping and choice as `ik(p_BT, phi, q_near)`, in scalar
         arithmetic and without the list of every solution (for single calls in a loop). A
         target out of reach or outside the limits raises as `ik` does."""
-        X, Y, Z = p_BT[0], p_BT[1], p_BT[2]
-        n0, n1, n2, n3 = q_near[0], q_near[1], q_near[2], q_near[3]
+        if isinstance(p_BT, np.ndarray):  # Python floats: numpy scalars are slower in arithmetic
+            p_BT = p_BT.tolist()
+        if isinstance(q_near, np.ndarray):
+            q_near = q_near.tolist()
+        X, Y, Z = p_BT
+        n0, n1, n2, n3 = q_near
+        phi = float(phi)
         lo0, lo1, lo2, lo3 = self._lo
         hi0, hi1, hi2, hi3 = self._hi
         l1, lx, oy, l2, l3, l23, two_l2l3 = self._ik_consts
