@@ -88,11 +88,20 @@ class DepthAligner:
         u0 = np.clip(np.rint(self.Au).astype(np.int32), 0, depth.width - 1)
         v0 = np.clip(np.rint(self.Av).astype(np.int32), 0, depth.height - 1)
         self.zero_parallax = v0 * depth.width + u0  # the depth pixel of each colour pixel at infinity
+        self._Au2, self._Av2 = self.Au.reshape(self.shape), self.Av.reshape(self.shape)
 
-    def _sample(self, flat: np.ndarray, idx: np.ndarray, z: np.ndarray) -> np.ndarray:
-        """The depth image `flat` (raveled) where colour pixels `idx` at ranges z land."""
+    def _sample(self, z_D: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """The depth image `z_D` (float32) where each colour pixel's ray at range z (the
+        colour image's shape) lands: the nearest depth pixel, 0 off the image (cv2.remap)."""
+        inv = np.float32(1.0) / z
+        map_u = self._Au2 - self.Bu * inv
+        map_v = self._Av2 - self.Bv * inv
+        return cv2.remap(z_D, map_u, map_v, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+
+    def _sample_at(self, flat: np.ndarray, idx: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """The same for the colour pixels `idx` (raveled) only, at ranges z (idx's shape)."""
         d = self.d
-        inv = 1.0 / z
+        inv = np.float32(1.0) / z
         ud = np.rint(self.Au[idx] - self.Bu * inv).astype(np.int32)
         vd = np.rint(self.Av[idx] - self.Bv * inv).astype(np.int32)
         inside = (ud >= 0) & (ud < d.width) & (vd >= 0) & (vd < d.height)
@@ -101,9 +110,10 @@ class DepthAligner:
         return out
 
     def __call__(self, z_D: np.ndarray) -> np.ndarray:
-        flat = z_D.astype(np.float32).ravel()
+        z_D = np.ascontiguousarray(z_D, dtype=np.float32)
+        flat = z_D.ravel()
         valid = flat[flat > 0]
-        out = np.zeros(self.Au.shape, np.float32)
+        out = np.zeros(self.Au.size, np.float32)
         if valid.size == 0:
             return out.reshape(self.shape)
         # the parallax moves a pixel along the baseline by at most |B| / z_min: colour
@@ -112,15 +122,21 @@ class DepthAligner:
         near = cv2.dilate((z_D > 0).astype(np.uint8), np.ones((2 * reach + 1, 2 * reach + 1), np.uint8))
         todo = np.nonzero(near.ravel()[self.zero_parallax])[0]
         seen = np.zeros(self.Au.size, bool)  # met some depth from one of the starts
-        # start from the nearest range first, so that a near surface wins where two map
+        far = np.float32(1e3)
+        # start from the nearest range first, so that a near surface wins where two map; the
+        # first start, over most of the image, samples the whole image at once
         for k, start in enumerate((valid.min(), np.median(valid), valid.max())):
-            z = np.full(todo.shape, np.float32(start))
+            whole = k == 0
+            z = np.full(self.shape if whole else todo.shape, np.float32(start))
             for _ in range(self.ITERATIONS):
-                z = self._sample(flat, todo, z)
-                seen[todo] |= z > 0
-                z = np.where(z > 0, z, np.float32(1e3))
-            check = self._sample(flat, todo, z)
-            ok = (z < 1e3) & (np.abs(check - z) < self.tol)
+                z = self._sample(z_D, z) if whole else self._sample_at(flat, todo, z)
+                zt = z.ravel()[todo] if whole else z
+                seen[todo] |= zt > 0
+                z = np.where(z > 0, z, far)
+            check = self._sample(z_D, z) if whole else self._sample_at(flat, todo, z)
+            if whole:
+                z, check = z.ravel()[todo], check.ravel()[todo]
+            ok = (z < far) & (np.abs(check - z) < self.tol)
             out[todo[ok]] = z[ok]
             todo = todo[~ok]
             if k >= 1:  # the empty sky met nothing from the first two starts: leave it

@@ -87,6 +87,23 @@ def test_alignment_puts_a_plane_on_the_colour_pixels_with_the_parallax(depth_spe
     np.testing.assert_allclose(aligned[outside & in_view], z0)
 
 
+def test_every_aligned_depth_is_the_depth_its_ray_lands_on(depth_spec, params, rng):
+    """Each colour pixel given a range z has its ray at z land on a depth pixel measuring z
+    (within the tolerance), over a noisy scene with a step: recomputed pixel by pixel."""
+    dintr, cintr = depth_spec.intrinsics, params.camera.intrinsics
+    z = np.full((dintr.height, dintr.width), 0.32)
+    z[60:130, 90:200] = 0.21  # a nearer box: occlusions and shadows at its edges
+    z_D = measure_depth(z, depth_spec, params.camera.depth_max_m, rng.standard_normal(z.shape))
+    tol = 0.01
+    aligned = DepthAligner(dintr, cintr, depth_spec.p_CD, tol)(z_D)
+    vc, uc = np.nonzero(aligned)
+    assert uc.size > 0.8 * aligned.size
+    zc = aligned[vc, uc]
+    ud = np.rint(dintr.fx * (uc - cintr.cx) / cintr.fx + dintr.cx - dintr.fx * depth_spec.p_CD[0] / zc)
+    vd = np.rint(dintr.fy * (vc - cintr.cy) / cintr.fy + dintr.cy - dintr.fy * depth_spec.p_CD[1] / zc)
+    assert np.all(np.abs(z_D[vd.astype(int), ud.astype(int)] - zc) < tol)
+
+
 def test_auto_exposure_settles_on_the_target_then_adds_gain(params):
     spec = params.camera.color
     ae = AutoExposure(spec)
