@@ -58,8 +58,9 @@ class HardwareStation:
             self.clock.sleep(max(0.0, min(self._next_send, end) - self.clock.now()))
 
     def read_frame(self) -> Frame | None:
-        """The camera's next frame, stamped on the station's clock; its depth is read from
-        the source when first used. No frame within CAMERA_TIMEOUT_S, or a failing source:
+        """The camera's next frame, stamped on the station's clock (a simulated camera's depth
+        is rendered when first used, at that instant only). No frame within CAMERA_TIMEOUT_S,
+        or a failing source:
         CameraTimeoutError / CameraLostError (the caller stops the car)."""
         try:
             f = self.camera.read(timeout_s=CAMERA_TIMEOUT_S)
@@ -68,7 +69,10 @@ class HardwareStation:
         if f is None:
             raise CameraTimeoutError(CAMERA_TIMEOUT_S)
         t = self.time()
-        self._frame = Frame(f.color, t, name=f.name, render_depth=lambda: f.depth_m, clock=self.time)
+        if isinstance(f, Frame):  # a simulated camera's frame: its depth rendered on first use
+            self._frame = Frame(f.color, t, name=f.name, render_depth=lambda: f.depth_m, clock=self.time)
+        else:
+            self._frame = Frame(f.color, t, f.depth_m, name=f.name)
         return self._frame
 
     def command_servos(self, q) -> None:
