@@ -88,3 +88,17 @@ def test_calibrate_arm_sim(tmp_path):
     r = run_example("calibrate_arm_sim.py", "--out", str(out))
     assert r.returncode == 0, r.stderr
     assert "joint offsets (deg)" in r.stdout and out.is_file()
+
+
+@pytest.mark.slow
+def test_firmware_fault(tmp_path):
+    from tests.robot_io.test_firmware import _toolchain
+
+    _toolchain()
+    log = tmp_path / "run.jsonl"
+    r = run_example("firmware_fault.py", "--fault", "unplug", "--at", "2.5", "--log", str(log))
+    assert r.returncode == 0, r.stderr
+    assert "DeviceLostError" in r.stdout and "car stopped after" in r.stdout
+    stopped = float(r.stdout.split("car stopped after ")[1].split()[0])
+    assert stopped <= 0.6
+    assert json.loads(log.read_text().splitlines()[-1])["event"] == "judged"
