@@ -163,12 +163,7 @@ class Emulator:
 
     def events(self, kind: str | None = None) -> list[tuple[int, str, list[str]]]:
         """(t_us, kind, fields) of the event log so far."""
-        out = []
-        for raw in self.log_path.read_text().splitlines():
-            parts = raw.split()
-            if len(parts) >= 2 and (kind is None or parts[1] == kind):
-                out.append((int(parts[0]), parts[1], parts[2:]))
-        return out
+        return read_events(self.log_path, kind)
 
     def alive(self) -> bool:
         return self.proc.poll() is None
@@ -193,6 +188,16 @@ class Emulator:
             self._tmp.cleanup()
 
 
+def read_events(log_path: Path, kind: str | None = None) -> list[tuple[int, str, list[str]]]:
+    """(t_us, kind, fields) of a harness event log (emulated microseconds), of one kind or all."""
+    out = []
+    for raw in Path(log_path).read_text().splitlines():
+        parts = raw.split()
+        if len(parts) >= 2 and (kind is None or parts[1] == kind):
+            out.append((int(parts[0]), parts[1], parts[2:]))
+    return out
+
+
 def wait_for(predicate, timeout_s: float = 2.0, period_s: float = 0.01) -> bool:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
@@ -202,4 +207,4 @@ def wait_for(predicate, timeout_s: float = 2.0, period_s: float = 0.01) -> bool:
     return predicate()
 
 
-__all__ = ["Build", "Emulator", "build", "cache_dir", "make_vars", "wait_for"]
+__all__ = ["Build", "Emulator", "build", "cache_dir", "make_vars", "read_events", "wait_for"]

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import serial
 from pegbot.models.servo_codec import ServoCodec
-from pegbot.robot_io.emulator import FIRMWARE_BAUD, build, current_build, make_vars
+from pegbot.robot_io.emulator import FIRMWARE_BAUD, build, current_build, make_vars, read_events
 from pegbot.robot_io.exceptions import EmulatorError
 from pegbot.robot_io.stations.hardware import HardwareStation
 
@@ -136,12 +136,7 @@ class LockstepBoard:
 
     def events(self, kind: str | None = None) -> list[tuple[int, str, list[str]]]:
         """(t_us, kind, fields) of the harness's event log so far."""
-        out = []
-        for raw in self.log_path.read_text().splitlines():
-            parts = raw.split()
-            if len(parts) >= 2 and (kind is None or parts[1] == kind):
-                out.append((int(parts[0]), parts[1], parts[2:]))
-        return out
+        return read_events(self.log_path, kind)
 
 
 @dataclass(frozen=True)
