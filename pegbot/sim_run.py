@@ -258,7 +258,7 @@ def run_firmware_mission(
     planner = planner or VerifiedPlanner(params)
     depth_seen: dict = {}
     station = result = error = link = None
-    judge = SimJudge(_JudgeView(sim, loop))
+    judge = SimJudge(sim)  # its contacts and the peg read after the loop has synced the plant
     judge.watch_contacts()
     vis = sim.sim_station.visualizer
     if vis is not None:
@@ -292,17 +292,7 @@ def run_firmware_mission(
         vis.StopRecording()
         vis.PublishRecording()
     serial_stats = dict(link.stats) if link is not None else {"lines": 0, "errors": 0, "retries": 0}
-    report = _judged(
-        _JudgeView(sim, loop),
-        judge,
-        result,
-        depth_seen,
-        planner,
-        scenario,
-        t0,
-        serial=serial_stats,
-        fault=fault,
-    )
+    report = _judged(sim, judge, result, depth_seen, planner, scenario, t0, serial=serial_stats, fault=fault)
     if error is not None:
         report.success, report.reason = False, f"device: {error}"
     log.write("judged", **{k: v for k, v in report.to_json().items() if k != "phases"})
@@ -311,19 +301,6 @@ def run_firmware_mission(
         link.close()
     loop.close()
     return report
-
-
-class _JudgeView:
-    """What SimJudge reads of a station, for the simulated robot under a FirmwareLoop."""
-
-    def __init__(self, sim, loop):
-        self.sim_station, self.context = sim.sim_station, sim.context
-        self.params, self.scenario = sim.params, sim.scenario
-        self.listeners = loop.listeners
-        self._loop = loop
-
-    def time(self) -> float:
-        return self._loop.now()
 
 
 def write_run_files(

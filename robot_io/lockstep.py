@@ -174,7 +174,8 @@ class Fault:
 class FirmwareLoop:
     """The emulated board and the simulated robot (`sim`, a SimulatedStation) on one clock.
     It is the host's clock (`now`, `sleep`, `stamp`), the opener of its serial port and its
-    camera (`camera`); `listeners` run every LISTEN_S. The plant is advanced lazily, to the
+    camera (`camera`); the simulated station's `listeners` (a judge's) run every LISTEN_S,
+    as they do after each of its own waits. The plant is advanced lazily, to the
     board's time, whenever the board's outputs change (the new servo counts and track duties
     act from the end of the board's step that made them), a frame is read or a listener
     runs (`sync`). For the judge, `drive` keeps (t, track duties) at every change of the
@@ -197,7 +198,7 @@ class FirmwareLoop:
         self._t = sim.time()
         self._outputs = (board.state.channel_counts, board.state.track_duties())
         self._v = 0.0
-        self.listeners: list = []
+        self.listeners = sim.listeners
         self._next_listen = self._t + LISTEN_S
         self.drive: list[tuple[float, tuple[int, int]]] = [(self._t, self._outputs[1])]
         self.car: list[tuple[float, float]] = []
@@ -384,14 +385,10 @@ class LockstepCamera:
 
 class FirmwareStation(HardwareStation):
     """The hardware station on a FirmwareLoop: the same host code as on the real robot, its
-    clock the simulation's (`time()` is simulated time, as in the serial log), and the
-    handles a judge beside it needs (`sim_station`, `context`, `scenario`, `listeners`)."""
+    clock the simulation's (`time()` is simulated time, as in the serial log)."""
 
     def __init__(self, uno, params, camera, q0=None, *, loop: FirmwareLoop):
         self.loop = loop
-        self.sim_station, self.context = loop.sim.sim_station, loop.sim.context
-        self.scenario = loop.sim.scenario
-        self.listeners = loop.listeners
         super().__init__(uno, params, camera, q0)
 
     def time(self) -> float:

@@ -90,7 +90,7 @@ def cmd_sim(args) -> int:
     scenario = load_scenario_arg(args.scenario)
     if args.seed is not None:
         scenario = scenario.with_changes(seed=args.seed)
-    faults = _faults(args)
+    faults = _firmware_faults(args)
     meshcat = None
     if args.html or args.live:
         meshcat = shared_meshcat()
@@ -135,7 +135,8 @@ def cmd_sim(args) -> int:
     return EXIT_OK if report.success else EXIT_MISSION_FAILED
 
 
-def _faults(args) -> list:
+def _firmware_faults(args) -> list:
+    """The --fault list, parsed; --firmware's options checked (they need it, in range)."""
     if not args.firmware and (args.serial_log or args.boot_delay is not None):
         raise UsageError("--serial-log and --boot-delay need --firmware")
     if args.boot_delay is not None and not 0 <= args.boot_delay <= 10:

@@ -36,7 +36,6 @@ class HardwareStation:
         self._q = params.home_q.copy() if q0 is None else np.asarray(q0, dtype=float).copy()
         self._v = 0.0
         self._t0 = self.clock.now()
-        self._frame: Frame | None = None
         self._send()
 
     def _send(self) -> None:
@@ -57,23 +56,20 @@ class HardwareStation:
                 self._send()  # one frame per period, whatever the round trips took
             self.clock.sleep(max(0.0, min(self._next_send, end) - self.clock.now()))
 
-    def read_frame(self) -> Frame | None:
+    def read_frame(self) -> Frame:
         """The camera's next frame, stamped on the station's clock (a simulated camera's depth
-        is rendered when first used, at that instant only). No frame within CAMERA_TIMEOUT_S,
-        or a failing source:
-        CameraTimeoutError / CameraLostError (the caller stops the car)."""
+        is rendered when first used, at that instant only). No frame within CAMERA_TIMEOUT_S:
+        CameraTimeoutError; whatever the source raises: CameraLostError (the caller stops
+        the car)."""
         try:
             f = self.camera.read(timeout_s=CAMERA_TIMEOUT_S)
-        except Exception as e:  # whatever the source raises, the camera is gone  # noqa: BLE001
+        except Exception as e:  # whatever the source raises, the camera is gone
             raise CameraLostError(getattr(self.camera, "name", type(self.camera).__name__), str(e)) from None
         if f is None:
             raise CameraTimeoutError(CAMERA_TIMEOUT_S)
-        t = self.time()
         if isinstance(f, Frame):  # a simulated camera's frame: its depth rendered on first use
-            self._frame = Frame(f.color, t, name=f.name, render_depth=lambda: f.depth_m, clock=self.time)
-        else:
-            self._frame = Frame(f.color, t, f.depth_m, name=f.name)
-        return self._frame
+            return Frame(f.color, self.time(), name=f.name, render_depth=lambda: f.depth_m, clock=self.time)
+        return Frame(f.color, self.time(), f.depth_m, name=f.name)
 
     def command_servos(self, q) -> None:
         self._q = np.asarray(q, dtype=float)

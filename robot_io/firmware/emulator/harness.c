@@ -10,6 +10,8 @@
  * else (libsimavr's messages) goes to stderr. The event log has one line per event:
  *   <t_us> BOOT                        power-on
  *   <t_us> RESET                       the host opened the port (DTR): the board resets
+ *   <t_us> RESET watchdog|brown-out    the AVR's watchdog reset it, or a FAULT reset did
+ *   <t_us> HANG                        a FAULT hang stopped the sketch
  *   <t_us> PCA <reg> <value>           a register write (hex)
  *   <t_us> SERVO <channel> <counts>    a channel's OFF count, once its 4 bytes are written
  *                                      (4096: full off, the output held low)
@@ -238,30 +240,34 @@ static avr_cycle_count_t sample_motors(avr_t *a, avr_cycle_count_t when, void *p
 static int host_open;
 static long boot_delay_ms = 1000;
 static int realtime = 1;
-static void rearm(void);
 
 static void rearm(void) { /* after any reset: simavr drops the harness's timers */
   memset(motor_last, 0xFF, sizeof motor_last);
   avr_cycle_timer_register_usec(avr, SAMPLE_US, sample_motors, NULL);
 }
 
+/* the board has just been reset at emulated time t_us: time runs on from there (simavr may
+   have restarted its cycle count), the reset is counted and logged, the timers re-armed */
+static void restarted(unsigned long long t_us, const char *why) {
+  t_base_us = t_us - avr->cycle / (avr->frequency / 1000000);
+  resets++;
+  rearm();
+  if (why) logf_event("RESET %s", why);
+  else logf_event("RESET");
+}
+
 static void reset_for_host(void) {
   unsigned long long t = now_us();
   avr_reset(avr);
-  resets++;
   if (lockstep) { /* the bootloader's wait passes on the caller's clock */
-    t_base_us = t - avr->cycle / (avr->frequency / 1000000);
+    restarted(t, NULL);
     hold_until_us = t + (unsigned long long)boot_delay_ms * 1000ULL;
-    rearm();
-    logf_event("RESET");
     in_head = in_tail = 0;
     uart_xon = 1;
     return;
   }
-  memset(motor_last, 0xFF, sizeof motor_last);
-  avr_cycle_timer_register_usec(avr, SAMPLE_US, sample_motors, NULL); /* avr_reset drops timers */
-  t_base_us = t + (unsigned long long)boot_delay_ms * 1000ULL - avr->cycle / (avr->frequency / 1000000);
-  logf_event("RESET");
+  restarted(t, NULL);
+  t_base_us += (unsigned long long)boot_delay_ms * 1000ULL; /* emulated time jumps the wait */
   if (realtime) { /* the bootloader's wait, on the wall clock too; what arrives meanwhile is lost */
     struct timespec until, now;
     clock_gettime(CLOCK_MONOTONIC, &until);
@@ -323,14 +329,6 @@ static void hex_in(const char *h) {
   if (in_head < in_tail) check_rates();
 }
 
-/* a reset inside the run (the AVR's own watchdog): emulated time runs on, timers re-armed */
-static void after_internal_reset(unsigned long long t_before) {
-  t_base_us = t_before - avr->cycle / (avr->frequency / 1000000);
-  resets++;
-  rearm();
-  logf_event("RESET watchdog");
-}
-
 static int run_until(unsigned long long target_us) {
   const avr_cycle_count_t per_us = avr->frequency / 1000000;
   while (now_us() < target_us) {
@@ -350,7 +348,7 @@ static int run_until(unsigned long long target_us) {
         return -1;
       }
       if (avr->cycle < before || !avr_cycle_timer_status(avr, sample_motors, NULL)) {
-        after_internal_reset(t_base_us + before / per_us);
+        restarted(t_base_us + before / per_us, "watchdog"); /* the AVR's own watchdog */
         break;
       }
     }
@@ -390,10 +388,7 @@ static int lockstep_main(void) {
     } else if (!strcmp(cmd, "FAULT") && arg && !strcmp(arg, "reset")) {
       unsigned long long t = now_us();
       avr_reset(avr);
-      t_base_us = t - avr->cycle / (avr->frequency / 1000000);
-      resets++;
-      rearm();
-      logf_event("RESET brown-out");
+      restarted(t, "brown-out");
     } else if (!strcmp(cmd, "FAULT") && arg && !strcmp(arg, "hang")) {
       hang();
     } else {
