@@ -1,6 +1,7 @@
 """Simulated seconds per wall-clock second of the station with and without the camera
-rendering at 30 Hz, and milliseconds per rendered frame. One core.
-Writes out/benchmarks/station.json.
+rendering at 30 Hz, and milliseconds per rendered frame (colour and aligned depth), for
+each render engine that works here (OpenGL needs an X display; VTK is the reference), each
+in a process of its own. One core. Writes out/benchmarks/station.json.
 
 Usage: python -m benchmarks.station [--seconds 3]
 """
@@ -8,6 +9,9 @@ Usage: python -m benchmarks.station [--seconds 3]
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -39,31 +43,55 @@ def run(params, scenario, camera: bool, seconds: float) -> float:
     return time.perf_counter() - t0
 
 
+def measure(seconds: float) -> dict:
+    """This process's engine: wall time (s) of `seconds` of simulated time without and
+    with the camera, and the cost of a frame (ms)."""
+    from pegbot.robot_io.stations.render import renderer
+
+    params = load_robot_params()
+    scenario = Scenario(target=TargetPlacement(x=0.2))
+    walls = {camera: run(params, scenario, camera, seconds) for camera in (False, True)}
+    return {
+        "engine": renderer(),
+        "realtime_without_camera": seconds / walls[False],
+        "realtime_with_camera": seconds / walls[True],
+        "ms_per_frame": (walls[True] - walls[False]) / (seconds * 30) * 1e3,
+    }
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=3.0, help="simulated time per run (s)")
     ap.add_argument("--out", type=Path, help="JSON output path")
+    ap.add_argument("--engine", choices=("gl", "vtk"), help=argparse.SUPPRESS)  # a child's run
     args = ap.parse_args(argv)
     pin_one_core()
-    params = load_robot_params()
-    scenario = Scenario(target=TargetPlacement(x=0.2))
+    if args.engine:
+        print(json.dumps(measure(args.seconds)))
+        return 0
+    from pegbot.robot_io.stations.render import ENV, gl_works
+
+    engines = ["vtk"] + (["gl"] if gl_works()[0] else [])
     rows = []
-    walls = {}
-    for camera in (False, True):
-        wall = run(params, scenario, camera, args.seconds)
-        walls[camera] = wall
-        rows.append(
-            {
-                "station": "with camera at 30 Hz" if camera else "without camera",
-                "sim_s": args.seconds,
-                "wall_s": wall,
-                "realtime_factor": args.seconds / wall,
-            }
+    for engine in engines:
+        r = subprocess.run(
+            [sys.executable, "-m", "benchmarks.station", "--engine", engine, "--seconds", str(args.seconds)],
+            capture_output=True,
+            text=True,
+            env=dict(os.environ, **{ENV: engine}),
         )
-    frames = args.seconds * 30
+        if r.returncode != 0:
+            print(r.stderr, file=sys.stderr)
+            return 1
+        rows.append(json.loads(r.stdout.strip().splitlines()[-1]))
+    ref = rows[0]["ms_per_frame"]
+    for row in rows:
+        row["frame_vs_vtk"] = row["ms_per_frame"] / ref
+    best = min(rows, key=lambda row: row["ms_per_frame"])
     extra = {
-        "ms_per_rendered_frame": (walls[True] - walls[False]) / frames * 1e3,
-        "faster_than_real_time_with_camera": args.seconds / walls[True] > 1.0,
+        "ms_per_frame_best": best["ms_per_frame"],
+        "realtime_with_camera_best": best["realtime_with_camera"],
+        "best_engine": best["engine"],
     }
     report("station", rows, extra, args.out)
     return 0

@@ -20,7 +20,7 @@ from pegbot.models.params import DATA_DIR
 from pegbot.models.toml_table import Table, read_toml
 
 DEFAULT_CHARUCO_FILE = DATA_DIR / "charuco.toml"
-TEXTURE_PX_PER_M = 8000.0  # the simulator's texture: 8 px per mm
+PRINT_PX_PER_M = 8000.0  # the simulated print: its edges on a grid of 8 cells per mm
 
 
 @dataclass(frozen=True)
@@ -48,7 +48,7 @@ class CharucoSpec:
         """The inner chessboard corners (N, 3) in K (m), indexed by OpenCV's corner id."""
         return np.asarray(self.cv_board().getChessboardCorners(), dtype=float).reshape(-1, 3)
 
-    def image(self, px_per_m: float = TEXTURE_PX_PER_M, margin_m: float = 0.0) -> np.ndarray:
+    def image(self, px_per_m: float = PRINT_PX_PER_M, margin_m: float = 0.0) -> np.ndarray:
         """The board as a grey image (uint8) at `px_per_m`, with a white margin (m)."""
         w, h = self.size_m
         m = int(round(margin_m * px_per_m))
@@ -89,25 +89,47 @@ def X_HK(spec: CharucoSpec) -> np.ndarray:
     return X
 
 
+def black_rectangles(image: np.ndarray) -> list[tuple[int, int, int, int]]:
+    """The black pixels of a two-tone image as rectangles (column, row, width, height) px:
+    runs along each row, a run carried down while the rows below repeat it."""
+    black = image < 128
+    done: list[tuple[int, int, int, int]] = []
+    open_runs: dict[tuple[int, int], int] = {}  # (first column, end column) -> first row
+    for row in range(black.shape[0] + 1):
+        runs = set()
+        if row < black.shape[0]:
+            edges = np.flatnonzero(np.diff(np.concatenate([[0], black[row].view(np.int8), [0]])))
+            runs = set(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
+        for run in list(open_runs):
+            if run not in runs:
+                top = open_runs.pop(run)
+                done.append((run[0], top, run[1] - run[0], row - top))
+        for run in runs:
+            open_runs.setdefault(run, row)
+    return sorted(done)
+
+
 def board_mesh(spec: CharucoSpec) -> Path:
-    """A textured quad of the board's face (OBJ, MTL and PNG in a cache folder keyed by
-    the spec), vertices in K (m), facing -z_K."""
+    """The board's print as geometry (OBJ, in a cache folder keyed by the spec): its black
+    squares and marker cells as rectangles (`black_rectangles` of the image at
+    PRINT_PX_PER_M, exact where the print's edges fall on that grid), vertices in K (m),
+    facing -z_K. Geometry, not a texture: every render engine draws it alike (Drake's
+    RenderEngineGl draws no OBJ texture here) and its edges stay sharp at any distance."""
     key = hashlib.sha1(repr(sorted(asdict(spec).items())).encode()).hexdigest()[:12]
     folder = Path(tempfile.gettempdir()) / f"pegbot-charuco-{key}"
-    obj = folder / "charuco.obj"
+    obj = folder / "charuco_print.obj"
     if obj.is_file():
         return obj
     folder.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(folder / "charuco.png"), spec.image())
-    (folder / "charuco.mtl").write_text("newmtl board\nKd 1 1 1\nmap_Kd charuco.png\n")
-    w, h = spec.size_m
-    tmp = folder / f"charuco.obj.{np.random.default_rng().integers(1 << 30)}"
-    tmp.write_text(
-        "mtllib charuco.mtl\n"
-        f"v 0 0 0\nv {w!r} 0 0\nv {w!r} {h!r} 0\nv 0 {h!r} 0\n"
-        "vt 0 1\nvt 1 1\nvt 1 0\nvt 0 0\nvn 0 0 -1\n"
-        "usemtl board\nf 1/1/1 4/4/1 3/3/1\nf 1/1/1 3/3/1 2/2/1\n"
-    )
+    pitch = 1.0 / PRINT_PX_PER_M
+    lines = ["vn 0 0 -1"]
+    for n, (c, r, w, h) in enumerate(black_rectangles(spec.image())):
+        x0, y0, x1, y1 = c * pitch, r * pitch, (c + w) * pitch, (r + h) * pitch
+        lines += [f"v {x0!r} {y0!r} 0", f"v {x0!r} {y1!r} 0", f"v {x1!r} {y1!r} 0", f"v {x1!r} {y0!r} 0"]
+        k = 4 * n
+        lines += [f"f {k + 1}//1 {k + 2}//1 {k + 3}//1", f"f {k + 1}//1 {k + 3}//1 {k + 4}//1"]
+    tmp = folder / f"charuco_print.obj.{np.random.default_rng().integers(1 << 30)}"
+    tmp.write_text("\n".join(lines) + "\n")
     tmp.replace(obj)  # atomic: parallel workers never read half a file
     return obj
 
@@ -115,7 +137,7 @@ def board_mesh(spec: CharucoSpec) -> Path:
 def add_charuco(plant, spec: CharucoSpec, X_WK, name: str = "charuco") -> None:
     """Weld the board to the world with its frame K at X_WK (RigidTransform): a white plate
     behind the face (collision and visual) and the printed face."""
-    from pydrake.geometry import Box, GeometryInstance, IllustrationProperties, Mesh, PerceptionProperties
+    from pydrake.geometry import Box, Mesh
     from pydrake.math import RigidTransform
     from pydrake.multibody.plant import CoulombFriction
 
@@ -132,12 +154,10 @@ def add_charuco(plant, spec: CharucoSpec, X_WK, name: str = "charuco") -> None:
     plant.WeldFrames(plant.world_frame(), body.body_frame(), X_WK)
     plant.RegisterCollisionGeometry(body, X_KP, plate, "plate_collision", CoulombFriction(0.5, 0.5))
     plant.RegisterVisualGeometry(body, X_KP, plate, "plate_visual", np.array([0.97, 0.97, 0.97, 1.0]))
-    # the mesh's own material carries the print: no colour of ours over it
-    face = Mesh(str(board_mesh(spec)))
-    instance = GeometryInstance(RigidTransform(), face, "face")
-    instance.set_illustration_properties(IllustrationProperties())
-    instance.set_perception_properties(PerceptionProperties())
-    plant.RegisterVisualGeometry(body, instance)
+    # the print's black over the white plate
+    plant.RegisterVisualGeometry(
+        body, RigidTransform(), Mesh(str(board_mesh(spec))), "face", np.array([0.02, 0.02, 0.02, 1.0])
+    )
 
 
-__all__ = ["CharucoSpec", "X_HK", "add_charuco", "board_mesh", "load_charuco"]
+__all__ = ["CharucoSpec", "X_HK", "add_charuco", "black_rectangles", "board_mesh", "load_charuco"]

@@ -33,6 +33,7 @@ from pegbot.planning.calibration import (
     Intrinsics,
     choose_poses,
     initial_guess,
+    peg_inliers,
     solve,
 )
 from pegbot.planning.dynamics import ArmDynamics
@@ -129,9 +130,9 @@ def candidate_poses(params: RobotParams, dyn, checker, config: ArmCalibrationCon
     q = centre + scale * rng.uniform(-1, 1, (config.candidates * 3, 4)) * np.asarray(config.spread_rad)
     q = q[np.all((q >= lo + LIMIT_MARGIN_RAD) & (q <= hi - LIMIT_MARGIN_RAD), axis=1)]
     tau_max = params.torque_limits()
-    q = np.array([x for x in q if np.all(np.abs(dyn.gravity_torque(x)) <= tau_max)])
+    q = np.array([x for x in q if np.all(np.abs(dyn.gravity_torque(x)) <= tau_max)]).reshape(-1, 4)
     keep = [x for x in q if checker.min_distance(x)[0] >= config.clearance_m]
-    return np.array(keep[: config.candidates])
+    return np.array(keep[: config.candidates]).reshape(-1, 4)
 
 
 def calibrate_arm(
@@ -223,7 +224,7 @@ def calibrate_arm(
             trial = solve(model, views, new, x0=x0, estimate_oscillator=config.estimate_oscillator)
             x0 = model.pack(trial)
             X_ref = model.X_EC_true(x0)
-            moved = np.max(np.abs(new.mean(axis=0) - tips.mean(axis=0))) if len(tips) else np.inf
+            moved = np.max(np.abs(np.median(new, axis=0) - np.median(tips, axis=0))) if len(tips) else np.inf
             tips, peg_result = new, trial
             if moved < PEG_SETTLED_M:
                 break
@@ -293,7 +294,8 @@ def split_wrist(model: CalibrationModel, x_board: np.ndarray, peg_fit) -> np.nda
 
     def mismatch(h):
         X = model.X_EC_true(model.wrist_turned(x_board, h))
-        seen = peg_fit.tips(X).mean(axis=0)
+        tips = peg_fit.tips(X)
+        seen = tips[peg_inliers(tips)].mean(axis=0)
         predicted = (np.linalg.inv(X) @ p_E)[:3]
         return float(np.linalg.norm((seen - predicted)[:2]))
 

@@ -221,6 +221,26 @@ def _after_fault(loop, t_fault: float) -> dict:
     }
 
 
+def firmware_loop(sim, params: RobotParams, faults=(), boot_delay_s: float | None = None, seed: int = 0):
+    """The emulated Uno (pegbot-fw under simavr, built for `params`) in lockstep with the
+    simulated station `sim`, `faults` injected on its wire; `boot_delay_s` its bootloader's
+    wait (s, default the stock one)."""
+    from pegbot.robot_io.lockstep import STOCK_BOOT_DELAY_S, FirmwareLoop, LockstepBoard
+
+    boot = STOCK_BOOT_DELAY_S if boot_delay_s is None else boot_delay_s
+    return FirmwareLoop(sim, LockstepBoard(params=params, boot_delay_s=boot), faults, seed=seed)
+
+
+def firmware_link(loop, timeout_s: float = 0.1, serial_log: Path | str | None = None):
+    """The host's serial link to the loop's emulated Uno, on the loop's clock (`timeout_s` a
+    reply's wait, s; every line written to `serial_log`, if given)."""
+    from pegbot.robot_io.serial_link import SerialLink
+
+    return SerialLink(
+        "emulated-uno", timeout_s=timeout_s, log_path=serial_log, clock=loop, opener=loop.open_port
+    )
+
+
 def run_firmware_mission(
     params: RobotParams,
     scenario: Scenario,
@@ -242,16 +262,14 @@ def run_firmware_mission(
     the robot behaved."""
     from pegbot.robot_io.drivers import Uno
     from pegbot.robot_io.exceptions import RobotIOError
-    from pegbot.robot_io.lockstep import STOCK_BOOT_DELAY_S, FirmwareLoop, FirmwareStation, LockstepBoard
-    from pegbot.robot_io.serial_link import SerialLink
+    from pegbot.robot_io.lockstep import STOCK_BOOT_DELAY_S, FirmwareStation
     from pegbot.robot_io.stations.hardware import park_pose
     from pegbot.robot_run import run_mission, start_robot, stop_after_fault
 
     t0 = time.perf_counter()
     boot = STOCK_BOOT_DELAY_S if boot_delay_s is None else boot_delay_s
     sim = SimulatedStation(params, scenario, meshcat=meshcat, q0=park_pose(params))
-    board = LockstepBoard(params=params, boot_delay_s=boot)
-    loop = FirmwareLoop(sim, board, faults, seed=scenario.seed)
+    loop = firmware_loop(sim, params, faults, boot, scenario.seed)
     log = RunLog(log_path)
     log.write("scenario", seed=scenario.seed, p_WH=scenario.p_WH(), axis_W=scenario.axis_W())
     log.write("firmware", faults=[str(f) for f in faults], boot_delay_s=boot)
@@ -264,9 +282,7 @@ def run_firmware_mission(
     if vis is not None:
         vis.StartRecording(set_transforms_while_recording=False)
     try:
-        link = SerialLink(
-            "emulated-uno", timeout_s=timeout_s, log_path=serial_log, clock=loop, opener=loop.open_port
-        )
+        link = firmware_link(loop, timeout_s, serial_log)
         uno = Uno(link, params)
         station = start_robot(uno, params, loop.camera, FirmwareStation, loop=loop)
 

@@ -60,6 +60,10 @@ OUTLIER_VIEW_RATIO = 4.0
 # axis its depth points pin it to some 0.02 mm in simulation; along it, the silhouette's top
 # alone, biased by the camera's rotation by up to ~1 mm
 PEG_SIGMA_FLOOR_M = np.array([1e-4, 1e-4, 2e-3])
+# a sighting of the peg further than this many scaled MADs from their median on an axis of
+# C (and than PEG_OUTLIER_FLOOR_M) is left out: depth at the board's edge behind the peg
+PEG_OUTLIER_MADS = 4.0
+PEG_OUTLIER_FLOOR_M = np.array([3e-4, 3e-4, 3e-3])
 LOSS_SCALE_PX = 1.0  # soft-L1: residuals beyond this count linearly
 
 PARAMETERS = (
@@ -85,6 +89,18 @@ def matrix_to_rotvec(R: np.ndarray) -> np.ndarray:
 
     U, _, Vt = np.linalg.svd(np.asarray(R, dtype=float))
     return Rotation.from_matrix(U @ Vt).as_rotvec()
+
+
+def peg_inliers(tips_C: np.ndarray) -> np.ndarray:
+    """Which sightings of the peg's tip (M, 3) m in C agree with the others (M,) bool: within
+    PEG_OUTLIER_MADS scaled median absolute deviations of the median on every axis, or
+    PEG_OUTLIER_FLOOR_M when they agree more closely than that."""
+    tips = np.asarray(tips_C, dtype=float).reshape(-1, 3)
+    if len(tips) < 3:
+        return np.ones(len(tips), bool)
+    med = np.median(tips, axis=0)
+    mad = 1.4826 * np.median(np.abs(tips - med), axis=0)
+    return np.all(np.abs(tips - med) <= np.maximum(PEG_OUTLIER_MADS * mad, PEG_OUTLIER_FLOOR_M), axis=1)
 
 
 @dataclass(frozen=True)
@@ -250,6 +266,7 @@ class ArmCalibration:
     nfev: int = 0
     view_rms_px: np.ndarray = field(default_factory=lambda: np.zeros(0))
     dropped_views: list = field(default_factory=list)
+    peg_dropped: int = 0
     poorly_determined: list = field(default_factory=list)
 
     def to_json(self) -> dict:
@@ -267,6 +284,7 @@ class ArmCalibration:
             "car_travel_m": self.car_travel_m.tolist(),
             "held": self.held,
             "dropped_views": self.dropped_views,
+            "peg_sightings_dropped": self.peg_dropped,
             "poorly_determined": self.poorly_determined,
         }
 
@@ -316,7 +334,11 @@ def _solve_once(
     obs = [np.asarray(v.corners_px, dtype=float) for v in views]
     n_corners = sum(len(i) for i in ids)
     peg = None if peg_tips_C is None or len(peg_tips_C) == 0 else np.asarray(peg_tips_C, dtype=float)
+    peg_dropped = 0
     if peg is not None:
+        keep = peg_inliers(peg)
+        peg_dropped = int(np.sum(~keep))
+        peg = peg[keep]
         peg_mean = peg.mean(axis=0)
         peg_sigma = np.maximum(
             peg.std(axis=0, ddof=1) if len(peg) > 1 else PEG_SIGMA_FLOOR_M, PEG_SIGMA_FLOOR_M
@@ -406,6 +428,7 @@ def _solve_once(
         },
         residual_px=rms,
         peg_residual_m=peg_res,
+        peg_dropped=peg_dropped,
         views=len(views),
         corners=n_corners,
         held=held,
@@ -458,13 +481,19 @@ def solve(
     sighting; `x0` the
     starting point (default: no errors, the board from the first view). Views that fit
     worse than `outlier_view_px` RMS and OUTLIER_VIEW_RATIO times the median view (a joint
-    against something, a bad detection) are dropped, the worst first, and the solve rerun;
-    the result lists them. Raises
+    against something, a bad detection) are dropped, the worst first, and the solve rerun,
+    as are views whose board pose PnP cannot find; the result lists them. Raises
     CalibrationError when fewer than `min_views` views remain, the solve does not converge
     or its RMS reprojection error exceeds `max_residual_px`."""
     views = list(views)
     dropped: list[int] = []
     index = list(range(len(views)))
+    for i in reversed(range(len(views))):  # a view whose board pose cannot be found at all
+        try:
+            _pnp(model, views[i])
+        except CalibrationError:
+            dropped.append(index.pop(i))
+            views.pop(i)
     while True:
         result = _solve_once(model, views, peg_tips_C, x0, estimate_oscillator, min_views)
         worst = int(np.argmax(result.view_rms_px))
@@ -580,18 +609,15 @@ def choose_poses(
         um, _ = model.project(model.X_CK(xm, stop[idx], qm[idx], pu[idx]))
         J[:, :, j] = ((up - um) / (2 * step)).reshape(len(idx), -1)
     J *= np.repeat(inside[idx], 2, axis=1)[..., None]
+    JtJ = np.einsum("cri,crj->cij", J, J)
     info = np.eye(n) * 1e-6
     chosen: list[int] = []
     for _ in range(n_views):
-        best, best_gain = -1, -np.inf
-        for c in range(len(idx)):
-            if c in chosen:
-                continue
-            gain = np.linalg.slogdet(info + J[c].T @ J[c])[1]
-            if gain > best_gain:
-                best, best_gain = c, gain
+        gain = np.linalg.slogdet(info[None] + JtJ)[1]
+        gain[chosen] = -np.inf
+        best = int(np.argmax(gain))
         chosen.append(best)
-        info = info + J[best].T @ J[best]
+        info = info + JtJ[best]
     picks = sorted(((int(stop[idx[c]]), qm[idx[c]]) for c in chosen), key=lambda s: s[0])
     return picks
 
@@ -606,5 +632,6 @@ __all__ = [
     "choose_poses",
     "initial_guess",
     "matrix_to_rotvec",
+    "peg_inliers",
     "solve",
 ]

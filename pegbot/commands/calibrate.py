@@ -35,7 +35,11 @@ def cmd_calibrate_arm(args) -> int:
     if not 0.02 <= abs(args.travel) <= 0.3:
         raise UsageError(f"--travel must be 0.02-0.3 m in size, got {args.travel}")
     config = ArmCalibrationConfig(views=args.views, travel_m=args.travel, seed=args.seed)
-    station, closer = _station(args, params, spec, sim_calibration_scenario)
+    try:
+        station, closer = _station(args, params, spec, sim_calibration_scenario)
+    except device_errors() as e:
+        print(f"pegbot calibrate arm: error: {e}", file=sys.stderr)
+        return EXIT_DEVICE
     try:
         run = calibrate_arm(station, params, spec, config)
     except CalibrationError as e:
@@ -94,30 +98,70 @@ def cmd_calibrate_arm(args) -> int:
 
 def _station(args, params, spec, parked):
     """The simulated robot parked in front of the ChArUco board (--sim), or the real one."""
+    if args.sim and args.firmware:
+        return _firmware_station(args, params, spec, parked)
     if args.sim:
         from pegbot.robot_io.stations.simulated import SimulatedStation
 
         scenario = parked(load_scenario_arg(args.scenario))
         return SimulatedStation(params, scenario, charuco=spec), lambda: None
+    if args.firmware:
+        raise UsageError("--firmware needs --sim (the emulated Uno drives the simulated robot)")
     if args.port is None:
         raise UsageError("--port is needed for the real robot (or --sim for the simulated one)")
-    from pegbot.arm_motion import move_arm
     from pegbot.commands._common import open_realsense
     from pegbot.commands.robot import _open_uno
-    from pegbot.robot_io.stations.hardware import HardwareStation, park_pose
+    from pegbot.robot_run import start_robot
 
     camera = open_realsense(params, None, "calibrate arm")
     uno = _open_uno(args, params)
-    uno.handshake()
-    station = HardwareStation(uno, params, camera, q0=park_pose(params))
-    move_arm(station, params, params.home_q)
+    station = start_robot(uno, params, camera)
+    return station, lambda: _park_and_close(station, params, uno.link.close, camera.close)
 
-    def close():
+
+def _firmware_station(args, params, spec, parked):
+    """The simulated robot parked in front of the board, driven through the real robot's host
+    code (serial link, driver, hardware station) and pegbot-fw under simavr, as `pegbot sim
+    --firmware` drives it: the hardware path of `calibrate arm`, on the simulation's clock."""
+    from pegbot.robot_io.drivers import Uno
+    from pegbot.robot_io.lockstep import FirmwareStation
+    from pegbot.robot_io.stations.hardware import park_pose
+    from pegbot.robot_io.stations.simulated import SimulatedStation
+    from pegbot.robot_run import start_robot
+    from pegbot.sim_run import firmware_link, firmware_loop
+
+    scenario = parked(load_scenario_arg(args.scenario))
+    sim = SimulatedStation(params, scenario, charuco=spec, q0=park_pose(params))
+    loop = firmware_loop(sim, params, seed=scenario.seed)
+    try:
+        link = firmware_link(loop, args.timeout, getattr(args, "serial_log", None))
+    except OSError as e:
+        loop.close()
+        raise UsageError(f"cannot write the serial log: {e.strerror or e}") from None
+    try:
+        station = start_robot(Uno(link, params), params, loop.camera, FirmwareStation, loop=loop)
+    except BaseException:
+        link.close()
+        loop.close()
+        raise
+
+    return station, lambda: _park_and_close(station, params, link.close, loop.close)
+
+
+def _park_and_close(station, params, *closers) -> None:
+    """The arm back to its park pose and the car stopped, then `closers` called; a board that
+    no longer answers is said on stderr (its watchdog stops the car) and the rest still runs."""
+    from pegbot.arm_motion import move_arm
+    from pegbot.robot_io.stations.hardware import park_pose
+
+    try:
         move_arm(station, params, park_pose(params))
         station.stop()
-        uno.link.close()
-
-    return station, close
+    except device_errors() as e:
+        print(f"pegbot calibrate arm: could not park the arm: {e}", file=sys.stderr)
+    finally:
+        for close in closers:
+            close()
 
 
 def cmd_calibrate_camera(args) -> int:
@@ -265,6 +309,17 @@ def register(sub, common) -> None:
     a.add_argument("--sim", action="store_true", help="calibrate the simulated robot of --scenario")
     a.add_argument(
         "--scenario", metavar="FILE", help="with --sim: the robot's errors and flaws (TOML, m, rad)"
+    )
+    a.add_argument(
+        "--firmware",
+        action="store_true",
+        help="with --sim: through the real robot's host code and pegbot-fw under simavr (firmware "
+        "in the loop, on the simulation's clock; needs the firmware toolchain and libsimavr)",
+    )
+    a.add_argument(
+        "--serial-log",
+        metavar="FILE",
+        help="every serial line sent and received (JSON lines; --port or --firmware)",
     )
     a.add_argument("--port", help="the Uno's serial port (real robot)")
     a.add_argument("--timeout", type=finite_float, default=0.1, help="serial reply timeout per attempt (s)")

@@ -93,21 +93,37 @@ class DepthAligner:
     def _sample(self, z_D: np.ndarray, z: np.ndarray) -> np.ndarray:
         """The depth image `z_D` (float32) where each colour pixel's ray at range z (the
         colour image's shape) lands: the nearest depth pixel, 0 off the image (cv2.remap)."""
-        inv = np.float32(1.0) / z
-        map_u = self._Au2 - self.Bu * inv
-        map_v = self._Av2 - self.Bv * inv
+        map_u = np.divide(self.Bu, z, dtype=np.float32)
+        np.subtract(self._Au2, map_u, out=map_u)
+        if self.Bv == 0.0:  # a baseline along x: each colour row reads one depth row
+            map_v = self._Av2
+        else:
+            map_v = self._Av2 - self.Bv / z
         return cv2.remap(z_D, map_u, map_v, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
-    def _sample_at(self, flat: np.ndarray, idx: np.ndarray, z: np.ndarray) -> np.ndarray:
-        """The same for the colour pixels `idx` (raveled) only, at ranges z (idx's shape)."""
+    def _sample_at(self, flat: np.ndarray, at: tuple, z: np.ndarray) -> np.ndarray:
+        """The same for some colour pixels only (`at` from `_pixels`), at ranges z."""
         d = self.d
-        inv = np.float32(1.0) / z
-        ud = np.rint(self.Au[idx] - self.Bu * inv).astype(np.int32)
-        vd = np.rint(self.Av[idx] - self.Bv * inv).astype(np.int32)
-        inside = (ud >= 0) & (ud < d.width) & (vd >= 0) & (vd < d.height)
-        out = np.zeros(idx.shape, np.float32)
-        out[inside] = flat[vd[inside] * d.width + ud[inside]]
-        return out
+        au, av, row = at
+        ud = np.rint(au - self.Bu / z).astype(np.int32)
+        inside = (ud >= 0) & (ud < d.width)
+        if row is None:
+            vd = np.rint(av - self.Bv / z).astype(np.int32)
+            inside &= (vd >= 0) & (vd < d.height)
+            row = vd * d.width
+        else:
+            inside &= row >= 0
+        return np.where(inside, flat[np.where(inside, row + ud, 0)], np.float32(0.0))
+
+    def _pixels(self, idx: np.ndarray) -> tuple:
+        """What `_sample_at` needs of the colour pixels `idx` (raveled): their ray's columns
+        and rows at infinity, and, with a baseline along x, the depth row each reads (its
+        first pixel's index, -1 off the image)."""
+        au, av = self.Au[idx], self.Av[idx]
+        if self.Bv != 0.0:
+            return au, av, None
+        vd = np.rint(av).astype(np.int32)
+        return au, av, np.where((vd >= 0) & (vd < self.d.height), vd * self.d.width, -1)
 
     def __call__(self, z_D: np.ndarray) -> np.ndarray:
         z_D = np.ascontiguousarray(z_D, dtype=np.float32)
@@ -120,29 +136,34 @@ class DepthAligner:
         # pixels with no depth that near (the empty sky) cannot get any
         reach = int(np.ceil(max(abs(self.Bu), abs(self.Bv)) / float(valid.min()))) + 1
         near = cv2.dilate((z_D > 0).astype(np.uint8), np.ones((2 * reach + 1, 2 * reach + 1), np.uint8))
-        todo = np.nonzero(near.ravel()[self.zero_parallax])[0]
-        seen = np.zeros(self.Au.size, bool)  # met some depth from one of the starts
+        near = near.ravel()[self.zero_parallax].reshape(self.shape) > 0
         far = np.float32(1e3)
         # start from the nearest range first, so that a near surface wins where two map; the
-        # first start, over most of the image, samples the whole image at once
-        for k, start in enumerate((valid.min(), np.median(valid), valid.max())):
-            whole = k == 0
-            z = np.full(self.shape if whole else todo.shape, np.float32(start))
+        # first start samples the whole image at once, the others only what is left
+        z = np.full(self.shape, valid.min(), np.float32)
+        seen = np.zeros(self.shape, bool)  # met some depth from one of the starts
+        for _ in range(self.ITERATIONS):
+            z = self._sample(z_D, z)
+            seen |= z > 0
+            z[z <= 0] = far
+        ok = near & (z < far) & (np.abs(self._sample(z_D, z) - z) < self.tol)
+        out = np.where(ok, z, np.float32(0.0)).ravel()
+        seen = seen.ravel()
+        todo = np.flatnonzero(near & ~ok)
+        for start in (np.median(valid), valid.max()):
+            if todo.size == 0:
+                break
+            z = np.full(todo.shape, np.float32(start))
+            at = self._pixels(todo)
             for _ in range(self.ITERATIONS):
-                z = self._sample(z_D, z) if whole else self._sample_at(flat, todo, z)
-                zt = z.ravel()[todo] if whole else z
-                seen[todo] |= zt > 0
+                z = self._sample_at(flat, at, z)
+                seen[todo] |= z > 0
                 z = np.where(z > 0, z, far)
-            check = self._sample(z_D, z) if whole else self._sample_at(flat, todo, z)
-            if whole:
-                z, check = z.ravel()[todo], check.ravel()[todo]
+            check = self._sample_at(flat, at, z)
             ok = (z < far) & (np.abs(check - z) < self.tol)
             out[todo[ok]] = z[ok]
             todo = todo[~ok]
-            if k >= 1:  # the empty sky met nothing from the first two starts: leave it
-                todo = todo[seen[todo]]
-            if todo.size == 0:
-                break
+            todo = todo[seen[todo]]  # the empty sky met nothing from the first two starts: leave it
         return out.reshape(self.shape)
 
 
@@ -176,9 +197,20 @@ def image_flow_px_s(v_C: np.ndarray, w_C: np.ndarray, Z: float, intr: CameraIntr
     return np.array([intr.fx * (-v_C[0] / Z - w_C[1]), intr.fy * (-v_C[1] / Z + w_C[0])])
 
 
+def motion_blur_px(streak_px: np.ndarray) -> float:
+    """The streak's length (px): under half a pixel, no blur is drawn."""
+    return float(np.hypot(*streak_px))
+
+
+def shear_px(flow_px_s: np.ndarray, readout_s: float) -> float:
+    """How far (px) the rolling shutter moves the last row from the first: under a quarter
+    of a pixel, no shear is drawn."""
+    return float(np.hypot(*flow_px_s)) * readout_s
+
+
 def motion_blur(img: np.ndarray, streak_px: np.ndarray) -> np.ndarray:
     """`img` averaged along the streak (px, x and y) that the scene draws during the exposure."""
-    length = float(np.hypot(*streak_px))
+    length = motion_blur_px(streak_px)
     if length < 0.5:
         return img
     n = int(math.ceil(length)) | 1
@@ -194,7 +226,7 @@ def rolling_shutter(img: np.ndarray, flow_px_s: np.ndarray, readout_s: float) ->
     flow had moved it by its read time (the middle row at the frame's time)."""
     h = img.shape[0]
     shear = flow_px_s * readout_s / h  # px per row
-    if np.hypot(*shear) * h < 0.25:
+    if shear_px(flow_px_s, readout_s) < 0.25:
         return img
     M = np.array([[1.0, -shear[0], shear[0] * h / 2], [0.0, 1.0 - shear[1], shear[1] * h / 2]])
     return cv2.warpAffine(

@@ -1,5 +1,5 @@
 """The simulated station: the car, the arm and the target board in one Drake diagram, with
-the camera rendered by VTK (`build_sim_station`, ports named in `robot_io.ports`), and
+the camera rendered by OpenGL or VTK (`render.py`; `build_sim_station`, ports named in `robot_io.ports`), and
 `SimulatedStation`, that diagram behind the station interface (`robot_io.station`).
 
 The car rides planar joints (x, y along W, its heading about z); the arm's joints are PD-controlled
@@ -31,8 +31,11 @@ from pegbot.robot_io.stations.d435 import (
     image_flow_px_s,
     measure_depth,
     motion_blur,
+    motion_blur_px,
     rolling_shutter,
+    shear_px,
 )
+from pegbot.robot_io.stations.render import make_render_engine, renderer
 from pydrake.common.value import Value
 from pydrake.geometry import (
     Box,
@@ -41,12 +44,10 @@ from pydrake.geometry import (
     DepthRange,
     DepthRenderCamera,
     LightParameter,
-    MakeRenderEngineVtk,
     Meshcat,
     MeshcatVisualizer,
     MeshcatVisualizerParams,
     RenderCameraCore,
-    RenderEngineVtkParams,
     Role,
 )
 from pydrake.math import RigidTransform
@@ -213,18 +214,29 @@ def _add_world(
     return plant, scene_graph, arm, car, joints
 
 
-def _camera_info(intr) -> CameraInfo:
-    # Drake puts pixel centres at i + 0.5; the intrinsics (OpenCV, RealSense) at i.
-    return CameraInfo(intr.width, intr.height, intr.fx, intr.fy, intr.cx + 0.5, intr.cy + 0.5)
+def _camera_info(intr, scale: int = 1) -> CameraInfo:
+    """Drake's camera for the intrinsics `intr` (OpenCV's: pixel centres at i; Drake puts
+    them at i + 0.5), with `scale` times as many pixels along each side: each block of
+    scale x scale of them covers one of `intr`'s pixels."""
+    s = scale
+    return CameraInfo(
+        s * intr.width, s * intr.height, s * intr.fx, s * intr.fy, s * (intr.cx + 0.5), s * (intr.cy + 0.5)
+    )
+
+
+# colour pixels rendered per image pixel along each side: a sensor pixel integrates the
+# light over its area, so an edge across it comes out grey (the renderers draw no
+# anti-aliasing: without this, edges stair-step and a ChArUco corner is found ~0.1 px worse)
+COLOR_SUPERSAMPLING = 2
 
 
 class RenderedCamera(LeafSystem):
-    """The RGB-D camera, rendered by VTK in a private copy of the world whose poses are set
-    from the simulated plant's state only when a frame is read: the render engine then
-    costs nothing while the simulation steps. Input: the plant's state. Outputs: the colour
-    image at C, the true ranges (m) as the depth origin D sees them (in the depth stream's
-    own profile; with `ideal_depth`, from C at the colour image's size), and the camera's
-    velocity [w_C, v_C] (rad/s, m/s, in C)."""
+    """The RGB-D camera, rendered (GL or VTK: `render.renderer()`) in a private copy of the
+    world whose poses are set from the simulated plant's state only when a frame is read:
+    the render engine then costs nothing while the simulation steps. Input: the plant's
+    state. Outputs: the colour image at C, the true ranges (m) as the depth origin D sees
+    them (in the depth stream's own profile; with `ideal_depth`, from C at the colour
+    image's size), and the camera's velocity [w_C, v_C] (rad/s, m/s, in C)."""
 
     def __init__(
         self,
@@ -244,15 +256,19 @@ class RenderedCamera(LeafSystem):
             LightParameter(type="directional", frame="camera", direction=[0.0, 0.0, 1.0], intensity=0.6 * k),
             LightParameter(type="directional", frame="world", direction=[0.3, -0.2, -1.0], intensity=0.5 * k),
         ]
-        scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams(lights=lights)))
+        engine = renderer()
+        scene_graph.AddRenderer(engine, make_render_engine(engine, lights))
         cam = params.camera
         depth_intr = cam.intrinsics if ideal_depth else cam.depth.intrinsics
         X_CD = RigidTransform() if ideal_depth else RigidTransform(np.asarray(cam.depth.p_CD))
         far = 2 * cam.depth_max_m
         color_core = RenderCameraCore(
-            "vtk", _camera_info(cam.intrinsics), ClippingRange(0.01, far), RigidTransform()
+            engine,
+            _camera_info(cam.intrinsics, COLOR_SUPERSAMPLING),
+            ClippingRange(0.01, far),
+            RigidTransform(),
         )
-        depth_core = RenderCameraCore("vtk", _camera_info(depth_intr), ClippingRange(0.01, far), X_CD)
+        depth_core = RenderCameraCore(engine, _camera_info(depth_intr), ClippingRange(0.01, far), X_CD)
         tool_body = plant.GetFrameByName(params.tool_frame, arm).body()
         sensor = builder.AddSystem(
             RgbdSensor(
@@ -283,7 +299,9 @@ class RenderedCamera(LeafSystem):
 
     def _color(self, context, output):
         self._pose(context)
-        output.set_value(self._sensor.color_image_output_port().Eval(self._sensor_context))
+        fine = self._sensor.color_image_output_port().Eval(self._sensor_context).data
+        out = output.get_mutable_value().mutable_data
+        out[...] = cv2.resize(fine, (out.shape[1], out.shape[0]), interpolation=cv2.INTER_AREA)
 
     def _depth(self, context, output):
         self._pose(context)
@@ -317,9 +335,9 @@ class D435iEffects(LeafSystem):
         intr, dintr = cam.intrinsics, cam.depth.intrinsics
         self.frame_rate_hz = cam.frame_rate_hz
         rng = np.random.default_rng(seed)
-        self._pix = rng.standard_normal(
-            (self.BANK, intr.height, intr.width, 1), dtype=np.float32
-        ) * np.float32(pixel_noise)
+        grey = rng.standard_normal((self.BANK, intr.height, intr.width, 1), dtype=np.float32)
+        # the same noise on the three channels (a grey sensor noise), laid out for OpenCV
+        self._pix = np.repeat(grey * np.float32(pixel_noise), 3, axis=3)
         self._dep = rng.standard_normal((self.BANK, dintr.height, dintr.width))
         self.aligner = DepthAligner(dintr, intr, cam.depth.p_CD, 0.5 * cam.depth.edge_jump_m)
         self.exposure = AutoExposure(cam.color)
@@ -337,21 +355,25 @@ class D435iEffects(LeafSystem):
         return int(round(context.get_time() * self.frame_rate_hz)) % self.BANK
 
     def _out_color(self, context, output):
-        rgba = self._color.Eval(context).data
-        img = rgba[..., :3].astype(np.float32)
+        rgb = cv2.cvtColor(self._color.Eval(context).data, cv2.COLOR_RGBA2RGB)
         t = context.get_time()
         if self._last_color_t != t:  # one exposure decision per frame
             self._last_color_t = t
-            self._exposure_s, self._gain = self.exposure.update(float(img.mean()))
+            self._exposure_s, self._gain = self.exposure.update(float(np.mean(cv2.mean(rgb)[:3])))
         k = self._exposure_s / self.cam.color.nominal_exposure_s * self._gain
         vel = self._vel.Eval(context)
         flow = image_flow_px_s(vel[3:], vel[:3], self.FLOW_RANGE_M, self.cam.intrinsics)
-        img = motion_blur(img * k, flow * self._exposure_s)
-        img = rolling_shutter(img, flow, self.cam.color.readout_s)
-        img = img + self._pix[self._k(context)] * np.float32(np.sqrt(self._gain))
+        img = rgb
+        if motion_blur_px(flow * self._exposure_s) >= 0.5 or shear_px(flow, self.cam.color.readout_s) >= 0.25:
+            img = motion_blur(rgb.astype(np.float32) * np.float32(k), flow * self._exposure_s)
+            img = rolling_shutter(img, flow, self.cam.color.readout_s)
+            k = 1.0
+        # exposed, noisy, rounded and saturated to 8 bits in one pass
+        noisy = cv2.addWeighted(
+            img, k, self._pix[self._k(context)], np.sqrt(self._gain), 0.0, dtype=cv2.CV_8U
+        )
         out = output.get_mutable_value().mutable_data
-        out[..., :3] = np.clip(np.rint(img), 0, 255).astype(np.uint8)
-        out[..., 3] = 255
+        out[...] = cv2.cvtColor(noisy, cv2.COLOR_RGB2RGBA)
 
     def _out_depth(self, context, output):
         z = self._depth.Eval(context).data[..., 0].astype(np.float64)

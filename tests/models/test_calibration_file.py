@@ -75,3 +75,15 @@ def test_a_calibration_that_does_not_match_the_robot_is_refused(tmp_path, text, 
         load_robot_params(None, path)
     assert e.value.file == path
     assert e.value.key == key
+
+
+def test_the_simulated_print_is_the_board_image_exactly():
+    """The ChArUco print's rectangles, drawn back, are the board's black pixels."""
+    from pegbot.models.charuco import CharucoSpec, black_rectangles
+
+    image = CharucoSpec().image(px_per_m=2000)
+    drawn = np.zeros(image.shape, bool)
+    for c, r, w, h in black_rectangles(image):
+        assert not drawn[r : r + h, c : c + w].any()  # no overlaps
+        drawn[r : r + h, c : c + w] = True
+    assert np.array_equal(drawn, image < 128)

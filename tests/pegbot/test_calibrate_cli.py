@@ -43,6 +43,37 @@ def test_calibrate_arm_in_simulation_recovers_the_scenario_and_its_file_is_in_fo
     assert json.loads(m.stdout)["calibration_summary"]["views"] == data["views"]
 
 
+@pytest.mark.slow
+def test_calibrate_arm_through_the_firmware_in_the_loop_recovers_the_scenario(tmp_path):
+    """The hardware path (serial link, driver, hardware station, pegbot-fw under simavr)."""
+    from tests.robot_io.test_firmware import _toolchain
+
+    _toolchain()
+    scenario = tmp_path / "robot.toml"
+    scenario.write_text("[calibration_error]\n" + "".join(f"{k} = {v}\n" for k, v in TRUTH.items()))
+    out, serial = tmp_path / "calibration.toml", tmp_path / "serial.jsonl"
+    r = run_pegbot(
+        "calibrate", "arm", "--sim", "--firmware", "--scenario", scenario, "--out", out,
+        "--serial-log", serial, "--json",
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    data = json.loads(r.stdout)
+    assert out.is_file() and data["held"] == {}
+    err = np.abs(np.array(data["joint_offsets_rad"]) - TRUTH["joint_offsets"])
+    assert err[0] < YAW_TOL_RAD and np.all(err[1:] < PITCH_TOL_RAD), np.degrees(err)
+    assert np.all(np.abs(np.array(data["camera_offset_m"]) - TRUTH["camera_offset"]) < CAMERA_TOL_M)
+    assert np.all(np.abs(np.array(data["camera_rotation_rad"]) - TRUTH["camera_rotation"]) < CAMERA_TOL_RAD)
+    lines = [json.loads(x) for x in serial.read_text().splitlines()]
+    drive = [x["line"].split("*")[0].split()[2:] for x in lines if x["dir"] == "tx" and " M " in x["line"]]
+    assert any(d != ["0", "0"] for d in drive)  # the car driven between its two stops
+    assert drive[-1] == ["0", "0"]  # ... and left stopped
+
+
+def test_calibrate_arm_firmware_needs_sim():
+    r = run_pegbot("calibrate", "arm", "--firmware", "--port", "/dev/null")
+    assert r.returncode == 2 and "--sim" in r.stderr
+
+
 def test_model_says_no_calibration_is_in_force_by_default():
     r = run_pegbot("model", "--json")
     assert r.returncode == 0, r.stderr

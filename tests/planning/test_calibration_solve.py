@@ -5,7 +5,14 @@ bad inputs are refused."""
 import numpy as np
 import pytest
 from pegbot.models.charuco import CharucoSpec
-from pegbot.planning.calibration import _SLICES, N_FIXED_PARAMS, BoardView, matrix_to_rotvec, solve
+from pegbot.planning.calibration import (
+    _SLICES,
+    N_FIXED_PARAMS,
+    BoardView,
+    matrix_to_rotvec,
+    peg_inliers,
+    solve,
+)
 from pegbot.planning.exceptions import CalibrationError
 
 from pegbot.calibrate import calibration_model
@@ -86,6 +93,40 @@ def test_without_a_second_stop_or_the_peg_the_inseparable_offsets_are_held(model
     assert set(r.held) == {"joint_offsets_rad[0]", "joint_offsets_rad[3]"}
     assert r.joint_offsets_rad[0] == 0.0 and r.joint_offsets_rad[3] == 0.0
     assert r.residual_px < 2 * PIXEL_NOISE_PX  # the board and the mount absorb them
+
+
+def test_sightings_of_the_peg_far_from_the_others_are_left_out(model, params, rng):
+    """A few sightings spoiled (depth from the board behind the peg, centimetres off along
+    the optical axis and millimetres across it) must not move the mount: the same result as
+    without them, and the result counts them."""
+    x = _truth(model, params, rng)
+    views = _views(model, params, x, rng)
+    tips = np.repeat(model.peg_tip_C(x)[None], 20, axis=0) + rng.normal(0, 2e-5, (20, 3))
+    clean = solve(model, views, tips)
+    spoiled = tips.copy()
+    spoiled[[3, 11, 17]] += [[0.002, 0.004, 0.03], [-0.001, 0.017, 0.1], [0.0, -0.003, -0.02]]
+    r = solve(model, views, spoiled)
+    assert r.peg_dropped == 3 and clean.peg_dropped == 0
+    for name in ("joint_offsets_rad", "camera_offset_m"):
+        assert np.allclose(getattr(r, name), getattr(clean, name), atol=0.2 * clean.std[name]), name
+
+
+def test_the_peg_outlier_test_keeps_sightings_that_agree():
+    tips = np.random.default_rng(0).normal([0.004, 0.024, 0.125], [2e-5, 2e-5, 2e-4], (30, 3))
+    assert peg_inliers(tips).all()
+    tips[7, 1] += 1e-3  # 50 of their standard deviations across the optical axis
+    assert np.flatnonzero(~peg_inliers(tips)).tolist() == [7]
+
+
+def test_a_view_whose_board_pose_cannot_be_found_is_dropped(model, params, rng):
+    x = _truth(model, params, rng)
+    views = _views(model, params, x, rng)
+    v = views[7]
+    views[7] = BoardView(
+        v.stop, v.q_model, v.pulse_us, v.ids, np.full_like(v.corners_px, np.nan), v.sag_rad, v.approach
+    )
+    r = solve(model, views, None)
+    assert r.dropped_views == [7] and r.views == 19
 
 
 def test_a_view_that_does_not_fit_is_dropped(model, params, rng):

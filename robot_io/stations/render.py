@@ -1,0 +1,132 @@
+"""The simulated camera's render engine: Drake's RenderEngineGl (OpenGL through GLX, so an
+X display is needed; Mesa's llvmpipe renders it in software) or RenderEngineVtk (needs no
+display). Both draw the project's scenes alike (lit, untextured geometry: the ring board,
+the ChArUco print, the car and the arm); GL is some ten times faster here.
+
+The choice is `$PEGBOT_RENDERER`: "gl", "vtk" or "auto" (the default): GL when an X display
+is set and an OpenGL context can be made on it, else VTK. The probe runs in a child process
+(a failing GLX call ends the process it is made in) once per process tree: its answer is
+written back to the environment, which the evaluation's workers inherit. One process never
+holds both engines: GL fails to make its context current once VTK has made its own.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+from pegbot.robot_io.exceptions import RobotIOError
+
+ENV = "PEGBOT_RENDERER"
+RENDERERS = ("gl", "vtk")
+PROBE_TIMEOUT_S = 60.0
+_CHECKED = "PEGBOT_RENDERER_GL_DISPLAY"  # the display GL was found to work on
+
+
+class RendererError(RobotIOError):
+    """The requested render engine cannot be used here."""
+
+    def __init__(self, requested: str, reason: str):
+        self.requested, self.reason = requested, reason
+        super().__init__(
+            f"render engine {requested!r} cannot be used: {reason}; set {ENV}=vtk (no display needed), "
+            f"or =auto to take GL only where it works"
+        )
+
+
+def gl_works() -> tuple[bool, str]:
+    """Whether RenderEngineGl renders on this machine's X display, and why not."""
+    if not os.environ.get("DISPLAY"):
+        return False, "no X display (DISPLAY is not set; start one, e.g. `Xvfb :99 &` and DISPLAY=:99)"
+    try:
+        r = subprocess.run(
+            [sys.executable, "-m", __name__], capture_output=True, text=True, timeout=PROBE_TIMEOUT_S
+        )
+    except subprocess.TimeoutExpired:
+        return False, f"the OpenGL probe did not finish within {PROBE_TIMEOUT_S:g} s"
+    if r.returncode == 0 and r.stdout.strip().endswith("ok"):
+        return True, ""
+    last = (r.stderr.strip().splitlines() or [f"exit status {r.returncode}"])[-1]
+    return False, f"no OpenGL context on display {os.environ['DISPLAY']} ({last})"
+
+
+def renderer() -> str:
+    """The render engine this process uses, "gl" or "vtk" (see the module's docstring).
+    Raises RendererError for an unknown name, or "gl" asked for where it cannot work."""
+    asked = os.environ.get(ENV, "auto").strip().lower() or "auto"
+    if asked not in (*RENDERERS, "auto"):
+        raise RendererError(asked, f"unknown (one of {', '.join(RENDERERS)}, auto)")
+    if asked == "vtk":
+        return "vtk"
+    display = os.environ.get("DISPLAY", "")
+    if os.environ.get(_CHECKED) == display and asked == "gl":
+        return "gl"  # probed by this process or its parent, on this display
+    ok, why = gl_works()
+    if not ok and asked == "gl":
+        raise RendererError("gl", why)
+    chosen = "gl" if ok else "vtk"
+    os.environ[ENV] = chosen  # children (the evaluation's workers) need not probe again
+    if ok:
+        os.environ[_CHECKED] = display
+    return chosen
+
+
+def make_render_engine(name: str, lights):
+    """A new render engine of `name` ("gl" or "vtk") with `lights` (LightParameter list)."""
+    from pydrake.geometry import (
+        MakeRenderEngineGl,
+        MakeRenderEngineVtk,
+        RenderEngineGlParams,
+        RenderEngineVtkParams,
+    )
+
+    if name == "gl":
+        return MakeRenderEngineGl(RenderEngineGlParams(lights=lights))
+    return MakeRenderEngineVtk(RenderEngineVtkParams(lights=lights))
+
+
+def _probe() -> None:
+    """Render one small frame with RenderEngineGl and say "ok" (run as `python -m`)."""
+    from pydrake.geometry import (
+        Box,
+        ClippingRange,
+        ColorRenderCamera,
+        DepthRange,
+        DepthRenderCamera,
+        RenderCameraCore,
+    )
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.sensors import CameraInfo, RgbdSensor
+
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    plant.RegisterVisualGeometry(
+        plant.world_body(), RigidTransform([0, 0, 1]), Box(1, 1, 0.1), "box", [1, 1, 1, 1]
+    )
+    plant.Finalize()
+    scene_graph.AddRenderer("gl", make_render_engine("gl", []))
+    core = RenderCameraCore(
+        "gl", CameraInfo(32, 24, 30.0, 30.0, 16.0, 12.0), ClippingRange(0.01, 4), RigidTransform()
+    )
+    sensor = builder.AddSystem(
+        RgbdSensor(
+            scene_graph.world_frame_id(),
+            RigidTransform(),
+            ColorRenderCamera(core, False),
+            DepthRenderCamera(core, DepthRange(0.02, 3.0)),
+        )
+    )
+    builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+    diagram = builder.Build()
+    sensor.color_image_output_port().Eval(sensor.GetMyContextFromRoot(diagram.CreateDefaultContext()))
+    print("ok")
+
+
+if __name__ == "__main__":
+    _probe()
+
+
+__all__ = ["ENV", "RENDERERS", "RendererError", "gl_works", "make_render_engine", "renderer"]

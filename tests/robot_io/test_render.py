@@ -1,0 +1,101 @@
+"""The simulated camera's render engine: the choice (`$PEGBOT_RENDERER`), its errors, and
+OpenGL against VTK on the mission's and the calibration's scenes (each engine in a process
+of its own: one process never holds both)."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from pegbot.robot_io.stations import render
+
+# the two engines' frames of the same scene, colour (grey levels) and depth (m)
+MEAN_COLOUR_DIFF = 2.0
+DEPTH_AGREE_SHARE = 0.99  # share of pixels with depth in both within DEPTH_TOL_M
+DEPTH_TOL_M = 1e-3
+CORNER_TOL_PX = 0.1  # the ChArUco corners found in both, median distance
+
+_FRAME = r"""
+import json, sys
+import numpy as np
+from pegbot.models import load_robot_params
+from pegbot.models.charuco import load_charuco
+from pegbot.models.scenario import Flaws, Scenario, TargetPlacement
+from pegbot.perception.charuco import CharucoFinder
+from pegbot.robot_io.stations.render import renderer
+from pegbot.robot_io.stations.simulated import SimulatedStation
+
+params = load_robot_params()
+out = {"renderer": renderer()}
+board = TargetPlacement(x=0.0, lateral=0.25, height=0.15, yaw=0.0, present=True)
+for name, charuco in (("rings", None), ("charuco", load_charuco())):
+    scenario = Scenario(target=board, flaws=Flaws.ideal(), pixel_noise=0.0, depth_noise_m=0.0)
+    station = SimulatedStation(params, scenario, charuco=charuco)
+    station.wait(0.2)
+    frame = station.read_frame()
+    np.save(f"{sys.argv[1]}/{name}_color.npy", frame.color)
+    np.save(f"{sys.argv[1]}/{name}_depth.npy", frame.depth_m)
+    if charuco is not None:
+        seen = CharucoFinder(charuco).find(frame.color)
+        out["corners"] = {int(i): c.tolist() for i, c in zip(seen.ids, seen.corners_px)}
+print(json.dumps(out))
+"""
+
+
+def _frames(tmp_path, engine):
+    folder = tmp_path / engine
+    folder.mkdir()
+    env = dict(os.environ, PEGBOT_RENDERER=engine)
+    r = subprocess.run([sys.executable, "-c", _FRAME, str(folder)], capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return folder, json.loads(r.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def gl():
+    ok, why = render.gl_works()
+    if not ok:
+        if os.environ.get("PEGBOT_REQUIRE_GL"):
+            pytest.fail(f"OpenGL rendering is required (PEGBOT_REQUIRE_GL) but: {why}")
+        pytest.skip(why)
+
+
+def test_vtk_is_taken_when_asked(monkeypatch):
+    monkeypatch.setenv(render.ENV, "vtk")
+    assert render.renderer() == "vtk"
+
+
+def test_an_unknown_engine_is_refused_with_the_names_that_work(monkeypatch):
+    monkeypatch.setenv(render.ENV, "metal")
+    with pytest.raises(render.RendererError, match="gl, vtk, auto"):
+        render.renderer()
+
+
+def test_gl_without_a_display_is_refused_and_auto_falls_back_to_vtk(monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.setenv(render.ENV, "gl")
+    with pytest.raises(render.RendererError, match="DISPLAY"):
+        render.renderer()
+    monkeypatch.setenv(render.ENV, "auto")
+    assert render.renderer() == "vtk"
+
+
+@pytest.mark.slow
+def test_gl_draws_the_scenes_as_vtk_does(tmp_path, gl):
+    gl_dir, gl_out = _frames(tmp_path, "gl")
+    vtk_dir, vtk_out = _frames(tmp_path, "vtk")
+    assert (gl_out["renderer"], vtk_out["renderer"]) == ("gl", "vtk")
+    for name in ("rings", "charuco"):
+        a = np.load(gl_dir / f"{name}_color.npy").astype(float)
+        b = np.load(vtk_dir / f"{name}_color.npy").astype(float)
+        assert np.abs(a - b).mean() < MEAN_COLOUR_DIFF, name
+        za, zb = np.load(gl_dir / f"{name}_depth.npy"), np.load(vtk_dir / f"{name}_depth.npy")
+        both = (za > 0) & (zb > 0)
+        assert both.sum() > 0.9 * max((za > 0).sum(), (zb > 0).sum()), name
+        assert np.mean(np.abs(za[both] - zb[both]) < DEPTH_TOL_M) > DEPTH_AGREE_SHARE, name
+    common = sorted(set(gl_out["corners"]) & set(vtk_out["corners"]))
+    assert len(common) >= 0.9 * max(len(gl_out["corners"]), len(vtk_out["corners"]))
+    d = [np.hypot(*np.subtract(gl_out["corners"][i], vtk_out["corners"][i])) for i in common]
+    assert np.median(d) < CORNER_TOL_PX
