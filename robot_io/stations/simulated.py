@@ -224,10 +224,12 @@ def _camera_info(intr, scale: int = 1) -> CameraInfo:
     )
 
 
-# colour pixels rendered per image pixel along each side: a sensor pixel integrates the
-# light over its area, so an edge across it comes out grey (the renderers draw no
-# anti-aliasing: without this, edges stair-step and a ChArUco corner is found ~0.1 px worse)
-COLOR_SUPERSAMPLING = 2
+# colour pixels rendered per image pixel along each side when the ChArUco board is in the
+# world: a sensor pixel integrates the light over its area, so an edge across it comes out
+# grey; the renderers draw no anti-aliasing, and the print's stair-stepped edges cost its
+# corners ~0.1 px. The ring board's circles are measured by fits over hundreds of edge
+# pixels and are rendered at the image's own size (a supersampled frame costs 2.7 times one).
+CHARUCO_SUPERSAMPLING = 2
 
 
 class RenderedCamera(LeafSystem):
@@ -264,7 +266,7 @@ class RenderedCamera(LeafSystem):
         far = 2 * cam.depth_max_m
         color_core = RenderCameraCore(
             engine,
-            _camera_info(cam.intrinsics, COLOR_SUPERSAMPLING),
+            _camera_info(cam.intrinsics, 1 if charuco is None else CHARUCO_SUPERSAMPLING),
             ClippingRange(0.01, far),
             RigidTransform(),
         )
@@ -301,7 +303,10 @@ class RenderedCamera(LeafSystem):
         self._pose(context)
         fine = self._sensor.color_image_output_port().Eval(self._sensor_context).data
         out = output.get_mutable_value().mutable_data
-        out[...] = cv2.resize(fine, (out.shape[1], out.shape[0]), interpolation=cv2.INTER_AREA)
+        if fine.shape == out.shape:
+            out[...] = fine
+        else:  # each block of supersampled pixels averaged into one
+            out[...] = cv2.resize(fine, (out.shape[1], out.shape[0]), interpolation=cv2.INTER_AREA)
 
     def _depth(self, context, output):
         self._pose(context)
