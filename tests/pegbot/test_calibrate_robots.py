@@ -10,8 +10,7 @@ from pegbot.calibrate import calibrate_arm, sim_calibration_scenario
 from pegbot.evaluation import EvalSpec, draw_scenario
 
 YAW_TOL_RAD = np.radians(0.5)
-PITCH_TOL_RAD = np.radians(0.3)  # the goal; of 20 seeded robots one (episode 2) misses it:
-PITCH_WORST_RAD = np.radians(0.4)  # its shoulder 0.30-0.36 deg off (its servos' play, these poses)
+PITCH_TOL_RAD = np.radians(0.3)
 CAMERA_TOL_M = 1e-3
 CAMERA_TOL_RAD = np.radians(0.3)
 SPEC = EvalSpec(
@@ -21,19 +20,28 @@ SPEC = EvalSpec(
     camera_offset_max_m=0.005,
     camera_rotation_max_rad=np.radians(3.0),
 )
+# the README's 200-robot sweep (`pegbot eval --seed 0` with these offsets); its episodes 1
+# and 129 were the worst before the peg's outlying sightings were left out and the print
+# was rendered supersampled (0.45 and 0.39 deg on a pitch joint)
+SWEEP = EvalSpec(
+    episodes=200,
+    seed=0,
+    joint_offset_max_rad=0.1257,
+    camera_offset_max_m=0.005,
+    camera_rotation_max_rad=0.0524,
+)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("episode", [0, 1, 2])
-def test_seeded_robots_are_recovered_within_the_goals(params, episode):
-    scenario = draw_scenario(SPEC, episode)  # the robot's flaws drawn too (play, oscillator, ...)
-    spec = load_charuco()
-    station = SimulatedStation(params, sim_calibration_scenario(scenario), charuco=spec)
-    r = calibrate_arm(station, params, spec).result
+@pytest.mark.parametrize(("spec", "episode"), [(SPEC, 0), (SPEC, 1), (SPEC, 2), (SWEEP, 1), (SWEEP, 129)])
+def test_seeded_robots_are_recovered_within_the_goals(params, spec, episode):
+    scenario = draw_scenario(spec, episode)  # the robot's flaws drawn too (play, oscillator, ...)
+    board = load_charuco()
+    station = SimulatedStation(params, sim_calibration_scenario(scenario), charuco=board)
+    r = calibrate_arm(station, params, board).result
     assert r.views <= 20 and r.held == {}
     err = np.abs(r.joint_offsets_rad - scenario.joint_offsets)
-    pitch_tol = PITCH_WORST_RAD if episode == 2 else PITCH_TOL_RAD
-    assert err[0] < YAW_TOL_RAD and np.all(err[1:] < pitch_tol), np.degrees(err)
+    assert err[0] < YAW_TOL_RAD and np.all(err[1:] < PITCH_TOL_RAD), np.degrees(err)
     assert np.all(np.abs(r.camera_offset_m - scenario.camera_offset) < CAMERA_TOL_M)
     assert np.all(np.abs(r.camera_rotation_rad - scenario.camera_rotation) < CAMERA_TOL_RAD)
     assert abs(r.oscillator_scale - scenario.flaws.oscillator_scale) < 3 * r.std["oscillator_scale"] + 1e-4

@@ -56,21 +56,36 @@ def test_the_mission_through_the_firmware_succeeds_as_in_the_plain_simulation(pa
 
 
 @pytest.fixture(scope="module")
-def clean_run(toolchain, tmp_path_factory):
-    """The built-in scenario through the firmware, without faults: its phases' times."""
+def fault_scenario(tmp_path_factory):
+    """The scenario the faults are injected into: the first of the held-out placements,
+    not the built-in one. Every plan keeps link 4 2 mm off the board at full depth; under
+    the firmware's timing the built-in placement's tilt at depth eats that (a graze, whose
+    exit status 1 would hide the faults' own), depending on the renderer's last pixel."""
+    path = tmp_path_factory.mktemp("scenario") / "scenario.toml"
+    path.write_text(scenario_to_toml(next(iter(documented_scenarios(1, 2026)))))
+    return path
+
+
+@pytest.fixture(scope="module")
+def clean_run(toolchain, tmp_path_factory, fault_scenario):
+    """That scenario through the firmware, without faults: its phases' times."""
     out = tmp_path_factory.mktemp("clean")
-    r = run_pegbot("sim", "--firmware", "--json", "--serial-log", out / "lines.jsonl", timeout=600)
+    r = run_pegbot(
+        "sim", "--firmware", "--scenario", fault_scenario, "--json", "--serial-log", out / "lines.jsonl",
+        timeout=600,
+    )  # fmt: skip
     assert r.returncode == 0, r.stderr
     data = json.loads(r.stdout)
     assert data["success"] and data["serial"]["lines"] > 500
     return data
 
 
-def _fault_run(out_dir, fault: str):
+def _fault_run(out_dir, fault: str, scenario):
     log, lines = out_dir / "run.jsonl", out_dir / "lines.jsonl"
     r = run_pegbot(
-        "sim", "--firmware", "--fault", fault, "--json", "--log", log, "--serial-log", lines, timeout=600
-    )
+        "sim", "--firmware", "--scenario", scenario, "--fault", fault, "--json", "--log", log,
+        "--serial-log", lines, timeout=600,
+    )  # fmt: skip
     return r, log, lines
 
 
@@ -86,7 +101,7 @@ def _fault_times(clean_run):
     return out
 
 
-def test_every_fault_in_every_phase_stops_the_robot_safely(clean_run, tmp_path):
+def test_every_fault_in_every_phase_stops_the_robot_safely(clean_run, fault_scenario, tmp_path):
     cases = _fault_times(clean_run)
     dirs = []
     for i, _ in enumerate(cases):
@@ -94,7 +109,8 @@ def test_every_fault_in_every_phase_stops_the_robot_safely(clean_run, tmp_path):
         d.mkdir()
         dirs.append(d)
     with ThreadPoolExecutor(max_workers=2) as pool:
-        results = list(pool.map(lambda c: _fault_run(c[1], c[0][2]), zip(cases, dirs, strict=True)))
+        runs = zip(cases, dirs, strict=True)
+        results = list(pool.map(lambda c: _fault_run(c[1], c[0][2], fault_scenario), runs))
     problems = []
     for (kind, phase, fault), (r, log, lines) in zip(cases, results, strict=True):
         where = f"{fault} (during {phase})"
@@ -140,7 +156,9 @@ def test_every_fault_in_every_phase_stops_the_robot_safely(clean_run, tmp_path):
 
 
 @pytest.mark.parametrize(("rate", "from_phase"), [(NOISE_RATE, None), (10 * NOISE_RATE, "plan")])
-def test_with_a_noisy_wire_the_mission_succeeds_and_counts_its_retries(clean_run, tmp_path, rate, from_phase):
+def test_with_a_noisy_wire_the_mission_succeeds_and_counts_its_retries(
+    clean_run, fault_scenario, tmp_path, rate, from_phase
+):
     """Noise all along, or ten times as much from the plan on (through the visual servoing
     and the insertion: the search and the alignment, timed differently by the retries, may
     otherwise take a marginal scenario elsewhere)."""
@@ -149,7 +167,7 @@ def test_with_a_noisy_wire_the_mission_succeeds_and_counts_its_retries(clean_run
         if from_phase is None
         else next(p["t_start"] for p in clean_run["phases"] if p["name"] == from_phase)
     )
-    r, log, lines = _fault_run(tmp_path, f"noise:{rate}@{t:.3f}")
+    r, log, lines = _fault_run(tmp_path, f"noise:{rate}@{t:.3f}", fault_scenario)
     assert r.returncode == 0, r.stderr
     data = json.loads(r.stdout)
     assert data["success"], data["reason"]
