@@ -100,6 +100,8 @@ def _station(args, params, spec, parked):
     """The simulated robot parked in front of the ChArUco board (--sim), or the real one."""
     if args.sim and args.firmware:
         return _firmware_station(args, params, spec, parked)
+    if args.sim and args.serial_log:
+        raise UsageError("--serial-log needs --port or --firmware (the plain simulation has no wire)")
     if args.sim:
         from pegbot.robot_io.stations.simulated import SimulatedStation
 

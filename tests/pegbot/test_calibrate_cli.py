@@ -69,9 +69,11 @@ def test_calibrate_arm_through_the_firmware_in_the_loop_recovers_the_scenario(tm
     assert drive[-1] == ["0", "0"]  # ... and left stopped
 
 
-def test_calibrate_arm_firmware_needs_sim():
+def test_calibrate_arm_firmware_needs_sim_and_a_serial_log_needs_a_wire(tmp_path):
     r = run_pegbot("calibrate", "arm", "--firmware", "--port", "/dev/null")
     assert r.returncode == 2 and "--sim" in r.stderr
+    r = run_pegbot("calibrate", "arm", "--sim", "--serial-log", tmp_path / "lines.jsonl")
+    assert r.returncode == 2 and "--serial-log" in r.stderr and "Traceback" not in r.stderr
 
 
 def test_model_says_no_calibration_is_in_force_by_default():
