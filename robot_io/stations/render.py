@@ -1,7 +1,8 @@
 """The simulated camera's render engine: Drake's RenderEngineGl (OpenGL through GLX, so an
 X display is needed; Mesa's llvmpipe renders it in software) or RenderEngineVtk (needs no
 display). Both draw the project's scenes alike (lit, untextured geometry: the ring board,
-the ChArUco print, the car and the arm); GL is some ten times faster here.
+the ChArUco print, the car and the arm); GL's colour and depth passes cost a fraction of
+VTK's here (its colour pass, shaded by llvmpipe, is the larger: 10-20 ms for a full view).
 
 The choice is `$PEGBOT_RENDERER`: "gl", "vtk" or "auto" (the default): GL when an X display
 is set and an OpenGL context can be made on it, else VTK. The probe runs in a child process
