@@ -377,7 +377,10 @@ def evaluate(
     spec: EvalSpec, workers: int = 2, ray_address: str | None | bool = False, progress: bool = True
 ) -> dict:
     """Run every episode; `ray_address` False: process pool; None or '': local Ray cluster."""
+    from pegbot.robot_io.stations.render import renderer
+
     t0 = time.perf_counter()
+    renderer()  # the render engine chosen (GL probed) once, here: the pool's workers inherit it
     if ray_address is False:
         results = run_pool(spec, workers, progress)
     else:

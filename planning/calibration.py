@@ -292,12 +292,14 @@ class ArmCalibration:
 def _solve_once(
     model: CalibrationModel,
     views: list[BoardView],
+    X_obs: np.ndarray,
     peg_tips_C: np.ndarray | None,
     x0: np.ndarray | None,
     estimate_oscillator: bool,
     min_views: int,
 ) -> ArmCalibration:
-    """One robust solve over `views` (see `solve`), however well it fits."""
+    """One robust solve over `views` (see `solve`), however well it fits; `X_obs` (V, 4, 4)
+    the board's pose in each view from its own corners (`_pnp`)."""
     from scipy.optimize import least_squares
 
     if len(views) < min_views:
@@ -370,7 +372,6 @@ def _solve_once(
     # first the board's pose in each view (PnP) against the model's (mm and 10 mrad count
     # alike, robustly: a view's PnP may be off), whose basin is wide; then the corners with a
     # wide robust scale; then with the pixel-level one (a few bad corners do not pull the fit).
-    X_obs = np.array([_pnp(model, v) for v in views])
 
     def fun_pose(xf):
         x = full(xf)
@@ -485,23 +486,25 @@ def solve(
     as are views whose board pose PnP cannot find; the result lists them. Raises
     CalibrationError when fewer than `min_views` views remain, the solve does not converge
     or its RMS reprojection error exceeds `max_residual_px`."""
-    views = list(views)
-    dropped: list[int] = []
-    index = list(range(len(views)))
-    for i in reversed(range(len(views))):  # a view whose board pose cannot be found at all
+    kept, poses, dropped, index = [], [], [], []
+    for i, v in enumerate(views):  # a view whose board pose cannot be found at all is dropped
         try:
-            _pnp(model, views[i])
+            poses.append(_pnp(model, v))
         except CalibrationError:
-            dropped.append(index.pop(i))
-            views.pop(i)
+            dropped.append(i)
+            continue
+        kept.append(v)
+        index.append(i)
+    views = kept
     while True:
-        result = _solve_once(model, views, peg_tips_C, x0, estimate_oscillator, min_views)
+        result = _solve_once(model, views, np.array(poses), peg_tips_C, x0, estimate_oscillator, min_views)
         worst = int(np.argmax(result.view_rms_px))
         limit = max(outlier_view_px, OUTLIER_VIEW_RATIO * float(np.median(result.view_rms_px)))
         if result.view_rms_px[worst] <= limit:
             break
         dropped.append(index.pop(worst))
         views.pop(worst)
+        poses.pop(worst)
     result.dropped_views = sorted(dropped)
     sd = result.std
     checks = [

@@ -197,21 +197,20 @@ def image_flow_px_s(v_C: np.ndarray, w_C: np.ndarray, Z: float, intr: CameraIntr
     return np.array([intr.fx * (-v_C[0] / Z - w_C[1]), intr.fy * (-v_C[1] / Z + w_C[0])])
 
 
-def motion_blur_px(streak_px: np.ndarray) -> float:
-    """The streak's length (px): under half a pixel, no blur is drawn."""
-    return float(np.hypot(*streak_px))
+BLUR_MIN_PX = 0.5  # a streak shorter than this (px) is not drawn
+SHEAR_MIN_PX = 0.25  # nor a rolling shutter moving the last row less than this from the first (px)
 
 
-def shear_px(flow_px_s: np.ndarray, readout_s: float) -> float:
-    """How far (px) the rolling shutter moves the last row from the first: under a quarter
-    of a pixel, no shear is drawn."""
-    return float(np.hypot(*flow_px_s)) * readout_s
+def image_moves(streak_px: np.ndarray, flow_px_s: np.ndarray, readout_s: float) -> bool:
+    """Whether `motion_blur` (the exposure's streak, px) or `rolling_shutter` (the flow, px/s,
+    over the readout, s) changes the image at all."""
+    return bool(np.hypot(*streak_px) >= BLUR_MIN_PX or np.hypot(*flow_px_s) * readout_s >= SHEAR_MIN_PX)
 
 
 def motion_blur(img: np.ndarray, streak_px: np.ndarray) -> np.ndarray:
     """`img` averaged along the streak (px, x and y) that the scene draws during the exposure."""
-    length = motion_blur_px(streak_px)
-    if length < 0.5:
+    length = float(np.hypot(*streak_px))
+    if length < BLUR_MIN_PX:
         return img
     n = int(math.ceil(length)) | 1
     kernel = np.zeros((n, n), np.float32)
@@ -226,7 +225,7 @@ def rolling_shutter(img: np.ndarray, flow_px_s: np.ndarray, readout_s: float) ->
     flow had moved it by its read time (the middle row at the frame's time)."""
     h = img.shape[0]
     shear = flow_px_s * readout_s / h  # px per row
-    if shear_px(flow_px_s, readout_s) < 0.25:
+    if np.hypot(*shear) * h < SHEAR_MIN_PX:
         return img
     M = np.array([[1.0, -shear[0], shear[0] * h / 2], [0.0, 1.0 - shear[1], shear[1] * h / 2]])
     return cv2.warpAffine(

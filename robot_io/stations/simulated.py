@@ -1,6 +1,7 @@
 """The simulated station: the car, the arm and the target board in one Drake diagram, with
-the camera rendered by OpenGL or VTK (`render.py`; `build_sim_station`, ports named in `robot_io.ports`), and
-`SimulatedStation`, that diagram behind the station interface (`robot_io.station`).
+the camera rendered by OpenGL or VTK (`render.py`; `build_sim_station`, ports named in
+`robot_io.ports`), and `SimulatedStation`, that diagram behind the station interface
+(`robot_io.station`).
 
 The car rides planar joints (x, y along W, its heading about z); the arm's joints are PD-controlled
 actuators (stiffness and damping from robot.toml, torque clamped at the servo's stall
@@ -29,11 +30,10 @@ from pegbot.robot_io.stations.d435 import (
     AutoExposure,
     DepthAligner,
     image_flow_px_s,
+    image_moves,
     measure_depth,
     motion_blur,
-    motion_blur_px,
     rolling_shutter,
-    shear_px,
 )
 from pegbot.robot_io.stations.render import make_render_engine, renderer
 from pydrake.common.value import Value
@@ -368,8 +368,8 @@ class D435iEffects(LeafSystem):
         k = self._exposure_s / self.cam.color.nominal_exposure_s * self._gain
         vel = self._vel.Eval(context)
         flow = image_flow_px_s(vel[3:], vel[:3], self.FLOW_RANGE_M, self.cam.intrinsics)
-        img = rgb
-        if motion_blur_px(flow * self._exposure_s) >= 0.5 or shear_px(flow, self.cam.color.readout_s) >= 0.25:
+        img = rgb  # still: exposed in the one pass below, in 8 bits
+        if image_moves(flow * self._exposure_s, flow, self.cam.color.readout_s):
             img = motion_blur(rgb.astype(np.float32) * np.float32(k), flow * self._exposure_s)
             img = rolling_shutter(img, flow, self.cam.color.readout_s)
             k = 1.0
