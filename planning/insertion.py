@@ -140,10 +140,17 @@ class Plan:
         return out.reshape(t.shape + (4,))
 
     def sample(self, rate_hz: float = 100.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """t (s), q, qd, qdd at `rate_hz`, ending exactly at the plan's end."""
+        """t (s), q (rad), qd (rad/s), qdd (rad/s^2) at `rate_hz` (Hz), ending exactly at the
+        plan's end."""
         n = max(2, int(math.ceil(self.duration * rate_hz)) + 1)
         t = np.linspace(0.0, self.duration, n)
-        return t, self.evaluate(t, 0), self.evaluate(t, 1), self.evaluate(t, 2)
+        q, qd, qdd = (np.empty((n, 4)) for _ in range(3))
+        idx = self.phase_index(t)
+        for i, phase in enumerate(self.phases):
+            m = idx == i
+            if m.any():
+                q[m], qd[m], qdd[m] = phase.traj.states(t[m] - phase.t_start)
+        return t, q, qd, qdd
 
     def phase_table(self) -> list[dict]:
         return [{"name": p.name, "t_start": p.t_start, "t_end": p.t_end} for p in self.phases]
@@ -272,15 +279,15 @@ class InsertionPlanner:
     def _line_move(self, s, q_line, inside_from: float, inside_to: float, cap: float, phase: str):
         path = spline_path(s, q_line)
 
-        def cap_at(si: float) -> float:
-            return cap if inside_from - 1e-9 <= si <= inside_to + 1e-9 else math.inf
+        def cap_at(si: np.ndarray) -> np.ndarray:
+            return np.where((inside_from - 1e-9 <= si) & (si <= inside_to + 1e-9), cap, math.inf)
 
         grid = np.union1d(np.linspace(s[0], s[-1], LINE_GRID), [inside_from, inside_to])
         return time_parameterize(
             path,
             self.limits,
             self.dyn.inverse_dynamics_along,
-            tool_speed=(lambda si: 1.0, cap_at),
+            tool_speed=(np.ones_like, cap_at),
             gridpoints=grid,
             phase=phase,
             joint_names=self.joint_names,

@@ -5,8 +5,8 @@ instead of one Drake call per point.
 `SerialChain.from_plant` reads the chain from a finalized MultibodyPlant (each joint's
 fixed pose in its parent body and its axis, each body's spatial inertia, bodies welded to
 a link folded into it); `SerialChain.inverse_dynamics(q, qd, qdd)` takes (N, n) arrays in
-rad, rad/s, rad/s^2 and returns (N, n) joint torques in N m, gravity included. Frames and
-vectors are expressed in the chain's root frame (the plant's world W).
+rad, rad/s, rad/s^2 and returns (N, n) joint torques in N m, gravity included (the root
+frame is the plant's world W; each body's motion and forces are propagated in its own frame).
 """
 
 from __future__ import annotations
@@ -16,24 +16,21 @@ from dataclasses import dataclass
 import numpy as np
 
 
-def _skew_cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of (N, 3) arrays."""
-    return np.stack(
-        [
-            a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
-            a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
-        ],
-        axis=1,
-    )
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Column-wise cross product of (3, N) arrays."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    np.multiply(a[1], b[2], out=out[0])
+    out[0] -= a[2] * b[1]
+    np.multiply(a[2], b[0], out=out[1])
+    out[1] -= a[0] * b[2]
+    np.multiply(a[0], b[1], out=out[2])
+    out[2] -= a[1] * b[0]
+    return out
 
 
-def _axis_rotations(axis: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """R (N, 3, 3) of angles q (N,) rad about the unit `axis` (3,) (Rodrigues)."""
-    k = np.asarray(axis, dtype=float)
-    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    s, c = np.sin(q)[:, None, None], np.cos(q)[:, None, None]
-    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
+def _skew(v: np.ndarray) -> np.ndarray:
+    """[v]x (3, 3): [v]x @ u = v x u."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 @dataclass(frozen=True)
@@ -57,6 +54,15 @@ class SerialChain:
     def __init__(self, links: list[ChainLink], g_W: np.ndarray):
         self.links = links
         self.g_W = np.asarray(g_W, dtype=float)
+        # per link, with R_PB(q) = R_PJ Rot(k, q) = R_PJ (cos q I + sin q [k]x + (1 - cos q) k k'):
+        # to_child @ v stacks the three terms of R_PB' v, to_parent @ v those of R_PB v
+        # and [x]x' @ v = v x x for the joint offset p_PJ, the centre of mass and the axis
+        self._to_child, self._to_parent, self._skews = [], [], []
+        for L in links:
+            K, kk = _skew(L.axis), np.outer(L.axis, L.axis)
+            self._to_child.append(np.vstack([L.R_PJ.T, -K @ L.R_PJ.T, kk @ L.R_PJ.T]))
+            self._to_parent.append(np.vstack([L.R_PJ, L.R_PJ @ K, L.R_PJ @ kk]))
+            self._skews.append((_skew(L.p_PJ), _skew(L.p_BoBcm), K))
 
     @classmethod
     def from_plant(cls, plant, joint_names: list[str]) -> SerialChain:
@@ -113,42 +119,46 @@ class SerialChain:
         return cls(links, plant.gravity_field().gravity_vector())
 
     def inverse_dynamics(self, q, qd, qdd) -> np.ndarray:
-        """Torques (N, n) N m for states q (N, n) rad, qd (N, n) rad/s, qdd (N, n) rad/s^2."""
+        """Torques (N, n) N m for states q (N, n) rad, qd (N, n) rad/s, qdd (N, n) rad/s^2.
+
+        Each body's velocity, acceleration and forces are propagated in its own frame, as
+        (3, N) columns: constant matrices act on all states in one product."""
         q, qd, qdd = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (q, qd, qdd))
         N, n = q.shape
-        R = np.broadcast_to(np.eye(3), (N, 3, 3))
-        p = np.zeros((N, 3))
-        w = np.zeros((N, 3))
-        dw = np.zeros((N, 3))
-        a = np.broadcast_to(-self.g_W, (N, 3)).copy()  # gravity as the root's acceleration
-        frames = []
+        cos, sin = np.cos(q).T.copy(), np.sin(q).T.copy()
+        qd, qdd = qd.T, qdd.T
+        w = np.zeros((3, N))
+        dw = np.zeros((3, N))
+        a = np.broadcast_to(-self.g_W[:, None], (3, N))  # gravity as the root's acceleration
+        bodies = []
         for i, L in enumerate(self.links):
-            p_new = p + R @ L.p_PJ
-            a = a + _skew_cross(dw, p_new - p) + _skew_cross(w, _skew_cross(w, p_new - p))
-            R = R @ L.R_PJ @ _axis_rotations(L.axis, q[:, i])
-            z = R @ L.axis
-            w_prev = w
-            w = w + z * qd[:, i : i + 1]
-            dw = dw + z * qdd[:, i : i + 1] + _skew_cross(w_prev, z * qd[:, i : i + 1])
-            p = p_new
-            r_cm = R @ L.p_BoBcm
-            a_cm = a + _skew_cross(dw, r_cm) + _skew_cross(w, _skew_cross(w, r_cm))
-            I_W = R @ L.I_Bcm @ np.swapaxes(R, 1, 2)
+            k = L.axis[:, None]
+            P, C, K = self._skews[i]
+            Sp, Sc = P.T, C.T
+            a_o = a + Sp @ dw + _cross(w, Sp @ w)
+            c, s = np.tile(cos[i], 3), np.tile(sin[i], 3)
+            X = self._to_child[i] @ np.hstack([w, dw, a_o])
+            local = X[0:3] * c + X[3:6] * s + X[6:9] * (1.0 - c)
+            w_in, dw_in, a = local[:, :N], local[:, N : 2 * N], local[:, 2 * N :]
+            w = w_in + k * qd[i]
+            dw = dw_in + k * qdd[i] + (K.T @ w_in) * qd[i]
+            a_cm = a + Sc @ dw + _cross(w, Sc @ w)
             F = L.mass * a_cm
-            Iw = np.einsum("nij,nj->ni", I_W, w)
-            Nm = np.einsum("nij,nj->ni", I_W, dw) + _skew_cross(w, Iw)
-            frames.append((p, z, r_cm, F, Nm))
-        tau = np.zeros((N, n))
-        f_next = np.zeros((N, 3))
-        n_next = np.zeros((N, 3))
-        p_next = None
+            Nm = L.I_Bcm @ dw + _cross(w, L.I_Bcm @ w)
+            bodies.append((F, Nm))
+        tau = np.empty((n, N))
+        f = nm = None
         for i in range(n - 1, -1, -1):
-            p_i, z, r_cm, F, Nm = frames[i]
-            n_i = Nm + n_next + _skew_cross(r_cm, F)
-            if p_next is not None:
-                n_i = n_i + _skew_cross(p_next - p_i, f_next)
-            f_next = F + f_next
-            n_next = n_i
-            p_next = p_i
-            tau[:, i] = np.einsum("ni,ni->n", n_i, z)
-        return tau
+            L = self.links[i]
+            F, Nm = bodies[i]
+            f_i, n_i = F, Nm + self._skews[i][1] @ F
+            if f is not None:
+                c, s = np.tile(cos[i + 1], 2), np.tile(sin[i + 1], 2)
+                X = self._to_parent[i + 1] @ np.hstack([f, nm])
+                back = X[0:3] * c + X[3:6] * s + X[6:9] * (1.0 - c)
+                f_c, n_c = back[:, :N], back[:, N:]
+                f_i = f_i + f_c
+                n_i = n_i + n_c + self._skews[i + 1][0] @ f_c
+            f, nm = f_i, n_i
+            tau[i] = L.axis @ n_i
+        return tau.T

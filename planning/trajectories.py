@@ -8,6 +8,7 @@ and optionally a cap on the tool's speed (m/s).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -16,20 +17,27 @@ import toppra
 import toppra.algorithm as ta_algo
 import toppra.constraint as ta_constraint
 from pegbot.planning.exceptions import InfeasiblePlanError
+from toppra._CythonUtils import _create_velocity_constraint_varying
 from toppra.constraint import canlinear_colloc_to_interpolate
 
 # joint torques (N, dof) N m for states q, qd, qdd (each (N, dof): rad, rad/s, rad/s^2)
 InverseDynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
 
-class BatchedTorqueConstraint(ta_constraint.JointTorqueConstraint):
-    """toppra's joint torque constraint |tau| <= tau_lim, its coefficients along the grid
-    (tau = a(s) s_dd + b(s) s_d^2 + c(s)) from one batched inverse-dynamics call over
+class BatchedTorqueConstraint(ta_constraint.LinearConstraint):
+    """toppra's joint torque constraint |tau| <= tau_lim (N m), its coefficients along the
+    grid (tau = a(s) s_dd + b(s) s_d^2 + c(s)) from one batched inverse-dynamics call over
     every grid point, three states each, instead of three calls per point."""
 
     def __init__(self, inv_dyn_along: InverseDynamics, tau_lim: np.ndarray):
-        super().__init__(None, tau_lim, np.zeros(np.shape(tau_lim)[0]))
+        super().__init__()
         self.inv_dyn_along = inv_dyn_along
+        self.tau_lim = np.array(tau_lim, dtype=float)
+        self.dof = self.tau_lim.shape[0]
+        self.identical = True
+        self._format_string = f"    Torque limit (N m): {self.tau_lim.tolist()}\n"
+        self._F = np.vstack([np.eye(self.dof), -np.eye(self.dof)])
+        self._g = np.concatenate([self.tau_lim[:, 1], -self.tau_lim[:, 0]])
 
     def compute_constraint_params(self, path, gridpoints):
         if path.dof != self.get_dof():
@@ -42,12 +50,49 @@ class BatchedTorqueConstraint(ta_constraint.JointTorqueConstraint):
         )
         c = tau[:n]
         a, b = tau[n : 2 * n] - c, tau[2 * n :] - c
-        dof = path.dof
-        F = np.vstack([np.eye(dof), -np.eye(dof)])
-        g = np.concatenate([self.tau_lim[:, 1], -self.tau_lim[:, 0]])
+        F, g = self._F, self._g
         if self.discretization_type == ta_constraint.DiscretizationType.Collocation:
             return a, b, c, F, g, None, None
         return canlinear_colloc_to_interpolate(a, b, c, F, g, None, None, gridpoints, identical=True)
+
+
+class ToolSpeedConstraint(ta_constraint.LinearConstraint):
+    """A cap on the tool's speed as a path-velocity bound, evaluated along the whole grid
+    at once: |qd_j| <= min(v_j, cap(s) |q'_j(s)| / speed_factor(s)) for joint speed limits
+    v_j (rad/s), cap (m/s, inf for none) and speed_factor = |dp_T/ds| (m per unit s), both
+    functions of the grid (N,) -> (N,)."""
+
+    def __init__(self, v_max: np.ndarray, speed_factor, cap):
+        super().__init__()
+        self.v_max = np.asarray(v_max, dtype=float)
+        self.dof = self.v_max.shape[0]
+        self.speed_factor, self.cap = speed_factor, cap
+        self._format_string = "    Tool speed cap\n"
+
+    def compute_constraint_params(self, path, gridpoints):
+        gridpoints = np.asarray(gridpoints, dtype=float)
+        qs = path(gridpoints, 1)
+        cap = np.asarray(self.cap(gridpoints), dtype=float)
+        capped = np.isfinite(cap)
+        f = np.maximum(np.asarray(self.speed_factor(gridpoints), dtype=float), 1e-12)
+        speed = np.where(capped, cap, 0.0)[:, None] * np.abs(qs) / f[:, None] + 1e-12
+        bound = np.where(capped[:, None], np.minimum(self.v_max, speed), self.v_max)
+        _, _, xbound_ = _create_velocity_constraint_varying(qs, np.stack([-bound, bound], axis=2))
+        xbound = np.array(xbound_)
+        xbound[:, 0] = xbound_[:, 1]
+        xbound[:, 1] = -xbound_[:, 0]
+        return None, None, None, None, None, None, xbound
+
+
+@functools.lru_cache(maxsize=16)
+def _kinematic_constraints(velocity: bytes, acceleration: bytes) -> tuple:
+    """toppra's joint velocity and acceleration constraints for bounds (dof, 2) given as
+    float64 bytes (built once per limits: their constructors format strings)."""
+    vlim, alim = (np.frombuffer(b, dtype=float).reshape(-1, 2) for b in (velocity, acceleration))
+    return (
+        ta_constraint.JointVelocityConstraint(vlim),
+        ta_constraint.JointAccelerationConstraint(alim),
+    )
 
 
 @dataclass(frozen=True)
@@ -73,6 +118,10 @@ class PhaseTrajectory:
         t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
         return self._fn(t, order)
 
+    def states(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """q (rad), qd (rad/s) and qdd (rad/s^2) at times t (s), each t.shape + (dof,)."""
+        return self(t, 0), self(t, 1), self(t, 2)
+
     @classmethod
     def hold(cls, q: np.ndarray, duration: float) -> PhaseTrajectory:
         q = np.asarray(q, dtype=float)
@@ -82,6 +131,45 @@ class PhaseTrajectory:
             return np.array(out)
 
         return cls(duration, fn)
+
+
+class TimedPath(PhaseTrajectory):
+    """A path q(s) timed by a path-velocity profile with constant path acceleration between
+    grid points (toppra's `ParametrizeConstAccel`, evaluated for all times at once):
+    grid `ss` (path units), ds/dt `vs` at the grid points (path units per s)."""
+
+    def __init__(self, path: toppra.SplineInterpolator, ss: np.ndarray, vs: np.ndarray):
+        self.path = path
+        self._ss = np.asarray(ss, dtype=float)
+        self._vs = np.asarray(vs, dtype=float)
+        self._ts = grid_times(self._ss, self._vs)
+        self._us = 0.5 * np.diff(self._vs**2) / np.diff(self._ss)
+        super().__init__(self._ts[-1], self._evaluate)
+
+    def timing(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """s, ds/dt (1/s) and d2s/dt2 (1/s^2) at times t (s, clipped to the phase)."""
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
+        i = np.minimum(np.searchsorted(self._ts, t, side="right") - 1, len(self._us) - 1)
+        dt, u, v0 = t - self._ts[i], self._us[i], self._vs[i]
+        return self._ss[i] + dt * v0 + 0.5 * dt**2 * u, v0 + dt * u, u
+
+    def _evaluate(self, t: np.ndarray, order: int) -> np.ndarray:
+        s, sd, sdd = self.timing(t)
+        if order == 0:
+            return self._at(s, 0)
+        if order == 1:
+            return self._at(s, 1) * sd[..., None]
+        if order == 2:
+            return self._at(s, 2) * (sd**2)[..., None] + self._at(s, 1) * sdd[..., None]
+        raise ValueError(f"order {order} is not one of 0, 1, 2")
+
+    def _at(self, s: np.ndarray, order: int) -> np.ndarray:
+        return self.path(s.ravel(), order).reshape(s.shape + (self.path.dof,))
+
+    def states(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        s, sd, sdd = self.timing(t)
+        q, qs, qss = self._at(s, 0), self._at(s, 1), self._at(s, 2)
+        return q, qs * sd[..., None], qss * (sd**2)[..., None] + qs * sdd[..., None]
 
 
 def spline_path(s: np.ndarray, q: np.ndarray) -> toppra.SplineInterpolator:
@@ -94,7 +182,7 @@ def time_parameterize(
     limits: Limits,
     inv_dyn: InverseDynamics | None,
     *,
-    tool_speed: tuple[Callable[[float], float], Callable[[float], float]] | None = None,
+    tool_speed: tuple[Callable[[np.ndarray], np.ndarray], Callable[[np.ndarray], np.ndarray]] | None = None,
     gridpoints: int | np.ndarray = 100,
     phase: str = "",
     joint_names: tuple[str, ...] = (),
@@ -102,9 +190,9 @@ def time_parameterize(
     """Fastest rest-to-rest timing of `path` (toppra, constant acceleration between grid points).
 
     Args:
-        tool_speed: (speed_factor, cap): speed_factor(s) = |dp_T/ds| (m per unit s) and
-            cap(s), the cap on the tool's speed (m/s, inf for none) at s; enforced as a
-            path-velocity bound.
+        tool_speed: (speed_factor, cap), functions of the grid s (N,) -> (N,):
+            speed_factor(s) = |dp_T/ds| (m per unit s) and cap(s), the cap on the tool's
+            speed (m/s, inf for none) at s; enforced as a path-velocity bound.
         gridpoints: number of uniform grid points, or the grid itself.
         joint_names: names for the error messages (default: "joint 1".."joint N").
     Raises:
@@ -116,31 +204,19 @@ def time_parameterize(
     k = limits.scale
     vlim = np.stack([-k * limits.velocity, k * limits.velocity], axis=1)
     alim = np.stack([-k * limits.acceleration, k * limits.acceleration], axis=1)
-    constraints = [
-        ta_constraint.JointVelocityConstraint(vlim),
-        ta_constraint.JointAccelerationConstraint(alim),
-    ]
+    constraints = list(_kinematic_constraints(vlim.tobytes(), alim.tobytes()))
     if tool_speed is not None:
         factor, cap = tool_speed
-
-        def vlim_func(s):
-            c = cap(float(s))
-            if not np.isfinite(c):
-                return vlim
-            qs = np.abs(path(s, 1))
-            f = max(factor(float(s)), 1e-12)
-            bound = np.minimum(k * limits.velocity, k * c * qs / f + 1e-12)
-            return np.stack([-bound, bound], axis=1)
-
-        constraints.append(ta_constraint.JointVelocityConstraintVarying(vlim_func))
+        constraints.append(ToolSpeedConstraint(k * limits.velocity, factor, lambda s: k * cap(s)))
     if inv_dyn is not None:
         taulim = np.stack([-k * limits.torque, k * limits.torque], axis=1)
         constraints.append(BatchedTorqueConstraint(inv_dyn, taulim))
-    instance = ta_algo.TOPPRA(constraints, path, gridpoints=grid, parametrizer="ParametrizeConstAccel")
-    traj = instance.compute_trajectory(0.0, 0.0)
-    if traj is None:
+    instance = ta_algo.TOPPRA(constraints, path, gridpoints=grid, solver_wrapper="seidel")
+    instance.compute_parameterization(0.0, 0.0)
+    data = instance.problem_data
+    if data.return_code != ta_algo.ParameterizationReturnCode.Ok:
         raise _diagnose(path, grid, limits, inv_dyn, constraints[:2], phase, joint_names)
-    return PhaseTrajectory(float(traj.duration), lambda t, order: traj(t, order))
+    return TimedPath(path, data.gridpoints, data.sd_vec)
 
 
 def grid_times(grid: np.ndarray, sd: np.ndarray) -> np.ndarray:
@@ -156,10 +232,12 @@ def _diagnose(path, grid, limits, inv_dyn, kinematic_constraints, phase, joint_n
     plan without the torque limit would reach it."""
     q = path(grid)
     names = joint_names or tuple(f"joint {j + 1}" for j in range(path.dof))
-    inst = ta_algo.TOPPRA(kinematic_constraints, path, gridpoints=grid, parametrizer="ParametrizeConstAccel")
+    inst = ta_algo.TOPPRA(kinematic_constraints, path, gridpoints=grid, solver_wrapper="seidel")
+    inst.compute_parameterization(0.0, 0.0)
+    data = inst.problem_data
     t_at = (
-        grid_times(inst.problem_data.gridpoints, inst.problem_data.sd_vec)
-        if inst.compute_trajectory(0.0, 0.0) is not None
+        grid_times(data.gridpoints, data.sd_vec)
+        if data.return_code == ta_algo.ParameterizationReturnCode.Ok
         else np.full(len(grid), np.nan)
     )
     if inv_dyn is not None:

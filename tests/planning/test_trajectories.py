@@ -1,9 +1,11 @@
-"""Times on toppra's grid from its own path-velocity profile."""
+"""Times on toppra's grid from its own path-velocity profile; the vectorised evaluation and
+constraints against toppra's own."""
 
 import numpy as np
+import pytest
 import toppra.algorithm as ta_algo
 import toppra.constraint as ta_constraint
-from pegbot.planning.trajectories import grid_times, spline_path
+from pegbot.planning.trajectories import TimedPath, ToolSpeedConstraint, grid_times, spline_path
 
 TIME_TOL_S = 1e-6
 Q_TOL_RAD = 1e-6
@@ -27,3 +29,55 @@ def test_grid_times_are_where_the_trajectory_passes_each_grid_point():
     np.testing.assert_allclose(traj(t), path(grid), atol=Q_TOL_RAD)
     # the uniform index-to-time map it replaces is off by far more than that
     assert np.max(np.abs(np.linspace(0, traj.duration, len(grid)) - t)) > 100 * TIME_TOL_S
+
+
+EVAL_TOL = 1e-12  # same arithmetic as toppra's parametrizer, vectorised
+
+
+def _toppra_instance(path, grid, constraints):
+    return ta_algo.TOPPRA(constraints, path, gridpoints=grid, parametrizer="ParametrizeConstAccel")
+
+
+def test_timed_path_evaluates_as_toppra_parametrizer():
+    rng = np.random.default_rng(3)
+    s = np.linspace(0.0, 1.0, 6)
+    path = spline_path(s, np.stack([np.sin(2 * s), s**2, -s, 0.5 * np.cos(3 * s)], axis=1))
+    grid = np.linspace(0.0, 1.0, 50) ** 1.3
+    lim = np.stack([-np.full(4, 1.5), np.full(4, 1.5)], axis=1)
+    inst = _toppra_instance(
+        path,
+        grid,
+        [ta_constraint.JointVelocityConstraint(lim), ta_constraint.JointAccelerationConstraint(4 * lim)],
+    )
+    ref = inst.compute_trajectory(0.0, 0.0)
+    ours = TimedPath(path, inst.problem_data.gridpoints, inst.problem_data.sd_vec)
+    assert ours.duration == pytest.approx(ref.duration, abs=EVAL_TOL)
+    t = np.concatenate([[0.0, ours.duration], rng.uniform(0.0, ours.duration, 300)])
+    states = ours.states(t)
+    for order in range(3):
+        np.testing.assert_allclose(ours(t, order), ref(t, order), atol=EVAL_TOL)
+        np.testing.assert_allclose(states[order], ref(t, order), atol=EVAL_TOL)
+    # a (2, 3) block of times keeps its shape
+    assert ours(t[:6].reshape(2, 3), 1).shape == (2, 3, 4)
+
+
+def test_tool_speed_constraint_matches_toppra_per_point_constraint():
+    s = np.linspace(0.0, 0.1, 5)
+    path = spline_path(s, np.stack([s, 2 * s**2, -3 * s, np.sin(10 * s)], axis=1))
+    grid = np.linspace(0.0, 0.1, 40)
+    v = np.array([1.0, 2.0, 1.5, 3.0])
+
+    def cap(x):
+        return np.where((x > 0.03) & (x < 0.07), 0.02, np.inf)
+
+    def vlim_func(x):
+        c = float(cap(np.array([x]))[0])
+        if not np.isfinite(c):
+            return np.stack([-v, v], axis=1)
+        bound = np.minimum(v, c * np.abs(path(x, 1)) + 1e-12)
+        return np.stack([-bound, bound], axis=1)
+
+    ours = ToolSpeedConstraint(v, np.ones_like, cap).compute_constraint_params(path, grid)[-1]
+    ref = ta_constraint.JointVelocityConstraintVarying(vlim_func).compute_constraint_params(path, grid)[-1]
+    np.testing.assert_array_equal(ours, ref)
+    assert np.all(ours[(grid > 0.03) & (grid < 0.07), 1] <= 0.02**2 * (1 + 1e-9))
