@@ -103,11 +103,16 @@ class SeedHough:
         rc, rs = rf * c.astype(np.float32)[:, None], rf * s.astype(np.float32)[:, None]
         xs32, ys32 = xs.astype(np.float32)[:, None], ys.astype(np.float32)[:, None]
         # columns: nR votes of polarity +1, then nR of polarity -1
-        xc = np.rint(np.concatenate([xs32 - rc, xs32 + rc], axis=1)).astype(np.int32)
-        yc = np.rint(np.concatenate([ys32 - rs, ys32 + rs], axis=1)).astype(np.int32)
+        xc, yc = np.empty((xs.size, 2 * nR), np.float32), np.empty((xs.size, 2 * nR), np.float32)
+        np.subtract(xs32, rc, out=xc[:, :nR])
+        np.add(xs32, rc, out=xc[:, nR:])
+        np.subtract(ys32, rs, out=yc[:, :nR])
+        np.add(ys32, rs, out=yc[:, nR:])
+        xc, yc = np.rint(xc, out=xc).astype(np.int32).ravel(), np.rint(yc, out=yc).astype(np.int32).ravel()
         flat = yc * W + xc
-        flat[(xc < 0) | (xc >= W) | (yc < 0) | (yc >= H)] = H * W  # a bin for votes off the image
-        centre_acc = np.bincount(flat.ravel(), minlength=H * W + 1)[:-1].reshape(H, W).astype(np.float32)
+        # a bin for votes off the image (negative coordinates wrap to large unsigned ones)
+        flat[(xc.view(np.uint32) >= W) | (yc.view(np.uint32) >= H)] = H * W
+        centre_acc = np.bincount(flat, minlength=H * W + 1)[:-1].reshape(H, W).astype(np.float32)
         smooth = cv2.GaussianBlur(centre_acc, (0, 0), 1.0)
         nms = max(1, int(round(params.min_centre_distance_px / scale)))
         dil = cv2.dilate(smooth, np.ones((2 * nms + 1, 2 * nms + 1), np.uint8))
@@ -117,12 +122,14 @@ class SeedHough:
             return []
         peaks = peaks[np.argsort(-smooth[peaks[:, 0], peaks[:, 1]])[: params.max_centres]]
         # The accumulator's R axis at each peak: votes that land within 1 px of it.
-        label = np.zeros((H, W), np.int32)
+        label = np.zeros(H * W + 1, np.uint8)  # the last bin: off the image
+        grid = label[:-1].reshape(H, W)
         for k, (py, px) in enumerate(peaks[::-1]):
-            label[max(0, py - 1) : py + 2, max(0, px - 1) : px + 2] = len(peaks) - k
-        lab = np.append(label.ravel(), 0)[flat]
-        hit = np.nonzero(lab)
-        key = ((lab[hit] - 1) * 2 * nR) + hit[1]  # hit[1] = polarity * nR + radius index
+            grid[max(0, py - 1) : py + 2, max(0, px - 1) : px + 2] = len(peaks) - k
+        lab = label.take(flat)
+        hit = np.flatnonzero(lab)
+        # the vote's column: polarity * nR + radius index
+        key = (lab[hit].astype(np.intp) - 1) * 2 * nR + hit % (2 * nR)
         hists = np.bincount(key, minlength=len(peaks) * 2 * nR).reshape(len(peaks), 2, nR).astype(np.float32)
         hists = (hists + 0.5 * np.roll(hists, 1, axis=-1) + 0.5 * np.roll(hists, -1, axis=-1)) / 2.0
         support = hists * step / (2 * np.pi * radii)

@@ -22,6 +22,7 @@ N_ANGLES = 360
 _ANGLES = 2 * np.pi * np.arange(N_ANGLES) / N_ANGLES
 _COS, _SIN = np.cos(_ANGLES), np.sin(_ANGLES)
 RECENTRE_PX = 1.0  # unwrap again around the refined centre when it moved more than this
+PROFILE_RAY_STEP = 2  # the radial profile is the median over every this many rays
 
 
 @dataclass(frozen=True)
@@ -124,6 +125,18 @@ def _column_nanmedian(a: np.ndarray) -> np.ndarray:
     return 0.5 * (s[lo, cols] + s[np.minimum(hi, a.shape[0] - 1), cols])
 
 
+def _percentiles(x: np.ndarray, qs: tuple[float, ...]) -> list[float]:
+    """np.percentile(x, q) (linear interpolation) for a 1-D x, without its per-call overhead."""
+    s = np.sort(x)
+    out = []
+    for q in qs:
+        pos = q / 100.0 * (s.size - 1)
+        i = int(np.floor(pos))
+        j = min(i + 1, s.size - 1)
+        out.append(float(s[i] + (s[j] - s[i]) * (pos - i)))
+    return out
+
+
 class TargetDetector:
     """Finds the three-ring target in grey or colour images."""
 
@@ -152,13 +165,19 @@ class TargetDetector:
         polar = cv2.warpPolar(gray_f, (R, N_ANGLES), (float(centre[0]), float(centre[1])), R, flags)
         H, W = gray_f.shape
         rr = np.arange(R, dtype=np.float32)
-        x = centre[0] + rr[None, :] * _COS[:, None]
-        y = centre[1] + rr[None, :] * _SIN[:, None]
-        inside = (x >= 0) & (x <= W - 1) & (y >= 0) & (y <= H - 1)
-        seen = inside
         x0, x1 = int(max(0, centre[0] - R)), int(min(W, centre[0] + R + 1))
         y0, y1 = int(max(0, centre[1] - R)), int(min(H, centre[1] + R + 1))
-        if ignore is not None and ignore[y0:y1, x0:x1].any():
+        leaves = x0 == 0 or y0 == 0 or x1 == W or y1 == H  # some rays may leave the image
+        occluded = ignore is not None and ignore[y0:y1, x0:x1].any()
+        if leaves or occluded:
+            x = centre[0] + rr[None, :] * _COS[:, None]
+            y = centre[1] + rr[None, :] * _SIN[:, None]
+        if leaves:
+            inside = (x >= 0) & (x <= W - 1) & (y >= 0) & (y <= H - 1)
+        else:
+            inside = np.ones((N_ANGLES, R), bool)
+        seen = inside
+        if occluded:
             xi = np.clip(np.rint(x).astype(int), 0, W - 1)
             yi = np.clip(np.rint(y).astype(int), 0, H - 1)
             seen = inside & ~ignore[yi, xi]
@@ -179,17 +198,18 @@ class TargetDetector:
         masked = np.where(seen, polar, np.nan)
         full = seen[:, :n_valid].all(axis=0)
         profile = np.full(n_valid, np.nan)
-        profile[full] = np.median(polar[:, :n_valid][:, full], axis=0)
+        # the profile locates the rings to a pixel: every other ray is enough for it
+        profile[full] = np.median(polar[::PROFILE_RAY_STEP, :n_valid][:, full], axis=0)
         some = ~full & seen[:, :n_valid].any(axis=0)
         if some.any():
-            profile[some] = _column_nanmedian(masked[:, :n_valid][:, some])
+            profile[some] = _column_nanmedian(masked[::PROFILE_RAY_STEP, :n_valid][:, some])
         known = np.isfinite(profile)
         if profile.size < 8 or known.sum() < 8:
             return [], 0.0, None
         if not known.all():  # radii hidden on every ray: bridge them
             r = np.arange(n_valid)
             profile = np.interp(r, r[known], profile[known])
-        lo_v, hi_v = np.percentile(profile, 10), np.percentile(profile, 90)
+        lo_v, hi_v = _percentiles(profile, (10.0, 90.0))
         contrast = float(hi_v - lo_v)
         if contrast < p.min_contrast_grey:
             return [], contrast, None
