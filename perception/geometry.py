@@ -53,19 +53,22 @@ def fit_plane(
     Returns (n, d, inlier mask), n pointing away from the camera (n_z > 0)."""
     rng = rng or np.random.default_rng(0)
     P = np.asarray(points, dtype=float)
-    best = None
     n_pts = len(P)
-    for _ in range(RANSAC_ITERATIONS):
-        a, b, c = P[rng.choice(n_pts, 3, replace=False)]
-        n = np.cross(b - a, c - a)
-        norm = np.linalg.norm(n)
-        if norm < 1e-12:
-            continue
-        n /= norm
-        inl = np.abs(P @ n - n @ a) < INLIER_TOL_M
-        if best is None or inl.sum() > best.sum():
-            best = inl
-    inl = best if best is not None else np.ones(n_pts, bool)
+    # every hypothesis at once: a triple with a repeated point has no normal and drops out
+    a, b, c = P[rng.integers(0, n_pts, size=(3, RANSAC_ITERATIONS))]
+    N = np.cross(b - a, c - a)
+    norm = np.linalg.norm(N, axis=1)
+    ok = norm >= 1e-12
+    if ok.any():
+        N = N[ok] / norm[ok, None]
+        offset = np.einsum("ij,ij->i", N, a[ok])
+        dist = N @ P.T  # (hypotheses, points)
+        dist -= offset[:, None]
+        counts = np.count_nonzero(np.abs(dist, out=dist) < INLIER_TOL_M, axis=1)
+        k = int(np.argmax(counts))  # the first of the best, as a sequential RANSAC keeps
+        inl = np.abs(P @ N[k] - offset[k]) < INLIER_TOL_M
+    else:
+        inl = np.ones(n_pts, bool)
     for _ in range(2):
         Q = P[inl]
         centroid = Q.mean(axis=0)
