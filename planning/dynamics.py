@@ -46,6 +46,7 @@ class ArmDynamics:
         if not np.array_equal(self._idx, np.arange(4)) or self.plant.num_velocities() != 4:
             raise RuntimeError(f"expected a 4-joint arm plant, got position indices {self._idx}")
         self.chain = self._checked_chain(params)
+        self.time_reversible = self._time_reversible()
 
     def _checked_chain(self, params: RobotParams) -> SerialChain | None:
         """The batched recursive Newton-Euler chain of this plant, if it reproduces Drake's
@@ -61,6 +62,16 @@ class ArmDynamics:
         if np.max(np.abs(chain.inverse_dynamics(*x) - ref)) > CHAIN_CHECK_TOL_NM:
             return None
         return chain
+
+    def _time_reversible(self) -> bool:
+        """Whether tau(q, qd, qdd) = tau(q, -qd, qdd) on a few seeded states: no damping or
+        other velocity-odd force, so a motion played backwards needs the same torques at
+        the same instants (a time-optimal timing of a path, reversed, is that of the path
+        reversed)."""
+        rng = np.random.default_rng(1)
+        q, qd, qdd = rng.uniform(-2.0, 2.0, (3, 8, 4)) * np.array([1.0, 5.0, 20.0])[:, None, None]
+        tau, tau_back = self.inverse_dynamics_along(q, qd, qdd), self.inverse_dynamics_along(q, -qd, qdd)
+        return bool(np.max(np.abs(tau - tau_back)) <= CHAIN_CHECK_TOL_NM)
 
     def inverse_dynamics(self, q, qd, qdd) -> np.ndarray:
         """Joint torques (N m) for one state (q rad, qd rad/s) and acceleration (rad/s^2)."""

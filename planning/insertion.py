@@ -294,28 +294,49 @@ class InsertionPlanner:
         )
 
     def _insert_to_return(
-        self, s, q_line, p0, d, inside: tuple[float, float], dwell_s: float, cap: float, q_return
+        self,
+        s,
+        q_line,
+        p0,
+        d,
+        inside: tuple[float, float],
+        dwell_s: float,
+        cap: float,
+        q_return,
+        approach=None,
     ) -> list[tuple]:
         """insert -> dwell -> retract -> return along the line p0 + s d (s in m, q_line its
-        IK samples), inside the hole over s in `inside` (m) at the capped tool speed (m/s)."""
+        IK samples), inside the hole over s in `inside` (m) at the capped tool speed (m/s).
+        `approach`: the move from q_return to the line's start, when there was one (the
+        return is then that move backwards)."""
         L = s[-1]
         depth = inside[1] - inside[0]
+        insert = self._line_move(s, q_line, *inside, cap, "insert")
+        # the retract is the insertion backwards (the limits and the cap are symmetric in
+        # time, so is its fastest timing) unless the dynamics are not
+        retract = (
+            insert.reversed()
+            if self.dyn.time_reversible
+            else self._line_move(L - s[::-1], q_line[::-1], 0.0, depth, cap, "retract")
+        )
+        back = approach.reversed() if approach is not None and self.dyn.time_reversible else None
         return [
-            ("insert", self._line_move(s, q_line, *inside, cap, "insert"), (p0, d), inside),
+            ("insert", insert, (p0, d), inside),
             ("dwell", PhaseTrajectory.hold(q_line[-1], dwell_s), None, None),
+            ("retract", retract, (p0 + L * d, -d), (0.0, depth)),
             (
-                "retract",
-                self._line_move(L - s[::-1], q_line[::-1], 0.0, depth, cap, "retract"),
-                (p0 + L * d, -d),
-                (0.0, depth),
+                "return",
+                back if back is not None else self._joint_move(q_line[0], q_return, "return"),
+                None,
+                None,
             ),
-            ("return", self._joint_move(q_line[0], q_return, "return"), None, None),
         ]
 
     def _build(self, request: InsertionRequest, o: LineOption) -> Plan:
+        approach = self._joint_move(request.q_start, o.q_line[0], "approach")
         phases = _timeline(
             [
-                ("approach", self._joint_move(request.q_start, o.q_line[0], "approach"), None, None),
+                ("approach", approach, None, None),
                 *self._insert_to_return(
                     o.s,
                     o.q_line,
@@ -325,6 +346,7 @@ class InsertionPlanner:
                     request.dwell_s,
                     request.tool_speed_cap_m_s,
                     request.q_start,
+                    approach,
                 ),
             ]
         )

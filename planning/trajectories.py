@@ -122,6 +122,10 @@ class PhaseTrajectory:
         """q (rad), qd (rad/s) and qdd (rad/s^2) at times t (s), each t.shape + (dof,)."""
         return self(t, 0), self(t, 1), self(t, 2)
 
+    def reversed(self) -> PhaseTrajectory:
+        """This motion played backwards: q(T - t), its velocity negated."""
+        return _Reversed(self)
+
     @classmethod
     def hold(cls, q: np.ndarray, duration: float) -> PhaseTrajectory:
         q = np.asarray(q, dtype=float)
@@ -131,6 +135,20 @@ class PhaseTrajectory:
             return np.array(out)
 
         return cls(duration, fn)
+
+
+class _Reversed(PhaseTrajectory):
+    def __init__(self, forward: PhaseTrajectory):
+        self.forward = forward
+        super().__init__(
+            forward.duration, lambda t, order: (-1.0) ** order * forward(forward.duration - t, order)
+        )
+
+    def states(self, t):
+        q, qd, qdd = self.forward.states(
+            self.duration - np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
+        )
+        return q, -qd, qdd
 
 
 class TimedPath(PhaseTrajectory):

@@ -107,6 +107,9 @@ class CollisionChecker:
         self._frame_B = plant.GetFrameByName(params.base_frame, arm)
         self._inspector = inspector
         self._arm_idx = np.array([plant.GetJointByName(n, arm).position_start() for n in params.joint_names])
+        # the arm's own positions, set alone, when they are exactly its joints in order
+        own = plant.num_positions(arm) == len(self._arm_idx) and np.all(np.diff(self._arm_idx) == 1)
+        self._arm = arm if own else None
 
     def set_hole(self, hole: HoleTarget) -> None:
         """Place the board so that its hole frame is at the hole (given in B)."""
@@ -122,9 +125,12 @@ class CollisionChecker:
     def min_distance(self, q: np.ndarray) -> tuple[float, list[str]]:
         """Smallest signed distance (m) between the arm and anything else at q, and the
         names of the pairs in contact (distance < 0)."""
-        qp = self.plant.GetPositions(self.plant_context)
-        qp[self._arm_idx] = q
-        self.plant.SetPositions(self.plant_context, qp)
+        if self._arm is not None:
+            self.plant.SetPositions(self.plant_context, self._arm, q)
+        else:
+            qp = self.plant.GetPositions(self.plant_context)
+            qp[self._arm_idx] = q
+            self.plant.SetPositions(self.plant_context, qp)
         query = self.plant.get_geometry_query_input_port().Eval(self.plant_context)
         pairs = query.ComputeSignedDistancePairwiseClosestPoints(COLLISION_QUERY_M)
         best, touching = COLLISION_QUERY_M, []

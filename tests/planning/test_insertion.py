@@ -184,3 +184,42 @@ def test_plan_command_infeasible_exit_3():
     data = json.loads(r.stdout)
     assert data["error"] == "infeasible" and data["constraint"] == "axis"
     assert set(data) >= {"message", "constraint", "phase", "t"}
+
+
+REVERSE_DURATION_REL = 1e-6  # the mirror of a discrete toppra timing against toppra's own
+
+
+def test_retract_and_return_are_the_insert_and_approach_backwards(params, rng):
+    """The dynamics have no velocity-odd term, so the planner mirrors the insertion and the
+    approach; planning the retract and the return with toppra instead gives the same
+    timings, and every mirrored sample is the forward one at T - t, its velocity negated."""
+    mirrored = InsertionPlanner(params)
+    assert mirrored.dyn.time_reversible
+    planned = InsertionPlanner(params)
+    planned.dyn.time_reversible = False
+    p, a = random_hole(rng)
+    req = InsertionRequest(HoleTarget.make(p, a), params.home_q)
+    fast, slow = mirrored.plan(req), planned.plan(req)
+    ph_fast = {ph.name: ph for ph in fast.phases}
+    ph_slow = {ph.name: ph for ph in slow.phases}
+    for back, forward in (("retract", "insert"), ("return", "approach")):
+        traj, fwd = ph_fast[back].traj, ph_fast[forward].traj
+        assert traj.duration == fwd.duration
+        assert traj.duration == pytest.approx(ph_slow[back].traj.duration, rel=REVERSE_DURATION_REL)
+        t = np.linspace(0.0, traj.duration, 57)
+        q, qd, qdd = traj.states(t)
+        np.testing.assert_allclose(q, fwd(traj.duration - t), atol=1e-12)
+        np.testing.assert_allclose(qd, -fwd(traj.duration - t, 1), atol=1e-12)
+        np.testing.assert_allclose(qdd, fwd(traj.duration - t, 2), atol=1e-12)
+        np.testing.assert_allclose(traj(t, 1), qd, atol=1e-12)
+        # the same path: the mirrored and the toppra-timed retract pass the same configurations
+        q_slow = ph_slow[back].traj(np.linspace(0.0, ph_slow[back].traj.duration, 57))
+        np.testing.assert_allclose(q, q_slow, atol=1e-4)
+    assert fast.duration == pytest.approx(slow.duration, rel=REVERSE_DURATION_REL)
+
+
+def test_dynamics_with_damping_are_not_time_reversible(params):
+    dyn = InsertionPlanner(params).dyn
+    tau = dyn.inverse_dynamics_along
+    dyn.inverse_dynamics_along = lambda q, qd, qdd: tau(q, qd, qdd) + 0.01 * np.asarray(qd)
+    assert not dyn._time_reversible()
