@@ -24,7 +24,7 @@ def stereo_shadow(z: np.ndarray, fx: float, baseline_m: float, tol_px: float = 0
     hidden when some pixel u' > u lands at or left of it (u' - d' <= u - d)."""
     valid = np.isfinite(z) & (z > 0)
     d = np.where(valid, fx * baseline_m / np.where(valid, z, 1.0), 0.0)
-    u = np.arange(z.shape[1], dtype=float)[None, :]
+    u = np.arange(z.shape[1], dtype=d.dtype)[None, :]
     r = np.where(valid, u - d, np.inf)
     # the smallest landing column of any pixel strictly to the right
     right_min = np.minimum.accumulate(r[:, ::-1], axis=1)[:, ::-1]
@@ -48,11 +48,12 @@ def depth_edges(z: np.ndarray, jump_m: float) -> np.ndarray:
 def measure_depth(z: np.ndarray, spec: DepthStreamSpec, max_m: float, unit_noise: np.ndarray) -> np.ndarray:
     """The depth stream (m, 0 = none) for the true ranges `z` (m) seen from D: noise of RMS
     spec.rms_error_m(z) (`unit_noise` is standard normal, same shape), and no depth in the
-    stereo shadow, across depth steps, nearer than Min-Z or beyond `max_m`."""
+    stereo shadow, across depth steps, nearer than Min-Z or beyond `max_m`. In z's float
+    precision (the simulator's depth images are float32)."""
     intr = spec.intrinsics
     finite = np.isfinite(z) & (z > 0)
-    zt = np.where(finite, z, 0.0)
-    meas = zt + spec.rms_error_m(zt) * unit_noise
+    zt = np.where(finite, z, z.dtype.type(0.0))
+    meas = zt + zt * zt * z.dtype.type(float(spec.rms_error_m(1.0))) * unit_noise.astype(z.dtype, copy=False)
     bad = (
         ~finite
         | stereo_shadow(z, intr.fx, spec.baseline_m)
@@ -60,7 +61,7 @@ def measure_depth(z: np.ndarray, spec: DepthStreamSpec, max_m: float, unit_noise
         | (meas < spec.min_z)
         | (meas > max_m)
     )
-    return np.where(bad, 0.0, meas)
+    return np.where(bad, z.dtype.type(0.0), meas)
 
 
 class DepthAligner:

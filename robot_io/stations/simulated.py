@@ -343,7 +343,7 @@ class D435iEffects(LeafSystem):
         grey = rng.standard_normal((self.BANK, intr.height, intr.width, 1), dtype=np.float32)
         # the same noise on the three channels (a grey sensor noise), laid out for OpenCV
         self._pix = np.repeat(grey * np.float32(pixel_noise), 3, axis=3)
-        self._dep = rng.standard_normal((self.BANK, dintr.height, dintr.width))
+        self._dep = rng.standard_normal((self.BANK, dintr.height, dintr.width), dtype=np.float32)
         self.aligner = DepthAligner(dintr, intr, cam.depth.p_CD, 0.5 * cam.depth.edge_jump_m)
         self.exposure = AutoExposure(cam.color)
         self._last_color_t = None
@@ -381,7 +381,7 @@ class D435iEffects(LeafSystem):
         out[...] = cv2.cvtColor(noisy, cv2.COLOR_RGB2RGBA)
 
     def _out_depth(self, context, output):
-        z = self._depth.Eval(context).data[..., 0].astype(np.float64)
+        z = self._depth.Eval(context).data[..., 0]
         z_D = measure_depth(z, self.cam.depth, self.cam.depth_max_m, self._dep[self._k(context)])
         output.get_mutable_value().mutable_data[..., 0] = self.aligner(z_D)
 
