@@ -212,9 +212,11 @@ class PlanVerifier:
         if check_collisions:
             self.collisions.set_hole(plan.hole)
             step = max(1, int(round(rate_hz / COLLISION_RATE_HZ)))
-            first = None
+            first, last_q = None, None
             for i in range(0, len(t), step):
-                d, touching = self.collisions.min_distance(q[i])
+                if last_q is None or not np.array_equal(q[i], last_q):  # a held pose is queried once
+                    d, touching = self.collisions.min_distance(q[i])
+                    last_q = q[i]
                 min_d = min(min_d, d)
                 if touching and first is None:
                     first = i
