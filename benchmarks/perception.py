@@ -1,9 +1,10 @@
 """Milliseconds per 640x480 frame and centre error (px) of the project's detector against
 cv2.HoughCircles (HOUGH_GRADIENT and HOUGH_GRADIENT_ALT, each with the same concentric
-grouping and ring verification) on one generated set, in the same run. One core.
+grouping and ring verification) on one generated set, in the same run. One core; each
+view's time is the shortest of --repeats detections.
 Writes out/benchmarks/perception.json.
 
-Usage: python -m benchmarks.perception [--positives 40] [--negatives 20]
+Usage: python -m benchmarks.perception [--positives 40] [--negatives 20] [--repeats 3]
 """
 
 from __future__ import annotations
@@ -72,6 +73,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--positives", type=int, default=40, help="views with the target (count)")
     ap.add_argument("--negatives", type=int, default=20, help="views without it (count)")
+    ap.add_argument(
+        "--repeats", type=int, default=3, help="timed detections per view, the shortest kept (count)"
+    )
     ap.add_argument("--out", type=Path, help="JSON output path")
     args = ap.parse_args(argv)
     pin_one_core()
@@ -89,9 +93,12 @@ def main(argv=None) -> int:
         det.detect(views[0][1].color)
         times, errs, raw_errs, hole_errs, found_pos, found_neg = [], [], [], [], 0, 0
         for positive, v in views:
-            t0 = time.perf_counter()
-            d = det.detect(v.color)
-            times.append(time.perf_counter() - t0)
+            best = float("inf")
+            for _ in range(args.repeats):  # this machine's noise only ever adds time
+                t0 = time.perf_counter()
+                d = det.detect(v.color)
+                best = min(best, time.perf_counter() - t0)
+            times.append(best)
             if positive and d.found:
                 found_pos += 1
                 errs.append(float(np.linalg.norm(d.target.uv - v.uv_true)))

@@ -1,8 +1,9 @@
 """Planning time and plan duration on a fixed set of holes, against two references measured
 in the same run: Drake's own Toppra on the same path and limits, and toppra on a
-2,000-point grid (the near-optimal duration). One core. Writes out/benchmarks/planning.json.
+2,000-point grid (the near-optimal duration). One core; each time is the shortest of --repeats calls.
+Writes out/benchmarks/planning.json.
 
-Usage: python -m benchmarks.planning [--holes 10]
+Usage: python -m benchmarks.planning [--holes 10] [--repeats 3]
 """
 
 from __future__ import annotations
@@ -35,6 +36,17 @@ def fixed_holes(n: int):
         )
 
 
+def best_of(fn, repeats: int):
+    """fn's result and its shortest wall time over `repeats` calls (ms): this machine's
+    noise only ever adds time."""
+    best, out = math.inf, None
+    for _ in range(max(1, repeats)):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return out, best * 1e3
+
+
 def drake_toppra(plant, s, q, limits, grid):
     path = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(s, q.T, periodic_end_condition=False)
     t = Toppra(path, plant, grid)
@@ -49,6 +61,7 @@ def drake_toppra(plant, s, q, limits, grid):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--holes", type=int, default=10, help="number of fixed hole poses (count)")
+    ap.add_argument("--repeats", type=int, default=3, help="timed calls per hole, the shortest kept (count)")
     ap.add_argument("--out", type=Path, help="JSON output path")
     args = ap.parse_args(argv)
     pin_one_core()
@@ -56,40 +69,42 @@ def main(argv=None) -> int:
     vp = VerifiedPlanner(params)
     planner = vp.planner
     plant = vp.dynamics.plant
+    inv_dyn = planner.dyn.inverse_dynamics_along
     rows = []
     for p, a in fixed_holes(args.holes):
-        t0 = time.perf_counter()
         req = InsertionRequest(HoleTarget.make(p, a), params.home_q)
-        options, _ = planner.line_options(req)
-        t1 = time.perf_counter()
-        plan = planner.plan(req)
-        t2 = time.perf_counter()
-        rep = vp.verifier.verify(plan)
-        t3 = time.perf_counter()
-        rep_fast = vp.verifier.verify(plan, check_collisions=False)
-        t4 = time.perf_counter()
+        (options, _), ik_ms = best_of(lambda req=req: planner.line_options(req), args.repeats)
+        plan, plan_ms = best_of(lambda req=req: planner.plan(req), args.repeats)
+        rep, verify_ms = best_of(lambda plan=plan: vp.verifier.verify(plan), args.repeats)
+        rep_fast, verify_fast_ms = best_of(
+            lambda plan=plan: vp.verifier.verify(plan, check_collisions=False), args.repeats
+        )
         # references on the insertion line of the chosen branch, same limits
         option = next(o for o in options if o.branch == plan.branch)
         s, q_line = option.s, option.q_line
         path = spline_path(s, q_line)
         grid = np.linspace(s[0], s[-1], LINE_GRID)
-        t5 = time.perf_counter()
-        inv_dyn = planner.dyn.inverse_dynamics_along
-        ours = time_parameterize(path, planner.limits, inv_dyn, gridpoints=grid).duration
-        t6 = time.perf_counter()
-        drake = drake_toppra(plant, s, q_line, planner.limits, grid)
-        t7 = time.perf_counter()
+        ours, ours_ms = best_of(
+            lambda path=path, grid=grid: (
+                time_parameterize(path, planner.limits, inv_dyn, gridpoints=grid).duration
+            ),
+            args.repeats,
+        )
+        drake, drake_ms = best_of(
+            lambda s=s, q_line=q_line, grid=grid: drake_toppra(plant, s, q_line, planner.limits, grid),
+            args.repeats,
+        )
         fine = time_parameterize(path, planner.limits, inv_dyn, gridpoints=2000).duration
         rows.append(
             {
                 "hole_B": "[" + ", ".join(f"{v:.3f}" for v in p) + "]",
-                "ik_path_ms": (t1 - t0) * 1e3,
-                "plan_ms": (t2 - t1) * 1e3,
-                "verify_ms": (t3 - t2) * 1e3,
-                "verify_no_coll_ms": (t4 - t3) * 1e3,
+                "ik_path_ms": ik_ms,
+                "plan_ms": plan_ms,
+                "verify_ms": verify_ms,
+                "verify_no_coll_ms": verify_fast_ms,
                 "plan_s": plan.duration,
-                "line_ours_ms": (t6 - t5) * 1e3,
-                "line_drake_ms": (t7 - t6) * 1e3,
+                "line_ours_ms": ours_ms,
+                "line_drake_ms": drake_ms,
                 "line_ours_s": ours,
                 "line_drake_s": drake if drake is not None else float("nan"),
                 "line_fine_s": fine,
