@@ -1,7 +1,8 @@
 """Simulated seconds per wall-clock second of the station with and without the camera
-rendering at 30 Hz, and milliseconds per rendered frame (colour and aligned depth), for
-each render engine that works here (OpenGL needs an X display; VTK is the reference), each
-in a process of its own. One core. Writes out/benchmarks/station.json.
+rendering at 30 Hz, and milliseconds per rendered frame (colour and aligned depth), split
+into the renderer's passes and the D435i's effects, for each render engine that works here
+(OpenGL needs an X display; VTK is the reference), each in a process of its own. One core.
+Writes out/benchmarks/station.json.
 
 Usage: python -m benchmarks.station [--seconds 3]
 """
@@ -43,6 +44,36 @@ def run(params, scenario, camera: bool, seconds: float) -> float:
     return time.perf_counter() - t0
 
 
+def frame_split(params, scenario, frames: int = 30) -> dict:
+    """Median ms per frame of each stage, the arm moving: the renderer's colour and depth
+    passes (the `camera` system's outputs), then the D435i's effects on each (the
+    `camera_effects` outputs, the renders already cached)."""
+    station = build_sim_station(params, scenario, camera=True)
+    sim, ctx = make_simulator(station)
+    station.port(ports.BASE_VELOCITY).FixValue(ctx, [0.1])
+    cam, fx = (station.diagram.GetSubsystemByName(n) for n in ("camera", "camera_effects"))
+    cam_ctx, fx_ctx = cam.GetMyContextFromRoot(ctx), fx.GetMyContextFromRoot(ctx)
+    stages = {
+        "render_color_ms": (cam.GetOutputPort("color"), cam_ctx),
+        "render_depth_ms": (cam.GetOutputPort("depth"), cam_ctx),
+        "effects_color_ms": (fx.GetOutputPort(ports.COLOR_IMAGE), fx_ctx),
+        "effects_depth_ms": (fx.GetOutputPort(ports.DEPTH_IMAGE), fx_ctx),
+    }
+    times = {k: [] for k in stages}
+    q = params.home_q.copy()
+    for k in range(frames + 3):
+        t = (k + 1) / 30.0
+        q[3] = params.home_q[3] + 0.1 * np.sin(2 * np.pi * 0.5 * t)
+        station.port(ports.SERVO_COMMAND).FixValue(ctx, q)
+        sim.AdvanceTo(t)
+        for name, (port, context) in stages.items():
+            t0 = time.perf_counter()
+            port.Eval(context)
+            if k >= 3:  # the first frames set up the renderer
+                times[name].append(time.perf_counter() - t0)
+    return {k: float(np.median(v) * 1e3) for k, v in times.items()}
+
+
 def measure(seconds: float) -> dict:
     """This process's engine: wall time (s) of `seconds` of simulated time without and
     with the camera, and the cost of a frame (ms)."""
@@ -56,6 +87,7 @@ def measure(seconds: float) -> dict:
         "realtime_without_camera": seconds / walls[False],
         "realtime_with_camera": seconds / walls[True],
         "ms_per_frame": (walls[True] - walls[False]) / (seconds * 30) * 1e3,
+        **frame_split(params, scenario),
     }
 
 

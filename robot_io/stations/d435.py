@@ -66,106 +66,49 @@ def measure_depth(z: np.ndarray, spec: DepthStreamSpec, max_m: float, unit_noise
 
 class DepthAligner:
     """The depth stream (in D, its own intrinsics) re-sampled on the colour image's pixels
-    (in C, the same orientation as D), as `rs.align` does: a colour pixel takes the depth of
-    the depth pixel whose point projects onto it, found by fixed-point iteration along its
-    ray from the nearest, the median and the farthest range; where none does (the two viewpoints see different
-    surfaces) it has no depth."""
+    (in C, the same orientation as D), as `rs.align` does: each depth pixel's footprint on
+    the colour image (the colour pixels whose ray, at that pixel's range, lands on it) takes
+    its depth; where footprints overlap the nearest surface wins, and colour pixels no
+    footprint covers (the two viewpoints see different surfaces, or the range changes
+    between neighbours) have no depth."""
 
-    ITERATIONS = 2
-
-    def __init__(self, depth: CameraIntrinsics, color: CameraIntrinsics, p_CD, tol_m: float):
-        self.d, self.tol = depth, tol_m
+    def __init__(self, depth: CameraIntrinsics, color: CameraIntrinsics, p_CD):
+        self.d, self.shape = depth, (color.height, color.width)
         self.p = np.asarray(p_CD, dtype=float)
         if abs(self.p[2]) > 1e-9:
             raise ValueError(f"the depth origin must lie in the colour camera's image plane, got {self.p}")
-        u, v = np.meshgrid(np.arange(color.width), np.arange(color.height))
-        xn = (u - color.cx) / color.fx
-        yn = (v - color.cy) / color.fy
-        # a point at range z on a colour pixel's ray lands on the depth pixel A - B / z
-        self.Au = (depth.fx * xn + depth.cx).astype(np.float32).ravel()
-        self.Av = (depth.fy * yn + depth.cy).astype(np.float32).ravel()
-        self.Bu, self.Bv = np.float32(depth.fx * self.p[0]), np.float32(depth.fy * self.p[1])
-        self.shape = (color.height, color.width)
-        u0 = np.clip(np.rint(self.Au).astype(np.int32), 0, depth.width - 1)
-        v0 = np.clip(np.rint(self.Av).astype(np.int32), 0, depth.height - 1)
-        self.zero_parallax = v0 * depth.width + u0  # the depth pixel of each colour pixel at infinity
-        self._Au2, self._Av2 = self.Au.reshape(self.shape), self.Av.reshape(self.shape)
-
-    def _sample(self, z_D: np.ndarray, z: np.ndarray) -> np.ndarray:
-        """The depth image `z_D` (float32) where each colour pixel's ray at range z (the
-        colour image's shape) lands: the nearest depth pixel, 0 off the image (cv2.remap)."""
-        map_u = np.divide(self.Bu, z, dtype=np.float32)
-        np.subtract(self._Au2, map_u, out=map_u)
-        if self.Bv == 0.0:  # a baseline along x: each colour row reads one depth row
-            map_v = self._Av2
-        else:
-            map_v = self._Av2 - self.Bv / z
-        return cv2.remap(z_D, map_u, map_v, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-
-    def _sample_at(self, flat: np.ndarray, at: tuple, z: np.ndarray) -> np.ndarray:
-        """The same for some colour pixels only (`at` from `_pixels`), at ranges z."""
-        d = self.d
-        au, av, row = at
-        ud = np.rint(au - self.Bu / z).astype(np.int32)
-        inside = (ud >= 0) & (ud < d.width)
-        if row is None:
-            vd = np.rint(av - self.Bv / z).astype(np.int32)
-            inside &= (vd >= 0) & (vd < d.height)
-            row = vd * d.width
-        else:
-            inside &= row >= 0
-        return np.where(inside, flat[np.where(inside, row + ud, 0)], np.float32(0.0))
-
-    def _pixels(self, idx: np.ndarray) -> tuple:
-        """What `_sample_at` needs of the colour pixels `idx` (raveled): their ray's columns
-        and rows at infinity, and, with a baseline along x, the depth row each reads (its
-        first pixel's index, -1 off the image)."""
-        au, av = self.Au[idx], self.Av[idx]
-        if self.Bv != 0.0:
-            return au, av, None
-        vd = np.rint(av).astype(np.int32)
-        return au, av, np.where((vd >= 0) & (vd < self.d.height), vd * self.d.width, -1)
+        # a point at range z on colour pixel (u, v)'s ray lands on depth pixel
+        # (a_u u + b_u - B_u / z, a_v v + b_v - B_v / z)
+        self._a = np.array([depth.fx / color.fx, depth.fy / color.fy])
+        self._b = np.array(
+            [depth.cx - depth.fx * color.cx / color.fx, depth.cy - depth.fy * color.cy / color.fy]
+        )
+        self._B = np.array([depth.fx * self.p[0], depth.fy * self.p[1]])
 
     def __call__(self, z_D: np.ndarray) -> np.ndarray:
-        z_D = np.ascontiguousarray(z_D, dtype=np.float32)
-        flat = z_D.ravel()
-        valid = flat[flat > 0]
-        out = np.zeros(self.Au.size, np.float32)
-        if valid.size == 0:
-            return out.reshape(self.shape)
-        # the parallax moves a pixel along the baseline by at most |B| / z_min: colour
-        # pixels with no depth that near (the empty sky) cannot get any
-        reach = int(np.ceil(max(abs(self.Bu), abs(self.Bv)) / float(valid.min()))) + 1
-        near = cv2.dilate((z_D > 0).astype(np.uint8), np.ones((2 * reach + 1, 2 * reach + 1), np.uint8))
-        near = near.ravel()[self.zero_parallax].reshape(self.shape) > 0
-        far = np.float32(1e3)
-        # start from the nearest range first, so that a near surface wins where two map; the
-        # first start samples the whole image at once, the others only what is left
-        z = np.full(self.shape, valid.min(), np.float32)
-        seen = np.zeros(self.shape, bool)  # met some depth from one of the starts
-        for _ in range(self.ITERATIONS):
-            z = self._sample(z_D, z)
-            seen |= z > 0
-            z[z <= 0] = far
-        ok = near & (z < far) & (np.abs(self._sample(z_D, z) - z) < self.tol)
-        out = np.where(ok, z, np.float32(0.0)).ravel()
-        seen = seen.ravel()
-        todo = np.flatnonzero(near & ~ok)
-        for start in (np.median(valid), valid.max()):
-            if todo.size == 0:
-                break
-            z = np.full(todo.shape, np.float32(start))
-            at = self._pixels(todo)
-            for _ in range(self.ITERATIONS):
-                z = self._sample_at(flat, at, z)
-                seen[todo] |= z > 0
-                z = np.where(z > 0, z, far)
-            check = self._sample_at(flat, at, z)
-            ok = (z < far) & (np.abs(check - z) < self.tol)
-            out[todo[ok]] = z[ok]
-            todo = todo[~ok]
-            todo = todo[seen[todo]]  # the empty sky met nothing from the first two starts: leave it
-        return out.reshape(self.shape)
+        """The aligned depth (colour image's shape, m, 0 = none) of depth image z_D (m, 0 = none)."""
+        z_D = np.asarray(z_D, dtype=np.float32)
+        H, W = self.shape
+        rows, cols = np.nonzero(z_D > 0)
+        z = z_D[rows, cols]
+        inv = 1.0 / z.astype(np.float64)
+        # each depth pixel's footprint: colour columns [u_lo, u_lo + nu), rows [v_lo, v_lo + nv)
+        lo, n = [], []
+        for k, idx in enumerate((cols, rows)):
+            centre = (idx + self._B[k] * inv - self._b[k]) / self._a[k]
+            first = np.ceil(centre - 0.5 / self._a[k]).astype(np.intp)
+            lo.append(first)
+            n.append(np.ceil(centre + 0.5 / self._a[k]).astype(np.intp) - first)
+        (u_lo, v_lo), (nu, nv) = lo, n
+        nearest = np.full(H * W, np.inf, np.float32)
+        for kv in range(int(nv.max(initial=0))):
+            v = v_lo + kv
+            for ku in range(int(nu.max(initial=0))):
+                u = u_lo + ku
+                sel = (nu > ku) & (nv > kv) & (u >= 0) & (u < W) & (v >= 0) & (v < H)
+                np.minimum.at(nearest, v[sel] * W + u[sel], z[sel])
+        nearest[np.isinf(nearest)] = 0.0
+        return nearest.reshape(H, W)
 
 
 class AutoExposure:

@@ -344,7 +344,7 @@ class D435iEffects(LeafSystem):
         # the same noise on the three channels (a grey sensor noise), laid out for OpenCV
         self._pix = np.repeat(grey * np.float32(pixel_noise), 3, axis=3)
         self._dep = rng.standard_normal((self.BANK, dintr.height, dintr.width), dtype=np.float32)
-        self.aligner = DepthAligner(dintr, intr, cam.depth.p_CD, 0.5 * cam.depth.edge_jump_m)
+        self.aligner = DepthAligner(dintr, intr, cam.depth.p_CD)
         self.exposure = AutoExposure(cam.color)
         self._last_color_t = None
         self._color = self.DeclareAbstractInputPort("color_in", Value(ImageRgba8U(intr.width, intr.height)))
@@ -474,6 +474,7 @@ def build_sim_station(
         else:
             noise = builder.AddSystem(D435iEffects(built, scenario.pixel_noise, scenario.seed))
             builder.Connect(rgbd.GetOutputPort("velocity"), noise.GetInputPort("velocity"))
+        noise.set_name("camera_effects")
         builder.Connect(rgbd.GetOutputPort("color"), noise.GetInputPort("color_in"))
         builder.Connect(rgbd.GetOutputPort("depth"), noise.GetInputPort("depth_in"))
         builder.ExportOutput(noise.GetOutputPort(ports.COLOR_IMAGE), ports.COLOR_IMAGE)

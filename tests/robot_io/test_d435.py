@@ -4,6 +4,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from pegbot.models.params import CameraIntrinsics
 from pegbot.robot_io.stations.d435 import (
     AutoExposure,
     DepthAligner,
@@ -75,7 +76,7 @@ def test_alignment_puts_a_plane_on_the_colour_pixels_with_the_parallax(depth_spe
     u, v = np.meshgrid(np.arange(dintr.width), np.arange(dintr.height))
     X = (u - dintr.cx) / dintr.fx * z0
     z_D = np.where(np.abs(X) < 0.02, 0.0, z0)
-    aligned = DepthAligner(dintr, cintr, depth_spec.p_CD, 0.01)(z_D)
+    aligned = DepthAligner(dintr, cintr, depth_spec.p_CD)(z_D)
     # where the window's left edge lands in colour: X_C = X_D + p_CD, at the same range
     uc, vc = np.meshgrid(np.arange(cintr.width), np.arange(cintr.height))
     X_C = (uc - cintr.cx) / cintr.fx * z0
@@ -89,19 +90,43 @@ def test_alignment_puts_a_plane_on_the_colour_pixels_with_the_parallax(depth_spe
 
 def test_every_aligned_depth_is_the_depth_its_ray_lands_on(depth_spec, params, rng):
     """Each colour pixel given a range z has its ray at z land on a depth pixel measuring z
-    (within the tolerance), over a noisy scene with a step: recomputed pixel by pixel."""
+    (exactly), over a noisy scene with a step: recomputed pixel by pixel."""
     dintr, cintr = depth_spec.intrinsics, params.camera.intrinsics
     z = np.full((dintr.height, dintr.width), 0.32)
     z[60:130, 90:200] = 0.21  # a nearer box: occlusions and shadows at its edges
     z_D = measure_depth(z, depth_spec, params.camera.depth_max_m, rng.standard_normal(z.shape))
-    tol = 0.01
-    aligned = DepthAligner(dintr, cintr, depth_spec.p_CD, tol)(z_D)
+    aligned = DepthAligner(dintr, cintr, depth_spec.p_CD)(z_D)
     vc, uc = np.nonzero(aligned)
     assert uc.size > 0.8 * aligned.size
     zc = aligned[vc, uc]
     ud = np.rint(dintr.fx * (uc - cintr.cx) / cintr.fx + dintr.cx - dintr.fx * depth_spec.p_CD[0] / zc)
     vd = np.rint(dintr.fy * (vc - cintr.cy) / cintr.fy + dintr.cy - dintr.fy * depth_spec.p_CD[1] / zc)
-    assert np.all(np.abs(z_D[vd.astype(int), ud.astype(int)] - zc) < tol)
+    np.testing.assert_array_equal(z_D.astype(np.float32)[vd.astype(int), ud.astype(int)], zc)
+
+
+@pytest.mark.parametrize("p_CD", [(0.015, 0.0, 0.0), (-0.01, 0.006, 0.0)])
+def test_alignment_keeps_the_nearest_of_the_depths_landing_on_a_pixel(p_CD, rng):
+    """Pixel by pixel, over every depth pixel: a colour pixel's depth is the nearest of the
+    depths whose ray lands on it, none when no ray does (a small camera pair, a baseline
+    along x, then one with a vertical part)."""
+    depth = CameraIntrinsics(width=40, height=30, fx=36.0, fy=36.0, cx=19.5, cy=14.5)
+    color = CameraIntrinsics(width=64, height=48, fx=55.0, fy=55.0, cx=31.5, cy=23.5)
+    z_D = rng.uniform(0.2, 0.4, (30, 40)).astype(np.float32)
+    z_D[8:20, 10:22] = 0.12  # a near box: its footprint covers the wall's beside it
+    z_D[rng.random(z_D.shape) < 0.05] = 0.0  # no depth here and there
+    aligned = DepthAligner(depth, color, p_CD)(z_D)
+    ref = np.zeros((48, 64), np.float32)
+    for v in range(48):
+        for u in range(64):
+            hit = []
+            for z in np.unique(z_D[z_D > 0]):
+                ud = round(depth.fx * (u - color.cx) / color.fx + depth.cx - depth.fx * p_CD[0] / float(z))
+                vd = round(depth.fy * (v - color.cy) / color.fy + depth.cy - depth.fy * p_CD[1] / float(z))
+                if 0 <= ud < 40 and 0 <= vd < 30 and z_D[vd, ud] == z:
+                    hit.append(z)
+            ref[v, u] = min(hit) if hit else 0.0
+    np.testing.assert_array_equal(aligned, ref)
+    assert (aligned == np.float32(0.12)).sum() > 0.5 * 12 * 12 * (55 / 36) ** 2
 
 
 def test_auto_exposure_settles_on_the_target_then_adds_gain(params):
