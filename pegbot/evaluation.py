@@ -14,6 +14,7 @@ import time
 import traceback
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from multiprocessing import get_context
 from pathlib import Path
@@ -106,9 +107,6 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
     from pegbot.planning.verified import VerifiedPlanner
     from pegbot.sim_run import run_sim_mission
 
-    # one render thread per episode: the pool already keeps every core busy (Mesa's
-    # llvmpipe reads this when the first frame is rendered in this process)
-    os.environ.setdefault("LP_NUM_THREADS", "1")
     if "params" not in _CACHE:
         _CACHE["params"] = load_robot_params(None, spec.calibration_file)
         _CACHE["planner"] = VerifiedPlanner(_CACHE["params"])
@@ -250,6 +248,34 @@ def _batches(episodes: int, workers: int, per_process: int) -> list[list[int]]:
     return [list(range(i, min(i + size, episodes))) for i in range(0, episodes, size)]
 
 
+# What each worker of a pool starts with (unless set already): one thread for every library
+# that would start its own, since the pool already keeps every core busy. Mesa's llvmpipe
+# renders on LP_NUM_THREADS; OpenBLAS's threads, spinning beside another worker's, made
+# the episodes 1.4 times slower (its small products: the plane fit, the dynamics).
+WORKER_THREADS_ENV = {
+    "LP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "OMP_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+}
+
+
+@contextmanager
+def worker_threads_env():
+    """os.environ with WORKER_THREADS_ENV's defaults while the pool's processes start."""
+    saved = {k: os.environ.get(k) for k in WORKER_THREADS_ENV}
+    for k, v in WORKER_THREADS_ENV.items():
+        os.environ.setdefault(k, v)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 def run_pool(
     spec: EvalSpec, workers: int, progress: bool = True, per_process: int | None = None
 ) -> list[dict]:
@@ -287,7 +313,7 @@ def run_pool(
                         results.append(r)
                         bar.update(1)
 
-    with _progress(spec.episodes, progress) as bar:
+    with _progress(spec.episodes, progress) as bar, worker_threads_env():
         threads = [threading.Thread(target=slot, args=(bar,), daemon=True) for _ in range(max(1, workers))]
         for t in threads:
             t.start()
@@ -308,7 +334,10 @@ def run_ray(spec: EvalSpec, address: str | None, workers: int, progress: bool = 
     else:
         ray.init(num_cpus=workers, **kwargs)
     try:
-        task = ray.remote(max_calls=episodes_per_process(spec))(run_episode)  # fresh workers, as run_pool
+        env = {k: os.environ.get(k, v) for k, v in WORKER_THREADS_ENV.items()}
+        task = ray.remote(max_calls=episodes_per_process(spec), runtime_env={"env_vars": env})(
+            run_episode
+        )  # fresh workers with one thread each, as run_pool
         pending = [task.remote(spec, i) for i in range(spec.episodes)]
         results = []
         with _progress(len(pending), progress) as bar:

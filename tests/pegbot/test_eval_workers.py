@@ -1,4 +1,5 @@
-"""`pegbot eval`'s worker processes end with the sweep: a killed sweep leaves nothing running."""
+"""`pegbot eval`'s worker processes: they end with the sweep (a killed sweep leaves nothing
+running) and start with one thread per library."""
 
 import os
 import signal
@@ -6,6 +7,8 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+
+from pegbot.evaluation import WORKER_THREADS_ENV, worker_threads_env
 
 
 def _children(pid: int) -> list[int]:
@@ -63,3 +66,26 @@ def test_an_episode_that_calibrates_counts_as_two_stations_in_a_batch():
     batches = _batches(200, 2, episodes_per_process(calibrating))
     assert sorted(i for b in batches for i in b) == list(range(200))
     assert max(len(b) for b in batches) == EPISODES_PER_PROCESS // 2
+
+
+def _report_env(q) -> None:
+    q.put({k: os.environ.get(k) for k in WORKER_THREADS_ENV})
+
+
+def test_pool_workers_start_with_one_thread_per_library(monkeypatch):
+    """A process the pool spawns sees one thread for BLAS, OpenMP and llvmpipe (a value the
+    user set is kept), and the parent's environment is as it was afterwards."""
+    from multiprocessing import get_context
+
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")
+    ctx = get_context("spawn")
+    q = ctx.Queue()
+    with worker_threads_env():
+        p = ctx.Process(target=_report_env, args=(q,))
+        p.start()
+        seen = q.get(timeout=60)
+        p.join(60)
+    assert seen["OPENBLAS_NUM_THREADS"] == "1" and seen["LP_NUM_THREADS"] == "1"
+    assert seen["OMP_NUM_THREADS"] == "3"
+    assert "OPENBLAS_NUM_THREADS" not in os.environ and os.environ["OMP_NUM_THREADS"] == "3"
