@@ -25,11 +25,32 @@ from pegbot.robot_io.stations.simulated import build_sim_station, make_simulator
 
 from benchmarks._common import pin_one_core, report
 
+STAGES = ("render_color_ms", "render_depth_ms", "effects_color_ms", "effects_depth_ms")
 
-def run(params, scenario, camera: bool, seconds: float) -> float:
+
+def run(params, scenario, camera: bool, seconds: float) -> tuple[float, dict]:
+    """Wall time (s) of `seconds` of simulated time, and with the camera, each frame's
+    stages (ms): the renderer's colour and depth passes (the `camera` system's outputs),
+    then the D435i's effects on each (the station's outputs, the renders cached)."""
     station = build_sim_station(params, scenario, camera=camera)
     sim, ctx = make_simulator(station)
     station.port(ports.BASE_VELOCITY).FixValue(ctx, [0.1])
+    if camera:
+        cam = station.diagram.GetSubsystemByName("camera")
+        cam_ctx = cam.GetMyContextFromRoot(ctx)
+        stages = dict(
+            zip(
+                STAGES,
+                [
+                    (cam.GetOutputPort("color"), cam_ctx),
+                    (cam.GetOutputPort("depth"), cam_ctx),
+                    (station.port(ports.COLOR_IMAGE), ctx),
+                    (station.port(ports.DEPTH_IMAGE), ctx),
+                ],
+                strict=True,
+            )
+        )
+    times = {k: [] for k in STAGES}
     q = params.home_q.copy()
     t0 = time.perf_counter()
     t = 0.0
@@ -39,55 +60,29 @@ def run(params, scenario, camera: bool, seconds: float) -> float:
         station.port(ports.SERVO_COMMAND).FixValue(ctx, q)
         sim.AdvanceTo(t)
         if camera and int(t * 30) != int((t - 0.02) * 30):
-            station.port(ports.COLOR_IMAGE).Eval(ctx)
-            station.port(ports.DEPTH_IMAGE).Eval(ctx)
-    return time.perf_counter() - t0
-
-
-def frame_split(params, scenario, frames: int = 30) -> dict:
-    """Median ms per frame of each stage, the arm moving: the renderer's colour and depth
-    passes (the `camera` system's outputs), then the D435i's effects on each (the
-    `camera_effects` outputs, the renders already cached)."""
-    station = build_sim_station(params, scenario, camera=True)
-    sim, ctx = make_simulator(station)
-    station.port(ports.BASE_VELOCITY).FixValue(ctx, [0.1])
-    cam, fx = (station.diagram.GetSubsystemByName(n) for n in ("camera", "camera_effects"))
-    cam_ctx, fx_ctx = cam.GetMyContextFromRoot(ctx), fx.GetMyContextFromRoot(ctx)
-    stages = {
-        "render_color_ms": (cam.GetOutputPort("color"), cam_ctx),
-        "render_depth_ms": (cam.GetOutputPort("depth"), cam_ctx),
-        "effects_color_ms": (fx.GetOutputPort(ports.COLOR_IMAGE), fx_ctx),
-        "effects_depth_ms": (fx.GetOutputPort(ports.DEPTH_IMAGE), fx_ctx),
-    }
-    times = {k: [] for k in stages}
-    q = params.home_q.copy()
-    for k in range(frames + 3):
-        t = (k + 1) / 30.0
-        q[3] = params.home_q[3] + 0.1 * np.sin(2 * np.pi * 0.5 * t)
-        station.port(ports.SERVO_COMMAND).FixValue(ctx, q)
-        sim.AdvanceTo(t)
-        for name, (port, context) in stages.items():
-            t0 = time.perf_counter()
-            port.Eval(context)
-            if k >= 3:  # the first frames set up the renderer
-                times[name].append(time.perf_counter() - t0)
-    return {k: float(np.median(v) * 1e3) for k, v in times.items()}
+            for name, (port, context) in stages.items():
+                t1 = time.perf_counter()
+                port.Eval(context)
+                times[name].append(time.perf_counter() - t1)
+    return time.perf_counter() - t0, times
 
 
 def measure(seconds: float) -> dict:
     """This process's engine: wall time (s) of `seconds` of simulated time without and
-    with the camera, and the cost of a frame (ms)."""
+    with the camera, the cost of a frame (ms) and its stages' (the mean over the frames:
+    the view fills as the car drives to the board)."""
     from pegbot.robot_io.stations.render import renderer
 
     params = load_robot_params()
     scenario = Scenario(target=TargetPlacement(x=0.2))
-    walls = {camera: run(params, scenario, camera, seconds) for camera in (False, True)}
+    wall_without, _ = run(params, scenario, False, seconds)
+    wall_with, times = run(params, scenario, True, seconds)
     return {
         "engine": renderer(),
-        "realtime_without_camera": seconds / walls[False],
-        "realtime_with_camera": seconds / walls[True],
-        "ms_per_frame": (walls[True] - walls[False]) / (seconds * 30) * 1e3,
-        **frame_split(params, scenario),
+        "realtime_without_camera": seconds / wall_without,
+        "realtime_with_camera": seconds / wall_with,
+        "ms_per_frame": (wall_with - wall_without) / (seconds * 30) * 1e3,
+        **{k: float(np.mean(v) * 1e3) for k, v in times.items()},
     }
 
 
