@@ -20,15 +20,21 @@ def pin_one_core() -> None:
         pass
 
 
-def best_time(fn: Callable[[], object], repeat: int = 5, number: int = 1) -> float:
-    """Best wall time (s) of `number` calls of `fn`, over `repeat` tries."""
-    best = float("inf")
-    for _ in range(repeat):
+def best_of(fn: Callable[[], object], repeat: int = 5, number: int = 1) -> tuple[object, float]:
+    """`fn`'s last result and its best wall time (s) per call, `number` calls a try over
+    `repeat` tries (this machine's noise only ever adds time)."""
+    best, out = float("inf"), None
+    for _ in range(max(1, repeat)):
         t0 = time.perf_counter()
         for _ in range(number):
-            fn()
+            out = fn()
         best = min(best, (time.perf_counter() - t0) / number)
-    return best
+    return out, best
+
+
+def best_time(fn: Callable[[], object], repeat: int = 5, number: int = 1) -> float:
+    """Best wall time (s) of `number` calls of `fn`, over `repeat` tries."""
+    return best_of(fn, repeat, number)[1]
 
 
 def machine() -> dict:

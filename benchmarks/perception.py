@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
-import time
 from pathlib import Path
 
 import cv2
@@ -24,7 +23,7 @@ from pegbot.perception.hough import OpenCVHough, SeedHough
 from pegbot.perception.synthetic import ViewOptions, look_at_board, render_view
 from pegbot.perception.target import TargetDetector, _group
 
-from benchmarks._common import pin_one_core, report
+from benchmarks._common import best_of, pin_one_core, report
 
 
 def generated_set(intr, board, n_pos: int, n_neg: int):
@@ -93,11 +92,7 @@ def main(argv=None) -> int:
         det.detect(views[0][1].color)
         times, errs, raw_errs, hole_errs, found_pos, found_neg = [], [], [], [], 0, 0
         for positive, v in views:
-            best = float("inf")
-            for _ in range(args.repeats):  # this machine's noise only ever adds time
-                t0 = time.perf_counter()
-                d = det.detect(v.color)
-                best = min(best, time.perf_counter() - t0)
+            d, best = best_of(lambda v=v, det=det: det.detect(v.color), args.repeats)
             times.append(best)
             if positive and d.found:
                 found_pos += 1

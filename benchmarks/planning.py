@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +21,7 @@ from pegbot.planning.verified import VerifiedPlanner
 from pydrake.multibody.optimization import Toppra
 from pydrake.trajectories import PiecewisePolynomial
 
-from benchmarks._common import pin_one_core, report
+from benchmarks._common import best_of, pin_one_core, report
 
 
 def fixed_holes(n: int):
@@ -34,17 +33,6 @@ def fixed_holes(n: int):
             np.array([r * math.cos(yaw), r * math.sin(yaw), z]),
             np.array([math.cos(pitch) * math.cos(yaw), math.cos(pitch) * math.sin(yaw), math.sin(pitch)]),
         )
-
-
-def best_of(fn, repeats: int):
-    """fn's result and its shortest wall time over `repeats` calls (ms): this machine's
-    noise only ever adds time."""
-    best, out = math.inf, None
-    for _ in range(max(1, repeats)):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return out, best * 1e3
 
 
 def drake_toppra(plant, s, q, limits, grid):
@@ -73,10 +61,10 @@ def main(argv=None) -> int:
     rows = []
     for p, a in fixed_holes(args.holes):
         req = InsertionRequest(HoleTarget.make(p, a), params.home_q)
-        (options, _), ik_ms = best_of(lambda req=req: planner.line_options(req), args.repeats)
-        plan, plan_ms = best_of(lambda req=req: planner.plan(req), args.repeats)
-        rep, verify_ms = best_of(lambda plan=plan: vp.verifier.verify(plan), args.repeats)
-        rep_fast, verify_fast_ms = best_of(
+        (options, _), ik_t = best_of(lambda req=req: planner.line_options(req), args.repeats)
+        plan, plan_t = best_of(lambda req=req: planner.plan(req), args.repeats)
+        rep, verify_t = best_of(lambda plan=plan: vp.verifier.verify(plan), args.repeats)
+        rep_fast, verify_fast_t = best_of(
             lambda plan=plan: vp.verifier.verify(plan, check_collisions=False), args.repeats
         )
         # references on the insertion line of the chosen branch, same limits
@@ -84,13 +72,13 @@ def main(argv=None) -> int:
         s, q_line = option.s, option.q_line
         path = spline_path(s, q_line)
         grid = np.linspace(s[0], s[-1], LINE_GRID)
-        ours, ours_ms = best_of(
+        ours, ours_t = best_of(
             lambda path=path, grid=grid: (
                 time_parameterize(path, planner.limits, inv_dyn, gridpoints=grid).duration
             ),
             args.repeats,
         )
-        drake, drake_ms = best_of(
+        drake, drake_t = best_of(
             lambda s=s, q_line=q_line, grid=grid: drake_toppra(plant, s, q_line, planner.limits, grid),
             args.repeats,
         )
@@ -98,13 +86,13 @@ def main(argv=None) -> int:
         rows.append(
             {
                 "hole_B": "[" + ", ".join(f"{v:.3f}" for v in p) + "]",
-                "ik_path_ms": ik_ms,
-                "plan_ms": plan_ms,
-                "verify_ms": verify_ms,
-                "verify_no_coll_ms": verify_fast_ms,
+                "ik_path_ms": ik_t * 1e3,
+                "plan_ms": plan_t * 1e3,
+                "verify_ms": verify_t * 1e3,
+                "verify_no_coll_ms": verify_fast_t * 1e3,
                 "plan_s": plan.duration,
-                "line_ours_ms": ours_ms,
-                "line_drake_ms": drake_ms,
+                "line_ours_ms": ours_t * 1e3,
+                "line_drake_ms": drake_t * 1e3,
                 "line_ours_s": ours,
                 "line_drake_s": drake if drake is not None else float("nan"),
                 "line_fine_s": fine,

@@ -322,8 +322,12 @@ class DepthStreamSpec:
         return CameraIntrinsics(w, h, f, f, 0.5 * (w - 1), 0.5 * (h - 1))
 
     def rms_error_m(self, z_m):
-        """RMS depth error (m) at range z (m): z^2 * subpixel / (f_px * baseline)."""
-        return np.asarray(z_m, dtype=float) ** 2 * self.subpixel / (self.intrinsics.fx * self.baseline_m)
+        """RMS depth error (m) at range z (m): z^2 * subpixel / (f_px * baseline), in z's
+        float precision (float64 for anything else)."""
+        z = np.asarray(z_m)
+        if not np.issubdtype(z.dtype, np.floating):
+            z = z.astype(float)
+        return z**2 * (self.subpixel / (self.intrinsics.fx * self.baseline_m))
 
 
 @dataclass(frozen=True)

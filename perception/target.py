@@ -125,18 +125,6 @@ def _column_nanmedian(a: np.ndarray) -> np.ndarray:
     return 0.5 * (s[lo, cols] + s[np.minimum(hi, a.shape[0] - 1), cols])
 
 
-def _percentiles(x: np.ndarray, qs: tuple[float, ...]) -> list[float]:
-    """np.percentile(x, q) (linear interpolation) for a 1-D x, without its per-call overhead."""
-    s = np.sort(x)
-    out = []
-    for q in qs:
-        pos = q / 100.0 * (s.size - 1)
-        i = int(np.floor(pos))
-        j = min(i + 1, s.size - 1)
-        out.append(float(s[i] + (s[j] - s[i]) * (pos - i)))
-    return out
-
-
 class TargetDetector:
     """Finds the three-ring target in grey or colour images."""
 
@@ -209,7 +197,7 @@ class TargetDetector:
         if not known.all():  # radii hidden on every ray: bridge them
             r = np.arange(n_valid)
             profile = np.interp(r, r[known], profile[known])
-        lo_v, hi_v = _percentiles(profile, (10.0, 90.0))
+        lo_v, hi_v = np.percentile(profile, [10, 90])
         contrast = float(hi_v - lo_v)
         if contrast < p.min_contrast_grey:
             return [], contrast, None

@@ -53,7 +53,7 @@ def measure_depth(z: np.ndarray, spec: DepthStreamSpec, max_m: float, unit_noise
     intr = spec.intrinsics
     finite = np.isfinite(z) & (z > 0)
     zt = np.where(finite, z, z.dtype.type(0.0))
-    meas = zt + zt * zt * z.dtype.type(float(spec.rms_error_m(1.0))) * unit_noise.astype(z.dtype, copy=False)
+    meas = zt + spec.rms_error_m(zt) * unit_noise.astype(z.dtype, copy=False)
     bad = (
         ~finite
         | stereo_shadow(z, intr.fx, spec.baseline_m)
@@ -73,17 +73,17 @@ class DepthAligner:
     between neighbours) have no depth."""
 
     def __init__(self, depth: CameraIntrinsics, color: CameraIntrinsics, p_CD):
-        self.d, self.shape = depth, (color.height, color.width)
-        self.p = np.asarray(p_CD, dtype=float)
-        if abs(self.p[2]) > 1e-9:
-            raise ValueError(f"the depth origin must lie in the colour camera's image plane, got {self.p}")
+        self.shape = (color.height, color.width)
+        p = np.asarray(p_CD, dtype=float)
+        if abs(p[2]) > 1e-9:
+            raise ValueError(f"the depth origin must lie in the colour camera's image plane, got {p}")
         # a point at range z on colour pixel (u, v)'s ray lands on depth pixel
         # (a_u u + b_u - B_u / z, a_v v + b_v - B_v / z)
         self._a = np.array([depth.fx / color.fx, depth.fy / color.fy])
         self._b = np.array(
             [depth.cx - depth.fx * color.cx / color.fx, depth.cy - depth.fy * color.cy / color.fy]
         )
-        self._B = np.array([depth.fx * self.p[0], depth.fy * self.p[1]])
+        self._B = np.array([depth.fx * p[0], depth.fy * p[1]])
 
     def __call__(self, z_D: np.ndarray) -> np.ndarray:
         """The aligned depth (colour image's shape, m, 0 = none) of depth image z_D (m, 0 = none)."""

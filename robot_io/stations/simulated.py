@@ -474,7 +474,6 @@ def build_sim_station(
         else:
             noise = builder.AddSystem(D435iEffects(built, scenario.pixel_noise, scenario.seed))
             builder.Connect(rgbd.GetOutputPort("velocity"), noise.GetInputPort("velocity"))
-        noise.set_name("camera_effects")
         builder.Connect(rgbd.GetOutputPort("color"), noise.GetInputPort("color_in"))
         builder.Connect(rgbd.GetOutputPort("depth"), noise.GetInputPort("depth_in"))
         builder.ExportOutput(noise.GetOutputPort(ports.COLOR_IMAGE), ports.COLOR_IMAGE)
