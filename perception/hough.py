@@ -85,9 +85,10 @@ class SeedHough:
         gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3)
         gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3)
         edges = cv2.Canny(img, params.canny_low, params.canny_high, L2gradient=True)
-        ys, xs = np.nonzero(edges)
-        if xs.size == 0:
+        found = cv2.findNonZero(edges)  # row by row, as np.nonzero, at a tenth of its time
+        if found is None:
             return []
+        xs, ys = found.reshape(-1, 2).T
         gxe, gye = gx[ys, xs], gy[ys, xs]
         mag = np.hypot(gxe, gye) + 1e-9
         c, s = gxe / mag, gye / mag
@@ -117,19 +118,23 @@ class SeedHough:
         nms = max(1, int(round(params.min_centre_distance_px / scale)))
         dil = cv2.dilate(smooth, np.ones((2 * nms + 1, 2 * nms + 1), np.uint8))
         floor_votes = 0.25 * params.min_support * 2 * np.pi * radii[0]
-        peaks = np.argwhere((smooth >= dil) & (smooth >= floor_votes))
-        if peaks.size == 0:
+        maxima = cv2.findNonZero(((smooth >= dil) & (smooth >= floor_votes)).view(np.uint8))
+        if maxima is None:
             return []
+        peaks = maxima.reshape(-1, 2)[:, ::-1]  # (v, u)
         peaks = peaks[np.argsort(-smooth[peaks[:, 0], peaks[:, 1]])[: params.max_centres]]
         # The accumulator's R axis at each peak: votes that land within 1 px of it.
         label = np.zeros(H * W + 1, np.uint8)  # the last bin: off the image
         grid = label[:-1].reshape(H, W)
         for k, (py, px) in enumerate(peaks[::-1]):
             grid[max(0, py - 1) : py + 2, max(0, px - 1) : px + 2] = len(peaks) - k
-        lab = label.take(flat)
-        hit = np.flatnonzero(lab)
-        # the vote's column: polarity * nR + radius index
-        key = (lab[hit].astype(np.intp) - 1) * 2 * nR + hit % (2 * nR)
+        lab = label.take(flat).reshape(xs.size, 2 * nR)
+        # each labelled vote's row (edge pixel) and column (polarity * nR + radius index)
+        voted = cv2.findNonZero(lab)
+        if voted is None:
+            return []
+        col, row = voted.reshape(-1, 2).T
+        key = (lab[row, col].astype(np.intp) - 1) * 2 * nR + col
         hists = np.bincount(key, minlength=len(peaks) * 2 * nR).reshape(len(peaks), 2, nR).astype(np.float32)
         hists = (hists + 0.5 * np.roll(hists, 1, axis=-1) + 0.5 * np.roll(hists, -1, axis=-1)) / 2.0
         support = hists * step / (2 * np.pi * radii)

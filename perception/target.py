@@ -89,6 +89,16 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True))
 
 
+def _row_min(a: np.ndarray) -> np.ndarray:
+    """a.min(axis=1) of a float32 image (cv2.reduce: 2.5x faster than numpy on 360 short rows)."""
+    return cv2.reduce(a, 1, cv2.REDUCE_MIN)[:, 0]
+
+
+def _row_max(a: np.ndarray) -> np.ndarray:
+    """a.max(axis=1) of a float32 image."""
+    return cv2.reduce(a, 1, cv2.REDUCE_MAX)[:, 0]
+
+
 def _crossings(rows: np.ndarray, lo: int, hi: int, rising: bool) -> np.ndarray:
     """Sub-pixel radius (px) on each row where the intensity crosses its mid level between
     columns lo and hi, going dark -> light when `rising`; NaN where there is none."""
@@ -96,7 +106,8 @@ def _crossings(rows: np.ndarray, lo: int, hi: int, rising: bool) -> np.ndarray:
     n = seg.shape[1]
     if n < 2:
         return np.full(rows.shape[0], np.nan)
-    level = 0.5 * (seg.min(axis=1) + seg.max(axis=1))
+    lo_v, hi_v = _row_min(seg), _row_max(seg)
+    level = 0.5 * (lo_v + hi_v)
     above = seg > level[:, None]
     change = (above[:, 1:] & ~above[:, :-1]) if rising else (~above[:, 1:] & above[:, :-1])
     has = change.any(axis=1)
@@ -106,7 +117,7 @@ def _crossings(rows: np.ndarray, lo: int, hi: int, rising: bool) -> np.ndarray:
     den = b - a
     frac = np.divide(level - a, den, out=np.full_like(den, 0.5), where=den != 0)
     out = lo + j + np.clip(frac, 0.0, 1.0)
-    return np.where(has & ((seg.max(axis=1) - seg.min(axis=1)) > 10.0), out, np.nan)
+    return np.where(has & ((hi_v - lo_v) > 10.0), out, np.nan)
 
 
 # Of a ring's rays inside the image, at least this share must be clear of the ignored
@@ -116,13 +127,13 @@ MIN_SEEN_SHARE = 0.25
 
 
 def _column_nanmedian(a: np.ndarray) -> np.ndarray:
-    """np.nanmedian(a, axis=0) for columns with at least one finite value, without the
-    masked-array path numpy takes for small arrays."""
+    """np.nanmedian(a, axis=0), NaN for a column without a finite value, from one sort (a
+    fifth of np.median's time on a (180, 200) array: it partitions column by column)."""
     s = np.sort(a, axis=0)  # NaN last
-    n = np.sum(np.isfinite(a), axis=0)
+    n = np.sum(np.isfinite(a), axis=0) if np.isnan(s[-1]).any() else np.full(a.shape[1], a.shape[0])
     cols = np.arange(a.shape[1])
-    lo, hi = np.maximum(n - 1, 0) // 2, n // 2
-    return 0.5 * (s[lo, cols] + s[np.minimum(hi, a.shape[0] - 1), cols])
+    lo, hi = np.maximum(n - 1, 0) // 2, np.minimum(n // 2, a.shape[0] - 1)
+    return np.where(n > 0, 0.5 * (s[lo, cols] + s[hi, cols]), np.nan)
 
 
 class TargetDetector:
@@ -169,7 +180,7 @@ class TargetDetector:
             xi = np.clip(np.rint(x).astype(int), 0, W - 1)
             yi = np.clip(np.rint(y).astype(int), 0, H - 1)
             seen = inside & ~ignore[yi, xi]
-        return polar, inside, seen, _ANGLES
+        return polar, inside, seen
 
     def _rings(self, polar: np.ndarray, inside: np.ndarray, seen: np.ndarray | None = None):
         """Dark rings on the radial profile: [(r_in, r_out)], and the contrast (grey).
@@ -183,14 +194,11 @@ class TargetDetector:
             if not np.all(share >= p.min_ring_coverage)
             else share.size
         )
-        masked = np.where(seen, polar, np.nan)
-        full = seen[:, :n_valid].all(axis=0)
-        profile = np.full(n_valid, np.nan)
-        # the profile locates the rings to a pixel: every other ray is enough for it
-        profile[full] = np.median(polar[::PROFILE_RAY_STEP, :n_valid][:, full], axis=0)
-        some = ~full & seen[:, :n_valid].any(axis=0)
-        if some.any():
-            profile[some] = _column_nanmedian(masked[::PROFILE_RAY_STEP, :n_valid][:, some])
+        step = PROFILE_RAY_STEP  # the profile locates the rings to a pixel: every other ray is enough
+        rays, rays_seen = polar[::step, :n_valid], seen[::step, :n_valid]
+        if not rays_seen.all():
+            rays = np.where(rays_seen, rays, np.nan)
+        profile = _column_nanmedian(rays).astype(float)
         known = np.isfinite(profile)
         if profile.size < 8 or known.sum() < 8:
             return [], 0.0, None
@@ -213,7 +221,7 @@ class TargetDetector:
             in_image = inside[:, lo:hi].all(axis=1)
             if rays.sum() < MIN_SEEN_SHARE * in_image.sum() or not rays.any():
                 continue  # mostly hidden: not enough of it seen to tell
-            coverage = np.mean(polar[rays, lo:hi].min(axis=1) < level) * in_image.mean()
+            coverage = np.mean(_row_min(polar[:, lo:hi])[rays] < level) * in_image.mean()
             if coverage >= p.min_ring_coverage:
                 rings.append((int(s), int(e)))
         runs = _runs(profile < level)
@@ -227,7 +235,7 @@ class TargetDetector:
         centre = np.asarray(centre, dtype=float)
         best = None
         for _ in range(p.refine_iterations):
-            polar, in_image, inside, ang = self._polar(gray_f, centre, r_max, ignore)
+            polar, in_image, inside = self._polar(gray_f, centre, r_max, ignore)
             rings, contrast, info = self._rings(polar, in_image, inside)
             if len(rings) < 3:
                 return best
@@ -244,19 +252,14 @@ class TargetDetector:
                 edges.insert(0, _crossings(polar, 1, (hole_end + rings[0][0]) // 2 + 1, rising=True))
             fits = []
             for radii in edges:
-                ok = (
-                    np.isfinite(radii)
-                    & inside[
-                        np.arange(N_ANGLES), np.clip(np.nan_to_num(radii).astype(int), 0, polar.shape[1] - 1)
-                    ]
-                )
-                if ok.sum() < 20:
+                ray = np.flatnonzero(np.isfinite(radii))  # the rays on which the edge was found...
+                ray = ray[inside[ray, radii[ray].astype(int)]]  # ... where it is seen
+                if ray.size < 20:
                     continue
-                pts = np.stack(
-                    [centre[0] + radii[ok] * np.cos(ang[ok]), centre[1] + radii[ok] * np.sin(ang[ok])], 1
-                )
+                r = radii[ray]
+                pts = np.stack([centre[0] + r * _COS[ray], centre[1] + r * _SIN[ray]], 1)
                 ell = cv2.fitEllipse(pts.astype(np.float32))
-                fits.append((ell, int(ok.sum())))
+                fits.append((ell, int(ray.size)))
             if len(fits) < 4:
                 return best
             cs = np.array([f[0][0] for f in fits])
