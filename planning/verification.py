@@ -106,6 +106,7 @@ class CollisionChecker:
         self._board_body = plant.GetBodyByName("board", self.board_instance)
         self._frame_B = plant.GetFrameByName(params.base_frame, arm)
         self._inspector = inspector
+        self._query_port = plant.get_geometry_query_input_port()
         self._arm_idx = np.array([plant.GetJointByName(n, arm).position_start() for n in params.joint_names])
         # the arm's own positions, set alone, when they are exactly its joints in order
         own = plant.num_positions(arm) == len(self._arm_idx) and np.all(np.diff(self._arm_idx) == 1)
@@ -131,16 +132,16 @@ class CollisionChecker:
             qp = self.plant.GetPositions(self.plant_context)
             qp[self._arm_idx] = q
             self.plant.SetPositions(self.plant_context, qp)
-        query = self.plant.get_geometry_query_input_port().Eval(self.plant_context)
+        query = self._query_port.Eval(self.plant_context)
         pairs = query.ComputeSignedDistancePairwiseClosestPoints(COLLISION_QUERY_M)
-        best, touching = COLLISION_QUERY_M, []
-        for p in pairs:
-            best = min(best, p.distance)
-            if p.distance < 0.0:
-                a = self._inspector.GetName(p.id_A)
-                b = self._inspector.GetName(p.id_B)
-                touching.append(f"{a} / {b}")
-        return best, touching
+        distances = [p.distance for p in pairs]
+        best = min(distances, default=COLLISION_QUERY_M)
+        if best >= 0.0:
+            return min(best, COLLISION_QUERY_M), []
+        name = self._inspector.GetName
+        return best, [
+            f"{name(p.id_A)} / {name(p.id_B)}" for p, d in zip(pairs, distances, strict=True) if d < 0.0
+        ]
 
 
 class PlanVerifier:
@@ -212,14 +213,17 @@ class PlanVerifier:
         if check_collisions:
             self.collisions.set_hole(plan.hole)
             step = max(1, int(round(rate_hz / COLLISION_RATE_HZ)))
-            first, last_q = None, None
-            for i in range(0, len(t), step):
-                if last_q is None or not np.array_equal(q[i], last_q):  # a held pose is queried once
+            checked = np.arange(0, len(t), step)
+            q_checked = q[checked]
+            moved = np.ones(len(checked), bool)  # a held pose is queried once
+            moved[1:] = np.any(q_checked[1:] != q_checked[:-1], axis=1)
+            first = None
+            for i, new_pose in zip(checked, moved, strict=True):
+                if new_pose:
                     d, touching = self.collisions.min_distance(q[i])
-                    last_q = q[i]
                 min_d = min(min_d, d)
                 if touching and first is None:
-                    first = i
+                    first = int(i)
                 for name in touching:
                     if name not in pairs:
                         pairs.append(name)

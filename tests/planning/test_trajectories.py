@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import toppra.algorithm as ta_algo
 import toppra.constraint as ta_constraint
-from pegbot.planning.trajectories import TimedPath, ToolSpeedConstraint, grid_times, spline_path
+from pegbot.planning.trajectories import SeidelTOPPRA, TimedPath, ToolSpeedConstraint, grid_times, spline_path
 
 TIME_TOL_S = 1e-6
 Q_TOL_RAD = 1e-6
@@ -81,3 +81,41 @@ def test_tool_speed_constraint_matches_toppra_per_point_constraint():
     ref = ta_constraint.JointVelocityConstraintVarying(vlim_func).compute_constraint_params(path, grid)[-1]
     np.testing.assert_array_equal(ours, ref)
     assert np.all(ours[(grid > 0.03) & (grid < 0.07), 1] <= 0.02**2 * (1 + 1e-9))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_seidel_toppra_profiles_equal_toppras_own(seed):
+    rng = np.random.default_rng(seed)
+    s = np.linspace(0.0, 1.0, 7)
+    path = spline_path(s, np.cumsum(rng.normal(0.0, 0.4, (7, 4)), axis=0))
+    grid = np.sort(np.concatenate([[0.0, 1.0], rng.uniform(0.0, 1.0, 80)]))
+    lim = np.stack([-np.full(4, 1.0), np.full(4, 1.0)], axis=1) * rng.uniform(0.5, 2.0, (4, 1))
+    constraints = [
+        ta_constraint.JointVelocityConstraint(lim),
+        ta_constraint.JointAccelerationConstraint(3 * lim),
+        ToolSpeedConstraint(np.full(4, 1.2), lambda x: np.full_like(x, 2.0), lambda x: np.full_like(x, 0.3)),
+    ]
+    ref = ta_algo.TOPPRA(constraints, path, gridpoints=grid, solver_wrapper="seidel")
+    ref.compute_parameterization(0.0, 0.0)
+    ours = SeidelTOPPRA(constraints, path, grid)
+    ours.compute_parameterization(0.0, 0.0)
+    assert (
+        ours.problem_data.return_code == ref.problem_data.return_code == ta_algo.ParameterizationReturnCode.Ok
+    )
+    np.testing.assert_array_equal(ours.problem_data.sd_vec, ref.problem_data.sd_vec)
+    np.testing.assert_array_equal(ours.problem_data.K, ref.problem_data.K)
+
+
+def test_seidel_toppra_reports_an_uncontrollable_path_as_toppra_does():
+    s = np.linspace(0.0, 1.0, 5)
+    path = spline_path(s, np.stack([s, s, s, s], axis=1))
+    grid = np.linspace(0.0, 1.0, 30)
+    # an acceleration that must stay above 1 rad/s^2 on every joint: no rest-to-rest timing
+    alim = np.stack([np.full(4, 1.0), np.full(4, 2.0)], axis=1)
+    constraints = [ta_constraint.JointAccelerationConstraint(alim)]
+    ref = ta_algo.TOPPRA(constraints, path, gridpoints=grid, solver_wrapper="seidel")
+    ref.compute_parameterization(0.0, 0.0)
+    ours = SeidelTOPPRA(constraints, path, grid)
+    ours.compute_parameterization(0.0, 0.0)
+    code = ta_algo.ParameterizationReturnCode.FailUncontrollable
+    assert ours.problem_data.return_code == ref.problem_data.return_code == code
