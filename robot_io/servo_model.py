@@ -19,6 +19,8 @@ per metre -> the desired state (x, y, heading) of the car's planar joints.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pegbot.models import RobotParams
 from pegbot.models.plant import build_arm_plant
@@ -56,6 +58,8 @@ class ServoBank(LeafSystem):
             arm = build_arm_plant(params)
             self._arm_plant, self._arm_context = arm.plant, arm.plant.CreateDefaultContext()
         self.speed = params.servo.no_load_speed()
+        self._max_step = self.speed * SERVO_UPDATE_S  # rad per update
+        self._hold_nm = params.servo.backlash_hold_nm
         self.dead_band_rad = np.array(
             [params.servo.dead_band_us / abs(c.us_per_rad) for c in params.calibrations]
         )
@@ -99,19 +103,17 @@ class ServoBank(LeafSystem):
         x[4:8] = np.where(move, goal, x[4:8])
 
     def _move(self, context, state):
+        # 500 times a simulated second: ufuncs (np.clip's wrapper costs more than the work)
         x = state.get_mutable_vector().get_mutable_value()
-        goal, sp = x[4:8], x[8:12]
-        step = np.clip(goal - sp, -self.speed * SERVO_UPDATE_S, self.speed * SERVO_UPDATE_S)
-        x[8:12] = sp + step
-        horn = x[8:12].copy()
+        max_step = self._max_step
+        horn = x[8:12] + np.minimum(np.maximum(x[4:8] - x[8:12], -max_step), max_step)
+        x[8:12] = horn
         if self.half_play > 0:
-            tau = x[20:24]
-            hold = self.params.servo.backlash_hold_nm
+            tau, hold = x[20:24], self._hold_nm
+            back, front = horn - self.half_play, horn + self.half_play
             # a servo pushing its joint forward holds it at the back of the play, and vice versa
-            pressed = np.where(tau > hold, horn - self.half_play, horn + self.half_play)
-            horn = np.where(
-                np.abs(tau) > hold, pressed, np.clip(x[16:20], horn - self.half_play, horn + self.half_play)
-            )
+            pressed = np.where(tau > hold, back, front)
+            horn = np.where(np.abs(tau) > hold, pressed, np.minimum(np.maximum(x[16:20], back), front))
         x[12:16] = (horn - x[16:20]) / SERVO_UPDATE_S
         x[16:20] = horn
 
@@ -142,14 +144,15 @@ class TrackMotors(LeafSystem):
 
     def effective_speed(self, v_cmd: float) -> float:
         """The speed (m/s) the motors settle at for a command: clamped, 0 inside the dead zone."""
-        if not np.isfinite(v_cmd):
+        if not math.isfinite(v_cmd):
             return 0.0
-        v = float(np.clip(v_cmd, -self.m.max_speed_m_s, self.m.max_speed_m_s))
+        v = min(max(float(v_cmd), -self.m.max_speed_m_s), self.m.max_speed_m_s)
         return 0.0 if abs(v) < self.m.dead_zone_m_s else v
 
     def _rates(self, x) -> np.ndarray:
-        v = x[3] * self.keep  # the tracks' travel, slip lost
-        return np.array([v * np.cos(x[2]), v * np.sin(x[2]), self.drift * abs(v)])
+        v = float(x[3]) * self.keep  # the tracks' travel, slip lost
+        heading = float(x[2])
+        return np.array([v * math.cos(heading), v * math.sin(heading), self.drift * abs(v)])
 
     def _update(self, context, state):
         x = state.get_mutable_vector().get_mutable_value()
