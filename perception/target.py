@@ -148,10 +148,13 @@ class TargetDetector:
         own peg in front of the board, count as unseen."""
         t0 = time.perf_counter()
         gray = to_gray(image)
+        ignore = None if ignore is None else np.asarray(ignore, dtype=bool)
         circles = self.backend.detect(gray, self.params.hough)
         target = None
-        for centre, _ in _group(circles, self.params.group_distance_px)[: self.params.max_candidates]:
-            target = self._verify_and_refine(gray, centre, ignore)
+        candidates = _group(circles, self.params.group_distance_px)[: self.params.max_candidates]
+        gray_f = gray.astype(np.float32) if candidates else None  # the unwrapping interpolates
+        for centre, _ in candidates:
+            target = self._verify_and_refine(gray_f, centre, ignore)
             if target is not None:
                 break
         return Detection(target, circles, time.perf_counter() - t0)
@@ -166,20 +169,23 @@ class TargetDetector:
         rr = np.arange(R, dtype=np.float32)
         x0, x1 = int(max(0, centre[0] - R)), int(min(W, centre[0] + R + 1))
         y0, y1 = int(max(0, centre[1] - R)), int(min(H, centre[1] + R + 1))
-        leaves = x0 == 0 or y0 == 0 or x1 == W or y1 == H  # some rays may leave the image
-        occluded = ignore is not None and ignore[y0:y1, x0:x1].any()
-        if leaves or occluded:
-            x = centre[0] + rr[None, :] * _COS[:, None]
-            y = centre[1] + rr[None, :] * _SIN[:, None]
-        if leaves:
-            inside = (x >= 0) & (x <= W - 1) & (y >= 0) & (y <= H - 1)
-        else:
-            inside = np.ones((N_ANGLES, R), bool)
+        inside = np.ones((N_ANGLES, R), bool)
+        if x0 == 0 or y0 == 0 or x1 == W or y1 == H:  # some rays may leave the image
+            # a ray's x and y are monotonic in r: it stays in the image if both its ends do
+            ends = rr[[0, -1]][None, :]
+            x, y = centre[0] + ends * _COS[:, None], centre[1] + ends * _SIN[:, None]
+            leaving = ~((x >= 0) & (x <= W - 1) & (y >= 0) & (y <= H - 1)).all(axis=1)
+            x = centre[0] + rr[None, :] * _COS[leaving, None]
+            y = centre[1] + rr[None, :] * _SIN[leaving, None]
+            inside[leaving] = (x >= 0) & (x <= W - 1) & (y >= 0) & (y <= H - 1)
         seen = inside
-        if occluded:
-            xi = np.clip(np.rint(x).astype(int), 0, W - 1)
-            yi = np.clip(np.rint(y).astype(int), 0, H - 1)
-            seen = inside & ~ignore[yi, xi]
+        if ignore is not None and ignore[y0:y1, x0:x1].any():
+            # the ignored pixels unwrapped the same way, each sample taking its nearest pixel
+            flags = cv2.WARP_POLAR_LINEAR | cv2.INTER_NEAREST | cv2.WARP_FILL_OUTLIERS
+            hidden = cv2.warpPolar(
+                ignore.view(np.uint8), (R, N_ANGLES), (float(centre[0]), float(centre[1])), R, flags
+            )
+            seen = inside & (hidden == 0)
         return polar, inside, seen
 
     def _rings(self, polar: np.ndarray, inside: np.ndarray, seen: np.ndarray | None = None):
@@ -228,9 +234,8 @@ class TargetDetector:
         hole = bool(runs and runs[0][0] == 0)
         return rings, contrast, (level, hole, int(runs[0][1]) if hole else 0)
 
-    def _verify_and_refine(self, gray: np.ndarray, centre: np.ndarray, ignore=None) -> Target | None:
+    def _verify_and_refine(self, gray_f: np.ndarray, centre: np.ndarray, ignore=None) -> Target | None:
         p = self.params
-        gray_f = gray.astype(np.float32)
         r_max = p.hough.r_max * 1.15
         centre = np.asarray(centre, dtype=float)
         best = None
