@@ -196,3 +196,30 @@ def test_column_nanmedian_matches_numpy(rng):
         a[rng.random(a.shape) < 0.5] = np.nan
         a[0] = rng.normal(size=a.shape[1])  # every column has a value
         np.testing.assert_allclose(_column_nanmedian(a), np.nanmedian(a, axis=0), rtol=0, atol=1e-12)
+        full = a[0:1].repeat(3, axis=0) + rng.normal(size=(3, a.shape[1]))  # no NaN at all
+        np.testing.assert_array_equal(_column_nanmedian(full), np.median(full, axis=0))
+    assert np.isnan(_column_nanmedian(np.full((5, 2), np.nan))).all()  # nothing seen: no value
+
+
+def test_polar_masks_match_a_per_sample_recomputation(rng):
+    """The unwrapped image's masks: a sample is in the image when its point (centre + r
+    (cos, sin) px) is, and seen unless its nearest pixel is ignored."""
+    from pegbot.perception.target import _COS, _SIN, N_ANGLES
+
+    H, W, R = 480, 640, 207
+    det = TargetDetector()
+    gray_f = rng.uniform(0, 255, (H, W)).astype(np.float32)
+    for _ in range(30):
+        ignore = np.zeros((H, W), bool)
+        for _ in range(3):
+            y, x = rng.integers(0, H), rng.integers(0, W)
+            ignore[y : y + rng.integers(2, 120), x : x + rng.integers(2, 120)] = True
+        centre = rng.uniform([-5.0, -5.0], [W + 5.0, H + 5.0])
+        _, inside, seen = det._polar(gray_f, centre, R, ignore)
+        r = np.arange(R)[None, :]
+        x, y = centre[0] + r * _COS[:, None], centre[1] + r * _SIN[:, None]
+        inside_ref = (x >= 0) & (x <= W - 1) & (y >= 0) & (y <= H - 1)
+        xi, yi = np.clip(np.rint(x).astype(int), 0, W - 1), np.clip(np.rint(y).astype(int), 0, H - 1)
+        assert inside.shape == (N_ANGLES, R)
+        np.testing.assert_array_equal(inside, inside_ref)
+        np.testing.assert_array_equal(seen, inside_ref & ~ignore[yi, xi])
