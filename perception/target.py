@@ -194,12 +194,10 @@ class TargetDetector:
         front of the board hides part of a ring without making it a partial ring)."""
         seen = inside if seen is None else seen
         p = self.params
-        share = np.mean(inside, axis=0)
-        n_valid = (
-            int(np.argmin(share >= p.min_ring_coverage))
-            if not np.all(share >= p.min_ring_coverage)
-            else share.size
-        )
+        n_valid = inside.shape[1]  # the radii at which enough of the rays are in the image
+        if not inside.all():
+            enough = np.mean(inside, axis=0) >= p.min_ring_coverage
+            n_valid = n_valid if enough.all() else int(np.argmin(enough))
         step = PROFILE_RAY_STEP  # the profile locates the rings to a pixel: every other ray is enough
         rays, rays_seen = polar[::step, :n_valid], seen[::step, :n_valid]
         if not rays_seen.all():
