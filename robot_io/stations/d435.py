@@ -89,7 +89,10 @@ class DepthAligner:
         """The aligned depth (colour image's shape, m, 0 = none) of depth image z_D (m, 0 = none)."""
         z_D = np.asarray(z_D, dtype=np.float32)
         H, W = self.shape
-        rows, cols = np.nonzero(z_D > 0)
+        found = cv2.findNonZero((z_D > 0).view(np.uint8))  # row by row, as np.nonzero
+        if found is None:
+            return np.zeros(self.shape, np.float32)
+        cols, rows = found.reshape(-1, 2).T
         z = z_D[rows, cols]
         inv = 1.0 / z.astype(np.float64)
         # each depth pixel's footprint: colour columns [u_lo, u_lo + nu), rows [v_lo, v_lo + nv)
@@ -101,12 +104,14 @@ class DepthAligner:
             n.append(np.ceil(centre + 0.5 / self._a[k]).astype(np.intp) - first)
         (u_lo, v_lo), (nu, nv) = lo, n
         nearest = np.full(H * W, np.inf, np.float32)
-        for kv in range(int(nv.max(initial=0))):
-            v = v_lo + kv
-            for ku in range(int(nu.max(initial=0))):
-                u = u_lo + ku
-                sel = (nu > ku) & (nv > kv) & (u >= 0) & (u < W) & (v >= 0) & (v < H)
-                np.minimum.at(nearest, v[sel] * W + u[sel], z[sel])
+        # the footprint's columns and rows that are on it and in the image, one offset at a time
+        cols_in = [(nu > k) & (u_lo + k >= 0) & (u_lo + k < W) for k in range(int(nu.max(initial=0)))]
+        rows_in = [(nv > k) & (v_lo + k >= 0) & (v_lo + k < H) for k in range(int(nv.max(initial=0)))]
+        first = v_lo * W + u_lo
+        for kv, row_in in enumerate(rows_in):
+            for ku, col_in in enumerate(cols_in):
+                sel = row_in & col_in
+                np.minimum.at(nearest, first[sel] + (kv * W + ku), z[sel])
         nearest[np.isinf(nearest)] = 0.0
         return nearest.reshape(H, W)
 
