@@ -528,7 +528,7 @@ def images_to_numpy(color: ImageRgba8U, depth: ImageDepth32F) -> tuple[np.ndarra
 
 
 def _bgr(color: ImageRgba8U) -> np.ndarray:
-    return np.ascontiguousarray(color.data[..., 2::-1])
+    return cv2.cvtColor(color.data, cv2.COLOR_RGBA2BGR)  # numpy's strided copy takes 30 times as long
 
 
 def _depth_m(depth: ImageDepth32F) -> np.ndarray:
