@@ -94,30 +94,29 @@ def _row_min(a: np.ndarray) -> np.ndarray:
     return cv2.reduce(a, 1, cv2.REDUCE_MIN)[:, 0]
 
 
-def _row_max(a: np.ndarray) -> np.ndarray:
-    """a.max(axis=1) of a float32 image."""
-    return cv2.reduce(a, 1, cv2.REDUCE_MAX)[:, 0]
-
-
-def _crossings(rows: np.ndarray, lo: int, hi: int, rising: bool) -> np.ndarray:
+def _crossings(rows: np.ndarray, windows: list[tuple[int, int, bool]]) -> np.ndarray:
     """Sub-pixel radius (px) on each row where the intensity crosses its mid level between
-    columns lo and hi, going dark -> light when `rising`; NaN where there is none."""
-    seg = rows[:, lo:hi]
-    n = seg.shape[1]
-    if n < 2:
-        return np.full(rows.shape[0], np.nan)
-    lo_v, hi_v = _row_min(seg), _row_max(seg)
+    columns lo and hi, going dark -> light when `rising`, for each window (lo, hi, rising):
+    (windows, rows), NaN where there is none. All windows in one pass: each is padded to
+    the widest by repeating its last column (no crossing there, the same min and max)."""
+    lo = np.array([w[0] for w in windows])
+    n = np.maximum(np.minimum([w[1] for w in windows], rows.shape[1]) - lo, 0)
+    rising = np.array([w[2] for w in windows])
+    steps = np.arange(max(int(n.max()), 2))
+    cols = lo[:, None] + np.minimum(steps[None, :], np.maximum(n - 1, 0)[:, None])
+    seg = rows[:, np.minimum(cols, rows.shape[1] - 1)]
+    lo_v, hi_v = seg.min(axis=2), seg.max(axis=2)
     level = 0.5 * (lo_v + hi_v)
-    above = seg > level[:, None]
-    change = (above[:, 1:] & ~above[:, :-1]) if rising else (~above[:, 1:] & above[:, :-1])
-    has = change.any(axis=1)
-    j = np.argmax(change, axis=1)
-    r = np.arange(seg.shape[0])
-    a, b = seg[r, j], seg[r, np.minimum(j + 1, n - 1)]
+    above = seg > level[..., None]
+    change = np.where(rising[:, None], above[..., 1:] & ~above[..., :-1], ~above[..., 1:] & above[..., :-1])
+    has = change.any(axis=2)
+    j = np.argmax(change, axis=2)
+    a = np.take_along_axis(seg, j[..., None], axis=2)[..., 0]
+    b = np.take_along_axis(seg, np.minimum(j + 1, np.maximum(n - 1, 0))[..., None], axis=2)[..., 0]
     den = b - a
     frac = np.divide(level - a, den, out=np.full_like(den, 0.5), where=den != 0)
     out = lo + j + np.clip(frac, 0.0, 1.0)
-    return np.where(has & ((hi_v - lo_v) > 10.0), out, np.nan)
+    return np.where(has & ((hi_v - lo_v) > 10.0) & (n >= 2), out, np.nan).T
 
 
 # Of a ring's rays inside the image, at least this share must be clear of the ignored
@@ -243,16 +242,17 @@ class TargetDetector:
             if len(rings) < 3:
                 return best
             rings = rings[:3]
-            edges = []  # per edge: the radius (px) of the edge on every ray
+            windows = []  # per edge: the columns (radii, px) to search and its direction
             hole_end = info[2] if info is not None and info[1] else 0
+            if hole_end > 2:
+                windows.append((1, (hole_end + rings[0][0]) // 2 + 1, True))
             for k, (s, e) in enumerate(rings):
                 prev_e = rings[k - 1][1] if k > 0 else hole_end
                 next_s = rings[k + 1][0] if k + 1 < len(rings) else min(polar.shape[1], e + (e - s) + 4)
                 mid = (s + e) // 2
-                edges.append(_crossings(polar, (prev_e + s) // 2, mid + 1, rising=False))
-                edges.append(_crossings(polar, mid, min(polar.shape[1], (e + next_s) // 2 + 1), rising=True))
-            if hole_end > 2:
-                edges.insert(0, _crossings(polar, 1, (hole_end + rings[0][0]) // 2 + 1, rising=True))
+                windows.append(((prev_e + s) // 2, mid + 1, False))
+                windows.append((mid, min(polar.shape[1], (e + next_s) // 2 + 1), True))
+            edges = _crossings(polar, windows)  # per edge: the radius (px) of the edge on every ray
             fits = []
             for radii in edges:
                 ray = np.flatnonzero(np.isfinite(radii))  # the rays on which the edge was found...
