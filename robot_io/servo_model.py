@@ -67,14 +67,17 @@ class ServoBank(LeafSystem):
         echo0, true0 = self.quantise(q0), self.true_angles(q0)
         self._cmd = self.DeclareVectorInputPort("servo_command", BasicVector(q0))
         tau0 = self.holding_torque(true0 + self.offsets) if self.half_play > 0 else np.zeros(4)
-        # state: [echo (4) | goal (4) | setpoint (4) | horn rate (4) | horn (4) | holding torque (4)]
-        self._state = self.DeclareDiscreteState(
-            np.concatenate([echo0, true0, true0, np.zeros(4), true0, tau0])
-        )
+        # state: the servos' own [goal (4) | setpoint (4) | horn (4) | holding torque (4)], and
+        # the outputs, kept up to date by the updates (read by the plant every step without
+        # a call into Python): the plant's desired state [horn + offsets (4) | horn rate (4)]
+        # and the echo (4)
+        self._own = self.DeclareDiscreteState(np.concatenate([true0, true0, true0, tau0]))
+        self._desired_state = self.DeclareDiscreteState(np.concatenate([true0 + self.offsets, np.zeros(4)]))
+        self._echoed = self.DeclareDiscreteState(echo0)
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / params.pca9685.frame_hz, 0.0, self._frame)
         self.DeclarePeriodicDiscreteUpdateEvent(SERVO_UPDATE_S, 0.0, self._move)
-        self.DeclareVectorOutputPort("desired_state", 8, self._desired, {self.xd_ticket()})
-        self.DeclareVectorOutputPort("servo_command_echo", 4, self._echo, {self.xd_ticket()})
+        self.DeclareStateOutputPort("desired_state", self._desired_state)
+        self.DeclareStateOutputPort("servo_command_echo", self._echoed)
 
     def quantise(self, q: np.ndarray) -> np.ndarray:
         """The angles (rad) that the nearest PCA9685 counts of `q` (clamped) stand for."""
@@ -91,38 +94,33 @@ class ServoBank(LeafSystem):
         return self.built_codec.decode(self.codec.encode(q) / self.oscillator_scale)
 
     def _frame(self, context, state):
-        x = state.get_mutable_vector().get_mutable_value()
+        x = state.get_mutable_vector(self._own).get_mutable_value()
         if self.half_play > 0:  # the load changes slowly: read it once a frame, not every step
-            x[20:24] = self.holding_torque(self._arm_q.Eval(context))
+            x[12:16] = self.holding_torque(self._arm_q.Eval(context))
         cmd = self._cmd.Eval(context)
         if not np.all(np.isfinite(cmd)):
             return  # a garbled command is ignored: the servos hold
-        x[0:4] = self.quantise(cmd)
+        state.get_mutable_vector(self._echoed).SetFromVector(self.quantise(cmd))
         goal = self.true_angles(cmd)
-        move = np.abs(goal - x[4:8]) > 0.5 * self.dead_band_rad
-        x[4:8] = np.where(move, goal, x[4:8])
+        move = np.abs(goal - x[0:4]) > 0.5 * self.dead_band_rad
+        x[0:4] = np.where(move, goal, x[0:4])
 
     def _move(self, context, state):
         # 500 times a simulated second: ufuncs (np.clip's wrapper costs more than the work)
-        x = state.get_mutable_vector().get_mutable_value()
+        x = state.get_mutable_vector(self._own).get_mutable_value()
         max_step = self._max_step
-        horn = x[8:12] + np.minimum(np.maximum(x[4:8] - x[8:12], -max_step), max_step)
-        x[8:12] = horn
+        horn = x[4:8] + np.minimum(np.maximum(x[0:4] - x[4:8], -max_step), max_step)
+        x[4:8] = horn
         if self.half_play > 0:
-            tau, hold = x[20:24], self._hold_nm
+            tau, hold = x[12:16], self._hold_nm
             back, front = horn - self.half_play, horn + self.half_play
             # a servo pushing its joint forward holds it at the back of the play, and vice versa
             pressed = np.where(tau > hold, back, front)
-            horn = np.where(np.abs(tau) > hold, pressed, np.minimum(np.maximum(x[16:20], back), front))
-        x[12:16] = (horn - x[16:20]) / SERVO_UPDATE_S
-        x[16:20] = horn
-
-    def _desired(self, context, output):
-        x = context.get_discrete_state_vector().get_value()
-        output.SetFromVector(np.concatenate([x[16:20] + self.offsets, x[12:16]]))
-
-    def _echo(self, context, output):
-        output.SetFromVector(context.get_discrete_state_vector().get_value()[0:4])
+            horn = np.where(np.abs(tau) > hold, pressed, np.minimum(np.maximum(x[8:12], back), front))
+        desired = state.get_mutable_vector(self._desired_state).get_mutable_value()
+        desired[4:8] = (horn - x[8:12]) / SERVO_UPDATE_S
+        desired[0:4] = horn + self.offsets
+        x[8:12] = horn
 
 
 class TrackMotors(LeafSystem):
@@ -137,10 +135,12 @@ class TrackMotors(LeafSystem):
         self.keep = 1.0 - float(slip)
         self.drift = float(heading_drift_rad_per_m)
         self._cmd = self.DeclareVectorInputPort("base_velocity", BasicVector([0.0]))
-        # state: [x, y, heading, motor speed]
-        self.DeclareDiscreteState(np.array([x0, 0.0, 0.0, 0.0]))
+        # state: [x, y, heading, motor speed], and the output it gives (kept by the update)
+        x_init = np.array([x0, 0.0, 0.0, 0.0])
+        self._own = self.DeclareDiscreteState(x_init)
+        self._desired_state = self.DeclareDiscreteState(np.concatenate([x_init[0:3], self._rates(x_init)]))
         self.DeclarePeriodicDiscreteUpdateEvent(SERVO_UPDATE_S, 0.0, self._update)
-        self.DeclareVectorOutputPort("desired_state", 6, self._out, {self.xd_ticket()})
+        self.DeclareStateOutputPort("desired_state", self._desired_state)
 
     def effective_speed(self, v_cmd: float) -> float:
         """The speed (m/s) the motors settle at for a command: clamped, 0 inside the dead zone."""
@@ -155,12 +155,11 @@ class TrackMotors(LeafSystem):
         return np.array([v * math.cos(heading), v * math.sin(heading), self.drift * abs(v)])
 
     def _update(self, context, state):
-        x = state.get_mutable_vector().get_mutable_value()
+        x = state.get_mutable_vector(self._own).get_mutable_value()
         target = self.effective_speed(float(self._cmd.Eval(context)[0]))
         tau = self.m.coast_time_constant_s if target == 0.0 else self.m.time_constant_s
         x[3] += (target - x[3]) * SERVO_UPDATE_S / tau
         x[0:3] += self._rates(x) * SERVO_UPDATE_S
-
-    def _out(self, context, output):
-        x = context.get_discrete_state_vector().get_value()
-        output.SetFromVector(np.concatenate([x[0:3], self._rates(x)]))
+        out = state.get_mutable_vector(self._desired_state).get_mutable_value()
+        out[0:3] = x[0:3]
+        out[3:6] = self._rates(x)
