@@ -225,7 +225,8 @@ class SeidelTOPPRA(ta_algo.TOPPRA):
 
     def compute_parameterization(self, sd_start: float, sd_end: float, return_data: bool = False):
         """toppra's ReachabilityAlgorithm.compute_parameterization (same retries on a
-        slightly infeasible forward step), returning (sdd (N,), sd (N+1,), None)."""
+        slightly infeasible forward step, same returns: path accelerations (N,), velocities
+        (N+1,), auxiliary variables (N, 0), and with `return_data` the controllable sets)."""
         if sd_end < 0 or sd_start < 0:
             raise toppra.exceptions.BadInputVelocities(f"negative path velocities: ({sd_start}, {sd_end})")
         data = self._problem_data
@@ -233,7 +234,7 @@ class SeidelTOPPRA(ta_algo.TOPPRA):
         x_start = sd_start**2
         if np.isnan(K).any() or x_start + SMALL < K[0, 0] or K[0, 1] + SMALL < x_start:
             data.return_code = ta_algo.ParameterizationReturnCode.FailUncontrollable
-            return None, None, None
+            return (None, None, None, K) if return_data else (None, None, None)
         data.K = K
         sw, N = self.solver_wrapper, self._N
         deltas = sw.get_deltas()
@@ -267,7 +268,8 @@ class SeidelTOPPRA(ta_algo.TOPPRA):
         data.return_code = (
             ta_algo.ParameterizationReturnCode.Ok if ok else ta_algo.ParameterizationReturnCode.ErrUnknown
         )
-        return us, data.sd_vec, None
+        v = np.zeros((N, sw.get_no_vars() - 2))
+        return (us, data.sd_vec, v, K) if return_data else (us, data.sd_vec, v)
 
 
 def spline_path(s: np.ndarray, q: np.ndarray) -> toppra.SplineInterpolator:

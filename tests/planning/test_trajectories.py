@@ -104,6 +104,13 @@ def test_seidel_toppra_profiles_equal_toppras_own(seed):
     )
     np.testing.assert_array_equal(ours.problem_data.sd_vec, ref.problem_data.sd_vec)
     np.testing.assert_array_equal(ours.problem_data.K, ref.problem_data.K)
+    for a, b in zip(
+        ours.compute_parameterization(0.0, 0.0, return_data=True),
+        ref.compute_parameterization(0.0, 0.0, return_data=True),
+        strict=True,
+    ):
+        np.testing.assert_array_equal(a, b)
+    assert ours.compute_trajectory().duration == ref.compute_trajectory().duration
 
 
 def test_seidel_toppra_reports_an_uncontrollable_path_as_toppra_does():
