@@ -1,7 +1,8 @@
 """Milliseconds per 640x480 frame and centre error (px) of the project's detector against
 cv2.HoughCircles (HOUGH_GRADIENT and HOUGH_GRADIENT_ALT, each with the same concentric
-grouping and ring verification) on one generated set, in the same run. One core; each
-view's time is the shortest of --repeats detections.
+grouping and ring verification) on one generated set, in the same run, and of the
+project's detector with a peg drawn in front of the board, its pixels ignored (as in a
+mission frame). One core; each view's time is the shortest of --repeats detections.
 Writes out/benchmarks/perception.json.
 
 Usage: python -m benchmarks.perception [--positives 40] [--negatives 20] [--repeats 3]
@@ -20,6 +21,7 @@ from pegbot.models import load_robot_params
 from pegbot.models.board import load_board
 from pegbot.perception.geometry import estimate_hole
 from pegbot.perception.hough import OpenCVHough, SeedHough
+from pegbot.perception.peg import peg_ignore_mask
 from pegbot.perception.synthetic import ViewOptions, look_at_board, render_view
 from pegbot.perception.target import TargetDetector, _group
 
@@ -66,6 +68,22 @@ def generated_set(intr, board, n_pos: int, n_neg: int):
             (False, render_view(intr, b, X, ViewOptions(distractors=d, noise_grey=3, supersample=2, seed=i)))
         )
     return views
+
+
+PEG_BGR = (40, 150, 200)  # brass, as perception.peg expects
+
+
+def with_peg(view):
+    """The view with a peg drawn in front of the board, as the arm's own peg stands in a
+    mission frame: from just below the hole to the image's bottom edge, pointing at the
+    hole (its width falls with the board's distance), and the mask the mission ignores."""
+    u, v = view.uv_true
+    half_w = int(round(20 * 0.125 / view.p_C_true[2]))
+    color = view.color.copy()
+    h = color.shape[0]
+    cv2.rectangle(color, (int(u - half_w), int(v + 5)), (int(u + half_w), h), PEG_BGR, -1)
+    cv2.ellipse(color, (int(u), int(v + 5)), (half_w, max(2, half_w // 2)), 0, 0, 360, PEG_BGR, -1)
+    return color, peg_ignore_mask(color)
 
 
 def main(argv=None) -> int:
@@ -118,6 +136,21 @@ def main(argv=None) -> int:
             }
         )
     extra["frames_per_30fps_frame_time"] = 1000 / 30 / rows[0]["ms_median"]
+    # the project's detector on the positives with the peg in view, its pixels ignored
+    det = TargetDetector(SeedHough())
+    times, errs = [], []
+    for positive, v in views:
+        if not positive:
+            continue
+        color, ignore = with_peg(v)
+        d, best = best_of(lambda c=color, m=ignore: det.detect(c, m), args.repeats)
+        times.append(best)
+        if d.found:
+            errs.append(float(np.linalg.norm(d.target.uv - v.uv_true)))
+    extra["peg_in_view_ms_median"] = float(np.median(times) * 1e3)
+    extra["peg_in_view_found"] = f"{len(errs)}/{len(times)}"
+    extra["peg_in_view_err_px_median"] = float(np.median(errs)) if errs else float("nan")
+    extra["peg_in_view_err_px_worst"] = float(np.max(errs)) if errs else float("nan")
     report("perception", rows, extra, args.out)
     return 0
 
