@@ -271,7 +271,7 @@ class TargetDetector:
             A = np.stack([np.ones_like(rs), rs**2], 1) * np.sqrt(w)[:, None]
             coef, *_ = np.linalg.lstsq(A, cs * np.sqrt(w)[:, None], rcond=None)
             new_centre = coef[0]
-            coverage = min(np.mean(np.isfinite(r)) for r in edges)
+            coverage = np.isfinite(edges).mean(axis=1).min()
             confidence = float(np.clip(coverage, 0, 1) * np.clip(contrast / (3 * p.min_contrast_grey), 0, 1))
             ring_radii = tuple(float(0.5 * (s + e)) for s, e in rings)
             # ring radii from the fitted edges when both edges of a ring were fitted

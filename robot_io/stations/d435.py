@@ -107,11 +107,11 @@ class DepthAligner:
         # the footprint's columns and rows that are on it and in the image, one offset at a time
         cols_in = [(nu > k) & (u_lo + k >= 0) & (u_lo + k < W) for k in range(int(nu.max(initial=0)))]
         rows_in = [(nv > k) & (v_lo + k >= 0) & (v_lo + k < H) for k in range(int(nv.max(initial=0)))]
-        first = v_lo * W + u_lo
+        corner = v_lo * W + u_lo  # each footprint's first colour pixel, raveled
         for kv, row_in in enumerate(rows_in):
             for ku, col_in in enumerate(cols_in):
                 sel = row_in & col_in
-                np.minimum.at(nearest, first[sel] + (kv * W + ku), z[sel])
+                np.minimum.at(nearest, corner[sel] + (kv * W + ku), z[sel])
         nearest[np.isinf(nearest)] = 0.0
         return nearest.reshape(H, W)
 
