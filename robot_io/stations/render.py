@@ -74,7 +74,9 @@ def renderer() -> str:
 
 
 def make_render_engine(name: str, lights):
-    """A new render engine of `name` ("gl" or "vtk") with `lights` (LightParameter list)."""
+    """A new render engine of `name` ("gl" or "vtk") with `lights` (LightParameter list).
+    RendererError when GL cannot open its display or context here (the probe found it
+    working, but the display may have gone or refused this process since)."""
     from pydrake.geometry import (
         MakeRenderEngineGl,
         MakeRenderEngineVtk,
@@ -83,7 +85,10 @@ def make_render_engine(name: str, lights):
     )
 
     if name == "gl":
-        return MakeRenderEngineGl(RenderEngineGlParams(lights=lights))
+        try:
+            return MakeRenderEngineGl(RenderEngineGlParams(lights=lights))
+        except RuntimeError as e:
+            raise RendererError("gl", str(e).strip()) from e
     return MakeRenderEngineVtk(RenderEngineVtkParams(lights=lights))
 
 

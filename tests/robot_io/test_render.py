@@ -82,6 +82,19 @@ def test_gl_without_a_display_is_refused_and_auto_falls_back_to_vtk(monkeypatch)
     assert render.renderer() == "vtk"
 
 
+def test_a_gl_engine_that_cannot_open_its_display_is_a_renderer_error(monkeypatch):
+    """The probe passed, then Drake could not open the display: a RendererError (a device
+    error: the commands print it and exit non-zero) that names the way out."""
+    import pydrake.geometry
+
+    def refuse(params):
+        raise RuntimeError("Drake's could not open the X display DISPLAY=:99")
+
+    monkeypatch.setattr(pydrake.geometry, "MakeRenderEngineGl", refuse)
+    with pytest.raises(render.RendererError, match="could not open the X display.*PEGBOT_RENDERER=vtk"):
+        render.make_render_engine("gl", [])
+
+
 @pytest.mark.slow
 def test_gl_draws_the_scenes_as_vtk_does(tmp_path, gl):
     gl_dir, gl_out = _frames(tmp_path, "gl")
