@@ -51,6 +51,7 @@ class ServoBank(LeafSystem):
         # horn angles (they differ when `params` carries a calibration)
         self.built_codec = ServoCodec.from_params(params.as_built)
         self.offsets = np.asarray(joint_offsets, dtype=float)
+        self._offsets = self.offsets.tolist()
         self.half_play = 0.5 * float(backlash_rad)
         self.oscillator_scale = float(oscillator_scale)
         self._arm_q = self.DeclareVectorInputPort("arm_q", 4)
@@ -106,20 +107,23 @@ class ServoBank(LeafSystem):
         x[0:4] = np.where(move, goal, x[0:4])
 
     def _move(self, context, state):
-        # 500 times a simulated second: ufuncs (np.clip's wrapper costs more than the work)
+        # 500 times a simulated second, on Python floats: numpy's per-call overhead on four
+        # elements cost more than the arithmetic (same IEEE operations, same results)
         x = state.get_mutable_vector(self._own).get_mutable_value()
-        max_step = self._max_step
-        horn = x[4:8] + np.minimum(np.maximum(x[0:4] - x[4:8], -max_step), max_step)
-        x[4:8] = horn
-        if self.half_play > 0:
-            tau, hold = x[12:16], self._hold_nm
-            back, front = horn - self.half_play, horn + self.half_play
+        goal, setpoint, horn_was, tau = x[0:4].tolist(), x[4:8].tolist(), x[8:12].tolist(), x[12:16].tolist()
+        step, play, hold = self._max_step, self.half_play, self._hold_nm
+        setpoint = [s + min(max(g - s, -step), step) for g, s in zip(goal, setpoint, strict=True)]
+        x[4:8] = setpoint
+        horn = setpoint
+        if play > 0:
             # a servo pushing its joint forward holds it at the back of the play, and vice versa
-            pressed = np.where(tau > hold, back, front)
-            horn = np.where(np.abs(tau) > hold, pressed, np.minimum(np.maximum(x[8:12], back), front))
+            horn = [
+                (s - play if t > hold else s + play) if abs(t) > hold else min(max(h, s - play), s + play)
+                for s, h, t in zip(setpoint, horn_was, tau, strict=True)
+            ]
         desired = state.get_mutable_vector(self._desired_state).get_mutable_value()
-        desired[4:8] = (horn - x[8:12]) / SERVO_UPDATE_S
-        desired[0:4] = horn + self.offsets
+        desired[4:8] = [(h - w) / SERVO_UPDATE_S for h, w in zip(horn, horn_was, strict=True)]
+        desired[0:4] = [h + o for h, o in zip(horn, self._offsets, strict=True)]
         x[8:12] = horn
 
 
@@ -150,16 +154,22 @@ class TrackMotors(LeafSystem):
         return 0.0 if abs(v) < self.m.dead_zone_m_s else v
 
     def _rates(self, x) -> np.ndarray:
-        v = float(x[3]) * self.keep  # the tracks' travel, slip lost
-        heading = float(x[2])
-        return np.array([v * math.cos(heading), v * math.sin(heading), self.drift * abs(v)])
+        return np.array(self._rate_list(float(x[3]), float(x[2])))
+
+    def _rate_list(self, speed: float, heading: float) -> list[float]:
+        v = speed * self.keep  # the tracks' travel, slip lost
+        return [v * math.cos(heading), v * math.sin(heading), self.drift * abs(v)]
 
     def _update(self, context, state):
+        # 500 times a simulated second, on Python floats (as ServoBank._move)
         x = state.get_mutable_vector(self._own).get_mutable_value()
+        px, py, heading, speed = x.tolist()
         target = self.effective_speed(float(self._cmd.Eval(context)[0]))
         tau = self.m.coast_time_constant_s if target == 0.0 else self.m.time_constant_s
-        x[3] += (target - x[3]) * SERVO_UPDATE_S / tau
-        x[0:3] += self._rates(x) * SERVO_UPDATE_S
-        out = state.get_mutable_vector(self._desired_state).get_mutable_value()
-        out[0:3] = x[0:3]
-        out[3:6] = self._rates(x)
+        speed += (target - speed) * SERVO_UPDATE_S / tau
+        vx, vy, turn = self._rate_list(speed, heading)
+        pose = [px + vx * SERVO_UPDATE_S, py + vy * SERVO_UPDATE_S, heading + turn * SERVO_UPDATE_S]
+        x[:] = pose + [speed]
+        state.get_mutable_vector(self._desired_state).get_mutable_value()[:] = pose + self._rate_list(
+            speed, pose[2]
+        )
