@@ -26,6 +26,17 @@ class ServoCodec:
         # whole counts whose pulses stay inside each servo's calibrated pulse range
         self.count_min = np.array([int(np.ceil(c.pulse_min_us / tick_us - 1e-9)) for c in self.calibrations])
         self.count_max = np.array([int(np.floor(c.pulse_max_us / tick_us + 1e-9)) for c in self.calibrations])
+        # each servo's two-point line as arrays over the joints: ServoCalibration's
+        # arithmetic, term by term, on all four at once
+        cal = self.calibrations
+        self._zero_horn = np.array([c.joint_zero_horn_rad for c in cal])
+        self._direction = np.array([float(c.direction) for c in cal])
+        self._p0 = np.array([c.pulse_us[0] for c in cal])
+        self._h0 = np.array([c.horn_angle_rad[0] for c in cal])
+        self._dp = np.array([c.pulse_us[1] - c.pulse_us[0] for c in cal])
+        self._dh = np.array([c.horn_angle_rad[1] - c.horn_angle_rad[0] for c in cal])
+        self._pulse_min = np.array([c.pulse_min_us for c in cal])
+        self._pulse_max = np.array([c.pulse_max_us for c in cal])
 
     @classmethod
     def from_params(cls, params: RobotParams) -> ServoCodec:
@@ -38,8 +49,8 @@ class ServoCodec:
     def exact_counts(self, q: np.ndarray) -> np.ndarray:
         """Fractional counts (..., 4) for angles `q` (rad), clamped to the joint limits and to
         each servo's pulse range."""
-        q = self.clamp(q)
-        us = np.stack([c.joint_to_pulse_us(q[..., j]) for j, c in enumerate(self.calibrations)], axis=-1)
+        horn = self._zero_horn + self._direction * self.clamp(q)
+        us = np.clip(self._p0 + (horn - self._h0) * self._dp / self._dh, self._pulse_min, self._pulse_max)
         return us * 1e-6 / self.pca.tick_s
 
     def clip_counts(self, counts: np.ndarray) -> np.ndarray:
@@ -53,7 +64,8 @@ class ServoCodec:
     def decode(self, counts: np.ndarray) -> np.ndarray:
         """Joint angles (..., 4) rad that counts (..., 4) in joint order stand for."""
         us = np.asarray(counts, dtype=float) * self.pca.tick_s * 1e6
-        return np.stack([c.pulse_us_to_joint(us[..., j]) for j, c in enumerate(self.calibrations)], axis=-1)
+        horn = self._h0 + (us - self._p0) * self._dh / self._dp
+        return (horn - self._zero_horn) / self._direction
 
     def quantise(self, q: np.ndarray) -> np.ndarray:
         """The angles (rad) that the nearest counts of `q` stand for."""

@@ -101,8 +101,9 @@ class ServoBank(LeafSystem):
         cmd = self._cmd.Eval(context)
         if not np.all(np.isfinite(cmd)):
             return  # a garbled command is ignored: the servos hold
-        state.get_mutable_vector(self._echoed).SetFromVector(self.quantise(cmd))
-        goal = self.true_angles(cmd)
+        counts = self.codec.encode(cmd)  # once for both: quantise(cmd) and true_angles(cmd)
+        state.get_mutable_vector(self._echoed).SetFromVector(self.codec.decode(counts))
+        goal = self.built_codec.decode(counts / self.oscillator_scale)
         move = np.abs(goal - x[0:4]) > 0.5 * self.dead_band_rad
         x[0:4] = np.where(move, goal, x[0:4])
 
