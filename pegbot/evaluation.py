@@ -155,6 +155,8 @@ def calibrate_episode(params, scenario: Scenario):
         run = calibrate_arm(station, params, spec)
     except CalibrationError as e:
         return params, {"error": str(e)}
+    finally:
+        station.close()
     r = run.result
     record = {
         "joint_offset_error_max_rad": float(np.max(np.abs(r.joint_offsets_rad - scenario.joint_offsets))),
@@ -230,9 +232,11 @@ def _progress(total: int, enabled: bool):
 
 
 # pydrake 1.51 never frees a diagram that holds a Python LeafSystem (RobotLocomotion/drake
-# #23161, fixed after 1.51): every episode's station (plant, scene graph, renderer) stays in
-# its process, some 50-70 MB each. So no process runs more than this many stations.
-EPISODES_PER_PROCESS = 8
+# #23161, fixed after 1.51): every episode's station stays in its process. Closing it frees
+# its camera's world and noise (some 60 MB); about 7 MB an episode still stays. So no
+# process runs more than this many stations (a fresh process costs some 3 s of imports and
+# first calls).
+EPISODES_PER_PROCESS = 50
 
 
 def episodes_per_process(spec: EvalSpec) -> int:
@@ -242,9 +246,12 @@ def episodes_per_process(spec: EvalSpec) -> int:
 
 
 def _batches(episodes: int, workers: int, per_process: int) -> list[list[int]]:
-    """Episode indices in consecutive batches of at most `per_process`, and small enough
-    that every one of the `workers` gets one."""
-    size = max(1, min(per_process, math.ceil(episodes / max(workers, 1))))
+    """Episode indices in consecutive batches of at most `per_process`, of one size, about a
+    multiple of `workers` of them (so that the workers run out of work at about the same
+    time), and one for each worker that can have one."""
+    workers = max(workers, 1)
+    count = workers * math.ceil(episodes / (workers * max(per_process, 1)))
+    size = max(1, math.ceil(episodes / max(count, 1)))
     return [list(range(i, min(i + size, episodes))) for i in range(0, episodes, size)]
 
 

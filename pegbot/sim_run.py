@@ -109,31 +109,34 @@ def run_sim_mission(
     station_factory=SimulatedStation,
 ) -> SimReport:
     """Run the whole mission on the simulated station (`station_factory(params, scenario,
-    meshcat=...)`) and judge it from the truth."""
+    meshcat=...)`, closed at the end) and judge it from the truth."""
     t0 = time.perf_counter()
     station = station_factory(params, scenario, meshcat=meshcat)
-    judge = SimJudge(station)
-    log = RunLog(log_path)
-    log.write("scenario", seed=scenario.seed, p_WH=scenario.p_WH(), axis_W=scenario.axis_W())
-    depth_seen: dict = {}
-    planner = planner or VerifiedPlanner(params)
+    try:
+        judge = SimJudge(station)
+        log = RunLog(log_path)
+        log.write("scenario", seed=scenario.seed, p_WH=scenario.p_WH(), axis_W=scenario.axis_W())
+        depth_seen: dict = {}
+        planner = planner or VerifiedPlanner(params)
 
-    def at_depth(vp):
-        depth_seen["tip_H"] = judge.tool_tip_in_H()
+        def at_depth(vp):
+            depth_seen["tip_H"] = judge.tool_tip_in_H()
 
-    vis = station.sim_station.visualizer
-    if vis is not None:
-        vis.StartRecording(set_transforms_while_recording=False)
-    mission = Mission(station, params, log, config, planner, on_insert_depth=at_depth)
-    judge.watch_contacts()  # any contact between the arm and the world is a collision
-    result = mission.run()
-    if vis is not None:
-        vis.StopRecording()
-        vis.PublishRecording()
-    report = _judged(station, judge, result, depth_seen, planner, scenario, t0)
-    log.write("judged", **{k: v for k, v in report.to_json().items() if k != "phases"})
-    log.close()
-    return report
+        vis = station.sim_station.visualizer
+        if vis is not None:
+            vis.StartRecording(set_transforms_while_recording=False)
+        mission = Mission(station, params, log, config, planner, on_insert_depth=at_depth)
+        judge.watch_contacts()  # any contact between the arm and the world is a collision
+        result = mission.run()
+        if vis is not None:
+            vis.StopRecording()
+            vis.PublishRecording()
+        report = _judged(station, judge, result, depth_seen, planner, scenario, t0)
+        log.write("judged", **{k: v for k, v in report.to_json().items() if k != "phases"})
+        log.close()
+        return report
+    finally:
+        station.close()  # its camera's world, freed now rather than never (SimStation.release)
 
 
 def _judged(station, judge, result, depth_seen, planner, scenario, t0, **extra) -> SimReport:
@@ -316,6 +319,7 @@ def run_firmware_mission(
     if link is not None:
         link.close()
     loop.close()
+    sim.close()
     return report
 
 

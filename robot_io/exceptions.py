@@ -7,6 +7,14 @@ class RobotIOError(Exception):
     """Base of every error raised by `robot_io`."""
 
 
+class StationClosedError(RobotIOError):
+    """The simulated station was closed: its camera's world and noise are freed."""
+
+    def __init__(self, what: str):
+        self.what = what
+        super().__init__(f"cannot {what}: the simulated station was closed; build a new one")
+
+
 class PortNotFoundError(RobotIOError):
     """The serial port does not exist or cannot be opened; lists the ports that do."""
 

@@ -24,6 +24,7 @@ from pegbot.models.charuco import X_HK, CharucoSpec, add_charuco
 from pegbot.models.plant import X_from_matrix, add_arm, exclude_arm_self_collisions
 from pegbot.models.scenario import Scenario
 from pegbot.robot_io import ports
+from pegbot.robot_io.exceptions import StationClosedError
 from pegbot.robot_io.servo_model import ServoBank, TrackMotors
 from pegbot.robot_io.station import Frame
 from pegbot.robot_io.stations.d435 import (
@@ -108,6 +109,10 @@ class CameraNoise(LeafSystem):
     def _k(self, context) -> int:
         return int(round(context.get_time() * self.frame_rate_hz)) % self.BANK
 
+    def release(self) -> None:
+        """Free the noise banks (see SimStation.release)."""
+        self._pix = self._dep = None
+
     def _out_color(self, context, output):
         img = self._color.Eval(context).data
         out = output.get_mutable_value().mutable_data
@@ -142,6 +147,15 @@ class SimStation:
     arm_q_indices: np.ndarray
     car_q_index: int
     X_EC_true: RigidTransform
+    camera_systems: tuple = ()
+
+    def release(self) -> None:
+        """Free what the camera holds (its private world and render engine, its noise banks:
+        some 60 MB). pydrake 1.51 never frees a diagram that holds Python systems
+        (RobotLocomotion/drake#23161), so without this every station built stays in the
+        process. The station still steps; reading its camera raises StationClosedError."""
+        for system in self.camera_systems:
+            system.release()
 
     def port(self, name: str):
         """An exported port of the station by its name (see robot_io.ports)."""
@@ -296,7 +310,14 @@ class RenderedCamera(LeafSystem):
         self.DeclareAbstractOutputPort("depth", lambda: Value(ImageDepth32F(dw, dh)), self._depth)
         self.DeclareVectorOutputPort("velocity", 6, self._velocity)
 
+    def release(self) -> None:
+        """Free the private world and its render engine (see SimStation.release)."""
+        self._diagram = self._context = self._plant = self._sensor = None
+        self._plant_context = self._sensor_context = self._tool_frame = None
+
     def _pose(self, context) -> None:
+        if self._plant is None:
+            raise StationClosedError("render a camera frame")
         self._plant.SetPositions(self._plant_context, self._state.Eval(context)[: self._nq])
 
     def _color(self, context, output):
@@ -313,6 +334,8 @@ class RenderedCamera(LeafSystem):
         output.set_value(self._sensor.depth_image_32F_output_port().Eval(self._sensor_context))
 
     def _velocity(self, context, output):
+        if self._plant is None:
+            raise StationClosedError("compute the camera's velocity")
         self._plant.SetPositionsAndVelocities(self._plant_context, self._state.Eval(context))
         X_WE = self._tool_frame.CalcPoseInWorld(self._plant_context)
         V_WE = self._tool_frame.CalcSpatialVelocityInWorld(self._plant_context)
@@ -358,6 +381,10 @@ class D435iEffects(LeafSystem):
 
     def _k(self, context) -> int:
         return int(round(context.get_time() * self.frame_rate_hz)) % self.BANK
+
+    def release(self) -> None:
+        """Free the noise banks and the aligner's tables (see SimStation.release)."""
+        self._pix = self._dep = self.aligner = None
 
     def _out_color(self, context, output):
         rgb = cv2.cvtColor(self._color.Eval(context).data, cv2.COLOR_RGBA2RGB)
@@ -450,6 +477,7 @@ def build_sim_station(
     # the camera rides on the tool frame E (a body welded to link 4), with the mount error
     built = params.as_built  # the world, the camera included, is the robot as built
     X_EC_true = X_from_matrix(built.camera.X_EC @ scenario.X_CC_error())
+    camera_systems = ()
     if camera:
         intr = built.camera.intrinsics
         ideal = scenario.flaws.camera_ideal
@@ -478,6 +506,7 @@ def build_sim_station(
         builder.Connect(rgbd.GetOutputPort("depth"), noise.GetInputPort("depth_in"))
         builder.ExportOutput(noise.GetOutputPort(ports.COLOR_IMAGE), ports.COLOR_IMAGE)
         builder.ExportOutput(noise.GetOutputPort(ports.DEPTH_IMAGE), ports.DEPTH_IMAGE)
+        camera_systems = (rgbd, noise)
     visualizer = None
     if meshcat is not None:
         visualizer = MeshcatVisualizer.AddToBuilder(
@@ -502,6 +531,7 @@ def build_sim_station(
         arm_idx,
         car_joints[0].position_start(),
         X_EC_true,
+        camera_systems,
     )
 
 
@@ -617,3 +647,8 @@ class SimulatedStation:
     def stop(self) -> None:
         self.command_base(0.0)
         self.command_servos(self.servo_echo())
+
+    def close(self) -> None:
+        """Free the camera's world and noise (SimStation.release): call when done with the
+        station; its simulator still steps, its camera no longer reads."""
+        self.sim_station.release()

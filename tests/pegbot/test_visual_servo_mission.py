@@ -148,11 +148,14 @@ def test_no_worker_process_runs_more_than_its_batch():
 def test_batches_cover_every_episode_once_and_feed_every_worker():
     from pegbot.evaluation import _batches
 
-    for episodes, workers, per in ((200, 2, 8), (2, 2, 8), (7, 3, 2), (1, 4, 8)):
+    for episodes, workers, per in ((200, 2, 8), (2, 2, 8), (7, 3, 2), (1, 4, 8), (200, 2, 50), (201, 2, 50)):
         batches = _batches(episodes, workers, per)
         assert sorted(i for b in batches for i in b) == list(range(episodes))
         assert max(len(b) for b in batches) <= per
         assert len(batches) >= min(workers, episodes)
+    # whole rounds of batches: no worker is left alone with a last batch
+    assert [len(b) for b in _batches(200, 2, 50)] == [50] * 4
+    assert len(_batches(201, 2, 50)) % 2 == 0
 
 
 def test_an_episode_that_raises_is_a_failure_not_the_end_of_the_sweep(monkeypatch):

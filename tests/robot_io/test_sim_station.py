@@ -1,6 +1,8 @@
 """The simulated station: scenario files, servos, motors, and the rendered camera."""
 
+import os
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -224,3 +226,37 @@ def test_the_simulated_station_is_a_station_and_keeps_the_truth_out(params):
     assert valid.min() >= params.camera.depth_min_m - noise
     assert valid.max() <= params.camera.depth_max_m + noise
     assert not any(hasattr(station, name) for name in ("contacts", "tool_tip_in_H"))
+
+
+def _rss_mb() -> float:
+    """This process's resident memory now (MiB)."""
+    return int(Path("/proc/self/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+# A station's camera (its private world, render engine and noise banks) is some 60 MB;
+# pydrake 1.51 keeps every diagram holding Python systems (RobotLocomotion/drake#23161),
+# so a station left open stays whole in the process. Closed, about 7 MB of it stays.
+CLOSED_STATION_GROWTH_MB = 20.0
+
+
+def test_a_closed_station_frees_its_camera_and_says_so_when_read(params):
+    from pegbot.robot_io.exceptions import StationClosedError
+    from pegbot.robot_io.stations.simulated import SimulatedStation
+
+    def one_station():
+        station = SimulatedStation(params, Scenario())
+        frame = station.read_frame()
+        assert frame.depth_m is not None
+        station.close()
+        return station
+
+    for _ in range(2):  # the renderer's and the allocator's first-use costs
+        one_station()
+    before, n = _rss_mb(), 6
+    for _ in range(n):
+        station = one_station()
+    growth = (_rss_mb() - before) / n
+    assert growth < CLOSED_STATION_GROWTH_MB, f"{growth:.1f} MB a closed station"
+    station.wait(0.05)  # a closed station still steps
+    with pytest.raises(StationClosedError, match="closed"):
+        station.read_frame()
