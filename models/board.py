@@ -90,6 +90,20 @@ def add_board(
     dark = np.array([0.05, 0.05, 0.05, 1.0])
     r_h, t = spec.hole_radius_m, spec.thickness_m
     W, H = spec.width_m, spec.height_m
+    # printed rings: alternating dark and white discs, largest first, just in front of the face
+    layers = []
+    for rc in sorted(spec.ring_centre_radii_m, reverse=True):
+        layers += [(rc + spec.ring_width_m / 2, dark), (rc - spec.ring_width_m / 2, white)]
+    layers.append((r_h, dark))
+    for k, (radius, colour) in reversed(list(enumerate(layers))):
+        z = -(k + 1) * RING_LAYER_M
+        plant.RegisterVisualGeometry(
+            body,
+            RigidTransform([0, 0, z + RING_LAYER_M / 4]),
+            Cylinder(radius, RING_LAYER_M / 2),
+            f"print_{k}",
+            colour,
+        )
     # four boxes around the square opening, then the bottom of the blind hole
     side_w = (W - 2 * r_h) / 2
     side_h = (H - 2 * r_h) / 2
@@ -106,18 +120,4 @@ def add_board(
         X = RigidTransform(p)
         plant.RegisterCollisionGeometry(body, X, shape, f"{label}_collision", friction)
         plant.RegisterVisualGeometry(body, X, shape, f"{label}_visual", white)
-    # printed rings: alternating dark and white discs, largest first, just in front of the face
-    layers = []
-    for rc in sorted(spec.ring_centre_radii_m, reverse=True):
-        layers += [(rc + spec.ring_width_m / 2, dark), (rc - spec.ring_width_m / 2, white)]
-    layers.append((r_h, dark))
-    for k, (radius, colour) in enumerate(layers):
-        z = -(k + 1) * RING_LAYER_M
-        plant.RegisterVisualGeometry(
-            body,
-            RigidTransform([0, 0, z + RING_LAYER_M / 4]),
-            Cylinder(radius, RING_LAYER_M / 2),
-            f"print_{k}",
-            colour,
-        )
     return instance
