@@ -16,12 +16,17 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
 
 from pegbot.robot_io.exceptions import RobotIOError
 
 ENV = "PEGBOT_RENDERER"
 RENDERERS = ("gl", "vtk")
 PROBE_TIMEOUT_S = 60.0
+# Xvfb has refused a display connection now and then (twice in a day's runs, each time
+# with the next one accepted): GL's display is opened this many times, this far apart (s)
+GL_OPEN_ATTEMPTS = 3
+GL_RETRY_S = 0.5
 _CHECKED = "PEGBOT_RENDERER_GL_DISPLAY"  # the display GL was found to work on
 
 
@@ -75,8 +80,9 @@ def renderer() -> str:
 
 def make_render_engine(name: str, lights):
     """A new render engine of `name` ("gl" or "vtk") with `lights` (LightParameter list).
-    RendererError when GL cannot open its display or context here (the probe found it
-    working, but the display may have gone or refused this process since)."""
+    RendererError when GL cannot open its display or context here in GL_OPEN_ATTEMPTS
+    tries (the probe found it working, but the display may have gone or refused this
+    process since)."""
     from pydrake.geometry import (
         MakeRenderEngineGl,
         MakeRenderEngineVtk,
@@ -84,12 +90,16 @@ def make_render_engine(name: str, lights):
         RenderEngineVtkParams,
     )
 
-    if name == "gl":
+    if name != "gl":
+        return MakeRenderEngineVtk(RenderEngineVtkParams(lights=lights))
+    for attempt in range(1, GL_OPEN_ATTEMPTS + 1):
         try:
             return MakeRenderEngineGl(RenderEngineGlParams(lights=lights))
-        except RuntimeError as e:
-            raise RendererError("gl", str(e).strip()) from e
-    return MakeRenderEngineVtk(RenderEngineVtkParams(lights=lights))
+        except RuntimeError as e:  # Drake opens the display again on the next call
+            error = e
+            if attempt < GL_OPEN_ATTEMPTS:
+                time.sleep(GL_RETRY_S)
+    raise RendererError("gl", f"{str(error).strip()} ({GL_OPEN_ATTEMPTS} attempts)") from error
 
 
 def _probe() -> None:

@@ -91,8 +91,28 @@ def test_a_gl_engine_that_cannot_open_its_display_is_a_renderer_error(monkeypatc
         raise RuntimeError("Drake's could not open the X display DISPLAY=:99")
 
     monkeypatch.setattr(pydrake.geometry, "MakeRenderEngineGl", refuse)
-    with pytest.raises(render.RendererError, match="could not open the X display.*PEGBOT_RENDERER=vtk"):
+    monkeypatch.setattr(render, "GL_RETRY_S", 0.0)
+    with pytest.raises(
+        render.RendererError, match="could not open the X display.*3 attempts.*PEGBOT_RENDERER=vtk"
+    ):
         render.make_render_engine("gl", [])
+
+
+def test_a_display_that_refuses_once_is_tried_again(monkeypatch):
+    import pydrake.geometry
+
+    calls = []
+
+    def refuse_once(params):
+        calls.append(params)
+        if len(calls) == 1:
+            raise RuntimeError("Drake's could not open the X display DISPLAY=:99")
+        return "engine"
+
+    monkeypatch.setattr(pydrake.geometry, "MakeRenderEngineGl", refuse_once)
+    monkeypatch.setattr(render, "GL_RETRY_S", 0.0)
+    assert render.make_render_engine("gl", []) == "engine"
+    assert len(calls) == 2
 
 
 @pytest.mark.slow
