@@ -23,9 +23,10 @@ from pegbot.robot_io.exceptions import RobotIOError
 ENV = "PEGBOT_RENDERER"
 RENDERERS = ("gl", "vtk")
 PROBE_TIMEOUT_S = 60.0
-# Xvfb has refused a display connection now and then (twice in a day's runs, each time
-# with the next one accepted): GL's display is opened this many times, this far apart (s)
-GL_OPEN_ATTEMPTS = 3
+# Xvfb has refused a display connection now and then (three times in two days' runs, each
+# time with the next process accepted): GL's display is opened this many times, the first
+# wait this long (s), each next one twice as long (0.5 + 1 + 2 s in all)
+GL_OPEN_ATTEMPTS = 4
 GL_RETRY_S = 0.5
 _CHECKED = "PEGBOT_RENDERER_GL_DISPLAY"  # the display GL was found to work on
 
@@ -98,7 +99,7 @@ def make_render_engine(name: str, lights):
         except RuntimeError as e:  # Drake opens the display again on the next call
             error = e
             if attempt < GL_OPEN_ATTEMPTS:
-                time.sleep(GL_RETRY_S)
+                time.sleep(GL_RETRY_S * 2 ** (attempt - 1))
     raise RendererError("gl", f"{str(error).strip()} ({GL_OPEN_ATTEMPTS} attempts)") from error
 
 

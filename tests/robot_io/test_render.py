@@ -93,7 +93,7 @@ def test_a_gl_engine_that_cannot_open_its_display_is_a_renderer_error(monkeypatc
     monkeypatch.setattr(pydrake.geometry, "MakeRenderEngineGl", refuse)
     monkeypatch.setattr(render, "GL_RETRY_S", 0.0)
     with pytest.raises(
-        render.RendererError, match="could not open the X display.*3 attempts.*PEGBOT_RENDERER=vtk"
+        render.RendererError, match="could not open the X display.*4 attempts.*PEGBOT_RENDERER=vtk"
     ):
         render.make_render_engine("gl", [])
 
