@@ -49,3 +49,18 @@ def test_channel_order_round_trips(params):
     for j, cal in enumerate(params.calibrations):
         assert wire[cal.channel] == counts[j]
     np.testing.assert_array_equal(codec.from_channels(wire), counts)
+
+
+def test_the_codec_is_each_servos_own_calibration_bit_for_bit(params, rng):
+    """The codec works on the four servos as arrays; ServoCalibration, one servo at a time,
+    is what the jog tool and the calibration read: the two agree exactly, in range or not."""
+    for p in (params, params.as_built):
+        codec = ServoCodec.from_params(p)
+        q = rng.uniform(-4.0, 4.0, size=(500, 4))
+        q_in = codec.clamp(q)
+        us = np.stack([c.joint_to_pulse_us(q_in[:, j]) for j, c in enumerate(p.calibrations)], axis=-1)
+        np.testing.assert_array_equal(codec.exact_counts(q), us * 1e-6 / p.pca9685.tick_s)
+        counts = rng.uniform(50.0, 600.0, size=(500, 4))
+        pulse = counts * p.pca9685.tick_s * 1e6
+        want = np.stack([c.pulse_us_to_joint(pulse[:, j]) for j, c in enumerate(p.calibrations)], axis=-1)
+        np.testing.assert_array_equal(codec.decode(counts), want)
