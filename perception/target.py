@@ -11,6 +11,7 @@ the circle's squared size, so the intercept removes that bias. Units: px.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -125,6 +126,22 @@ def _crossings(rows: np.ndarray, windows: list[tuple[int, int, bool]]) -> np.nda
 MIN_SEEN_SHARE = 0.25
 
 
+def _deciles(profile: np.ndarray) -> tuple[float, float]:
+    """The 10th and 90th percentiles of a finite 1-D profile: np.percentile's linear
+    interpolation (numpy 2's `_lerp`), step for step, on Python floats; np.percentile's
+    own overhead is a hundred times this arithmetic."""
+    a = np.sort(profile).tolist()
+    out = []
+    for q in (10 / 100, 90 / 100):
+        v = (len(a) - 1) * q
+        i = math.floor(v)
+        g = v - i
+        lo, hi = a[i], a[min(i + 1, len(a) - 1)]
+        d = hi - lo
+        out.append(hi - d * (1 - g) if g >= 0.5 else lo + d * g)
+    return out[0], out[1]
+
+
 def _column_nanmedian(a: np.ndarray) -> np.ndarray:
     """np.nanmedian(a, axis=0), NaN for a column without a finite value, from one sort (a
     fifth of np.median's time on a (180, 200) array: it partitions column by column)."""
@@ -208,7 +225,7 @@ class TargetDetector:
         if not known.all():  # radii hidden on every ray: bridge them
             r = np.arange(n_valid)
             profile = np.interp(r, r[known], profile[known])
-        lo_v, hi_v = np.percentile(profile, [10, 90])
+        lo_v, hi_v = _deciles(profile)
         contrast = float(hi_v - lo_v)
         if contrast < p.min_contrast_grey:
             return [], contrast, None

@@ -201,6 +201,15 @@ def test_column_nanmedian_matches_numpy(rng):
     assert np.isnan(_column_nanmedian(np.full((5, 2), np.nan))).all()  # nothing seen: no value
 
 
+def test_deciles_are_numpys_percentiles(rng):
+    from pegbot.perception.target import _deciles
+
+    for n in rng.integers(8, 400, size=300):
+        profile = rng.uniform(0.0, 255.0, n)
+        profile[rng.random(n) < 0.3] = np.round(profile[0])  # ties, as a flat ring gives
+        np.testing.assert_allclose(_deciles(profile), np.percentile(profile, [10, 90]), rtol=0, atol=1e-12)
+
+
 def test_polar_masks_match_a_per_sample_recomputation(rng):
     """The unwrapped image's masks: a sample is in the image when its point (centre + r
     (cos, sin) px) is, and seen unless its nearest pixel is ignored."""
