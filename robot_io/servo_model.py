@@ -140,10 +140,10 @@ class TrackMotors(LeafSystem):
         self.keep = 1.0 - float(slip)
         self.drift = float(heading_drift_rad_per_m)
         self._cmd = self.DeclareVectorInputPort("base_velocity", BasicVector([0.0]))
-        # state: [x, y, heading, motor speed], and the output it gives (kept by the update)
-        x_init = np.array([x0, 0.0, 0.0, 0.0])
-        self._own = self.DeclareDiscreteState(x_init)
-        self._desired_state = self.DeclareDiscreteState(np.concatenate([x_init[0:3], self._rates(x_init)]))
+        # state: [x, y, heading, motor speed], and the output it gives (kept by the update):
+        # the pose and its rates, the car at rest
+        self._own = self.DeclareDiscreteState(np.array([x0, 0.0, 0.0, 0.0]))
+        self._desired_state = self.DeclareDiscreteState(np.array([x0, 0.0, 0.0, *self._rates(0.0, 0.0)]))
         self.DeclarePeriodicDiscreteUpdateEvent(SERVO_UPDATE_S, 0.0, self._update)
         self.DeclareStateOutputPort("desired_state", self._desired_state)
 
@@ -154,10 +154,8 @@ class TrackMotors(LeafSystem):
         v = min(max(float(v_cmd), -self.m.max_speed_m_s), self.m.max_speed_m_s)
         return 0.0 if abs(v) < self.m.dead_zone_m_s else v
 
-    def _rates(self, x) -> np.ndarray:
-        return np.array(self._rate_list(float(x[3]), float(x[2])))
-
-    def _rate_list(self, speed: float, heading: float) -> list[float]:
+    def _rates(self, speed: float, heading: float) -> list[float]:
+        """The pose's rates (m/s, m/s, rad/s) at motor `speed` (m/s) and `heading` (rad)."""
         v = speed * self.keep  # the tracks' travel, slip lost
         return [v * math.cos(heading), v * math.sin(heading), self.drift * abs(v)]
 
@@ -168,9 +166,9 @@ class TrackMotors(LeafSystem):
         target = self.effective_speed(float(self._cmd.Eval(context)[0]))
         tau = self.m.coast_time_constant_s if target == 0.0 else self.m.time_constant_s
         speed += (target - speed) * SERVO_UPDATE_S / tau
-        vx, vy, turn = self._rate_list(speed, heading)
+        vx, vy, turn = self._rates(speed, heading)
         pose = [px + vx * SERVO_UPDATE_S, py + vy * SERVO_UPDATE_S, heading + turn * SERVO_UPDATE_S]
         x[:] = pose + [speed]
-        state.get_mutable_vector(self._desired_state).get_mutable_value()[:] = pose + self._rate_list(
+        state.get_mutable_vector(self._desired_state).get_mutable_value()[:] = pose + self._rates(
             speed, pose[2]
         )
