@@ -23,13 +23,14 @@ def stereo_shadow(z: np.ndarray, fx: float, baseline_m: float, tol_px: float = 0
     them. A pixel u of disparity d = fx * b / z lands at u - d in the right image; it is
     hidden when some pixel u' > u lands at or left of it (u' - d' <= u - d)."""
     valid = np.isfinite(z) & (z > 0)
-    d = np.where(valid, fx * baseline_m / np.where(valid, z, 1.0), 0.0)
+    d = (fx * baseline_m) / np.where(valid, z, np.inf)  # 0 where no surface
     u = np.arange(z.shape[1], dtype=d.dtype)[None, :]
     r = np.where(valid, u - d, np.inf)
-    # the smallest landing column of any pixel strictly to the right
-    right_min = np.minimum.accumulate(r[:, ::-1], axis=1)[:, ::-1]
-    right_min = np.concatenate([right_min[:, 1:], np.full((z.shape[0], 1), np.inf)], axis=1)
-    return valid & (right_min < r - tol_px)
+    # from the right: the smallest landing column of pixels W-1-j .. W-1 at j
+    from_right = np.minimum.accumulate(r[:, ::-1], axis=1)
+    hidden = np.zeros(z.shape, bool)  # the last column has nothing to its right
+    np.less(from_right[:, -2::-1], r[:, :-1] - tol_px, out=hidden[:, :-1])
+    return hidden & valid
 
 
 def depth_edges(z: np.ndarray, jump_m: float) -> np.ndarray:
@@ -84,25 +85,33 @@ class DepthAligner:
             [depth.cx - depth.fx * color.cx / color.fx, depth.cy - depth.fy * color.cy / color.fy]
         )
         self._B = np.array([depth.fx * p[0], depth.fy * p[1]])
+        # with no vertical parallax a depth row's footprint rows are the same at every range
+        self._row_footprints = self._footprints(1, np.arange(depth.height), 0.0) if self._B[1] == 0 else None
+
+    def _footprints(self, k: int, idx: np.ndarray, inv) -> tuple[np.ndarray, np.ndarray]:
+        """Along axis k (0: columns, 1: rows), the footprints [first, first + n) on the colour
+        image (px) of depth pixels at index `idx` (px) and inverse range `inv` (1/m)."""
+        centre = (idx + self._B[k] * inv - self._b[k]) / self._a[k]
+        first = np.ceil(centre - 0.5 / self._a[k]).astype(np.intp)
+        return first, np.ceil(centre + 0.5 / self._a[k]).astype(np.intp) - first
 
     def __call__(self, z_D: np.ndarray) -> np.ndarray:
         """The aligned depth (colour image's shape, m, 0 = none) of depth image z_D (m, 0 = none)."""
         z_D = np.asarray(z_D, dtype=np.float32)
         H, W = self.shape
-        found = cv2.findNonZero((z_D > 0).view(np.uint8))  # row by row, as np.nonzero
+        has_depth = z_D > 0
+        found = cv2.findNonZero(has_depth.view(np.uint8))  # row by row, as np.nonzero
         if found is None:
             return np.zeros(self.shape, np.float32)
         cols, rows = found.reshape(-1, 2).T
-        z = z_D[rows, cols]
+        z = z_D[has_depth]
         inv = 1.0 / z.astype(np.float64)
         # each depth pixel's footprint: colour columns [u_lo, u_lo + nu), rows [v_lo, v_lo + nv)
-        lo, n = [], []
-        for k, idx in enumerate((cols, rows)):
-            centre = (idx + self._B[k] * inv - self._b[k]) / self._a[k]
-            first = np.ceil(centre - 0.5 / self._a[k]).astype(np.intp)
-            lo.append(first)
-            n.append(np.ceil(centre + 0.5 / self._a[k]).astype(np.intp) - first)
-        (u_lo, v_lo), (nu, nv) = lo, n
+        u_lo, nu = self._footprints(0, cols, inv)
+        if self._row_footprints is None:
+            v_lo, nv = self._footprints(1, rows, inv)
+        else:
+            v_lo, nv = (table[rows] for table in self._row_footprints)
         nearest = np.full(H * W, np.inf, np.float32)
         # the footprint's columns and rows that are on it and in the image, one offset at a time
         cols_in = [(nu > k) & (u_lo + k >= 0) & (u_lo + k < W) for k in range(int(nu.max(initial=0)))]
@@ -162,6 +171,8 @@ def motion_blur(img: np.ndarray, streak_px: np.ndarray) -> np.ndarray:
     if length < BLUR_MIN_PX:
         return img
     n = int(math.ceil(length)) | 1
+    if n == 1:  # the streak's samples all fall on the centre pixel: an identity kernel
+        return img
     kernel = np.zeros((n, n), np.float32)
     c = n // 2
     for t in np.linspace(-0.5, 0.5, 4 * n):
