@@ -2,6 +2,8 @@
 rendering at 30 Hz, and milliseconds per rendered frame (colour and aligned depth), split
 into the renderer's passes and the D435i's effects, for each render engine that works here
 (OpenGL needs an X display; VTK is the reference), each in a process of its own. One core.
+Beside them, the engine's own cost of a colour image at the camera's size (ms), with
+nothing in view and with one lit box filling it: what any scene costs it per covered pixel.
 Writes out/benchmarks/station.json.
 
 Usage: python -m benchmarks.station [--seconds 3]
@@ -67,6 +69,62 @@ def run(params, scenario, camera: bool, seconds: float) -> tuple[float, dict]:
     return time.perf_counter() - t0, times
 
 
+def colour_pass_bounds(params, frames: int = 40) -> tuple[float, float]:
+    """The render engine's mean time (ms) for the camera's colour image of an empty view
+    and of a view filled by one lit box, in the station's lights (a box nudged each frame
+    so that every frame is rendered)."""
+    from pegbot.robot_io.stations.render import make_render_engine, renderer
+    from pegbot.robot_io.stations.simulated import _camera_info, camera_lights
+    from pydrake.geometry import (
+        Box,
+        ClippingRange,
+        ColorRenderCamera,
+        DepthRange,
+        DepthRenderCamera,
+        RenderCameraCore,
+    )
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.multibody.tree import SpatialInertia
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.sensors import RgbdSensor
+
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    box = plant.AddRigidBody("box", SpatialInertia.SolidBoxWithMass(1.0, 4.0, 4.0, 0.1))
+    plant.RegisterVisualGeometry(box, RigidTransform(), Box(4.0, 4.0, 0.1), "box", [0.6, 0.6, 0.6, 1.0])
+    plant.Finalize()
+    engine = renderer()
+    scene_graph.AddRenderer(engine, make_render_engine(engine, camera_lights()))
+    core = RenderCameraCore(
+        engine, _camera_info(params.camera.intrinsics), ClippingRange(0.01, 10.0), RigidTransform()
+    )
+    sensor = builder.AddSystem(
+        RgbdSensor(
+            scene_graph.world_frame_id(),
+            RigidTransform(),
+            ColorRenderCamera(core, False),
+            DepthRenderCamera(core, DepthRange(0.02, 9.0)),
+        )
+    )
+    builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    port, sensor_context = sensor.color_image_output_port(), sensor.GetMyContextFromRoot(context)
+    ms = []
+    for z in (-1.0, 1.0):  # behind the camera, then in front of it, filling the view
+        port.Eval(sensor_context)  # the first frame sets the engine up
+        total = 0.0
+        for i in range(frames):
+            plant.SetFreeBodyPose(plant_context, box, RigidTransform([0.0, 0.0, z + 1e-4 * i]))
+            t0 = time.perf_counter()
+            port.Eval(sensor_context)
+            total += time.perf_counter() - t0
+        ms.append(total / frames * 1e3)
+    return ms[0], ms[1]
+
+
 def measure(seconds: float) -> dict:
     """This process's engine: wall time (s) of `seconds` of simulated time without and
     with the camera, the cost of a frame (ms) and its stages' (the mean over the frames:
@@ -77,12 +135,15 @@ def measure(seconds: float) -> dict:
     scenario = Scenario(target=TargetPlacement(x=0.2))
     wall_without, _ = run(params, scenario, False, seconds)
     wall_with, times = run(params, scenario, True, seconds)
+    empty_ms, filled_ms = colour_pass_bounds(params)
     return {
         "engine": renderer(),
         "realtime_without_camera": seconds / wall_without,
         "realtime_with_camera": seconds / wall_with,
         "ms_per_frame": (wall_with - wall_without) / (seconds * 30) * 1e3,
         **{k: float(np.mean(v) * 1e3) for k, v in times.items()},
+        "empty_view_color_ms": empty_ms,
+        "filled_view_color_ms": filled_ms,
     }
 
 

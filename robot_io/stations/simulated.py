@@ -238,6 +238,19 @@ def _camera_info(intr, scale: int = 1) -> CameraInfo:
     )
 
 
+def camera_lights(brightness: float = 1.0) -> list[LightParameter]:
+    """The scene's two directional lights, one along the camera's view and one from above,
+    at `brightness` (1 = nominal) times their intensities."""
+    return [
+        LightParameter(
+            type="directional", frame="camera", direction=[0.0, 0.0, 1.0], intensity=0.6 * brightness
+        ),
+        LightParameter(
+            type="directional", frame="world", direction=[0.3, -0.2, -1.0], intensity=0.5 * brightness
+        ),
+    ]
+
+
 # colour pixels rendered per image pixel along each side when the ChArUco board is in the
 # world: a sensor pixel integrates the light over its area, so an edge across it comes out
 # grey; the renderers draw no anti-aliasing, and the print's stair-stepped edges cost its
@@ -267,13 +280,8 @@ class RenderedCamera(LeafSystem):
         builder = DiagramBuilder()
         plant, scene_graph, arm, _, _ = _add_world(builder, params, scenario, board, 0.0, charuco)
         plant.Finalize()
-        k = scenario.light_intensity
-        lights = [
-            LightParameter(type="directional", frame="camera", direction=[0.0, 0.0, 1.0], intensity=0.6 * k),
-            LightParameter(type="directional", frame="world", direction=[0.3, -0.2, -1.0], intensity=0.5 * k),
-        ]
         engine = renderer()
-        scene_graph.AddRenderer(engine, make_render_engine(engine, lights))
+        scene_graph.AddRenderer(engine, make_render_engine(engine, camera_lights(scenario.light_intensity)))
         cam = params.camera
         depth_intr = cam.intrinsics if ideal_depth else cam.depth.intrinsics
         X_CD = RigidTransform() if ideal_depth else RigidTransform(np.asarray(cam.depth.p_CD))
