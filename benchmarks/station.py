@@ -74,7 +74,7 @@ def colour_pass_bounds(params, frames: int = 40) -> tuple[float, float]:
     and of a view filled by one lit box, in the station's lights (a box nudged each frame
     so that every frame is rendered)."""
     from pegbot.robot_io.stations.render import make_render_engine, renderer
-    from pegbot.robot_io.stations.simulated import _camera_info, camera_lights
+    from pegbot.robot_io.stations.simulated import camera_info, camera_lights
     from pydrake.geometry import (
         Box,
         ClippingRange,
@@ -97,7 +97,7 @@ def colour_pass_bounds(params, frames: int = 40) -> tuple[float, float]:
     engine = renderer()
     scene_graph.AddRenderer(engine, make_render_engine(engine, camera_lights()))
     core = RenderCameraCore(
-        engine, _camera_info(params.camera.intrinsics), ClippingRange(0.01, 10.0), RigidTransform()
+        engine, camera_info(params.camera.intrinsics), ClippingRange(0.01, 10.0), RigidTransform()
     )
     sensor = builder.AddSystem(
         RgbdSensor(

@@ -228,7 +228,7 @@ def _add_world(
     return plant, scene_graph, arm, car, joints
 
 
-def _camera_info(intr, scale: int = 1) -> CameraInfo:
+def camera_info(intr, scale: int = 1) -> CameraInfo:
     """Drake's camera for the intrinsics `intr` (OpenCV's: pixel centres at i; Drake puts
     them at i + 0.5), with `scale` times as many pixels along each side: each block of
     scale x scale of them covers one of `intr`'s pixels."""
@@ -288,11 +288,11 @@ class RenderedCamera(LeafSystem):
         far = 2 * cam.depth_max_m
         color_core = RenderCameraCore(
             engine,
-            _camera_info(cam.intrinsics, 1 if charuco is None else CHARUCO_SUPERSAMPLING),
+            camera_info(cam.intrinsics, 1 if charuco is None else CHARUCO_SUPERSAMPLING),
             ClippingRange(0.01, far),
             RigidTransform(),
         )
-        depth_core = RenderCameraCore(engine, _camera_info(depth_intr), ClippingRange(0.01, far), X_CD)
+        depth_core = RenderCameraCore(engine, camera_info(depth_intr), ClippingRange(0.01, far), X_CD)
         tool_body = plant.GetFrameByName(params.tool_frame, arm).body()
         sensor = builder.AddSystem(
             RgbdSensor(
