@@ -71,55 +71,19 @@ def run(params, scenario, camera: bool, seconds: float) -> tuple[float, dict]:
 
 def colour_pass_bounds(params, frames: int = 40) -> tuple[float, float]:
     """The render engine's mean time (ms) for the camera's colour image of an empty view
-    and of a view filled by one lit box, in the station's lights (a box nudged each frame
+    and of a view filled by one lit box, in the station's lights (the box nudged each frame
     so that every frame is rendered)."""
-    from pegbot.robot_io.stations.render import make_render_engine, renderer
+    from pegbot.robot_io.stations.render import BoxScene, renderer
     from pegbot.robot_io.stations.simulated import camera_info, camera_lights
-    from pydrake.geometry import (
-        Box,
-        ClippingRange,
-        ColorRenderCamera,
-        DepthRange,
-        DepthRenderCamera,
-        RenderCameraCore,
-    )
-    from pydrake.math import RigidTransform
-    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
-    from pydrake.multibody.tree import SpatialInertia
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.sensors import RgbdSensor
 
-    builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-    box = plant.AddRigidBody("box", SpatialInertia.SolidBoxWithMass(1.0, 4.0, 4.0, 0.1))
-    plant.RegisterVisualGeometry(box, RigidTransform(), Box(4.0, 4.0, 0.1), "box", [0.6, 0.6, 0.6, 1.0])
-    plant.Finalize()
-    engine = renderer()
-    scene_graph.AddRenderer(engine, make_render_engine(engine, camera_lights()))
-    core = RenderCameraCore(
-        engine, camera_info(params.camera.intrinsics), ClippingRange(0.01, 10.0), RigidTransform()
-    )
-    sensor = builder.AddSystem(
-        RgbdSensor(
-            scene_graph.world_frame_id(),
-            RigidTransform(),
-            ColorRenderCamera(core, False),
-            DepthRenderCamera(core, DepthRange(0.02, 9.0)),
-        )
-    )
-    builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
-    diagram = builder.Build()
-    context = diagram.CreateDefaultContext()
-    plant_context = plant.GetMyMutableContextFromRoot(context)
-    port, sensor_context = sensor.color_image_output_port(), sensor.GetMyContextFromRoot(context)
+    scene = BoxScene(renderer(), camera_info(params.camera.intrinsics), camera_lights(), (4.0, 4.0, 0.1))
     ms = []
     for z in (-1.0, 1.0):  # behind the camera, then in front of it, filling the view
-        port.Eval(sensor_context)  # the first frame sets the engine up
+        scene.color(z)  # the first frame sets the engine up
         total = 0.0
-        for i in range(frames):
-            plant.SetFreeBodyPose(plant_context, box, RigidTransform([0.0, 0.0, z + 1e-4 * i]))
+        for i in range(1, frames + 1):
             t0 = time.perf_counter()
-            port.Eval(sensor_context)
+            scene.color(z + 1e-4 * i)
             total += time.perf_counter() - t0
         ms.append(total / frames * 1e3)
     return ms[0], ms[1]

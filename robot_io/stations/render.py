@@ -103,42 +103,64 @@ def make_render_engine(name: str, lights):
     raise RendererError("gl", f"{str(error).strip()} ({GL_OPEN_ATTEMPTS} attempts)") from error
 
 
+class BoxScene:
+    """One box (`size_m`, m) on a free body, seen by an RgbdSensor at the world origin that
+    looks along +z, rendered by a new engine `name` ("gl" or "vtk") in `lights`
+    (LightParameter list) at `info` (Drake's CameraInfo): the probe's frame and the station
+    benchmark's reference views."""
+
+    def __init__(self, name: str, info, lights, size_m=(1.0, 1.0, 0.1), far_m: float = 10.0):
+        from pydrake.geometry import (
+            Box,
+            ClippingRange,
+            ColorRenderCamera,
+            DepthRange,
+            DepthRenderCamera,
+            RenderCameraCore,
+        )
+        from pydrake.math import RigidTransform
+        from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+        from pydrake.multibody.tree import SpatialInertia
+        from pydrake.systems.framework import DiagramBuilder
+        from pydrake.systems.sensors import RgbdSensor
+
+        builder = DiagramBuilder()
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+        self._box = plant.AddRigidBody("box", SpatialInertia.SolidBoxWithMass(1.0, *size_m))
+        plant.RegisterVisualGeometry(self._box, RigidTransform(), Box(*size_m), "box", [0.6, 0.6, 0.6, 1.0])
+        plant.Finalize()
+        scene_graph.AddRenderer(name, make_render_engine(name, lights))
+        core = RenderCameraCore(name, info, ClippingRange(0.01, far_m), RigidTransform())
+        sensor = builder.AddSystem(
+            RgbdSensor(
+                scene_graph.world_frame_id(),
+                RigidTransform(),
+                ColorRenderCamera(core, False),
+                DepthRenderCamera(core, DepthRange(0.02, 0.9 * far_m)),
+            )
+        )
+        builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+        self._diagram = builder.Build()
+        self._context = self._diagram.CreateDefaultContext()
+        self._plant = plant
+        self._plant_context = plant.GetMyMutableContextFromRoot(self._context)
+        self._port = sensor.color_image_output_port()
+        self._sensor_context = sensor.GetMyContextFromRoot(self._context)
+
+    def color(self, z_m: float):
+        """The colour image (ImageRgba8U) with the box's centre at z_m (m) along the view
+        (behind the camera when negative)."""
+        from pydrake.math import RigidTransform
+
+        self._plant.SetFreeBodyPose(self._plant_context, self._box, RigidTransform([0.0, 0.0, z_m]))
+        return self._port.Eval(self._sensor_context)
+
+
 def _probe() -> None:
     """Render one small frame with RenderEngineGl and say "ok" (run as `python -m`)."""
-    from pydrake.geometry import (
-        Box,
-        ClippingRange,
-        ColorRenderCamera,
-        DepthRange,
-        DepthRenderCamera,
-        RenderCameraCore,
-    )
-    from pydrake.math import RigidTransform
-    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.sensors import CameraInfo, RgbdSensor
+    from pydrake.systems.sensors import CameraInfo
 
-    builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-    plant.RegisterVisualGeometry(
-        plant.world_body(), RigidTransform([0, 0, 1]), Box(1, 1, 0.1), "box", [1, 1, 1, 1]
-    )
-    plant.Finalize()
-    scene_graph.AddRenderer("gl", make_render_engine("gl", []))
-    core = RenderCameraCore(
-        "gl", CameraInfo(32, 24, 30.0, 30.0, 16.0, 12.0), ClippingRange(0.01, 4), RigidTransform()
-    )
-    sensor = builder.AddSystem(
-        RgbdSensor(
-            scene_graph.world_frame_id(),
-            RigidTransform(),
-            ColorRenderCamera(core, False),
-            DepthRenderCamera(core, DepthRange(0.02, 3.0)),
-        )
-    )
-    builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
-    diagram = builder.Build()
-    sensor.color_image_output_port().Eval(sensor.GetMyContextFromRoot(diagram.CreateDefaultContext()))
+    BoxScene("gl", CameraInfo(32, 24, 30.0, 30.0, 16.0, 12.0), [], far_m=4.0).color(1.0)
     print("ok")
 
 
@@ -146,4 +168,4 @@ if __name__ == "__main__":
     _probe()
 
 
-__all__ = ["ENV", "RENDERERS", "RendererError", "gl_works", "make_render_engine", "renderer"]
+__all__ = ["ENV", "RENDERERS", "BoxScene", "RendererError", "gl_works", "make_render_engine", "renderer"]
