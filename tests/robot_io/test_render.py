@@ -132,3 +132,24 @@ def test_gl_draws_the_scenes_as_vtk_does(tmp_path, gl):
     assert len(common) >= 0.9 * max(len(gl_out["corners"]), len(vtk_out["corners"]))
     d = [np.hypot(*np.subtract(gl_out["corners"][i], vtk_out["corners"][i])) for i in common]
     assert np.median(d) < CORNER_TOL_PX
+
+
+_BOX = r"""
+import json
+import numpy as np
+from pydrake.systems.sensors import CameraInfo
+from pegbot.robot_io.stations.render import BoxScene, renderer
+
+scene = BoxScene(renderer(), CameraInfo(64, 48, 60.0, 60.0, 32.0, 24.0), [], (4.0, 4.0, 0.1))
+empty, filled = (scene.color(z).data[..., :3].copy() for z in (-1.0, 1.0))
+clear = empty[0, 0]
+print(json.dumps([float(np.all(img == clear, axis=-1).mean()) for img in (empty, filled)]))
+"""
+
+
+def test_the_box_scene_is_empty_behind_the_camera_and_fills_the_view_in_front():
+    env = dict(os.environ, PEGBOT_RENDERER="vtk")
+    r = subprocess.run([sys.executable, "-c", _BOX], capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr[-2000:]
+    clear_share = json.loads(r.stdout.strip().splitlines()[-1])
+    assert clear_share == [1.0, 0.0]
