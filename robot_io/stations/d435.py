@@ -23,9 +23,10 @@ def stereo_shadow(z: np.ndarray, fx: float, baseline_m: float, tol_px: float = 0
     them. A pixel u of disparity d = fx * b / z lands at u - d in the right image; it is
     hidden when some pixel u' > u lands at or left of it (u' - d' <= u - d)."""
     valid = np.isfinite(z) & (z > 0)
-    d = (fx * baseline_m) / np.where(valid, z, np.inf)  # 0 where no surface
-    u = np.arange(z.shape[1], dtype=d.dtype)[None, :]
-    r = np.where(valid, u - d, np.inf)
+    r = np.where(valid, z, np.inf)
+    np.divide(fx * baseline_m, r, out=r)  # the disparity d, 0 where no surface
+    np.subtract(np.arange(z.shape[1], dtype=r.dtype)[None, :], r, out=r)  # u - d
+    r[~valid] = np.inf
     # from the right: the smallest landing column of pixels W-1-j .. W-1 at j
     from_right = np.minimum.accumulate(r[:, ::-1], axis=1)
     hidden = np.zeros(z.shape, bool)  # the last column has nothing to its right
@@ -54,15 +55,16 @@ def measure_depth(z: np.ndarray, spec: DepthStreamSpec, max_m: float, unit_noise
     intr = spec.intrinsics
     finite = np.isfinite(z) & (z > 0)
     zt = np.where(finite, z, z.dtype.type(0.0))
-    meas = zt + spec.rms_error_m(zt) * unit_noise.astype(z.dtype, copy=False)
-    bad = (
-        ~finite
-        | stereo_shadow(z, intr.fx, spec.baseline_m)
-        | depth_edges(z, spec.edge_jump_m)
-        | (meas < spec.min_z)
-        | (meas > max_m)
-    )
-    return np.where(bad, z.dtype.type(0.0), meas)
+    meas = spec.rms_error_m(zt)
+    meas *= unit_noise.astype(z.dtype, copy=False)
+    meas += zt
+    bad = ~finite
+    bad |= stereo_shadow(z, intr.fx, spec.baseline_m)
+    bad |= depth_edges(z, spec.edge_jump_m)
+    bad |= meas < spec.min_z
+    bad |= meas > max_m
+    meas[bad] = 0.0
+    return meas
 
 
 class DepthAligner:
@@ -95,14 +97,22 @@ class DepthAligner:
         first = np.ceil(centre - 0.5 / self._a[k]).astype(np.intp)
         return first, np.ceil(centre + 0.5 / self._a[k]).astype(np.intp) - first
 
-    def __call__(self, z_D: np.ndarray) -> np.ndarray:
-        """The aligned depth (colour image's shape, m, 0 = none) of depth image z_D (m, 0 = none)."""
+    def __call__(self, z_D: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """The aligned depth (colour image's shape, m, 0 = none) of depth image z_D (m, 0 =
+        none), written into `out` (a C-contiguous float32 array of that shape) when given."""
         z_D = np.asarray(z_D, dtype=np.float32)
         H, W = self.shape
+        if out is None:
+            out = np.empty(self.shape, np.float32)
+        elif out.shape != self.shape or out.dtype != np.float32 or not out.flags.c_contiguous:
+            raise ValueError(
+                f"out must be a C-contiguous float32 array of shape {self.shape}, got {out.shape}"
+            )
         has_depth = z_D > 0
         found = cv2.findNonZero(has_depth.view(np.uint8))  # row by row, as np.nonzero
         if found is None:
-            return np.zeros(self.shape, np.float32)
+            out.fill(0.0)
+            return out
         cols, rows = found.reshape(-1, 2).T
         z = z_D[has_depth]
         inv = 1.0 / z.astype(np.float64)
@@ -112,7 +122,8 @@ class DepthAligner:
             v_lo, nv = self._footprints(1, rows, inv)
         else:
             v_lo, nv = (table[rows] for table in self._row_footprints)
-        nearest = np.full(H * W, np.inf, np.float32)
+        nearest = out.reshape(H * W)  # a view: out is C-contiguous
+        nearest.fill(np.inf)
         # the footprint's columns and rows that are on it and in the image, one offset at a time
         cols_in = [(nu > k) & (u_lo + k >= 0) & (u_lo + k < W) for k in range(int(nu.max(initial=0)))]
         rows_in = [(nv > k) & (v_lo + k >= 0) & (v_lo + k < H) for k in range(int(nv.max(initial=0)))]
@@ -122,7 +133,7 @@ class DepthAligner:
                 sel = row_in & col_in
                 np.minimum.at(nearest, corner[sel] + (kv * W + ku), z[sel])
         nearest[np.isinf(nearest)] = 0.0
-        return nearest.reshape(H, W)
+        return out
 
 
 class AutoExposure:
@@ -165,8 +176,10 @@ def image_moves(streak_px: np.ndarray, flow_px_s: np.ndarray, readout_s: float) 
     return bool(np.hypot(*streak_px) >= BLUR_MIN_PX or np.hypot(*flow_px_s) * readout_s >= SHEAR_MIN_PX)
 
 
-def motion_blur(img: np.ndarray, streak_px: np.ndarray) -> np.ndarray:
-    """`img` averaged along the streak (px, x and y) that the scene draws during the exposure."""
+def motion_blur(img: np.ndarray, streak_px: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """`img` averaged along the streak (px, x and y) that the scene draws during the exposure
+    (into `out`, of img's shape and type and not img, when given; img itself when the streak
+    changes nothing)."""
     length = float(np.hypot(*streak_px))
     if length < BLUR_MIN_PX:
         return img
@@ -177,12 +190,15 @@ def motion_blur(img: np.ndarray, streak_px: np.ndarray) -> np.ndarray:
     c = n // 2
     for t in np.linspace(-0.5, 0.5, 4 * n):
         kernel[int(round(c + t * streak_px[1])), int(round(c + t * streak_px[0]))] += 1.0
-    return cv2.filter2D(img, -1, kernel / kernel.sum(), borderType=cv2.BORDER_REPLICATE)
+    return cv2.filter2D(img, -1, kernel / kernel.sum(), dst=out, borderType=cv2.BORDER_REPLICATE)
 
 
-def rolling_shutter(img: np.ndarray, flow_px_s: np.ndarray, readout_s: float) -> np.ndarray:
+def rolling_shutter(
+    img: np.ndarray, flow_px_s: np.ndarray, readout_s: float, out: np.ndarray | None = None
+) -> np.ndarray:
     """Rows read out one after the other over `readout_s`: each row shows the scene where the
-    flow had moved it by its read time (the middle row at the frame's time)."""
+    flow had moved it by its read time (the middle row at the frame's time); into `out` as
+    for `motion_blur`."""
     h = img.shape[0]
     shear = flow_px_s * readout_s / h  # px per row
     if np.hypot(*shear) * h < SHEAR_MIN_PX:
@@ -192,6 +208,7 @@ def rolling_shutter(img: np.ndarray, flow_px_s: np.ndarray, readout_s: float) ->
         img,
         M,
         (img.shape[1], h),
+        dst=out,
         flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
         borderMode=cv2.BORDER_REPLICATE,
     )

@@ -384,6 +384,10 @@ class D435iEffects(LeafSystem):
         )
         self._vel = self.DeclareVectorInputPort("velocity", 6)
         w, h = intr.width, intr.height
+        # the colour path's work images, reused frame after frame (fresh ones cost their
+        # pages every frame): 8-bit RGB, then exposed, blurred and sheared, then noisy
+        self._rgb, self._noisy = np.empty((h, w, 3), np.uint8), np.empty((h, w, 3), np.uint8)
+        self._linear = [np.empty((h, w, 3), np.float32) for _ in range(3)]
         self.DeclareAbstractOutputPort(ports.COLOR_IMAGE, lambda: Value(ImageRgba8U(w, h)), self._out_color)
         self.DeclareAbstractOutputPort(ports.DEPTH_IMAGE, lambda: Value(ImageDepth32F(w, h)), self._out_depth)
 
@@ -391,11 +395,11 @@ class D435iEffects(LeafSystem):
         return int(round(context.get_time() * self.frame_rate_hz)) % self.BANK
 
     def release(self) -> None:
-        """Free the noise banks and the aligner's tables (see SimStation.release)."""
-        self._pix = self._dep = self.aligner = None
+        """Free the noise banks, the work images and the aligner's tables (see SimStation.release)."""
+        self._pix = self._dep = self.aligner = self._rgb = self._noisy = self._linear = None
 
     def _out_color(self, context, output):
-        rgb = cv2.cvtColor(self._color.Eval(context).data, cv2.COLOR_RGBA2RGB)
+        rgb = cv2.cvtColor(self._color.Eval(context).data, cv2.COLOR_RGBA2RGB, dst=self._rgb)
         t = context.get_time()
         if self._last_color_t != t:  # one exposure decision per frame
             self._last_color_t = t
@@ -405,20 +409,21 @@ class D435iEffects(LeafSystem):
         flow = image_flow_px_s(vel[3:], vel[:3], self.FLOW_RANGE_M, self.cam.intrinsics)
         img = rgb  # still: exposed in the one pass below, in 8 bits
         if image_moves(flow * self._exposure_s, flow, self.cam.color.readout_s):
-            img = motion_blur(rgb.astype(np.float32) * np.float32(k), flow * self._exposure_s)
-            img = rolling_shutter(img, flow, self.cam.color.readout_s)
+            exposed, blurred, sheared = self._linear
+            np.multiply(rgb, np.float32(k), out=exposed)
+            img = motion_blur(exposed, flow * self._exposure_s, out=blurred)
+            img = rolling_shutter(img, flow, self.cam.color.readout_s, out=sheared)
             k = 1.0
         # exposed, noisy, rounded and saturated to 8 bits in one pass
         noisy = cv2.addWeighted(
-            img, k, self._pix[self._k(context)], np.sqrt(self._gain), 0.0, dtype=cv2.CV_8U
+            img, k, self._pix[self._k(context)], np.sqrt(self._gain), 0.0, dst=self._noisy, dtype=cv2.CV_8U
         )
-        out = output.get_mutable_value().mutable_data
-        out[...] = cv2.cvtColor(noisy, cv2.COLOR_RGB2RGBA)
+        cv2.cvtColor(noisy, cv2.COLOR_RGB2RGBA, dst=output.get_mutable_value().mutable_data)
 
     def _out_depth(self, context, output):
         z = self._depth.Eval(context).data[..., 0]
         z_D = measure_depth(z, self.cam.depth, self.cam.depth_max_m, self._dep[self._k(context)])
-        output.get_mutable_value().mutable_data[..., 0] = self.aligner(z_D)
+        self.aligner(z_D, out=output.get_mutable_value().mutable_data[..., 0])
 
 
 def _selector(plant, arm, params) -> np.ndarray:

@@ -155,6 +155,27 @@ def test_motion_blur_and_rolling_shutter_follow_the_image_motion(params):
     assert bottom - top == pytest.approx(1000.0 * 0.02 * 90 / 101, abs=1.5)
 
 
+def test_the_effects_write_into_the_arrays_given_as_they_return_them(depth_spec, params, rng):
+    dintr, cintr = depth_spec.intrinsics, params.camera.intrinsics
+    z = np.full((dintr.height, dintr.width), 0.32)
+    z[60:130, 90:200] = 0.21
+    z_D = measure_depth(z, depth_spec, params.camera.depth_max_m, rng.standard_normal(z.shape))
+    aligner = DepthAligner(dintr, cintr, depth_spec.p_CD)
+    out = np.full((cintr.height, cintr.width), -1.0, np.float32)
+    assert aligner(z_D, out=out) is out
+    np.testing.assert_array_equal(out, aligner(z_D))
+    with pytest.raises(ValueError, match="C-contiguous float32"):
+        aligner(z_D, out=np.empty((cintr.width, cintr.height), np.float32).T)
+    img = rng.uniform(0, 255, (48, 64, 3)).astype(np.float32)
+    buf = np.empty_like(img)
+    assert motion_blur(img, np.array([3.2, -1.1]), out=buf) is buf
+    np.testing.assert_array_equal(buf, motion_blur(img, np.array([3.2, -1.1])))
+    assert motion_blur(img, np.array([0.9, 0.0]), out=buf) is img  # under a pixel: unchanged
+    buf = np.empty_like(img)
+    assert rolling_shutter(img, np.array([800.0, 90.0]), 0.02, out=buf) is buf
+    np.testing.assert_array_equal(buf, rolling_shutter(img, np.array([800.0, 90.0]), 0.02))
+
+
 @pytest.mark.slow
 def test_render_json_names_the_profile_and_no_depth_is_nearer_than_min_z(tmp_path, params):
     import json
