@@ -90,9 +90,13 @@ class ServoBank(LeafSystem):
         return -self._arm_plant.CalcGravityGeneralizedForces(self._arm_context)
 
     def true_angles(self, q: np.ndarray) -> np.ndarray:
-        """The angles (rad) the servos really go to for command `q`: those of its counts'
+        """The angles (rad) the servos really go to for command `q` (see _true_of_counts)."""
+        return self._true_of_counts(self.codec.encode(q))
+
+    def _true_of_counts(self, counts: np.ndarray) -> np.ndarray:
+        """The angles (rad) the servos really go to for PCA9685 `counts`: those of their
         pulses, shortened by the board's oscillator scale, through the servos as built."""
-        return self.built_codec.decode(self.codec.encode(q) / self.oscillator_scale)
+        return self.built_codec.decode(counts / self.oscillator_scale)
 
     def _frame(self, context, state):
         x = state.get_mutable_vector(self._own).get_mutable_value()
@@ -103,7 +107,7 @@ class ServoBank(LeafSystem):
             return  # a garbled command is ignored: the servos hold
         counts = self.codec.encode(cmd)  # once for both: quantise(cmd) and true_angles(cmd)
         state.get_mutable_vector(self._echoed).SetFromVector(self.codec.decode(counts))
-        goal = self.built_codec.decode(counts / self.oscillator_scale)
+        goal = self._true_of_counts(counts)
         move = np.abs(goal - x[0:4]) > 0.5 * self.dead_band_rad
         x[0:4] = np.where(move, goal, x[0:4])
 
