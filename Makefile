@@ -1,14 +1,28 @@
 # pegbot: `make demo` runs the mission in simulation; `make test` runs lint and tests.
-# Both create .venv with python3 -m venv and install the package when it is not there.
+# Both create a venv and install the package into it when it is not there.
+#   make test                          # python3, in .venv
+#   make test PYTHON=python3.13        # any interpreter (name or path), in .venv-3.13
+#   make test PYTHON=... VENV=DIR      # that interpreter, in DIR
 PYTHON ?= python3
-VENV := .venv
+# The interpreter's own path. A pyenv shim that runs only when its version is selected
+# (python3.13 beside a global 3.11) is resolved through `pyenv whence`.
+PYTHON_EXE := $(shell $(PYTHON) -c 'import sys; print(sys.executable)' 2>/dev/null || \
+	{ v=$$(pyenv whence $(PYTHON) 2>/dev/null | tail -n 1); \
+	  [ -n "$$v" ] && PYENV_VERSION=$$v pyenv which $(PYTHON) 2>/dev/null; })
+PY_VERSION := $(shell '$(PYTHON_EXE)' -c 'import sys; print("%d.%d" % sys.version_info[:2])' 2>/dev/null)
+ifeq ($(origin PYTHON),file)
+VENV ?= .venv
+else
+VENV ?= .venv-$(PY_VERSION)
+endif
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.pegbot-installed
 
 .PHONY: demo test lint bench clean
 
 $(STAMP): pyproject.toml
-	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	@test -n "$(PY_VERSION)" || { echo "make: PYTHON=$(PYTHON) is not a Python interpreter here" >&2; exit 2; }
+	test -x $(BIN)/python || '$(PYTHON_EXE)' -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
@@ -32,4 +46,4 @@ bench: $(STAMP)
 	$(BIN)/python -m benchmarks.firmware
 
 clean:
-	rm -rf $(VENV) out build *.egg-info
+	rm -rf .venv .venv-* out build *.egg-info

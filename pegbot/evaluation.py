@@ -4,6 +4,7 @@ pool or as Ray tasks. Episode i of seed S is always the same scenario. Units: m,
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import queue
@@ -120,6 +121,8 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
         r = run_sim_mission(params, scenario, planner=planner, config=config)
     except Exception as e:  # a bug in one episode is that episode's failure, not the sweep's
         return _error_record(spec, i, f"{type(e).__name__}: {e}", traceback.format_exc())
+    finally:
+        free_stations()
     servo = [p for p in r.phases if p["name"] == "servo" and p["t_end"] is not None]
     return {
         "episode": i,
@@ -136,6 +139,16 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
         "pid": os.getpid(),
         "calibration": calibration,
     }
+
+
+def free_stations() -> None:
+    """Collect the episode's stations now: they live in reference cycles, and left to the
+    collector's own pace several stations' worth (some 60 MB each) piles up before it runs,
+    memory the process keeps. Only where this Drake frees them at all."""
+    from pegbot.models.drake_compat import frees_python_systems
+
+    if frees_python_systems():
+        gc.collect()
 
 
 def calibrate_episode(params, scenario: Scenario):
@@ -232,16 +245,20 @@ def _progress(total: int, enabled: bool):
 
 
 # pydrake 1.51 never frees a diagram that holds a Python LeafSystem (RobotLocomotion/drake
-# #23161, fixed after 1.51): every episode's station stays in its process. Closing it frees
-# its camera's world and noise (some 60 MB); about 7 MB an episode still stays. So no
-# process runs more than this many stations (a fresh process costs some 3 s of imports and
-# first calls).
+# #23161): every episode's station stays in its process. Closing it frees its camera's world
+# and noise (some 60 MB); about 7 MB an episode still stays. So there no process runs more
+# than this many stations (a fresh process costs some 3 s of imports and first calls). A
+# Drake that frees them (`frees_python_systems`, measured) runs each worker's share in one.
 EPISODES_PER_PROCESS = 50
 
 
 def episodes_per_process(spec: EvalSpec) -> int:
-    """Episodes one process runs: EPISODES_PER_PROCESS stations' worth (an episode that
-    calibrates its robot first builds two)."""
+    """Episodes one process runs: all of them where this Drake frees a dropped station,
+    else EPISODES_PER_PROCESS stations' worth (an episode that calibrates builds two)."""
+    from pegbot.models.drake_compat import frees_python_systems
+
+    if frees_python_systems():
+        return max(1, spec.episodes)
     return max(1, EPISODES_PER_PROCESS // (2 if spec.calibrate else 1))
 
 
@@ -342,9 +359,11 @@ def run_ray(spec: EvalSpec, address: str | None, workers: int, progress: bool = 
         ray.init(num_cpus=workers, **kwargs)
     try:
         env = {k: os.environ.get(k, v) for k, v in WORKER_THREADS_ENV.items()}
-        task = ray.remote(max_calls=episodes_per_process(spec), runtime_env={"env_vars": env})(
+        per_process = episodes_per_process(spec)
+        max_calls = 0 if per_process >= spec.episodes else per_process  # 0: a worker runs on
+        task = ray.remote(max_calls=max_calls, runtime_env={"env_vars": env})(
             run_episode
-        )  # fresh workers with one thread each, as run_pool
+        )  # workers with one thread each, as run_pool
         pending = [task.remote(spec, i) for i in range(spec.episodes)]
         results = []
         with _progress(len(pending), progress) as bar:

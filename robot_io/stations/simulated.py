@@ -21,6 +21,7 @@ import numpy as np
 from pegbot.models import RobotParams
 from pegbot.models.board import BoardSpec, add_board, load_board
 from pegbot.models.charuco import X_HK, CharucoSpec, add_charuco
+from pegbot.models.drake_compat import weak_calc
 from pegbot.models.plant import X_from_matrix, add_arm, exclude_arm_self_collisions
 from pegbot.models.scenario import Scenario
 from pegbot.robot_io import ports
@@ -100,10 +101,10 @@ class CameraNoise(LeafSystem):
         self._color = self.DeclareAbstractInputPort("color_in", Value(ImageRgba8U(width, height)))
         self._depth = self.DeclareAbstractInputPort("depth_in", Value(ImageDepth32F(width, height)))
         self.DeclareAbstractOutputPort(
-            ports.COLOR_IMAGE, lambda: Value(ImageRgba8U(width, height)), self._out_color
+            ports.COLOR_IMAGE, lambda: Value(ImageRgba8U(width, height)), weak_calc(self._out_color)
         )
         self.DeclareAbstractOutputPort(
-            ports.DEPTH_IMAGE, lambda: Value(ImageDepth32F(width, height)), self._out_depth
+            ports.DEPTH_IMAGE, lambda: Value(ImageDepth32F(width, height)), weak_calc(self._out_depth)
         )
 
     def _k(self, context) -> int:
@@ -314,8 +315,8 @@ class RenderedCamera(LeafSystem):
         self._state = self.DeclareVectorInputPort("plant_state", plant.num_multibody_states())
         w, h = cam.intrinsics.width, cam.intrinsics.height
         dw, dh = depth_intr.width, depth_intr.height
-        self.DeclareAbstractOutputPort("color", lambda: Value(ImageRgba8U(w, h)), self._color)
-        self.DeclareAbstractOutputPort("depth", lambda: Value(ImageDepth32F(dw, dh)), self._depth)
+        self.DeclareAbstractOutputPort("color", lambda: Value(ImageRgba8U(w, h)), weak_calc(self._color))
+        self.DeclareAbstractOutputPort("depth", lambda: Value(ImageDepth32F(dw, dh)), weak_calc(self._depth))
         self.DeclareVectorOutputPort("velocity", 6, self._velocity)
 
     def release(self) -> None:
@@ -388,8 +389,12 @@ class D435iEffects(LeafSystem):
         # pages every frame): 8-bit RGB, then exposed, blurred and sheared, then noisy
         self._rgb, self._noisy = np.empty((h, w, 3), np.uint8), np.empty((h, w, 3), np.uint8)
         self._linear = [np.empty((h, w, 3), np.float32) for _ in range(3)]
-        self.DeclareAbstractOutputPort(ports.COLOR_IMAGE, lambda: Value(ImageRgba8U(w, h)), self._out_color)
-        self.DeclareAbstractOutputPort(ports.DEPTH_IMAGE, lambda: Value(ImageDepth32F(w, h)), self._out_depth)
+        self.DeclareAbstractOutputPort(
+            ports.COLOR_IMAGE, lambda: Value(ImageRgba8U(w, h)), weak_calc(self._out_color)
+        )
+        self.DeclareAbstractOutputPort(
+            ports.DEPTH_IMAGE, lambda: Value(ImageDepth32F(w, h)), weak_calc(self._out_depth)
+        )
 
     def _k(self, context) -> int:
         return int(round(context.get_time() * self.frame_rate_hz)) % self.BANK

@@ -1,12 +1,15 @@
 """The simulated station: scenario files, servos, motors, and the rendered camera."""
 
+import gc
 import os
+import weakref
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 from pegbot.models import ParameterError
+from pegbot.models.drake_compat import frees_python_systems
 from pegbot.models.scenario import Flaws, Scenario, TargetPlacement, load_scenario, scenario_to_toml
 from pegbot.perception.geometry import estimate_hole, project, to_base
 from pegbot.perception.target import TargetDetector
@@ -260,3 +263,42 @@ def test_a_closed_station_frees_its_camera_and_says_so_when_read(params):
     station.wait(0.05)  # a closed station still steps
     with pytest.raises(StationClosedError, match="closed"):
         station.read_frame()
+
+
+# A dropped station that Drake frees, collected before the next one is built (as the
+# evaluation does: `free_stations`), leaves only what the allocator keeps for reuse: under
+# a megabyte a station once the first few have filled its pools (measured on 1.58: 0.0-0.6
+# MB, against 63-72 MB a station that is never freed; uncollected, 34 MB a station).
+DROPPED_STATION_GROWTH_MB = 3.0
+WARM_STATIONS, MEASURED_STATIONS = 6, 8
+
+
+@pytest.mark.slow
+def test_dropped_stations_are_freed_exactly_where_the_drake_probe_says(params):
+    """The evaluation's batching is decided by `frees_python_systems`; this checks that
+    decision on the station itself, in one process: on a Drake that frees, building and
+    dropping stations does not grow the process; on one that does not (1.51), the
+    station's systems are still alive after it is dropped."""
+    from pegbot.robot_io.stations.simulated import SimulatedStation
+
+    def one_station() -> list[weakref.ref]:
+        station = SimulatedStation(params, Scenario())
+        assert station.read_frame().depth_m is not None  # both images rendered
+        st = station.sim_station
+        return [weakref.ref(s) for s in (st.servos, st.motors, *st.camera_systems)]
+
+    refs = one_station()
+    gc.collect()
+    if not frees_python_systems():
+        assert all(r() is not None for r in refs), "the probe says this Drake keeps dropped systems"
+        return
+    assert all(r() is None for r in refs), [r() for r in refs]
+    for _ in range(WARM_STATIONS):
+        one_station()
+        gc.collect()
+    before = _rss_mb()
+    for _ in range(MEASURED_STATIONS):
+        one_station()
+        gc.collect()
+    growth = (_rss_mb() - before) / MEASURED_STATIONS
+    assert growth < DROPPED_STATION_GROWTH_MB, f"{growth:.1f} MB a dropped station"
