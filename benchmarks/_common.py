@@ -38,7 +38,15 @@ def best_time(fn: Callable[[], object], repeat: int = 5, number: int = 1) -> flo
 
 
 def machine() -> dict:
-    return {"python": platform.python_version(), "machine": platform.machine(), "cpus": os.cpu_count()}
+    """The Python and Drake versions and the machine the figures were measured with."""
+    from pegbot.models.drake_compat import drake_version
+
+    return {
+        "python": platform.python_version(),
+        "drake": drake_version(),
+        "machine": platform.machine(),
+        "cpus": os.cpu_count(),
+    }
 
 
 def report(name: str, rows: list[dict], extra: dict, out: Path | None = None) -> Path:

@@ -14,10 +14,10 @@ import statistics
 import sys
 
 import numpy as np
-from pegbot.models import load_robot_params
-from pegbot.models.scenario import Scenario, TargetPlacement
 
 from benchmarks._common import pin_one_core, report
+from pegbot.models import load_robot_params
+from pegbot.models.scenario import Scenario, TargetPlacement
 from pegbot.sim_run import run_firmware_mission, run_sim_mission
 
 

@@ -14,13 +14,13 @@ import time
 from pathlib import Path
 
 import numpy as np
-from pegbot.models import load_robot_params
-from pegbot.robot_io.drivers import Uno
-from pegbot.robot_io.emulator import Emulator
-from pegbot.robot_io.protocol import encode
-from pegbot.robot_io.serial_link import BAUDS, SerialLink
 
 from benchmarks._common import report
+from pegbot.models import load_robot_params
+from pegbot.robot_io.firmware_loop.emulator import Emulator
+from pegbot.robot_io.hardware.drivers import Uno
+from pegbot.robot_io.hardware.protocol import encode
+from pegbot.robot_io.hardware.serial_link import BAUDS, SerialLink
 
 REFERENCE_BAUD = 115_200
 

@@ -12,13 +12,13 @@ import time
 from pathlib import Path
 
 import numpy as np
-from pegbot.models import load_robot_params
-from pegbot.models.plant import build_arm_plant
-from pegbot.planning.kinematics import ArmKinematics
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import Solve
 
 from benchmarks._common import best_time, pin_one_core, report
+from pegbot.models import load_robot_params
+from pegbot.models.plant import build_arm_plant
+from pegbot.planning.kinematics import ArmKinematics
 
 
 def drake_ik(arm, kin, p, d, q0):

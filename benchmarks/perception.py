@@ -17,6 +17,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+
+from benchmarks._common import best_of, pin_one_core, report
 from pegbot.models import load_robot_params
 from pegbot.models.board import load_board
 from pegbot.perception.geometry import estimate_hole
@@ -24,8 +26,6 @@ from pegbot.perception.hough import OpenCVHough, SeedHough
 from pegbot.perception.peg import peg_ignore_mask
 from pegbot.perception.synthetic import ViewOptions, look_at_board, render_view
 from pegbot.perception.target import TargetDetector, _group
-
-from benchmarks._common import best_of, pin_one_core, report
 
 
 def generated_set(intr, board, n_pos: int, n_neg: int):

@@ -14,14 +14,14 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from pegbot.models import load_robot_params
-from pegbot.planning.insertion import LINE_GRID, HoleTarget, InsertionRequest
-from pegbot.planning.trajectories import spline_path, time_parameterize
-from pegbot.planning.verified import VerifiedPlanner
 from pydrake.multibody.optimization import Toppra
 from pydrake.trajectories import PiecewisePolynomial
 
 from benchmarks._common import best_of, pin_one_core, report
+from pegbot.models import load_robot_params
+from pegbot.planning.insertion import LINE_GRID, HoleTarget, InsertionRequest
+from pegbot.planning.trajectories import spline_path, time_parameterize
+from pegbot.planning.verified import VerifiedPlanner
 
 
 def fixed_holes(n: int):

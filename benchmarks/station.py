@@ -20,12 +20,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-from pegbot.models import load_robot_params
-from pegbot.models.scenario import Scenario, TargetPlacement
-from pegbot.robot_io import ports
-from pegbot.robot_io.stations.simulated import build_sim_station, make_simulator
 
 from benchmarks._common import pin_one_core, report
+from pegbot.models import load_robot_params
+from pegbot.models.scenario import Scenario, TargetPlacement
+from pegbot.robot_io.sim import ports
+from pegbot.robot_io.sim.station import build_sim_station, make_simulator
 
 STAGES = ("render_color_ms", "render_depth_ms", "effects_color_ms", "effects_depth_ms")
 
@@ -73,8 +73,8 @@ def colour_pass_bounds(params, frames: int = 40) -> tuple[float, float]:
     """The render engine's mean time (ms) for the camera's colour image of an empty view
     and of a view filled by one lit box, in the station's lights (the box nudged each frame
     so that every frame is rendered)."""
-    from pegbot.robot_io.stations.render import BoxScene, renderer
-    from pegbot.robot_io.stations.simulated import camera_info, camera_lights
+    from pegbot.robot_io.sim.render import BoxScene, renderer
+    from pegbot.robot_io.sim.station import camera_info, camera_lights
 
     scene = BoxScene(renderer(), camera_info(params.camera.intrinsics), camera_lights(), (4.0, 4.0, 0.1))
     ms = []
@@ -93,7 +93,7 @@ def measure(seconds: float) -> dict:
     """This process's engine: wall time (s) of `seconds` of simulated time without and
     with the camera, the cost of a frame (ms) and its stages' (the mean over the frames:
     the view fills as the car drives to the board)."""
-    from pegbot.robot_io.stations.render import renderer
+    from pegbot.robot_io.sim.render import renderer
 
     params = load_robot_params()
     scenario = Scenario(target=TargetPlacement(x=0.2))
@@ -121,7 +121,7 @@ def main(argv=None) -> int:
     if args.engine:
         print(json.dumps(measure(args.seconds)))
         return 0
-    from pegbot.robot_io.stations.render import ENV, gl_works
+    from pegbot.robot_io.sim.render import ENV, gl_works
 
     engines = ["vtk"] + (["gl"] if gl_works()[0] else [])
     rows = []

@@ -14,14 +14,14 @@ import math
 import sys
 
 import numpy as np
+
+from pegbot.calibrate import calibrate_arm, sim_calibration_scenario
 from pegbot.models import load_robot_params
 from pegbot.models.calibration import write_calibration
 from pegbot.models.charuco import load_charuco
 from pegbot.models.scenario import Scenario
 from pegbot.planning.exceptions import CalibrationError
-from pegbot.robot_io.stations.simulated import SimulatedStation
-
-from pegbot.calibrate import calibrate_arm, sim_calibration_scenario
+from pegbot.robot_io.sim.station import SimulatedStation
 
 
 def main(argv=None) -> int:

@@ -15,6 +15,7 @@ import sys
 
 import cv2
 import numpy as np
+
 from pegbot.models import load_robot_params
 from pegbot.models.board import load_board
 from pegbot.perception.annotate import annotate

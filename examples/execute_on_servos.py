@@ -17,14 +17,15 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+
 from pegbot.models import load_robot_params
 from pegbot.planning.exceptions import PlanningError
 from pegbot.planning.plan_io import load_plan
 from pegbot.planning.verified import VerifiedPlanner
-from pegbot.robot_io.drivers import Uno
 from pegbot.robot_io.exceptions import RobotIOError
-from pegbot.robot_io.plan_player import check_plan, play
-from pegbot.robot_io.serial_link import SerialLink
+from pegbot.robot_io.hardware.drivers import Uno
+from pegbot.robot_io.hardware.plan_player import check_plan, play
+from pegbot.robot_io.hardware.serial_link import SerialLink
 
 
 def main(argv=None) -> int:
@@ -52,7 +53,7 @@ def main(argv=None) -> int:
     emu = None
     try:
         if args.port is None:
-            from pegbot.robot_io.emulator import Emulator
+            from pegbot.robot_io.firmware_loop.emulator import Emulator
 
             emu = Emulator(realtime=True)
         uno = Uno(SerialLink(args.port or emu.pty, timeout_s=0.2, log_path=args.log), params)

@@ -18,8 +18,7 @@ from pathlib import Path
 from pegbot.models import load_robot_params
 from pegbot.models.scenario import load_scenario
 from pegbot.robot_io.exceptions import EmulatorError
-from pegbot.robot_io.lockstep import FAULT_KINDS, Fault
-
+from pegbot.robot_io.firmware_loop.loop import FAULT_KINDS, Fault
 from pegbot.sim_run import run_firmware_mission
 
 

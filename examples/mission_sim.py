@@ -13,7 +13,6 @@ import sys
 
 from pegbot.models import ModelError, load_robot_params
 from pegbot.models.scenario import load_scenario
-
 from pegbot.sim_run import run_sim_mission
 
 

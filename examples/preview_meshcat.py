@@ -14,7 +14,6 @@ from pathlib import Path
 from pegbot.models import load_robot_params
 from pegbot.planning.exceptions import PlanningError
 from pegbot.planning.verified import VerifiedPlanner
-
 from pegbot.preview import write_plan_preview
 
 

@@ -12,12 +12,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pegbot.models.params import DATA_DIR
-from pegbot.models.toml_table import Table, read_toml
 from pydrake.geometry import Box, Cylinder
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex, SpatialInertia, UnitInertia
+
+from pegbot.models.params import DATA_DIR
+from pegbot.models.toml_table import Table, read_toml
 
 DEFAULT_BOARD_FILE = DATA_DIR / "board.toml"
 RING_LAYER_M = 5e-5  # spacing of the printed layers in front of the face (m)

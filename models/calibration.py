@@ -33,6 +33,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+
 from pegbot.models.exceptions import ParameterError
 
 CALIBRATION_ENV = "PEGBOT_CALIBRATION"

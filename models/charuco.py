@@ -16,6 +16,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+
 from pegbot.models.params import DATA_DIR
 from pegbot.models.toml_table import Table, read_toml
 

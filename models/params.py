@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
 from pegbot.models.exceptions import ModelFileError, ParameterError
 from pegbot.models.toml_table import FieldError, Table, param, read_dataclass, read_toml
 

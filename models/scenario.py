@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
 from pegbot.models.exceptions import ParameterError
 from pegbot.models.toml_table import Table, read_toml
 

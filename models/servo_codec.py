@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import asdict
 
 import numpy as np
+
 from pegbot.models.params import PCA9685Spec, RobotParams, ServoCalibration
 
 

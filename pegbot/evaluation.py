@@ -160,7 +160,7 @@ def calibrate_episode(params, scenario: Scenario):
     from pegbot.models.charuco import load_charuco
     from pegbot.models.params import calibrated_params
     from pegbot.planning.exceptions import CalibrationError
-    from pegbot.robot_io.stations.simulated import SimulatedStation
+    from pegbot.robot_io.sim.station import SimulatedStation
 
     spec = load_charuco()
     station = SimulatedStation(params, sim_calibration_scenario(scenario), charuco=spec)
@@ -399,6 +399,15 @@ def _servo_times(results: list[dict]) -> dict | None:
     }
 
 
+def versions() -> dict:
+    """The Python and Drake a sweep ran on (its figures depend on both)."""
+    import platform
+
+    from pegbot.models.drake_compat import drake_version
+
+    return {"python": platform.python_version(), "drake": drake_version()}
+
+
 def summarize(spec: EvalSpec, results: list[dict], wall_time_s: float) -> dict:
     k = sum(r["success"] for r in results)
     n = len(results)
@@ -424,6 +433,7 @@ def summarize(spec: EvalSpec, results: list[dict], wall_time_s: float) -> dict:
         "camera_offset_max_m": spec.camera_offset_max_m,
         "camera_rotation_max_rad": spec.camera_rotation_max_rad,
         "calibrate": spec.calibrate,
+        "versions": versions(),
         "episodes_detail": results,
     }
 
@@ -432,7 +442,7 @@ def evaluate(
     spec: EvalSpec, workers: int = 2, ray_address: str | None | bool = False, progress: bool = True
 ) -> dict:
     """Run every episode; `ray_address` False: process pool; None or '': local Ray cluster."""
-    from pegbot.robot_io.stations.render import renderer
+    from pegbot.robot_io.sim.render import renderer
 
     t0 = time.perf_counter()
     renderer()  # the render engine chosen (GL probed) once, here: the pool's workers inherit it

@@ -8,7 +8,7 @@ from pegbot.arm_motion import move_arm
 from pegbot.mission import Mission, MissionConfig, MissionResult
 from pegbot.models import RobotParams
 from pegbot.robot_io.exceptions import RobotIOError
-from pegbot.robot_io.stations.hardware import HardwareStation, park_pose
+from pegbot.robot_io.hardware.station import HardwareStation, park_pose
 from pegbot.runlog import RunLog
 
 

@@ -13,7 +13,7 @@ from pegbot.mission import Mission, MissionConfig, MissionResult
 from pegbot.models import RobotParams
 from pegbot.models.scenario import Scenario
 from pegbot.planning.verified import VerifiedPlanner
-from pegbot.robot_io.stations.simulated import SimulatedStation
+from pegbot.robot_io.sim.station import SimulatedStation
 from pegbot.runlog import RunLog
 
 DEPTH_TOL_M = 0.003  # the tip must reach the planned depth within this
@@ -228,7 +228,7 @@ def firmware_loop(sim, params: RobotParams, faults=(), boot_delay_s: float | Non
     """The emulated Uno (pegbot-fw under simavr, built for `params`) in lockstep with the
     simulated station `sim`, `faults` injected on its wire; `boot_delay_s` its bootloader's
     wait (s, default the stock one)."""
-    from pegbot.robot_io.lockstep import STOCK_BOOT_DELAY_S, FirmwareLoop, LockstepBoard
+    from pegbot.robot_io.firmware_loop.loop import STOCK_BOOT_DELAY_S, FirmwareLoop, LockstepBoard
 
     boot = STOCK_BOOT_DELAY_S if boot_delay_s is None else boot_delay_s
     return FirmwareLoop(sim, LockstepBoard(params=params, boot_delay_s=boot), faults, seed=seed)
@@ -237,7 +237,7 @@ def firmware_loop(sim, params: RobotParams, faults=(), boot_delay_s: float | Non
 def firmware_link(loop, timeout_s: float = 0.1, serial_log: Path | str | None = None):
     """The host's serial link to the loop's emulated Uno, on the loop's clock (`timeout_s` a
     reply's wait, s; every line written to `serial_log`, if given)."""
-    from pegbot.robot_io.serial_link import SerialLink
+    from pegbot.robot_io.hardware.serial_link import SerialLink
 
     return SerialLink(
         "emulated-uno", timeout_s=timeout_s, log_path=serial_log, clock=loop, opener=loop.open_port
@@ -259,14 +259,14 @@ def run_firmware_mission(
 ) -> SimReport:
     """The mission through the real robot's host code (`robot_run`: serial link, driver,
     hardware station) and the real firmware under simavr, on the simulated robot, all on the
-    simulation's clock; `faults` (robot_io.lockstep.Fault) injected on the way. A device
+    simulation's clock; `faults` (robot_io.firmware_loop.loop.Fault) injected on the way. A device
     error ends the run as on the robot (the car stopped if the board still answers); the
     world then runs on POST_FAULT_S with the host silent, and the report's `fault` says how
     the robot behaved."""
-    from pegbot.robot_io.drivers import Uno
     from pegbot.robot_io.exceptions import RobotIOError
-    from pegbot.robot_io.lockstep import STOCK_BOOT_DELAY_S, FirmwareStation
-    from pegbot.robot_io.stations.hardware import park_pose
+    from pegbot.robot_io.firmware_loop.loop import STOCK_BOOT_DELAY_S, FirmwareStation
+    from pegbot.robot_io.hardware.drivers import Uno
+    from pegbot.robot_io.hardware.station import park_pose
     from pegbot.robot_run import run_mission, start_robot, stop_after_fault
 
     t0 = time.perf_counter()

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
 from pegbot.models.charuco import CharucoSpec
 
 MIN_CORNERS = 6  # fewer corners than this: no view of the board

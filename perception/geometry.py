@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from pegbot.models import CameraIntrinsics
 from pegbot.perception.target import Target
 

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
 from pegbot.perception.geometry import back_project
 
 # The peg's colour in HSV (OpenCV: H 0-180): brass. Paint a real peg so, or change these.

@@ -15,6 +15,7 @@ from typing import Protocol
 
 import cv2
 import numpy as np
+
 from pegbot.perception.exceptions import CameraError, ImageReadError
 
 DEPTH_UNIT_M = 0.001

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
+
 from pegbot.models import CameraIntrinsics
 from pegbot.models.board import BoardSpec
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
+
 from pegbot.perception.hough import Circle, CircleBackend, HoughParams, SeedHough, to_gray
 
 N_ANGLES = 360

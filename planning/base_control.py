@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from pegbot.models.params import BaseControlSpec
 
 

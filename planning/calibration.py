@@ -39,6 +39,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from pegbot.models.calibration import rotvec_pose
 from pegbot.planning.exceptions import CalibrationError
 from pegbot.planning.kinematics import ArmKinematics

@@ -9,10 +9,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.multibody.tree import MultibodyForces
+
 from pegbot.models import RobotParams
 from pegbot.models.plant import build_arm_plant
 from pegbot.planning.rnea import SerialChain
-from pydrake.multibody.tree import MultibodyForces
 
 GRAVITY_M_S2 = 9.81
 CHAIN_CHECK_TOL_NM = 1e-9  # the batched chain must agree with Drake this well, else Drake is used

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from pegbot.models import RobotParams
 from pegbot.planning.defaults import DEPTH_M, STANDOFF_M
 from pegbot.planning.dynamics import ArmDynamics

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from pegbot.models import DHParameters, JointLimits, RobotParams
 from pegbot.planning.exceptions import InvalidInputError, OutsideJointLimitsError, UnreachableError
 

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
 from pegbot.models.servo_codec import ServoCodec
 from pegbot.planning.dynamics import ArmDynamics
 from pegbot.planning.exceptions import PlanningError

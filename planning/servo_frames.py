@@ -10,6 +10,7 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
+
 from pegbot.models import RobotParams
 from pegbot.models.servo_codec import ServoCodec
 from pegbot.planning.insertion import Plan

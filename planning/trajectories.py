@@ -16,12 +16,13 @@ import numpy as np
 import toppra
 import toppra.algorithm as ta_algo
 import toppra.constraint as ta_constraint
-from pegbot.planning.exceptions import InfeasiblePlanError
 from toppra._CythonUtils import _create_velocity_constraint_varying
 from toppra.algorithm.algorithm import ParameterizationAlgorithm
 from toppra.constants import MAX_TRIES, SMALL, TINY
 from toppra.constraint import canlinear_colloc_to_interpolate
 from toppra.solverwrapper.cy_seidel_solverwrapper import seidelWrapper
+
+from pegbot.planning.exceptions import InfeasiblePlanError
 
 # joint torques (N, dof) N m for states q, qd, qdd (each (N, dof): rad, rad/s, rad/s^2)
 InverseDynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]

@@ -9,6 +9,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.systems.framework import DiagramBuilder
+
 from pegbot.models import RobotParams
 from pegbot.models.board import BoardSpec, add_board, load_board
 from pegbot.models.plant import X_from_matrix, add_arm, exclude_arm_self_collisions
@@ -16,9 +20,6 @@ from pegbot.models.scenario import hole_frame
 from pegbot.planning.dynamics import ArmDynamics
 from pegbot.planning.insertion import HoleTarget, Plan
 from pegbot.planning.kinematics import ArmKinematics
-from pydrake.math import RigidTransform
-from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
-from pydrake.systems.framework import DiagramBuilder
 
 VERIFY_RATE_HZ = 500.0
 COLLISION_RATE_HZ = 100.0

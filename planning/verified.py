@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from pegbot.models import RobotParams
 from pegbot.models.board import BoardSpec, load_board
 from pegbot.planning.defaults import DEPTH_M, STANDOFF_M

@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from pegbot.planning.kinematics import ArmKinematics
 
 DAMPING = 1e-6

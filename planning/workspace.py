@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from pegbot.planning.defaults import DEPTH_M, STANDOFF_M
 from pegbot.planning.exceptions import InfeasiblePlanError
 from pegbot.planning.insertion import HoleTarget, InsertionPlanner, InsertionRequest

@@ -1,5 +1,5 @@
 """The clock the host's robot code runs on: the wall clock on the real robot, the
-simulation's own under firmware in the loop (`robot_io.lockstep`), so that the same serial
+simulation's own under firmware in the loop (`robot_io.firmware_loop.loop`), so that the same serial
 link, driver and station code time their replies, frames and watchdog feeding on either."""
 
 from __future__ import annotations

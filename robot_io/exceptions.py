@@ -86,7 +86,7 @@ class FirmwareMismatchError(RobotIOError):
         self.port, self.firmware, self.protocol, self.expected = port, firmware, protocol, expected
         super().__init__(
             f"the board on {port} runs {firmware!r} protocol {protocol}; this pegbot needs pegbot-fw "
-            f"protocol {expected}: flash it (make -C robot_io/firmware flash PORT={port})"
+            f"protocol {expected}: flash it (make -C robot_io/hardware/firmware flash PORT={port})"
         )
 
 

@@ -1,5 +1,5 @@
 """The station interface: what the mission drives, the same on every backend
-(`pegbot.robot_io.stations`: simulated, hardware). Times in s on the station's own clock,
+(`pegbot.robot_io.sim`, `pegbot.robot_io.hardware`). Times in s on the station's own clock,
 angles in rad, speeds in m/s; frames carry colour (BGR) and depth in m (0 = no return).
 """
 

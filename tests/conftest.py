@@ -1,13 +1,19 @@
-"""Shared fixtures: the packaged robot parameters and its kinematics."""
+"""Shared fixtures: the packaged robot parameters and its kinematics, a plan file, and
+pegbot-fw under simavr (`emu`, `uno`)."""
 
 import os
+import shutil
 import subprocess
 import sys
 
 import numpy as np
 import pytest
+
 from pegbot.models import load_robot_params
 from pegbot.planning.kinematics import ArmKinematics
+from pegbot.robot_io.firmware_loop.emulator import Emulator
+from pegbot.robot_io.hardware.drivers import Uno
+from pegbot.robot_io.hardware.serial_link import SerialLink
 
 # a calibration file in the user's default location must not change what the tests see
 os.environ["PEGBOT_CALIBRATION"] = ""
@@ -45,3 +51,35 @@ def plan_file(tmp_path_factory):
     r = run_pegbot(*DEMO_PLAN_ARGS, "--out", out)
     assert r.returncode == 0, r.stderr
     return out
+
+
+# pegbot-fw under simavr, for the tests that need the board: skipped without the toolchain
+# (failed where PEGBOT_REQUIRE_EMULATOR is set, as in CI)
+def require_toolchain():
+    if shutil.which("avr-gcc") is None or not os.path.exists("/usr/include/simavr/sim_avr.h"):
+        if os.environ.get("PEGBOT_REQUIRE_EMULATOR"):
+            pytest.fail("the AVR toolchain or libsimavr is missing but PEGBOT_REQUIRE_EMULATOR is set")
+        pytest.skip("needs gcc-avr, avr-libc, arduino-core-avr, libsimavr-dev, libelf-dev")
+
+
+@pytest.fixture(scope="module")
+def emu():
+    require_toolchain()
+    with Emulator(realtime=True) as e:
+        yield e
+
+
+@pytest.fixture
+def uno(emu, params, tmp_path):
+    link = SerialLink(emu.pty, timeout_s=0.2, log_path=tmp_path / "lines.jsonl")
+    board = Uno(link, params)
+    board.connect()  # opening the port reset the board: wait for its sketch
+    yield board
+    link.close()
+
+
+def last_servo_counts(emu):
+    counts = {}
+    for _, _, (ch, c) in emu.events("SERVO"):
+        counts[int(ch)] = int(c)
+    return counts

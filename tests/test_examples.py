@@ -66,11 +66,10 @@ def test_preview_meshcat(tmp_path):
 
 @pytest.mark.slow
 def test_execute_on_servos_on_the_emulated_uno(tmp_path):
-    from pegbot.robot_io.protocol import PROTOCOL_VERSION
+    from pegbot.robot_io.hardware.protocol import PROTOCOL_VERSION
+    from tests.conftest import require_toolchain
 
-    from tests.robot_io.test_firmware import _toolchain
-
-    _toolchain()
+    require_toolchain()
     log = tmp_path / "lines.jsonl"
     r = run_example("execute_on_servos.py", "--log", str(log))
     assert r.returncode == 0, r.stdout + r.stderr
@@ -92,9 +91,9 @@ def test_calibrate_arm_sim(tmp_path):
 
 @pytest.mark.slow
 def test_firmware_fault(tmp_path):
-    from tests.robot_io.test_firmware import _toolchain
+    from tests.conftest import require_toolchain
 
-    _toolchain()
+    require_toolchain()
     log = tmp_path / "run.jsonl"
     r = run_example("firmware_fault.py", "--fault", "unplug", "--at", "2.5", "--log", str(log))
     assert r.returncode == 0, r.stderr

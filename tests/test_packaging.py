@@ -12,11 +12,11 @@ from pathlib import Path
 
 import cv2
 import pytest
+
 from pegbot.models.board import load_board
 from pegbot.perception.sources import write_depth
 from pegbot.perception.synthetic import ViewOptions, look_at_board, render_view
-
-from tests.robot_io.test_firmware import _toolchain
+from tests.conftest import require_toolchain
 
 ROOT = Path(__file__).resolve().parents[1]
 HOLE_TOL_M = 0.002
@@ -84,11 +84,11 @@ def test_the_wheel_holds_one_namespace_with_its_data(wheel):
         "pegbot/models/data/arm.urdf",
         "pegbot/models/data/car.urdf",
         "pegbot/models/data/board.toml",
-        "pegbot/robot_io/firmware/Makefile",
-        "pegbot/robot_io/firmware/pegbot_fw/pegbot_fw.ino",
-        "pegbot/robot_io/firmware/emulator/Makefile",
-        "pegbot/robot_io/firmware/emulator/harness.c",
-        "pegbot/robot_io/PROTOCOL.md",
+        "pegbot/robot_io/hardware/firmware/Makefile",
+        "pegbot/robot_io/hardware/firmware/pegbot_fw/pegbot_fw.ino",
+        "pegbot/robot_io/hardware/firmware/emulator/Makefile",
+        "pegbot/robot_io/hardware/firmware/emulator/harness.c",
+        "pegbot/robot_io/hardware/PROTOCOL.md",
     ):
         assert path in names
 
@@ -120,7 +120,7 @@ def test_installed_commands_run_outside_the_checkout(venv, tmp_path, params):
 
 @pytest.mark.slow
 def test_installed_emulate_builds_into_the_user_cache(venv, tmp_path):
-    _toolchain()
+    require_toolchain()
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     env["PEGBOT_CACHE_DIR"] = str(tmp_path / "cache")
     proc = subprocess.Popen(
@@ -140,4 +140,4 @@ def test_installed_emulate_builds_into_the_user_cache(venv, tmp_path):
     assert list((tmp_path / "cache").glob("firmware-*/firmware/pegbot_fw.elf"))
     assert list((tmp_path / "cache").glob("firmware-*/emulator/harness"))
     site = Path(sysconfig.get_paths()["purelib"].replace(sys.prefix, str(venv)))
-    assert not list(site.glob("pegbot/robot_io/firmware/**/build"))
+    assert not list(site.glob("pegbot/robot_io/hardware/firmware/**/build"))

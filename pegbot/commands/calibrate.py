@@ -103,7 +103,7 @@ def _station(args, params, spec, parked):
     if args.sim and args.serial_log:
         raise UsageError("--serial-log needs --port or --firmware (the plain simulation has no wire)")
     if args.sim:
-        from pegbot.robot_io.stations.simulated import SimulatedStation
+        from pegbot.robot_io.sim.station import SimulatedStation
 
         scenario = parked(load_scenario_arg(args.scenario))
         return SimulatedStation(params, scenario, charuco=spec), lambda: None
@@ -125,10 +125,10 @@ def _firmware_station(args, params, spec, parked):
     """The simulated robot parked in front of the board, driven through the real robot's host
     code (serial link, driver, hardware station) and pegbot-fw under simavr, as `pegbot sim
     --firmware` drives it: the hardware path of `calibrate arm`, on the simulation's clock."""
-    from pegbot.robot_io.drivers import Uno
-    from pegbot.robot_io.lockstep import FirmwareStation
-    from pegbot.robot_io.stations.hardware import park_pose
-    from pegbot.robot_io.stations.simulated import SimulatedStation
+    from pegbot.robot_io.firmware_loop.loop import FirmwareStation
+    from pegbot.robot_io.hardware.drivers import Uno
+    from pegbot.robot_io.hardware.station import park_pose
+    from pegbot.robot_io.sim.station import SimulatedStation
     from pegbot.robot_run import start_robot
     from pegbot.sim_run import firmware_link, firmware_loop
 
@@ -154,7 +154,7 @@ def _park_and_close(station, params, *closers) -> None:
     """The arm back to its park pose and the car stopped, then `closers` called; a board that
     no longer answers is said on stderr (its watchdog stops the car) and the rest still runs."""
     from pegbot.arm_motion import move_arm
-    from pegbot.robot_io.stations.hardware import park_pose
+    from pegbot.robot_io.hardware.station import park_pose
 
     try:
         move_arm(station, params, park_pose(params))

@@ -16,14 +16,14 @@ def open_jog_station(args, params):
     off until then) is the park pose, where the arm was left."""
     if args.sim:
         from pegbot.commands._common import load_scenario_arg
-        from pegbot.robot_io.stations.simulated import SimulatedStation
+        from pegbot.robot_io.sim.station import SimulatedStation
 
         station = SimulatedStation(params, load_scenario_arg(args.scenario))
         return station, station.servo_echo(), lambda: None
     if args.port is None:
         raise UsageError("--port is needed for the robot (or --sim for the simulated one)")
     from pegbot.commands.robot import _open_uno
-    from pegbot.robot_io.stations.hardware import HardwareStation, park_pose
+    from pegbot.robot_io.hardware.station import HardwareStation, park_pose
 
     uno = _open_uno(args, params)
     uno.handshake()

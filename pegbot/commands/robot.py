@@ -22,7 +22,7 @@ from pegbot.exceptions import UsageError
 def cmd_emulate(args) -> int:
     import signal
 
-    from pegbot.robot_io.emulator import Emulator, make_vars
+    from pegbot.robot_io.firmware_loop.emulator import Emulator, make_vars
 
     params = load_params(args)  # the firmware is built with its PCA9685 figures
     if args.make_vars:
@@ -44,8 +44,8 @@ def cmd_emulate(args) -> int:
 
 
 def _open_uno(args, params):
-    from pegbot.robot_io.drivers import Uno
-    from pegbot.robot_io.serial_link import SerialLink
+    from pegbot.robot_io.hardware.drivers import Uno
+    from pegbot.robot_io.hardware.serial_link import SerialLink
 
     serial_log = getattr(args, "serial_log", None)
     try:
@@ -73,8 +73,8 @@ def cmd_ping(args) -> int:
 def cmd_execute(args) -> int:
     from pegbot.models.servo_codec import ServoCodec
     from pegbot.planning.plan_io import PlanFileError, load_plan
-    from pegbot.robot_io.plan_player import check_plan, play
-    from pegbot.robot_io.protocol import encode
+    from pegbot.robot_io.hardware.plan_player import check_plan, play
+    from pegbot.robot_io.hardware.protocol import encode
 
     params = load_params(args)
     try:
@@ -158,7 +158,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_park(args) -> int:
-    from pegbot.robot_io.stations.hardware import HardwareStation, park_pose
+    from pegbot.robot_io.hardware.station import HardwareStation, park_pose
 
     params = load_params(args)
     try:
@@ -201,7 +201,7 @@ def register(sub, common) -> None:
         "--make-vars",
         action="store_true",
         help="only print the firmware Makefile's variables for --params (baud, PCA9685 prescale and "
-        "counts), for `make -C robot_io/firmware flash`",
+        "counts), for `make -C robot_io/hardware/firmware flash`",
     )
     p.set_defaults(func=cmd_emulate)
 

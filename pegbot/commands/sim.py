@@ -24,7 +24,7 @@ from pegbot.exceptions import UsageError
 def cmd_render(args) -> int:
     import cv2
 
-    from pegbot.robot_io.stations.simulated import SimCameraSource, build_sim_station, make_simulator
+    from pegbot.robot_io.sim.station import SimCameraSource, build_sim_station, make_simulator
 
     params = load_params(args)
     scenario = load_scenario_arg(args.scenario)
@@ -145,7 +145,7 @@ def _firmware_faults(args) -> list:
         return []
     if not args.firmware:
         raise UsageError("--fault needs --firmware (faults are injected on the emulated board's wire)")
-    from pegbot.robot_io.lockstep import Fault
+    from pegbot.robot_io.firmware_loop.loop import Fault
 
     try:
         return [Fault.parse(text) for text in args.fault]

@@ -3,6 +3,7 @@ estimates the model then follows."""
 
 import numpy as np
 import pytest
+
 from pegbot.models import ParameterError, load_robot_params
 from pegbot.models.calibration import X_CC_error, arm_overlay, write_calibration
 from pegbot.models.params import calibrated_params

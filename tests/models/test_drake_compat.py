@@ -4,9 +4,10 @@ freed, and the weak calc that keeps an abstract output port from holding its sys
 import gc
 import weakref
 
-from pegbot.models.drake_compat import drake_version, frees_python_systems, weak_calc
 from pydrake.common.value import Value
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
+
+from pegbot.models.drake_compat import drake_version, frees_python_systems, weak_calc
 
 
 class _Source(LeafSystem):

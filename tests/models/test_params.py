@@ -5,6 +5,7 @@ import re
 
 import numpy as np
 import pytest
+
 from pegbot.models import DEFAULT_PARAMS_FILE, ModelFileError, ParameterError, load_robot_params
 
 

@@ -1,6 +1,7 @@
 """The servo codec against an independent recomputation from robot.toml's figures."""
 
 import numpy as np
+
 from pegbot.models.servo_codec import ServoCodec
 
 ANGLE_TOL_RAD = 1e-12

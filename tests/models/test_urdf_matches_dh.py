@@ -1,8 +1,9 @@
 """The URDF and the DH table describe the same arm (Drake FK against DH FK)."""
 
 import numpy as np
-from pegbot.models.plant import build_arm_plant
 from pydrake.multibody.tree import JointIndex
+
+from pegbot.models.plant import build_arm_plant
 
 POSITION_TOL_M = 1e-9
 ROTATION_TOL = 1e-9

@@ -46,9 +46,9 @@ def test_calibrate_arm_in_simulation_recovers_the_scenario_and_its_file_is_in_fo
 @pytest.mark.slow
 def test_calibrate_arm_through_the_firmware_in_the_loop_recovers_the_scenario(tmp_path):
     """The hardware path (serial link, driver, hardware station, pegbot-fw under simavr)."""
-    from tests.robot_io.test_firmware import _toolchain
+    from tests.conftest import require_toolchain
 
-    _toolchain()
+    require_toolchain()
     scenario = tmp_path / "robot.toml"
     scenario.write_text("[calibration_error]\n" + "".join(f"{k} = {v}\n" for k, v in TRUTH.items()))
     out, serial = tmp_path / "calibration.toml", tmp_path / "serial.jsonl"

@@ -59,7 +59,6 @@ def test_killing_the_sweep_ends_its_workers():
 
 def test_an_episode_that_calibrates_counts_as_two_stations_in_a_batch(monkeypatch):
     import pegbot.models.drake_compat as compat
-
     from pegbot.evaluation import EPISODES_PER_PROCESS, EvalSpec, _batches, episodes_per_process
 
     monkeypatch.setattr(compat, "frees_python_systems", lambda: False)  # as on pydrake 1.51
@@ -73,7 +72,6 @@ def test_an_episode_that_calibrates_counts_as_two_stations_in_a_batch(monkeypatc
 
 def test_a_drake_that_frees_stations_runs_each_workers_share_in_one_process(monkeypatch):
     import pegbot.models.drake_compat as compat
-
     from pegbot.evaluation import EvalSpec, _batches, episodes_per_process
 
     monkeypatch.setattr(compat, "frees_python_systems", lambda: True)

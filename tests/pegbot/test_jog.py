@@ -5,12 +5,12 @@ import json
 import math
 
 import numpy as np
-from pegbot.models import load_robot_params
-from pegbot.models.scenario import Scenario
-from pegbot.robot_io.stations.simulated import SimulatedStation
 
 from pegbot.arm_motion import joint_path
 from pegbot.jog import Jogger, read_keys
+from pegbot.models import load_robot_params
+from pegbot.models.scenario import Scenario
+from pegbot.robot_io.sim.station import SimulatedStation
 from tests.conftest import run_pegbot
 
 ANGLE_TOL_RAD = 1e-9

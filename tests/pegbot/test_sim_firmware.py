@@ -9,12 +9,11 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
-from pegbot.models.scenario import scenario_to_toml
 
+from pegbot.models.scenario import scenario_to_toml
 from pegbot.sim_run import run_firmware_mission, run_sim_mission
-from tests.conftest import run_pegbot
+from tests.conftest import require_toolchain, run_pegbot
 from tests.pegbot.test_mission import documented_scenarios
-from tests.robot_io.test_firmware import _toolchain
 
 pytestmark = pytest.mark.slow
 
@@ -31,7 +30,7 @@ NOISE_RATE = 1e-4  # bytes corrupted per byte, both ways
 
 @pytest.fixture(scope="module")
 def toolchain():
-    _toolchain()
+    require_toolchain()
 
 
 HELD_OUT = 3  # seeded scenarios run both ways

@@ -4,12 +4,12 @@ from collections import Counter
 
 import numpy as np
 import pytest
-from pegbot.models.scenario import Scenario, TargetPlacement
-from pegbot.planning.verified import VerifiedPlanner
-from pegbot.robot_io.stations.simulated import SimulatedStation
 
 from pegbot.evaluation import EvalSpec, draw_scenario, evaluate, failure_kind, wilson_interval
 from pegbot.mission import Mission, MissionConfig
+from pegbot.models.scenario import Scenario, TargetPlacement
+from pegbot.planning.verified import VerifiedPlanner
+from pegbot.robot_io.sim.station import SimulatedStation
 from pegbot.runlog import RunLog
 from pegbot.sim_run import SimJudge, run_sim_mission
 

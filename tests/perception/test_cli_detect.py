@@ -7,6 +7,7 @@ import sys
 import cv2
 import numpy as np
 import pytest
+
 from pegbot.models.board import load_board
 from pegbot.perception.sources import write_depth
 from pegbot.perception.synthetic import ViewOptions, look_at_board, render_view

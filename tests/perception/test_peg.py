@@ -4,9 +4,10 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+
 from pegbot.models.scenario import Flaws, Scenario, TargetPlacement
 from pegbot.perception.peg import camera_offset_from_peg, observe_peg, peg_top
-from pegbot.robot_io.stations.simulated import SimCameraSource, build_sim_station, make_simulator
+from pegbot.robot_io.sim.station import SimCameraSource, build_sim_station, make_simulator
 
 # Across the peg the depth image's thousands of surface points pin the offset down; along
 # it only the tip's rim does, within about a pixel row (0.6 mm of peg at this view).

@@ -96,9 +96,8 @@ def test_without_pyrealsense2_the_camera_commands_say_what_to_install(tmp_path):
 
 
 def test_calibrate_camera_writes_the_device_intrinsics(realsense, params, tmp_path):
-    from pegbot.models import load_robot_params
-
     from pegbot.cli import main
+    from pegbot.models import load_robot_params
 
     out = tmp_path / "calibration.toml"
     assert main(["calibrate", "camera", "--out", str(out), "--calibration", "none"]) == 0

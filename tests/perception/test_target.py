@@ -4,6 +4,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+
 from pegbot.models.board import load_board
 from pegbot.perception.geometry import back_project, estimate_hole, project, to_base
 from pegbot.perception.hough import OpenCVHough, SeedHough
@@ -167,6 +168,7 @@ def test_the_peg_in_front_of_the_board_is_left_out(intr, board):
     """The peg, seen from behind, points at the hole: it hides the hole's lower part and a
     sector of every ring. Ignored, it neither hides the target nor pulls its centre."""
     import cv2
+
     from pegbot.perception.peg import peg_ignore_mask
 
     view = render_view(intr, board, look_at_board(0.125), ViewOptions(noise_grey=2.0, seed=3))

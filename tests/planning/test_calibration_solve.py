@@ -4,6 +4,8 @@ bad inputs are refused."""
 
 import numpy as np
 import pytest
+
+from pegbot.calibrate import calibration_model
 from pegbot.models.charuco import CharucoSpec
 from pegbot.planning.calibration import (
     _SLICES,
@@ -14,8 +16,6 @@ from pegbot.planning.calibration import (
     solve,
 )
 from pegbot.planning.exceptions import CalibrationError
-
-from pegbot.calibrate import calibration_model
 
 PIXEL_NOISE_PX = 0.2
 SIGMAS = 4.0  # an estimate lies within this many of its standard deviations

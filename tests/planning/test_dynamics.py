@@ -5,6 +5,7 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
+
 from pegbot.planning.dynamics import GRAVITY_M_S2, ArmDynamics
 
 GRAVITY_TOL_NM = 1e-9

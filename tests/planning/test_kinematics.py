@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+
 from pegbot.planning.exceptions import InvalidInputError, OutsideJointLimitsError, UnreachableError
 from pegbot.planning.kinematics import BRANCHES, ArmKinematics
 

@@ -3,6 +3,7 @@ properties of the mass matrix it implies."""
 
 import numpy as np
 import pytest
+
 from pegbot.planning.dynamics import ArmDynamics
 from pegbot.planning.rnea import SerialChain
 

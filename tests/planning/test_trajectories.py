@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import toppra.algorithm as ta_algo
 import toppra.constraint as ta_constraint
+
 from pegbot.planning.trajectories import SeidelTOPPRA, TimedPath, ToolSpeedConstraint, grid_times, spline_path
 
 TIME_TOL_S = 1e-6

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from pegbot.perception.peg import camera_offset_from_peg, predicted_peg_top
 from pegbot.planning.visual_servo import (
     AxisSample,

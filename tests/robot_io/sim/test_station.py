@@ -8,13 +8,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from pegbot.models import ParameterError
 from pegbot.models.drake_compat import frees_python_systems
 from pegbot.models.scenario import Flaws, Scenario, TargetPlacement, load_scenario, scenario_to_toml
 from pegbot.perception.geometry import estimate_hole, project, to_base
 from pegbot.perception.target import TargetDetector
-from pegbot.robot_io import ports
-from pegbot.robot_io.stations.simulated import SimCameraSource, build_sim_station, make_simulator
+from pegbot.robot_io.sim import ports
+from pegbot.robot_io.sim.station import SimCameraSource, build_sim_station, make_simulator
 
 UV_TOL_PX = 1.0
 HOLE_TOL_M = 0.003
@@ -211,8 +212,8 @@ def test_camera_sees_the_rings_where_the_pinhole_model_puts_them(params, kin):
 
 def test_the_simulated_station_is_a_station_and_keeps_the_truth_out(params):
     from pegbot.models.scenario import Scenario
+    from pegbot.robot_io.sim.station import SimulatedStation
     from pegbot.robot_io.station import Station
-    from pegbot.robot_io.stations.simulated import SimulatedStation
 
     scenario = Scenario()
     station = SimulatedStation(params, scenario)
@@ -244,7 +245,7 @@ CLOSED_STATION_GROWTH_MB = 20.0
 
 def test_a_closed_station_frees_its_camera_and_says_so_when_read(params):
     from pegbot.robot_io.exceptions import StationClosedError
-    from pegbot.robot_io.stations.simulated import SimulatedStation
+    from pegbot.robot_io.sim.station import SimulatedStation
 
     def one_station():
         station = SimulatedStation(params, Scenario())
@@ -279,7 +280,7 @@ def test_dropped_stations_are_freed_exactly_where_the_drake_probe_says(params):
     decision on the station itself, in one process: on a Drake that frees, building and
     dropping stations does not grow the process; on one that does not (1.51), the
     station's systems are still alive after it is dropped."""
-    from pegbot.robot_io.stations.simulated import SimulatedStation
+    from pegbot.robot_io.sim.station import SimulatedStation
 
     def one_station() -> list[weakref.ref]:
         station = SimulatedStation(params, Scenario())

@@ -9,7 +9,8 @@ import sys
 
 import numpy as np
 import pytest
-from pegbot.robot_io.stations import render
+
+from pegbot.robot_io.sim import render
 
 # the two engines' frames of the same scene, colour (grey levels) and depth (m)
 MEAN_COLOUR_DIFF = 2.0
@@ -24,8 +25,8 @@ from pegbot.models import load_robot_params
 from pegbot.models.charuco import load_charuco
 from pegbot.models.scenario import Flaws, Scenario, TargetPlacement
 from pegbot.perception.charuco import CharucoFinder
-from pegbot.robot_io.stations.render import renderer
-from pegbot.robot_io.stations.simulated import SimulatedStation
+from pegbot.robot_io.sim.render import renderer
+from pegbot.robot_io.sim.station import SimulatedStation
 
 params = load_robot_params()
 out = {"renderer": renderer()}
@@ -138,7 +139,7 @@ _BOX = r"""
 import json
 import numpy as np
 from pydrake.systems.sensors import CameraInfo
-from pegbot.robot_io.stations.render import BoxScene, renderer
+from pegbot.robot_io.sim.render import BoxScene, renderer
 
 scene = BoxScene(renderer(), CameraInfo(64, 48, 60.0, 60.0, 32.0, 24.0), [], (4.0, 4.0, 0.1))
 empty, filled = (scene.color(z).data[..., :3].copy() for z in (-1.0, 1.0))

@@ -5,13 +5,12 @@ import json
 
 import numpy as np
 import pytest
+
 from pegbot.models import DEFAULT_PARAMS_FILE
 from pegbot.models.servo_codec import ServoCodec
 from pegbot.planning.verified import VerifiedPlanner
-from pegbot.robot_io.emulator import Emulator
-
-from tests.conftest import DEMO_PLAN_ARGS, run_pegbot
-from tests.robot_io.test_firmware import _toolchain
+from pegbot.robot_io.firmware_loop.emulator import Emulator
+from tests.conftest import DEMO_PLAN_ARGS, require_toolchain, run_pegbot
 
 FIGURE_TOL_M = 1e-9  # the same counts through the same arithmetic
 
@@ -35,7 +34,7 @@ def plan_path(demo, tmp_path):
 
 @pytest.mark.slow
 def test_execute_on_the_emulated_uno_sends_the_verified_counts(demo, plan_path, params):
-    _toolchain()
+    require_toolchain()
     planner, vp = demo
     codec = ServoCodec.from_params(params)
     with Emulator(realtime=True) as emu:

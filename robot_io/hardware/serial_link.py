@@ -8,6 +8,7 @@ from pathlib import Path
 
 import serial
 import serial.tools.list_ports
+
 from pegbot.robot_io.clock import WALL, Clock
 from pegbot.robot_io.exceptions import (
     DeviceLostError,
@@ -16,7 +17,7 @@ from pegbot.robot_io.exceptions import (
     DeviceTimeoutError,
     PortNotFoundError,
 )
-from pegbot.robot_io.protocol import ProtocolError, Reply, encode, parse_reply
+from pegbot.robot_io.hardware.protocol import ProtocolError, Reply, encode, parse_reply
 
 # The rates the host tries, fastest first (baud): pegbot-fw's default, then the rate of
 # boards flashed before it (and of USB bridges that cannot do 1,000,000).

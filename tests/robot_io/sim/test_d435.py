@@ -4,8 +4,9 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+
 from pegbot.models.params import CameraIntrinsics
-from pegbot.robot_io.stations.d435 import (
+from pegbot.robot_io.sim.d435 import (
     AutoExposure,
     DepthAligner,
     depth_edges,

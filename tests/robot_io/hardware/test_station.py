@@ -3,9 +3,10 @@ kept with them, camera faults as device errors."""
 
 import numpy as np
 import pytest
+
 from pegbot.perception.sources import Frame as SourceFrame
 from pegbot.robot_io.exceptions import CameraLostError, CameraTimeoutError
-from pegbot.robot_io.stations.hardware import HardwareStation
+from pegbot.robot_io.hardware.station import HardwareStation
 
 
 class _Clock:

@@ -1,4 +1,4 @@
-"""The host <-> Uno line protocol (robot_io/PROTOCOL.md): encoding, checksums, replies.
+"""The host <-> Uno line protocol (robot_io/hardware/PROTOCOL.md): encoding, checksums, replies.
 
 A command is `<seq> <CMD> [args]*XX\\n`, a reply `ACK <seq>[ payload]*XX\\n` or
 `ERR <seq|?> <reason>*XX\\n`, with XX the XOR of every byte before '*', in hex.

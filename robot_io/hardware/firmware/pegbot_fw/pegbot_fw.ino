@@ -1,4 +1,4 @@
-// pegbot firmware for the Arduino Uno: the host's line protocol (robot_io/PROTOCOL.md) over
+// pegbot firmware for the Arduino Uno: the host's line protocol (robot_io/hardware/PROTOCOL.md) over
 // USB serial at BAUD (1,000,000 by default: exact at 16 MHz, U2X, UBRR 1; `make BAUD=115200`
 // for a USB bridge that cannot), four MG996R servos through a PCA9685 (I2C, 50 Hz) and the two
 // track motors through an L298N. It never blocks: bytes are parsed as they arrive, and a

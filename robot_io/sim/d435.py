@@ -14,6 +14,7 @@ import math
 
 import cv2
 import numpy as np
+
 from pegbot.models.params import CameraIntrinsics, ColorStreamSpec, DepthStreamSpec
 
 

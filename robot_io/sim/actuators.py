@@ -22,10 +22,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
 from pegbot.models import RobotParams
 from pegbot.models.plant import build_arm_plant
 from pegbot.models.servo_codec import ServoCodec
-from pydrake.systems.framework import BasicVector, LeafSystem
 
 SERVO_UPDATE_S = 2e-3
 

@@ -8,6 +8,7 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+
 from pegbot.models import RobotParams
 from pegbot.models.servo_codec import ServoCodec
 

@@ -1,6 +1,6 @@
 """The simulated station: the car, the arm and the target board in one Drake diagram, with
 the camera rendered by OpenGL or VTK (`render.py`; `build_sim_station`, ports named in
-`robot_io.ports`), and `SimulatedStation`, that diagram behind the station interface
+`robot_io.sim.ports`), and `SimulatedStation`, that diagram behind the station interface
 (`robot_io.station`).
 
 The car rides planar joints (x, y along W, its heading about z); the arm's joints are PD-controlled
@@ -18,26 +18,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from pegbot.models import RobotParams
-from pegbot.models.board import BoardSpec, add_board, load_board
-from pegbot.models.charuco import X_HK, CharucoSpec, add_charuco
-from pegbot.models.drake_compat import weak_calc
-from pegbot.models.plant import X_from_matrix, add_arm, exclude_arm_self_collisions
-from pegbot.models.scenario import Scenario
-from pegbot.robot_io import ports
-from pegbot.robot_io.exceptions import StationClosedError
-from pegbot.robot_io.servo_model import ServoBank, TrackMotors
-from pegbot.robot_io.station import Frame
-from pegbot.robot_io.stations.d435 import (
-    AutoExposure,
-    DepthAligner,
-    image_flow_px_s,
-    image_moves,
-    measure_depth,
-    motion_blur,
-    rolling_shutter,
-)
-from pegbot.robot_io.stations.render import make_render_engine, renderer
 from pydrake.common.value import Value
 from pydrake.geometry import (
     Box,
@@ -59,6 +39,27 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import MatrixGain
 from pydrake.systems.sensors import CameraInfo, ImageDepth32F, ImageRgba8U, RgbdSensor
+
+from pegbot.models import RobotParams
+from pegbot.models.board import BoardSpec, add_board, load_board
+from pegbot.models.charuco import X_HK, CharucoSpec, add_charuco
+from pegbot.models.drake_compat import weak_calc
+from pegbot.models.plant import X_from_matrix, add_arm, exclude_arm_self_collisions
+from pegbot.models.scenario import Scenario
+from pegbot.robot_io.exceptions import StationClosedError
+from pegbot.robot_io.sim import ports
+from pegbot.robot_io.sim.actuators import ServoBank, TrackMotors
+from pegbot.robot_io.sim.d435 import (
+    AutoExposure,
+    DepthAligner,
+    image_flow_px_s,
+    image_moves,
+    measure_depth,
+    motion_blur,
+    rolling_shutter,
+)
+from pegbot.robot_io.sim.render import make_render_engine, renderer
+from pegbot.robot_io.station import Frame
 
 TIME_STEP_S = 2e-3
 FLOOR_TOP_M = -0.001  # just below the tracks, so that the car glides on its joint
@@ -159,7 +160,7 @@ class SimStation:
             system.release()
 
     def port(self, name: str):
-        """An exported port of the station by its name (see robot_io.ports)."""
+        """An exported port of the station by its name (see robot_io.sim.ports)."""
         for get, n in (
             (self.diagram.get_input_port, self.diagram.num_input_ports()),
             (self.diagram.get_output_port, self.diagram.num_output_ports()),
@@ -356,7 +357,7 @@ class RenderedCamera(LeafSystem):
 
 
 class D435iEffects(LeafSystem):
-    """What the real D435i makes of the rendered images (pegbot.robot_io.stations.d435):
+    """What the real D435i makes of the rendered images (pegbot.robot_io.sim.d435):
     the depth stream measured by the stereo pair and aligned to colour; the colour image
     exposed by its auto-exposure, blurred by the motion during the exposure, sheared by the
     rolling shutter, with sensor noise growing with the gain. Noise comes from a bank of

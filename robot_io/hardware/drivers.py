@@ -8,11 +8,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from pegbot.models import RobotParams
 from pegbot.models.servo_codec import ServoCodec
 from pegbot.robot_io.exceptions import DeviceTimeoutError, FirmwareMismatchError
-from pegbot.robot_io.protocol import FIRMWARE_NAME, PROTOCOL_VERSION, parse_status
-from pegbot.robot_io.serial_link import SerialLink
+from pegbot.robot_io.hardware.protocol import FIRMWARE_NAME, PROTOCOL_VERSION, parse_status
+from pegbot.robot_io.hardware.serial_link import SerialLink
 
 # A stock Uno's optiboot starts the sketch about 1 s after the reset that opening the port
 # causes; older bootloaders wait up to 2 s. The host says HELLO for this long per rate (s).

@@ -19,7 +19,7 @@
  * t_us is emulated time (microseconds). By default the emulation is paced to real time.
  *
  * --lockstep: no pty and no pacing; the caller owns the clock and drives the board over
- * stdin/stdout, one line each way (firmware in the loop, `robot_io.lockstep`):
+ * stdin/stdout, one line each way (firmware in the loop, `robot_io.firmware_loop.loop`):
  *   OPEN <baud>            the host opened the port at that rate: a reset (DTR), then the
  *                          bootloader's wait, in emulated time
  *   BAUD <baud>            the host's rate changed

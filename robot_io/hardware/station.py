@@ -8,9 +8,10 @@ has a timeout, and a camera that gives no frame in time, or fails, is a device e
 from __future__ import annotations
 
 import numpy as np
+
 from pegbot.models import RobotParams
-from pegbot.robot_io.drivers import Uno
 from pegbot.robot_io.exceptions import CameraLostError, CameraTimeoutError
+from pegbot.robot_io.hardware.drivers import Uno
 from pegbot.robot_io.station import Frame
 
 CAMERA_TIMEOUT_S = 1.0

@@ -1,7 +1,15 @@
 """Protocol encoding and parsing (no device needed)."""
 
 import pytest
-from pegbot.robot_io.protocol import MAX_LINE, ProtocolError, checksum, encode, parse_reply, parse_status
+
+from pegbot.robot_io.hardware.protocol import (
+    MAX_LINE,
+    ProtocolError,
+    checksum,
+    encode,
+    parse_reply,
+    parse_status,
+)
 
 
 def test_checksum_vectors():

@@ -4,10 +4,10 @@ after a hang, and the fault grammar."""
 
 import numpy as np
 import pytest
-from pegbot.robot_io.lockstep import PCA_OFF, Fault, LockstepBoard
-from pegbot.robot_io.protocol import encode, parse_reply
 
-from tests.robot_io.test_firmware import _toolchain
+from pegbot.robot_io.firmware_loop.loop import PCA_OFF, Fault, LockstepBoard
+from pegbot.robot_io.hardware.protocol import encode, parse_reply
+from tests.conftest import require_toolchain
 
 BAUD = 1_000_000
 BOOT_S = 1.0
@@ -17,7 +17,7 @@ AVR_WDT_S = 0.25  # the firmware's WDTO_250MS (the AVR's own oscillator: +-10 % 
 
 @pytest.fixture
 def board(params):
-    _toolchain()
+    require_toolchain()
     b = LockstepBoard(params=params, boot_delay_s=BOOT_S)
     yield b
     b.close()
@@ -57,7 +57,7 @@ def test_the_board_boots_after_the_bootloaders_wait_on_the_callers_clock(board):
 
 def test_lockstep_runs_are_deterministic(params):
     """Two boards fed the same bytes at the same emulated times answer and drive alike."""
-    _toolchain()
+    require_toolchain()
     runs = []
     for _ in range(2):
         b = LockstepBoard(params=params, boot_delay_s=BOOT_S)
@@ -154,7 +154,7 @@ def test_bad_faults_say_what_is_expected(text):
 
 
 def test_track_duties_follow_the_l298n_truth_table():
-    from pegbot.robot_io.lockstep import BoardState
+    from pegbot.robot_io.firmware_loop.loop import BoardState
 
     def duties(pins):
         return BoardState(0.0, (PCA_OFF,) * 4, pins, 0, b"").track_duties()

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pegbot.robot_io.exceptions import EmulatorError
-from pegbot.robot_io.serial_link import BAUDS
+from pegbot.robot_io.hardware.serial_link import BAUDS
 
-FIRMWARE_DIR = Path(__file__).resolve().parent / "firmware"
+FIRMWARE_DIR = Path(__file__).resolve().parent.parent / "hardware" / "firmware"
 NEEDS = "gcc-avr avr-libc arduino-core-avr libsimavr-dev libelf-dev pkg-config"
 CACHE_ENV = "PEGBOT_CACHE_DIR"
 FIRMWARE_BAUD = BAUDS[0]  # the firmware's default rate (baud) is the one the host tries first

@@ -22,10 +22,11 @@ from pathlib import Path
 
 import numpy as np
 import serial
+
 from pegbot.models.servo_codec import ServoCodec
-from pegbot.robot_io.emulator import FIRMWARE_BAUD, build, current_build, make_vars, read_events
 from pegbot.robot_io.exceptions import EmulatorError
-from pegbot.robot_io.stations.hardware import HardwareStation
+from pegbot.robot_io.firmware_loop.emulator import FIRMWARE_BAUD, build, current_build, make_vars, read_events
+from pegbot.robot_io.hardware.station import HardwareStation
 
 CHUNK_S = 2e-3  # the longest step of the board: the plant's own step (s)
 READ_CHUNK_S = 2.5e-4  # the board's step while the host waits for bytes (s): the wire's resolution

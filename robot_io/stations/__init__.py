@@ -1,1 +1,0 @@
-"""The station backends behind `pegbot.robot_io.station.Station`: simulated, hardware."""
