@@ -59,7 +59,7 @@ def run(params, scenario, camera: bool, seconds: float) -> tuple[float, dict]:
     while t < seconds:  # a moving arm, commanded at 50 Hz, and the camera read at 30 Hz
         t += 1.0 / 50.0
         q[3] = params.home_q[3] + 0.1 * np.sin(2 * np.pi * 0.5 * t)
-        station.port(ports.SERVO_COMMAND).FixValue(ctx, q)
+        station.port(ports.SERVO_COUNTS).FixValue(ctx, station.servos.codec.encode(q))
         sim.AdvanceTo(t)
         if camera and int(t * 30) != int((t - 0.02) * 30):
             for name, (port, context) in stages.items():

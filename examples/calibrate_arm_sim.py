@@ -15,7 +15,7 @@ import sys
 
 import numpy as np
 
-from pegbot.calibrate import calibrate_arm, sim_calibration_scenario
+from pegbot.calibration.procedure import calibrate_arm, sim_calibration_scenario
 from pegbot.models import load_robot_params
 from pegbot.models.calibration import write_calibration
 from pegbot.models.charuco import load_charuco

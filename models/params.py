@@ -281,6 +281,14 @@ class CameraIntrinsics:
     def K(self) -> np.ndarray:
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
+    def project(self, p_C: np.ndarray) -> np.ndarray:
+        """Pinhole projection of points (..., 3) m in the camera frame C (z ahead) to pixels
+        (..., 2) px: the one projection every part of pegbot uses."""
+        p = np.asarray(p_C, dtype=float)
+        return np.stack(
+            [self.fx * p[..., 0] / p[..., 2] + self.cx, self.fy * p[..., 1] / p[..., 2] + self.cy], -1
+        )
+
 
 @dataclass(frozen=True)
 class DepthStreamSpec:

@@ -154,6 +154,11 @@ class LiveStation:
         self._station.command_servos(q)
         self._draw()
 
+    def command_counts(self, counts) -> None:
+        self._station.command_counts(counts)
+        self._q = np.asarray(self._station.servo_echo(), dtype=float)  # the angles they stand for
+        self._draw()
+
     def wait(self, dt: float) -> None:
         self._station.wait(dt)
         self._draw()

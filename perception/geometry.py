@@ -39,14 +39,6 @@ def back_project(u, v, depth_m, intr: CameraIntrinsics) -> np.ndarray:
     return np.stack([(u - intr.cx) * z / intr.fx, (v - intr.cy) * z / intr.fy, z], axis=-1)
 
 
-def project(p_C: np.ndarray, intr: CameraIntrinsics) -> np.ndarray:
-    """Pinhole projection (..., 3) m -> (..., 2) px."""
-    p = np.asarray(p_C, dtype=float)
-    return np.stack(
-        [intr.fx * p[..., 0] / p[..., 2] + intr.cx, intr.fy * p[..., 1] / p[..., 2] + intr.cy], -1
-    )
-
-
 def fit_plane(
     points: np.ndarray, rng: np.random.Generator | None = None
 ) -> tuple[np.ndarray, float, np.ndarray]:

@@ -93,10 +93,9 @@ def predicted_peg_top(
     )
     X_CE = np.linalg.inv(X_EC)
     pts_C = pts_E @ X_CE[:3, :3].T + X_CE[:3, 3]
-    u = intr.fx * pts_C[:, 0] / pts_C[:, 2] + intr.cx
-    v = intr.fy * pts_C[:, 1] / pts_C[:, 2] + intr.cy
-    i = int(np.argmin(v))
-    return np.array([u[i], v[i]]), float(pts_C[i, 2])
+    uv = intr.project(pts_C)
+    i = int(np.argmin(uv[:, 1]))
+    return uv[i], float(pts_C[i, 2])
 
 
 def _shifted(X_EC: np.ndarray, offset_C: np.ndarray) -> np.ndarray:

@@ -116,5 +116,5 @@ def render_view(
     depth = np.where(in_hole[..., centre], 0.0, depth)
     if o.depth_noise_m > 0:
         depth = np.where(depth > 0, depth + rng.normal(0.0, o.depth_noise_m, depth.shape), 0.0)
-    uv = np.array([intr.fx * p[0] / p[2] + intr.cx, intr.fy * p[1] / p[2] + intr.cy])
+    uv = intr.project(p)
     return View(color, depth, uv, p.copy(), n.copy())

@@ -233,12 +233,9 @@ class CalibrationModel:
         """Image points (V, N, 2) px and depths (V, N) m of the board's corners (all, or `ids`)."""
         P = self.corners_K if ids is None else self.corners_K[ids]
         p = np.einsum("...ij,nj->...ni", X_CK[..., :3, :3], P) + X_CK[..., None, :3, 3]
-        z = p[..., 2]
-        zs = np.where(np.abs(z) < 1e-9, 1e-9, z)
-        uv = np.stack(
-            [self.intr.fx * p[..., 0] / zs + self.intr.cx, self.intr.fy * p[..., 1] / zs + self.intr.cy], -1
-        )
-        return uv, z
+        z = p[..., 2].copy()
+        p[..., 2] = np.where(np.abs(z) < 1e-9, 1e-9, z)  # a corner in the camera's plane: far off
+        return self.intr.project(p), z
 
     def peg_tip_C(self, x: np.ndarray) -> np.ndarray:
         """The peg's tip in C (3,) m as the mount `x` has it."""

@@ -40,7 +40,7 @@ class ServoGains:
 
 
 @dataclass
-class ServoStep:
+class VisualServoStep:
     """One control step: joint velocity (rad/s) and the errors it acts on."""
 
     qd: np.ndarray
@@ -109,7 +109,7 @@ class VisualServo:
         ox, oy = self.kin.p_ET
         return np.array([ox + standoff_m, oy, 0.0])
 
-    def step(self, q: np.ndarray, p_C: np.ndarray, n_C: np.ndarray, standoff_m: float) -> ServoStep:
+    def step(self, q: np.ndarray, p_C: np.ndarray, n_C: np.ndarray, standoff_m: float) -> VisualServoStep:
         """Joint velocity that moves the tool toward the pre-insert pose seen in this frame."""
         R_EC, p_EC = self.X_EC[:3, :3], self.X_EC[:3, 3]
         p_E = R_EC @ p_C + p_EC
@@ -157,7 +157,7 @@ class VisualServo:
             and np.hypot(e_p[1], e_p[2]) < g.lateral_tol_m
             and angle < g.angle_tol_rad
         )
-        return ServoStep(qd, e_p, angle, image_err_px, converged, p_E, n_E)
+        return VisualServoStep(qd, e_p, angle, image_err_px, converged, p_E, n_E)
 
 
 @dataclass(frozen=True)

@@ -60,6 +60,10 @@ class Station(Protocol):
     def command_servos(self, q: np.ndarray) -> None:
         """Joint angles (4,) rad, clamped to the limits and quantised by the servo codec."""
 
+    def command_counts(self, counts: np.ndarray) -> None:
+        """PCA9685 counts (4,) in joint order, clipped to the servos' safe range and sent as
+        they are (a verified plan's frames: no angle is encoded again on the way)."""
+
     def command_base(self, v: float) -> None:
         """Car speed along its path (m/s, positive ahead), clamped by the motor model."""
 

@@ -23,7 +23,7 @@ from pegbot.exceptions import UsageError
 def cmd_calibrate_arm(args) -> int:
     import json
 
-    from pegbot.calibrate import ArmCalibrationConfig, calibrate_arm, sim_calibration_scenario
+    from pegbot.calibration.procedure import ArmCalibrationConfig, calibrate_arm, sim_calibration_scenario
     from pegbot.models.calibration import current_overlay, merge_overlays, write_calibration
     from pegbot.models.charuco import load_charuco
     from pegbot.planning.exceptions import CalibrationError
@@ -97,57 +97,45 @@ def cmd_calibrate_arm(args) -> int:
 
 
 def _station(args, params, spec, parked):
-    """The simulated robot parked in front of the ChArUco board (--sim), or the real one."""
+    """The simulated robot parked in front of the ChArUco board (--sim), or the real one;
+    with --sim --firmware, the simulated robot driven through the real robot's host code
+    (serial link, driver, hardware station) and pegbot-fw under simavr, as `pegbot sim
+    --firmware` drives it: the hardware path of `calibrate arm`, on the simulation's clock."""
+    from pegbot.stations import open_station
+
     if args.sim and args.firmware:
-        return _firmware_station(args, params, spec, parked)
+        scenario = parked(load_scenario_arg(args.scenario))
+        handle = open_station(
+            "firmware",
+            params,
+            scenario=scenario,
+            charuco=spec,
+            timeout_s=args.timeout,
+            serial_log=getattr(args, "serial_log", None),
+        )
+        return handle.station, lambda: _park_and_close(handle.station, params, handle.close)
     if args.sim and args.serial_log:
         raise UsageError("--serial-log needs --port or --firmware (the plain simulation has no wire)")
     if args.sim:
-        from pegbot.robot_io.sim.station import SimulatedStation
-
         scenario = parked(load_scenario_arg(args.scenario))
-        return SimulatedStation(params, scenario, charuco=spec), lambda: None
+        handle = open_station("sim", params, scenario=scenario, charuco=spec, start=None)
+        return handle.station, handle.close
     if args.firmware:
         raise UsageError("--firmware needs --sim (the emulated Uno drives the simulated robot)")
     if args.port is None:
         raise UsageError("--port is needed for the real robot (or --sim for the simulated one)")
     from pegbot.commands._common import open_realsense
-    from pegbot.commands.robot import _open_uno
-    from pegbot.robot_run import start_robot
 
     camera = open_realsense(params, None, "calibrate arm")
-    uno = _open_uno(args, params)
-    station = start_robot(uno, params, camera)
-    return station, lambda: _park_and_close(station, params, uno.link.close, camera.close)
-
-
-def _firmware_station(args, params, spec, parked):
-    """The simulated robot parked in front of the board, driven through the real robot's host
-    code (serial link, driver, hardware station) and pegbot-fw under simavr, as `pegbot sim
-    --firmware` drives it: the hardware path of `calibrate arm`, on the simulation's clock."""
-    from pegbot.robot_io.firmware_loop.loop import FirmwareStation
-    from pegbot.robot_io.hardware.drivers import Uno
-    from pegbot.robot_io.hardware.station import park_pose
-    from pegbot.robot_io.sim.station import SimulatedStation
-    from pegbot.robot_run import start_robot
-    from pegbot.sim_run import firmware_link, firmware_loop
-
-    scenario = parked(load_scenario_arg(args.scenario))
-    sim = SimulatedStation(params, scenario, charuco=spec, q0=park_pose(params))
-    loop = firmware_loop(sim, params, seed=scenario.seed)
-    try:
-        link = firmware_link(loop, args.timeout, getattr(args, "serial_log", None))
-    except OSError as e:
-        loop.close()
-        raise UsageError(f"cannot write the serial log: {e.strerror or e}") from None
-    try:
-        station = start_robot(Uno(link, params), params, loop.camera, FirmwareStation, loop=loop)
-    except BaseException:
-        link.close()
-        loop.close()
-        raise
-
-    return station, lambda: _park_and_close(station, params, link.close, loop.close)
+    handle = open_station(
+        "hardware",
+        params,
+        port=args.port,
+        timeout_s=args.timeout,
+        serial_log=getattr(args, "serial_log", None),
+        camera=camera,
+    )
+    return handle.station, lambda: _park_and_close(handle.station, params, handle.close, camera.close)
 
 
 def _park_and_close(station, params, *closers) -> None:

@@ -8,33 +8,34 @@ import sys
 
 from pegbot.commands._common import EXIT_DEVICE, EXIT_OK, device_errors, emit, finite_float, load_params
 from pegbot.exceptions import UsageError
+from pegbot.robot_io.hardware.station import park_pose
 
 
 def open_jog_station(args, params):
     """(station, start pose (rad), close): the simulated robot (--sim) at home, or the board
     on --port, whose first frame after the reset that opening the port causes (its outputs
     off until then) is the park pose, where the arm was left."""
+    from pegbot.stations import open_station
+
     if args.sim:
         from pegbot.commands._common import load_scenario_arg
-        from pegbot.robot_io.sim.station import SimulatedStation
 
-        station = SimulatedStation(params, load_scenario_arg(args.scenario))
-        return station, station.servo_echo(), lambda: None
-    if args.port is None:
-        raise UsageError("--port is needed for the robot (or --sim for the simulated one)")
-    from pegbot.commands.robot import _open_uno
-    from pegbot.robot_io.hardware.station import HardwareStation, park_pose
-
-    uno = _open_uno(args, params)
-    uno.handshake()
-    q0 = park_pose(params)
-    station = HardwareStation(uno, params, camera=None, q0=q0)
+        handle = open_station("sim", params, scenario=load_scenario_arg(args.scenario), start=None)
+        return handle.station, handle.station.servo_echo(), handle.close
+    handle = open_station(
+        "hardware",
+        params,
+        port=args.port,
+        timeout_s=args.timeout,
+        serial_log=getattr(args, "serial_log", None),
+        start="park",
+    )
 
     def close():
-        station.stop()
-        uno.link.close()
+        handle.station.stop()
+        handle.close()
 
-    return station, q0, close
+    return handle.station, park_pose(params), close
 
 
 def cmd_jog(args) -> int:

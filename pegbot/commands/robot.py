@@ -44,15 +44,9 @@ def cmd_emulate(args) -> int:
 
 
 def _open_uno(args, params):
-    from pegbot.robot_io.hardware.drivers import Uno
-    from pegbot.robot_io.hardware.serial_link import SerialLink
+    from pegbot.stations import open_uno
 
-    serial_log = getattr(args, "serial_log", None)
-    try:
-        link = SerialLink(args.port, timeout_s=args.timeout, log_path=serial_log)
-    except OSError as e:
-        raise UsageError(f"cannot write the serial log {serial_log}: {e.strerror or e}") from None
-    return Uno(link, params)
+    return open_uno(params, args.port, args.timeout, getattr(args, "serial_log", None))
 
 
 def cmd_ping(args) -> int:
@@ -110,10 +104,11 @@ def cmd_execute(args) -> int:
 
 def cmd_run(args) -> int:
     from pegbot.mission import MissionConfig
+    from pegbot.mission.robot_run import run_mission, stop_after_fault
+    from pegbot.mission.runlog import RunLog
     from pegbot.perception.exceptions import PerceptionError
     from pegbot.perception.sources import FolderSource
-    from pegbot.robot_run import run_mission, start_robot, stop_after_fault
-    from pegbot.runlog import RunLog
+    from pegbot.stations import open_station
 
     params = load_params(args)
     log = RunLog(args.log)
@@ -135,8 +130,16 @@ def cmd_run(args) -> int:
         print(f"pegbot run: live view at {meshcat.web_url()}", file=sys.stderr, flush=True)
     station = None
     try:
-        uno = _open_uno(args, params)
-        station = start_robot(uno, params, camera, live=live)
+        handle = open_station(
+            "hardware",
+            params,
+            port=args.port,
+            timeout_s=args.timeout,
+            serial_log=args.serial_log,
+            camera=camera,
+            live=live,
+        )
+        station = handle.station
         config = MissionConfig(search_timeout_s=args.search_timeout)
         result = run_mission(station, params, log, config)
     except KeyboardInterrupt:
@@ -158,16 +161,22 @@ def cmd_run(args) -> int:
 
 
 def cmd_park(args) -> int:
-    from pegbot.robot_io.hardware.station import HardwareStation, park_pose
+    from pegbot.robot_io.hardware.station import park_pose
+    from pegbot.stations import open_station
 
     params = load_params(args)
     try:
-        uno = _open_uno(args, params)
-        uno.handshake()
-        station = HardwareStation(uno, params, camera=None, q0=park_pose(params))
-        station.wait(args.hold)
-        station.stop()
-        uno.link.close()
+        handle = open_station(
+            "hardware",
+            params,
+            port=args.port,
+            timeout_s=args.timeout,
+            serial_log=getattr(args, "serial_log", None),
+            start="park",
+        )
+        handle.station.wait(args.hold)
+        handle.station.stop()
+        handle.close()
     except device_errors() as e:
         print(f"pegbot park: error: {e}", file=sys.stderr)
         return EXIT_DEVICE

@@ -2,11 +2,11 @@
 own serial link, driver and hardware station, and the simulated robot, advanced together on
 one clock, the simulator's (deterministic; not paced to the wall clock).
 
-`LockstepBoard` is the emulated Uno, run to a given emulated time with the bytes that reach
+`EmulatedBoard` is the emulated Uno, run to a given emulated time with the bytes that reach
 its UART; `FirmwareLoop` couples it to a `SimulatedStation`: the servos' setpoints are the
 pulses of the emulated PCA9685's latched counts, the tracks' speed comes from the L298N's
 pins, and waits on its clock advance both. `FirmwareLoop.open_port` is the far end of the
-serial port that `SerialLink` opens (`LockstepPort`, pyserial's surface); faults
+serial port that `SerialLink` opens (`EmulatedPort`, pyserial's surface); faults
 (`Fault.parse("unplug@3.5")`) are injected on its clock: `unplug` (the port disappears; the
 board, powered from the car, runs on), `reset` (a brown-out), `stall` (the sketch hangs),
 `noise:RATE` (bytes corrupted at RATE per byte, both ways), and, for the camera,
@@ -57,7 +57,7 @@ class BoardState:
         return out[0], out[1]
 
 
-class LockstepBoard:
+class EmulatedBoard:
     """pegbot-fw under the simavr harness in lockstep mode: emulated time advances only in
     `run_to`. `boot_delay_s` is the bootloader's wait after the reset that opening the port
     causes (s; default a stock Uno's); `log_path` the harness's event log."""
@@ -75,7 +75,7 @@ class LockstepBoard:
         fw = build(variables) if build_first else current_build(variables)
         self._tmp = None
         if log_path is None:
-            self._tmp = tempfile.TemporaryDirectory(prefix="pegbot-lockstep-")
+            self._tmp = tempfile.TemporaryDirectory(prefix="pegbot-firmware-loop-")
             log_path = Path(self._tmp.name) / "events.log"
         self.log_path = Path(log_path)
         args = [str(fw.harness), str(fw.elf), "--lockstep", "--log", str(self.log_path)]
@@ -97,7 +97,7 @@ class LockstepBoard:
         f = reply.split()
         if len(f) != 14 or f[0] != "DONE":
             err = self.proc.stderr.read() if self.proc.poll() is not None else reply
-            raise EmulatorError(f"the lockstep emulator stopped answering ({line.split()[0]}): {err.strip()}")
+            raise EmulatorError(f"the emulated board stopped answering ({line.split()[0]}): {err.strip()}")
         ints = [int(x) for x in f[2:13]]
         sent = b"" if f[13] == "-" else bytes.fromhex(f[13])
         self.state = BoardState(int(f[1]) * 1e-6, tuple(ints[0:4]), tuple(ints[4:10]), ints[10], sent)
@@ -182,7 +182,7 @@ class FirmwareLoop:
     runs (`sync`). For the judge, `drive` keeps (t, track duties) at every change of the
     duties and `car` (t, car x (m)) at every sync."""
 
-    def __init__(self, sim, board: LockstepBoard, faults=(), seed: int = 0):
+    def __init__(self, sim, board: EmulatedBoard, faults=(), seed: int = 0):
         self.sim, self.board = sim, board
         self.codec = ServoCodec.from_params(sim.params)
         self.motors = sim.params.motors
@@ -192,10 +192,10 @@ class FirmwareLoop:
         self.noise_rate = 0.0
         self.unplugged = False
         self.camera_fault: str | None = None
-        self.port: LockstepPort | None = None
+        self.port: EmulatedPort | None = None
         self._tx = bytearray()
         self._rx = bytearray()
-        self._q = np.asarray(sim.servo_echo(), dtype=float)
+        self._counts = sim.commanded_counts()
         self._t = sim.time()
         self._outputs = (board.state.channel_counts, board.state.track_duties())
         self._v = 0.0
@@ -203,7 +203,7 @@ class FirmwareLoop:
         self._next_listen = self._t + LISTEN_S
         self.drive: list[tuple[float, tuple[int, int]]] = [(self._t, self._outputs[1])]
         self.car: list[tuple[float, float]] = []
-        self.camera = LockstepCamera(self)
+        self.camera = LoopCamera(self)
 
     # the clock
     def now(self) -> float:
@@ -281,32 +281,31 @@ class FirmwareLoop:
         counts = self.codec.from_channels(channel_counts)
         on = counts < PCA_OFF
         if on.any():  # a channel without pulses keeps its last setpoint in the simulation
-            q = self._q.copy()
-            q[on] = self.codec.decode(np.where(on, counts, self.codec.count_min))[on]
-            if not np.array_equal(q, self._q):
-                self._q = q
-                self.sim.command_servos(q)
+            latched = np.where(on, counts, self._counts)
+            if not np.array_equal(latched, self._counts):
+                self._counts = latched
+                self.sim.command_counts(latched)
         v = self.motors.pwm_to_speed(0.5 * (duties[0] + duties[1]))
         if v != self._v:
             self._v = v
             self.sim.command_base(v)
 
     # the far end of the serial port
-    def open_port(self, port: str, baud: int, timeout_s: float) -> LockstepPort:
+    def open_port(self, port: str, baud: int, timeout_s: float) -> EmulatedPort:
         """What SerialLink's opener returns: opening resets the board (DTR)."""
         if self.unplugged:
             raise serial.SerialException(f"could not open port {port}: no such device (unplugged)")
         self._tx.clear()
         self._rx.clear()
         self.board.open(baud)
-        self.port = LockstepPort(self, baud, timeout_s)
+        self.port = EmulatedPort(self, baud, timeout_s)
         return self.port
 
     def close(self) -> None:
         self.board.close()
 
 
-class LockstepPort:
+class EmulatedPort:
     """The serial port under firmware in the loop, with the surface of pyserial's `Serial`
     that SerialLink uses; a read waits on the loop's clock (the board and the plant run
     meanwhile); after an unplug every call raises SerialException, as pyserial's do."""
@@ -359,7 +358,7 @@ class LockstepPort:
         self.closed = True
 
 
-class LockstepCamera:
+class LoopCamera:
     """The simulated camera as the hardware station's frame source: the frame of the
     current instant (depth rendered on first use). After a `camera-timeout` fault a read
     waits out its timeout on the loop's clock and gives nothing; after `camera-lost` it
@@ -401,7 +400,7 @@ __all__ = [
     "Fault",
     "FirmwareLoop",
     "FirmwareStation",
-    "LockstepBoard",
-    "LockstepCamera",
-    "LockstepPort",
+    "EmulatedBoard",
+    "LoopCamera",
+    "EmulatedPort",
 ]

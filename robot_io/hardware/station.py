@@ -34,14 +34,15 @@ class HardwareStation:
         self.uno, self.params, self.camera = uno, params, camera
         self.clock = uno.link.clock
         self.frame_s = 1.0 / params.pca9685.frame_hz
-        self._q = params.home_q.copy() if q0 is None else np.asarray(q0, dtype=float).copy()
+        q0 = params.home_q if q0 is None else np.asarray(q0, dtype=float)
+        self._q, self._counts = q0.copy(), uno.codec.encode(q0)
         self._v = 0.0
         self._t0 = self.clock.now()
         self._send()
 
     def _send(self) -> None:
         self._next_send = self.clock.now() + self.frame_s
-        self.uno.set_servos(self._q)
+        self.uno.set_servo_counts(self._counts)
         self.uno.set_speed(self._v)
 
     def time(self) -> float:
@@ -74,7 +75,11 @@ class HardwareStation:
 
     def command_servos(self, q) -> None:
         self._q = np.asarray(q, dtype=float)
-        self.uno.set_servos(self._q)
+        self.command_counts(self.uno.codec.encode(self._q))
+
+    def command_counts(self, counts) -> None:
+        frame = self.uno.set_servo_counts(counts)
+        self._counts, self._q = frame.counts, frame.q_commanded
 
     def command_base(self, v: float) -> None:
         self._v = float(v)
@@ -87,4 +92,4 @@ class HardwareStation:
     def stop(self) -> None:
         self._v = 0.0
         self.uno.stop()
-        self.uno.set_servos(self.servo_echo())
+        self.uno.set_servo_counts(self._counts)

@@ -32,9 +32,10 @@ SERVO_UPDATE_S = 2e-3
 
 
 class ServoBank(LeafSystem):
-    """Four servos. Inputs: servo_command (4, rad). Outputs: desired_state (8: q, v of the
-    true joints, i.e. with the calibration error added), servo_command_echo (4, rad: the
-    angles the commanded counts stand for, as the host reckons them). `params` is the host's
+    """Four servos. Inputs: servo_counts (4, PCA9685 counts in joint order). Outputs:
+    desired_state (8: q, v of the true joints, i.e. with the calibration error added),
+    servo_command_echo (4, rad: the angles the commanded counts stand for, as the host
+    reckons them). `params` is the host's
     model (its calibration included); `params.as_built` is the robot the counts drive."""
 
     def __init__(
@@ -67,7 +68,7 @@ class ServoBank(LeafSystem):
         )
         q0 = np.asarray(q0, dtype=float)
         echo0, true0 = self.quantise(q0), self.true_angles(q0)
-        self._cmd = self.DeclareVectorInputPort("servo_command", BasicVector(q0))
+        self._cmd = self.DeclareVectorInputPort("servo_counts", BasicVector(self.codec.encode(q0)))
         tau0 = self.holding_torque(true0 + self.offsets) if self.half_play > 0 else np.zeros(4)
         # state: the servos' own [goal (4) | setpoint (4) | horn (4) | holding torque (4)], and
         # the outputs, kept up to date by the updates (read by the plant every step without
@@ -106,7 +107,7 @@ class ServoBank(LeafSystem):
         cmd = self._cmd.Eval(context)
         if not np.all(np.isfinite(cmd)):
             return  # a garbled command is ignored: the servos hold
-        counts = self.codec.encode(cmd)  # once for both: quantise(cmd) and true_angles(cmd)
+        counts = self.codec.clip_counts(cmd)
         state.get_mutable_vector(self._echoed).SetFromVector(self.codec.decode(counts))
         goal = self._true_of_counts(counts)
         move = np.abs(goal - x[0:4]) > 0.5 * self.dead_band_rad

@@ -1,7 +1,7 @@
 """The simulated station's diagram ports: names, types and units.
 
 Inputs:
-    servo_command   (4,) joint angles, rad; held between updates.
+    servo_counts    (4,) PCA9685 counts in joint order (whole numbers); held between updates.
     base_velocity   (1,) car speed along its path, m/s (positive ahead).
 Outputs:
     color_image         Drake ImageRgba8U, the camera's colour frame.
@@ -11,7 +11,7 @@ Outputs:
     true_state          (simulation only) [x_car, q1..q4, v_car, qd1..qd4], m, rad, m/s, rad/s.
 """
 
-SERVO_COMMAND = "servo_command"
+SERVO_COUNTS = "servo_counts"
 BASE_VELOCITY = "base_velocity"
 COLOR_IMAGE = "color_image"
 DEPTH_IMAGE = "depth_image"

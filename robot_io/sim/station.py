@@ -458,74 +458,12 @@ def build_sim_station(
     plant, scene_graph, arm, car, car_joints = _add_world(
         builder, params, scenario, board, TIME_STEP_S, charuco
     )
-    plant.set_discrete_contact_approximation(DiscreteContactApproximation.kLagged)
-    car_acts = [plant.AddJointActuator(f"{j.name()}_motor", j, 1e4) for j in car_joints]
-    stall = params.servo.stall_torque()
-    for name in params.joint_names:
-        plant.AddJointActuator(f"{name}_servo", plant.GetJointByName(name, arm), stall)
-    plant.Finalize()
-    exclude_arm_self_collisions(plant, scene_graph, arm)
-    for name in params.joint_names:
-        plant.GetJointActuatorByName(f"{name}_servo").set_controller_gains(
-            PdControllerGains(p=params.servo.stiffness_nm_per_rad, d=params.servo.damping_nms_per_rad)
-        )
-    for act in car_acts:
-        plant.get_joint_actuator(act.index()).set_controller_gains(
-            PdControllerGains(p=CAR_GAINS[0], d=CAR_GAINS[1])
-        )
-
-    f = scenario.flaws
-    servos = builder.AddSystem(
-        ServoBank(params, q0, scenario.joint_offsets, f.servo_backlash_rad, f.oscillator_scale)
-    )
-    servos.set_name("servos")
-    motors = builder.AddSystem(
-        TrackMotors(params, scenario.car_start_x, f.track_slip, f.heading_drift_rad_per_m)
-    )
-    motors.set_name("track_motors")
-    builder.Connect(servos.GetOutputPort("desired_state"), plant.get_desired_state_input_port(arm))
-    arm_q = builder.AddSystem(MatrixGain(_selector(plant, arm, params)))
-    builder.Connect(plant.get_state_output_port(), arm_q.get_input_port())
-    builder.Connect(arm_q.get_output_port(), servos.GetInputPort("arm_q"))
-    builder.Connect(motors.GetOutputPort("desired_state"), plant.get_desired_state_input_port(car))
-    builder.ExportInput(servos.GetInputPort("servo_command"), ports.SERVO_COMMAND)
-    builder.ExportInput(motors.GetInputPort("base_velocity"), ports.BASE_VELOCITY)
-    builder.ExportOutput(servos.GetOutputPort("servo_command_echo"), ports.SERVO_COMMAND_ECHO)
-    builder.ExportOutput(plant.get_state_output_port(), ports.TRUE_STATE)
-
+    _add_plant_actuators(plant, scene_graph, params, arm, car_joints)
+    servos, motors = _add_servos_and_tracks(builder, plant, params, scenario, arm, car, q0)
     # the camera rides on the tool frame E (a body welded to link 4), with the mount error
     built = params.as_built  # the world, the camera included, is the robot as built
     X_EC_true = X_from_matrix(built.camera.X_EC @ scenario.X_CC_error())
-    camera_systems = ()
-    if camera:
-        intr = built.camera.intrinsics
-        ideal = scenario.flaws.camera_ideal
-        rgbd = builder.AddSystem(
-            RenderedCamera(built, scenario, board, X_EC_true, ideal_depth=ideal, charuco=charuco)
-        )
-        rgbd.set_name("camera")
-        builder.Connect(plant.get_state_output_port(), rgbd.GetInputPort("plant_state"))
-        if ideal:
-            depth_range = (built.camera.depth_min_m, built.camera.depth_max_m)
-            noise = builder.AddSystem(
-                CameraNoise(
-                    intr.width,
-                    intr.height,
-                    scenario.pixel_noise,
-                    scenario.depth_noise_m,
-                    depth_range,
-                    scenario.seed,
-                    built.camera.frame_rate_hz,
-                )
-            )
-        else:
-            noise = builder.AddSystem(D435iEffects(built, scenario.pixel_noise, scenario.seed))
-            builder.Connect(rgbd.GetOutputPort("velocity"), noise.GetInputPort("velocity"))
-        builder.Connect(rgbd.GetOutputPort("color"), noise.GetInputPort("color_in"))
-        builder.Connect(rgbd.GetOutputPort("depth"), noise.GetInputPort("depth_in"))
-        builder.ExportOutput(noise.GetOutputPort(ports.COLOR_IMAGE), ports.COLOR_IMAGE)
-        builder.ExportOutput(noise.GetOutputPort(ports.DEPTH_IMAGE), ports.DEPTH_IMAGE)
-        camera_systems = (rgbd, noise)
+    camera_systems = _add_camera(builder, plant, built, scenario, board, X_EC_true, charuco) if camera else ()
     visualizer = None
     if meshcat is not None:
         visualizer = MeshcatVisualizer.AddToBuilder(
@@ -554,6 +492,85 @@ def build_sim_station(
     )
 
 
+def _add_plant_actuators(plant, scene_graph, params: RobotParams, arm, car_joints) -> None:
+    """The car's joints driven by stiff PD motors, the arm's by PD servos saturated at the
+    stall torque (N m); then the plant finalized, the arm's links not checked against
+    each other."""
+    plant.set_discrete_contact_approximation(DiscreteContactApproximation.kLagged)
+    car_acts = [plant.AddJointActuator(f"{j.name()}_motor", j, 1e4) for j in car_joints]
+    stall = params.servo.stall_torque()
+    for name in params.joint_names:
+        plant.AddJointActuator(f"{name}_servo", plant.GetJointByName(name, arm), stall)
+    plant.Finalize()
+    exclude_arm_self_collisions(plant, scene_graph, arm)
+    for name in params.joint_names:
+        plant.GetJointActuatorByName(f"{name}_servo").set_controller_gains(
+            PdControllerGains(p=params.servo.stiffness_nm_per_rad, d=params.servo.damping_nms_per_rad)
+        )
+    for act in car_acts:
+        plant.get_joint_actuator(act.index()).set_controller_gains(
+            PdControllerGains(p=CAR_GAINS[0], d=CAR_GAINS[1])
+        )
+
+
+def _add_servos_and_tracks(builder, plant, params: RobotParams, scenario: Scenario, arm, car, q0):
+    """The servo bank (PCA9685 counts in, the arm's desired state out) and the track motors
+    (speed in, m/s), wired to the plant and exported as the station's ports."""
+    f = scenario.flaws
+    servos = builder.AddSystem(
+        ServoBank(params, q0, scenario.joint_offsets, f.servo_backlash_rad, f.oscillator_scale)
+    )
+    servos.set_name("servos")
+    motors = builder.AddSystem(
+        TrackMotors(params, scenario.car_start_x, f.track_slip, f.heading_drift_rad_per_m)
+    )
+    motors.set_name("track_motors")
+    builder.Connect(servos.GetOutputPort("desired_state"), plant.get_desired_state_input_port(arm))
+    arm_q = builder.AddSystem(MatrixGain(_selector(plant, arm, params)))
+    builder.Connect(plant.get_state_output_port(), arm_q.get_input_port())
+    builder.Connect(arm_q.get_output_port(), servos.GetInputPort("arm_q"))
+    builder.Connect(motors.GetOutputPort("desired_state"), plant.get_desired_state_input_port(car))
+    builder.ExportInput(servos.GetInputPort("servo_counts"), ports.SERVO_COUNTS)
+    builder.ExportInput(motors.GetInputPort("base_velocity"), ports.BASE_VELOCITY)
+    builder.ExportOutput(servos.GetOutputPort("servo_command_echo"), ports.SERVO_COMMAND_ECHO)
+    builder.ExportOutput(plant.get_state_output_port(), ports.TRUE_STATE)
+    return servos, motors
+
+
+def _add_camera(builder, plant, built: RobotParams, scenario: Scenario, board, X_EC_true, charuco) -> tuple:
+    """The rendered RGB-D camera at `X_EC_true` on the tool and its D435i effects (or, with
+    an ideal camera, plain noise), exported as the colour and depth ports. Returns the
+    camera's systems (released by `SimStation.release`)."""
+    intr = built.camera.intrinsics
+    ideal = scenario.flaws.camera_ideal
+    rgbd = builder.AddSystem(
+        RenderedCamera(built, scenario, board, X_EC_true, ideal_depth=ideal, charuco=charuco)
+    )
+    rgbd.set_name("camera")
+    builder.Connect(plant.get_state_output_port(), rgbd.GetInputPort("plant_state"))
+    if ideal:
+        depth_range = (built.camera.depth_min_m, built.camera.depth_max_m)
+        noise = builder.AddSystem(
+            CameraNoise(
+                intr.width,
+                intr.height,
+                scenario.pixel_noise,
+                scenario.depth_noise_m,
+                depth_range,
+                scenario.seed,
+                built.camera.frame_rate_hz,
+            )
+        )
+    else:
+        noise = builder.AddSystem(D435iEffects(built, scenario.pixel_noise, scenario.seed))
+        builder.Connect(rgbd.GetOutputPort("velocity"), noise.GetInputPort("velocity"))
+    builder.Connect(rgbd.GetOutputPort("color"), noise.GetInputPort("color_in"))
+    builder.Connect(rgbd.GetOutputPort("depth"), noise.GetInputPort("depth_in"))
+    builder.ExportOutput(noise.GetOutputPort(ports.COLOR_IMAGE), ports.COLOR_IMAGE)
+    builder.ExportOutput(noise.GetOutputPort(ports.DEPTH_IMAGE), ports.DEPTH_IMAGE)
+    return (rgbd, noise)
+
+
 def make_simulator(station: SimStation, q0: np.ndarray | None = None) -> tuple[Simulator, object]:
     """A simulator with the arm at `q0` (+ the scenario's joint offsets), at rest, the car at its start."""
     params, scenario = station.params, station.scenario
@@ -565,7 +582,7 @@ def make_simulator(station: SimStation, q0: np.ndarray | None = None) -> tuple[S
     q[station.arm_q_indices] = station.servos.true_angles(q0) + np.asarray(scenario.joint_offsets)
     q[station.car_q_index] = scenario.car_start_x
     station.plant.SetPositions(pc, q)
-    station.port(ports.SERVO_COMMAND).FixValue(context, q0)
+    station.port(ports.SERVO_COUNTS).FixValue(context, station.servos.codec.encode(q0))
     station.port(ports.BASE_VELOCITY).FixValue(context, [0.0])
     sim.Initialize()
     return sim, context
@@ -638,7 +655,9 @@ class SimulatedStation:
         self.sim_station = build_sim_station(params, scenario, meshcat=meshcat, charuco=charuco, q0=q0)
         self.simulator, self.context = make_simulator(self.sim_station, q0)
         self.camera = SimCameraSource(self.sim_station, self.simulator, self.context)
-        self._servo = self.sim_station.port(ports.SERVO_COMMAND)
+        self._servo = self.sim_station.port(ports.SERVO_COUNTS)
+        self._codec = self.sim_station.servos.codec
+        self._counts = self._codec.encode(self.params.home_q if q0 is None else np.asarray(q0, dtype=float))
         self._base = self.sim_station.port(ports.BASE_VELOCITY)
         self._echo = self.sim_station.port(ports.SERVO_COMMAND_ECHO)
         self.listeners: list = []
@@ -655,7 +674,19 @@ class SimulatedStation:
         return self.camera.lazy_frame()
 
     def command_servos(self, q) -> None:
-        self._servo.FixValue(self.context, np.asarray(q, dtype=float))
+        q = np.asarray(q, dtype=float)
+        if np.all(np.isfinite(q)):
+            self.command_counts(self._codec.encode(q))
+        else:  # the servos ignore a garbled command and hold
+            self._servo.FixValue(self.context, np.full(4, np.nan))
+
+    def command_counts(self, counts) -> None:
+        self._counts = self._codec.clip_counts(np.asarray(counts, dtype=float))
+        self._servo.FixValue(self.context, self._counts.astype(float))
+
+    def commanded_counts(self) -> np.ndarray:
+        """The PCA9685 counts (4,) last commanded, in joint order."""
+        return self._counts.copy()
 
     def command_base(self, v: float) -> None:
         self._base.FixValue(self.context, [float(v)])
@@ -665,7 +696,7 @@ class SimulatedStation:
 
     def stop(self) -> None:
         self.command_base(0.0)
-        self.command_servos(self.servo_echo())
+        self.command_counts(self._counts)  # the servos hold the counts they have
 
     def close(self) -> None:
         """Free the camera's world and noise (SimStation.release): call when done with the

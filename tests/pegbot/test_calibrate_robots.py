@@ -4,7 +4,7 @@ camera bracket up to 5 mm and 3 deg off), against each scenario's truth: the iss
 import numpy as np
 import pytest
 
-from pegbot.calibrate import calibrate_arm, sim_calibration_scenario
+from pegbot.calibration.procedure import calibrate_arm, sim_calibration_scenario
 from pegbot.evaluation import EvalSpec, draw_scenario
 from pegbot.models.charuco import load_charuco
 from pegbot.robot_io.sim.station import SimulatedStation

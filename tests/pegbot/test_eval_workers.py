@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from pegbot.evaluation import WORKER_THREADS_ENV, worker_threads_env
+from pegbot.evaluation.pool import WORKER_THREADS_ENV, worker_threads_env
 
 
 def _children(pid: int) -> list[int]:
@@ -59,25 +59,27 @@ def test_killing_the_sweep_ends_its_workers():
 
 def test_an_episode_that_calibrates_counts_as_two_stations_in_a_batch(monkeypatch):
     import pegbot.models.drake_compat as compat
-    from pegbot.evaluation import EPISODES_PER_PROCESS, EvalSpec, _batches, episodes_per_process
+    from pegbot.evaluation import EvalSpec
+    from pegbot.evaluation.pool import EPISODES_PER_PROCESS, batches, episodes_per_process
 
     monkeypatch.setattr(compat, "frees_python_systems", lambda: False)  # as on pydrake 1.51
     plain, calibrating = EvalSpec(200), EvalSpec(200, calibrate=True)
     assert episodes_per_process(plain) == EPISODES_PER_PROCESS
     assert episodes_per_process(calibrating) == EPISODES_PER_PROCESS // 2
-    batches = _batches(200, 2, episodes_per_process(calibrating))
+    batches = batches(200, 2, episodes_per_process(calibrating))
     assert sorted(i for b in batches for i in b) == list(range(200))
     assert max(len(b) for b in batches) == EPISODES_PER_PROCESS // 2
 
 
 def test_a_drake_that_frees_stations_runs_each_workers_share_in_one_process(monkeypatch):
     import pegbot.models.drake_compat as compat
-    from pegbot.evaluation import EvalSpec, _batches, episodes_per_process
+    from pegbot.evaluation import EvalSpec
+    from pegbot.evaluation.pool import batches, episodes_per_process
 
     monkeypatch.setattr(compat, "frees_python_systems", lambda: True)
     for spec in (EvalSpec(200), EvalSpec(200, calibrate=True), EvalSpec(3)):
         assert episodes_per_process(spec) == spec.episodes
-    assert [len(b) for b in _batches(200, 2, episodes_per_process(EvalSpec(200)))] == [100, 100]
+    assert [len(b) for b in batches(200, 2, episodes_per_process(EvalSpec(200)))] == [100, 100]
 
 
 def _report_env(q) -> None:

@@ -7,11 +7,12 @@ import pytest
 
 from pegbot.evaluation import EvalSpec, draw_scenario, evaluate, failure_kind, wilson_interval
 from pegbot.mission import Mission, MissionConfig
+from pegbot.mission.runlog import RunLog
+from pegbot.mission.sim_run import run_sim_mission
 from pegbot.models.scenario import Scenario, TargetPlacement
 from pegbot.planning.verified import VerifiedPlanner
+from pegbot.robot_io.sim.judge import SimJudge
 from pegbot.robot_io.sim.station import SimulatedStation
-from pegbot.runlog import RunLog
-from pegbot.sim_run import SimJudge, run_sim_mission
 
 JOINT_OFFSET_MAX_RAD = 0.035  # 2 deg
 CAMERA_OFFSET_MAX_M = 0.003
@@ -36,23 +37,33 @@ class BlindAfterApproach(SimulatedStation):
             frame.color = np.full_like(frame.color, 170)
         return frame
 
-    def command_servos(self, q):
-        self.commands.append(np.array(q, dtype=float))
-        super().command_servos(q)
+    def command_counts(self, counts):
+        super().command_counts(counts)
+        self.commands.append(self.servo_echo_of(self.commanded_counts()))
+
+    def servo_echo_of(self, counts):
+        """The angles (rad) the counts stand for, as the host reckons them."""
+        return self.sim_station.servos.codec.decode(counts)
+
+
+class BlindWhenTheApproachStarts(RunLog):
+    """The run log, which blinds the station's camera as the visual approach's phase starts."""
+
+    def __init__(self, station):
+        super().__init__()
+        self.station = station
+
+    def write(self, event: str, **fields) -> dict:
+        if event == "phase_start" and fields.get("phase") == "servo":
+            self.station.blind = True
+        return super().write(event, **fields)
 
 
 @pytest.mark.slow
 def test_target_lost_mid_approach_backs_off_and_reports(params, planner):
     scenario = Scenario(target=TargetPlacement(x=0.4, lateral=0.25, height=0.16))
     station = BlindAfterApproach(params, scenario)
-    mission = Mission(station, params, RunLog(), MissionConfig(approach="servo"), planner)
-    original = mission._servo
-
-    def servo_blind(vp):
-        station.blind = True
-        return original(vp)
-
-    mission._servo = servo_blind
+    mission = Mission(station, params, BlindWhenTheApproachStarts(station), MissionConfig(), planner)
     result = mission.run()
     assert not result.success and result.reason == "target lost during the final approach"
     tip = SimJudge(station).tool_tip_in_H()
@@ -137,7 +148,7 @@ def test_eval_on_the_process_pool():
 @pytest.mark.slow
 def test_no_worker_process_runs_more_than_its_batch():
     """pydrake 1.51 keeps every station a process built: a process ends after its batch."""
-    from pegbot.evaluation import run_pool
+    from pegbot.evaluation.pool import run_pool
 
     results = run_pool(EvalSpec(3, 5, Scenario()), workers=1, progress=False, per_process=2)
     assert [r["episode"] for r in results] == [0, 1, 2]
@@ -146,26 +157,26 @@ def test_no_worker_process_runs_more_than_its_batch():
 
 
 def test_batches_cover_every_episode_once_and_feed_every_worker():
-    from pegbot.evaluation import _batches
+    from pegbot.evaluation.pool import batches
 
     for episodes, workers, per in ((200, 2, 8), (2, 2, 8), (7, 3, 2), (1, 4, 8), (200, 2, 50), (201, 2, 50)):
-        batches = _batches(episodes, workers, per)
+        batches = batches(episodes, workers, per)
         assert sorted(i for b in batches for i in b) == list(range(episodes))
         assert max(len(b) for b in batches) <= per
         assert len(batches) >= min(workers, episodes)
     # whole rounds of batches: no worker is left alone with a last batch
-    assert [len(b) for b in _batches(200, 2, 50)] == [50] * 4
-    assert len(_batches(201, 2, 50)) % 2 == 0
+    assert [len(b) for b in batches(200, 2, 50)] == [50] * 4
+    assert len(batches(201, 2, 50)) % 2 == 0
 
 
 def test_an_episode_that_raises_is_a_failure_not_the_end_of_the_sweep(monkeypatch):
-    import pegbot.sim_run
+    import pegbot.mission.sim_run
     from pegbot.evaluation import run_episode
 
     def broken(*a, **k):
         raise RuntimeError("the simulator fell over")
 
-    monkeypatch.setattr(pegbot.sim_run, "run_sim_mission", broken)
+    monkeypatch.setattr(pegbot.mission.sim_run, "run_sim_mission", broken)
     r = run_episode(EvalSpec(1, 3, Scenario()), 0)
     assert r["success"] is False and r["reason"] == "error: RuntimeError: the simulator fell over"
     assert "Traceback" in r["traceback"]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pegbot.models.board import load_board
-from pegbot.perception.geometry import back_project, estimate_hole, project, to_base
+from pegbot.perception.geometry import back_project, estimate_hole, to_base
 from pegbot.perception.hough import OpenCVHough, SeedHough
 from pegbot.perception.synthetic import ViewOptions, look_at_board, render_view
 from pegbot.perception.target import TargetDetector
@@ -144,7 +144,7 @@ def test_hough_votes_find_every_edge(intr, board):
 
 def test_back_projection_inverts_projection(intr, rng):
     p = np.column_stack([rng.uniform(-0.1, 0.1, 50), rng.uniform(-0.1, 0.1, 50), rng.uniform(0.1, 1, 50)])
-    uv = project(p, intr)
+    uv = intr.project(p)
     np.testing.assert_allclose(back_project(uv[:, 0], uv[:, 1], p[:, 2], intr), p, atol=1e-12)
 
 

@@ -5,7 +5,7 @@ bad inputs are refused."""
 import numpy as np
 import pytest
 
-from pegbot.calibrate import calibration_model
+from pegbot.calibration.procedure import calibration_model
 from pegbot.models.charuco import CharucoSpec
 from pegbot.planning.calibration import (
     _SLICES,

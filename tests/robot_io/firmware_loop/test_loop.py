@@ -5,7 +5,7 @@ after a hang, and the fault grammar."""
 import numpy as np
 import pytest
 
-from pegbot.robot_io.firmware_loop.loop import PCA_OFF, Fault, LockstepBoard
+from pegbot.robot_io.firmware_loop.loop import PCA_OFF, EmulatedBoard, Fault
 from pegbot.robot_io.hardware.protocol import encode, parse_reply
 from tests.conftest import require_toolchain
 
@@ -18,7 +18,7 @@ AVR_WDT_S = 0.25  # the firmware's WDTO_250MS (the AVR's own oscillator: +-10 % 
 @pytest.fixture
 def board(params):
     require_toolchain()
-    b = LockstepBoard(params=params, boot_delay_s=BOOT_S)
+    b = EmulatedBoard(params=params, boot_delay_s=BOOT_S)
     yield b
     b.close()
 
@@ -55,12 +55,12 @@ def test_the_board_boots_after_the_bootloaders_wait_on_the_callers_clock(board):
     assert reply.ok and reply.seq == 2 and reply.payload.startswith("pegbot-fw")
 
 
-def test_lockstep_runs_are_deterministic(params):
+def test_firmware_loop_runs_are_deterministic(params):
     """Two boards fed the same bytes at the same emulated times answer and drive alike."""
     require_toolchain()
     runs = []
     for _ in range(2):
-        b = LockstepBoard(params=params, boot_delay_s=BOOT_S)
+        b = EmulatedBoard(params=params, boot_delay_s=BOOT_S)
         try:
             t = greet(b)
             trace = []

@@ -12,7 +12,7 @@ import pytest
 from pegbot.models import ParameterError
 from pegbot.models.drake_compat import frees_python_systems
 from pegbot.models.scenario import Flaws, Scenario, TargetPlacement, load_scenario, scenario_to_toml
-from pegbot.perception.geometry import estimate_hole, project, to_base
+from pegbot.perception.geometry import estimate_hole, to_base
 from pegbot.perception.target import TargetDetector
 from pegbot.robot_io.sim import ports
 from pegbot.robot_io.sim.station import SimCameraSource, build_sim_station, make_simulator
@@ -78,7 +78,7 @@ def test_held_servo_command_within_quantisation(params, rng):
     for _ in range(3):
         q = rng.uniform(params.limits.lower + 0.3, params.limits.upper - 0.3)
         q[1] = rng.uniform(1.0, 2.4)  # keep the arm above the car
-        station.port(ports.SERVO_COMMAND).FixValue(ctx, q)
+        station.port(ports.SERVO_COUNTS).FixValue(ctx, station.servos.codec.encode(q))
         sim.AdvanceTo(ctx.get_time() + 1.5)
         echo = station.port(ports.SERVO_COMMAND_ECHO).Eval(ctx)
         assert np.all(np.abs(echo - q) <= half_count + 1e-12)
@@ -116,7 +116,7 @@ def test_track_motors_lag_dead_zone_and_saturation(params):
 
 
 def _settle(station, sim, ctx, q, t=1.0):
-    station.port(ports.SERVO_COMMAND).FixValue(ctx, q)
+    station.port(ports.SERVO_COUNTS).FixValue(ctx, station.servos.codec.encode(q))
     sim.AdvanceTo(ctx.get_time() + t)
     return station.true_arm_q(ctx)
 
@@ -197,7 +197,7 @@ def test_camera_sees_the_rings_where_the_pinhole_model_puts_them(params, kin):
         det = detector.detect(frame.color)
         assert det.found
         X_CW = np.linalg.inv(station.X_WC_true(ctx))
-        uv = project((X_CW @ np.append(scenario.p_WH(), 1.0))[:3], intr)
+        uv = intr.project((X_CW @ np.append(scenario.p_WH(), 1.0))[:3])
         assert np.linalg.norm(det.target.uv - uv) < UV_TOL_PX
         # render -> detect -> back-project -> base frame, with the model's q (what the
         # servos were told), lands on the true hole

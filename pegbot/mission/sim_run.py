@@ -10,51 +10,13 @@ from pathlib import Path
 import numpy as np
 
 from pegbot.mission import Mission, MissionConfig, MissionResult
+from pegbot.mission.runlog import RunLog
 from pegbot.models import RobotParams
 from pegbot.models.scenario import Scenario
 from pegbot.planning.verified import VerifiedPlanner
-from pegbot.robot_io.sim.station import SimulatedStation
-from pegbot.runlog import RunLog
+from pegbot.robot_io.sim.judge import SimJudge
 
 DEPTH_TOL_M = 0.003  # the tip must reach the planned depth within this
-
-
-class SimJudge:
-    """The judge's truth, read from the simulator beside the station (never through the
-    station interface): contacts between the arm and the world after every wait, and the
-    peg's tip in the hole's frame H."""
-
-    def __init__(self, station: SimulatedStation):
-        self.station = station
-        self.sim = station.sim_station
-        plant = self.sim.plant
-        self._pc = plant.GetMyContextFromRoot(station.context)
-        arm = plant.GetModelInstanceByName("pegbot_arm")
-        self._arm_bodies = {int(i) for i in plant.GetBodyIndices(arm)}
-        self.contacts: list[dict] = []
-
-    def watch_contacts(self) -> None:
-        """Record contacts after every wait of the station from now on."""
-        self.station.listeners.append(self.record_contacts)
-
-    def record_contacts(self) -> None:
-        plant = self.sim.plant
-        results = plant.get_contact_results_output_port().Eval(self._pc)
-        for i in range(results.num_point_pair_contacts()):
-            info = results.point_pair_contact_info(i)
-            a, b = int(info.bodyA_index()), int(info.bodyB_index())
-            if (a in self._arm_bodies) != (b in self._arm_bodies):
-                names = sorted(plant.get_body(type(info.bodyA_index())(x)).name() for x in (a, b))
-                force = float(np.linalg.norm(info.contact_force()))
-                if force > 0.05:
-                    self.contacts.append({"t": self.station.time(), "bodies": names, "force_n": force})
-
-    def tool_tip_in_H(self) -> np.ndarray:
-        """The peg's tip in the hole's frame H (m): z along the axis (depth), x, y lateral."""
-        X_WE = self.sim.X_WE_true(self.station.context)
-        ox, oy = self.station.params.tool.p_ET
-        p_WT = X_WE @ np.array([ox, oy, 0.0, 1.0])
-        return (np.linalg.inv(self.station.scenario.X_WH()) @ p_WT)[:3]
 
 
 @dataclass
@@ -106,12 +68,14 @@ def run_sim_mission(
     meshcat=None,
     planner: VerifiedPlanner | None = None,
     config: MissionConfig | None = None,
-    station_factory=SimulatedStation,
 ) -> SimReport:
-    """Run the whole mission on the simulated station (`station_factory(params, scenario,
-    meshcat=...)`, closed at the end) and judge it from the truth."""
+    """Run the whole mission on the simulated station (closed at the end) and judge it
+    from the truth."""
+    from pegbot.stations import open_station
+
     t0 = time.perf_counter()
-    station = station_factory(params, scenario, meshcat=meshcat)
+    handle = open_station("sim", params, scenario=scenario, meshcat=meshcat, start=None)
+    station = handle.station
     try:
         judge = SimJudge(station)
         log = RunLog(log_path)
@@ -136,7 +100,7 @@ def run_sim_mission(
         log.close()
         return report
     finally:
-        station.close()  # its camera's world, freed now rather than never (SimStation.release)
+        handle.close()  # its camera's world, freed now rather than never (SimStation.release)
 
 
 def _judged(station, judge, result, depth_seen, planner, scenario, t0, **extra) -> SimReport:
@@ -224,26 +188,6 @@ def _after_fault(loop, t_fault: float) -> dict:
     }
 
 
-def firmware_loop(sim, params: RobotParams, faults=(), boot_delay_s: float | None = None, seed: int = 0):
-    """The emulated Uno (pegbot-fw under simavr, built for `params`) in lockstep with the
-    simulated station `sim`, `faults` injected on its wire; `boot_delay_s` its bootloader's
-    wait (s, default the stock one)."""
-    from pegbot.robot_io.firmware_loop.loop import STOCK_BOOT_DELAY_S, FirmwareLoop, LockstepBoard
-
-    boot = STOCK_BOOT_DELAY_S if boot_delay_s is None else boot_delay_s
-    return FirmwareLoop(sim, LockstepBoard(params=params, boot_delay_s=boot), faults, seed=seed)
-
-
-def firmware_link(loop, timeout_s: float = 0.1, serial_log: Path | str | None = None):
-    """The host's serial link to the loop's emulated Uno, on the loop's clock (`timeout_s` a
-    reply's wait, s; every line written to `serial_log`, if given)."""
-    from pegbot.robot_io.hardware.serial_link import SerialLink
-
-    return SerialLink(
-        "emulated-uno", timeout_s=timeout_s, log_path=serial_log, clock=loop, opener=loop.open_port
-    )
-
-
 def run_firmware_mission(
     params: RobotParams,
     scenario: Scenario,
@@ -263,31 +207,38 @@ def run_firmware_mission(
     error ends the run as on the robot (the car stopped if the board still answers); the
     world then runs on POST_FAULT_S with the host silent, and the report's `fault` says how
     the robot behaved."""
+    from pegbot.mission.robot_run import run_mission, stop_after_fault
     from pegbot.robot_io.exceptions import RobotIOError
-    from pegbot.robot_io.firmware_loop.loop import STOCK_BOOT_DELAY_S, FirmwareStation
-    from pegbot.robot_io.hardware.drivers import Uno
-    from pegbot.robot_io.hardware.station import park_pose
-    from pegbot.robot_run import run_mission, start_robot, stop_after_fault
+    from pegbot.robot_io.firmware_loop.loop import STOCK_BOOT_DELAY_S
+    from pegbot.stations import open_station
 
     t0 = time.perf_counter()
     boot = STOCK_BOOT_DELAY_S if boot_delay_s is None else boot_delay_s
-    sim = SimulatedStation(params, scenario, meshcat=meshcat, q0=park_pose(params))
-    loop = firmware_loop(sim, params, faults, boot, scenario.seed)
+    handle = open_station(
+        "firmware",
+        params,
+        scenario=scenario,
+        meshcat=meshcat,
+        faults=faults,
+        boot_delay_s=boot,
+        timeout_s=timeout_s,
+        serial_log=serial_log,
+        start=None,
+    )
+    sim, loop, link = handle.sim, handle.loop, handle.uno.link
     log = RunLog(log_path)
     log.write("scenario", seed=scenario.seed, p_WH=scenario.p_WH(), axis_W=scenario.axis_W())
     log.write("firmware", faults=[str(f) for f in faults], boot_delay_s=boot)
     planner = planner or VerifiedPlanner(params)
     depth_seen: dict = {}
-    station = result = error = link = None
+    station = result = error = None
     judge = SimJudge(sim)  # its contacts and the peg read after the loop has synced the plant
     judge.watch_contacts()
     vis = sim.sim_station.visualizer
     if vis is not None:
         vis.StartRecording(set_transforms_while_recording=False)
     try:
-        link = firmware_link(loop, timeout_s, serial_log)
-        uno = Uno(link, params)
-        station = start_robot(uno, params, loop.camera, FirmwareStation, loop=loop)
+        station = handle.start()
 
         def at_depth(vp):
             loop.sync()
@@ -310,16 +261,13 @@ def run_firmware_mission(
     if vis is not None:
         vis.StopRecording()
         vis.PublishRecording()
-    serial_stats = dict(link.stats) if link is not None else {"lines": 0, "errors": 0, "retries": 0}
+    serial_stats = dict(link.stats)
     report = _judged(sim, judge, result, depth_seen, planner, scenario, t0, serial=serial_stats, fault=fault)
     if error is not None:
         report.success, report.reason = False, f"device: {error}"
     log.write("judged", **{k: v for k, v in report.to_json().items() if k != "phases"})
     log.close()
-    if link is not None:
-        link.close()
-    loop.close()
-    sim.close()
+    handle.close()
     return report
 
 
@@ -335,7 +283,7 @@ def write_run_files(
 
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    m = report.result.measurement if report.result else None
+    m = report.result.sighting if report.result else None
     if m is not None:
         cv2.imwrite(str(out_dir / "camera.png"), annotate(m.frame.color, m.detection))
         written.append("camera.png")

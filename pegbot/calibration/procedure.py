@@ -270,7 +270,7 @@ def centring_step(model: CalibrationModel, view: BoardView) -> np.ndarray:
     def uv(q):
         X = np.linalg.inv(model.kin.fk(q) @ model.X_EC)
         p = X[:3, :3] @ p_B + X[:3, 3]
-        return np.array([i.fx * p[0] / p[2] + i.cx, i.fy * p[1] / p[2] + i.cy])
+        return i.project(p)
 
     u0 = uv(view.q_model)
     J = np.zeros((2, 2))

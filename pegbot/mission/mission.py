@@ -9,21 +9,22 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from pegbot.mission.approach import PEG_FRAMES, ApproachState, VisualApproach
+from pegbot.mission.runlog import RunLog
 from pegbot.models import RobotParams
 from pegbot.perception.geometry import estimate_hole, to_base
-from pegbot.perception.peg import camera_offset_from_peg, observe_peg, peg_ignore_mask
+from pegbot.perception.peg import peg_ignore_mask
 from pegbot.perception.target import Detection, TargetDetector
 from pegbot.planning.base_control import BaseController, along_path_offset
 from pegbot.planning.exceptions import PlanningError
 from pegbot.planning.kinematics import ArmKinematics
 from pegbot.planning.verified import VerifiedPlan, VerifiedPlanner
-from pegbot.planning.visual_servo import AxisSample, ServoStep, VisualServo, learned_insertion_line
+from pegbot.planning.visual_servo import learned_insertion_line
 from pegbot.robot_io.station import Station
-from pegbot.runlog import RunLog
 
 
 @dataclass(frozen=True)
@@ -57,7 +58,7 @@ class MissionConfig:
 
 
 @dataclass
-class Measurement:
+class Sighting:
     """The hole seen in one frame, in B (m) and in C, with the detection."""
 
     p_B: np.ndarray
@@ -77,72 +78,6 @@ class HoleEstimate:
     offset_m: float
 
 
-@dataclass(frozen=True)
-class ServoCommand:
-    """The servo command (rad) whose PCA9685 counts put the tool nearest where q would, the
-    configuration it holds once the servos sag (rad), and the score of the frame it answered."""
-
-    command: np.ndarray
-    held: np.ndarray
-    score: float = math.inf
-
-
-@dataclass
-class ServoApproach:
-    """The visual servo's approach from the standoff, frame by frame: the configuration the
-    law integrates (`q`, rad) and the one the servos hold (`q_held`: the last command less
-    its sag lead), the standoff it servos to (m, shrinking once closing in), the counters of
-    lost, converged and no-better frames, the best command so far, and the axis samples
-    taken while closing in."""
-
-    config: MissionConfig
-    q: np.ndarray
-    q_held: np.ndarray
-    standoff_m: float
-    dt: float  # one frame (s)
-    lost: int = 0
-    settled: int = 0
-    since_best: int = 0
-    best: ServoCommand | None = None
-    at_resolution: bool = False
-    closing: bool = False
-    t_closing: float | None = None
-    step: ServoStep | None = None
-    samples: list[AxisSample] = field(default_factory=list)
-
-    def lose_frame(self) -> bool:
-        """One more frame without the hole; True once the target counts as lost."""
-        self.lost += 1
-        return self.lost >= self.config.servo_lost_frames
-
-    def observe(self, step: ServoStep, score: float, command_for, t: float) -> bool:
-        """Take one frame's step (its tolerance score, `command_for(q) -> ServoCommand`, the
-        time since the approach began, s); True when the approach is done: converged at the
-        final standoff, or at the servos' resolution (then `best` is the command to hold)."""
-        c = self.config
-        self.lost, self.step = 0, step
-        if self.closing:
-            self.samples.append(AxisSample(self.q_held, step.p_E, step.n_E))
-        if self.best is None or score < self.best.score:
-            self.best, self.since_best = replace(command_for(self.q), score=score), 0
-        else:
-            self.since_best += 1
-        self.settled = self.settled + 1 if step.converged else 0
-        # at the servos' resolution the loop may hop between two counts: keep the better
-        self.at_resolution = (
-            self.since_best >= c.servo_stall_frames and self.best.score < c.servo_resolution_factor
-        )
-        if not self.closing and (score <= c.servo_closing_score or self.at_resolution):
-            self.closing, self.settled, self.t_closing = True, 0, t
-        if self.closing and self.standoff_m > c.servo_final_standoff_m:
-            self.standoff_m = max(
-                c.servo_final_standoff_m, self.standoff_m - c.servo_closing_speed_m_s * self.dt
-            )
-            self.best, self.since_best, self.at_resolution = None, 0, False
-            return False
-        return self.closing and (self.settled >= c.servo_settled_frames or self.at_resolution)
-
-
 @dataclass
 class MissionResult:
     success: bool
@@ -151,7 +86,7 @@ class MissionResult:
     hole_B: np.ndarray | None = None
     axis_B: np.ndarray | None = None
     plan: VerifiedPlan | None = None
-    measurement: Measurement | None = None
+    sighting: Sighting | None = None
     extra: dict = field(default_factory=dict)
 
 
@@ -184,7 +119,7 @@ class Mission:
         self.planner = planner or VerifiedPlanner(params)
         self.phases: list[dict] = []
         self.on_insert_depth = on_insert_depth  # called at the deepest point (evaluation hook)
-        self.last_measurement: Measurement | None = None
+        self.last_sighting: Sighting | None = None
         self.frame_s = 1.0 / params.camera.frame_rate_hz  # one camera frame (s)
 
     # ----------------------------------------------------------------- helpers
@@ -198,13 +133,13 @@ class Mission:
         ph["t_end"] = self.station.time()
         self.log.write("phase_end", phase=ph["name"], t=ph["t_end"], **fields)
 
-    def measure(self) -> Measurement | None:
+    def sight(self) -> Sighting | None:
         """Detect the target in the current frame and carry the hole into B."""
         frame = self.station.read_frame()
         ignore = peg_ignore_mask(frame.color)  # the arm's own peg may stand in front of the board
         det = self.detector.detect(frame.color, ignore)
         if not det.found or det.target.confidence < self.config.min_confidence or frame.depth_m is None:
-            self.last_measurement = Measurement(np.full(3, np.nan), np.full(3, np.nan), math.nan, det, frame)
+            self.last_sighting = Sighting(np.full(3, np.nan), np.full(3, np.nan), math.nan, det, frame)
             return None
         hole = estimate_hole(det.target, frame.depth_m, self.params.camera.intrinsics, ignore)
         if hole is None:
@@ -215,11 +150,11 @@ class Mission:
             offset = along_path_offset(p_B, n_B)
         except ValueError:
             return None
-        m = Measurement(p_B, n_B, offset, det, frame)
-        self.last_measurement = m
+        m = Sighting(p_B, n_B, offset, det, frame)
+        self.last_sighting = m
         return m
 
-    def aim(self, m: Measurement) -> None:
+    def aim(self, m: Sighting) -> None:
         """Point the camera at the hole: the arm's yaw through it (the board is then seen
         from along its axis as the car closes in, so its rings stay round) and the wrist's
         pitch to bring it to the image's centre row (clear of the tool in the lower part),
@@ -238,7 +173,7 @@ class Mission:
         self.station.command_servos(q)
 
     # ------------------------------------------------------------------ phases
-    def _search(self) -> Measurement:
+    def _search(self) -> Sighting:
         ph = self._phase("search", speed_m_s=self.params.base_control.search_speed_m_s)
         c = self.config
         t0 = self.station.time()
@@ -248,7 +183,7 @@ class Mission:
         while self.station.time() - t0 < c.search_timeout_s:
             # a frame is measured with the angles the arm was told a wait ago, which it has
             # reached by then: never with the tilt just commanded, which it has not
-            m = self.measure()
+            m = self.sight()
             if m is not None:
                 self.aim(m)
                 self._end(ph, found=True, p_B=m.p_B, offset_m=m.offset_m)
@@ -266,7 +201,7 @@ class Mission:
         self._end(ph, found=False)
         raise MissionFailed("target not found", searched_s=c.search_timeout_s)
 
-    def _align(self, first: Measurement) -> None:
+    def _align(self, first: Sighting) -> None:
         ph = self._phase("align", offset_m=first.offset_m)
         c = self.config
         t0 = self.station.time()
@@ -287,23 +222,23 @@ class Mission:
             else:
                 still_since = None
             self.station.wait(c.control_period_s)
-            m = self.measure()
+            m = self.sight()
             if m is not None:
                 self.aim(m)
         self.station.stop()
         self._end(ph, aligned=False)
         raise MissionFailed("alignment timed out", timeout_s=c.align_timeout_s)
 
-    def _measure(self) -> HoleEstimate:
+    def _measure_hole(self) -> HoleEstimate:
         ph = self._phase("measure", frames=self.config.measure_frames)
         c = self.config
         self.station.command_base(0.0)
         t0 = self.station.time()
-        ms: list[Measurement] = []
+        ms: list[Sighting] = []
         while len(ms) < c.measure_frames and self.station.time() - t0 < c.measure_timeout_s:
             self.station.wait(self.frame_s)
             self.station.command_base(0.0)
-            m = self.measure()
+            m = self.sight()
             if m is not None:
                 ms.append(m)
         if len(ms) < c.measure_frames:
@@ -351,11 +286,11 @@ class Mission:
         ph = self.phases[-1]
         sel = [i for i, t in enumerate(frames.t) if t_from - 1e-9 <= t <= t_to + 1e-9]
         for k, i in enumerate(sel):
-            t, q = frames.t[i], frames.q_commanded[i]
+            t = frames.t[i]
             if split_at is not None and ph["name"] == "insert" and t >= split_at:
                 self._end(ph)
                 ph = self._phase("retract")
-            self.station.command_servos(q)
+            self.station.command_counts(frames.counts[i])  # exactly the verified frame
             self.station.command_base(0.0)
             dt = (frames.t[sel[k + 1]] - t) if k + 1 < len(sel) else 0.3
             self.station.wait(dt)
@@ -386,66 +321,33 @@ class Mission:
         self.station.command_servos(self.params.home_q)
         self.station.wait(0.5)
 
-    def _camera_mount(self) -> tuple[np.ndarray, np.ndarray]:
-        """X_EC corrected by where the peg appears (and how far its surface is) in a few
-        frames, and that correction (m, in C): the camera's true place on the tool."""
-        intr, tool = self.params.camera.intrinsics, self.params.tool
-        offsets = []
-        for _ in range(3):
-            self.station.wait(self.frame_s)
-            frame = self.station.read_frame()
-            view = observe_peg(frame.color, frame.depth_m, intr)
-            if view is not None:
-                offsets.append(
-                    camera_offset_from_peg(
-                        view, self.params.camera.X_EC, intr, tool.peg_radius_m, tool.p_ET, tool.peg_length_m
-                    )
-                )
-        X_EC = self.params.camera.X_EC.copy()
-        offset = np.median(offsets, axis=0) if offsets else np.zeros(3)
-        X_EC[:3, 3] += X_EC[:3, :3] @ offset
-        return X_EC, offset
-
-    def _see_hole(self):
-        """The hole in the current frame (camera frame), the peg masked out; None if unseen."""
-        frame = self.station.read_frame()
-        ignore = peg_ignore_mask(frame.color)  # the peg is in front of the board
-        det = self.detector.detect(frame.color, ignore)
-        if not det.found or frame.depth_m is None:
-            return None
-        return estimate_hole(det.target, frame.depth_m, self.params.camera.intrinsics, ignore)
-
-    def _servo(self, vp: VerifiedPlan) -> ServoApproach:
+    def _approach(self, vp: VerifiedPlan) -> ApproachState:
         """From the pre-insert pose, close the loop on the camera until the tool's axis
-        points at the hole: first hold the standoff, then close in along the hole's axis,
-        still servoing, to a few millimetres from the mouth (only that last stretch is
-        open-loop). Returns the approach's end state (what the servos hold, the samples)."""
+        points at the hole (`VisualApproach`, handed each frame): first hold the standoff,
+        then close in along the hole's axis, still servoing, to a few millimetres from the
+        mouth (only that last stretch is open-loop). Returns the approach's end state (what
+        the servos hold, the axis samples)."""
         c = self.config
         ph = self._phase("servo", mode=c.servo_mode)
-        X_EC, offset = self._camera_mount()
-        servo = VisualServo(
-            self.kin, X_EC, self.params.camera.intrinsics, self.params.velocity_limits(), c.servo_mode
-        )
-        q = self.station.servo_echo()
-        state = ServoApproach(c, q, q.copy(), vp.plan.standoff_m, self.frame_s)
-        lo, hi = self.params.limits.lower, self.params.limits.upper
+        frames = []
+        for _ in range(PEG_FRAMES):
+            self.station.wait(self.frame_s)
+            frames.append(self.station.read_frame())
+        approach = VisualApproach(self.params, self.kin, self.planner.quantizer, c, self.detector, frames)
+        state = approach.start(self.station.servo_echo(), vp.plan.standoff_m, self.frame_s)
         t0 = self.station.time()
         while self.station.time() - t0 < c.servo_timeout_s:
-            hole = self._see_hole()
-            if hole is None:
-                if state.lose_frame():
-                    self._end(ph, converged=False, lost=True)
-                    self._back_off(state.q)
-                    raise MissionFailed("target lost during the final approach", frames_lost=state.lost)
-                self.station.wait(state.dt)
-                continue
-            step = servo.step(state.q, hole.p_C, hole.n_C, state.standoff_m)
-            score = step.tolerance_score(servo.gains)
-            if state.observe(step, score, self._servo_command, self.station.time() - t0):
+            out = approach.on_frame(self.station.read_frame(), self.station.time() - t0)
+            if out.lost:
+                self._end(ph, converged=False, lost=True)
+                self._back_off(state.q)
+                raise MissionFailed("target lost during the final approach", frames_lost=state.lost)
+            if out.done:
                 if state.at_resolution:
-                    self.station.command_servos(state.best.command)
+                    self.station.command_counts(state.best.counts)
                     self.station.wait(0.1)
                     state.q_held = state.best.held
+                step = state.step
                 self._end(
                     ph,
                     converged=True,
@@ -453,16 +355,14 @@ class Mission:
                     position_error_m=step.position_error_m,
                     angle_error_rad=step.angle_error_rad,
                     image_error_px=step.image_error_px,
-                    camera_offset_m=offset,
+                    camera_offset_m=approach.camera_offset_m,
                     closing_from_s=state.t_closing,
                     servo_s=self.station.time() - t0,
                 )
                 return state
-            state.q = np.clip(state.q + step.qd * state.dt, lo, hi)
-            cmd = self._servo_command(state.q)
-            state.q_held = cmd.held
-            self.station.command_servos(cmd.command)
-            self.station.command_base(0.0)
+            if out.counts is not None:
+                self.station.command_counts(out.counts)
+                self.station.command_base(0.0)
             self.station.wait(state.dt)
         step = state.step
         self._end(
@@ -474,21 +374,12 @@ class Mission:
         self._back_off(state.q)
         raise MissionFailed("visual servo did not converge", timeout_s=c.servo_timeout_s)
 
-    def _servo_command(self, q: np.ndarray) -> ServoCommand:
-        """The command for q: the PCA9685 counts that put the tool nearest where q would,
-        the servos' sag included (what the plan's frames do for a whole plan)."""
-        quantizer = self.planner.quantizer
-        z = np.zeros((1, 4))
-        sag = quantizer.sag(q[None, :], z, z)
-        command = quantizer.counts_to_q(quantizer.quantize(q[None, :], True, sag))[0]
-        return ServoCommand(command, command - sag[0])
-
-    def _execute_servo(self, vp: VerifiedPlan) -> None:
+    def _execute_approach(self, vp: VerifiedPlan) -> None:
         plan = vp.plan
         ph = self._phase("approach", plan_duration_s=plan.phases[0].t_end)
         self._play(vp, t_to=plan.phases[0].t_end)  # open-loop, to the standoff
         self._end(ph)
-        approach = self._servo(vp)
+        approach = self._approach(vp)
         q, samples = approach.q_held, approach.samples
         learned = learned_insertion_line(self.kin, samples, q, plan.depth_m)
         self.log.write(
@@ -526,29 +417,29 @@ class Mission:
             m = self._search()
             for attempt in range(self.config.max_realigns + 1):
                 self._align(m)
-                hole = self._measure()
+                hole = self._measure_hole()
                 hole_B, axis_B = hole.p_B, hole.n_B
                 if (
                     abs(hole.offset_m) < 2 * self.params.base_control.dead_band_m
                     or attempt == self.config.max_realigns
                 ):
                     break
-                m = self.last_measurement
+                m = self.last_sighting
             vp = self._plan(hole_B, axis_B)
             if self.config.approach == "servo":
-                self._execute_servo(vp)
+                self._execute_approach(vp)
             else:
                 self._execute(vp)
             ph = self._phase("done")
             self._end(ph)
             self.station.stop()
             self.log.write("mission_end", success=True, t=self.station.time())
-            return MissionResult(True, None, self.phases, hole_B, axis_B, vp, self.last_measurement)
+            return MissionResult(True, None, self.phases, hole_B, axis_B, vp, self.last_sighting)
         except MissionFailed as e:
             self.station.stop()
             ph = self._phase("failed", reason=e.reason)
             self._end(ph)
             self.log.write("mission_end", success=False, reason=e.reason, t=self.station.time(), **e.fields)
             return MissionResult(
-                False, e.reason, self.phases, hole_B, axis_B, vp, self.last_measurement, e.fields
+                False, e.reason, self.phases, hole_B, axis_B, vp, self.last_sighting, e.fields
             )

@@ -6,10 +6,10 @@ from __future__ import annotations
 
 from pegbot.arm_motion import move_arm
 from pegbot.mission import Mission, MissionConfig, MissionResult
+from pegbot.mission.runlog import RunLog
 from pegbot.models import RobotParams
 from pegbot.robot_io.exceptions import RobotIOError
 from pegbot.robot_io.hardware.station import HardwareStation, park_pose
-from pegbot.runlog import RunLog
 
 
 def start_robot(uno, params: RobotParams, camera, station_cls=HardwareStation, live=None, **station_kw):

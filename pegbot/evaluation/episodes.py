@@ -1,0 +1,200 @@
+"""One evaluation episode: its scenario drawn from (seed, i) over the mission's range and the
+robot's flaws, the mission run and judged in whatever process runs it. Units: m, rad, s."""
+
+from __future__ import annotations
+
+import gc
+import os
+import resource
+import traceback
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from pegbot.models.scenario import Flaws, Scenario, TargetPlacement
+
+# The mission's documented range (README, issue 7)
+TARGET_X_M = (0.3, 2.0)
+LATERAL_M = (0.22, 0.28)
+HEIGHT_M = (0.12, 0.23)
+YAW_RAD = (-0.17, 0.17)
+# The robot's flaws (README, "The simulated robot's flaws"): MG996R horn play 0-0.5 deg;
+# a PCA9685 within 1% of the board the servo calibration was measured on; tracks losing up
+# to 10% of their travel and turning up to 0.9 deg over the longest (2 m) search
+BACKLASH_RAD = (0.0, 0.0087)
+OSCILLATOR_SCALE = (0.99, 1.01)
+TRACK_SLIP = (0.0, 0.10)
+HEADING_DRIFT_RAD_PER_M = (-0.008, 0.008)
+
+
+@dataclass(frozen=True)
+class EvalSpec:
+    """What to evaluate: the base scenario, the calibration error sizes, the approach."""
+
+    episodes: int
+    seed: int = 0
+    base: Scenario = Scenario()
+    joint_offset_max_rad: float = 0.0
+    camera_offset_max_m: float = 0.0
+    approach: str = "servo"
+    servo_mode: str = "pbvs"
+    camera_rotation_max_rad: float = 0.0
+    calibrate: bool = False
+    calibration_file: str | None = None
+
+
+def draw_flaws(rng: np.random.Generator, base: Flaws) -> Flaws:
+    """The robot's flaws drawn uniformly over their documented ranges (README); an ideal
+    part of `base` (no play, a nominal oscillator, no slip or drift) stays ideal."""
+    return Flaws(
+        camera_ideal=base.camera_ideal,
+        servo_backlash_rad=float(rng.uniform(*BACKLASH_RAD)) if base.servo_backlash_rad > 0 else 0.0,
+        oscillator_scale=float(rng.uniform(*OSCILLATOR_SCALE)) if base.oscillator_scale != 1.0 else 1.0,
+        track_slip=float(rng.uniform(*TRACK_SLIP)) if base.track_slip > 0 else 0.0,
+        heading_drift_rad_per_m=float(rng.uniform(*HEADING_DRIFT_RAD_PER_M))
+        if base.heading_drift_rad_per_m != 0
+        else 0.0,
+    )
+
+
+def draw_scenario(spec: EvalSpec, i: int) -> Scenario:
+    """Episode i: the target over the documented range, lighting, noise, the robot's flaws
+    and calibration errors drawn uniformly (joint offsets up to +-joint_offset_max_rad,
+    camera mount offsets up to +-camera_offset_max_m per axis), from a generator seeded by
+    (seed, i)."""
+    rng = np.random.default_rng([spec.seed, i])
+    b = spec.base
+    target = TargetPlacement(
+        x=float(rng.uniform(*TARGET_X_M)),
+        lateral=float(rng.uniform(*LATERAL_M)),
+        height=float(rng.uniform(*HEIGHT_M)),
+        yaw=float(rng.uniform(*YAW_RAD)),
+        present=b.target.present,
+    )
+    scenario = replace(
+        b,
+        seed=int(rng.integers(0, 2**31 - 1)),
+        target=target,
+        light_intensity=float(rng.uniform(0.75, 1.25)),
+        pixel_noise=float(rng.uniform(0.0, 4.0)),
+        depth_noise_m=float(rng.uniform(0.0, 0.002)),
+        joint_offsets=tuple(float(x) for x in rng.uniform(-1, 1, 4) * spec.joint_offset_max_rad),
+        camera_offset=tuple(float(x) for x in rng.uniform(-1, 1, 3) * spec.camera_offset_max_m),
+        flaws=draw_flaws(rng, b.flaws),
+    )
+    # drawn last, so that the other draws of episode i stay those of earlier versions
+    rotation = tuple(float(x) for x in rng.uniform(-1, 1, 3) * spec.camera_rotation_max_rad)
+    return replace(scenario, camera_rotation=rotation)
+
+
+_CACHE: dict = {}
+
+
+def run_episode(spec: EvalSpec, i: int) -> dict:
+    """One episode (in whatever process runs it): the mission on scenario i, judged."""
+    from pegbot.mission import MissionConfig
+    from pegbot.mission.sim_run import run_sim_mission
+    from pegbot.models import load_robot_params
+    from pegbot.planning.verified import VerifiedPlanner
+
+    if "params" not in _CACHE:
+        _CACHE["params"] = load_robot_params(None, spec.calibration_file)
+        _CACHE["planner"] = VerifiedPlanner(_CACHE["params"])
+    scenario = draw_scenario(spec, i)
+    config = MissionConfig(approach=spec.approach, servo_mode=spec.servo_mode)
+    params, planner, calibration = _CACHE["params"], _CACHE["planner"], None
+    try:
+        if spec.calibrate:
+            params, calibration = calibrate_episode(params, scenario)
+            planner = VerifiedPlanner(params)
+        r = run_sim_mission(params, scenario, planner=planner, config=config)
+    except Exception as e:  # a bug in one episode is that episode's failure, not the sweep's
+        return error_record(spec, i, f"{type(e).__name__}: {e}", traceback.format_exc())
+    finally:
+        free_stations()
+    servo = [p for p in r.phases if p["name"] == "servo" and p["t_end"] is not None]
+    return {
+        "episode": i,
+        "success": r.success,
+        "reason": r.reason,
+        "hole_estimate_error_m": r.hole_estimate_error_m,
+        "insertion_error_m": r.insertion_error_m,
+        "joint_offset_max_abs_rad": float(np.max(np.abs(scenario.joint_offsets))),
+        "camera_offset_max_abs_m": float(np.max(np.abs(scenario.camera_offset))),
+        "servo_time_s": servo[0]["t_end"] - servo[0]["t_start"] if servo else None,
+        "sim_time_s": r.sim_time_s,
+        "wall_time_s": r.wall_time_s,
+        "peak_rss_mb": peak_rss_mb(),
+        "pid": os.getpid(),
+        "calibration": calibration,
+    }
+
+
+def free_stations() -> None:
+    """Collect the episode's stations now: they live in reference cycles, and left to the
+    collector's own pace several stations' worth (some 60 MB each) piles up before it runs,
+    memory the process keeps. Only where this Drake frees them at all."""
+    from pegbot.models.drake_compat import frees_python_systems
+
+    if frees_python_systems():
+        gc.collect()
+
+
+def calibrate_episode(params, scenario: Scenario):
+    """`pegbot calibrate arm --sim` on the episode's robot (its errors and flaws, parked in
+    front of the ChArUco board), and the params it gives with what it recovered: the
+    estimates' largest errors against the scenario's truth (rad, m) and its fit (px). A
+    calibration that fails leaves the model as it was (recorded)."""
+    from pegbot.calibration.procedure import calibrate_arm, sim_calibration_scenario
+    from pegbot.models.charuco import load_charuco
+    from pegbot.models.params import calibrated_params
+    from pegbot.planning.exceptions import CalibrationError
+    from pegbot.robot_io.sim.station import SimulatedStation
+
+    spec = load_charuco()
+    station = SimulatedStation(params, sim_calibration_scenario(scenario), charuco=spec)
+    try:
+        run = calibrate_arm(station, params, spec)
+    except CalibrationError as e:
+        return params, {"error": str(e)}
+    finally:
+        station.close()
+    r = run.result
+    record = {
+        "joint_offset_error_max_rad": float(np.max(np.abs(r.joint_offsets_rad - scenario.joint_offsets))),
+        "camera_offset_error_max_m": float(np.max(np.abs(r.camera_offset_m - scenario.camera_offset))),
+        "camera_rotation_error_max_rad": float(
+            np.max(np.abs(r.camera_rotation_rad - scenario.camera_rotation))
+        ),
+        "residual_px": r.residual_px,
+        "views": r.views,
+        "held": sorted(r.held),
+    }
+    return calibrated_params(params, run.overlay), record
+
+
+def error_record(spec: EvalSpec, i: int, error: str, tb: str, in_worker: bool = True) -> dict:
+    """Episode i's record when it raised instead of ending (its scenario redrawn); made
+    outside the worker (`in_worker` False: it died), it has no worker memory or pid."""
+    scenario = draw_scenario(spec, i)
+    return {
+        "episode": i,
+        "success": False,
+        "reason": f"error: {error}",
+        "traceback": tb,
+        "hole_estimate_error_m": None,
+        "insertion_error_m": None,
+        "joint_offset_max_abs_rad": float(np.max(np.abs(scenario.joint_offsets))),
+        "camera_offset_max_abs_m": float(np.max(np.abs(scenario.camera_offset))),
+        "servo_time_s": None,
+        "sim_time_s": None,
+        "wall_time_s": None,
+        "peak_rss_mb": peak_rss_mb() if in_worker else None,
+        "pid": os.getpid() if in_worker else None,
+    }
+
+
+def peak_rss_mb() -> float:
+    """The largest resident memory (MiB) this process has held so far (Linux: ru_maxrss
+    is in KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0

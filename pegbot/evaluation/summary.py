@@ -1,0 +1,85 @@
+"""An evaluation's summary: the success rate with its Wilson interval, failures by kind,
+errors (m), the visual approach's times (s), memory and the versions it ran on."""
+
+from __future__ import annotations
+
+import math
+import re
+from collections import Counter
+
+import numpy as np
+
+from pegbot.evaluation.episodes import EvalSpec
+
+
+def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95% Wilson score interval of a success rate k/n."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return (max(0.0, c - h), min(1.0, c + h))
+
+
+def failure_kind(reason: str | None) -> str:
+    """A failure's reason with its numbers replaced by N, so that like failures count
+    together ("lateral error N mm beyond the N mm clearance"); each episode keeps its own."""
+    return re.sub(r"(?<![A-Za-z_\d])-?\d+(\.\d+)?", "N", reason or "unknown")
+
+
+SERVO_GOAL_S = 2.0  # the final approach's visual servo should converge within this (sim time)
+
+
+def _servo_times(results: list[dict]) -> dict | None:
+    """The visual servo's phase durations (s of simulated time): median, largest, and the
+    share of the servoed episodes within SERVO_GOAL_S."""
+    t = np.array([r["servo_time_s"] for r in results if r.get("servo_time_s") is not None])
+    if t.size == 0:
+        return None
+    return {
+        "median": float(np.median(t)),
+        "max": float(t.max()),
+        "share_within_goal": float(np.mean(t <= SERVO_GOAL_S)),
+        "goal_s": SERVO_GOAL_S,
+    }
+
+
+def versions() -> dict:
+    """The Python and Drake a sweep ran on (its figures depend on both)."""
+    import platform
+
+    from pegbot.models.drake_compat import drake_version
+
+    return {"python": platform.python_version(), "drake": drake_version()}
+
+
+def summarize(spec: EvalSpec, results: list[dict], wall_time_s: float) -> dict:
+    k = sum(r["success"] for r in results)
+    n = len(results)
+    return {
+        "episodes": n,
+        "successes": k,
+        "success_rate": k / n if n else 0.0,
+        "ci95": list(wilson_interval(k, n)),
+        "failures": dict(Counter(failure_kind(r["reason"]) for r in results if not r["success"])),
+        "errors_m": {
+            "hole_estimate": [
+                r["hole_estimate_error_m"] for r in results if r["hole_estimate_error_m"] is not None
+            ],
+            "insertion": [r["insertion_error_m"] for r in results if r["insertion_error_m"] is not None],
+        },
+        "servo_time_s": _servo_times(results),
+        "wall_time_s": wall_time_s,
+        # the largest resident memory any worker reached (MiB), at the end of its episodes
+        "peak_rss_mb": max((r.get("peak_rss_mb") or 0.0 for r in results), default=None),
+        "approach": spec.approach,
+        "seed": spec.seed,
+        "joint_offset_max_rad": spec.joint_offset_max_rad,
+        "camera_offset_max_m": spec.camera_offset_max_m,
+        "camera_rotation_max_rad": spec.camera_rotation_max_rad,
+        "calibrate": spec.calibrate,
+        "versions": versions(),
+        "episodes_detail": results,
+    }
