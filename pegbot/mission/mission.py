@@ -24,7 +24,7 @@ from pegbot.planning.exceptions import PlanningError
 from pegbot.planning.kinematics import ArmKinematics
 from pegbot.planning.verified import VerifiedPlan, VerifiedPlanner
 from pegbot.planning.visual_servo import learned_insertion_line
-from pegbot.robot_io.station import Station
+from pegbot.robot_io.station import Frame, Station
 
 
 @dataclass(frozen=True)
@@ -332,7 +332,8 @@ class Mission:
         frames = []
         for _ in range(PEG_FRAMES):
             self.station.wait(self.frame_s)
-            frames.append(self.station.read_frame())
+            frame = self.station.read_frame()
+            frames.append(Frame(frame.color, frame.t, frame.depth_m))  # its depth read at its instant
         approach = VisualApproach(self.params, self.kin, self.planner.quantizer, c, self.detector, frames)
         state = approach.start(self.station.servo_echo(), vp.plan.standoff_m, self.frame_s)
         t0 = self.station.time()
