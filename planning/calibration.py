@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pegbot.models.calibration import rotvec_pose
+from pegbot.models.params import CameraIntrinsics
 from pegbot.planning.exceptions import CalibrationError
 from pegbot.planning.kinematics import ArmKinematics
 
@@ -122,16 +123,6 @@ class BoardView:
     approach: np.ndarray = field(default_factory=lambda: np.ones(4))
 
 
-@dataclass(frozen=True)
-class Intrinsics:
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    width: int
-    height: int
-
-
 class CalibrationModel:
     """The measurement model above, for the arm `kin`, the nominal mount `X_EC` (4x4), the
     colour intrinsics, the board's corners in K (N, 3) m, each servo's us per rad (4,)
@@ -141,7 +132,7 @@ class CalibrationModel:
         self,
         kin: ArmKinematics,
         X_EC: np.ndarray,
-        intrinsics: Intrinsics,
+        intrinsics: CameraIntrinsics,
         corners_K: np.ndarray,
         us_per_rad: np.ndarray,
         p_E_tip: np.ndarray,
@@ -629,7 +620,6 @@ __all__ = [
     "ArmCalibration",
     "BoardView",
     "CalibrationModel",
-    "Intrinsics",
     "choose_poses",
     "initial_guess",
     "matrix_to_rotvec",

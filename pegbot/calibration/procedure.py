@@ -30,7 +30,6 @@ from pegbot.perception.peg import camera_offset_from_peg, observe_peg
 from pegbot.planning.calibration import (
     BoardView,
     CalibrationModel,
-    Intrinsics,
     choose_poses,
     initial_guess,
     peg_inliers,
@@ -111,7 +110,7 @@ def calibration_model(params: RobotParams, spec: CharucoSpec, stops: int = 2) ->
     return CalibrationModel(
         ArmKinematics.from_params(params),
         params.camera.X_EC,
-        Intrinsics(i.fx, i.fy, i.cx, i.cy, i.width, i.height),
+        i,
         spec.corners_K(),
         np.array([c.us_per_rad for c in params.calibrations]),
         np.array([ox, oy, 0.0]),
