@@ -212,22 +212,7 @@ class PlanVerifier:
             )
         min_d, pairs = COLLISION_QUERY_M, []
         if check_collisions:
-            self.collisions.set_hole(plan.hole)
-            step = max(1, int(round(rate_hz / COLLISION_RATE_HZ)))
-            checked = np.arange(0, len(t), step)
-            q_checked = q[checked]
-            moved = np.ones(len(checked), bool)  # a held pose is queried once
-            moved[1:] = np.any(q_checked[1:] != q_checked[:-1], axis=1)
-            first = None
-            for i, new_pose in zip(checked, moved, strict=True):
-                if new_pose:
-                    d, touching = self.collisions.min_distance(q[i])
-                min_d = min(min_d, d)
-                if touching and first is None:
-                    first = int(i)
-                for name in touching:
-                    if name not in pairs:
-                        pairs.append(name)
+            min_d, pairs, first = self._collision_sweep(plan, q, rate_hz)
             if pairs:
                 fail("collision", first, -min_d, f"contact {', '.join(pairs)}, {-min_d * 1000:.2f} mm deep")
         rest_tol = 1e-6
@@ -253,6 +238,30 @@ class PlanVerifier:
             starts_at_rest=starts,
             ends_at_rest=ends,
         )
+
+    def _collision_sweep(
+        self, plan: Plan, q: np.ndarray, rate_hz: float
+    ) -> tuple[float, list[str], int | None]:
+        """SceneGraph distances along the samples `q` (at `rate_hz`), queried at
+        COLLISION_RATE_HZ (a held pose once): the smallest (m, negative in contact), the
+        contact pairs in the order met, and the first sample in contact (None without one)."""
+        self.collisions.set_hole(plan.hole)
+        step = max(1, int(round(rate_hz / COLLISION_RATE_HZ)))
+        checked = np.arange(0, len(q), step)
+        q_checked = q[checked]
+        moved = np.ones(len(checked), bool)  # a held pose is queried once
+        moved[1:] = np.any(q_checked[1:] != q_checked[:-1], axis=1)
+        min_d, pairs, first = COLLISION_QUERY_M, [], None
+        for i, new_pose in zip(checked, moved, strict=True):
+            if new_pose:
+                d, touching = self.collisions.min_distance(q[i])
+            min_d = min(min_d, d)
+            if touching and first is None:
+                first = int(i)
+            for name in touching:
+                if name not in pairs:
+                    pairs.append(name)
+        return min_d, pairs, first
 
     def _line_errors(self, plan: Plan, t: np.ndarray, q: np.ndarray) -> tuple[float, float, int]:
         """Largest distance (m) of the tool from the hole's axis while on a line phase, the

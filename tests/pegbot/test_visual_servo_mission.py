@@ -157,16 +157,16 @@ def test_no_worker_process_runs_more_than_its_batch():
 
 
 def test_batches_cover_every_episode_once_and_feed_every_worker():
-    from pegbot.evaluation.pool import batches
+    from pegbot.evaluation.pool import batches as make_batches
 
     for episodes, workers, per in ((200, 2, 8), (2, 2, 8), (7, 3, 2), (1, 4, 8), (200, 2, 50), (201, 2, 50)):
-        batches = batches(episodes, workers, per)
+        batches = make_batches(episodes, workers, per)
         assert sorted(i for b in batches for i in b) == list(range(episodes))
         assert max(len(b) for b in batches) <= per
         assert len(batches) >= min(workers, episodes)
     # whole rounds of batches: no worker is left alone with a last batch
-    assert [len(b) for b in batches(200, 2, 50)] == [50] * 4
-    assert len(batches(201, 2, 50)) % 2 == 0
+    assert [len(b) for b in make_batches(200, 2, 50)] == [50] * 4
+    assert len(make_batches(201, 2, 50)) % 2 == 0
 
 
 def test_an_episode_that_raises_is_a_failure_not_the_end_of_the_sweep(monkeypatch):

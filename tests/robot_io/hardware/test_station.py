@@ -4,8 +4,10 @@ kept with them, camera faults as device errors."""
 import numpy as np
 import pytest
 
+from pegbot.models.servo_codec import ServoCodec
 from pegbot.perception.sources import Frame as SourceFrame
 from pegbot.robot_io.exceptions import CameraLostError, CameraTimeoutError
+from pegbot.robot_io.hardware.drivers import ServoFrame
 from pegbot.robot_io.hardware.station import HardwareStation
 
 
@@ -31,12 +33,16 @@ class _Link:
 class _Uno:
     """Records what the station sends; every command takes 1 ms of the clock."""
 
-    def __init__(self):
+    def __init__(self, params):
         self.link, self.last_frame, self.sent = _Link(), None, []
+        self.codec = ServoCodec.from_params(params)
 
-    def set_servos(self, q):
-        self.sent.append(("S", np.asarray(q).copy()))
+    def set_servo_counts(self, counts):
+        counts = self.codec.clip_counts(np.asarray(counts))
+        self.sent.append(("S", counts.copy()))
         self.link.clock.t += 1e-3
+        self.last_frame = ServoFrame(counts, self.codec.decode(counts))
+        return self.last_frame
 
     def set_speed(self, v):
         self.sent.append(("M", v))
@@ -62,14 +68,14 @@ def _frame(depth_value):
 
 
 def test_a_real_cameras_depth_stays_with_its_frame_as_the_clock_runs(params):
-    station = HardwareStation(_Uno(), params, _Camera([_frame(0.31)]))
+    station = HardwareStation(_Uno(params), params, _Camera([_frame(0.31)]))
     f = station.read_frame()
     station.wait(0.1)  # the wall clock moves on before the mission reads the depth
     assert f.t == pytest.approx(0.002) and np.all(f.depth_m == 0.31)
 
 
 def test_a_camera_that_gives_nothing_or_fails_is_a_device_error(params):
-    station = HardwareStation(_Uno(), params, _Camera([None, RuntimeError("No device connected")]))
+    station = HardwareStation(_Uno(params), params, _Camera([None, RuntimeError("No device connected")]))
     with pytest.raises(CameraTimeoutError, match="no camera frame"):
         station.read_frame()
     with pytest.raises(CameraLostError, match="No device connected"):
@@ -77,7 +83,7 @@ def test_a_camera_that_gives_nothing_or_fails_is_a_device_error(params):
 
 
 def test_waits_keep_sending_servo_and_motor_frames_at_the_frame_rate(params):
-    uno = _Uno()
+    uno = _Uno(params)
     station = HardwareStation(uno, params, _Camera([]))
     n0 = len(uno.sent)
     station.wait(1.0)
