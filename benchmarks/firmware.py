@@ -22,7 +22,7 @@ from pegbot.models.scenario import Scenario, TargetPlacement
 
 
 def scenarios(n: int, seed: int):
-    """The test suite's seeded placements (tests/pegbot/test_mission.py)."""
+    """The test suite's seeded placements (tests/pegbot/mission/test_mission.py)."""
     rng = np.random.default_rng(seed)
     for i in range(n):
         yield Scenario(

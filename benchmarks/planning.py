@@ -20,8 +20,8 @@ from pydrake.trajectories import PiecewisePolynomial
 from benchmarks._common import best_of, pin_one_core, report
 from pegbot.models import load_robot_params
 from pegbot.planning.insertion import LINE_GRID, HoleTarget, InsertionRequest
+from pegbot.planning.planner import VerifiedPlanner
 from pegbot.planning.trajectories import spline_path, time_parameterize
-from pegbot.planning.verified import VerifiedPlanner
 
 
 def fixed_holes(n: int):

@@ -21,7 +21,7 @@ import numpy as np
 from pegbot.models import load_robot_params
 from pegbot.planning.exceptions import PlanningError
 from pegbot.planning.plan_io import load_plan
-from pegbot.planning.verified import VerifiedPlanner
+from pegbot.planning.planner import VerifiedPlanner
 from pegbot.robot_io.exceptions import RobotIOError
 from pegbot.robot_io.hardware.drivers import Uno
 from pegbot.robot_io.hardware.plan_player import check_plan, play

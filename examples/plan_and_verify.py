@@ -16,7 +16,7 @@ from pathlib import Path
 from pegbot.models import load_robot_params
 from pegbot.planning.exceptions import PlanningError
 from pegbot.planning.plan_io import plot_plan
-from pegbot.planning.verified import VerifiedPlanner
+from pegbot.planning.planner import VerifiedPlanner
 from pegbot.planning.workspace import plot_workspace
 
 

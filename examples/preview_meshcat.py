@@ -13,7 +13,7 @@ from pathlib import Path
 
 from pegbot.models import load_robot_params
 from pegbot.planning.exceptions import PlanningError
-from pegbot.planning.verified import VerifiedPlanner
+from pegbot.planning.planner import VerifiedPlanner
 from pegbot.preview import write_plan_preview
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 from pegbot.mission.sim_run import run_sim_mission, write_run_files
 from pegbot.models import load_robot_params
 from pegbot.models.scenario import Scenario
-from pegbot.planning.verified import VerifiedPlanner
+from pegbot.planning.planner import VerifiedPlanner
 from pegbot.preview import look_at_run, shared_meshcat
 
 

@@ -21,7 +21,7 @@ from pegbot.planning.defaults import DEPTH_M, STANDOFF_M
 def cmd_plan(args) -> int:
     from pegbot.planning.exceptions import InfeasiblePlanError
     from pegbot.planning.plan_io import plot_plan
-    from pegbot.planning.verified import VerifiedPlanner
+    from pegbot.planning.planner import VerifiedPlanner
 
     params = load_params(args)
     planner = VerifiedPlanner(params)

@@ -95,7 +95,7 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
     from pegbot.mission import MissionConfig
     from pegbot.mission.sim_run import run_sim_mission
     from pegbot.models import load_robot_params
-    from pegbot.planning.verified import VerifiedPlanner
+    from pegbot.planning.planner import VerifiedPlanner
 
     if "params" not in _CACHE:
         _CACHE["params"] = load_robot_params(None, spec.calibration_file)

@@ -22,7 +22,7 @@ from pegbot.perception.target import Detection, TargetDetector
 from pegbot.planning.base_control import BaseController, along_path_offset
 from pegbot.planning.exceptions import PlanningError
 from pegbot.planning.kinematics import ArmKinematics
-from pegbot.planning.verified import VerifiedPlan, VerifiedPlanner
+from pegbot.planning.planner import VerifiedPlan, VerifiedPlanner
 from pegbot.planning.visual_servo import learned_insertion_line
 from pegbot.robot_io.station import Frame, Station
 

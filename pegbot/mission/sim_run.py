@@ -13,7 +13,7 @@ from pegbot.mission import Mission, MissionConfig, MissionResult
 from pegbot.mission.runlog import RunLog
 from pegbot.models import RobotParams
 from pegbot.models.scenario import Scenario
-from pegbot.planning.verified import VerifiedPlanner
+from pegbot.planning.planner import VerifiedPlanner
 from pegbot.robot_io.sim.judge import SimJudge
 
 DEPTH_TOL_M = 0.003  # the tip must reach the planned depth within this

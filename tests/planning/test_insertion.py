@@ -10,9 +10,9 @@ import pytest
 from pegbot.planning.exceptions import InfeasiblePlanError
 from pegbot.planning.insertion import HoleTarget, InsertionPlanner, InsertionRequest, axis_miss_m
 from pegbot.planning.plan_io import load_plan
+from pegbot.planning.planner import VerifiedPlanner
 from pegbot.planning.servo_frames import ServoQuantizer
 from pegbot.planning.trajectories import PhaseTrajectory
-from pegbot.planning.verified import VerifiedPlanner
 from tests.conftest import DEMO_PLAN_ARGS, run_pegbot
 
 DEVIATION_TOL_M = 1e-4

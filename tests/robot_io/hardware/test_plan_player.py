@@ -8,7 +8,7 @@ import pytest
 
 from pegbot.models import DEFAULT_PARAMS_FILE
 from pegbot.models.servo_codec import ServoCodec
-from pegbot.planning.verified import VerifiedPlanner
+from pegbot.planning.planner import VerifiedPlanner
 from pegbot.robot_io.firmware_loop.emulator import Emulator
 from tests.conftest import DEMO_PLAN_ARGS, require_toolchain, run_pegbot
 

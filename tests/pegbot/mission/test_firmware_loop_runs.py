@@ -13,7 +13,7 @@ import pytest
 from pegbot.mission.sim_run import run_firmware_mission, run_sim_mission
 from pegbot.models.scenario import scenario_to_toml
 from tests.conftest import require_toolchain, run_pegbot
-from tests.pegbot.test_mission import documented_scenarios
+from tests.pegbot.mission.test_mission import documented_scenarios
 
 pytestmark = pytest.mark.slow
 
