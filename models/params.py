@@ -508,7 +508,44 @@ def calibrated_params(params: RobotParams, tables: dict, source: Path | str = "<
 def params_from_dict(data: dict, path: Path) -> RobotParams:
     """Validate robot parameters given as a dict (the parsed robot.toml at `path`)."""
     root = Table(data, path)
+    arm = _read_arm(root, path)
+    car_urdf, p_CarB = _read_car(root, path)
+    servo, motors, base_control, pca = (
+        _read_table(root, name, cls)
+        for name, cls in (
+            ("servo", ServoSpec),
+            ("motors", MotorSpec),
+            ("base_control", BaseControlSpec),
+            ("pca9685", PCA9685Spec),
+        )
+    )
+    for name in ("max_speed_m_s", "search_speed_m_s"):
+        if getattr(base_control, name) > motors.max_speed_m_s:
+            raise ParameterError(
+                path, f"base_control.{name}", f"must not exceed motors.max_speed_m_s ({motors.max_speed_m_s})"
+            )
+    calibrations = _read_servos(root, path, arm["joint_names"])
+    camera = _read_camera(root)
+    tool = _read_table(root, "tool", ToolSpec)
+    root.finish()
+    return RobotParams(
+        file=path,
+        **arm,
+        car_urdf=car_urdf,
+        p_CarB=p_CarB,
+        servo=servo,
+        motors=motors,
+        base_control=base_control,
+        pca9685=pca,
+        calibrations=calibrations,
+        camera=camera,
+        tool=tool,
+    )
 
+
+def _read_arm(root: Table, path: Path) -> dict:
+    """`[arm]` and `[arm.dh]`: the joints, the URDF and its joint limits, the frames, the
+    home and park poses (rad, within the limits); RobotParams' arm fields by name."""
     arm = root.table("arm")
     joint_names = arm.strs("joint_names", N_JOINTS)
     arm_urdf = (path.parent / arm.str("urdf")).resolve()
@@ -528,29 +565,31 @@ def params_from_dict(data: dict, path: Path) -> RobotParams:
             raise ParameterError(
                 path, f"arm.{name}", f"{q.tolist()} rad lies outside the URDF's joint limits"
             )
+    return {
+        "joint_names": joint_names,
+        "arm_urdf": arm_urdf,
+        "base_frame": base_frame,
+        "tool_frame": tool_frame,
+        "home_q": home_q,
+        "park_q": park_q,
+        "dh": dh,
+        "limits": limits,
+    }
 
+
+def _read_car(root: Table, path: Path) -> tuple[Path, np.ndarray]:
+    """`[car]`: its URDF and the arm's base on it, p_CarB (m)."""
     car = root.table("car")
     car_urdf = (path.parent / car.str("urdf")).resolve()
     p_CarB = np.array(car.floats("p_CarB", 3))
     car.finish()
     if not car_urdf.is_file():
         raise ParameterError(path, "car.urdf", f"file {car_urdf} does not exist")
+    return car_urdf, p_CarB
 
-    servo, motors, base_control, pca = (
-        _read_table(root, name, cls)
-        for name, cls in (
-            ("servo", ServoSpec),
-            ("motors", MotorSpec),
-            ("base_control", BaseControlSpec),
-            ("pca9685", PCA9685Spec),
-        )
-    )
-    for name in ("max_speed_m_s", "search_speed_m_s"):
-        if getattr(base_control, name) > motors.max_speed_m_s:
-            raise ParameterError(
-                path, f"base_control.{name}", f"must not exceed motors.max_speed_m_s ({motors.max_speed_m_s})"
-            )
 
+def _read_servos(root: Table, path: Path, joint_names: tuple[str, ...]) -> tuple[ServoCalibration, ...]:
+    """`[servos.NAME]`: one calibration per joint, in joint order, on distinct channels."""
     servos = root.tables("servos")
     missing = [j for j in joint_names if j not in servos]
     if missing:
@@ -566,7 +605,11 @@ def params_from_dict(data: dict, path: Path) -> RobotParams:
     channels = [c.channel for c in calibrations]
     if len(set(channels)) != len(channels):
         raise ParameterError(path, "servos.*.channel", f"channels must differ, got {channels}")
+    return calibrations
 
+
+def _read_camera(root: Table) -> CameraSpec:
+    """`[camera]`, `[camera.depth]` (with its Min-Z per profile, m) and `[camera.color]`."""
     c = root.table("camera")
     d = c.table("depth")
     mz = d.table("min_z_m")
@@ -582,29 +625,7 @@ def params_from_dict(data: dict, path: Path) -> RobotParams:
         color=_read_table(c, "color", ColorStreamSpec),
     )
     c.finish()
-    tool = _read_table(root, "tool", ToolSpec)
-    root.finish()
-
-    return RobotParams(
-        file=path,
-        joint_names=joint_names,
-        arm_urdf=arm_urdf,
-        base_frame=base_frame,
-        tool_frame=tool_frame,
-        home_q=home_q,
-        park_q=park_q,
-        dh=dh,
-        limits=limits,
-        car_urdf=car_urdf,
-        p_CarB=p_CarB,
-        servo=servo,
-        motors=motors,
-        base_control=base_control,
-        pca9685=pca,
-        calibrations=calibrations,
-        camera=camera,
-        tool=tool,
-    )
+    return camera
 
 
 def _read_table(root: Table, name: str, cls):
