@@ -59,6 +59,30 @@ def to_gray(image: np.ndarray) -> np.ndarray:
     return gray
 
 
+def _edge_pixels(gray: np.ndarray, params: HoughParams, scale: int):
+    """The Canny edge pixels of `gray` shrunk `scale` times and blurred (sigma px over the
+    scale): ((H, W) of that image, their columns, rows, and gradient directions (cos, sin));
+    None without edges."""
+    img = (
+        cv2.resize(gray, None, fx=1 / scale, fy=1 / scale, interpolation=cv2.INTER_AREA)
+        if scale > 1
+        else gray
+    )
+    sigma = params.blur_sigma_px / scale
+    if sigma > 0.3:
+        img = cv2.GaussianBlur(img, (0, 0), sigma)
+    gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3)
+    edges = cv2.Canny(img, params.canny_low, params.canny_high, L2gradient=True)
+    found = cv2.findNonZero(edges)  # row by row, as np.nonzero, at a tenth of its time
+    if found is None:
+        return None
+    xs, ys = found.reshape(-1, 2).T
+    gxe, gye = gx[ys, xs], gy[ys, xs]
+    mag = np.hypot(gxe, gye) + 1e-9
+    return img.shape, xs, ys, gxe / mag, gye / mag
+
+
 class SeedHough:
     """The seed's transform: Sobel gradients; every edge pixel votes, for every radius R in
     [r_min, r_max], at x - R cos(theta), y - R sin(theta) and at x + R cos(theta), ... (both
@@ -72,27 +96,11 @@ class SeedHough:
     name = "hough"
 
     def detect(self, gray: np.ndarray, params: HoughParams) -> list[Circle]:
-        gray = to_gray(gray)
         scale = 2 if params.r_min >= 8 else 1
-        img = (
-            cv2.resize(gray, None, fx=1 / scale, fy=1 / scale, interpolation=cv2.INTER_AREA)
-            if scale > 1
-            else gray
-        )
-        sigma = params.blur_sigma_px / scale
-        if sigma > 0.3:
-            img = cv2.GaussianBlur(img, (0, 0), sigma)
-        gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3)
-        gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3)
-        edges = cv2.Canny(img, params.canny_low, params.canny_high, L2gradient=True)
-        found = cv2.findNonZero(edges)  # row by row, as np.nonzero, at a tenth of its time
-        if found is None:
+        edges = _edge_pixels(to_gray(gray), params, scale)
+        if edges is None:
             return []
-        xs, ys = found.reshape(-1, 2).T
-        gxe, gye = gx[ys, xs], gy[ys, xs]
-        mag = np.hypot(gxe, gye) + 1e-9
-        c, s = gxe / mag, gye / mag
-        H, W = img.shape
+        (H, W), xs, ys, c, s = edges
         step = max(1, int(params.radius_step_px / scale))
         radii = np.arange(
             max(2, int(np.floor(params.r_min / scale))), int(np.ceil(params.r_max / scale)) + 1, step

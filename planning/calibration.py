@@ -299,78 +299,19 @@ def _solve_once(
             value=len(views),
             limit=min_views,
         )
-    stops = sorted({v.stop for v in views})
-    held = {}
-    if len(stops) < 2:
-        held["joint_offsets_rad[0]"] = "one car stop: the yaw offset cannot be told from a turned board"
-    if peg_tips_C is None or len(peg_tips_C) == 0:
-        held["joint_offsets_rad[3]"] = "no sighting of the peg: the camera's mount absorbs the wrist offset"
-    if not estimate_oscillator:
-        held["pulse_gain"] = "not estimated"
+    held, free = _held_unknowns(model, views, peg_tips_C, estimate_oscillator)
     x_init = initial_guess(model, views) if x0 is None else np.asarray(x0, dtype=float).copy()
-    free = np.ones(model.n_params, bool)
-    if "joint_offsets_rad[0]" in held:
-        free[0] = False
-    if "joint_offsets_rad[3]" in held:
-        free[3] = False
-    if "pulse_gain" in held:
-        free[_SLICES["pulse_gain"]] = False
 
-    stop = np.array([v.stop for v in views])
-    qm = np.array([v.q_model for v in views])
-    pu = np.array([v.pulse_us for v in views])
-    sag = np.array([v.sag_rad for v in views])
-    side = np.array([v.approach for v in views])
-    ids = [np.asarray(v.ids, dtype=int) for v in views]
-    obs = [np.asarray(v.corners_px, dtype=float) for v in views]
-    n_corners = sum(len(i) for i in ids)
-    peg = None if peg_tips_C is None or len(peg_tips_C) == 0 else np.asarray(peg_tips_C, dtype=float)
-    peg_dropped = 0
-    if peg is not None:
-        keep = peg_inliers(peg)
-        peg_dropped = int(np.sum(~keep))
-        peg = peg[keep]
-        peg_mean = peg.mean(axis=0)
-        peg_sigma = np.maximum(
-            peg.std(axis=0, ddof=1) if len(peg) > 1 else PEG_SIGMA_FLOOR_M, PEG_SIGMA_FLOOR_M
-        )
-        # the mean of M sightings, weighted by its own standard error
-        peg_weight = np.sqrt(len(peg)) / peg_sigma
-
-    def full(xf):
-        x = x_init.copy()
-        x[free] = xf
-        return x
-
-    def reproj(x):
-        X_CK = model.X_CK(x, stop, qm, pu, sag, side)
-        out = []
-        for k in range(len(views)):
-            uv, _ = model.project(X_CK[k], ids[k])
-            out.append((uv - obs[k]).ravel())
-        return np.concatenate(out)
-
-    def fun(xf):
-        x = full(xf)
-        r = reproj(x)
-        if peg is not None:
-            r = np.concatenate([r, (model.peg_tip_C(x) - peg_mean) * peg_weight])
-        return r
+    peg, peg_mean, peg_weight, peg_dropped = _peg_target(peg_tips_C)
+    res = _Residuals(model, views, X_obs, x_init, free, peg_mean, peg_weight)
+    full, reproj, fun, fun_pose = res.full, res.reproj, res.corners, res.poses
+    n_corners = sum(len(i) for i in res.ids)
+    ids = res.ids
 
     # The starting point may be degrees off, where the reprojection errors have local minima:
     # first the board's pose in each view (PnP) against the model's (mm and 10 mrad count
     # alike, robustly: a view's PnP may be off), whose basin is wide; then the corners with a
     # wide robust scale; then with the pixel-level one (a few bad corners do not pull the fit).
-
-    def fun_pose(xf):
-        x = full(xf)
-        X = model.X_CK(x, stop, qm, pu, sag, side)
-        rot = np.array([matrix_to_rotvec(a[:3, :3].T @ b[:3, :3]) for a, b in zip(X, X_obs, strict=True)])
-        r = np.concatenate([(rot * 100.0).ravel(), ((X[:, :3, 3] - X_obs[:, :3, 3]) * 1000.0).ravel()])
-        if peg is not None:
-            r = np.concatenate([r, (model.peg_tip_C(x) - peg_mean) * 1000.0])
-        return r
-
     opts = dict(method="trf", x_scale="jac", ftol=1e-12, xtol=1e-12, gtol=1e-12, max_nfev=300)
     sol = least_squares(fun_pose, x_init[free], loss="soft_l1", f_scale=5.0, **opts)
     sol = least_squares(fun, sol.x, loss="soft_l1", f_scale=30.0, **opts)
@@ -385,21 +326,28 @@ def _solve_once(
     rms = float(np.sqrt(np.mean(r**2)))
     bounds = np.cumsum([0] + [2 * len(i) for i in ids])
     view_rms = np.array([np.sqrt(np.mean(r[a:b] ** 2)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)])
-    J = sol.jac
-    dof = max(1, len(sol.fun) - len(sol.x))
-    sigma2 = float(np.sum(fun(sol.x) ** 2) / dof)
-    try:
-        cov = np.linalg.inv(J.T @ J) * sigma2
-        sd_free = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    except np.linalg.LinAlgError:
-        sd_free = np.full(len(sol.x), np.inf)
-    sd = np.zeros(model.n_params)
-    sd[free] = sd_free
-    parts, sds = model.split(x), model.split(sd)
-    g = float(parts["pulse_gain"][0])
+    sd = _standard_deviations(sol, fun, model.n_params, free)
     peg_res = None
     if peg is not None:
         peg_res = float(np.linalg.norm((model.peg_tip_C(x) - peg_mean)[:2]))  # across the optical axis
+    fit = {
+        "residual_px": rms,
+        "peg_residual_m": peg_res,
+        "peg_dropped": peg_dropped,
+        "views": len(views),
+        "corners": n_corners,
+        "held": held,
+        "nfev": int(sol.nfev),
+        "view_rms_px": view_rms,
+    }
+    return _as_calibration(model, x, sd, fit)
+
+
+def _as_calibration(model: CalibrationModel, x: np.ndarray, sd: np.ndarray, fit: dict) -> ArmCalibration:
+    """The solved unknowns `x` with their standard deviations `sd` as an ArmCalibration
+    (the oscillator's scale from the pulse gain), with the fit's figures `fit`."""
+    parts, sds = model.split(x), model.split(sd)
+    g = float(parts["pulse_gain"][0])
     return ArmCalibration(
         joint_offsets_rad=parts["joint_offsets_rad"].copy(),
         camera_offset_m=parts["camera_offset_m"].copy(),
@@ -416,15 +364,111 @@ def _solve_once(
             "half_play_rad": float(sds["half_play_rad"][0]),
             "car_travel_m": sds["car_travel_m"][1:].copy(),
         },
-        residual_px=rms,
-        peg_residual_m=peg_res,
-        peg_dropped=peg_dropped,
-        views=len(views),
-        corners=n_corners,
-        held=held,
-        nfev=int(sol.nfev),
-        view_rms_px=view_rms,
+        **fit,
     )
+
+
+class _Residuals:
+    """The solve's residuals over the free unknowns `xf` (the held ones at `x_init`): the
+    corners' reprojection errors (px), or each view's board pose against its PnP pose
+    (10 mrad and 1 mm count alike), each with the peg's mean sighting when there is one
+    (weighted by its standard error, or in mm)."""
+
+    def __init__(self, model, views, X_obs, x_init, free, peg_mean, peg_weight):
+        self.model, self.X_obs, self.x_init, self.free = model, X_obs, x_init, free
+        self.peg_mean, self.peg_weight = peg_mean, peg_weight
+        self.stop = np.array([v.stop for v in views])
+        self.qm = np.array([v.q_model for v in views])
+        self.pu = np.array([v.pulse_us for v in views])
+        self.sag = np.array([v.sag_rad for v in views])
+        self.side = np.array([v.approach for v in views])
+        self.ids = [np.asarray(v.ids, dtype=int) for v in views]
+        self.obs = [np.asarray(v.corners_px, dtype=float) for v in views]
+
+    def full(self, xf):
+        x = self.x_init.copy()
+        x[self.free] = xf
+        return x
+
+    def _X_CK(self, x):
+        return self.model.X_CK(x, self.stop, self.qm, self.pu, self.sag, self.side)
+
+    def reproj(self, x):
+        X_CK = self._X_CK(x)
+        out = []
+        for k in range(len(self.ids)):
+            uv, _ = self.model.project(X_CK[k], self.ids[k])
+            out.append((uv - self.obs[k]).ravel())
+        return np.concatenate(out)
+
+    def corners(self, xf):
+        x = self.full(xf)
+        r = self.reproj(x)
+        if self.peg_mean is not None:
+            r = np.concatenate([r, (self.model.peg_tip_C(x) - self.peg_mean) * self.peg_weight])
+        return r
+
+    def poses(self, xf):
+        x = self.full(xf)
+        X = self._X_CK(x)
+        rot = np.array(
+            [matrix_to_rotvec(a[:3, :3].T @ b[:3, :3]) for a, b in zip(X, self.X_obs, strict=True)]
+        )
+        r = np.concatenate([(rot * 100.0).ravel(), ((X[:, :3, 3] - self.X_obs[:, :3, 3]) * 1000.0).ravel()])
+        if self.peg_mean is not None:
+            r = np.concatenate([r, (self.model.peg_tip_C(x) - self.peg_mean) * 1000.0])
+        return r
+
+
+def _held_unknowns(model: CalibrationModel, views, peg_tips_C, estimate_oscillator: bool):
+    """What the views cannot tell (with why, by name) and the mask of the unknowns solved."""
+    held = {}
+    if len({v.stop for v in views}) < 2:
+        held["joint_offsets_rad[0]"] = "one car stop: the yaw offset cannot be told from a turned board"
+    if peg_tips_C is None or len(peg_tips_C) == 0:
+        held["joint_offsets_rad[3]"] = "no sighting of the peg: the camera's mount absorbs the wrist offset"
+    if not estimate_oscillator:
+        held["pulse_gain"] = "not estimated"
+    free = np.ones(model.n_params, bool)
+    if "joint_offsets_rad[0]" in held:
+        free[0] = False
+    if "joint_offsets_rad[3]" in held:
+        free[3] = False
+    if "pulse_gain" in held:
+        free[_SLICES["pulse_gain"]] = False
+    return held, free
+
+
+def _peg_target(peg_tips_C):
+    """The peg's sightings (M, 3) m in C, outliers dropped: (the kept ones, their mean, the
+    weight of each axis of the mean (its standard error's inverse, 1/m), how many were
+    dropped); (None, None, None, 0) without sightings."""
+    if peg_tips_C is None or len(peg_tips_C) == 0:
+        return None, None, None, 0
+    peg = np.asarray(peg_tips_C, dtype=float)
+    keep = peg_inliers(peg)
+    peg_dropped = int(np.sum(~keep))
+    peg = peg[keep]
+    peg_mean = peg.mean(axis=0)
+    peg_sigma = np.maximum(peg.std(axis=0, ddof=1) if len(peg) > 1 else PEG_SIGMA_FLOOR_M, PEG_SIGMA_FLOOR_M)
+    # the mean of M sightings, weighted by its own standard error
+    return peg, peg_mean, np.sqrt(len(peg)) / peg_sigma, peg_dropped
+
+
+def _standard_deviations(sol, fun, n_params: int, free: np.ndarray) -> np.ndarray:
+    """Each unknown's standard deviation from the solve's Jacobian and residual variance
+    (0 for a held one, inf where the normal matrix is singular)."""
+    J = sol.jac
+    dof = max(1, len(sol.fun) - len(sol.x))
+    sigma2 = float(np.sum(fun(sol.x) ** 2) / dof)
+    try:
+        cov = np.linalg.inv(J.T @ J) * sigma2
+        sd_free = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    except np.linalg.LinAlgError:
+        sd_free = np.full(len(sol.x), np.inf)
+    sd = np.zeros(n_params)
+    sd[free] = sd_free
+    return sd
 
 
 def _pnp(model: CalibrationModel, v: BoardView) -> np.ndarray:

@@ -134,6 +134,9 @@ def candidate_poses(params: RobotParams, dyn, checker, config: ArmCalibrationCon
     return np.array(keep[: config.candidates]).reshape(-1, 4)
 
 
+CANDIDATE_SPREADS = (1.0, 0.6, 0.35)  # the candidates' spread around the found view, widest first
+
+
 def calibrate_arm(
     station, params: RobotParams, spec: CharucoSpec, config: ArmCalibrationConfig | None = None, log=None
 ) -> ArmCalibrationRun:
@@ -150,10 +153,31 @@ def calibrate_arm(
         if log is not None:
             log.write(event, **data)
 
+    def capture(stop, side=None):
+        return _capture(station, params, codec, finder, stop, dyn, side)
+
+    view0 = _find_and_centre_board(station, params, model, config, capture)
+    picks = _choose_views(params, spec, model, dyn, config, view0, note)
+    views, pegs = _visit_views(station, params, dyn, config, picks, capture, note)
+    result, tips = _solve_with_peg(params, model, views, pegs, config, note)
+    note("calibration_result", **result.to_json())
+    overlay = arm_overlay(
+        params,
+        result.joint_offsets_rad,
+        result.camera_offset_m,
+        result.camera_rotation_rad,
+        result.oscillator_scale,
+    )
+    return ArmCalibrationRun(result, overlay, views, len(tips), station.time() - t0, tips)
+
+
+def _find_and_centre_board(station, params: RobotParams, model, config, capture) -> BoardView:
+    """The board found from home or around it (an uncalibrated arm may look past it), then
+    the camera turned until the board sits in the image's middle. Returns that view."""
     first = None
-    for dq in FIND_BOARD_RAD:  # home first, then around it: an uncalibrated arm may look past it
-        q = move_arm(station, params, params.home_q + dq, settle_s=config.settle_s)
-        first = _capture(station, params, codec, finder, 0, dyn)
+    for dq in FIND_BOARD_RAD:
+        move_arm(station, params, params.home_q + dq, settle_s=config.settle_s)
+        first = capture(0)
         if first is not None:
             break
     if first is None:
@@ -165,39 +189,53 @@ def calibrate_arm(
             limit=1,
         )
     view0, _ = first
-    for _ in range(CENTRE_ROUNDS):  # turn the camera until the board sits in the image's middle
+    for _ in range(CENTRE_ROUNDS):
         dq = centring_step(model, view0)
         if np.max(np.abs(dq)) < 0.01:
             break
         move_arm(station, params, view0.q_model + dq, settle_s=config.settle_s)
-        seen = _capture(station, params, codec, finder, 0, dyn)
+        seen = capture(0)
         if seen is None:
             break
         view0 = seen[0]
+    return view0
+
+
+def _choose_views(params: RobotParams, spec: CharucoSpec, model, dyn, config, view0: BoardView, note):
+    """The (stop, pose) pairs to visit: candidates around where the board was found (closer
+    around it when few poses there see it), chosen by what they tell about the unknowns."""
     x_guess = initial_guess(model, [view0])
     checker = CollisionChecker(params, load_board())
     checker.set_pose_in_B(model.X_BK(x_guess) @ np.linalg.inv(X_HK(spec)))
-    # around where the board was found; closer around it when few poses there see it
-    for scale in (1.0, 0.6, 0.35):
+    stops = np.array([0.0, config.travel_m])
+    *wider, closest = CANDIDATE_SPREADS
+    for scale in wider:
         candidates = candidate_poses(params, dyn, checker, config, centre=view0.q_model, scale=scale)
         note("calibration_candidates", count=len(candidates), spread_scale=scale)
         try:
-            picks = choose_poses(model, x_guess, candidates, config.views, np.array([0.0, config.travel_m]))
-            break
+            return choose_poses(model, x_guess, candidates, config.views, stops)
         except CalibrationError:
-            if scale == 0.35:
-                raise
+            pass
+    candidates = candidate_poses(params, dyn, checker, config, centre=view0.q_model, scale=closest)
+    note("calibration_candidates", count=len(candidates), spread_scale=closest)
+    return choose_poses(model, x_guess, candidates, config.views, stops)
+
+
+def _visit_views(station, params: RobotParams, dyn, config, picks, capture, note):
+    """Each chosen pose visited at the speed limits, each joint from the side gravity
+    presses it to (the yaw from alternate sides), the car driven between stops; the board's
+    views and the peg's sightings taken there. Ends at home."""
     views, pegs = [], []
     stop_now = 0
     for n, (stop, q_view) in enumerate(picks):
         if stop != stop_now:
-            q = move_arm(station, params, params.home_q, settle_s=0.1)
+            move_arm(station, params, params.home_q, settle_s=0.1)
             _drive(station, params, config.travel_m * (stop - stop_now))
             stop_now = stop
         side = approach_sides(dyn, q_view, yaw_side=1.0 if n % 2 == 0 else -1.0)
         move_arm(station, params, q_view - side * APPROACH_RAD, settle_s=0.0)
         q = move_arm(station, params, q_view, settle_s=config.settle_s)
-        seen = _capture(station, params, codec, finder, stop, dyn, side)
+        seen = capture(stop, side)
         if seen is None:
             note("calibration_view", stop=stop, q=q, corners=0)
             continue
@@ -207,44 +245,37 @@ def calibrate_arm(
             pegs.append(peg)
         note("calibration_view", stop=stop, q=q, corners=len(view.ids))
     move_arm(station, params, params.home_q, settle_s=0.1)
+    return views, pegs
 
-    # The board alone sees the wrist offset and the mount only together: solve without the
-    # peg (the wrist held), then find the wrist offset whose mount puts the peg where it is
-    # seen (`split_wrist`), then solve with the peg from there, refitting it through each
-    # solve's mount until it settles.
+
+def _solve_with_peg(params: RobotParams, model, views, pegs, config, note):
+    """The board alone sees the wrist offset and the mount only together: solve without the
+    peg (the wrist held), then find the wrist offset whose mount puts the peg where it is
+    seen (`split_wrist`), then solve with the peg from there, refitting it through each
+    solve's mount until it settles. Returns the result and the peg tips used (m, in C)."""
     result = solve(model, views, None, estimate_oscillator=config.estimate_oscillator)
     peg_fit = _PegFit(params, pegs)
     tips = np.zeros((0, 3))
-    if pegs:
-        x0 = split_wrist(model, model.pack(result), peg_fit)
+    if not pegs:
+        return result, tips
+    x0 = split_wrist(model, model.pack(result), peg_fit)
+    X_ref = model.X_EC_true(x0)
+    for _ in range(PEG_ROUNDS):
+        new = peg_fit.tips(X_ref)
+        trial = solve(model, views, new, x0=x0, estimate_oscillator=config.estimate_oscillator)
+        x0 = model.pack(trial)
         X_ref = model.X_EC_true(x0)
-        for _ in range(PEG_ROUNDS):
-            new = peg_fit.tips(X_ref)
-            trial = solve(model, views, new, x0=x0, estimate_oscillator=config.estimate_oscillator)
-            x0 = model.pack(trial)
-            X_ref = model.X_EC_true(x0)
-            moved = np.max(np.abs(np.median(new, axis=0) - np.median(tips, axis=0))) if len(tips) else np.inf
-            tips, peg_result = new, trial
-            if moved < PEG_SETTLED_M:
-                break
-        if peg_result.peg_residual_m <= PEG_MAX_RESIDUAL_M:
-            result = peg_result
-        else:
-            note("calibration_peg_dropped", residual_m=peg_result.peg_residual_m)
-            result.held["joint_offsets_rad[3]"] = (
-                "the peg's sightings disagree with the board's views: "
-                "the camera's mount absorbs the wrist offset"
-            )
-            tips = np.zeros((0, 3))
-    note("calibration_result", **result.to_json())
-    overlay = arm_overlay(
-        params,
-        result.joint_offsets_rad,
-        result.camera_offset_m,
-        result.camera_rotation_rad,
-        result.oscillator_scale,
+        moved = np.max(np.abs(np.median(new, axis=0) - np.median(tips, axis=0))) if len(tips) else np.inf
+        tips, peg_result = new, trial
+        if moved < PEG_SETTLED_M:
+            break
+    if peg_result.peg_residual_m <= PEG_MAX_RESIDUAL_M:
+        return peg_result, tips
+    note("calibration_peg_dropped", residual_m=peg_result.peg_residual_m)
+    result.held["joint_offsets_rad[3]"] = (
+        "the peg's sightings disagree with the board's views: the camera's mount absorbs the wrist offset"
     )
-    return ArmCalibrationRun(result, overlay, views, len(tips), station.time() - t0, tips)
+    return result, np.zeros((0, 3))
 
 
 WRIST_SEARCH_RAD = np.radians(np.arange(-10.0, 10.5, 0.5))  # wrist offsets tried (rad)

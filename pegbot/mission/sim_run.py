@@ -153,6 +153,21 @@ MOVING_M_S = 0.01  # the car moves while faster than this (m/s)
 LISTEN_WINDOW_S = 0.05  # the car's speed just before the fault comes from samples this far back (s)
 
 
+def _fault_report(loop, error: Exception | None) -> dict | None:
+    """The report's `fault`: what was injected, the device error it caused (if any) and, after
+    one, how the robot behaved (`_after_fault`); None for a run with neither."""
+    if not loop.injected and error is None:
+        return None
+    device = [f for f in loop.injected if f["kind"] != "noise"]
+    t_fault = device[0]["t_s"] if device else loop.now()
+    fault = {"injected": loop.injected, "error": None if error is None else str(error)}
+    if error is not None:
+        fault["error_kind"] = type(error).__name__
+        fault["detected_t_s"] = loop.now()
+        fault.update(_after_fault(loop, t_fault))
+    return fault
+
+
 def _after_fault(loop, t_fault: float) -> dict:
     """How the robot behaved after a fault at `t_fault` (s): when the board's motor drive
     went off for good and when the car stopped (s after the fault), how far the arm moved
@@ -248,15 +263,7 @@ def run_firmware_mission(
     except RobotIOError as e:
         error = e
         stop_after_fault(station, log, e, t=loop.now())
-    fault = None
-    if loop.injected or error is not None:
-        device = [f for f in loop.injected if f["kind"] != "noise"]
-        t_fault = device[0]["t_s"] if device else loop.now()
-        fault = {"injected": loop.injected, "error": None if error is None else str(error)}
-        if error is not None:
-            fault["error_kind"] = type(error).__name__
-            fault["detected_t_s"] = loop.now()
-            fault.update(_after_fault(loop, t_fault))
+    fault = _fault_report(loop, error)
     loop.sync()
     if vis is not None:
         vis.StopRecording()
