@@ -93,6 +93,21 @@ def test_the_wheel_holds_one_namespace_with_its_data(wheel):
         assert path in names
 
 
+def test_the_wheel_holds_every_module_of_the_sources(wheel):
+    """A package left out of pyproject.toml's list installs without a word, and fails only
+    when imported: every .py file of the five folders is in the wheel, under pegbot/."""
+    names = set(zipfile.ZipFile(wheel).namelist())
+    folders = {"models": "pegbot/models", "planning": "pegbot/planning", "perception": "pegbot/perception"}
+    folders |= {"robot_io": "pegbot/robot_io", "pegbot": "pegbot"}
+    missing = [
+        f"{installed}/{path.relative_to(ROOT / folder)}"
+        for folder, installed in folders.items()
+        for path in (ROOT / folder).rglob("*.py")
+        if "__pycache__" not in path.parts and f"{installed}/{path.relative_to(ROOT / folder)}" not in names
+    ]
+    assert missing == []
+
+
 @pytest.mark.slow
 def test_installed_commands_run_outside_the_checkout(venv, tmp_path, params):
     r = run_in(venv, tmp_path, "python", "-c", "import models")
@@ -100,6 +115,10 @@ def test_installed_commands_run_outside_the_checkout(venv, tmp_path, params):
     r = run_in(venv, tmp_path, "python", "-c", "import pegbot.models as m; print(m.__file__)")
     assert r.returncode == 0 and str(venv) in r.stdout, (r.stdout, r.stderr)
 
+    r = run_in(
+        venv, tmp_path, "python", "-c", "import pegbot.mission.sim_run, pegbot.evaluation, pegbot.stations"
+    )
+    assert r.returncode == 0, r.stderr
     r = run_in(
         venv, tmp_path, "pegbot", "plan", "--hole", "0", "-0.25", "0.05", "--axis", "0", "-1", "0", "--json"
     )
