@@ -22,6 +22,8 @@ STAMP := $(VENV)/.pegbot-installed
 
 $(STAMP): pyproject.toml
 	@test -n "$(PY_VERSION)" || { echo "make: PYTHON=$(PYTHON) is not a Python interpreter here" >&2; exit 2; }
+	@'$(PYTHON_EXE)' -c 'import sys; sys.exit(sys.version_info < (3, 11))' || \
+		{ echo "make: PYTHON=$(PYTHON) is Python $(PY_VERSION); pegbot needs 3.11 or newer" >&2; exit 2; }
 	test -x $(BIN)/python || '$(PYTHON_EXE)' -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'

@@ -49,15 +49,16 @@ class StationHandle:
             return self.station
         if pose not in ("home", "park"):
             raise ValueError(f"start pose {pose!r}: 'home' or 'park'")
+        cls, extra = HardwareStation, {}
         if self.kind == "firmware":
             from pegbot.robot_io.firmware_loop.loop import FirmwareStation
 
-            self.station = start_robot(self.uno, self.params, self.camera, FirmwareStation, loop=self.loop)
-        elif pose == "home":
-            self.station = start_robot(self.uno, self.params, self.camera, live=live)
+            cls, extra = FirmwareStation, {"loop": self.loop}
+        if pose == "home":
+            self.station = start_robot(self.uno, self.params, self.camera, cls, live=live, **extra)
         else:
             self.uno.handshake()
-            self.station = HardwareStation(self.uno, self.params, self.camera, q0=park_pose(self.params))
+            self.station = cls(self.uno, self.params, self.camera, q0=park_pose(self.params), **extra)
         return self.station
 
     def close(self) -> None:

@@ -66,6 +66,21 @@ def load_scenario_arg(path):
     return load_scenario(path)
 
 
+def open_board(args, params, **options):
+    """`open_station("hardware")` on --port, with --timeout (s) and --serial-log where the
+    command has one; `options` as open_station takes them (start, camera, live)."""
+    from pegbot.stations import open_station
+
+    return open_station(
+        "hardware",
+        params,
+        port=args.port,
+        timeout_s=args.timeout,
+        serial_log=getattr(args, "serial_log", None),
+        **options,
+    )
+
+
 def device_errors():
     from pegbot.robot_io.exceptions import RobotIOError
 

@@ -16,6 +16,7 @@ from pegbot.commands._common import (
     finite_float,
     load_params,
     load_scenario_arg,
+    open_board,
 )
 from pegbot.exceptions import UsageError
 
@@ -127,14 +128,7 @@ def _station(args, params, spec, parked):
     from pegbot.commands._common import open_realsense
 
     camera = open_realsense(params, None, "calibrate arm")
-    handle = open_station(
-        "hardware",
-        params,
-        port=args.port,
-        timeout_s=args.timeout,
-        serial_log=getattr(args, "serial_log", None),
-        camera=camera,
-    )
+    handle = open_board(args, params, camera=camera)
     return handle.station, lambda: _park_and_close(handle.station, params, handle.close, camera.close)
 
 

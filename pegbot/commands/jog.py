@@ -6,7 +6,15 @@ from __future__ import annotations
 import math
 import sys
 
-from pegbot.commands._common import EXIT_DEVICE, EXIT_OK, device_errors, emit, finite_float, load_params
+from pegbot.commands._common import (
+    EXIT_DEVICE,
+    EXIT_OK,
+    device_errors,
+    emit,
+    finite_float,
+    load_params,
+    open_board,
+)
 from pegbot.exceptions import UsageError
 from pegbot.robot_io.hardware.station import park_pose
 
@@ -22,14 +30,7 @@ def open_jog_station(args, params):
 
         handle = open_station("sim", params, scenario=load_scenario_arg(args.scenario), start=None)
         return handle.station, handle.station.servo_echo(), handle.close
-    handle = open_station(
-        "hardware",
-        params,
-        port=args.port,
-        timeout_s=args.timeout,
-        serial_log=getattr(args, "serial_log", None),
-        start="park",
-    )
+    handle = open_board(args, params, start="park")
 
     def close():
         handle.station.stop()

@@ -14,6 +14,7 @@ from pegbot.commands._common import (
     emit,
     finite_float,
     load_params,
+    open_board,
     open_realsense,
 )
 from pegbot.exceptions import UsageError
@@ -108,7 +109,6 @@ def cmd_run(args) -> int:
     from pegbot.mission.runlog import RunLog
     from pegbot.perception.exceptions import PerceptionError
     from pegbot.perception.sources import FolderSource
-    from pegbot.stations import open_station
 
     params = load_params(args)
     log = RunLog(args.log)
@@ -130,15 +130,7 @@ def cmd_run(args) -> int:
         print(f"pegbot run: live view at {meshcat.web_url()}", file=sys.stderr, flush=True)
     station = None
     try:
-        handle = open_station(
-            "hardware",
-            params,
-            port=args.port,
-            timeout_s=args.timeout,
-            serial_log=args.serial_log,
-            camera=camera,
-            live=live,
-        )
+        handle = open_board(args, params, camera=camera, live=live)
         station = handle.station
         config = MissionConfig(search_timeout_s=args.search_timeout)
         result = run_mission(station, params, log, config)
@@ -162,18 +154,10 @@ def cmd_run(args) -> int:
 
 def cmd_park(args) -> int:
     from pegbot.robot_io.hardware.station import park_pose
-    from pegbot.stations import open_station
 
     params = load_params(args)
     try:
-        handle = open_station(
-            "hardware",
-            params,
-            port=args.port,
-            timeout_s=args.timeout,
-            serial_log=getattr(args, "serial_log", None),
-            start="park",
-        )
+        handle = open_board(args, params, start="park")
         handle.station.wait(args.hold)
         handle.station.stop()
         handle.close()

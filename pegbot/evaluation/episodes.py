@@ -149,16 +149,18 @@ def calibrate_episode(params, scenario: Scenario):
     from pegbot.models.charuco import load_charuco
     from pegbot.models.params import calibrated_params
     from pegbot.planning.exceptions import CalibrationError
-    from pegbot.robot_io.sim.station import SimulatedStation
+    from pegbot.stations import open_station
 
     spec = load_charuco()
-    station = SimulatedStation(params, sim_calibration_scenario(scenario), charuco=spec)
+    handle = open_station(
+        "sim", params, scenario=sim_calibration_scenario(scenario), charuco=spec, start=None
+    )
     try:
-        run = calibrate_arm(station, params, spec)
+        run = calibrate_arm(handle.station, params, spec)
     except CalibrationError as e:
         return params, {"error": str(e)}
     finally:
-        station.close()
+        handle.close()
     r = run.result
     record = {
         "joint_offset_error_max_rad": float(np.max(np.abs(r.joint_offsets_rad - scenario.joint_offsets))),

@@ -23,11 +23,10 @@ PEG_FRAMES = 3  # frames read for the peg before the approach, one camera frame 
 @dataclass(frozen=True)
 class ApproachCommand:
     """The PCA9685 counts (joint order) that put the tool nearest where q would, the
-    configuration they stand for and the one the arm holds once the servos sag (rad), and
-    the score of the frame it answered."""
+    configuration the arm holds with them once the servos sag (rad), and the score of the
+    frame it answered."""
 
     counts: np.ndarray
-    command: np.ndarray
     held: np.ndarray
     score: float = math.inf
 
@@ -166,7 +165,7 @@ class VisualApproach:
         sag = self.quantizer.sag(q[None, :], z, z)
         counts = self.quantizer.quantize(q[None, :], True, sag)
         command = self.quantizer.counts_to_q(counts)[0]
-        return ApproachCommand(counts[0], command, command - sag[0])
+        return ApproachCommand(counts[0], command - sag[0])
 
     def on_frame(self, frame, t: float) -> ApproachOutput:
         """One frame, `t` s after the approach began: the command to send, or the end."""

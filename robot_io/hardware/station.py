@@ -35,7 +35,7 @@ class HardwareStation:
         self.clock = uno.link.clock
         self.frame_s = 1.0 / params.pca9685.frame_hz
         q0 = params.home_q if q0 is None else np.asarray(q0, dtype=float)
-        self._q, self._counts = q0.copy(), uno.codec.encode(q0)
+        self._counts = uno.codec.encode(q0)
         self._v = 0.0
         self._t0 = self.clock.now()
         self._send()
@@ -74,20 +74,17 @@ class HardwareStation:
         return Frame(f.color, self.time(), f.depth_m, name=f.name)
 
     def command_servos(self, q) -> None:
-        self._q = np.asarray(q, dtype=float)
-        self.command_counts(self.uno.codec.encode(self._q))
+        self.command_counts(self.uno.codec.encode(np.asarray(q, dtype=float)))
 
     def command_counts(self, counts) -> None:
-        frame = self.uno.set_servo_counts(counts)
-        self._counts, self._q = frame.counts, frame.q_commanded
+        self._counts = self.uno.set_servo_counts(counts).counts
 
     def command_base(self, v: float) -> None:
         self._v = float(v)
         self.uno.set_speed(self._v)
 
     def servo_echo(self) -> np.ndarray:
-        f = self.uno.last_frame
-        return self._q.copy() if f is None else f.q_commanded.copy()
+        return self.uno.last_frame.q_commanded.copy()  # the first frame went out in __init__
 
     def stop(self) -> None:
         self._v = 0.0

@@ -682,7 +682,7 @@ class SimulatedStation:
 
     def command_counts(self, counts) -> None:
         self._counts = self._codec.clip_counts(np.asarray(counts, dtype=float))
-        self._servo.FixValue(self.context, self._counts.astype(float))
+        self._servo.FixValue(self.context, self._counts)
 
     def commanded_counts(self) -> np.ndarray:
         """The PCA9685 counts (4,) last commanded, in joint order."""
