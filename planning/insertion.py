@@ -81,6 +81,17 @@ class InsertionRequest:
 
 
 @dataclass(frozen=True)
+class LineMiss:
+    """Why one branch cannot follow the insertion line: `kind` "reach" (excess in m) or
+    "joint_limits" (rad), at `s_m` (m) along the line, on `branch`."""
+
+    kind: str
+    excess: float
+    s_m: float
+    branch: str
+
+
+@dataclass(frozen=True)
 class LineOption:
     """One way to follow the insertion line: its direction (unit, in B), the tool's pitch
     phi (rad), the IK branch, the samples s (m along the line from p0, m) and their joint
@@ -193,7 +204,7 @@ class InsertionPlanner:
 
     def line_options(self, request: InsertionRequest):
         """A LineOption for every kinematically feasible way to follow the line, and the
-        errors (kind, excess, s, branch) of those that are not."""
+        LineMiss of those that are not."""
         hole = request.hole
         a = hole.axis_B
         miss = axis_miss_m(hole.p_BH, a)
@@ -243,18 +254,20 @@ class InsertionPlanner:
                 )
                 if reach is None:
                     continue
-                q, real, within, _ = self.kin.ik_batch(pts, np.full(len(s), phi), float(request.q_start[0]))
-                reach_miss = self.kin.reach_miss(pts, np.full(len(s), phi))[:, reach]
+                q, real, within, miss = self.kin.ik_batch(
+                    pts, np.full(len(s), phi), float(request.q_start[0])
+                )
+                reach_miss = miss[:, reach]
                 for b in (2 * reach, 2 * reach + 1):
                     if not real[:, b].all():
                         i = int(np.argmax(reach_miss))
-                        errors.append(("reach", float(reach_miss[i]), s[i], BRANCHES[b]))
+                        errors.append(LineMiss("reach", float(reach_miss[i]), float(s[i]), BRANCHES[b]))
                         continue
                     qb = q[:, b]
                     if not within[:, b].all():
                         i = int(np.argmin(within[:, b]))
                         excess = -float(self.params.limits.margin(qb[i]))
-                        errors.append(("joint_limits", excess, s[i], BRANCHES[b]))
+                        errors.append(LineMiss("joint_limits", excess, float(s[i]), BRANCHES[b]))
                         continue
                     if np.max(np.abs(np.diff(qb, axis=0))) > MAX_JOINT_STEP_RAD:
                         continue
@@ -449,8 +462,9 @@ class InsertionPlanner:
                 constraint="joint_limits",
                 phase="insert",
             )
-        limit_errors = [e for e in errors if e[0] == "joint_limits"]
-        kind, excess, s_at, branch = min(limit_errors or errors, key=lambda e: e[1])
+        limit_errors = [e for e in errors if e.kind == "joint_limits"]
+        worst = min(limit_errors or errors, key=lambda e: e.excess)
+        kind, excess, s_at, branch = worst.kind, worst.excess, worst.s_m, worst.branch
         phase = "approach" if s_at <= 1e-12 else "insert"
         where = "the pre-insert pose" if s_at <= 1e-12 else f"{s_at * 1000:.1f} mm along the insertion line"
         if kind == "reach":

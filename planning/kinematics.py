@@ -8,7 +8,9 @@ angle of E's x axis above the horizontal, measured in the arm's plane.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -48,6 +50,69 @@ def _finite(name: str, value, shape_tail: tuple[int, ...] = ()) -> np.ndarray:
     return arr
 
 
+class _Ops(NamedTuple):
+    """The arithmetic the closed form runs on: `math` for one target, numpy for many."""
+
+    hypot: Callable
+    atan2: Callable
+    sqrt: Callable
+    acos: Callable
+    cos: Callable
+    sin: Callable
+    select: Callable
+    clip_unit: Callable
+
+
+_SCALAR = _Ops(
+    math.hypot,
+    math.atan2,
+    math.sqrt,
+    math.acos,
+    math.cos,
+    math.sin,
+    lambda c, a, b: a if c else b,
+    lambda x: 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x),
+)
+_ARRAY = _Ops(
+    np.hypot, np.arctan2, np.sqrt, np.arccos, np.cos, np.sin, np.where, lambda x: np.clip(x, -1.0, 1.0)
+)
+
+
+def closed_form(ops: _Ops, consts: tuple, X, Y, Z, phi, yaw_on_axis):
+    """The arm's closed-form inverse kinematics, the one core of every IK path.
+
+    `consts` = (l1, l4 + x_ET, y_ET, l2, l3) in m; X, Y, Z
+    the tool point in B (m), phi its pitch (rad), as floats (ops `_SCALAR`) or arrays
+    (`_ARRAY`). Returns, for the front and the back reach, (q1, reachable, dist2, elbows):
+    q1 the yaw (rad), dist2 the squared shoulder-to-wrist distance (m^2), elbows the
+    (q2, q3) pairs (rad) of elbow down and up. Angles are not yet wrapped into the joints'
+    ranges; where a reach is out of the annulus its angles are those of the nearest pose
+    (arrays) or it has no elbows (floats).
+    """
+    l1, lx, oy, l2, l3 = consts
+    hypot, atan2, sqrt, acos, cos, sin, select, clip_unit = ops
+    h = hypot(X, Y)
+    yaw = select(h > 1e-12, atan2(Y, X), yaw_on_axis)
+    cphi, sphi = cos(phi), sin(phi)
+    # Wrist (joint 4) in the arm plane, signed radius: + front reach, - back reach.
+    zw = Z - l1 - lx * sphi - oy * cphi
+    r0 = oy * sphi - lx * cphi
+    out = []
+    for rw, q1 in ((h + r0, yaw), (r0 - h, yaw + math.pi)):
+        dist2 = rw * rw + zw * zw
+        D = (dist2 - l2 * l2 - l3 * l3) / (2.0 * l2 * l3)
+        ok = abs(D) <= 1.0 + 1e-12
+        if ok is False:  # one target (floats), out of this reach: no elbows to solve
+            out.append((q1, ok, dist2, ()))
+            continue
+        D = clip_unit(D)
+        a_w = atan2(zw, rw)
+        q3 = acos(D)
+        t = atan2(l3 * sqrt(1.0 - D * D), l2 + l3 * D)
+        out.append((q1, ok, dist2, ((a_w - t, q3), (a_w + t, -q3))))
+    return out
+
+
 class ArmKinematics:
     """Kinematics of the arm from its DH table, joint limits and tool offset."""
 
@@ -60,16 +125,7 @@ class ArmKinematics:
         self._d = np.array(dh.d)
         self._lo = tuple(float(x) - LIMIT_TOL_RAD for x in limits.lower)
         self._hi = tuple(float(x) + LIMIT_TOL_RAD for x in limits.upper)
-        l2, l3 = dh.l2, dh.l3
-        self._ik_consts = (
-            dh.l1,
-            dh.l4 + self.p_ET[0],
-            self.p_ET[1],
-            l2,
-            l3,
-            l2 * l2 + l3 * l3,
-            2.0 * l2 * l3,
-        )
+        self._ik_consts = (dh.l1, dh.l4 + self.p_ET[0], self.p_ET[1], dh.l2, dh.l3)
 
     @classmethod
     def from_params(cls, params: RobotParams) -> ArmKinematics:
@@ -159,40 +215,22 @@ class ArmKinematics:
             yaw_on_axis: yaw (rad) used for targets on the yaw axis, where any yaw works.
         Returns:
             q (N, 4, 4) [target, branch (BRANCHES order), joint] in rad, NaN where not real;
-            real (N, 4) bool; within (N, 4) bool; miss_m (N,) reach miss, 0 when reachable.
+            real (N, 4) bool; within (N, 4) bool; miss_m (N, 2) how far (m) the wrist lies
+            outside the two-link annulus for the front and the back reach, 0 where reachable.
         """
         p = _finite("p_BT", p_BT, (3,))
         phi = _finite("phi", phi)
-        dh = self.dh
-        l2, l3 = dh.l2, dh.l3
-        X, Y, Z = p[..., 0], p[..., 1], p[..., 2]
-        h = np.hypot(X, Y)
-        yaw = np.where(h > 1e-12, np.arctan2(Y, X), yaw_on_axis)
-        cphi, sphi = np.cos(phi), np.sin(phi)
-        lx, oy = dh.l4 + self.p_ET[0], self.p_ET[1]
-        # Wrist (joint 4) in the arm plane, signed radius: + front reach, - back reach.
-        zw = Z - dh.l1 - lx * sphi - oy * cphi
-        r0 = oy * sphi - lx * cphi
-        lower, upper = self.limits.lower, self.limits.upper
+        reaches = closed_form(_ARRAY, self._ik_consts, p[..., 0], p[..., 1], p[..., 2], phi, yaw_on_axis)
         shape = np.broadcast_shapes(p.shape[:-1], phi.shape)
         q = np.empty(shape + (4, 4))
         real = np.empty(shape + (4,), dtype=bool)
-        miss = np.full(shape, np.inf)
-        for reach, (rw, q1) in enumerate(((h + r0, yaw), (r0 - h, yaw + math.pi))):
-            dist2 = rw * rw + zw * zw
-            D = (dist2 - l2 * l2 - l3 * l3) / (2.0 * l2 * l3)
-            ok = np.abs(D) <= 1.0 + 1e-12
-            D = np.clip(D, -1.0, 1.0)
-            s3 = np.sqrt(1.0 - D * D)
-            a_w = np.arctan2(zw, rw)
+        miss = np.empty(shape + (2,))
+        for reach, (q1, ok, dist2, elbows) in enumerate(reaches):
+            miss[..., reach] = self.annulus_miss(np.sqrt(dist2))
             q1 = self._wrap(q1, 0)
-            q3_abs = np.arccos(D)
-            dist = np.sqrt(dist2)
-            miss = np.minimum(miss, np.maximum(np.maximum(dist - (l2 + l3), abs(l2 - l3) - dist), 0.0))
-            for elbow, sign in enumerate((1.0, -1.0)):
+            for elbow, (q2, q3) in enumerate(elbows):
                 b = 2 * reach + elbow
-                q2 = self._wrap(a_w - np.arctan2(sign * l3 * s3, l2 + l3 * D), 1)
-                q3 = sign * q3_abs
+                q2 = self._wrap(q2, 1)
                 q[..., b, 0] = q1
                 q[..., b, 1] = q2
                 q[..., b, 2] = q3
@@ -200,30 +238,19 @@ class ArmKinematics:
                 real[..., b] = ok
         q[~real] = np.nan
         tol = LIMIT_TOL_RAD
-        within = np.all((q >= lower - tol) & (q <= upper + tol), axis=-1)
+        within = np.all((q >= self.limits.lower - tol) & (q <= self.limits.upper + tol), axis=-1)
         return q, real, within, miss
 
-    def reach_miss(self, p_BT: np.ndarray, phi: np.ndarray) -> np.ndarray:
-        """How far (m) the wrist point lies outside the two-link annulus, (N, 2) for the
-        front and the back reach; 0 where reachable."""
-        p = _finite("p_BT", p_BT, (3,))
-        phi = _finite("phi", phi)
-        dh = self.dh
-        h = np.hypot(p[..., 0], p[..., 1])
-        lx, oy = dh.l4 + self.p_ET[0], self.p_ET[1]
-        zw = p[..., 2] - dh.l1 - lx * np.sin(phi) - oy * np.cos(phi)
-        r0 = oy * np.sin(phi) - lx * np.cos(phi)
-        out = []
-        for rw in (h + r0, r0 - h):
-            dist = np.hypot(rw, zw)
-            out.append(np.maximum(np.maximum(dist - (dh.l2 + dh.l3), abs(dh.l2 - dh.l3) - dist), 0.0))
-        return np.stack(out, axis=-1)
+    def annulus_miss(self, dist):
+        """How far (m) a wrist `dist` (m) from the shoulder lies outside the two-link
+        annulus; 0 inside it."""
+        l2, l3 = self.dh.l2, self.dh.l3
+        return np.maximum(np.maximum(dist - (l2 + l3), abs(l2 - l3) - dist), 0.0)
 
     def _wrap(self, x: np.ndarray, joint: int) -> np.ndarray:
         """Angle(s) of `joint` moved by a multiple of 2 pi into its range where possible."""
         t = np.mod(x + math.pi, _TWO_PI) - math.pi
-        lo = self.limits.lower[joint] - LIMIT_TOL_RAD
-        hi = self.limits.upper[joint] + LIMIT_TOL_RAD
+        lo, hi = self._lo[joint], self._hi[joint]
         if lo >= -math.pi and hi < math.pi:
             return t
         out = t
@@ -243,10 +270,7 @@ class ArmKinematics:
         return t
 
     def ik_all(self, p_BT: np.ndarray, phi: float, yaw_on_axis: float = 0.0) -> list[IKSolution]:
-        """Every real solution for one target (rad); raises `UnreachableError` when none.
-
-        The same closed form as `ik_batch`, in scalar arithmetic for a fast single call.
-        """
+        """Every real solution for one target (rad); raises `UnreachableError` when none."""
         try:
             X, Y, Z = (float(v) for v in p_BT)
             phi = float(phi)
@@ -254,37 +278,22 @@ class ArmKinematics:
             raise InvalidInputError("p_BT, phi", (p_BT, phi), "must be 3 numbers and 1 number") from None
         if not (math.isfinite(X) and math.isfinite(Y) and math.isfinite(Z) and math.isfinite(phi)):
             raise InvalidInputError("p_BT, phi", (p_BT, phi))
-        dh = self.dh
-        l2, l3 = dh.l2, dh.l3
-        h = math.hypot(X, Y)
-        yaw = math.atan2(Y, X) if h > 1e-12 else float(yaw_on_axis)
-        cphi, sphi = math.cos(phi), math.sin(phi)
-        lx, oy = dh.l4 + self.p_ET[0], self.p_ET[1]
-        zw = Z - dh.l1 - lx * sphi - oy * cphi
-        r0 = oy * sphi - lx * cphi
         lo, hi = self._lo, self._hi
         solutions = []
-        miss = math.inf
-        for reach, (rw, q1) in enumerate(((h + r0, yaw), (r0 - h, yaw + math.pi))):
-            dist2 = rw * rw + zw * zw
-            D = (dist2 - l2 * l2 - l3 * l3) / (2.0 * l2 * l3)
-            if abs(D) > 1.0 + 1e-12:
-                dist = math.sqrt(dist2)
-                miss = min(miss, max(dist - (l2 + l3), abs(l2 - l3) - dist))
+        misses = []
+        reaches = closed_form(_SCALAR, self._ik_consts, X, Y, Z, phi, float(yaw_on_axis))
+        for reach, (q1, ok, dist2, elbows) in enumerate(reaches):
+            if not ok:
+                misses.append(float(self.annulus_miss(math.sqrt(dist2))))
                 continue
-            D = min(1.0, max(-1.0, D))
-            s3 = math.sqrt(1.0 - D * D)
-            a_w = math.atan2(zw, rw)
             q1 = self._wrap_scalar(q1, 0)
-            q3_abs = math.acos(D)
-            for elbow, sign in enumerate((1.0, -1.0)):
-                q2 = self._wrap_scalar(a_w - math.atan2(sign * l3 * s3, l2 + l3 * D), 1)
-                q3 = sign * q3_abs
+            for elbow, (q2, q3) in enumerate(elbows):
+                q2 = self._wrap_scalar(q2, 1)
                 qs = (q1, q2, q3, self._wrap_scalar(phi - q2 - q3, 3))
                 within = all(lo[j] <= qs[j] <= hi[j] for j in range(4))
                 solutions.append(IKSolution(np.array(qs), within, BRANCHES[2 * reach + elbow]))
         if not solutions:
-            raise UnreachableError(np.array([X, Y, Z]), phi, miss)
+            raise UnreachableError(np.array([X, Y, Z]), phi, min(misses))
         return solutions
 
     def ik(self, p_BT: np.ndarray, phi: float, q_near: np.ndarray | None = None) -> IKResult:
@@ -321,33 +330,20 @@ class ArmKinematics:
         phi = float(phi)
         lo0, lo1, lo2, lo3 = self._lo
         hi0, hi1, hi2, hi3 = self._hi
-        l1, lx, oy, l2, l3, l23, two_l2l3 = self._ik_consts
         pi, two_pi = math.pi, _TWO_PI
-        h = math.hypot(X, Y)
-        yaw = math.atan2(Y, X) if h > 1e-12 else float(n0)
-        cphi, sphi = math.cos(phi), math.sin(phi)
-        zw = Z - l1 - lx * sphi - oy * cphi
-        r0 = oy * sphi - lx * cphi
         best, best_d = None, math.inf
-        for rw, q1 in ((h + r0, yaw), (r0 - h, yaw + pi)):
-            D = (rw * rw + zw * zw - l23) / two_l2l3
-            if D > 1.0 or D < -1.0:
-                if abs(D) > 1.0 + 1e-12:
-                    continue
-                D = 1.0 if D > 0 else -1.0
+        for q1, ok, _, elbows in closed_form(_SCALAR, self._ik_consts, X, Y, Z, phi, float(n0)):
+            if not ok:
+                continue
             q1 = (q1 + pi) % two_pi - pi
             if not lo0 <= q1 <= hi0:
                 q1 = q1 + two_pi if lo0 <= q1 + two_pi <= hi0 else q1 - two_pi
                 if not lo0 <= q1 <= hi0:
                     continue
-            s3 = math.sqrt(1.0 - D * D)
-            a_w = math.atan2(zw, rw)
-            q3_abs = math.acos(D)
-            for sign in (1.0, -1.0):
-                q3 = sign * q3_abs
+            for q2, q3 in elbows:
                 if not lo2 <= q3 <= hi2:
                     continue
-                q2 = (a_w - math.atan2(sign * l3 * s3, l2 + l3 * D) + pi) % two_pi - pi
+                q2 = (q2 + pi) % two_pi - pi
                 if not lo1 <= q2 <= hi1:
                     q2 = q2 + two_pi if lo1 <= q2 + two_pi <= hi1 else q2 - two_pi
                     if not lo1 <= q2 <= hi1:
@@ -381,7 +377,7 @@ class ArmKinematics:
         def margins(ph: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             q, real, within, miss = self.ik_batch(np.broadcast_to(p, (ph.size, 3)), ph)
             m = np.where(within, self.limits.margin(np.nan_to_num(q)), -np.inf)
-            return m, real, miss
+            return m, real, miss.min(axis=-1)
 
         m, real, miss = margins(phis)
         if not real.any():

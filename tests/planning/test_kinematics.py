@@ -151,16 +151,35 @@ def test_branch_names():
 
 
 def test_the_single_call_path_chooses_what_ik_chooses(kin, params, rng):
-    """ik_nearest against ik(..., q_near): the same solution to the last bit of its closed
-    form, over targets from random configurations and random nearby starts."""
+    """ik_nearest against ik(..., q_near): the same solution to the last bit (they share one
+    closed form), over targets from random configurations and random nearby starts."""
     lo, hi = params.limits.lower, params.limits.upper
     for q in rng.uniform(lo, hi, (500, 4)):
         p, phi = kin.tool_point(q), float(kin.pitch(q))
         q_near = np.clip(q + rng.normal(0.0, 0.5, 4), lo, hi)
         want = kin.ik(p, phi, q_near).q
         got = np.array(kin.ik_nearest(p, phi, q_near))
-        np.testing.assert_allclose(got, want, atol=1e-12)
+        np.testing.assert_array_equal(got, want)
         np.testing.assert_allclose(kin.tool_point(got), p, atol=POS_TOL_M)
+
+
+ANGLE_ROUNDING_RAD = 1e-12  # numpy's and math's atan2 and hypot round differently
+
+
+def test_the_batched_path_solves_what_the_single_path_solves(kin, params, rng):
+    """ik_batch against ik_all target by target: the same branches and limit flags, the
+    angles to numpy's and math's rounding; the per-reach miss 0 where a reach solves."""
+    Q = rng.uniform(params.limits.lower, params.limits.upper, (300, 4))
+    P, phi = kin.tool_point(Q), kin.pitch(Q)
+    q, real, within, miss = kin.ik_batch(P, phi)
+    for i in range(len(Q)):
+        single = {s.branch: s for s in kin.ik_all(P[i], phi[i])}
+        assert set(single) == {b for j, b in enumerate(BRANCHES) if real[i, j]}
+        for j, b in enumerate(BRANCHES):
+            if b in single:
+                np.testing.assert_allclose(q[i, j], single[b].q, rtol=0, atol=ANGLE_ROUNDING_RAD)
+                assert within[i, j] == single[b].within_limits
+        assert np.array_equal(miss[i] == 0.0, real[i, ::2])
 
 
 def test_the_single_call_path_raises_as_ik_does(kin, params):
