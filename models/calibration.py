@@ -44,15 +44,29 @@ CALIBRATABLE = {
 META_TABLE = "calibration"
 
 
+def user_calibration_file() -> Path:
+    """The user's calibration file: `$XDG_CONFIG_HOME/pegbot/calibration.toml`
+    (`~/.config/pegbot/calibration.toml`), whether it exists or not."""
+    base = os.environ.get("XDG_CONFIG_HOME") or str(Path.home() / ".config")
+    return Path(base) / "pegbot" / "calibration.toml"
+
+
 def default_calibration_path() -> Path | None:
     """The calibration file a command reads without `--calibration`, or None (see the
     module's docstring for the order)."""
     env = os.environ.get(CALIBRATION_ENV)
     if env is not None:
         return Path(env) if env.strip() else None
-    base = os.environ.get("XDG_CONFIG_HOME") or str(Path.home() / ".config")
-    path = Path(base) / "pegbot" / "calibration.toml"
+    path = user_calibration_file()
     return path if path.is_file() else None
+
+
+def default_write_path() -> Path:
+    """Where `pegbot calibrate` writes without `--out` or `--calibration`: the file the
+    commands will then read, `$PEGBOT_CALIBRATION` when set and not empty, else the
+    user's calibration file."""
+    env = os.environ.get(CALIBRATION_ENV)
+    return Path(env) if env and env.strip() else user_calibration_file()
 
 
 def overlay(base: dict, cal: dict, cal_file: Path, params) -> dict:
@@ -206,8 +220,9 @@ def current_overlay(params) -> dict:
 
 
 def write_calibration(path: Path | str, tables: dict, meta: dict) -> Path:
-    """Write calibration.toml at `path` (its folder made): the header, `[calibration]`
-    with `meta` and the overlay `tables`."""
+    """Write calibration.toml at `path` (its folder made) atomically: the header,
+    `[calibration]` with `meta` and the overlay `tables`. A reader sees the old file or
+    the new one, never a part."""
     import tomli_w
 
     path = Path(path)
@@ -217,8 +232,28 @@ def write_calibration(path: Path | str, tables: dict, meta: dict) -> Path:
         "# pegbot calibration: an overlay of robot.toml (pegbot.models.calibration).\n"
         "# Units: rad, m, us (pulses, commanded). Written by `pegbot calibrate`.\n\n"
     )
-    path.write_text(header + body)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(header + body)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path
+
+
+def update_calibration(path: Path | str, tables: dict, meta: dict, params) -> Path:
+    """Merge `tables` (what one calibration measured) into the calibration at `path` and
+    write it atomically: the file's other keys stay (another servo's two points, the
+    camera's intrinsics). Where `path` holds no file yet, the new file starts from the
+    calibration in force for `params`. The meta table records this calibration's run."""
+    from pegbot.models.toml_table import read_toml
+
+    path = Path(path)
+    if path.is_file():
+        existing = {k: v for k, v in read_toml(path).items() if k != META_TABLE}
+    else:
+        existing = current_overlay(params)
+    return write_calibration(path, merge_overlays(existing, tables), meta)
 
 
 def _plain(value):
@@ -238,6 +273,9 @@ __all__ = [
     "X_CC_error",
     "arm_overlay",
     "current_overlay",
+    "default_write_path",
+    "update_calibration",
+    "user_calibration_file",
     "default_calibration_path",
     "merge_overlays",
     "overlay",

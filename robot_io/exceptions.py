@@ -34,14 +34,41 @@ class DeviceTimeoutError(RobotIOError):
         attempts: int,
         timeout_s: float,
         baud: int | tuple[int, ...] | None = None,
+        heard: list[str] | tuple[str, ...] = (),
     ):
         self.port, self.command, self.attempts, self.timeout_s = port, command, attempts, timeout_s
-        self.baud = baud
+        self.baud, self.heard = baud, tuple(heard)
         rates = baud if isinstance(baud, tuple) else (baud,) if baud else ()
         at = f" at {' and '.join(str(b) for b in rates)} baud" if rates else ""
+        if self.heard:
+            garbled = sum(h == "a garbled reply" or " CHECKSUM" in h or " SYNTAX" in h for h in self.heard)
+            came = "; came back instead: " + ", ".join(dict.fromkeys(self.heard))
+            hint = (
+                f" ({garbled} of {len(self.heard)} corrupted: noise on the line? check the USB "
+                "cable, its length and the motors' ground)"
+                if garbled
+                else ""
+            )
+            msg = f"no reply from {port} to {command!r} after {attempts} attempts of {timeout_s:.3f} s"
+            msg += f"{at}{came}{hint}"
+        else:
+            msg = (
+                f"no reply from {port} to {command!r} after {attempts} attempts of {timeout_s:.3f} s{at}; "
+                "is the board powered and flashed with pegbot-fw (1,000,000 baud, or 115,200)?"
+            )
+        super().__init__(msg)
+
+
+class LinkNoiseError(RobotIOError):
+    """Too many of the serial line's recent exchanges came back corrupted to keep timing
+    servo frames on it."""
+
+    def __init__(self, port: str, corrupted: int, window: int, max_share: float):
+        self.port, self.corrupted, self.window, self.max_share = port, corrupted, window, max_share
         super().__init__(
-            f"no reply from {port} to {command!r} after {attempts} attempts of {timeout_s:.3f} s{at}; "
-            "is the board powered and flashed with pegbot-fw (1,000,000 baud, or 115,200)?"
+            f"the serial line to {port} is noisy: {corrupted} of the last {window} exchanges came back "
+            f"corrupted (more than {max_share:.0%}); stopping. Check the USB cable (short, shielded, "
+            "away from the motor wires) and that the motors' supply shares the Uno's ground"
         )
 
 

@@ -5,6 +5,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 
 import numpy as np
 import pytest
@@ -15,8 +16,10 @@ from pegbot.robot_io.firmware_loop.emulator import Emulator
 from pegbot.robot_io.hardware.drivers import Uno
 from pegbot.robot_io.hardware.serial_link import SerialLink
 
-# a calibration file in the user's default location must not change what the tests see
+# a calibration file in the user's default location must not change what the tests see,
+# and a calibration written to the default location must not land in the user's
 os.environ["PEGBOT_CALIBRATION"] = ""
+os.environ["XDG_CONFIG_HOME"] = tempfile.mkdtemp(prefix="pegbot-tests-config-")
 
 
 @pytest.fixture(scope="session")

@@ -113,3 +113,68 @@ def open_realsense(params, log=None, command: str = "run"):
             f"pegbot {command}: warning: the camera reports {p}; run pegbot calibrate camera", file=sys.stderr
         )
     return camera
+
+
+OUT_HELP = (
+    "where to write the calibration, merged into what the file holds (default: the file the "
+    "commands read: --calibration, else $PEGBOT_CALIBRATION, else ~/.config/pegbot/calibration.toml)"
+)
+
+
+def check_output_file(path, what: str = "output", suffixes: tuple[str, ...] = ()):
+    """`path` as a Path if a file can be written there, checked before the work starts:
+    not a folder, its folder (made when missing) not a file, writable, and ending in one
+    of `suffixes` when given; else a UsageError naming it."""
+    import os
+    from pathlib import Path
+
+    from pegbot.exceptions import UsageError
+
+    path = Path(path)
+    if path.is_dir():
+        raise UsageError(f"the {what} {path} is a folder; name a file in it")
+    if suffixes and path.suffix.lower() not in suffixes:
+        raise UsageError(f"the {what} {path} must end in {' or '.join(suffixes)}")
+    parent = path.parent
+    for folder in (parent, *parent.parents):
+        if folder.exists():
+            if not folder.is_dir():
+                raise UsageError(f"cannot write the {what} {path}: {folder} is not a folder")
+            if not os.access(folder, os.W_OK | os.X_OK):
+                raise UsageError(f"cannot write the {what} {path}: {folder} is not writable")
+            break
+    if path.exists() and not os.access(path, os.W_OK):
+        raise UsageError(f"cannot write the {what} {path}: it is read-only")
+    return path
+
+
+def calibration_out(args):
+    """Where `pegbot calibrate` writes: --out, else the file the commands read (the
+    --calibration named, else $PEGBOT_CALIBRATION, else the user's calibration file),
+    checked before the calibration runs."""
+    from pegbot.models.calibration import default_write_path
+
+    given = getattr(args, "out", None)
+    named = getattr(args, "calibration", None)
+    if given is None:
+        given = named if named is not None and named.lower() != "none" else default_write_path()
+    return check_output_file(given, "calibration", (".toml",))
+
+
+def write_calibration_for(args, params, out, tables: dict, meta: dict) -> str:
+    """Merge what a calibration measured into `out` (atomically) and say whether it is now
+    the calibration in force: the line to print after "wrote ..."."""
+    from pegbot.exceptions import UsageError
+    from pegbot.models.calibration import update_calibration
+
+    try:
+        update_calibration(out, tables, meta, params)
+    except OSError as e:
+        raise UsageError(f"cannot write {out}: {e.strerror or e}") from None
+    in_force = calibration_path(args)
+    if in_force is not None and in_force.resolve() == out.resolve():
+        return f"{out} is the calibration in force"
+    return (
+        f"{out} is not the calibration in force ({in_force or 'none'}): pass --calibration {out} "
+        f"or set PEGBOT_CALIBRATION={out}"
+    )

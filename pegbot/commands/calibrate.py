@@ -11,12 +11,15 @@ from pegbot.commands._common import (
     EXIT_DEVICE,
     EXIT_MISSION_FAILED,
     EXIT_OK,
+    OUT_HELP,
+    calibration_out,
     device_errors,
     emit,
     finite_float,
     load_params,
     load_scenario_arg,
     open_board,
+    write_calibration_for,
 )
 from pegbot.exceptions import UsageError
 
@@ -25,11 +28,11 @@ def cmd_calibrate_arm(args) -> int:
     import json
 
     from pegbot.calibration.procedure import ArmCalibrationConfig, calibrate_arm, sim_calibration_scenario
-    from pegbot.models.calibration import current_overlay, merge_overlays, write_calibration
     from pegbot.models.charuco import load_charuco
     from pegbot.planning.exceptions import CalibrationError
 
     params = load_params(args)
+    out = calibration_out(args)
     spec = load_charuco(args.board)
     if args.views < 8:
         raise UsageError(f"--views must be at least 8 (count), got {args.views}")
@@ -68,12 +71,13 @@ def cmd_calibrate_arm(args) -> int:
         "std": {k: v for k, v in r.std.items() if k != "car_travel_m"},
         "source": "simulation" if args.sim else str(args.port),
     }
-    out = Path(args.out)
-    try:
-        write_calibration(out, merge_overlays(current_overlay(params), run.overlay), meta)
-    except OSError as e:
-        raise UsageError(f"cannot write {out}: {e.strerror or e}") from None
-    data = r.to_json() | {"out": str(out), "peg_sightings": run.peg_sightings, "sim_time_s": run.sim_time_s}
+    note = write_calibration_for(args, params, out, run.overlay, meta)
+    data = r.to_json() | {
+        "out": str(out),
+        "note": note,
+        "peg_sightings": run.peg_sightings,
+        "sim_time_s": run.sim_time_s,
+    }
     deg = np.degrees
     text = (
         f"wrote {out}: {r.views} views, {r.residual_px:.2f} px RMS\n"
@@ -88,6 +92,7 @@ def cmd_calibrate_arm(args) -> int:
     )
     for name, why in r.held.items():
         text += f"\n  held: {name}: {why}"
+    text += f"\n{note}"
     if r.poorly_determined:
         text += (
             f"\n  poorly determined (standard deviation beyond the goal): {', '.join(r.poorly_determined)}; "
@@ -151,28 +156,22 @@ def _park_and_close(station, params, *closers) -> None:
 def cmd_calibrate_camera(args) -> int:
     """The RealSense's own colour intrinsics into calibration.toml's [camera]."""
     from pegbot.commands._common import open_realsense
-    from pegbot.models.calibration import current_overlay, merge_overlays, write_calibration
 
     params = load_params(args)
+    out = calibration_out(args)
     camera = open_realsense(params, None, "calibrate camera")
     try:
         device = camera.device
     finally:
         camera.close()
     c = device.color
-    tables = merge_overlays(
-        current_overlay(params), {"camera": {k: c[k] for k in ("width", "height", "fx", "fy", "cx", "cy")}}
-    )
-    out = Path(args.out)
-    try:
-        write_calibration(out, tables, {"method": "camera", **device.to_json()})
-    except OSError as e:
-        raise UsageError(f"cannot write {out}: {e.strerror or e}") from None
+    tables = {"camera": {k: c[k] for k in ("width", "height", "fx", "fy", "cx", "cy")}}
+    note = write_calibration_for(args, params, out, tables, {"method": "camera", **device.to_json()})
     emit(
-        {"out": str(out), **device.to_json()},
+        {"out": str(out), "note": note, **device.to_json()},
         args.json,
         f"wrote {out}: colour fx {c['fx']:.3f} fy {c['fy']:.3f} "
-        f"cx {c['cx']:.3f} cy {c['cy']:.3f} px ({c['width']}x{c['height']})",
+        f"cx {c['cx']:.3f} cy {c['cy']:.3f} px ({c['width']}x{c['height']})\n{note}",
     )
     return EXIT_OK
 
@@ -313,7 +312,7 @@ def register(sub, common) -> None:
         "--travel", type=finite_float, default=0.08, help="the car's travel between its two stops (m)"
     )
     a.add_argument("--seed", type=int, default=0, help="seed of the candidate poses (integer)")
-    a.add_argument("--out", default="calibration.toml", metavar="FILE", help="where to write the calibration")
+    a.add_argument("--out", metavar="FILE.toml", help=OUT_HELP)
     a.add_argument("--json", action="store_true", help="print JSON {joint_offsets_rad, camera_offset_m, ...}")
     a.set_defaults(func=cmd_calibrate_arm)
 
@@ -324,7 +323,7 @@ def register(sub, common) -> None:
     c = cal.add_parser(
         "camera", parents=[common], help="the RealSense's own intrinsics (px) into calibration.toml"
     )
-    c.add_argument("--out", default="calibration.toml", metavar="FILE", help="where to write the calibration")
+    c.add_argument("--out", metavar="FILE.toml", help=OUT_HELP)
     c.add_argument("--json", action="store_true", help="print JSON {out, color, depth, ...} (px, m)")
     c.set_defaults(func=cmd_calibrate_camera)
 

@@ -9,11 +9,14 @@ import sys
 from pegbot.commands._common import (
     EXIT_DEVICE,
     EXIT_OK,
+    OUT_HELP,
+    calibration_out,
     device_errors,
     emit,
     finite_float,
     load_params,
     open_board,
+    write_calibration_for,
 )
 from pegbot.exceptions import UsageError
 from pegbot.robot_io.hardware.station import park_pose
@@ -84,12 +87,12 @@ def cmd_jog(args) -> int:
 
 
 def cmd_calibrate_servo(args) -> int:
-    from pathlib import Path
 
     from pegbot.jog import Jogger, interactive
-    from pegbot.models.calibration import current_overlay, merge_overlays, servo_overlay, write_calibration
+    from pegbot.models.calibration import servo_overlay
 
     params = load_params(args)
+    out = calibration_out(args)
     if args.name not in params.joint_names:
         raise UsageError(f"no joint {args.name!r}; the joints are {list(params.joint_names)}")
     a, b = args.horn_angles
@@ -132,20 +135,19 @@ def cmd_calibrate_servo(args) -> int:
         raise UsageError(
             f"the two points are {abs(pulses[1] - pulses[0]):.1f} us apart; at least 100 us needed"
         )
-    out = Path(args.out)
-    tables = merge_overlays(current_overlay(params), servo_overlay(args.name, pulses, angles))
-    try:
-        write_calibration(
-            out,
-            tables,
-            {"method": "servo", "joint": args.name, "pulse_us": pulses, "horn_angle_rad": list(angles)},
-        )
-    except OSError as e:
-        raise UsageError(f"cannot write {out}: {e.strerror or e}") from None
+    meta = {"method": "servo", "joint": args.name, "pulse_us": pulses, "horn_angle_rad": list(angles)}
+    note = write_calibration_for(args, params, out, servo_overlay(args.name, pulses, angles), meta)
     emit(
-        {"out": str(out), "joint": args.name, "pulse_us": pulses, "horn_angle_rad": list(angles)},
+        {
+            "out": str(out),
+            "joint": args.name,
+            "pulse_us": pulses,
+            "horn_angle_rad": list(angles),
+            "note": note,
+        },
         args.json,
-        f"wrote {out}: {args.name} {pulses[0]:.1f} us at {a:.4f} rad, {pulses[1]:.1f} us at {b:.4f} rad",
+        f"wrote {out}: {args.name} {pulses[0]:.1f} us at {a:.4f} rad, "
+        f"{pulses[1]:.1f} us at {b:.4f} rad\n{note}",
     )
     return EXIT_OK
 
@@ -192,5 +194,5 @@ def register_calibrate(cal, common) -> None:
         metavar="RAD",
         help="the two gauge angles the horn is brought to (rad; default 45 and 135 deg)",
     )
-    p.add_argument("--out", default="calibration.toml", metavar="FILE", help="where to write the calibration")
+    p.add_argument("--out", metavar="FILE.toml", help=OUT_HELP)
     p.set_defaults(func=cmd_calibrate_servo)

@@ -4,6 +4,7 @@ every read, retries on a missing ACK, reconnection, and a JSONL log of every lin
 from __future__ import annotations
 
 import json
+from collections import deque
 from pathlib import Path
 
 import serial
@@ -15,6 +16,7 @@ from pegbot.robot_io.exceptions import (
     DeviceRejectedError,
     DeviceResetError,
     DeviceTimeoutError,
+    LinkNoiseError,
     PortNotFoundError,
 )
 from pegbot.robot_io.hardware.protocol import ProtocolError, Reply, encode, parse_reply
@@ -34,7 +36,16 @@ def available_ports() -> list[str]:
 
 # the transmission errors a retry cures: the board saw a corrupted line
 TRANSMISSION_ERRORS = ("CHECKSUM", "SYNTAX", "LONG")
-GARBLED = Reply("ERR", None, "GARBLED")  # a reply line that failed its checksum or syntax
+# after a garbled reply or an ERR ? the line's own reply, if the board read the line, follows
+# within a few line times (a 30-byte line is 0.3 ms at 1,000,000 baud; USB adds 1-4 ms)
+REPLY_GRACE_S = 0.01
+# a corrupted exchange shows the board answering: retried this many times beyond `retries`
+CORRUPTION_RETRIES = 6
+# a line whose exchanges come back corrupted more often than this, over the last window of
+# commands, is too noisy to time servo frames on (a clean USB cable: none; one flipped bit
+# in a thousand bytes: 3%)
+NOISE_WINDOW = 200
+NOISE_MAX_SHARE = 0.10
 
 
 class LineLog:
@@ -91,6 +102,7 @@ class SerialLink:
         self.seq = 0
         self.bytes_sent = 0
         self.stats = {"lines": 0, "errors": 0, "retries": 0}
+        self._corrupted = deque(maxlen=NOISE_WINDOW)  # per command: did its exchange corrupt
         self.ser: serial.Serial | None = None
         self.open()
 
@@ -146,7 +158,13 @@ class SerialLink:
         self.stats["lines"] += 1
         self.log.write("tx", data)
 
-    def _read_reply(self, seq: int, deadline: float) -> Reply | None:
+    def _read_reply(self, seq: int, deadline: float, heard: list[str]) -> Reply | None:
+        """The reply to line `seq` before `deadline` (s on the link's clock), or None.
+
+        A reply to another number (a retried line's late ACK, a fragment's) is discarded. A
+        garbled reply or an `ERR ?` (the board could not read some line's number) may have
+        been this line's: the wait is cut to `REPLY_GRACE_S` for its own reply to follow.
+        What else came back is appended to `heard`."""
         while self.clock.now() < deadline:
             try:
                 raw = self.ser.readline()
@@ -159,24 +177,41 @@ class SerialLink:
                 reply = parse_reply(raw)
             except ProtocolError:
                 self.stats["errors"] += 1
-                return GARBLED  # most likely this command's reply, corrupted: retry at once
-            if reply.seq == seq or (reply.seq is None and not reply.ok):
+                heard.append("a garbled reply")
+                deadline = min(deadline, self.clock.now() + REPLY_GRACE_S)
+                continue
+            if reply.seq == seq:
                 return reply
+            if reply.seq is None and not reply.ok:
+                self.stats["errors"] += 1
+                heard.append(f"ERR ? {reply.payload}")
+                deadline = min(deadline, self.clock.now() + REPLY_GRACE_S)
+                continue
+            heard.append(f"a reply to line {reply.seq}")
         return None
 
     def command(self, cmd: str, *args: int) -> str:
-        """Send `cmd args`, wait for its reply (retrying on silence, a garbled reply or the
-        board's ERR for a corrupted line); the ACK's payload."""
-        last = None
-        for attempt in range(self.retries):
-            if attempt:
+        """Send `cmd args` and return its ACK's payload. Every attempt keeps the line's
+        sequence number. Silence is retried `retries` times in all, each after a newline
+        that ends whatever partial line the board holds (a line whose newline the noise
+        took); a corrupted exchange (a garbled reply, the board's ERR for a garbled line)
+        proves the board is there and is retried up to `CORRUPTION_RETRIES` times more."""
+        seq = self._next_seq()
+        line = encode(seq, cmd, *args)
+        heard: list[str] = []
+        silent = corrupted = 0
+        while silent < self.retries and corrupted <= CORRUPTION_RETRIES:
+            if silent or corrupted:
                 self.stats["retries"] += 1
-            seq = self._next_seq()
-            line = encode(seq, cmd, *args)
             self._write(line)
-            reply = self._read_reply(seq, self.clock.now() + self.timeout_s)
-            if reply is None or reply is GARBLED:
-                last = line
+            before = len(heard)
+            reply = self._read_reply(seq, self.clock.now() + self.timeout_s, heard)
+            if reply is None and len(heard) == before:
+                silent += 1
+                self._write(b"\n")
+                reply = self._read_reply(seq, self.clock.now() + REPLY_GRACE_S, heard)
+            if reply is None:
+                corrupted += len(heard) > before
                 continue
             if not reply.ok:
                 reason = reply.payload.split(" ", 1)[0]
@@ -184,13 +219,25 @@ class SerialLink:
                     raise DeviceResetError(self.port, line.decode().strip())
                 if reason in TRANSMISSION_ERRORS:
                     self.stats["errors"] += 1
-                    last = line
+                    heard.append(f"ERR {seq} {reply.payload}")
+                    corrupted += 1
                     continue
                 raise DeviceRejectedError(line.decode().strip(), reply.payload)
+            self._note_exchange(bool(silent or corrupted))
             return reply.payload
         raise DeviceTimeoutError(
-            self.port, (last or b"").decode().strip(), self.retries, self.timeout_s, self.baud
+            self.port, line.decode().strip(), silent + corrupted, self.timeout_s, self.baud, heard=heard
         )
+
+    def _note_exchange(self, corrupted: bool) -> None:
+        """Keep the last NOISE_WINDOW commands' outcome; a share of corrupted exchanges
+        above NOISE_MAX_SHARE raises LinkNoiseError."""
+        self._corrupted.append(corrupted)
+        if len(self._corrupted) == NOISE_WINDOW:
+            n = sum(self._corrupted)
+            if n > NOISE_MAX_SHARE * NOISE_WINDOW:
+                self._corrupted.clear()
+                raise LinkNoiseError(self.port, n, NOISE_WINDOW, NOISE_MAX_SHARE)
 
     def send_raw(self, data: bytes) -> None:
         """Write bytes as they are (tests and fuzzing)."""
