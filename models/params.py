@@ -218,6 +218,18 @@ class PCA9685Spec:
         return 1.0 / (self.actual_frame_hz * self.steps)
 
 
+# what a hobby servo can be: pulses (us), the gauge's horn angles (rad), its gain (us/rad:
+# 90-degree servos ~1270, 180-degree ~640, 270-degree ~420)
+PLAUSIBLE_PULSE_US = (300.0, 3000.0)
+PLAUSIBLE_HORN_RAD = (-0.5, math.pi + 0.5)
+PLAUSIBLE_US_PER_RAD = (200.0, 2000.0)
+_TAU = 2.0 * math.pi
+
+
+def _show(v) -> str:
+    return ", ".join(f"{x:g}" for x in np.atleast_1d(v))
+
+
 @dataclass(frozen=True)
 class ServoCalibration:
     """One joint's servo: channel, pulse widths at two horn angles, and its mounting.
@@ -236,10 +248,35 @@ class ServoCalibration:
     pulse_max_us: float = param("us", positive=True)
 
     def __post_init__(self):
+        lo, hi = PLAUSIBLE_PULSE_US
+        for name in ("pulse_us", "pulse_min_us", "pulse_max_us"):
+            v = getattr(self, name)
+            if any(not lo <= x <= hi for x in np.atleast_1d(v)):
+                raise FieldError(
+                    name,
+                    f"{_show(v)} us is no hobby servo's pulse (they take {lo:g}-{hi:g} us): microseconds?",
+                )
+        for name, (a, b) in (("horn_angle_rad", PLAUSIBLE_HORN_RAD), ("joint_zero_horn_rad", (-_TAU, _TAU))):
+            v = getattr(self, name)
+            if any(not a <= x <= b for x in np.atleast_1d(v)):
+                raise FieldError(name, f"{_show(v)} rad lies outside {a:.3f} to {b:.3f} rad: radians?")
         if self.pulse_us[0] == self.pulse_us[1] or self.horn_angle_rad[0] == self.horn_angle_rad[1]:
             raise FieldError("pulse_us", "the two calibration points must differ in pulse and angle")
         if self.pulse_min_us >= self.pulse_max_us:
             raise FieldError("pulse_min_us", f"must be below pulse_max_us ({self.pulse_max_us})")
+        slope = abs(self.us_per_rad)
+        if not PLAUSIBLE_US_PER_RAD[0] <= slope <= PLAUSIBLE_US_PER_RAD[1]:
+            raise FieldError(
+                "pulse_us",
+                f"the two points give {slope:.0f} us/rad; a hobby servo takes {PLAUSIBLE_US_PER_RAD[0]:g}-"
+                f"{PLAUSIBLE_US_PER_RAD[1]:g} (an MG996R's 2000 us over pi rad: 637); check the "
+                "pulses and the horn angles (rad) recorded",
+            )
+
+    def reach_rad(self) -> tuple[float, float]:
+        """The joint angles (rad, low to high) that the pulse range reaches."""
+        a, b = (float(x) for x in self.pulse_us_to_joint(np.array([self.pulse_min_us, self.pulse_max_us])))
+        return min(a, b), max(a, b)
 
     @property
     def us_per_rad(self) -> float:

@@ -47,12 +47,21 @@ class ServoCodec:
         """`q` (..., 4) rad clipped to the joint limits."""
         return np.clip(np.asarray(q, dtype=float), self.lower, self.upper)
 
-    def exact_counts(self, q: np.ndarray) -> np.ndarray:
-        """Fractional counts (..., 4) for angles `q` (rad), clamped to the joint limits and to
-        each servo's pulse range."""
+    def exact_counts(self, q: np.ndarray, clip_pulse: bool = True) -> np.ndarray:
+        """Fractional counts (..., 4) for angles `q` (rad), clamped to the joint limits and
+        (unless `clip_pulse` is False) to each servo's pulse range."""
         horn = self._zero_horn + self._direction * self.clamp(q)
-        us = np.clip(self._p0 + (horn - self._h0) * self._dp / self._dh, self._pulse_min, self._pulse_max)
+        us = self._p0 + (horn - self._h0) * self._dp / self._dh
+        if clip_pulse:
+            us = np.clip(us, self._pulse_min, self._pulse_max)
         return us * 1e-6 / self.pca.tick_s
+
+    def range_excess(self, counts: np.ndarray) -> np.ndarray:
+        """How far (counts, (..., 4)) fractional `counts` lie beyond each servo's whole-count
+        range by more than one count (what a rounding to the range's end still serves); 0
+        where the servo reaches them."""
+        c = np.asarray(counts, dtype=float)
+        return np.maximum(np.maximum(self.count_min - 1 - c, c - self.count_max - 1), 0.0)
 
     def clip_counts(self, counts: np.ndarray) -> np.ndarray:
         """Counts (..., 4) clipped to each servo's pulse range (int)."""

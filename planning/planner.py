@@ -97,7 +97,35 @@ class VerifiedPlanner:
                 t=f.t,
                 excess=f.excess,
             )
-        return VerifiedPlan(plan, report, self.quantizer.frames(plan))
+        frames = self.quantizer.frames(plan)
+        self._check_servo_range(plan, frames)
+        return VerifiedPlan(plan, report, frames)
+
+    def _check_servo_range(self, plan: Plan, frames: ServoFrames) -> None:
+        """Raise InfeasiblePlanError (constraint "servo_range") where a frame needs a count
+        that its servo's pulse range cannot give: the board would clamp it."""
+        codec = self.quantizer.codec
+        excess = codec.range_excess(frames.needed_counts)
+        if not (excess > 0).any():
+            return
+        i, j = np.unravel_index(np.argmax(excess), excess.shape)
+        cal = codec.calibrations[j]
+        raw = float(frames.needed_counts[i, j])
+        t = float(frames.t[i])
+        phase = plan.phases[plan.phase_index(np.array([t]))[0]].name
+        lo, hi = cal.reach_rad()
+        raise InfeasiblePlanError(
+            f"the plan needs the {cal.joint} at {frames.q_planned[i, j]:.4f} rad at t = {t:.2f} s ({phase}): "
+            f"PCA9685 count {raw:.1f}, outside its servo's {codec.count_min[j]}-{codec.count_max[j]} "
+            f"({cal.pulse_min_us:g}-{cal.pulse_max_us:g} us), which reach {lo:.4f} to {hi:.4f} rad; the "
+            "board would clamp it. Re-seat the horn by a spline tooth (docs/calibration.md) or move "
+            "the target",
+            constraint="servo_range",
+            phase=phase,
+            t=t,
+            excess=float(excess[i, j]),
+            joint=cal.joint,
+        )
 
     def to_json(self, vp: VerifiedPlan) -> dict:
         return plan_to_json(

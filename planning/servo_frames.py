@@ -29,6 +29,7 @@ class ServoFrames:
     q_commanded: np.ndarray  # (N, 4) rad the counts stand for
     tool_error_m: np.ndarray  # (N,) |p_T(q_commanded - sag) - p_T(q_planned)|
     on_line: np.ndarray  # (N,) bool: frame inside an insert/retract phase
+    needed_counts: np.ndarray  # (N, 4) fractional counts of the plan plus its sag lead, unclamped
 
     @property
     def insertion_error_m(self) -> float:
@@ -91,4 +92,5 @@ class ServoQuantizer:
         err = np.linalg.norm(self.kin.tool_point(q_c - sag) - self.kin.tool_point(q), axis=1)
         idx = plan.phase_index(t)
         on_line = np.array([plan.phases[i].line is not None for i in idx])
-        return ServoFrames(t, q, counts, q_c, err, on_line)
+        needed = self.codec.exact_counts(q + sag, clip_pulse=False)
+        return ServoFrames(t, q, counts, q_c, err, on_line, needed)

@@ -46,6 +46,16 @@ def load_params(args):
     return load_robot_params(args.params, calibration_path(args))
 
 
+def calibration_line(params) -> str:
+    """What a run says of its calibration: the file in force, or that there is none."""
+    if params.calibration_file is None:
+        return (
+            "calibration: none (the robot as drawn in robot.toml; pegbot calibrate servo|arm|camera "
+            "writes one, docs/calibration.md)"
+        )
+    return f"calibration: {params.calibration_file}"
+
+
 def arm_kinematics(args) -> ArmKinematics:
     return ArmKinematics.from_params(load_params(args))
 

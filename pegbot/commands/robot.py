@@ -10,6 +10,7 @@ from pegbot.commands._common import (
     EXIT_MISSION_FAILED,
     EXIT_OK,
     EXIT_UNREACHABLE,
+    calibration_line,
     device_errors,
     emit,
     finite_float,
@@ -111,6 +112,7 @@ def cmd_run(args) -> int:
     from pegbot.perception.sources import FolderSource
 
     params = load_params(args)
+    print(f"pegbot run: {calibration_line(params)}", file=sys.stderr, flush=True)
     log = RunLog(args.log)
     log.write("model", robot=params.file, calibration=params.calibration_file)
     if args.camera == "realsense":

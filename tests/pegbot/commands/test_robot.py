@@ -105,7 +105,8 @@ def test_run_stops_the_car_at_once_when_the_camera_gives_no_frame(emu, tmp_path)
     r = run_pegbot("run", "--port", emu.pty, "--camera", str(cam), "--log", str(log), "--live", timeout=120)
     assert r.returncode == 4, r.stderr
     ours = [x for x in r.stderr.strip().splitlines() if not x.startswith("INFO:drake:")]
-    live, error = ours  # the live view's address, then the error
+    calibration, live, error = ours  # the calibration in force, the live view's address, the error
+    assert calibration.startswith("pegbot run: calibration: none (")
     assert live.startswith("pegbot run: live view at http") and "Traceback" not in r.stderr
     assert "no camera frame" in error and "car stopped" in error
     motors = emu.events("MOTOR")[n0:]

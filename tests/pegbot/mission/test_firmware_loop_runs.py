@@ -196,6 +196,35 @@ def test_with_a_noisy_wire_the_mission_succeeds_and_counts_its_retries(
     assert sum(x["dir"] == "tx" for x in serial) == data["serial"]["lines"]
 
 
+# one flipped bit in a thousand bytes, both ways, from the start: every exchange matched by
+# its number (the run succeeds); five in a thousand: the link stops the run, naming the noise
+SURVIVED_NOISE = 0.001
+STOPPING_NOISE = 0.005
+
+
+def test_the_link_survives_noise_from_the_start_and_stops_where_it_is_too_much(toolchain, tmp_path):
+    """The fourth held-out placement (the second and third graze link 4 at full depth once
+    the retries retime the servo frames: the 2 mm margin, not the wire)."""
+    scenario = tmp_path / "scenario.toml"
+    scenario.write_text(scenario_to_toml(list(documented_scenarios(4, 2026))[3]))
+    (tmp_path / "a").mkdir()
+    r, _, lines = _fault_run(tmp_path / "a", f"noise:{SURVIVED_NOISE}@0", scenario)
+    assert r.returncode == 0, r.stderr
+    data = json.loads(r.stdout)
+    assert data["success"] and data["serial"]["errors"] >= 10, data["serial"]
+    sent = [json.loads(x) for x in lines.read_text().splitlines() if '"tx"' in x]
+    # every attempt of a line keeps its sequence number: no number is skipped
+    numbers = [int(x["line"].split(" ", 1)[0]) for x in sent if x["line"].strip()]
+    assert all(b - a in (0, 1) for a, b in zip(numbers, numbers[1:], strict=False)), numbers[:50]
+    (tmp_path / "b").mkdir()
+    r, _, _ = _fault_run(tmp_path / "b", f"noise:{STOPPING_NOISE}@0", scenario)
+    assert r.returncode == 4, r.stderr
+    data = json.loads(r.stdout)
+    assert "noisy" in data["fault"]["error"] and data["fault"]["car_stopped_after_s"] < STOP_WITHIN_S
+    ours = [x for x in r.stderr.strip().splitlines() if not x.startswith("INFO:drake:")]
+    assert len(ours) == 1 and "noisy" in ours[0] and "Traceback" not in r.stderr
+
+
 def test_bad_fault_arguments_are_usage_errors(tmp_path):
     for args in (
         ("--firmware", "--fault", "melt@3"),
