@@ -245,7 +245,10 @@ def update_calibration(path: Path | str, tables: dict, meta: dict, params) -> Pa
     """Merge `tables` (what one calibration measured) into the calibration at `path` and
     write it atomically: the file's other keys stay (another servo's two points, the
     camera's intrinsics). Where `path` holds no file yet, the new file starts from the
-    calibration in force for `params`. The meta table records this calibration's run."""
+    calibration in force for `params`. The meta table records this calibration's run. A
+    merged calibration that would not load (a ParameterError naming the key) is not
+    written: the file stays as it was."""
+    from pegbot.models.params import calibrated_params
     from pegbot.models.toml_table import read_toml
 
     path = Path(path)
@@ -253,7 +256,9 @@ def update_calibration(path: Path | str, tables: dict, meta: dict, params) -> Pa
         existing = {k: v for k, v in read_toml(path).items() if k != META_TABLE}
     else:
         existing = current_overlay(params)
-    return write_calibration(path, merge_overlays(existing, tables), meta)
+    merged = merge_overlays(existing, tables)
+    calibrated_params(params.as_built, merged, path)
+    return write_calibration(path, merged, meta)
 
 
 def _plain(value):

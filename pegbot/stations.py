@@ -4,7 +4,9 @@ under simavr driving the simulated robot (`firmware`, the firmware in the loop).
 
 `open_station(kind, params, ...)` builds it and, unless `start=None`, starts it: "home"
 greets the board, holds the park pose and goes home at the speed limits; "park" greets
-the board and holds the park pose. The handle's `close()` releases what it opened (the
+the board and holds the park pose; "last" greets it and holds the pose pegbot last left
+the arm in on that port (`pegbot.arm_state`; the park pose without a record). The handle's
+`close()` records the real robot's last commanded pose and releases what it opened (the
 serial link, the emulated board, the simulated world); stopping or parking the robot
 first is the caller's choice. Units: s, rad.
 """
@@ -14,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from pegbot.arm_state import last_pose, record_pose
 from pegbot.exceptions import UsageError
 from pegbot.mission.robot_run import start_robot
 from pegbot.models import RobotParams
@@ -23,7 +26,7 @@ from pegbot.robot_io.hardware.serial_link import SerialLink
 from pegbot.robot_io.hardware.station import HardwareStation, park_pose
 
 KINDS = ("sim", "hardware", "firmware")
-STARTS = ("home", "park", None)
+STARTS = ("home", "park", "last", None)
 
 
 @dataclass
@@ -40,6 +43,7 @@ class StationHandle:
     loop: object | None = None
     uno: Uno | None = None
     camera: object | None = None
+    port: str | None = None
     _closers: list = field(default_factory=list)
 
     def start(self, pose: str = "home", live=None):
@@ -47,8 +51,8 @@ class StationHandle:
         limits; drawn in the LiveArmView `live`, if given. Returns the station."""
         if self.kind == "sim":
             return self.station
-        if pose not in ("home", "park"):
-            raise ValueError(f"start pose {pose!r}: 'home' or 'park'")
+        if pose not in ("home", "park", "last"):
+            raise ValueError(f"start pose {pose!r}: 'home', 'park' or 'last'")
         cls, extra = HardwareStation, {}
         if self.kind == "firmware":
             from pegbot.robot_io.firmware_loop.loop import FirmwareStation
@@ -57,12 +61,19 @@ class StationHandle:
         if pose == "home":
             self.station = start_robot(self.uno, self.params, self.camera, cls, live=live, **extra)
         else:
+            q0 = park_pose(self.params)
+            if pose == "last" and self.kind == "hardware":
+                recorded = last_pose(self.port, self.params)
+                q0 = q0 if recorded is None else recorded
             self.uno.handshake()
-            self.station = cls(self.uno, self.params, self.camera, q0=park_pose(self.params), **extra)
+            self.station = cls(self.uno, self.params, self.camera, q0=q0, **extra)
         return self.station
 
     def close(self) -> None:
-        """Release the link, the emulated board and the simulated world, last opened first."""
+        """Record where the real robot's arm was left, then release the link, the emulated
+        board and the simulated world, last opened first."""
+        if self.kind == "hardware" and self.station is not None and self.uno.last_frame is not None:
+            record_pose(self.port, self.params, self.station.servo_echo())
         while self._closers:
             self._closers.pop()()
 
@@ -121,11 +132,12 @@ def open_station(
     if kind not in KINDS:
         raise ValueError(f"station kind {kind!r}: one of {', '.join(KINDS)}")
     if start not in STARTS:
-        raise ValueError(f"start {start!r}: 'home', 'park' or None")
+        raise ValueError(f"start {start!r}: 'home', 'park', 'last' or None")
     handle = StationHandle(kind, params, camera=camera)
     if kind == "hardware":
         if port is None:
             raise UsageError("--port is needed for the robot (or --sim for the simulated one)")
+        handle.port = port
         handle.uno = open_uno(params, port, timeout_s, serial_log)
         handle._closers.append(handle.uno.link.close)
     else:

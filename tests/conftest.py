@@ -20,6 +20,7 @@ from pegbot.robot_io.hardware.serial_link import SerialLink
 # and a calibration written to the default location must not land in the user's
 os.environ["PEGBOT_CALIBRATION"] = ""
 os.environ["XDG_CONFIG_HOME"] = tempfile.mkdtemp(prefix="pegbot-tests-config-")
+os.environ["XDG_STATE_HOME"] = tempfile.mkdtemp(prefix="pegbot-tests-state-")
 
 
 @pytest.fixture(scope="session")
@@ -40,10 +41,14 @@ def rng():
 DEMO_PLAN_ARGS = ("plan", "--hole", "0", "-0.25", "0.05", "--axis", "0", "-1", "0")
 
 
-def run_pegbot(*args, timeout=300):
-    """The `pegbot` command in a subprocess (as a user runs it)."""
+def run_pegbot(*args, timeout=300, env=None):
+    """The `pegbot` command in a subprocess (as a user runs it); `env` over the tests' own."""
     return subprocess.run(
-        [sys.executable, "-m", "pegbot", *map(str, args)], capture_output=True, text=True, timeout=timeout
+        [sys.executable, "-m", "pegbot", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=None if env is None else os.environ | env,
     )
 
 

@@ -19,13 +19,13 @@ from pegbot.commands._common import (
     write_calibration_for,
 )
 from pegbot.exceptions import UsageError
-from pegbot.robot_io.hardware.station import park_pose
 
 
 def open_jog_station(args, params):
     """(station, start pose (rad), close): the simulated robot (--sim) at home, or the board
     on --port, whose first frame after the reset that opening the port causes (its outputs
-    off until then) is the park pose, where the arm was left."""
+    off until then) is where pegbot last left the arm on that port (the park pose without a
+    record: `pegbot.arm_state`), so that one jog after another does not snap it to park."""
     from pegbot.stations import open_station
 
     if args.sim:
@@ -33,20 +33,53 @@ def open_jog_station(args, params):
 
         handle = open_station("sim", params, scenario=load_scenario_arg(args.scenario), start=None)
         return handle.station, handle.station.servo_echo(), handle.close
-    handle = open_board(args, params, start="park")
+    handle = open_board(args, params, start="last")
 
     def close():
         handle.station.stop()
         handle.close()
 
-    return handle.station, park_pose(params), close
+    return handle.station, handle.station.servo_echo(), close
+
+
+def _target(args, params) -> float | None:
+    """The one-shot target of --to or --us as a joint angle (rad), checked against the
+    joint's limits and its servo's reach: refused, never clamped."""
+    if args.joint is not None:
+        j = params.joint_names.index(args.joint)
+        value = math.radians(args.to) if args.degrees else args.to
+        given = f"--to {args.to:g}{' deg' if args.degrees else ' rad'}"
+    elif args.channel is not None:
+        j = [c.channel for c in params.calibrations].index(args.channel)
+        cal = params.calibrations[j]
+        if not cal.pulse_min_us <= args.us <= cal.pulse_max_us:
+            raise UsageError(
+                f"--us {args.us:g} us lies outside the {cal.joint} servo's {cal.pulse_min_us:g}-"
+                f"{cal.pulse_max_us:g} us (--us is in microseconds)"
+            )
+        value = float(cal.pulse_us_to_joint(args.us))
+        given = f"--us {args.us:g} us ({value:.4f} rad)"
+    else:
+        return None
+    lo, hi = float(params.limits.lower[j]), float(params.limits.upper[j])
+    r_lo, r_hi = params.calibrations[j].reach_rad()
+    lo, hi = max(lo, r_lo), min(hi, r_hi)
+    if not lo - 1e-9 <= value <= hi + 1e-9:
+        hint = "" if args.degrees or args.channel is not None else "; --to is in rad (--degrees for degrees)"
+        raise UsageError(
+            f"{given} lies outside the {params.joint_names[j]}'s range {lo:.4f} to {hi:.4f} rad "
+            f"({math.degrees(lo):.1f} to {math.degrees(hi):.1f} deg: its limits and its servo's reach){hint}"
+        )
+    return value
 
 
 def cmd_jog(args) -> int:
     from pegbot.jog import Jogger, interactive
 
     params = load_params(args)
-    if (args.to is None) != (args.joint is None) and args.channel is None:
+    if not args.sim and args.port is None:
+        raise UsageError("--port is needed for the robot (or --sim for the simulated one)")
+    if (args.to is None) != (args.joint is None):
         raise UsageError("--joint and --to go together (or --channel and --us, or neither: the keyboard)")
     if (args.channel is None) != (args.us is None):
         raise UsageError("--channel and --us go together")
@@ -55,6 +88,7 @@ def cmd_jog(args) -> int:
     channels = sorted(c.channel for c in params.calibrations)
     if args.channel is not None and args.channel not in channels:
         raise UsageError(f"--channel {args.channel}: the servos are on channels {channels}")
+    target = _target(args, params)
     try:
         station, q0, close = open_jog_station(args, params)
     except device_errors() as e:
@@ -62,14 +96,11 @@ def cmd_jog(args) -> int:
         return EXIT_DEVICE
     try:
         jogger = Jogger(station, params, q0)
-        if args.joint is not None:
-            value = math.radians(args.to) if args.degrees else args.to
-            j = jogger.joint_index(args.joint)
-            jogger.set_joint(j, value)
+        if target is not None:
+            name = args.joint or params.calibrations[channels.index(args.channel)].joint
+            j = jogger.joint_index(name)
+            jogger.set_joint(j, target)
             jogger.joint = j
-        elif args.channel is not None:
-            jogger.set_pulse(args.channel, args.us)
-            jogger.joint = [c.channel for c in params.calibrations].index(args.channel)
         else:
             interactive(jogger, sys.stdin, sys.stdout)
             return EXIT_OK
@@ -153,9 +184,10 @@ def cmd_calibrate_servo(args) -> int:
 
 
 def _robot_args(p) -> None:
-    p.add_argument("--sim", action="store_true", help="the simulated robot instead of the board")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--sim", action="store_true", help="the simulated robot instead of the board")
+    where.add_argument("--port", help="the Uno's serial port")
     p.add_argument("--scenario", metavar="FILE", help="with --sim: the simulated world (TOML, m, rad)")
-    p.add_argument("--port", help="the Uno's serial port")
     p.add_argument("--timeout", type=finite_float, default=0.1, help="serial reply timeout per attempt (s)")
     p.add_argument("--json", action="store_true", help="print JSON")
 
@@ -164,15 +196,24 @@ def register(sub, common) -> None:
     p = sub.add_parser(
         "jog",
         parents=[common],
-        help="move one joint (rad, deg with --degrees) or channel (us), clamped, at the speed limit",
+        help="move one joint (rad, deg with --degrees) or channel (us) at the speed limit; a target outside "
+        "its range is refused",
     )
     _robot_args(p)
-    p.add_argument("--joint", help="the joint to move (yaw, shoulder, elbow, wrist)")
-    p.add_argument("--to", type=finite_float, help="its angle (rad; deg with --degrees)")
-    p.add_argument("--degrees", action="store_true", help="--to and the output in degrees")
-    p.add_argument("--channel", type=int, help="a PCA9685 channel instead of a joint")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--joint", help="the joint to move (yaw, shoulder, elbow, wrist)")
+    which.add_argument("--channel", type=int, help="a PCA9685 channel instead of a joint")
     p.add_argument(
-        "--us", type=finite_float, help="with --channel: the pulse (us), clamped to its joint's limits"
+        "--to", type=finite_float, metavar="ANGLE", help="with --joint: its angle (rad; deg with --degrees)"
+    )
+    p.add_argument(
+        "--degrees", action="store_true", help="--to and the printed angle in degrees (JSON stays in rad)"
+    )
+    p.add_argument(
+        "--us",
+        type=finite_float,
+        metavar="PULSE",
+        help="with --channel: the pulse (us), inside its servo's range and its joint's limits",
     )
     p.set_defaults(func=cmd_jog)
 

@@ -175,7 +175,66 @@ def cmd_park(args) -> int:
     return EXIT_OK
 
 
+def cmd_drive(args) -> int:
+    from pegbot.drive import run_step, track_steps
+
+    params = load_params(args)
+    m = params.motors
+    duty = args.duty if args.duty is not None else min(m.pwm_max, m.pwm_dead_zone + 20)
+    if not m.pwm_dead_zone < duty <= m.pwm_max:
+        raise UsageError(
+            f"--duty {duty} must lie above the motors' dead zone ({m.pwm_dead_zone}) and at most "
+            f"{m.pwm_max} (PWM)"
+        )
+    if not 0.1 <= args.seconds <= 3.0:
+        raise UsageError(f"--seconds must be 0.1-3 s, got {args.seconds:g}")
+    if not 0.0 <= args.pause <= 5.0:
+        raise UsageError(f"--pause must be 0-5 s, got {args.pause:g}")
+    steps = track_steps(duty)
+    try:
+        uno = _open_uno(args, params)
+    except device_errors() as e:
+        print(f"pegbot drive: error: {e}", file=sys.stderr)
+        return EXIT_DEVICE
+    done = []
+    try:
+        uno.handshake()
+        for step in steps:
+            if not args.json:
+                print(f"now {step.what} (PWM {step.left} / {step.right}) for {args.seconds:g} s", flush=True)
+            run_step(uno, step, args.seconds)
+            done.append({"what": step.what, "left_pwm": step.left, "right_pwm": step.right})
+            uno.link.clock.sleep(args.pause)
+    except device_errors() as e:
+        print(f"pegbot drive: error: {e} (motors stopped by the board's watchdog)", file=sys.stderr)
+        return EXIT_DEVICE
+    finally:
+        uno.link.close()
+    emit(
+        {"steps": done, "seconds": args.seconds},
+        args.json,
+        "if a track turned the wrong way, swap that motor's two wires at the L298N; if the sides "
+        "were swapped, swap the two motors' outputs (docs/hardware.md)",
+    )
+    return EXIT_OK
+
+
 def register(sub, common) -> None:
+    p = sub.add_parser(
+        "drive",
+        parents=[common],
+        help="check the tracks: the left, the right, both ahead, both back, each at a low duty for a moment",
+    )
+    p.add_argument("--port", required=True, help="the Uno's serial port")
+    p.add_argument("--timeout", type=finite_float, default=0.1, help="serial reply timeout per attempt (s)")
+    p.add_argument(
+        "--duty", type=int, help="the PWM duty (default: 20 above robot.toml's motors.pwm_dead_zone)"
+    )
+    p.add_argument("--seconds", type=finite_float, default=0.5, help="how long each step turns (s)")
+    p.add_argument("--pause", type=finite_float, default=0.5, help="the stop between steps (s)")
+    p.add_argument("--json", action="store_true", help="print JSON {steps: [{what, left_pwm, right_pwm}]}")
+    p.set_defaults(func=cmd_drive)
+
     p = sub.add_parser(
         "park",
         parents=[common],

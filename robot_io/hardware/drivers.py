@@ -103,6 +103,14 @@ class Uno:
         self.link.command("M", pwm, pwm)
         return pwm, pwm
 
+    def set_track_duties(self, left: int, right: int) -> tuple[int, int]:
+        """Each track's signed PWM duty (-pwm_max..pwm_max, clamped): a check of the wiring,
+        not a way to drive the car (`set_speed` is)."""
+        top = self.params.motors.pwm_max
+        duties = tuple(int(max(-top, min(top, round(float(d))))) for d in (left, right))
+        self.link.command("M", *duties)
+        return duties
+
     def stop(self) -> None:
         """Motors off; servos hold their last pulse."""
         self.link.command("M", 0, 0)

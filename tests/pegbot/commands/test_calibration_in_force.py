@@ -10,12 +10,13 @@ import sys
 import numpy as np
 import pytest
 
-from pegbot.models import load_robot_params
+from pegbot.models import ParameterError, load_robot_params
 from pegbot.models.calibration import update_calibration, write_calibration
 
 # the gauge's two points, moving the horn by whole keys (tests/pegbot/commands/test_jog.py)
 SERVO_META = {"method": "servo"}
 KEYS = "]]]]" + "+" * 3 + "\n" + "]" + "+" * 5 + "\n"
+KEYS_DOWN = KEYS.replace("+", "-")  # for the shoulder, whose home pose is near its upper limit
 
 
 def pegbot(env, *args, text=None):
@@ -51,11 +52,11 @@ def test_calibrating_without_out_writes_the_file_the_commands_read(user_env):
     assert list(elbow.pulse_us) == data["pulse_us"]
 
     # a second servo joins the first instead of replacing it
-    r = pegbot(env, "calibrate", "servo", "wrist", "--sim", "--json", text=KEYS)
+    r = pegbot(env, "calibrate", "servo", "shoulder", "--sim", "--json", text=KEYS_DOWN)
     assert r.returncode == 0, r.stderr
-    wrist = json.loads(r.stdout.strip().splitlines()[-1])
+    shoulder = json.loads(r.stdout.strip().splitlines()[-1])
     both = load_robot_params(None, user_file)
-    assert list(both.calibrations[3].pulse_us) == wrist["pulse_us"]
+    assert list(both.calibrations[1].pulse_us) == shoulder["pulse_us"]
     assert list(both.calibrations[2].pulse_us) == data["pulse_us"]
 
 
@@ -85,6 +86,8 @@ def test_an_update_merges_and_a_write_is_whole(params, tmp_path):
     path = tmp_path / "calibration.toml"
     update_calibration(path, {"servos": {"elbow": {"pulse_us": [900.0, 2000.0]}}}, SERVO_META, params)
     update_calibration(path, {"servos": {"wrist": {"pulse_us": [800.0, 2100.0]}}}, SERVO_META, params)
+    with pytest.raises(ParameterError, match="us/rad"):  # a merge that would not load: not written
+        update_calibration(path, {"servos": {"wrist": {"pulse_us": [1400.0, 1450.0]}}}, SERVO_META, params)
     cal = load_robot_params(None, path)
     assert list(cal.calibrations[2].pulse_us) == [900.0, 2000.0]
     assert list(cal.calibrations[3].pulse_us) == [800.0, 2100.0]

@@ -10,6 +10,7 @@ FUZZ_LINES = 10_000
 FULL_OFF = 4096  # the event log's count for an output held low (no pulse)
 # millis() advances in 1.024 ms ticks and skips one now and then: the watchdog's resolution
 MILLIS_QUANTUM_US = 2048
+HELD_S = 0.05  # a motor state that lasts this long is a step of `pegbot drive`, not a transition
 
 
 def test_ping_command(emu):
@@ -29,11 +30,12 @@ def test_ping_command(emu):
     assert r.returncode == 2 and "cannot write the serial log" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_jog_moves_from_the_park_pose_at_no_more_than_the_speed_limit(emu, params):
+def test_jog_moves_from_the_park_pose_at_no_more_than_the_speed_limit(emu, params, tmp_path):
     from pegbot.models.servo_codec import ServoCodec
 
     n0 = len(emu.events("SERVO"))
-    r = run_pegbot("jog", "--port", emu.pty, "--joint", "shoulder", "--to", "2.2", "--json")
+    fresh = {"XDG_STATE_HOME": str(tmp_path / "state")}  # pegbot has left no arm on this port
+    r = run_pegbot("jog", "--port", emu.pty, "--joint", "shoulder", "--to", "2.2", "--json", env=fresh)
     assert r.returncode == 0, r.stderr
     codec = ServoCodec.from_params(params)
     j = 1
@@ -47,6 +49,18 @@ def test_jog_moves_from_the_park_pose_at_no_more_than_the_speed_limit(emu, param
     rad_per_frame = params.velocity_limits()[j] / params.pca9685.frame_hz
     per_frame = rad_per_frame * us_per_rad / (params.pca9685.tick_s * 1e6)  # counts
     assert max(abs(b - a) for a, b in zip(counts, counts[1:], strict=False)) <= per_frame + 1
+
+    # the next one-shot jog (the port opened again: the board reset) starts where this one
+    # left the arm, not at park
+    n1 = len(emu.events("SERVO"))
+    r = run_pegbot("jog", "--port", emu.pty, "--joint", "elbow", "--to", "-2.5", "--json", env=fresh)
+    assert r.returncode == 0, r.stderr
+    frames = {}
+    for _, _, (ch, c) in emu.events("SERVO")[n1:]:
+        if int(c) != FULL_OFF:
+            frames.setdefault(int(ch), []).append(int(c))
+    assert frames[channel][0] == codec.encode(np.array([0, 2.2, 0, 0]))[j]  # the shoulder stays
+    assert set(frames[channel]) == {codec.encode(np.array([0, 2.2, 0, 0]))[j]}
 
 
 @pytest.mark.slow
@@ -116,3 +130,31 @@ def test_run_stops_the_car_at_once_when_the_camera_gives_no_frame(emu, tmp_path)
 
     events = [json.loads(x)["event"] for x in log.read_text().splitlines()]
     assert events[-2:] == ["device_error", "stopped"]
+
+
+def test_drive_turns_each_track_alone_then_both_and_stops(emu, params):
+    """The L298N's pins as the emulator logs them: the left track alone, the right alone,
+    both ahead, both back, each at the low duty, and the motors off at the end."""
+    n0 = len(emu.events("MOTOR"))
+    r = run_pegbot("drive", "--port", emu.pty, "--seconds", "0.2", "--pause", "0.1", "--json", timeout=60)
+    assert r.returncode == 0, r.stderr
+    import json
+
+    duty = params.motors.pwm_dead_zone + 20
+    steps = [(s["left_pwm"], s["right_pwm"]) for s in json.loads(r.stdout)["steps"]]
+    assert steps == [(duty, 0), (0, duty), (duty, duty), (-duty, -duty)]
+    events = emu.events("MOTOR")[n0:]
+    held = []  # the pins' states that lasted (the firmware sets one motor, then the other)
+    for (t, _, f), (t_next, _, _) in zip(events, events[1:], strict=False):
+        state = (int(f[0]), int(f[1]), int(f[3]), int(f[4]))  # ENA, IN1, ENB, IN3
+        if (int(t_next) - int(t)) * 1e-6 >= HELD_S and state[0::2] != (0, 0):
+            if not held or held[-1] != state:
+                held.append(state)
+    duties = [(a, b) for a, _, b, _ in held]
+    assert duties == [(duty, 0), (0, duty), (duty, duty), (duty, duty)], held
+    # ahead and back: each enabled track's direction pin flips between the last two steps
+    assert held[2][1] != held[3][1] and held[2][3] != held[3][3]
+    assert [int(x) for x in emu.events("MOTOR")[-1][2]] == [0, 0, 0, 0, 0, 0]
+    for bad in (("--duty", "10"), ("--duty", "999"), ("--seconds", "30")):
+        r = run_pegbot("drive", "--port", emu.pty, *bad, timeout=60)
+        assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
