@@ -16,6 +16,8 @@ from pegbot.models.toml_table import FieldError, Table, param, read_dataclass, r
 DATA_DIR = Path(__file__).resolve().parent / "data"
 DEFAULT_PARAMS_FILE = DATA_DIR / "robot.toml"
 N_JOINTS = 4
+# no part of a small mobile manipulator is a metre long: a larger length is in millimetres
+MAX_PART_M = 1.0
 
 
 @dataclass(frozen=True)
@@ -23,8 +25,8 @@ class DHParameters:
     """Standard (distal) DH table: row i = (alpha_i rad, a_i m, d_i m); theta_i is joint i."""
 
     alpha: tuple[float, ...] = param("rad", n=N_JOINTS)
-    a: tuple[float, ...] = param("m", n=N_JOINTS)
-    d: tuple[float, ...] = param("m", n=N_JOINTS)
+    a: tuple[float, ...] = param("m", n=N_JOINTS, max_abs=MAX_PART_M)
+    d: tuple[float, ...] = param("m", n=N_JOINTS, max_abs=MAX_PART_M)
 
     def __post_init__(self):
         """The analytic kinematics need a yaw joint then three parallel pitch joints."""
@@ -337,10 +339,10 @@ class DepthStreamSpec:
     profile: str = param()
     frame_rate_hz: float = param("Hz", positive=True)
     hfov_rad: float = param("rad", positive=True)
-    baseline_m: float = param("m", positive=True)
+    baseline_m: float = param("m", positive=True, max_abs=MAX_PART_M)
     subpixel: float = param("px", positive=True)
     edge_jump_m: float = param("m", positive=True)
-    p_CD: np.ndarray = param("m", n=3)
+    p_CD: np.ndarray = param("m", n=3, max_abs=MAX_PART_M)
     min_z_m: dict[str, float] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
@@ -408,7 +410,7 @@ class CameraSpec:
     depth_unit_m: float = param("m", positive=True)
     mass_kg: float = param("kg", positive=True)
     R_EC: np.ndarray = param(kind="rotation")
-    p_EC: np.ndarray = param("m", n=3)
+    p_EC: np.ndarray = param("m", n=3, max_abs=MAX_PART_M)
 
     def __post_init__(self):
         if self.depth.min_z >= self.depth_max_m:
@@ -434,9 +436,9 @@ class CameraSpec:
 class ToolSpec:
     """The peg: tool point in E's x-y plane (m), radius and length (m)."""
 
-    p_ET: tuple[float, ...] = param("m", n=2)
-    peg_radius_m: float = param("m", positive=True)
-    peg_length_m: float = param("m", positive=True)
+    p_ET: tuple[float, ...] = param("m", n=2, max_abs=MAX_PART_M)
+    peg_radius_m: float = param("m", positive=True, max_abs=MAX_PART_M)
+    peg_length_m: float = param("m", positive=True, max_abs=MAX_PART_M)
 
 
 @dataclass(frozen=True)
@@ -619,6 +621,10 @@ def _read_car(root: Table, path: Path) -> tuple[Path, np.ndarray]:
     car = root.table("car")
     car_urdf = (path.parent / car.str("urdf")).resolve()
     p_CarB = np.array(car.floats("p_CarB", 3))
+    if np.any(np.abs(p_CarB) > MAX_PART_M):
+        raise car.error(
+            "p_CarB", f"{p_CarB.tolist()} m is over {MAX_PART_M:g} m on a small car: lengths are in metres"
+        )
     car.finish()
     if not car_urdf.is_file():
         raise ParameterError(path, "car.urdf", f"file {car_urdf} does not exist")

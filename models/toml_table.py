@@ -16,14 +16,16 @@ from pegbot.models.exceptions import ModelFileError, ParameterError
 
 def read_toml(path: Path | str) -> dict[str, Any]:
     """Parse a TOML file; unreadable or malformed files raise `ModelFileError`."""
+    from pegbot.models.input_files import read_input_text
+
     path = Path(path)
+    text = read_input_text(path)
     try:
-        with path.open("rb") as f:
-            return tomllib.load(f)
-    except OSError as e:
-        raise ModelFileError(path, f"cannot read: {e.strerror or e}") from None
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ModelFileError(path, f"not valid TOML: {e}") from None
+    except RecursionError:
+        raise ModelFileError(path, "not valid TOML: nested too deep") from None
 
 
 class Table:
@@ -136,11 +138,18 @@ class FieldError(ValueError):
 
 
 def param(
-    unit: str = "", *, positive: bool = False, choices: tuple = (), n: int | None = None, kind: str = ""
+    unit: str = "",
+    *,
+    positive: bool = False,
+    choices: tuple = (),
+    n: int | None = None,
+    kind: str = "",
+    max_abs: float | None = None,
 ):
     """A dataclass field read from TOML: its unit (for messages), whether it must be > 0,
-    the allowed values, the length of a list, and `kind="rotation"` for a 3x3 rotation."""
-    meta = {"unit": unit, "positive": positive, "choices": choices, "n": n, "kind": kind}
+    the allowed values, the length of a list, `kind="rotation"` for a 3x3 rotation, and
+    `max_abs` the largest size a value may have (a robot's part in m: no metre-long link)."""
+    meta = {"unit": unit, "positive": positive, "choices": choices, "n": n, "kind": kind, "max_abs": max_abs}
     return dataclasses.field(metadata={"toml": meta})
 
 
@@ -163,6 +172,19 @@ def read_dataclass(cls, table: Table, **given):
 
 
 def _read_field(t: Table, name: str, hint, meta: dict):
+    value = _read_value(t, name, hint, meta)
+    top = meta.get("max_abs")
+    if top is not None and np.any(np.abs(np.asarray(value, dtype=float)) > top):
+        shown = np.asarray(value, dtype=float).tolist()
+        raise t.error(
+            name,
+            f"{shown} {meta['unit']} is over {top:g} {meta['unit']} for a part of a small robot: "
+            "robot.toml's lengths are in metres (millimetres here?)",
+        )
+    return value
+
+
+def _read_value(t: Table, name: str, hint, meta: dict):
     unit = f" ({meta['unit']})" if meta["unit"] else ""
     if meta["kind"] == "rotation":
         return _rotation(t, name)

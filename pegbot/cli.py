@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 
 from pegbot.commands import calibrate, demo, detect, evaluate, jog, kinematics, plan, robot, sim
-from pegbot.commands._common import EXIT_DEVICE, EXIT_USAGE, device_errors
+from pegbot.commands._common import EXIT_DEVICE, EXIT_USAGE, check_log_outputs, device_errors
 from pegbot.exceptions import PegbotError
 from pegbot.models import ModelError
 from pegbot.planning.exceptions import InvalidInputError
+
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a command killed by it
 
 
 class _Parser(argparse.ArgumentParser):
@@ -51,6 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        check_log_outputs(args)
         return args.func(args)
     except (ModelError, InvalidInputError) as e:
         print(f"pegbot {args.command}: error: {e}", file=sys.stderr)
@@ -64,6 +68,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"pegbot {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader of stdout went away (`pegbot ... --json | head -c 100`): as cat does,
+        # stop quietly; stdout is pointed at /dev/null so the interpreter's own flush is quiet
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
 
 
 if __name__ == "__main__":

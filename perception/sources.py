@@ -38,12 +38,36 @@ class FrameSource(Protocol):
     def close(self) -> None: ...
 
 
+# the smallest image side (px) the ring detector can work on
+MIN_IMAGE_PX = 32
+
+
 def _imread(path: Path, flags: int, what: str) -> np.ndarray:
-    if not path.is_file():
+    """The image file's bytes decoded by OpenCV (read here, so that a pipe is refused and
+    OpenCV prints no warning of its own); ImageReadError when it is none, or smaller than
+    MIN_IMAGE_PX a side."""
+    if not path.exists():
         raise ImageReadError(path, "no such file")
-    img = cv2.imread(str(path), flags)
+    if not path.is_file():
+        raise ImageReadError(path, "not a regular file (a folder, a pipe or a device?)")
+    try:
+        data = np.frombuffer(path.read_bytes(), dtype=np.uint8)
+    except OSError as e:
+        raise ImageReadError(path, f"cannot read: {e.strerror or e}") from None
+    log = cv2.utils.logging
+    level = log.getLogLevel()
+    log.setLogLevel(log.LOG_LEVEL_SILENT)  # a broken file is our one-line error, not OpenCV's
+    try:
+        img = cv2.imdecode(data, flags) if data.size else None
+    finally:
+        log.setLogLevel(level)
     if img is None:
         raise ImageReadError(path, f"not a readable {what}")
+    if min(img.shape[:2]) < MIN_IMAGE_PX:
+        raise ImageReadError(
+            path,
+            f"{img.shape[1]}x{img.shape[0]} px: too small for the detector (at least {MIN_IMAGE_PX} a side)",
+        )
     return img
 
 

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pegbot.models.exceptions import ModelFileError
+from pegbot.models.input_files import read_input_text
 from pegbot.models.servo_codec import ServoCodec
 from pegbot.planning.dynamics import ArmDynamics
 from pegbot.planning.exceptions import PlanningError
@@ -98,11 +100,13 @@ class PlanFileError(PlanningError):
 def load_plan(path: Path | str) -> PlanSamples:
     """Read a plan written by `pegbot plan --out`."""
     try:
-        data = json.loads(Path(path).read_text())
-    except OSError as e:
-        raise PlanFileError(path, f"cannot read: {e.strerror or e}") from None
+        data = json.loads(read_input_text(path))
+    except ModelFileError as e:
+        raise PlanFileError(path, e.reason) from None
     except json.JSONDecodeError as e:
         raise PlanFileError(path, f"not JSON: {e}") from None
+    except RecursionError:
+        raise PlanFileError(path, "not a pegbot plan: JSON nested too deep") from None
     fmt = data.get("format") if isinstance(data, dict) else None
     if isinstance(fmt, str) and fmt.startswith("pegbot-plan/") and fmt != PLAN_FORMAT:
         raise PlanFileError(

@@ -70,6 +70,53 @@ def finite_float(text: str) -> float:
     return value
 
 
+def bounded_float(low: float, high: float, unit: str, *, open_low: bool = False):
+    """An argparse type: a finite number in [low, high] (or (low, high] with `open_low`),
+    in `unit`; outside it, a one-line usage error that says the range and the unit."""
+
+    def parse(text: str) -> float:
+        value = finite_float(text)
+        if value > high or value < low or (open_low and value == low):
+            left = "(" if open_low else "["
+            raise argparse.ArgumentTypeError(f"must be in {left}{low:g}, {high:g}] {unit}, got {text}")
+        return value
+
+    parse.__name__ = f"number in {unit}"
+    return parse
+
+
+# a serial reply's wait: above 0 (0 would spin on the port), at most 10 s
+reply_timeout = bounded_float(0.0, 10.0, "s", open_low=True)
+# no target of this arm lies further than this from its base (m)
+MAX_TARGET_M = 10.0
+# joint angles beyond this are not angles of this arm in rad (degrees given as rad?)
+MAX_ANGLE_RAD = 4 * math.pi
+
+
+def check_point_m(name: str, p) -> None:
+    """Refuse a point (m) further than MAX_TARGET_M from the base: a unit mistake."""
+    d = float(np.max(np.abs(np.asarray(p, dtype=float))))
+    if d > MAX_TARGET_M:
+        from pegbot.exceptions import UsageError
+
+        raise UsageError(
+            f"{name} lies {d:g} m from the arm's base along one axis, beyond any target "
+            f"({MAX_TARGET_M:g} m): metres?"
+        )
+
+
+def check_angles_rad(name: str, q) -> None:
+    """Refuse joint angles (rad) beyond MAX_ANGLE_RAD: degrees given without --degrees?"""
+    q = np.asarray(q, dtype=float)
+    if np.any(np.abs(q) > MAX_ANGLE_RAD):
+        from pegbot.exceptions import UsageError
+
+        raise UsageError(
+            f"{name} {q.tolist()} rad: beyond +-{MAX_ANGLE_RAD:.2f} rad, no joint's angle "
+            "(degrees? add --degrees)"
+        )
+
+
 def load_scenario_arg(path):
     from pegbot.models.scenario import load_scenario
 
@@ -158,6 +205,36 @@ def check_output_file(path, what: str = "output", suffixes: tuple[str, ...] = ()
     return path
 
 
+def check_output_dir(path, what: str = "output folder"):
+    """`path` as a Path if a folder can be made or written there, checked before the work
+    starts: not a file, no file on the way to it, writable; else a UsageError naming it."""
+    import os
+    from pathlib import Path
+
+    from pegbot.exceptions import UsageError
+
+    path = Path(path)
+    for folder in (path, *path.parents):
+        if folder.exists():
+            if not folder.is_dir():
+                if folder == path:
+                    raise UsageError(f"the {what} {path} is a file; name a folder")
+                raise UsageError(f"cannot make the {what} {path}: {folder} is not a folder")
+            if not os.access(folder, os.W_OK | os.X_OK):
+                raise UsageError(f"cannot write the {what} {path}: {folder} is not writable")
+            break
+    return path
+
+
+def check_log_outputs(args) -> None:
+    """The run and serial logs a command was given (--log, --serial-log), checked before
+    it starts."""
+    for attr, what in (("log", "log"), ("serial_log", "serial log")):
+        value = getattr(args, attr, None)
+        if value:
+            check_output_file(value, what)
+
+
 def calibration_out(args):
     """Where `pegbot calibrate` writes: --out, else the file the commands read (the
     --calibration named, else $PEGBOT_CALIBRATION, else the user's calibration file),
@@ -188,3 +265,24 @@ def write_calibration_for(args, params, out, tables: dict, meta: dict) -> str:
         f"{out} is not the calibration in force ({in_force or 'none'}): pass --calibration {out} "
         f"or set PEGBOT_CALIBRATION={out}"
     )
+
+
+def write_atomic(path, write) -> None:
+    """Write the file at `path` whole or not at all: `write(tmp)` writes a temporary file
+    beside it (same suffix, so a plot's format is kept), then it replaces `path`; an
+    OSError is a UsageError naming the file."""
+    import os
+    from pathlib import Path
+
+    from pegbot.exceptions import UsageError
+
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write(tmp)
+        os.replace(tmp, path)
+    except OSError as e:
+        raise UsageError(f"cannot write {path}: {e.strerror or e}") from None
+    finally:
+        tmp.unlink(missing_ok=True)

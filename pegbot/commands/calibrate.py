@@ -13,12 +13,15 @@ from pegbot.commands._common import (
     EXIT_OK,
     OUT_HELP,
     calibration_out,
+    check_output_file,
     device_errors,
     emit,
     finite_float,
     load_params,
     load_scenario_arg,
     open_board,
+    reply_timeout,
+    write_atomic,
     write_calibration_for,
 )
 from pegbot.exceptions import UsageError
@@ -179,8 +182,8 @@ def cmd_calibrate_camera(args) -> int:
 def cmd_calibrate_board(args) -> int:
     from pegbot.models.charuco import load_charuco
 
+    out = check_output_file(args.out, "board sheet", (".pdf",))
     spec = load_charuco(args.board)
-    out = Path(args.out)
     w, h = spec.size_m
     margin = 0.01
     _pdf(
@@ -202,7 +205,7 @@ def cmd_calibrate_board(args) -> int:
 def cmd_calibrate_gauge(args) -> int:
     if not 0.02 <= args.radius <= 0.08:
         raise UsageError(f"--radius must be 0.02-0.08 m to fit an A4 page, got {args.radius}")
-    out = Path(args.out)
+    out = check_output_file(args.out, "gauge sheet", (".pdf",))
     _gauge(out, args.radius)
     emit(
         {"out": str(out), "radius_m": args.radius},
@@ -270,10 +273,7 @@ def _save(fig, out: Path) -> None:
     import matplotlib.pyplot as plt
 
     try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out)
-    except OSError as e:
-        raise UsageError(f"cannot write {out}: {e.strerror or e}") from None
+        write_atomic(out, lambda tmp: fig.savefig(tmp))
     finally:
         plt.close(fig)
 
@@ -305,7 +305,7 @@ def register(sub, common) -> None:
         help="every serial line sent and received (JSON lines; --port or --firmware)",
     )
     a.add_argument("--port", help="the Uno's serial port (real robot)")
-    a.add_argument("--timeout", type=finite_float, default=0.1, help="serial reply timeout per attempt (s)")
+    a.add_argument("--timeout", type=reply_timeout, default=0.1, help="serial reply timeout per attempt (s)")
     a.add_argument("--board", metavar="CHARUCO.toml", help="the ChArUco board (default: the packaged one; m)")
     a.add_argument("--views", type=int, default=20, help="views to take (count, at least 8)")
     a.add_argument(

@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
-from pegbot.commands._common import EXIT_MISSION_FAILED, EXIT_OK
+from pegbot.commands._common import EXIT_MISSION_FAILED, EXIT_OK, check_output_dir
 
 
 def cmd_demo(args) -> int:
     from pegbot.demo import print_summary, run_demo
 
-    out = Path(args.out)
+    out = check_output_dir(args.out)
     report = run_demo(out, args.params)
     print_summary(report, out)
     return EXIT_OK if report["success"] else EXIT_MISSION_FAILED

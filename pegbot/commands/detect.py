@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from pegbot.commands._common import (
     EXIT_OK,
+    check_output_file,
     emit,
     load_params,
+    write_atomic,
 )
 from pegbot.exceptions import UsageError
 
@@ -21,6 +23,8 @@ def cmd_detect(args) -> int:
     from pegbot.perception.target import TargetDetector
 
     params = load_params(args)
+    if args.annotate:
+        check_output_file(args.annotate, "annotated image", (".png", ".jpg", ".jpeg"))
     intr = params.camera.intrinsics
     try:
         color = read_color(args.image)
@@ -48,8 +52,13 @@ def cmd_detect(args) -> int:
         "elapsed_s": detection.elapsed_s,
     }
     if args.annotate:
-        if not cv2.imwrite(str(args.annotate), annotate(color, detection)):
-            raise UsageError(f"cannot write {args.annotate}")
+        drawn = annotate(color, detection)
+
+        def write(tmp):
+            if not cv2.imwrite(str(tmp), drawn):
+                raise OSError(f"OpenCV could not write {tmp}")
+
+        write_atomic(args.annotate, write)
     if target is None:
         text = f"no target ({len(detection.circles)} circles, {detection.elapsed_s * 1000:.1f} ms)"
     else:

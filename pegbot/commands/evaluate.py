@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 from pegbot.commands._common import (
     EXIT_OK,
+    bounded_float,
     calibration_path,
-    finite_float,
+    check_output_dir,
     load_scenario_arg,
 )
 from pegbot.exceptions import UsageError
@@ -21,6 +21,7 @@ def cmd_eval(args) -> int:
         raise UsageError(f"--episodes must be at least 1, got {args.episodes}")
     if args.workers < 1:
         raise UsageError(f"--workers must be at least 1, got {args.workers}")
+    out = check_output_dir(args.out, "evaluation folder") if args.out else None
     spec = EvalSpec(
         episodes=args.episodes,
         seed=args.seed,
@@ -35,7 +36,6 @@ def cmd_eval(args) -> int:
     )
     ray_address = False if args.ray is None else (args.ray or None)
     summary = evaluate(spec, args.workers, ray_address, progress=not args.json)
-    out = Path(args.out) if args.out else None
     if out is not None:
         try:
             write_plots(summary, out)
@@ -69,16 +69,22 @@ def register(sub, common) -> None:
     p.add_argument("--scenario", metavar="FILE", help="base scenario TOML (m, rad)")
     p.add_argument("--seed", type=int, default=0, help="episode i of seed S is always the same (integer)")
     p.add_argument(
-        "--joint-offset-max", type=finite_float, default=0.0, help="joint offsets up to this (rad)"
+        "--joint-offset-max",
+        type=bounded_float(0.0, 0.35, "rad"),
+        default=0.0,
+        help="joint offsets up to this (rad, at most 0.35: 20 deg)",
     )
     p.add_argument(
-        "--camera-offset-max", type=finite_float, default=0.0, help="camera mount offsets up to this (m)"
+        "--camera-offset-max",
+        type=bounded_float(0.0, 0.05, "m"),
+        default=0.0,
+        help="camera mount offsets up to this (m, at most 0.05)",
     )
     p.add_argument(
         "--camera-rotation-max",
-        type=finite_float,
+        type=bounded_float(0.0, 0.35, "rad"),
         default=0.0,
-        help="camera mount rotations up to this per axis (rad)",
+        help="camera mount rotations up to this per axis (rad, at most 0.35)",
     )
     p.add_argument(
         "--calibrate",

@@ -16,6 +16,7 @@ from pegbot.commands._common import (
     finite_float,
     load_params,
     open_board,
+    reply_timeout,
     write_calibration_for,
 )
 from pegbot.exceptions import UsageError
@@ -188,7 +189,7 @@ def _robot_args(p) -> None:
     where.add_argument("--sim", action="store_true", help="the simulated robot instead of the board")
     where.add_argument("--port", help="the Uno's serial port")
     p.add_argument("--scenario", metavar="FILE", help="with --sim: the simulated world (TOML, m, rad)")
-    p.add_argument("--timeout", type=finite_float, default=0.1, help="serial reply timeout per attempt (s)")
+    p.add_argument("--timeout", type=reply_timeout, default=0.1, help="serial reply timeout per attempt (s)")
     p.add_argument("--json", action="store_true", help="print JSON")
 
 

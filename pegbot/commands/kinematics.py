@@ -13,6 +13,8 @@ from pegbot.commands._common import (
     EXIT_UNREACHABLE,
     angles,
     arm_kinematics,
+    check_angles_rad,
+    check_point_m,
     emit,
     finite_float,
     load_params,
@@ -24,6 +26,7 @@ from pegbot.planning.exceptions import OutsideJointLimitsError, UnreachableError
 def cmd_fk(args) -> int:
     k = arm_kinematics(args)
     q = angles(args.q, args.degrees)
+    check_angles_rad("q", q)
     X = k.fk(q)
     data = {"p_BE": X[:3, 3].tolist(), "phi": float(k.pitch(q)), "X_BE": X.tolist()}
     p = X[:3, 3]
@@ -41,6 +44,7 @@ def _solution_json(s) -> dict:
 def cmd_ik(args) -> int:
     k = arm_kinematics(args)
     p = np.array(args.xyz, dtype=float)
+    check_point_m("the tool point", p)
     near = angles(args.near, args.degrees) if args.near is not None else None
     try:
         if args.phi is None:

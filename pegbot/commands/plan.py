@@ -3,18 +3,20 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 
 from pegbot.commands._common import (
     EXIT_OK,
     EXIT_UNREACHABLE,
+    check_angles_rad,
+    check_output_file,
+    check_point_m,
     emit,
     finite_float,
     load_params,
+    write_atomic,
 )
-from pegbot.exceptions import UsageError
 from pegbot.planning.defaults import DEPTH_M, STANDOFF_M
 
 
@@ -24,29 +26,33 @@ def cmd_plan(args) -> int:
     from pegbot.planning.planner import VerifiedPlanner
 
     params = load_params(args)
+    check_point_m("--hole", args.hole)
+    outputs = {
+        "out": (args.out, "plan", (".json",)),
+        "plot": (args.plot, "plot", (".png", ".pdf", ".svg")),
+        "html": (args.html, "preview", (".html",)),
+    }
+    for path, what, suffixes in outputs.values():
+        if path is not None:
+            check_output_file(path, what, suffixes)
     planner = VerifiedPlanner(params)
     q_from = np.array(args.q_from) if args.q_from is not None else None
+    if q_from is not None:
+        check_angles_rad("--from", q_from)
     try:
         vp = planner.plan(args.hole, args.axis, q_from, standoff_m=args.standoff, depth_m=args.depth)
     except InfeasiblePlanError as e:
         emit(e.to_json(), args.json, f"infeasible: {e}")
         return EXIT_UNREACHABLE
     data = planner.to_json(vp)
-    for path, what in ((args.out, "plan"), (args.plot, "plot")):
-        if path is None:
-            continue
-        try:
-            Path(path).parent.mkdir(parents=True, exist_ok=True)
-            if what == "plan":
-                Path(path).write_text(json.dumps(data))
-            else:
-                plot_plan(data, path, params.joint_names)
-        except OSError as e:
-            raise UsageError(f"cannot write {path}: {e.strerror or e}") from None
+    if args.out is not None:
+        write_atomic(args.out, lambda tmp: tmp.write_text(json.dumps(data)))
+    if args.plot is not None:
+        write_atomic(args.plot, lambda tmp: plot_plan(data, tmp, params.joint_names))
     if args.html:
         from pegbot.preview import write_plan_preview
 
-        write_plan_preview(params, vp.plan, args.html)
+        write_atomic(args.html, lambda tmp: write_plan_preview(params, vp.plan, tmp))
     if args.json:
         print(json.dumps(data))
     else:

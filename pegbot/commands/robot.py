@@ -10,6 +10,7 @@ from pegbot.commands._common import (
     EXIT_MISSION_FAILED,
     EXIT_OK,
     EXIT_UNREACHABLE,
+    bounded_float,
     calibration_line,
     device_errors,
     emit,
@@ -17,6 +18,7 @@ from pegbot.commands._common import (
     load_params,
     open_board,
     open_realsense,
+    reply_timeout,
 )
 from pegbot.exceptions import UsageError
 
@@ -113,7 +115,7 @@ def cmd_run(args) -> int:
 
     params = load_params(args)
     print(f"pegbot run: {calibration_line(params)}", file=sys.stderr, flush=True)
-    log = RunLog(args.log)
+    log = RunLog(args.log, deferred=True)  # written once the board answers
     log.write("model", robot=params.file, calibration=params.calibration_file)
     if args.camera == "realsense":
         camera = open_realsense(params, log, "run")
@@ -134,6 +136,7 @@ def cmd_run(args) -> int:
     try:
         handle = open_board(args, params, camera=camera, live=live)
         station = handle.station
+        log.begin()
         config = MissionConfig(search_timeout_s=args.search_timeout)
         result = run_mission(station, params, log, config)
     except KeyboardInterrupt:
@@ -226,7 +229,7 @@ def register(sub, common) -> None:
         help="check the tracks: the left, the right, both ahead, both back, each at a low duty for a moment",
     )
     p.add_argument("--port", required=True, help="the Uno's serial port")
-    p.add_argument("--timeout", type=finite_float, default=0.1, help="serial reply timeout per attempt (s)")
+    p.add_argument("--timeout", type=reply_timeout, default=0.1, help="serial reply timeout per attempt (s)")
     p.add_argument(
         "--duty", type=int, help="the PWM duty (default: 20 above robot.toml's motors.pwm_dead_zone)"
     )
@@ -241,8 +244,10 @@ def register(sub, common) -> None:
         help="hold the arm at its park pose (robot.toml arm.park_q, rad) before power-off",
     )
     p.add_argument("--port", required=True, help="the Uno's serial port")
-    p.add_argument("--timeout", type=finite_float, default=0.1, help="serial reply timeout per attempt (s)")
-    p.add_argument("--hold", type=finite_float, default=1.0, help="how long to hold it (s)")
+    p.add_argument("--timeout", type=reply_timeout, default=0.1, help="serial reply timeout per attempt (s)")
+    p.add_argument(
+        "--hold", type=bounded_float(0.0, 3600.0, "s"), default=1.0, help="how long to hold it (s, 0-3600)"
+    )
     p.add_argument("--json", action="store_true", help="print JSON {park_q (rad)}")
     p.set_defaults(func=cmd_park)
 
@@ -275,7 +280,7 @@ def register(sub, common) -> None:
         p.add_argument(
             "--port", required=name != "execute", help="serial port of the Uno, or the emulator's pty"
         )
-        p.add_argument("--timeout", type=finite_float, default=0.1, help="reply timeout per attempt (s)")
+        p.add_argument("--timeout", type=reply_timeout, default=0.1, help="reply timeout per attempt (s)")
         p.add_argument(
             "--serial-log",
             metavar="LINES.jsonl",
@@ -299,7 +304,7 @@ def register(sub, common) -> None:
             )
             p.add_argument(
                 "--search-timeout",
-                type=finite_float,
+                type=bounded_float(0.0, 3600.0, "s", open_low=True),
                 default=25.0,
                 help="give up the search after this long (s)",
             )

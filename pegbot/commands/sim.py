@@ -12,6 +12,7 @@ from pegbot.commands._common import (
     EXIT_DEVICE,
     EXIT_MISSION_FAILED,
     EXIT_OK,
+    check_output_dir,
     device_errors,
     emit,
     finite_float,
@@ -27,6 +28,7 @@ def cmd_render(args) -> int:
     from pegbot.robot_io.sim.station import SimCameraSource, build_sim_station, make_simulator
 
     params = load_params(args)
+    out = check_output_dir(args.out)
     scenario = load_scenario_arg(args.scenario)
     q = np.array(args.q) if args.q is not None else params.home_q
     if not params.limits.contains(q):
@@ -34,7 +36,6 @@ def cmd_render(args) -> int:
     station = build_sim_station(params, scenario, q0=q)
     sim, context = make_simulator(station, q)
     frame = SimCameraSource(station, sim, context).read()
-    out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:

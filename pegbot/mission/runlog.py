@@ -26,14 +26,27 @@ def _plain(x):
 
 
 class RunLog:
-    """Append-only JSONL log; `path=None` keeps the records in memory only."""
+    """Append-only JSONL log; `path=None` keeps the records in memory only. With
+    `deferred`, nothing is written until `begin()` (the run has started: the board answered),
+    so that a run that never started leaves no file behind."""
 
-    def __init__(self, path: Path | str | None = None):
+    def __init__(self, path: Path | str | None = None, deferred: bool = False):
         self.records: list[dict] = []
         self._f = None
-        if path is not None:
-            Path(path).parent.mkdir(parents=True, exist_ok=True)
-            self._f = open(path, "a", buffering=1)  # noqa: SIM115  (kept open for the run)
+        self._path = None if path is None else Path(path)
+        if self._path is not None and not deferred:
+            self.begin()
+
+    def begin(self) -> None:
+        """Open the file (its folder made) and write what was recorded so far."""
+        if self._path is None or self._f is not None:
+            return
+        self._path.parent.mkdir(parents=True, exist_ok=True)
+        self._f = open(self._path, "a", buffering=1)  # noqa: SIM115  (kept open for the run)
+        for rec in self.records:
+            self._f.write(json.dumps(rec) + "\n")
+        self._f.flush()
+        os.fsync(self._f.fileno())
 
     def write(self, event: str, **fields) -> dict:
         rec = {"event": event, "wall_time": time.time(), **_plain(fields)}

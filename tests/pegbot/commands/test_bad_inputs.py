@@ -1,0 +1,142 @@
+"""Every bad input: one clear line on stderr, its documented exit status (2: usage or
+input; 3: no plan exists), no traceback, no hang, and nothing left behind. The list keeps
+the inputs a first build was found to mishandle (random bytes as each kind of file, a FIFO,
+nesting, wrong suffixes, out-of-range numbers, outputs that cannot be written)."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from pegbot.models.params import DEFAULT_PARAMS_FILE
+
+HANG_S = 60  # a command that reads a FIFO blocks forever; this is long enough for any other
+
+ROBOT_TOML = DEFAULT_PARAMS_FILE.read_text().replace(
+    'urdf = "arm.urdf"', f'urdf = "{DEFAULT_PARAMS_FILE.parent / "arm.urdf"}"'
+).replace('urdf = "car.urdf"', f'urdf = "{DEFAULT_PARAMS_FILE.parent / "car.urdf"}"')
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("bad")
+    rng = np.random.default_rng(0)
+    (d / "random.bin").write_bytes(rng.integers(0, 256, 2000, dtype=np.uint8).tobytes())
+    (d / "png.bin").write_bytes(b"\x89PNG\r\n\x1a\n" + rng.integers(0, 256, 500, dtype=np.uint8).tobytes())
+    (d / "bad.png").write_bytes((d / "png.bin").read_bytes())
+    (d / "deep.json").write_text("[" * 100_000 + "]" * 100_000)
+    (d / "deep.toml").write_text("a = " + "[" * 100_000 + "]" * 100_000 + "\n")
+    (d / "empty.toml").write_text("")
+    os.mkfifo(d / "fifo")
+    (d / "dir").mkdir()
+    mm = ROBOT_TOML.replace("a = [0.0, 0.1004, 0.170, 0.095]", "a = [0.0, 100.4, 170.0, 95.0]")
+    (d / "robot_mm.toml").write_text(mm.replace("d = [0.023, 0.0, 0.0, 0.0]", "d = [23.0, 0.0, 0.0, 0.0]"))
+    (d / "robot_car_mm.toml").write_text(ROBOT_TOML.replace("p_CarB = [0.0, 0.0, 0.10]", "p_CarB = [0, 0, 100]"))
+    import cv2
+
+    cv2.imwrite(str(d / "one.png"), np.zeros((1, 1, 3), np.uint8))
+    (d / "out").mkdir()
+    return d
+
+
+HOLE = ("--hole", "0", "-0.25", "0.05")
+# (arguments, exit status, a word the line must hold); {d} is the folder of bad files
+CASES = [
+    (("model", "--params", "{d}/random.bin"), 2, "not UTF-8"),
+    (("model", "--calibration", "{d}/random.bin"), 2, "not UTF-8"),
+    (("model", "--params", "{d}/deep.toml"), 2, "nested too deep"),
+    (("model", "--params", "{d}/fifo"), 2, "not a regular file"),
+    (("model", "--params", "{d}/dir"), 2, "Is a directory"),
+    (("model", "--params", "{d}/empty.toml"), 2, "missing"),
+    (("model", "--params", "{d}/robot_mm.toml"), 2, "metres"),
+    (("model", "--params", "{d}/robot_car_mm.toml"), 2, "metres"),
+    (("model", "--calibration", "{d}/fifo"), 2, "not a regular file"),
+    (("sim", "--scenario", "{d}/random.bin"), 2, "not UTF-8"),
+    (("sim", "--scenario", "{d}/fifo"), 2, "not a regular file"),
+    (("sim", "--scenario", "{d}/deep.toml"), 2, "nested too deep"),
+    (("execute", "{d}/png.bin", "--dry-run"), 2, "not UTF-8"),
+    (("execute", "{d}/deep.json", "--dry-run"), 2, "nested too deep"),
+    (("execute", "{d}/fifo", "--dry-run"), 2, "not a regular file"),
+    (("execute", "{d}/dir", "--dry-run"), 2, "Is a directory"),
+    (("execute", "{d}/empty.toml", "--dry-run"), 2, "not JSON"),
+    (("plan", *HOLE, "--plot", "{d}/out/x.txt", "--out", "{d}/out/plan.json"), 2, ".png"),
+    (("plan", *HOLE, "--out", "{d}/out/plan.txt"), 2, ".json"),
+    (("plan", *HOLE, "--out", "{d}/dir"), 2, "folder"),
+    (("plan", *HOLE, "--html", "{d}/out/p.png"), 2, ".html"),
+    (("plan", "--hole", "0", "-0.25", "150"), 2, "metres"),
+    (("plan", "--hole", "0", "-0.25", "1e300"), 2, "metres"),
+    (("plan", "--hole", "0", "-0.25", "nan"), 2, "finite"),
+    (("fk", "1e300", "0", "0", "0"), 2, "degrees"),
+    (("fk", "90", "0", "0", "0"), 2, "degrees"),
+    (("ik", "0", "0", "250"), 2, "metres"),
+    (("detect", "{d}/one.png"), 2, "too small"),
+    (("detect", "{d}/random.bin"), 2, "not a readable"),
+    (("detect", "{d}/bad.png"), 2, "not a readable"),
+    (("detect", "{d}/fifo"), 2, "not a regular file"),
+    (("detect", "{d}/one.png", "--annotate", "{d}/out/a.txt"), 2, ".png"),
+    (("calibrate", "board", "--out", "{d}/out/b.txt"), 2, ".pdf"),
+    (("calibrate", "board", "--out", "{d}/out/charuco"), 2, ".pdf"),
+    (("calibrate", "gauge", "--out", "{d}/out/g.png"), 2, ".pdf"),
+    (("calibrate", "arm", "--sim", "--out", "{d}/dir"), 2, "folder"),
+    (("calibrate", "arm", "--sim", "--serial-log", "{d}/dir"), 2, "folder"),
+    (("ping", "--port", "/dev/null", "--timeout", "-1"), 2, "(0, 10] s"),
+    (("ping", "--port", "/dev/null", "--timeout", "0"), 2, "(0, 10] s"),
+    (("ping", "--port", "/dev/null", "--serial-log", "{d}/dir"), 2, "folder"),
+    (("sim", "--log", "{d}/dir"), 2, "folder"),
+    (("sim", "--firmware", "--serial-log", "{d}/random.bin/x.jsonl"), 2, "not a folder"),
+    (("demo", "--out", "{d}/random.bin"), 2, "is a file"),
+    (("render", "--out", "{d}/random.bin"), 2, "is a file"),
+    (("eval", "--joint-offset-max", "7", "--episodes", "1"), 2, "rad"),
+    (("eval", "--camera-offset-max", "3", "--episodes", "1"), 2, "m"),
+    (("eval", "--episodes", "1", "--out", "{d}/random.bin"), 2, "is a file"),
+    (("run", "--port", "/dev/null", "--search-timeout", "-1"), 2, "s"),
+    (("run", "--port", "/dev/null", "--log", "{d}/dir"), 2, "folder"),
+    (("park", "--port", "/dev/null", "--hold", "-5"), 2, "s"),
+    (("jog", "--sim", "--port", "/dev/null", "--joint", "elbow", "--to", "-1"), 2, "not allowed"),
+    (("jog", "--sim", "--joint", "elbow", "--channel", "2", "--to", "1"), 2, "not allowed"),
+    (("jog", "--sim", "--joint", "wrist", "--to", "90"), 2, "--degrees"),
+    (("jog", "--sim", "--channel", "3", "--us", "1.5"), 2, "microseconds"),
+    (("drive", "--port", "/dev/null", "--duty", "10"), 2, "dead zone"),
+]
+
+
+def pegbot(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "pegbot", *args], capture_output=True, text=True, timeout=HANG_S
+    )
+
+
+@pytest.mark.parametrize(("args", "status", "word"), CASES, ids=[" ".join(c[0])[:60] for c in CASES])
+def test_a_bad_input_is_one_clear_line(files, args, status, word):
+    for f in (files / "out").iterdir():
+        f.unlink()
+    r = pegbot(*(a.format(d=files) for a in args))
+    lines = [x for x in r.stderr.strip().splitlines() if not x.startswith("INFO:drake:")]
+    assert r.returncode == status, r.stderr
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert word in lines[0], lines[0]
+    assert not list((files / "out").iterdir())  # nothing left behind
+
+
+def test_json_piped_into_a_reader_that_stops_ends_quietly():
+    p = subprocess.Popen(
+        [sys.executable, "-m", "pegbot", "ik", "0.2", "-0.1", "0.1", "--json"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    p.stdout.close()  # the reader is gone before the command writes
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=HANG_S) == 141 and err == ""
+
+
+def test_the_list_covers_every_command():
+    from pegbot.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    covered = {c[0][0] for c in CASES}
+    untested = set(sub.choices) - covered - {"emulate"}  # emulate reads no file a user names
+    assert not untested, untested
+    assert all(json.dumps(c[0]) for c in CASES)
