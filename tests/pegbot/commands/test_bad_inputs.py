@@ -15,9 +15,11 @@ from pegbot.models.params import DEFAULT_PARAMS_FILE
 
 HANG_S = 60  # a command that reads a FIFO blocks forever; this is long enough for any other
 
-ROBOT_TOML = DEFAULT_PARAMS_FILE.read_text().replace(
-    'urdf = "arm.urdf"', f'urdf = "{DEFAULT_PARAMS_FILE.parent / "arm.urdf"}"'
-).replace('urdf = "car.urdf"', f'urdf = "{DEFAULT_PARAMS_FILE.parent / "car.urdf"}"')
+ROBOT_TOML = (
+    DEFAULT_PARAMS_FILE.read_text()
+    .replace('urdf = "arm.urdf"', f'urdf = "{DEFAULT_PARAMS_FILE.parent / "arm.urdf"}"')
+    .replace('urdf = "car.urdf"', f'urdf = "{DEFAULT_PARAMS_FILE.parent / "car.urdf"}"')
+)
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +36,9 @@ def files(tmp_path_factory):
     (d / "dir").mkdir()
     mm = ROBOT_TOML.replace("a = [0.0, 0.1004, 0.170, 0.095]", "a = [0.0, 100.4, 170.0, 95.0]")
     (d / "robot_mm.toml").write_text(mm.replace("d = [0.023, 0.0, 0.0, 0.0]", "d = [23.0, 0.0, 0.0, 0.0]"))
-    (d / "robot_car_mm.toml").write_text(ROBOT_TOML.replace("p_CarB = [0.0, 0.0, 0.10]", "p_CarB = [0, 0, 100]"))
+    (d / "robot_car_mm.toml").write_text(
+        ROBOT_TOML.replace("p_CarB = [0.0, 0.0, 0.10]", "p_CarB = [0, 0, 100]")
+    )
     import cv2
 
     cv2.imwrite(str(d / "one.png"), np.zeros((1, 1, 3), np.uint8))
