@@ -141,7 +141,7 @@ def test_installed_commands_run_outside_the_checkout(venv, tmp_path, params):
 def test_installed_emulate_builds_into_the_user_cache(venv, tmp_path):
     require_toolchain()
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    env["PEGBOT_CACHE_DIR"] = str(tmp_path / "cache")
+    env["PEGBOT_CACHE_DIR"] = str(tmp_path / "my cache")  # make splits at a space: built anyway
     proc = subprocess.Popen(
         [str(venv / "bin" / "pegbot"), "emulate"],
         stdout=subprocess.PIPE,
@@ -156,7 +156,7 @@ def test_installed_emulate_builds_into_the_user_cache(venv, tmp_path):
     finally:
         proc.terminate()
         proc.wait(timeout=30)
-    assert list((tmp_path / "cache").glob("firmware-*/firmware/pegbot_fw.elf"))
-    assert list((tmp_path / "cache").glob("firmware-*/emulator/harness"))
+    assert list((tmp_path / "my cache").glob("firmware-*/firmware/pegbot_fw.elf"))
+    assert list((tmp_path / "my cache").glob("firmware-*/emulator/harness"))
     site = Path(sysconfig.get_paths()["purelib"].replace(sys.prefix, str(venv)))
     assert not list(site.glob("pegbot/robot_io/hardware/firmware/**/build"))

@@ -222,7 +222,63 @@ def cmd_drive(args) -> int:
     return EXIT_OK
 
 
+def avrdude_command(port: str, hex_path) -> list[str]:
+    """avrdude's argument list that uploads `hex_path` to an Uno on `port` through its
+    bootloader (115,200 baud): no shell, so no path is split at a space."""
+    return ["avrdude", "-p", "atmega328p", "-c", "arduino", "-P", str(port), "-b", "115200", "-D",
+            "-U", f"flash:w:{hex_path}:i"]  # fmt: skip
+
+
+def cmd_flash(args) -> int:
+    import shutil
+    import subprocess
+
+    from pegbot.robot_io.exceptions import EmulatorError
+    from pegbot.robot_io.firmware_loop.emulator import build, make_vars
+
+    params = load_params(args)
+    if ":" in args.port:
+        raise UsageError(f"--port {args.port!r}: avrdude cannot take a ':' in a port name")
+    if not args.dry_run and shutil.which("avrdude") is None:
+        raise UsageError("avrdude is not installed: sudo apt-get install avrdude (docs/hardware.md)")
+    variables = make_vars(params)
+    try:
+        fw = build(variables, harness=False)
+    except EmulatorError as e:
+        raise UsageError(str(e)) from None
+    if ":" in str(fw.hex):
+        raise UsageError(
+            f"the firmware's path {fw.hex} holds a ':' (avrdude splits there); set PEGBOT_CACHE_DIR"
+        )
+    cmd = avrdude_command(args.port, fw.hex)
+    data = {"hex": str(fw.hex), "make_vars": variables, "command": cmd}
+    if args.dry_run:
+        emit(data, args.json, " ".join(cmd))
+        return EXIT_OK
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        tail = (r.stderr or r.stdout).strip().splitlines()[-1:] or ["no output"]
+        print(f"pegbot flash: error: avrdude failed on {args.port}: {tail[0]}", file=sys.stderr)
+        return EXIT_DEVICE
+    emit(
+        data,
+        args.json,
+        f"flashed pegbot-fw ({fw.hex}) to {args.port}; check it with pegbot ping --port {args.port}",
+    )
+    return EXIT_OK
+
+
 def register(sub, common) -> None:
+    p = sub.add_parser(
+        "flash",
+        parents=[common],
+        help="build pegbot-fw for robot.toml's servos and PCA9685 and upload it to the Uno with avrdude",
+    )
+    p.add_argument("--port", required=True, help="the Uno's serial port (/dev/ttyACM0, say)")
+    p.add_argument("--dry-run", action="store_true", help="build, print the avrdude command, upload nothing")
+    p.add_argument("--json", action="store_true", help="print JSON {hex, make_vars, command}")
+    p.set_defaults(func=cmd_flash)
+
     p = sub.add_parser(
         "drive",
         parents=[common],

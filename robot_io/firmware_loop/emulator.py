@@ -3,6 +3,7 @@ for the tests: `with Emulator() as emu: SerialLink(emu.pty)`."""
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import hashlib
 import os
@@ -31,6 +32,11 @@ class Build:
     @property
     def elf(self) -> Path:
         return self.dir / "firmware" / "pegbot_fw.elf"
+
+    @property
+    def hex(self) -> Path:
+        """The image avrdude uploads (Intel HEX)."""
+        return self.dir / "firmware" / "pegbot_fw.hex"
 
     @property
     def harness(self) -> Path:
@@ -97,17 +103,32 @@ def current_build(variables: dict[str, int] | None = None) -> Build:
     return Build(cache_dir() / f"firmware-{sources_digest()[:16]}-{key}")
 
 
-def build(variables: dict[str, int] | None = None) -> Build:
-    """`make` the firmware (with these Makefile variables, default `make_vars()`) and the
-    harness into the user cache (incremental); returns the build."""
+@contextlib.contextmanager
+def _space_free(folder: Path):
+    """`folder`, or while it contains whitespace (make splits its recipes' words there) a
+    symbolic link to it from a fresh folder under /tmp."""
+    if not any(c.isspace() for c in str(folder)):
+        yield folder
+        return
+    tmp = Path(tempfile.mkdtemp(prefix="pegbot-build-", dir="/tmp"))
+    try:
+        link = tmp / "build"
+        link.symlink_to(folder, target_is_directory=True)
+        yield link
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def build(variables: dict[str, int] | None = None, harness: bool = True) -> Build:
+    """`make` the firmware (with these Makefile variables, default `make_vars()`) and, with
+    `harness`, the simavr harness into the user cache (incremental); returns the build."""
     if shutil.which("avr-gcc") is None:
         raise EmulatorError(f"avr-gcc not found: apt-get install {NEEDS}")
     variables = variables or make_vars()
     out = current_build(variables)
-    steps = (
-        (FIRMWARE_DIR, out.elf.parent, "firmware"),
-        (FIRMWARE_DIR / "emulator", out.harness.parent, "simavr harness"),
-    )
+    steps = ((FIRMWARE_DIR, out.elf.parent, "firmware"),)
+    if harness:
+        steps += ((FIRMWARE_DIR / "emulator", out.harness.parent, "simavr harness"),)
     try:
         out.dir.mkdir(parents=True, exist_ok=True)
         lock = open(out.dir / ".build.lock", "w")  # noqa: SIM115  (held for the build)
@@ -120,8 +141,15 @@ def build(variables: dict[str, int] | None = None) -> Build:
                 dest.mkdir(parents=True, exist_ok=True)
             except OSError as e:
                 raise EmulatorError(f"cannot create {dest} for the {what} build: {e}") from None
-            cmd = ["make", "-C", str(src), f"BUILD={dest}", *(f"{k}={v}" for k, v in variables.items())]
-            r = subprocess.run(cmd, capture_output=True, text=True)
+            with _space_free(dest) as build_dir:
+                cmd = [
+                    "make",
+                    "-C",
+                    str(src),
+                    f"BUILD={build_dir}",
+                    *(f"{k}={v}" for k, v in variables.items()),
+                ]
+                r = subprocess.run(cmd, capture_output=True, text=True)
             if r.returncode != 0:
                 tail = (r.stderr or r.stdout).strip().splitlines()[-3:]
                 raise EmulatorError(f"building the {what} failed: {' | '.join(tail)}; needs {NEEDS}")

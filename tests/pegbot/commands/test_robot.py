@@ -158,3 +158,24 @@ def test_drive_turns_each_track_alone_then_both_and_stops(emu, params):
     for bad in (("--duty", "10"), ("--duty", "999"), ("--seconds", "30")):
         r = run_pegbot("drive", "--port", emu.pty, *bad, timeout=60)
         assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_flash_builds_for_the_robot_toml_and_names_avrdude(tmp_path):
+    """--dry-run: the image built with robot.toml's figures, the avrdude command as a list
+    (no shell); without avrdude on PATH, one line that says how to install it."""
+    import json
+    import os
+
+    from pegbot.robot_io.firmware_loop.emulator import make_vars
+    from tests.conftest import require_toolchain
+
+    require_toolchain()
+    r = run_pegbot("flash", "--port", "/dev/ttyACM0", "--dry-run", "--json", timeout=300)
+    assert r.returncode == 0, r.stderr
+    data = json.loads(r.stdout)
+    assert data["make_vars"] == make_vars()
+    assert data["command"][:3] == ["avrdude", "-p", "atmega328p"] and "/dev/ttyACM0" in data["command"]
+    assert data["command"][-1] == f"flash:w:{data['hex']}:i" and os.path.getsize(data["hex"]) > 1000
+    no_avrdude = {"PATH": str(tmp_path)}  # nothing on it
+    r = run_pegbot("flash", "--port", "/dev/ttyACM0", timeout=300, env=no_avrdude)
+    assert r.returncode == 2 and "apt-get install avrdude" in r.stderr
