@@ -10,7 +10,7 @@ hole frame H's origin, x_K = -x_H, y_K = -y_H (H's y is up), z_K = z_H.
 from __future__ import annotations
 
 import hashlib
-import tempfile
+import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -19,6 +19,7 @@ import numpy as np
 
 from pegbot.models.params import DATA_DIR
 from pegbot.models.toml_table import Table, read_toml
+from pegbot.models.user_dirs import cache_dir
 
 DEFAULT_CHARUCO_FILE = DATA_DIR / "charuco.toml"
 PRINT_PX_PER_M = 8000.0  # the simulated print: its edges on a grid of 8 cells per mm
@@ -111,13 +112,13 @@ def black_rectangles(image: np.ndarray) -> list[tuple[int, int, int, int]]:
 
 
 def board_mesh(spec: CharucoSpec) -> Path:
-    """The board's print as geometry (OBJ, in a cache folder keyed by the spec): its black
+    """The board's print as geometry (OBJ, in the user's cache, keyed by the spec): its black
     squares and marker cells as rectangles (`black_rectangles` of the image at
     PRINT_PX_PER_M, exact where the print's edges fall on that grid), vertices in K (m),
     facing -z_K. Geometry, not a texture: every render engine draws it alike (Drake's
     RenderEngineGl draws no OBJ texture here) and its edges stay sharp at any distance."""
     key = hashlib.sha1(repr(sorted(asdict(spec).items())).encode()).hexdigest()[:12]
-    folder = Path(tempfile.gettempdir()) / f"pegbot-charuco-{key}"
+    folder = cache_dir() / f"charuco-{key}"
     obj = folder / "charuco_print.obj"
     if obj.is_file():
         return obj
@@ -129,7 +130,7 @@ def board_mesh(spec: CharucoSpec) -> Path:
         lines += [f"v {x0!r} {y0!r} 0", f"v {x0!r} {y1!r} 0", f"v {x1!r} {y1!r} 0", f"v {x1!r} {y0!r} 0"]
         k = 4 * n
         lines += [f"f {k + 1}//1 {k + 2}//1 {k + 3}//1", f"f {k + 1}//1 {k + 3}//1 {k + 4}//1"]
-    tmp = folder / f"charuco_print.obj.{np.random.default_rng().integers(1 << 30)}"
+    tmp = folder / f"charuco_print.obj.{os.getpid()}.{np.random.default_rng().integers(1 << 30)}"
     tmp.write_text("\n".join(lines) + "\n")
     tmp.replace(obj)  # atomic: parallel workers never read half a file
     return obj

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 from collections.abc import Sequence
 
@@ -16,12 +17,53 @@ from pegbot.planning.exceptions import InvalidInputError
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a command killed by it
 
 
+class _Formatter(argparse.HelpFormatter):
+    """Help that shows each option's default where its text does not say it already."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        shown = action.default not in (None, False, argparse.SUPPRESS) and not action.option_strings == []
+        if shown and "default" not in text and "%(default)" not in text:
+            text += " (default: %(default)s)"
+        return text
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors and exit status 2."""
+    """argparse with one-line errors and exit status 2, and defaults in the help."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _Formatter)
+        super().__init__(*args, **kwargs)
+
+    def add_argument(self, *args, **kwargs):
+        """An option that takes a number and names no metavar gets its unit's: S, M, RAD, US."""
+        if (
+            "metavar" not in kwargs
+            and kwargs.get("type") not in (None, str)
+            and args
+            and args[0].startswith("--")
+        ):
+            unit = re.search(r"\((s|m|rad|us|px|count)\b", kwargs.get("help") or "")
+            if unit:
+                kwargs["metavar"] = {"count": "N"}.get(unit.group(1), unit.group(1).upper())
+        return super().add_argument(*args, **kwargs)
 
     def error(self, message: str) -> None:  # noqa: D102
         sys.stderr.write(f"{self.prog}: error: {message}\n")
         raise SystemExit(EXIT_USAGE)
+
+
+def version_line() -> str:
+    """pegbot's version and the Python and Drake it runs on (without importing Drake)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    from pegbot import __version__
+
+    try:
+        drake = version("drake")
+    except PackageNotFoundError:
+        drake = "not installed"
+    return f"pegbot {__version__} (Python {sys.version.split()[0]}, Drake {drake})"
 
 
 # the subcommands in the order `pegbot --help` lists them
@@ -45,6 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="pegbot",
         description="Model-based peg-in-hole for a tracked car with a 4-joint servo arm. Units: m, rad, s.",
     )
+    parser.add_argument("--version", action="version", version=version_line())
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
     for group in COMMAND_GROUPS:
         group.register(sub, common)

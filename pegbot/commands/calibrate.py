@@ -215,6 +215,62 @@ def cmd_calibrate_gauge(args) -> int:
     return EXIT_OK
 
 
+def cmd_calibrate_target(args) -> int:
+    from pegbot.models.board import load_board
+
+    out = check_output_file(args.out, "target sheet", (".pdf",))
+    board = load_board(args.board)
+    _target(out, board)
+    emit(
+        {
+            "out": str(out),
+            "ring_centre_radii_m": list(board.ring_centre_radii_m),
+            "ring_width_m": board.ring_width_m,
+            "hole_radius_m": board.hole_radius_m,
+        },
+        args.json,
+        f"wrote {out} (rings at {', '.join(f'{1000 * r:g}' for r in board.ring_centre_radii_m)} mm, "
+        f"{1000 * board.ring_width_m:g} mm wide; drill the hole {2000 * board.hole_radius_m:g} mm across "
+        "at the cross)",
+    )
+    return EXIT_OK
+
+
+def _target(out: Path, board) -> None:
+    """The three dark rings at true size on an A4 page (vector), the board's outline and a
+    cross at the hole's centre, to glue on the board and drill through."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Annulus, Rectangle
+
+    w_mm, h_mm = 210.0, 297.0
+    fig = plt.figure(figsize=(w_mm / 25.4, h_mm / 25.4))
+    ax = fig.add_axes([0, 0, 1, 1])
+    ax.set_xlim(-w_mm / 2, w_mm / 2)
+    ax.set_ylim(-h_mm / 2, h_mm / 2)
+    ax.set_aspect("equal")
+    ax.set_axis_off()
+    half = 500 * board.ring_width_m
+    for r in board.ring_centre_radii_m:
+        ax.add_patch(Annulus((0, 0), 1000 * r + half, 2 * half, color="black", lw=0))
+    bw, bh = 1000 * board.width_m, 1000 * board.height_m
+    ax.add_patch(Rectangle((-bw / 2, -bh / 2), bw, bh, fill=False, lw=0.3, ls="--"))
+    cross = 1000 * board.hole_radius_m
+    ax.plot([-cross, cross], [0, 0], "k-", lw=0.3)
+    ax.plot([0, 0], [-cross, cross], "k-", lw=0.3)
+    ax.text(
+        0,
+        -bh / 2 - 8,
+        f"pegbot target: print at 100 %, cut on the dashed line ({bw:g} x {bh:g} mm), drill a "
+        f"{2 * cross:g} mm hole at the cross",
+        ha="center",
+        fontsize=7,
+    )
+    _save(fig, out)
+
+
 def _pdf(out: Path, image: np.ndarray, width_m: float, height_m: float, caption: str) -> None:
     """`image` on an A4 page at its true size (m), with a caption under it."""
     import matplotlib
@@ -340,3 +396,13 @@ def register(sub, common) -> None:
     g.add_argument("--radius", type=finite_float, default=0.06, help="the gauge's radius (m)")
     g.add_argument("--json", action="store_true", help="print JSON {out, radius_m}")
     g.set_defaults(func=cmd_calibrate_gauge)
+
+    t = cal.add_parser(
+        "target", parents=[common], help="write the three-ring target to print at true size (PDF)"
+    )
+    t.add_argument("--out", required=True, metavar="FILE.pdf", help="where to write it")
+    t.add_argument(
+        "--board", metavar="BOARD.toml", help="the board and its rings (m; default: the packaged one)"
+    )
+    t.add_argument("--json", action="store_true", help="print JSON {out, ring_centre_radii_m, ring_width_m}")
+    t.set_defaults(func=cmd_calibrate_target)

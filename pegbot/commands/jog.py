@@ -233,7 +233,7 @@ def register_calibrate(cal, common) -> None:
         nargs=2,
         type=finite_float,
         default=(math.pi / 4, 3 * math.pi / 4),
-        metavar="RAD",
+        metavar=("A", "B"),
         help="the two gauge angles the horn is brought to (rad; default 45 and 135 deg)",
     )
     p.add_argument("--out", metavar="FILE.toml", help=OUT_HELP)

@@ -125,7 +125,11 @@ def cmd_model(args) -> int:
 def register(sub, common) -> None:
     p = sub.add_parser("fk", parents=[common], help="forward kinematics: joint angles -> tool pose (m, rad)")
     p.add_argument(
-        "q", nargs=4, type=finite_float, metavar="Q", help="joint angles q1..q4 (rad; deg with --degrees)"
+        "q",
+        nargs=4,
+        type=finite_float,
+        metavar=("Q1", "Q2", "Q3", "Q4"),
+        help="joint angles q1..q4 (rad; deg with --degrees)",
     )
     p.add_argument("--degrees", action="store_true", help="angles in degrees instead of rad")
     p.add_argument("--json", action="store_true", help="print JSON {p_BE (m), phi (rad), X_BE (4x4, m)}")
@@ -135,7 +139,11 @@ def register(sub, common) -> None:
         "ik", parents=[common], help="inverse kinematics: tool point (m) -> every branch (rad)"
     )
     p.add_argument(
-        "xyz", nargs=3, type=finite_float, metavar="X", help="tool point X Y Z in the base frame B (m)"
+        "xyz",
+        nargs=3,
+        type=finite_float,
+        metavar=("X", "Y", "Z"),
+        help="tool point X Y Z in the base frame B (m)",
     )
     p.add_argument(
         "--phi",
@@ -147,7 +155,7 @@ def register(sub, common) -> None:
         "--near",
         nargs=4,
         type=finite_float,
-        metavar="Q",
+        metavar=("Q1", "Q2", "Q3", "Q4"),
         help="choose the solution nearest these angles (rad)",
     )
     p.add_argument("--degrees", action="store_true", help="angles (--phi, --near, output) in degrees")

@@ -80,14 +80,14 @@ def register(sub, common) -> None:
         nargs=3,
         type=finite_float,
         required=True,
-        metavar="X",
+        metavar=("X", "Y", "Z"),
         help="centre of the hole's mouth in the base frame B (m)",
     )
     p.add_argument(
         "--axis",
         nargs=3,
         type=finite_float,
-        metavar="A",
+        metavar=("AX", "AY", "AZ"),
         help="hole axis, into the hole (unitless; default: horizontal radial, pitch free within 0.2 rad)",
     )
     p.add_argument(
@@ -95,7 +95,7 @@ def register(sub, common) -> None:
         dest="q_from",
         nargs=4,
         type=finite_float,
-        metavar="Q",
+        metavar=("Q1", "Q2", "Q3", "Q4"),
         help="start (and end) configuration (rad; default: the home pose of robot.toml)",
     )
     p.add_argument(

@@ -63,7 +63,12 @@ def cmd_ping(args) -> int:
         print(f"pegbot ping: error: {e}", file=sys.stderr)
         return EXIT_DEVICE
     data = {"firmware": hello["firmware"], "protocol": hello["protocol"], "status": status}
-    emit(data, args.json, f"{hello['firmware']} protocol {hello['protocol']} on {args.port}; status {status}")
+    text = (
+        f"{hello['firmware']} protocol {hello['protocol']} on {args.port}\n"
+        f"  watchdog {'tripped (the tracks were stopped)' if status['watchdog_tripped'] else 'not tripped'}; "
+        f"lines: {status['good_lines']} good, {status['bad_lines']} bad; last error {status['last_error']}"
+    )
+    emit(data, args.json, text)
     uno.link.close()
     return EXIT_OK
 

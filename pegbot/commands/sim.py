@@ -43,7 +43,7 @@ def cmd_render(args) -> int:
     from pegbot.perception.sources import write_depth
 
     cv2.imwrite(str(out / "color.png"), frame.color)
-    write_depth(out / "depth.png", frame.depth_m, params.camera.depth_unit_m)
+    write_depth(out / "color.depth.png", frame.depth_m, params.camera.depth_unit_m)
     X_WC = station.X_WC_true(context)
     info = {"q": q.tolist(), "t": frame.t, "X_WC": X_WC.tolist(), "p_WH": scenario.p_WH().tolist()}
     (out / "camera.json").write_text(json.dumps(info, indent=2))
@@ -51,13 +51,13 @@ def cmd_render(args) -> int:
     w, h = cam.intrinsics.size if scenario.flaws.camera_ideal else cam.depth.size
     data = {
         "color": str(out / "color.png"),
-        "depth": str(out / "depth.png"),
+        "depth": str(out / "color.depth.png"),
         "camera": str(out / "camera.json"),
         "depth_profile": f"{w}x{h}",
         "depth_min_m": cam.depth_min_m,
     }
     text = (
-        f"wrote {out / 'color.png'}, {out / 'depth.png'} (16-bit mm, 0 = no depth; profile {w}x{h}, "
+        f"wrote {out / 'color.png'}, {out / 'color.depth.png'} (16-bit mm, 0 = no depth; profile {w}x{h}, "
         f"Min-Z {cam.depth_min_m} m) and {out / 'camera.json'}"
     )
     emit(data, args.json, text)
@@ -72,7 +72,11 @@ def _register_render(sub, common) -> None:
         "--scenario", metavar="FILE", help="scenario TOML (m, rad; default: the built-in scenario)"
     )
     p.add_argument(
-        "--q", nargs=4, type=finite_float, metavar="Q", help="arm configuration (rad; default: home)"
+        "--q",
+        nargs=4,
+        type=finite_float,
+        metavar=("Q1", "Q2", "Q3", "Q4"),
+        help="arm configuration (rad; default: home)",
     )
     p.add_argument("--out", default="out/render", metavar="DIR", help="output folder (default: out/render)")
     p.add_argument(

@@ -6,7 +6,6 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import hashlib
-import os
 import shutil
 import subprocess
 import tempfile
@@ -14,12 +13,12 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from pegbot.models.user_dirs import CACHE_ENV, cache_dir
 from pegbot.robot_io.exceptions import EmulatorError
 from pegbot.robot_io.hardware.serial_link import BAUDS
 
 FIRMWARE_DIR = Path(__file__).resolve().parent.parent / "hardware" / "firmware"
 NEEDS = "gcc-avr avr-libc arduino-core-avr libsimavr-dev libelf-dev pkg-config"
-CACHE_ENV = "PEGBOT_CACHE_DIR"
 FIRMWARE_BAUD = BAUDS[0]  # the firmware's default rate (baud) is the one the host tries first
 
 
@@ -41,15 +40,6 @@ class Build:
     @property
     def harness(self) -> Path:
         return self.dir / "emulator" / "harness"
-
-
-def cache_dir() -> Path:
-    """The user cache that builds go to: $PEGBOT_CACHE_DIR, else $XDG_CACHE_HOME/pegbot,
-    else ~/.cache/pegbot (never the installed package, which may be read-only)."""
-    if os.environ.get(CACHE_ENV):
-        return Path(os.environ[CACHE_ENV])
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "pegbot"
 
 
 def sources_digest() -> str:

@@ -106,3 +106,29 @@ def test_the_board_and_the_gauge_are_written_as_pdfs(tmp_path):
 def test_calibrate_arm_without_a_robot_is_a_usage_error():
     r = run_pegbot("calibrate", "arm")
     assert r.returncode == 2 and "--port" in r.stderr
+
+
+def test_the_printed_target_has_the_boards_rings_at_true_size(tmp_path):
+    """The sheet rasterised at 100 dpi: along the row through the cross, the dark runs sit
+    at the rings' radii and widths (within a pixel); the command writes a PDF."""
+    import cv2
+
+    from pegbot.commands.calibrate import _target
+    from pegbot.models.board import load_board
+
+    board = load_board()
+    png = tmp_path / "target.png"
+    _target(png, board)
+    img = cv2.imread(str(png), cv2.IMREAD_GRAYSCALE)
+    mm_per_px = 297.0 / img.shape[0]
+    row = img[img.shape[0] // 2, img.shape[1] // 2 :] < 128  # from the centre rightwards
+    edges = np.flatnonzero(np.diff(row.astype(int)))
+    runs = list(zip(edges[::2] + 1, edges[1::2] + 1, strict=False))
+    rings = [(a, b) for a, b in runs if (b - a) * mm_per_px > 1.0]  # not the cross's hairline
+    assert len(rings) == len(board.ring_centre_radii_m)
+    for (a, b), r in zip(rings, board.ring_centre_radii_m, strict=True):
+        assert abs((a + b) / 2 * mm_per_px - 1000 * r) < 2 * mm_per_px
+        assert abs((b - a) * mm_per_px - 1000 * board.ring_width_m) < 2 * mm_per_px
+    r = run_pegbot("calibrate", "target", "--out", tmp_path / "t.pdf", "--json")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "t.pdf").read_bytes()[:5] == b"%PDF-"

@@ -198,3 +198,9 @@ def test_render_json_names_the_profile_and_no_depth_is_nearer_than_min_z(tmp_pat
         params.camera.intrinsics.width,
         3,
     )
+    # the folder replays as one frame with its depth (`run --camera DIR`), not two frames
+    from pegbot.perception.sources import FolderSource
+
+    source = FolderSource(tmp_path)
+    frame = source.read()
+    assert len(source.items) == 1 and frame.depth_m is not None and source.read() is None
