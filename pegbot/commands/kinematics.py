@@ -30,7 +30,8 @@ def cmd_fk(args) -> int:
     X = k.fk(q)
     data = {"p_BE": X[:3, 3].tolist(), "phi": float(k.pitch(q)), "X_BE": X.tolist()}
     p = X[:3, 3]
-    text = f"p_BE = [{p[0]:.6f}, {p[1]:.6f}, {p[2]:.6f}] m, phi = {data['phi']:.6f} rad\n" + "\n".join(
+    phi = f"{math.degrees(data['phi']):.6f} deg" if args.degrees else f"{data['phi']:.6f} rad"
+    text = f"p_BE = [{p[0]:.6f}, {p[1]:.6f}, {p[2]:.6f}] m, phi = {phi}\n" + "\n".join(
         "  " + " ".join(f"{v: .6f}" for v in row) for row in X
     )
     emit(data, args.json, text)
@@ -74,7 +75,8 @@ def cmd_ik(args) -> int:
         "branch": res.branch,
         "solutions": [_solution_json(s) for s in res.solutions],
     }
-    lines = [f"q = [{', '.join(f'{v:.6f}' for v in out)}] {unit} ({res.branch}, phi = {res.phi:.6f} rad)"]
+    phi = math.degrees(res.phi) if args.degrees else res.phi
+    lines = [f"q = [{', '.join(f'{v:.6f}' for v in out)}] {unit} ({res.branch}, phi = {phi:.6f} {unit})"]
     for s in res.solutions:
         qs = np.degrees(s.q) if args.degrees else s.q
         mark = "within limits" if s.within_limits else "outside limits"
@@ -131,7 +133,9 @@ def register(sub, common) -> None:
         metavar=("Q1", "Q2", "Q3", "Q4"),
         help="joint angles q1..q4 (rad; deg with --degrees)",
     )
-    p.add_argument("--degrees", action="store_true", help="angles in degrees instead of rad")
+    p.add_argument(
+        "--degrees", action="store_true", help="the angles given and printed in degrees (JSON stays in rad)"
+    )
     p.add_argument("--json", action="store_true", help="print JSON {p_BE (m), phi (rad), X_BE (4x4, m)}")
     p.set_defaults(func=cmd_fk)
 
@@ -158,7 +162,11 @@ def register(sub, common) -> None:
         metavar=("Q1", "Q2", "Q3", "Q4"),
         help="choose the solution nearest these angles (rad)",
     )
-    p.add_argument("--degrees", action="store_true", help="angles (--phi, --near, output) in degrees")
+    p.add_argument(
+        "--degrees",
+        action="store_true",
+        help="the angles given (--phi, --near) and printed in degrees (JSON stays in rad)",
+    )
     p.add_argument(
         "--json", action="store_true", help="print JSON {q (rad), solutions: [{q, within_limits, branch}]}"
     )
