@@ -96,3 +96,26 @@ def test_an_update_merges_and_a_write_is_whole(params, tmp_path):
         write_calibration(path, {"servos": {"elbow": {"pulse_us": object()}}}, {})
     assert path.read_bytes() == before and [p.name for p in tmp_path.iterdir()] == [path.name]
     assert np.isfinite(cal.calibrations[2].pulse_us).all()
+
+
+@pytest.mark.slow
+def test_a_first_build_in_simulation_reaches_a_calibrated_mission(user_env, tmp_path):
+    """The README's path without hardware: calibrate the arm (no --out) on a robot whose
+    joints and camera are off, the file lands where every command reads it, and the mission
+    then runs with it and succeeds."""
+    env, user_file = user_env
+    scenario = tmp_path / "robot.toml"
+    scenario.write_text(
+        "[calibration_error]\n"
+        "joint_offsets = [-0.0599, -0.0507, 0.0790, -0.1026]\n"
+        "camera_offset = [0.0010, 0.0023, -0.0031]\n"
+        "camera_rotation = [-0.0466, -0.0236, 0.0165]\n"
+    )
+    r = pegbot(env, "calibrate", "arm", "--sim", "--scenario", scenario, "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["out"] == str(user_file)
+    r = pegbot(env, "model", "--json")
+    assert json.loads(r.stdout)["calibration"] == str(user_file)
+    r = pegbot(env, "sim", "--scenario", scenario, "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["success"]
