@@ -465,6 +465,10 @@ class RobotParams:
     tool: ToolSpec
     calibration_file: Path | None = None
     uncalibrated: RobotParams | None = None
+    # where a servo's calibration leaves part of a joint's URDF range out of its reach:
+    # those joints, and the URDF's own limits (`limits` is then the part the servo reaches)
+    servo_narrowed: tuple[str, ...] = ()
+    urdf_limits: JointLimits | None = None
 
     @property
     def as_built(self) -> RobotParams:
@@ -564,6 +568,7 @@ def params_from_dict(data: dict, path: Path) -> RobotParams:
                 path, f"base_control.{name}", f"must not exceed motors.max_speed_m_s ({motors.max_speed_m_s})"
             )
     calibrations = _read_servos(root, path, arm["joint_names"])
+    arm = _within_servo_reach(arm, calibrations, path)
     camera = _read_camera(root)
     tool = _read_table(root, "tool", ToolSpec)
     root.finish()
@@ -580,6 +585,43 @@ def params_from_dict(data: dict, path: Path) -> RobotParams:
         camera=camera,
         tool=tool,
     )
+
+
+# a servo's reach inside the URDF's limit by less than this (rad) leaves the limit as it is
+REACH_TOL_RAD = 1e-9
+
+
+def _within_servo_reach(arm: dict, calibrations, path: Path) -> dict:
+    """The arm's fields with each joint's limits narrowed to what its servo's pulse range
+    reaches under its calibration (a horn a few degrees round on its spline leaves one end
+    of a 180-degree joint out of a 180-degree servo's reach), and the home and park poses
+    brought inside. A servo that reaches none of its joint's range is a ParameterError."""
+    limits = arm["limits"]
+    lower, upper = limits.lower.copy(), limits.upper.copy()
+    narrowed = []
+    for j, cal in enumerate(calibrations):
+        lo, hi = cal.reach_rad()
+        if lo > lower[j] + REACH_TOL_RAD or hi < upper[j] - REACH_TOL_RAD:
+            narrowed.append(cal.joint)
+        lower[j], upper[j] = max(lower[j], lo), min(upper[j], hi)
+        if lower[j] >= upper[j]:
+            raise ParameterError(
+                path,
+                f"servos.{cal.joint}",
+                f"its servo reaches {lo:.4f} to {hi:.4f} rad, none of the joint's "
+                f"{limits.lower[j]:.4f} to {limits.upper[j]:.4f} rad: check joint_zero_horn_rad "
+                "and direction",
+            )
+    if not narrowed:
+        return arm
+    in_force = dataclasses.replace(limits, lower=lower, upper=upper)
+    return arm | {
+        "limits": in_force,
+        "urdf_limits": limits,
+        "servo_narrowed": tuple(narrowed),
+        "home_q": np.clip(arm["home_q"], lower, upper),
+        "park_q": np.clip(arm["park_q"], lower, upper),
+    }
 
 
 def _read_arm(root: Table, path: Path) -> dict:

@@ -53,7 +53,8 @@ def calibration_line(params) -> str:
             "calibration: none (the robot as drawn in robot.toml; pegbot calibrate servo|arm|camera "
             "writes one, docs/calibration.md)"
         )
-    return f"calibration: {params.calibration_file}"
+    narrowed = f"; servo reach narrows {', '.join(params.servo_narrowed)}" if params.servo_narrowed else ""
+    return f"calibration: {params.calibration_file}{narrowed} (pegbot model says how)"
 
 
 def arm_kinematics(args) -> ArmKinematics:

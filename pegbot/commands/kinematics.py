@@ -98,6 +98,8 @@ def cmd_model(args) -> int:
         "car_urdf": str(params.car_urdf),
         "calibration": str(cal) if cal is not None else None,
         "calibration_summary": meta,
+        "limits_rad": {"lower": params.limits.lower.tolist(), "upper": params.limits.upper.tolist()},
+        "servo_narrowed": list(params.servo_narrowed),
     }
     lines = [
         f"robot parameters: {params.file}",
@@ -111,6 +113,13 @@ def cmd_model(args) -> int:
     else:
         what = ", ".join(f"{k} {v}" for k, v in meta.items() if isinstance(v, (int, float, str)))
         lines.append(f"calibration: {cal}" + (f" ({what})" if what else ""))
+    for name in params.servo_narrowed:
+        j = params.joint_names.index(name)
+        u = params.urdf_limits
+        lines.append(
+            f"  {name}: its servo reaches {params.limits.lower[j]:.4f} to {params.limits.upper[j]:.4f} rad "
+            f"of the URDF's {u.lower[j]:.4f} to {u.upper[j]:.4f} rad (plans stay inside)"
+        )
     if args.urdf:
         out = Path(args.urdf)
         try:

@@ -2,6 +2,7 @@
 range cannot give is infeasible (constraint "servo_range", the joint, angle and count
 named), and a physically absurd servo calibration is refused when it is loaded."""
 
+import dataclasses
 import math
 
 import pytest
@@ -11,7 +12,6 @@ from pegbot.models.params import calibrated_params
 from pegbot.models.servo_codec import ServoCodec
 from pegbot.planning.exceptions import InfeasiblePlanError
 from pegbot.planning.planner import VerifiedPlanner
-from tests.conftest import run_pegbot
 
 DEMO_HOLE_B_M = (0.0, -0.25, 0.05)
 DEMO_AXIS_B = (0.0, -1.0, 0.0)
@@ -30,31 +30,44 @@ def test_the_packaged_robot_plans_inside_every_servos_range(params):
     assert (vp.frames.counts >= codec.count_min).all() and (vp.frames.counts <= codec.count_max).all()
 
 
-def test_a_plan_the_servo_cannot_follow_is_infeasible_and_says_why(params):
+def test_a_horn_offset_narrows_the_joint_to_what_its_servo_reaches(params):
+    """The elbow's horn 6 degrees round: its servo no longer reaches the URDF's lower limit.
+    The limits in force end where the servo's 500 us does (the two-point line written out),
+    the home pose comes inside, and a plan from there needs no count the servo lacks."""
     shifted = elbow_offset(params, HORN_OFFSET_RAD)
-    with pytest.raises(InfeasiblePlanError) as info:
-        VerifiedPlanner(shifted).plan(DEMO_HOLE_B_M, DEMO_AXIS_B)
-    e = info.value
-    assert e.constraint == "servo_range" and e.joint == "elbow" and e.excess > 0
-    # independently: the home pose's elbow needs a pulse below the servo's 500 us
     cal = shifted.calibrations[2]
-    horn = cal.joint_zero_horn_rad + cal.direction * shifted.home_q[2]
-    p0, p1 = cal.pulse_us
-    h0, h1 = cal.horn_angle_rad
-    pulse = p0 + (horn - h0) * (p1 - p0) / (h1 - h0)
-    assert pulse < cal.pulse_min_us - shifted.pca9685.tick_s * 1e6
-    assert "-2.9000 rad" in str(e) and "count" in str(e)
+    (p0, p1), (h0, h1) = cal.pulse_us, cal.horn_angle_rad
+    horn_at_min = h0 + (cal.pulse_min_us - p0) * (h1 - h0) / (p1 - p0)
+    reach_lo = (horn_at_min - cal.joint_zero_horn_rad) / cal.direction
+    assert shifted.servo_narrowed == ("elbow",)
+    assert shifted.limits.lower[2] == pytest.approx(reach_lo, abs=1e-12)
+    assert reach_lo > params.limits.lower[2]
+    assert shifted.urdf_limits.lower[2] == params.limits.lower[2]
+    assert shifted.home_q[2] == pytest.approx(reach_lo, abs=1e-12)
+    vp = VerifiedPlanner(shifted).plan(DEMO_HOLE_B_M, DEMO_AXIS_B)
+    codec = ServoCodec.from_params(shifted)
+    assert not codec.range_excess(vp.frames.needed_counts).any()
+    assert params.servo_narrowed == ()  # the packaged servos reach exactly the URDF's limits
 
 
-def test_plan_on_the_command_line_names_the_servo_range(tmp_path):
-    cal = tmp_path / "calibration.toml"
-    cal.write_text(f"[servos.elbow]\njoint_zero_horn_rad = {2.9670597283903604 - HORN_OFFSET_RAD}\n")
-    r = run_pegbot("plan", "--hole", *map(str, DEMO_HOLE_B_M), "--calibration", cal, "--json")
-    assert r.returncode == 3
-    import json
+def test_frames_that_need_a_count_the_servo_lacks_are_infeasible_and_say_why(params):
+    """The planner's last check, on frames whose counts would be clamped (a codec that does
+    not match the limits): constraint servo_range, the joint, the angle and the count."""
+    planner = VerifiedPlanner(params)
+    vp = planner.plan(DEMO_HOLE_B_M, DEMO_AXIS_B)
+    needed = vp.frames.needed_counts.copy()
+    needed[3, 2] = planner.quantizer.codec.count_min[2] - 5.0
+    frames = dataclasses.replace(vp.frames, needed_counts=needed)
+    with pytest.raises(InfeasiblePlanError) as info:
+        planner._check_servo_range(vp.plan, frames)
+    e = info.value
+    assert e.constraint == "servo_range" and e.joint == "elbow" and e.excess == pytest.approx(4.0)
+    assert f"count {needed[3, 2]:.1f}" in str(e) and f"{vp.frames.q_planned[3, 2]:.4f} rad" in str(e)
 
-    data = json.loads(r.stdout)
-    assert data["constraint"] == "servo_range" and data["joint"] == "elbow"
+
+def test_a_servo_that_reaches_none_of_its_joint_is_refused(params):
+    with pytest.raises(ParameterError, match="none of the joint's"):
+        elbow_offset(params, 3.5)
 
 
 @pytest.mark.parametrize(
