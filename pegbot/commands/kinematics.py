@@ -14,12 +14,13 @@ from pegbot.commands._common import (
     angles,
     arm_kinematics,
     check_angles_rad,
+    check_output_file,
     check_point_m,
     emit,
     finite_float,
     load_params,
+    write_atomic,
 )
-from pegbot.exceptions import UsageError
 from pegbot.planning.exceptions import OutsideJointLimitsError, UnreachableError
 
 
@@ -90,6 +91,8 @@ def cmd_model(args) -> int:
     from pegbot.models.toml_table import read_toml
 
     params = load_params(args)
+    if args.urdf:
+        check_output_file(args.urdf, "URDF", (".urdf",))
     cal = params.calibration_file
     meta = read_toml(cal).get(META_TABLE, {}) if cal is not None else {}
     data = {
@@ -122,11 +125,7 @@ def cmd_model(args) -> int:
         )
     if args.urdf:
         out = Path(args.urdf)
-        try:
-            out.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(params.arm_urdf, out)
-        except OSError as e:
-            raise UsageError(f"cannot write {out}: {e.strerror or e}") from None
+        write_atomic(out, lambda tmp: shutil.copyfile(params.arm_urdf, tmp))
         lines.append(f"wrote {out} (from {params.arm_urdf})")
         data["urdf_written"] = str(out)
     emit(data, args.json, "\n".join(lines))

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import sys
-from pathlib import Path
 
 import numpy as np
 
@@ -13,11 +12,13 @@ from pegbot.commands._common import (
     EXIT_MISSION_FAILED,
     EXIT_OK,
     check_output_dir,
+    check_output_file,
     device_errors,
     emit,
     finite_float,
     load_params,
     load_scenario_arg,
+    write_atomic,
 )
 from pegbot.exceptions import UsageError
 
@@ -92,6 +93,8 @@ def cmd_sim(args) -> int:
     from pegbot.preview import look_at_run, shared_meshcat
 
     params = load_params(args)
+    if args.html:
+        check_output_file(args.html, "preview", (".html",))
     scenario = load_scenario_arg(args.scenario)
     if args.seed is not None:
         scenario = scenario.with_changes(seed=args.seed)
@@ -122,12 +125,8 @@ def cmd_sim(args) -> int:
         report = run_sim_mission(params, scenario, log_path=args.log, meshcat=meshcat)
     if args.html:
         look_at_run(meshcat, scenario.p_WH())
-        html = Path(args.html)
-        try:
-            html.parent.mkdir(parents=True, exist_ok=True)
-            html.write_text(meshcat.StaticHtml())
-        except OSError as e:
-            raise UsageError(f"cannot write {html}: {e.strerror or e}") from None
+        page = meshcat.StaticHtml()
+        write_atomic(args.html, lambda tmp: tmp.write_text(page))
     data = report.to_json()
     data.pop("contacts", None)
     if args.json:

@@ -58,6 +58,8 @@ CASES = [
     (("model", "--params", "{d}/robot_mm.toml"), 2, "metres"),
     (("model", "--params", "{d}/robot_car_mm.toml"), 2, "metres"),
     (("model", "--calibration", "{d}/fifo"), 2, "not a regular file"),
+    (("model", "--urdf", "{d}/out/arm.txt"), 2, ".urdf"),
+    (("sim", "--html", "{d}/out/p.png"), 2, ".html"),
     (("sim", "--scenario", "{d}/random.bin"), 2, "not UTF-8"),
     (("sim", "--scenario", "{d}/fifo"), 2, "not a regular file"),
     (("sim", "--scenario", "{d}/deep.toml"), 2, "nested too deep"),
