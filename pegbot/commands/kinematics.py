@@ -26,7 +26,7 @@ from pegbot.planning.exceptions import OutsideJointLimitsError, UnreachableError
 
 def cmd_fk(args) -> int:
     k = arm_kinematics(args)
-    q = angles(args.q, args.degrees)
+    q = angles([args.q1, args.q2, args.q3, args.q4], args.degrees)
     check_angles_rad("q", q)
     X = k.fk(q)
     data = {"p_BE": X[:3, 3].tolist(), "phi": float(k.pitch(q)), "X_BE": X.tolist()}
@@ -45,7 +45,7 @@ def _solution_json(s) -> dict:
 
 def cmd_ik(args) -> int:
     k = arm_kinematics(args)
-    p = np.array(args.xyz, dtype=float)
+    p = np.array([args.x, args.y, args.z], dtype=float)
     check_point_m("the tool point", p)
     near = angles(args.near, args.degrees) if args.near is not None else None
     try:
@@ -134,13 +134,10 @@ def cmd_model(args) -> int:
 
 def register(sub, common) -> None:
     p = sub.add_parser("fk", parents=[common], help="forward kinematics: joint angles -> tool pose (m, rad)")
-    p.add_argument(
-        "q",
-        nargs=4,
-        type=finite_float,
-        metavar=("Q1", "Q2", "Q3", "Q4"),
-        help="joint angles q1..q4 (rad; deg with --degrees)",
-    )
+    for i in range(1, 5):  # four positionals: argparse cannot name the items of one
+        p.add_argument(
+            f"q{i}", type=finite_float, metavar=f"Q{i}", help=f"joint angle q{i} (rad; deg with --degrees)"
+        )
     p.add_argument(
         "--degrees", action="store_true", help="the angles given and printed in degrees (JSON stays in rad)"
     )
@@ -150,13 +147,10 @@ def register(sub, common) -> None:
     p = sub.add_parser(
         "ik", parents=[common], help="inverse kinematics: tool point (m) -> every branch (rad)"
     )
-    p.add_argument(
-        "xyz",
-        nargs=3,
-        type=finite_float,
-        metavar=("X", "Y", "Z"),
-        help="tool point X Y Z in the base frame B (m)",
-    )
+    for axis in "xyz":
+        p.add_argument(
+            axis, type=finite_float, metavar=axis.upper(), help=f"tool point's {axis} in the base frame B (m)"
+        )
     p.add_argument(
         "--phi",
         type=finite_float,

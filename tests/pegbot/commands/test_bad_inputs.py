@@ -106,6 +106,8 @@ CASES = [
     (("jog", "--sim", "--joint", "wrist", "--to", "90"), 2, "--degrees"),
     (("jog", "--sim", "--channel", "3", "--us", "1.5"), 2, "microseconds"),
     (("drive", "--port", "/dev/null", "--duty", "10"), 2, "dead zone"),
+    (("flash", "--port", "COM:3", "--dry-run"), 2, "':'"),
+    (("calibrate", "target", "--out", "{d}/out/t.png"), 2, ".pdf"),
 ]
 
 
