@@ -19,7 +19,7 @@ from pegbot.robot_io.exceptions import (
     LinkNoiseError,
     PortNotFoundError,
 )
-from pegbot.robot_io.hardware.protocol import ProtocolError, Reply, encode, parse_reply
+from pegbot.robot_io.hardware.protocol import ProtocolError, encode, parse_reply
 
 # The rates the host tries, fastest first (baud): pegbot-fw's default, then the rate of
 # boards flashed before it (and of USB bridges that cannot do 1,000,000).
@@ -36,9 +36,10 @@ def available_ports() -> list[str]:
 
 # the transmission errors a retry cures: the board saw a corrupted line
 TRANSMISSION_ERRORS = ("CHECKSUM", "SYNTAX", "LONG")
-# after a garbled reply or an ERR ? the line's own reply, if the board read the line, follows
-# within a few line times (a 30-byte line is 0.3 ms at 1,000,000 baud; USB adds 1-4 ms)
+# after the newline that ends a partial line, the board's answer to it comes within a few
+# line times (a 30-byte line is 0.3 ms at 1,000,000 baud; USB adds 1-4 ms)
 REPLY_GRACE_S = 0.01
+CORRUPTED = object()  # _read_reply's answer for a garbled reply or an ERR ?
 # a corrupted exchange shows the board answering: retried this many times beyond `retries`
 CORRUPTION_RETRIES = 6
 # a line whose exchanges come back corrupted more often than this, over the last window of
@@ -158,13 +159,11 @@ class SerialLink:
         self.stats["lines"] += 1
         self.log.write("tx", data)
 
-    def _read_reply(self, seq: int, deadline: float, heard: list[str]) -> Reply | None:
-        """The reply to line `seq` before `deadline` (s on the link's clock), or None.
-
-        A reply to another number (a retried line's late ACK, a fragment's) is discarded. A
-        garbled reply or an `ERR ?` (the board could not read some line's number) may have
-        been this line's: the wait is cut to `REPLY_GRACE_S` for its own reply to follow.
-        What else came back is appended to `heard`."""
+    def _read_reply(self, seq: int, deadline: float, heard: list[str]):
+        """The reply to line `seq` before `deadline` (s on the link's clock); CORRUPTED for a
+        garbled reply or an `ERR ?` (the board could not read some line's number: most
+        likely this one's, the only line out); None for silence. A reply to another number
+        (a retried line's late ACK) is discarded. What else came back goes to `heard`."""
         while self.clock.now() < deadline:
             try:
                 raw = self.ser.readline()
@@ -178,24 +177,24 @@ class SerialLink:
             except ProtocolError:
                 self.stats["errors"] += 1
                 heard.append("a garbled reply")
-                deadline = min(deadline, self.clock.now() + REPLY_GRACE_S)
-                continue
+                return CORRUPTED
             if reply.seq == seq:
                 return reply
             if reply.seq is None and not reply.ok:
                 self.stats["errors"] += 1
                 heard.append(f"ERR ? {reply.payload}")
-                deadline = min(deadline, self.clock.now() + REPLY_GRACE_S)
-                continue
+                return CORRUPTED
             heard.append(f"a reply to line {reply.seq}")
         return None
 
     def command(self, cmd: str, *args: int) -> str:
         """Send `cmd args` and return its ACK's payload. Every attempt keeps the line's
-        sequence number. Silence is retried `retries` times in all, each after a newline
-        that ends whatever partial line the board holds (a line whose newline the noise
-        took); a corrupted exchange (a garbled reply, the board's ERR for a garbled line)
-        proves the board is there and is retried up to `CORRUPTION_RETRIES` times more."""
+        sequence number, so a retry after a corrupted exchange goes at once: whichever
+        reply to that number comes first answers it, a later one is discarded. Silence is
+        retried `retries` times in all, each after a newline that ends whatever partial
+        line the board holds (a line whose newline the noise took); a corrupted exchange
+        (a garbled reply, an `ERR ?`, the board's ERR for a garbled line) proves the board
+        is there and is retried up to `CORRUPTION_RETRIES` times more."""
         seq = self._next_seq()
         line = encode(seq, cmd, *args)
         heard: list[str] = []
@@ -204,14 +203,15 @@ class SerialLink:
             if silent or corrupted:
                 self.stats["retries"] += 1
             self._write(line)
-            before = len(heard)
             reply = self._read_reply(seq, self.clock.now() + self.timeout_s, heard)
-            if reply is None and len(heard) == before:
-                silent += 1
-                self._write(b"\n")
-                reply = self._read_reply(seq, self.clock.now() + REPLY_GRACE_S, heard)
             if reply is None:
-                corrupted += len(heard) > before
+                silent += 1
+                self._write(b"\n")  # end a partial line; its answer, or a late own reply, comes now
+                reply = self._read_reply(seq, self.clock.now() + REPLY_GRACE_S, heard)
+                if reply is None or reply is CORRUPTED:
+                    continue
+            if reply is CORRUPTED:
+                corrupted += 1
                 continue
             if not reply.ok:
                 reason = reply.payload.split(" ", 1)[0]

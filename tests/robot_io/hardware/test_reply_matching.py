@@ -97,28 +97,32 @@ def test_a_reply_to_another_line_is_discarded_and_the_own_reply_taken():
 
 
 def test_a_stray_err_question_mark_does_not_answer_the_line():
-    """A fragment of noise reads as a line without a number (`ERR ? SYNTAX`); the line's own
-    ACK follows within the grace and is the answer."""
+    """A fragment of noise reads as a line without a number (`ERR ? SYNTAX`): the line goes
+    again at once under its number; the first ACK of that number answers it, and the
+    second, arriving during the next command, is discarded there."""
 
     def script(n, seq):
-        return [(0.001, reply("ERR", "?", "SYNTAX")), (0.003, reply("ACK", seq, "ok"))]
+        if n == 0:
+            return [(0.001, reply("ERR", "?", "SYNTAX")), (0.0015, reply("ACK", seq, "first"))]
+        return [(0.001, reply("ACK", seq, f"line {seq}"))]
 
-    link, port, _ = link_with(script)
-    assert link.command("PING") == "ok"
-    assert sent_seqs(port) == [1] and link.stats["retries"] == 0 and link.stats["errors"] == 1
+    link, port, clock = link_with(answers(script))
+    assert link.command("PING") == "first"
+    assert sent_seqs(port) == [1, 1] and link.stats["retries"] == 1 and link.stats["errors"] == 1
+    assert clock.t < 0.01  # no timeout waited
+    assert link.command("PING") == "line 2"
 
 
-def test_a_garbled_reply_is_retried_under_the_same_number_after_the_grace():
+def test_a_garbled_reply_is_retried_at_once_under_the_same_number():
     def script(n, seq):
         if n == 0:
             return [(0.001, b"ACK 1 o\x6bx*00\n")]  # its checksum fails
         return [(0.001, reply("ACK", seq, "ok"))]
 
-    link, port, clock = link_with(script)
+    link, port, clock = link_with(answers(script))
     assert link.command("PING") == "ok"
     assert sent_seqs(port) == [1, 1]
-    # the retry went out when the grace after the garbled line ran out, not at the timeout
-    assert clock.t < 0.001 + REPLY_GRACE_S + 0.002 + 3 * READ_STEP_S
+    assert clock.t < 0.002 + 3 * READ_STEP_S  # at once, not after a timeout
 
 
 def test_the_boards_checksum_error_for_the_line_is_retried_at_once():
