@@ -469,6 +469,7 @@ class RobotParams:
     # those joints, and the URDF's own limits (`limits` is then the part the servo reaches)
     servo_narrowed: tuple[str, ...] = ()
     urdf_limits: JointLimits | None = None
+    dh_source: str = ""  # where the DH table in force came from
 
     @property
     def as_built(self) -> RobotParams:
@@ -624,6 +625,35 @@ def _within_servo_reach(arm: dict, calibrations, path: Path) -> dict:
     }
 
 
+# robot.toml's [arm.dh], where given, must agree with the URDF's joints this closely
+DH_AGREEMENT_TOL = 1e-6  # m for a and d, rad for alpha
+
+
+def _dh_in_force(urdf: Path, base: str, joints, tool: str, given: DHParameters | None, path: Path):
+    """The DH table read from the URDF (`pegbot.models.urdf_arm`), checked against
+    robot.toml's `[arm.dh]` where that is given; and where the table came from."""
+    from pegbot.models.urdf_arm import dh_from_urdf
+
+    table = dh_from_urdf(urdf, base, joints, tool)
+    try:
+        dh = DHParameters(**table)
+    except FieldError as e:
+        raise ParameterError(urdf, "arm.urdf", f"the URDF's arm gives DH {e.field}: {e.reason}") from None
+    if given is None:
+        return dh, f"{urdf.name} (the joints' origins and axes)"
+    for name in ("alpha", "a", "d"):
+        for i, (mine, theirs) in enumerate(zip(getattr(given, name), getattr(dh, name), strict=True)):
+            if abs(mine - theirs) > DH_AGREEMENT_TOL:
+                unit = "rad" if name == "alpha" else "m"
+                raise ParameterError(
+                    path,
+                    f"arm.dh.{name}",
+                    f"row {i + 1} is {mine:g} {unit} but the URDF {urdf.name} gives {theirs:g} {unit} "
+                    f"(joint {joints[i]}): the URDF is the model; fix the table or leave it out",
+                )
+    return dh, f"{urdf.name} (the joints' origins and axes; robot.toml's [arm.dh] agrees)"
+
+
 def _read_arm(root: Table, path: Path) -> dict:
     """`[arm]` and `[arm.dh]`: the joints, the URDF and its joint limits, the frames, the
     home and park poses (rad, within the limits); RobotParams' arm fields by name."""
@@ -634,12 +664,15 @@ def _read_arm(root: Table, path: Path) -> dict:
     tool_frame = arm.str("tool_frame")
     home_q = np.array(arm.floats("home_q", 4))
     park_q = np.array(arm.floats("park_q", 4, tuple(home_q)))
-    dh_t = arm.table("dh")
-    dh = read_dataclass(DHParameters, dh_t)
-    dh_t.finish()
+    given = None
+    if arm.has("dh"):
+        dh_t = arm.table("dh")
+        given = read_dataclass(DHParameters, dh_t)
+        dh_t.finish()
     arm.finish()
     if not arm_urdf.is_file():
         raise ParameterError(path, "arm.urdf", f"file {arm_urdf} does not exist")
+    dh, dh_source = _dh_in_force(arm_urdf, base_frame, joint_names, tool_frame, given, path)
     limits = read_joint_limits(arm_urdf, joint_names)
     for name, q in (("home_q", home_q), ("park_q", park_q)):
         if not limits.contains(q):
@@ -654,6 +687,7 @@ def _read_arm(root: Table, path: Path) -> dict:
         "home_q": home_q,
         "park_q": park_q,
         "dh": dh,
+        "dh_source": dh_source,
         "limits": limits,
     }
 

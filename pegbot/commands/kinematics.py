@@ -101,6 +101,8 @@ def cmd_model(args) -> int:
         "car_urdf": str(params.car_urdf),
         "calibration": str(cal) if cal is not None else None,
         "calibration_summary": meta,
+        "dh": {"alpha": list(params.dh.alpha), "a": list(params.dh.a), "d": list(params.dh.d)},
+        "dh_source": params.dh_source,
         "limits_rad": {"lower": params.limits.lower.tolist(), "upper": params.limits.upper.tolist()},
         "servo_narrowed": list(params.servo_narrowed),
     }
@@ -108,6 +110,11 @@ def cmd_model(args) -> int:
         f"robot parameters: {params.file}",
         f"arm URDF: {params.arm_urdf}",
         f"car URDF: {params.car_urdf}",
+        f"DH (alpha rad, a m, d m), from {params.dh_source}: "
+        + ", ".join(
+            f"({al:.6g}, {a:.6g}, {d:.6g})"
+            for al, a, d in zip(params.dh.alpha, params.dh.a, params.dh.d, strict=True)
+        ),
     ]
     if cal is None:
         lines.append(

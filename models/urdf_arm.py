@@ -1,0 +1,203 @@
+"""The arm's DH table read from its URDF, the one source of the arm's geometry.
+
+The chain from the base frame B through the four named joints to the tool frame E is read
+from the joints' origins and axes at q = 0 and checked to be an arm the analytic IK
+solves: a revolute yaw joint on B's z axis, then three revolute pitch joints whose axes
+are parallel (within AXIS_TOL_RAD), perpendicular to the yaw axis and along -y of B at
+q = 0 (a positive angle lifts the arm), with the shoulder on the yaw axis, the links
+straight ahead along x of B at q = 0 and E oriented as DH frame 4. Anything else is a
+`ModelFileError` naming the joint and what is wrong. Lengths in m, angles in rad.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pegbot.models.exceptions import ModelFileError
+
+AXIS_TOL_RAD = 1e-6  # pitch axes parallel, and perpendicular to the yaw axis, within this
+LENGTH_TOL_M = 1e-6  # offsets the analytic IK has no term for must be below this
+
+
+def _rpy(rpy) -> np.ndarray:
+    """URDF's rpy (fixed axes x, y, z) as a rotation matrix."""
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    return Rz @ Ry @ Rx
+
+
+def _floats(text: str | None, n: int, default: str, urdf: Path, where: str) -> np.ndarray:
+    try:
+        v = np.array([float(x) for x in (text or default).split()])
+    except ValueError:
+        raise ModelFileError(urdf, f"{where}: not {n} numbers: {text!r}") from None
+    if v.shape != (n,) or not np.all(np.isfinite(v)):
+        raise ModelFileError(urdf, f"{where}: not {n} finite numbers: {text!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class UrdfJoint:
+    """One URDF joint: its type, links, origin X_PJ (4x4, parent link to joint frame) and axis."""
+
+    name: str
+    type: str
+    parent: str
+    child: str
+    X_PJ: np.ndarray
+    axis: np.ndarray
+
+
+def read_joints(urdf: Path) -> dict[str, UrdfJoint]:
+    """Every joint of the URDF by its child link."""
+    try:
+        root = ET.parse(urdf).getroot()
+    except (OSError, ET.ParseError) as e:
+        raise ModelFileError(urdf, f"cannot parse URDF: {e}") from None
+    by_child = {}
+    for j in root.iter("joint"):
+        name = j.get("name", "?")
+        parent, child, origin, axis = (j.find(t) for t in ("parent", "child", "origin", "axis"))
+        if parent is None or child is None:
+            raise ModelFileError(urdf, f"joint '{name}' has no parent or child link")
+        X = np.eye(4)
+        if origin is not None:
+            X[:3, :3] = _rpy(_floats(origin.get("rpy"), 3, "0 0 0", urdf, f"joint '{name}' origin rpy"))
+            X[:3, 3] = _floats(origin.get("xyz"), 3, "0 0 0", urdf, f"joint '{name}' origin xyz")
+        a = _floats(None if axis is None else axis.get("xyz"), 3, "1 0 0", urdf, f"joint '{name}' axis")
+        if np.linalg.norm(a) < 1e-12:
+            raise ModelFileError(urdf, f"joint '{name}': its axis is zero")
+        by_child[child.get("link")] = UrdfJoint(
+            name, j.get("type", "?"), parent.get("link"), child.get("link"), X, a / np.linalg.norm(a)
+        )
+    return by_child
+
+
+def chain(
+    urdf: Path, base: str, joint_names: tuple[str, ...], tool: str
+) -> list[tuple[UrdfJoint, np.ndarray]]:
+    """The joints from link `base` to link `tool`, each with its frame's pose X_BJ at q = 0;
+    ModelFileError unless the movable ones are exactly `joint_names`, revolute, in order."""
+    joints = read_joints(urdf)
+    path = []
+    link = tool
+    while link != base:
+        j = joints.get(link)
+        if j is None:
+            raise ModelFileError(
+                urdf,
+                f"no chain of joints from the base link '{base}' to the tool frame '{tool}' "
+                f"(stuck at '{link}')",
+            )
+        path.append(j)
+        link = j.parent
+        if len(path) > len(joints):
+            raise ModelFileError(urdf, f"the joints above '{tool}' form a loop")
+    path.reverse()
+    movable = [j for j in path if j.type != "fixed"]
+    names = tuple(j.name for j in movable)
+    for j in movable:
+        if j.name not in joint_names:
+            raise ModelFileError(
+                urdf,
+                f"joint '{j.name}' ({j.type}) lies between '{base}' and '{tool}' but is not one of "
+                f"the arm's joints {list(joint_names)}",
+            )
+        if j.type not in ("revolute", "continuous"):
+            raise ModelFileError(urdf, f"joint '{j.name}' is {j.type}; the arm's joints must be revolute")
+    if names != tuple(joint_names):
+        raise ModelFileError(
+            urdf,
+            f"the joints from '{base}' to '{tool}' are {list(names)}, not robot.toml's "
+            f"{list(joint_names)} in order",
+        )
+    out, X = [], np.eye(4)
+    for j in path:
+        X = X @ j.X_PJ
+        out.append((j, X.copy()))
+    return out
+
+
+def _segment_length(links, joint: str, next_joint: str | None) -> float:
+    """The length (m) from `joint`'s frame to the next joint's (or, for None, the tool
+    frame's), from the URDF's own origins between them (no rounding through the chain)."""
+    names = [j.name for j, _ in links]
+    start = names.index(joint) + 1
+    stop = names.index(next_joint) + 1 if next_joint is not None else len(links)
+    rel = np.eye(4)
+    for j, _ in links[start:stop]:
+        rel = rel @ j.X_PJ
+    t = rel[:3, 3]
+    nonzero = np.flatnonzero(t)
+    return float(abs(t[nonzero[0]])) if len(nonzero) == 1 else float(np.linalg.norm(t))
+
+
+def dh_from_urdf(urdf: Path | str, base: str, joint_names: tuple[str, ...], tool: str) -> dict:
+    """The standard DH table (alpha, a, d: rad, m) of the arm in the URDF, checked to be a
+    yaw-plus-three-pitch arm as the module's docstring says."""
+    urdf = Path(urdf)
+    links = chain(urdf, base, joint_names, tool)
+    frames = {j.name: X for j, X in links if j.type != "fixed"}
+    axes = {j.name: X[:3, :3] @ j.axis for j, X in links if j.type != "fixed"}
+    X_BE = links[-1][1]
+    yaw, *pitches = joint_names
+
+    def fail(joint: str, why: str):
+        raise ModelFileError(urdf, f"joint '{joint}': {why}")
+
+    z = np.array([0.0, 0.0, 1.0])
+    if np.linalg.norm(np.cross(axes[yaw], z)) > AXIS_TOL_RAD or axes[yaw] @ z < 0:
+        fail(
+            yaw,
+            f"its axis at q = 0 is {np.round(axes[yaw], 6).tolist()} in '{base}'; the yaw axis must be +z",
+        )
+    if np.linalg.norm(frames[yaw][:2, 3]) > LENGTH_TOL_M:
+        fail(yaw, f"it sits {frames[yaw][:2, 3].tolist()} m off the base frame's z axis")
+    down_y = np.array([0.0, -1.0, 0.0])
+    for name in pitches:
+        a = axes[name]
+        angle = math.acos(max(-1.0, min(1.0, float(a @ axes[pitches[0]]))))
+        if name != pitches[0] and angle > AXIS_TOL_RAD:
+            fail(name, f"its axis is {angle:.3g} rad from {pitches[0]}'s: the pitch axes must be parallel")
+        if abs(a @ z) > AXIS_TOL_RAD:
+            fail(name, f"its axis is not perpendicular to the yaw axis ({a @ z:.3g} along it)")
+        if np.linalg.norm(a - down_y) > AXIS_TOL_RAD:
+            fail(
+                name,
+                f"its axis at q = 0 is {np.round(a, 6).tolist()} in '{base}'; pegbot's model needs -y "
+                "(the links straight ahead along +x, a positive angle lifting them)",
+            )
+    p = [frames[n][:3, 3] for n in pitches] + [X_BE[:3, 3]]
+    shoulder = p[0]
+    if np.linalg.norm(shoulder[:2]) > LENGTH_TOL_M:
+        fail(pitches[0], f"its axis passes {shoulder[:2].tolist()} m from the yaw axis; it must cross it")
+    a_len = []
+    for k in range(3):
+        step = p[k + 1] - p[k]
+        if abs(step[1]) > LENGTH_TOL_M or abs(step[2]) > LENGTH_TOL_M or step[0] <= 0:
+            after = pitches[k + 1] if k < 2 else f"the tool frame '{tool}'"
+            fail(
+                pitches[k],
+                f"at q = 0 the link to {after} is {step.tolist()} m; it must run straight ahead along +x "
+                "(pegbot's DH table has no joint offsets: re-zero the joint in the URDF)",
+            )
+        a_len.append(_segment_length(links, pitches[k], pitches[k + 1] if k < 2 else None))
+    R_want = _rpy((math.pi / 2, 0.0, 0.0))
+    if np.abs(X_BE[:3, :3] - R_want).max() > AXIS_TOL_RAD:
+        fail(
+            pitches[-1],
+            f"the tool frame '{tool}' is not oriented as DH frame 4 (x ahead, z along -y) at q = 0",
+        )
+    return {
+        "alpha": (math.pi / 2, 0.0, 0.0, 0.0),
+        "a": (0.0, *a_len),
+        "d": (float(shoulder[2]), 0.0, 0.0, 0.0),
+    }
