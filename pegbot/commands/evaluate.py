@@ -32,6 +32,7 @@ def cmd_eval(args) -> int:
         servo_mode=args.servo_mode,
         camera_rotation_max_rad=args.camera_rotation_max,
         calibrate=args.calibrate,
+        firmware=args.firmware,
         calibration_file=None if calibration_path(args) is None else str(calibration_path(args)),
     )
     ray_address = False if args.ray is None else (args.ray or None)
@@ -85,6 +86,12 @@ def register(sub, common) -> None:
         type=bounded_float(0.0, 0.35, "rad"),
         default=0.0,
         help="camera mount rotations up to this per axis (rad, at most 0.35)",
+    )
+    p.add_argument(
+        "--firmware",
+        action="store_true",
+        help="run each episode through pegbot-fw under simavr: the serial link, the Uno driver and the "
+        "hardware station, as on the robot (needs the AVR toolchain and libsimavr)",
     )
     p.add_argument(
         "--calibrate",

@@ -41,6 +41,7 @@ class EvalSpec:
     camera_rotation_max_rad: float = 0.0
     calibrate: bool = False
     calibration_file: str | None = None
+    firmware: bool = False  # each episode through pegbot-fw under simavr (the robot's own code path)
 
 
 def draw_flaws(rng: np.random.Generator, base: Flaws) -> Flaws:
@@ -93,7 +94,7 @@ _CACHE: dict = {}
 def run_episode(spec: EvalSpec, i: int) -> dict:
     """One episode (in whatever process runs it): the mission on scenario i, judged."""
     from pegbot.mission import MissionConfig
-    from pegbot.mission.sim_run import run_sim_mission
+    from pegbot.mission.sim_run import run_firmware_mission, run_sim_mission
     from pegbot.models import load_robot_params
     from pegbot.planning.planner import VerifiedPlanner
 
@@ -107,7 +108,8 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
         if spec.calibrate:
             params, calibration = calibrate_episode(params, scenario)
             planner = VerifiedPlanner(params)
-        r = run_sim_mission(params, scenario, planner=planner, config=config)
+        run = run_firmware_mission if spec.firmware else run_sim_mission
+        r = run(params, scenario, planner=planner, config=config)
     except Exception as e:  # a bug in one episode is that episode's failure, not the sweep's
         return error_record(spec, i, f"{type(e).__name__}: {e}", traceback.format_exc())
     finally:
@@ -127,6 +129,7 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
         "peak_rss_mb": peak_rss_mb(),
         "pid": os.getpid(),
         "calibration": calibration,
+        "serial": r.serial,
     }
 
 

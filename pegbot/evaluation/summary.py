@@ -80,6 +80,7 @@ def summarize(spec: EvalSpec, results: list[dict], wall_time_s: float) -> dict:
         "camera_offset_max_m": spec.camera_offset_max_m,
         "camera_rotation_max_rad": spec.camera_rotation_max_rad,
         "calibrate": spec.calibrate,
+        "firmware": spec.firmware,
         "versions": versions(),
         "episodes_detail": results,
     }

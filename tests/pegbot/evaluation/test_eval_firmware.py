@@ -1,0 +1,36 @@
+"""`pegbot eval --firmware`: each episode through the robot's own code path (serial link,
+Uno driver, hardware station) against pegbot-fw under simavr, with the same summary."""
+
+import json
+
+import pytest
+
+from tests.conftest import require_toolchain, run_pegbot
+
+pytestmark = pytest.mark.slow
+
+EPISODES = 2
+MIN_LINES = 500  # a mission sends a servo frame and a track command every 20 ms
+
+
+DRAWS = ("--episodes", str(EPISODES), "--workers", "2", "--seed", "3", "--joint-offset-max", "0.0349")
+
+
+def test_eval_through_the_firmware_runs_every_episode_over_the_wire(tmp_path):
+    require_toolchain()
+    out = tmp_path / "eval"
+    r = run_pegbot("eval", "--firmware", *DRAWS, "--json", "--out", out, timeout=900)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout)
+    assert summary["firmware"] is True and summary["episodes"] == EPISODES
+    detail = json.loads((out / "eval.json").read_text())["episodes_detail"]
+    assert len(detail) == EPISODES
+    for ep in detail:
+        assert ep["serial"]["lines"] > MIN_LINES, ep
+        assert ep["success"] or ep["reason"], ep
+    # the same draws as the plain simulation: an episode's scenario is its seed's
+    plain = run_pegbot("eval", *DRAWS, "--out", tmp_path / "p", timeout=900)
+    assert plain.returncode == 0, plain.stderr
+    plain_detail = json.loads((tmp_path / "p" / "eval.json").read_text())["episodes_detail"]
+    for a, b in zip(detail, plain_detail, strict=True):
+        assert a["joint_offset_max_abs_rad"] == b["joint_offset_max_abs_rad"] > 0 and b["serial"] is None
