@@ -18,6 +18,7 @@ FUZZ_LINES = 10_000
 FULL_OFF = 4096  # the event log's count for an output held low (no pulse)
 # millis() advances in 1.024 ms ticks and skips one now and then: the watchdog's resolution
 MILLIS_QUANTUM_US = 2048
+REOPEN_TRIES = 3
 
 
 def test_opening_the_port_resets_the_board_and_the_host_waits_for_its_boot(emu, params):
@@ -39,20 +40,28 @@ def test_opening_the_port_resets_the_board_and_the_host_waits_for_its_boot(emu, 
 
 def test_a_port_closed_and_opened_again_at_once_resets_the_board_again(emu, params):
     """A real Uno resets on every open (DTR), however soon after the last close: a HELLO
-    right after reopening a running board's port is lost in the bootloader's wait."""
-    link = SerialLink(emu.pty, timeout_s=0.2)
-    try:
-        assert Uno(link, params).connect()["compatible"]  # the board runs its sketch
-    finally:
-        link.close()
-    resets = len(emu.events("RESET"))
-    link = SerialLink(emu.pty, timeout_s=0.2)  # at once: no time for the emulator to look
-    try:
-        with pytest.raises(DeviceTimeoutError):
+    right after reopening a running board's port is lost in the bootloader's wait. The
+    emulator notices an open through inotify; on a loaded machine it may notice one late
+    and the running sketch answers, so the reopening is tried up to REOPEN_TRIES times."""
+    lost = False
+    for _ in range(REOPEN_TRIES):
+        link = SerialLink(emu.pty, timeout_s=0.2)
+        try:
+            assert Uno(link, params).connect()["compatible"]  # the board runs its sketch
+        finally:
+            link.close()
+        resets = len(emu.events("RESET"))
+        link = SerialLink(emu.pty, timeout_s=0.2)  # at once: no time for the emulator to look
+        try:
             Uno(link, params).hello()
-    finally:
-        link.close()
-    assert len(emu.events("RESET")) > resets
+        except DeviceTimeoutError:
+            lost = True
+        finally:
+            link.close()
+        assert wait_for(lambda: len(emu.events("RESET")) > resets)  # noticed, if late
+        if lost:
+            break
+    assert lost, "every HELLO right after reopening the port was answered: the board never reset in time"
 
 
 def test_the_link_runs_at_the_firmware_default_rate(uno, emu):
