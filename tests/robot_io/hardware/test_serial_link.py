@@ -58,7 +58,7 @@ def test_a_port_closed_and_opened_again_at_once_resets_the_board_again(emu, para
             lost = True
         finally:
             link.close()
-        assert wait_for(lambda: len(emu.events("RESET")) > resets)  # noticed, if late
+        assert wait_for(lambda n=resets: len(emu.events("RESET")) > n)  # noticed, if late
         if lost:
             break
     assert lost, "every HELLO right after reopening the port was answered: the board never reset in time"
