@@ -156,7 +156,17 @@ def test_installed_emulate_builds_into_the_user_cache(venv, tmp_path):
     finally:
         proc.terminate()
         proc.wait(timeout=30)
+    # the harness went with it: no process is left running the build in tmp_path
+    left = [p for p in Path("/proc").glob("[0-9]*") if str(tmp_path) in _cmdline(p)]
+    assert not left, [_cmdline(p) for p in left]
     assert list((tmp_path / "my cache").glob("firmware-*/firmware/pegbot_fw.elf"))
     assert list((tmp_path / "my cache").glob("firmware-*/emulator/harness"))
     site = Path(sysconfig.get_paths()["purelib"].replace(sys.prefix, str(venv)))
     assert not list(site.glob("pegbot/robot_io/hardware/firmware/**/build"))
+
+
+def _cmdline(proc_dir: Path) -> str:
+    try:
+        return (proc_dir / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return ""

@@ -33,12 +33,13 @@ def cmd_emulate(args) -> int:
         print(" ".join(f"{k}={v}" for k, v in make_vars(params).items()))
         return EXIT_OK
     with Emulator(realtime=not args.free_running, log_path=args.log, params=params) as emu:
+        # before the PTY line: whoever reads it may stop us at once, and the harness must go too
+        signal.signal(signal.SIGTERM, lambda *a: (_ for _ in ()).throw(KeyboardInterrupt()))
         print(f"PTY {emu.pty}", flush=True)
         print(
             f"pegbot emulate: pegbot-fw under simavr; event log {emu.log_path}; Ctrl-C to stop",
             file=sys.stderr,
         )
-        signal.signal(signal.SIGTERM, lambda *a: (_ for _ in ()).throw(KeyboardInterrupt()))
         try:
             while emu.alive():
                 time.sleep(0.5)
