@@ -201,3 +201,28 @@ def dh_from_urdf(urdf: Path | str, base: str, joint_names: tuple[str, ...], tool
         "a": (0.0, *a_len),
         "d": (float(shoulder[2]), 0.0, 0.0, 0.0),
     }
+
+
+def _axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation matrix of `angle` (rad) about the unit `axis` (Rodrigues)."""
+    x, y, z = axis
+    K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
+
+
+def joint_transforms(
+    path: list[tuple[UrdfJoint, np.ndarray]], joint_names: tuple[str, ...], q: np.ndarray
+) -> list[tuple[str, str, np.ndarray]]:
+    """(parent link, child link, X_PC 4x4) of every joint of `chain()`'s path at the arm's
+    angles `q` (rad, in `joint_names`' order; fixed joints as they are): the URDF's own
+    link frames, as a tf tree or a viewer draws them."""
+    angle = dict(zip(joint_names, np.asarray(q, dtype=float), strict=True))
+    out = []
+    for j, _ in path:
+        X = j.X_PJ.copy()
+        if j.type != "fixed":
+            R = np.eye(4)
+            R[:3, :3] = _axis_rotation(j.axis, angle[j.name])
+            X = X @ R
+        out.append((j.parent, j.child, X))
+    return out

@@ -46,9 +46,10 @@ class StationHandle:
     port: str | None = None
     _closers: list = field(default_factory=list)
 
-    def start(self, pose: str = "home", live=None):
+    def start(self, pose: str = "home", live=None, wrap=None):
         """Greet the board and hold the park pose, then (`pose="home"`) go home at the speed
-        limits; drawn in the LiveArmView `live`, if given. Returns the station."""
+        limits; drawn in the LiveArmView `live`, if given, and passed through `wrap(station)`
+        (a recorder's), if given. Returns the station."""
         if self.kind == "sim":
             return self.station
         if pose not in ("home", "park", "last"):
@@ -59,7 +60,7 @@ class StationHandle:
 
             cls, extra = FirmwareStation, {"loop": self.loop}
         if pose == "home":
-            self.station = start_robot(self.uno, self.params, self.camera, cls, live=live, **extra)
+            self.station = start_robot(self.uno, self.params, self.camera, cls, live=live, wrap=wrap, **extra)
         else:
             q0 = park_pose(self.params)
             if pose == "last" and self.kind == "hardware":
@@ -67,6 +68,8 @@ class StationHandle:
                 q0 = q0 if recorded is None else recorded
             self.uno.handshake()
             self.station = cls(self.uno, self.params, self.camera, q0=q0, **extra)
+            if wrap is not None:
+                self.station = wrap(self.station)
         return self.station
 
     def close(self) -> None:

@@ -16,6 +16,7 @@ from typing import Protocol
 import cv2
 import numpy as np
 
+from pegbot.models.depth import z16_counts, z16_depth_m
 from pegbot.perception.exceptions import CameraError, ImageReadError
 
 DEPTH_UNIT_M = 0.001
@@ -98,12 +99,12 @@ def read_depth(
         raise ImageReadError(
             path, f"depth is {img.shape[1]}x{img.shape[0]} px but the colour image is {shape[1]}x{shape[0]}"
         )
-    return img.astype(np.float64) * unit_m
+    return z16_depth_m(img, unit_m)
 
 
 def write_depth(path: Path | str, depth_m: np.ndarray, unit_m: float = DEPTH_UNIT_M) -> None:
     """Depth (m) as a 16-bit PNG of `unit_m` counts (0 = invalid)."""
-    counts = np.clip(np.rint(np.nan_to_num(depth_m) / unit_m), 0, 65535).astype(np.uint16)
+    counts = z16_counts(depth_m, unit_m)
     if not cv2.imwrite(str(path), counts):
         raise ImageReadError(path, "cannot write")
 
@@ -266,7 +267,7 @@ class RealSenseSource:
             raise CameraError(f"no RealSense frame within {timeout_s} s: {e}") from None
         frames = self.align.process(frames)
         color = np.asanyarray(frames.get_color_frame().get_data()).copy()
-        depth = np.asanyarray(frames.get_depth_frame().get_data()).astype(np.float64) * self.depth_scale_m
+        depth = z16_depth_m(np.asanyarray(frames.get_depth_frame().get_data()), self.depth_scale_m)
         return Frame(color, depth, time.monotonic(), "realsense")
 
     def close(self) -> None:

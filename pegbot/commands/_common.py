@@ -287,3 +287,24 @@ def write_atomic(path, write) -> None:
         raise UsageError(f"cannot write {path}: {e.strerror or e}") from None
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def record_arg(args, flag: str = "--record"):
+    """The --record path (checked: an .mcap file that can be written; the record extra
+    installed) or None."""
+    path = getattr(args, "record", None)
+    if path is None:
+        return None
+    from pegbot.recording.writer import require_record_extra
+
+    require_record_extra(flag)
+    return check_output_file(path, "recording", (".mcap",))
+
+
+def add_record_arg(p, what: str = "the run") -> None:
+    p.add_argument(
+        "--record",
+        metavar="RUN.mcap",
+        help=f"record {what} into one MCAP file (ROS 2 types: camera, depth in mm, joints in rad, "
+        "PCA9685 counts, /tf, the URDF, detections, the run log and serial lines; needs pegbot[record])",
+    )

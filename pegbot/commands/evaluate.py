@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 
 from pegbot.commands._common import (
     EXIT_OK,
@@ -10,18 +11,41 @@ from pegbot.commands._common import (
     calibration_path,
     check_output_dir,
     load_scenario_arg,
+    write_atomic,
 )
 from pegbot.exceptions import UsageError
 
+SPEC_OPTIONS = (
+    "episodes",
+    "scenario",
+    "seed",
+    "joint_offset_max",
+    "camera_offset_max",
+    "camera_rotation_max",
+    "firmware",
+    "calibrate",
+    "approach",
+    "servo_mode",
+)
 
-def cmd_eval(args) -> int:
-    from pegbot.evaluation import EvalSpec, evaluate, write_plots
 
-    if args.episodes < 1:
-        raise UsageError(f"--episodes must be at least 1, got {args.episodes}")
-    if args.workers < 1:
-        raise UsageError(f"--workers must be at least 1, got {args.workers}")
-    out = check_output_dir(args.out, "evaluation folder") if args.out else None
+def _spec(args, out):
+    """The sweep's spec: from the options, or with --resume the one saved in the folder
+    (then no option of the spec may be given)."""
+    import dataclasses
+
+    from pegbot.evaluation import EvalSpec
+    from pegbot.evaluation.journal import Journal
+
+    if args.resume:
+        given = [o for o in SPEC_OPTIONS if getattr(args, o) != args.defaults[o]]
+        if given:
+            flags = ", ".join("--" + o.replace("_", "-") for o in given)
+            raise UsageError(f"--resume takes the sweep's options from {out}/spec.json; drop {flags}")
+        saved = Journal(out).saved_spec()  # its files now go where the folder is
+        return dataclasses.replace(
+            saved, out_dir=str(out.resolve()), record=saved.record and record_available()
+        )
     spec = EvalSpec(
         episodes=args.episodes,
         seed=args.seed,
@@ -35,12 +59,53 @@ def cmd_eval(args) -> int:
         firmware=args.firmware,
         calibration_file=None if calibration_path(args) is None else str(calibration_path(args)),
     )
+    if out is not None:
+        spec = dataclasses.replace(spec, out_dir=str(out.resolve()), record=record_available())
+    return spec
+
+
+def record_available() -> bool:
+    try:
+        import mcap  # noqa: F401
+        import rosbags  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def cmd_eval(args) -> int:
+    from pegbot.evaluation import evaluate, write_plots
+    from pegbot.evaluation.journal import JOURNAL
+    from pegbot.evaluation.report import EXTRA, have_plotly, report_html
+
+    if args.episodes < 1:
+        raise UsageError(f"--episodes must be at least 1, got {args.episodes}")
+    if args.workers < 1:
+        raise UsageError(f"--workers must be at least 1, got {args.workers}")
+    if args.resume and args.out:
+        raise UsageError("--resume DIR writes to DIR: drop --out")
+    folder = args.resume or args.out
+    out = check_output_dir(folder, "evaluation folder") if folder else None
+    if args.out and (out / JOURNAL).is_file() and (out / JOURNAL).stat().st_size > 0:
+        raise UsageError(
+            f"{out} holds a sweep already: --resume {out} runs its missing episodes, or pick another --out"
+        )
+    if args.resume and not (out / JOURNAL).is_file():
+        raise UsageError(f"--resume {out}: no {JOURNAL} there (not a folder eval --out wrote)")
+    spec = _spec(args, out)
+    if out is not None and not spec.record:
+        print("pegbot eval: failed episodes are not recorded (pip install 'pegbot[record]')", file=sys.stderr)
+    if out is not None and not have_plotly():
+        print(f"pegbot eval: no report.html without plotly (pip install '{EXTRA}')", file=sys.stderr)
     ray_address = False if args.ray is None else (args.ray or None)
-    summary = evaluate(spec, args.workers, ray_address, progress=not args.json)
+    summary = evaluate(spec, args.workers, ray_address, progress=not args.json, resume=bool(args.resume))
     if out is not None:
         try:
             write_plots(summary, out)
-            (out / "eval.json").write_text(json.dumps(summary, indent=2))
+            write_atomic(out / "eval.json", lambda tmp: tmp.write_text(json.dumps(summary, indent=2)))
+            if have_plotly():
+                page = report_html(spec, summary)
+                write_atomic(out / "report.html", lambda tmp: tmp.write_text(page))
         except OSError as e:
             raise UsageError(f"cannot write to {out}: {e.strerror or e}") from None
     data = {k: v for k, v in summary.items() if k != "episodes_detail"}
@@ -109,5 +174,16 @@ def register(sub, common) -> None:
         help="run as Ray tasks (a local cluster without ADDRESS; needs pegbot[ray])",
     )
     p.add_argument("--json", action="store_true", help="print the summary as JSON (errors in m)")
-    p.add_argument("--out", metavar="DIR", help="write eval.json and plots there")
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        help="write there: episodes.jsonl (each episode as it ends), eval.json, report.html, plots, and "
+        "for each failed episode episodes/NNN/{scenario.toml, run.mcap}",
+    )
+    p.add_argument(
+        "--resume",
+        metavar="DIR",
+        help="run only the episodes missing from DIR/episodes.jsonl, with the sweep's saved options",
+    )
     p.set_defaults(func=cmd_eval)
+    p.set_defaults(defaults={o: p.get_default(o) for o in SPEC_OPTIONS})

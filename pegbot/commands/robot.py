@@ -10,6 +10,7 @@ from pegbot.commands._common import (
     EXIT_MISSION_FAILED,
     EXIT_OK,
     EXIT_UNREACHABLE,
+    add_record_arg,
     bounded_float,
     calibration_line,
     device_errors,
@@ -18,6 +19,7 @@ from pegbot.commands._common import (
     load_params,
     open_board,
     open_realsense,
+    record_arg,
     reply_timeout,
 )
 from pegbot.exceptions import UsageError
@@ -123,8 +125,13 @@ def cmd_run(args) -> int:
     print(f"pegbot run: {calibration_line(params)}", file=sys.stderr, flush=True)
     log = RunLog(args.log, deferred=True)  # written once the board answers
     log.write("model", robot=params.file, calibration=params.calibration_file)
+    record = record_arg(args)
     if args.camera == "realsense":
         camera = open_realsense(params, log, "run")
+    elif args.camera.lower().endswith(".mcap"):
+        from pegbot.recording.reader import RecordingCameraSource
+
+        camera = RecordingCameraSource(args.camera)
     else:
         try:
             camera = FolderSource(args.camera)
@@ -138,13 +145,24 @@ def cmd_run(args) -> int:
         meshcat.Delete()
         live = LiveArmView(params, meshcat)
         print(f"pegbot run: live view at {meshcat.web_url()}", file=sys.stderr, flush=True)
-    station = None
+    station = recorder = None
     try:
-        handle = open_board(args, params, camera=camera, live=live)
-        station = handle.station
+        handle = open_board(args, params, camera=camera, start=None)
+        if record is not None:
+            from pegbot.recording.station import RunRecorder
+
+            recorder = RunRecorder(record, params)
+            recorder.listen(log=log, link=handle.uno.link)
+        try:
+            station = handle.start("home", live, wrap=None if recorder is None else recorder.attach)
+        except BaseException:
+            handle.close()
+            raise
         log.begin()
         config = MissionConfig(search_timeout_s=args.search_timeout)
-        result = run_mission(station, params, log, config)
+        result = run_mission(
+            station, params, log, config, on_sight=None if recorder is None else recorder.sighting
+        )
     except KeyboardInterrupt:
         if station is not None:
             station.stop()
@@ -158,6 +176,8 @@ def cmd_run(args) -> int:
         return EXIT_DEVICE
     finally:
         log.close()
+        if recorder is not None:
+            print(f"pegbot run: recorded {recorder.frames} frames to {recorder.close()}", file=sys.stderr)
     verdict = "done" if result.success else f"failed: {result.reason}"
     print(f"mission {verdict}; phases: " + ", ".join(p["name"] for p in result.phases))
     return EXIT_OK if result.success else EXIT_MISSION_FAILED
@@ -355,8 +375,8 @@ def register(sub, common) -> None:
             p.add_argument(
                 "--camera",
                 default="realsense",
-                metavar="realsense|DIR",
-                help="the RealSense, or a folder of colour/depth images",
+                metavar="realsense|DIR|RUN.mcap",
+                help="the RealSense, a folder of colour/depth images, or a recording's frames",
             )
             p.add_argument(
                 "--log",
@@ -370,6 +390,7 @@ def register(sub, common) -> None:
                 default=25.0,
                 help="give up the search after this long (s)",
             )
+            add_record_arg(p)
             p.add_argument(
                 "--live",
                 action="store_true",

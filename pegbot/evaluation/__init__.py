@@ -8,24 +8,49 @@ import time
 
 from pegbot.evaluation.cluster import run_ray
 from pegbot.evaluation.episodes import EvalSpec, draw_scenario, run_episode
+from pegbot.evaluation.journal import Journal
 from pegbot.evaluation.plots import write_plots
 from pegbot.evaluation.pool import run_pool
 from pegbot.evaluation.summary import failure_kind, summarize, wilson_interval
 
 
 def evaluate(
-    spec: EvalSpec, workers: int = 2, ray_address: str | None | bool = False, progress: bool = True
+    spec: EvalSpec,
+    workers: int = 2,
+    ray_address: str | None | bool = False,
+    progress: bool = True,
+    resume: bool = False,
 ) -> dict:
-    """Run every episode; `ray_address` False: process pool; None or '': local Ray cluster."""
+    """Run every episode; `ray_address` False: process pool; None or '': local Ray cluster.
+    With `spec.out_dir`, every finished episode goes to its journal at once
+    (out_dir/episodes.jsonl) and, with `resume`, the episodes already there are not run
+    again (the summary counts them)."""
     from pegbot.robot_io.sim.render import renderer
 
     t0 = time.perf_counter()
-    renderer()  # the render engine chosen (GL probed) once, here: the pool's workers inherit it
-    if ray_address is False:
-        results = run_pool(spec, workers, progress)
-    else:
-        results = run_ray(spec, ray_address or None, workers, progress)
-    return summarize(spec, results, time.perf_counter() - t0)
+    journal = None if spec.out_dir is None else Journal(spec.out_dir)
+    done = journal.finished() if journal is not None and resume else []
+    finished = {r["episode"] for r in done}
+    todo = [i for i in range(spec.episodes) if i not in finished]
+    on_result = None
+    if journal is not None:
+        journal.start(spec)
+        on_result = journal.append
+    try:
+        if not todo:
+            results = []
+        elif ray_address is False:
+            renderer()  # the render engine chosen (GL probed) once, here: the pool's workers inherit it
+            results = run_pool(spec, workers, progress, indices=todo, on_result=on_result)
+        else:
+            results = run_ray(spec, ray_address or None, workers, progress, indices=todo, on_result=on_result)
+    finally:
+        if journal is not None:
+            journal.close()
+    everything = sorted(done + results, key=lambda r: r["episode"])
+    summary = summarize(spec, everything, time.perf_counter() - t0)
+    summary["resumed_episodes"] = len(done)
+    return summary
 
 
 __all__ = [

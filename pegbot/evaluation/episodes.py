@@ -42,6 +42,8 @@ class EvalSpec:
     calibrate: bool = False
     calibration_file: str | None = None
     firmware: bool = False  # each episode through pegbot-fw under simavr (the robot's own code path)
+    out_dir: str | None = None  # a failed episode's scenario and recording go to out_dir/episodes/NNN
+    record: bool = True  # with out_dir: record each episode, kept where it fails (needs pegbot[record])
 
 
 def draw_flaws(rng: np.random.Generator, base: Flaws) -> Flaws:
@@ -103,17 +105,28 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
         _CACHE["planner"] = VerifiedPlanner(_CACHE["params"])
     scenario = draw_scenario(spec, i)
     config = MissionConfig(approach=spec.approach, servo_mode=spec.servo_mode)
-    params, planner, calibration = _CACHE["params"], _CACHE["planner"], None
+    params, planner, calibration, overlay = _CACHE["params"], _CACHE["planner"], None, None
+    folder = episode_dir(spec, i)
+    record = folder / "run.mcap" if folder is not None and spec.record else None
     try:
         if spec.calibrate:
-            params, calibration = calibrate_episode(params, scenario)
+            params, calibration, overlay = calibrate_episode(params, scenario)
             planner = VerifiedPlanner(params)
         run = run_firmware_mission if spec.firmware else run_sim_mission
-        r = run(params, scenario, planner=planner, config=config)
+        r = run(params, scenario, planner=planner, config=config, record=record)
     except Exception as e:  # a bug in one episode is that episode's failure, not the sweep's
-        return error_record(spec, i, f"{type(e).__name__}: {e}", traceback.format_exc())
+        rec = error_record(spec, i, f"{type(e).__name__}: {e}", traceback.format_exc())
+        if folder is not None:
+            rec.update(keep_episode(spec, i, scenario, folder, overlay))
+        return rec
     finally:
         free_stations()
+    files = {}
+    if folder is not None:
+        if r.success:
+            drop_episode(folder)
+        else:
+            files = keep_episode(spec, i, scenario, folder, overlay)
     servo = [p for p in r.phases if p["name"] == "servo" and p["t_end"] is not None]
     return {
         "episode": i,
@@ -130,7 +143,48 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
         "pid": os.getpid(),
         "calibration": calibration,
         "serial": r.serial,
+        **files,
     }
+
+
+def episode_dir(spec: EvalSpec, i: int):
+    """Where episode i's files go (out_dir/episodes/NNN), or None without an out_dir."""
+    from pathlib import Path
+
+    return None if spec.out_dir is None else Path(spec.out_dir) / "episodes" / f"{i:03d}"
+
+
+def drop_episode(folder) -> None:
+    """A successful episode keeps no files: its recording and folder go."""
+    (folder / "run.mcap").unlink(missing_ok=True)
+    try:
+        folder.rmdir()
+    except OSError:
+        pass
+
+
+def keep_episode(spec: EvalSpec, i: int, scenario: Scenario, folder, overlay: dict | None = None) -> dict:
+    """A failed episode's files: scenario.toml (and, for a calibrating sweep, the
+    calibration `overlay` it ran with), beside its recording; returns the record's "files"
+    and "reproduce" (the `pegbot sim` command that runs it again)."""
+    from pegbot.models.calibration import write_calibration
+    from pegbot.models.scenario import scenario_to_toml
+
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp = folder / ".scenario.toml.tmp"
+    tmp.write_text(f"# pegbot eval --seed {spec.seed}, episode {i}\n" + scenario_to_toml(scenario))
+    os.replace(tmp, folder / "scenario.toml")
+    rel = f"episodes/{i:03d}"
+    files = {"scenario": f"{rel}/scenario.toml"}
+    if (folder / "run.mcap").is_file():
+        files["recording"] = f"{rel}/run.mcap"
+    calibration = spec.calibration_file or "none"
+    if overlay is not None:
+        write_calibration(folder / "calibration.toml", overlay, {"episode": i})
+        files["calibration"] = f"{rel}/calibration.toml"
+        calibration = str(folder / "calibration.toml")
+    command = f"pegbot sim --scenario {folder / 'scenario.toml'} --calibration {calibration}"
+    return {"files": files, "reproduce": command + (" --firmware" if spec.firmware else "")}
 
 
 def free_stations() -> None:
@@ -145,9 +199,9 @@ def free_stations() -> None:
 
 def calibrate_episode(params, scenario: Scenario):
     """`pegbot calibrate arm --sim` on the episode's robot (its errors and flaws, parked in
-    front of the ChArUco board), and the params it gives with what it recovered: the
-    estimates' largest errors against the scenario's truth (rad, m) and its fit (px). A
-    calibration that fails leaves the model as it was (recorded)."""
+    front of the ChArUco board): the params it gives, what it recovered (the estimates'
+    largest errors against the scenario's truth, rad and m, and its fit, px) and its
+    overlay. A calibration that fails leaves the model as it was (recorded; no overlay)."""
     from pegbot.calibration.procedure import calibrate_arm, sim_calibration_scenario
     from pegbot.models.charuco import load_charuco
     from pegbot.models.params import calibrated_params
@@ -161,7 +215,7 @@ def calibrate_episode(params, scenario: Scenario):
     try:
         run = calibrate_arm(handle.station, params, spec)
     except CalibrationError as e:
-        return params, {"error": str(e)}
+        return params, {"error": str(e)}, None
     finally:
         handle.close()
     r = run.result
@@ -175,7 +229,7 @@ def calibrate_episode(params, scenario: Scenario):
         "views": r.views,
         "held": sorted(r.held),
     }
-    return calibrated_params(params, run.overlay), record
+    return calibrated_params(params, run.overlay), record, run.overlay
 
 
 def error_record(spec: EvalSpec, i: int, error: str, tb: str, in_worker: bool = True) -> dict:

@@ -54,14 +54,16 @@ def episodes_per_process(spec: EvalSpec) -> int:
     return max(1, EPISODES_PER_PROCESS // (2 if spec.calibrate else 1))
 
 
-def batches(episodes: int, workers: int, per_process: int) -> list[list[int]]:
-    """Episode indices in consecutive batches of at most `per_process`, of one size, about a
-    multiple of `workers` of them (so that the workers run out of work at about the same
-    time), and one for each worker that can have one."""
-    workers = max(workers, 1)
-    count = workers * math.ceil(episodes / (workers * max(per_process, 1)))
-    size = max(1, math.ceil(episodes / max(count, 1)))
-    return [list(range(i, min(i + size, episodes))) for i in range(0, episodes, size)]
+def batches(episodes, workers: int, per_process: int) -> list[list[int]]:
+    """Episode indices (`episodes`: a count, or the indices themselves) in consecutive
+    batches of at most `per_process`, of one size, about a multiple of `workers` of them
+    (so that the workers run out of work at about the same time), and one for each worker
+    that can have one."""
+    todo = list(range(episodes)) if isinstance(episodes, int) else list(episodes)
+    n, workers = len(todo), max(workers, 1)
+    count = workers * math.ceil(n / (workers * max(per_process, 1)))
+    size = max(1, math.ceil(n / max(count, 1)))
+    return [todo[i : i + size] for i in range(0, n, size)]
 
 
 # What each worker of a pool starts with (unless set already): one thread for every library
@@ -93,16 +95,23 @@ def worker_threads_env():
 
 
 def run_pool(
-    spec: EvalSpec, workers: int, progress: bool = True, per_process: int | None = None
+    spec: EvalSpec,
+    workers: int,
+    progress: bool = True,
+    per_process: int | None = None,
+    indices: list[int] | None = None,
+    on_result=None,
 ) -> list[dict]:
-    """Every episode on `workers` processes at a time. Each batch of at most `per_process`
-    episodes runs in a fresh process that ends with the batch (no worker recycling inside
-    a pool, which deadlocked Python 3.11's executor once): a worker's memory is bounded by
-    its batch (default `episodes_per_process(spec)`). A process that dies fails its batch's
-    remaining episodes, not the sweep."""
+    """The episodes `indices` (default all) on `workers` processes at a time, each record
+    handed to `on_result` as it comes. Each batch of at most `per_process` episodes runs in
+    a fresh process that ends with the batch (no worker recycling inside a pool, which
+    deadlocked Python 3.11's executor once): a worker's memory is bounded by its batch
+    (default `episodes_per_process(spec)`). A process that dies fails its batch's remaining
+    episodes, not the sweep."""
     per_process = episodes_per_process(spec) if per_process is None else per_process
+    todo = list(range(spec.episodes)) if indices is None else list(indices)
     pending: queue.SimpleQueue = queue.SimpleQueue()
-    for batch in batches(spec.episodes, workers, per_process):
+    for batch in batches(todo, workers, per_process):
         pending.put(batch)
     results: list[dict] = []
     lock = threading.Lock()
@@ -127,9 +136,11 @@ def run_pool(
                         r = error_record(spec, futures[f], f"worker process failed: {e}", "", False)
                     with lock:
                         results.append(r)
+                        if on_result is not None:
+                            on_result(r)
                         bar.update(1)
 
-    with progress_bar(spec.episodes, progress) as bar, worker_threads_env():
+    with progress_bar(len(todo), progress) as bar, worker_threads_env():
         threads = [threading.Thread(target=slot, args=(bar,), daemon=True) for _ in range(max(1, workers))]
         for t in threads:
             t.start()

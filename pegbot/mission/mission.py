@@ -66,6 +66,7 @@ class Sighting:
     offset_m: float
     detection: Detection
     frame: object
+    q: np.ndarray | None = None  # the arm's angles (rad) it was carried into B with
 
 
 @dataclass
@@ -90,6 +91,36 @@ class MissionResult:
     extra: dict = field(default_factory=dict)
 
 
+def sight_frame(frame, servo_echo, detector, params, kin, config) -> tuple[Detection, Sighting | None]:
+    """The target detected in `frame` and, when it is found with confidence and its depth
+    gives the hole, the hole carried into B through the arm's angles `servo_echo()` (rad,
+    read after the detection, as the mission does). The mission's and the replay's sighting."""
+    ignore = peg_ignore_mask(frame.color)  # the arm's own peg may stand in front of the board
+    det = detector.detect(frame.color, ignore)
+    if not det.found or det.target.confidence < config.min_confidence or frame.depth_m is None:
+        return det, None
+    hole = estimate_hole(det.target, frame.depth_m, params.camera.intrinsics, ignore)
+    if hole is None:
+        return det, None
+    q = servo_echo()
+    p_B, n_B = to_base(hole.p_C, hole.n_C, kin.fk(q), params.camera.X_EC)
+    try:
+        offset = along_path_offset(p_B, n_B)
+    except ValueError:
+        return det, None
+    return det, Sighting(p_B, n_B, offset, det, frame, q)
+
+
+def hole_from_sightings(p_B, n_B) -> tuple[HoleEstimate, float]:
+    """The measure phase's estimate from its sightings' mouths p_B (m) and axes n_B in B:
+    the median mouth, the mean axis; and the sightings' spread about it (m)."""
+    p = np.median(np.array(p_B), axis=0)
+    n = np.mean(np.array(n_B), axis=0)
+    n /= np.linalg.norm(n)
+    spread = float(np.max(np.linalg.norm(np.array(p_B) - p, axis=1)))
+    return HoleEstimate(p, n, along_path_offset(p, n)), spread
+
+
 class MissionFailed(Exception):
     def __init__(self, reason: str, **fields):
         self.reason = reason
@@ -108,6 +139,7 @@ class Mission:
         config: MissionConfig | None = None,
         planner: VerifiedPlanner | None = None,
         on_insert_depth=None,
+        on_sight=None,
     ):
         self.station = station
         self.params = params
@@ -119,6 +151,9 @@ class Mission:
         self.planner = planner or VerifiedPlanner(params)
         self.phases: list[dict] = []
         self.on_insert_depth = on_insert_depth  # called at the deepest point (evaluation hook)
+        # called with (frame, detection, sighting or None, phase name, its index in `phases`)
+        # for every frame sighted
+        self.sight_listeners: list = [] if on_sight is None else [on_sight]
         self.last_sighting: Sighting | None = None
         self.frame_s = 1.0 / params.camera.frame_rate_hz  # one camera frame (s)
 
@@ -136,22 +171,16 @@ class Mission:
     def sight(self) -> Sighting | None:
         """Detect the target in the current frame and carry the hole into B."""
         frame = self.station.read_frame()
-        ignore = peg_ignore_mask(frame.color)  # the arm's own peg may stand in front of the board
-        det = self.detector.detect(frame.color, ignore)
-        if not det.found or det.target.confidence < self.config.min_confidence or frame.depth_m is None:
+        det, m = sight_frame(
+            frame, self.station.servo_echo, self.detector, self.params, self.kin, self.config
+        )
+        if m is not None:
+            self.last_sighting = m
+        elif not det.found or det.target.confidence < self.config.min_confidence or frame.depth_m is None:
             self.last_sighting = Sighting(np.full(3, np.nan), np.full(3, np.nan), math.nan, det, frame)
-            return None
-        hole = estimate_hole(det.target, frame.depth_m, self.params.camera.intrinsics, ignore)
-        if hole is None:
-            return None
-        q = self.station.servo_echo()
-        p_B, n_B = to_base(hole.p_C, hole.n_C, self.kin.fk(q), self.params.camera.X_EC)
-        try:
-            offset = along_path_offset(p_B, n_B)
-        except ValueError:
-            return None
-        m = Sighting(p_B, n_B, offset, det, frame)
-        self.last_sighting = m
+        phase = self.phases[-1]["name"] if self.phases else None
+        for listener in self.sight_listeners:
+            listener(frame, det, m, phase, len(self.phases) - 1)
         return m
 
     def aim(self, m: Sighting) -> None:
@@ -244,13 +273,9 @@ class Mission:
         if len(ms) < c.measure_frames:
             self._end(ph, frames=len(ms))
             raise MissionFailed("target lost", frames=len(ms))
-        p = np.median(np.array([m.p_B for m in ms]), axis=0)
-        n = np.mean(np.array([m.n_B for m in ms]), axis=0)
-        n /= np.linalg.norm(n)
-        offset = along_path_offset(p, n)
-        spread = float(np.max(np.linalg.norm(np.array([m.p_B for m in ms]) - p, axis=1)))
-        self._end(ph, p_B=p, n_B=n, offset_m=offset, spread_m=spread)
-        return HoleEstimate(p, n, offset)
+        hole, spread = hole_from_sightings([m.p_B for m in ms], [m.n_B for m in ms])
+        self._end(ph, p_B=hole.p_B, n_B=hole.n_B, offset_m=hole.offset_m, spread_m=spread)
+        return hole
 
     def _plan(self, p: np.ndarray, n: np.ndarray) -> VerifiedPlan:
         ph = self._phase("plan")

@@ -11,15 +11,16 @@ from pathlib import Path
 import numpy as np
 
 
-def _plain(x):
+def plain(x):
+    """`x` with numpy arrays and scalars and paths made JSON-ready (lists, floats, str)."""
     if isinstance(x, np.ndarray):
         return x.tolist()
     if isinstance(x, (np.floating, np.integer)):
         return x.item()
     if isinstance(x, dict):
-        return {k: _plain(v) for k, v in x.items()}
+        return {k: plain(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
+        return [plain(v) for v in x]
     if isinstance(x, Path):
         return str(x)
     return x
@@ -32,6 +33,7 @@ class RunLog:
 
     def __init__(self, path: Path | str | None = None, deferred: bool = False):
         self.records: list[dict] = []
+        self.listeners: list = []  # each called with every record as it is written
         self._f = None
         self._path = None if path is None else Path(path)
         if self._path is not None and not deferred:
@@ -49,8 +51,10 @@ class RunLog:
         os.fsync(self._f.fileno())
 
     def write(self, event: str, **fields) -> dict:
-        rec = {"event": event, "wall_time": time.time(), **_plain(fields)}
+        rec = {"event": event, "wall_time": time.time(), **plain(fields)}
         self.records.append(rec)
+        for listener in self.listeners:
+            listener(rec)
         if self._f is not None:
             self._f.write(json.dumps(rec) + "\n")
             self._f.flush()

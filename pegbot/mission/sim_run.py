@@ -68,17 +68,23 @@ def run_sim_mission(
     meshcat=None,
     planner: VerifiedPlanner | None = None,
     config: MissionConfig | None = None,
+    record: Path | str | None = None,
 ) -> SimReport:
     """Run the whole mission on the simulated station (closed at the end) and judge it
-    from the truth."""
+    from the truth; `record`: the run's MCAP recording (pegbot.recording) goes there."""
     from pegbot.stations import open_station
 
     t0 = time.perf_counter()
     handle = open_station("sim", params, scenario=scenario, meshcat=meshcat, start=None)
     station = handle.station
+    recorder = None
     try:
         judge = SimJudge(station)
         log = RunLog(log_path)
+        if record is not None:
+            recorder = _recorder(record, params)
+            recorder.listen(log=log)
+            station = recorder.attach(station)
         log.write("scenario", seed=scenario.seed, p_WH=scenario.p_WH(), axis_W=scenario.axis_W())
         depth_seen: dict = {}
         planner = planner or VerifiedPlanner(params)
@@ -90,17 +96,27 @@ def run_sim_mission(
         if vis is not None:
             vis.StartRecording(set_transforms_while_recording=False)
         mission = Mission(station, params, log, config, planner, on_insert_depth=at_depth)
+        if recorder is not None:
+            recorder.listen(mission=mission)
         judge.watch_contacts()  # any contact between the arm and the world is a collision
         result = mission.run()
         if vis is not None:
             vis.StopRecording()
             vis.PublishRecording()
-        report = _judged(station, judge, result, depth_seen, planner, scenario, t0)
+        report = _judged(handle.station, judge, result, depth_seen, planner, scenario, t0)
         log.write("judged", **{k: v for k, v in report.to_json().items() if k != "phases"})
         log.close()
         return report
     finally:
+        if recorder is not None:
+            recorder.close()  # a run that raised is recorded up to where it stopped
         handle.close()  # its camera's world, freed now rather than never (SimStation.release)
+
+
+def _recorder(path: Path | str, params: RobotParams):
+    from pegbot.recording.station import RunRecorder
+
+    return RunRecorder(path, params)
 
 
 def _judged(station, judge, result, depth_seen, planner, scenario, t0, **extra) -> SimReport:
@@ -215,13 +231,14 @@ def run_firmware_mission(
     config: MissionConfig | None = None,
     boot_delay_s: float | None = None,
     timeout_s: float = 0.1,
+    record: Path | str | None = None,
 ) -> SimReport:
     """The mission through the real robot's host code (`robot_run`: serial link, driver,
     hardware station) and the real firmware under simavr, on the simulated robot, all on the
     simulation's clock; `faults` (robot_io.firmware_loop.loop.Fault) injected on the way. A device
     error ends the run as on the robot (the car stopped if the board still answers); the
     world then runs on POST_FAULT_S with the host silent, and the report's `fault` says how
-    the robot behaved."""
+    the robot behaved. `record`: the run's MCAP recording (with the serial lines) goes there."""
     from pegbot.mission.robot_run import run_mission, stop_after_fault
     from pegbot.robot_io.exceptions import RobotIOError
     from pegbot.robot_io.firmware_loop.loop import STOCK_BOOT_DELAY_S
@@ -242,6 +259,10 @@ def run_firmware_mission(
     )
     sim, loop, link = handle.sim, handle.loop, handle.uno.link
     log = RunLog(log_path)
+    recorder = None
+    if record is not None:
+        recorder = _recorder(record, params)
+        recorder.listen(log=log, link=link)
     log.write("scenario", seed=scenario.seed, p_WH=scenario.p_WH(), axis_W=scenario.axis_W())
     log.write("firmware", faults=[str(f) for f in faults], boot_delay_s=boot)
     planner = planner or VerifiedPlanner(params)
@@ -253,13 +274,21 @@ def run_firmware_mission(
     if vis is not None:
         vis.StartRecording(set_transforms_while_recording=False)
     try:
-        station = handle.start()
+        station = handle.start(wrap=None if recorder is None else recorder.attach)
 
         def at_depth(vp):
             loop.sync()
             depth_seen["tip_H"] = judge.tool_tip_in_H()
 
-        result = run_mission(station, params, log, config, planner=planner, on_insert_depth=at_depth)
+        result = run_mission(
+            station,
+            params,
+            log,
+            config,
+            planner=planner,
+            on_insert_depth=at_depth,
+            on_sight=None if recorder is None else recorder.sighting,
+        )
     except RobotIOError as e:
         error = e
         stop_after_fault(station, log, e, t=loop.now())
@@ -274,6 +303,8 @@ def run_firmware_mission(
         report.success, report.reason = False, f"device: {error}"
     log.write("judged", **{k: v for k, v in report.to_json().items() if k != "phases"})
     log.close()
+    if recorder is not None:
+        recorder.close()
     handle.close()
     return report
 

@@ -59,15 +59,20 @@ class LineLog:
             Path(path).parent.mkdir(parents=True, exist_ok=True)
         self._f = open(path, "a", buffering=1) if path else None  # noqa: SIM115
         self.clock = clock
+        self.listeners: list = []  # each called with every record, file or not
 
     def write(self, direction: str, data: bytes) -> None:
+        if self._f is None and not self.listeners:
+            return
+        rec = {
+            "t": self.clock.stamp(),
+            "dir": direction,
+            "line": data.decode("ascii", "replace").rstrip("\n"),
+        }
         if self._f is not None:
-            rec = {
-                "t": self.clock.stamp(),
-                "dir": direction,
-                "line": data.decode("ascii", "replace").rstrip("\n"),
-            }
             self._f.write(json.dumps(rec) + "\n")
+        for listener in self.listeners:
+            listener(rec)
 
     def close(self) -> None:
         if self._f is not None:

@@ -43,6 +43,7 @@ from pydrake.systems.sensors import CameraInfo, ImageDepth32F, ImageRgba8U, Rgbd
 from pegbot.models import RobotParams
 from pegbot.models.board import BoardSpec, add_board, load_board
 from pegbot.models.charuco import X_HK, CharucoSpec, add_charuco
+from pegbot.models.depth import z16_counts, z16_depth_m
 from pegbot.models.drake_compat import weak_calc
 from pegbot.models.plant import X_from_matrix, add_arm, exclude_arm_self_collisions
 from pegbot.models.scenario import Scenario
@@ -588,17 +589,21 @@ def make_simulator(station: SimStation, q0: np.ndarray | None = None) -> tuple[S
     return sim, context
 
 
-def images_to_numpy(color: ImageRgba8U, depth: ImageDepth32F) -> tuple[np.ndarray, np.ndarray]:
-    """Drake images -> (BGR uint8 (H, W, 3), depth m (H, W), 0 = no return)."""
-    return _bgr(color), _depth_m(depth)
+def images_to_numpy(
+    color: ImageRgba8U, depth: ImageDepth32F, unit_m: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Drake images -> (BGR uint8 (H, W, 3), depth m (H, W), 0 = no return); with `unit_m`
+    the depth in whole units of it, as the D435i's Z16 stream gives it (`z16_depth_m`)."""
+    return _bgr(color), _depth_m(depth, unit_m)
 
 
 def _bgr(color: ImageRgba8U) -> np.ndarray:
     return cv2.cvtColor(color.data, cv2.COLOR_RGBA2BGR)  # numpy's strided copy takes 30 times as long
 
 
-def _depth_m(depth: ImageDepth32F) -> np.ndarray:
-    return depth.data[..., 0].astype(np.float64)
+def _depth_m(depth: ImageDepth32F, unit_m: float | None = None) -> np.ndarray:
+    z = depth.data[..., 0]
+    return z.astype(np.float64) if unit_m is None else z16_depth_m(z16_counts(z, unit_m), unit_m)
 
 
 class SimCameraSource:
@@ -607,6 +612,9 @@ class SimCameraSource:
 
     def __init__(self, station: SimStation, simulator: Simulator, context):
         self.station, self.simulator, self.context = station, simulator, context
+        # the real camera's depth comes in whole millimetres (Z16); the ideal one's as rendered
+        ideal = station.scenario.flaws.camera_ideal
+        self.depth_unit_m = None if ideal else station.params.camera.depth_unit_m
 
     def read(self, timeout_s: float = 1.0) -> Frame:
         t = self.context.get_time() + 1.0 / self.station.params.camera.frame_rate_hz
@@ -618,6 +626,7 @@ class SimCameraSource:
         color, depth = images_to_numpy(
             self.station.port(ports.COLOR_IMAGE).Eval(self.context),
             self.station.port(ports.DEPTH_IMAGE).Eval(self.context),
+            self.depth_unit_m,
         )
         return Frame(color, self.context.get_time(), depth, name="sim")
 
@@ -628,7 +637,7 @@ class SimCameraSource:
             _bgr(self.station.port(ports.COLOR_IMAGE).Eval(ctx)),
             ctx.get_time(),
             name="sim",
-            render_depth=lambda: _depth_m(self.station.port(ports.DEPTH_IMAGE).Eval(ctx)),
+            render_depth=lambda: _depth_m(self.station.port(ports.DEPTH_IMAGE).Eval(ctx), self.depth_unit_m),
             clock=ctx.get_time,
         )
 

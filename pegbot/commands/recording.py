@@ -1,0 +1,93 @@
+"""`pegbot log` and `replay`: a run's recording (MCAP) read back, its events and serial
+lines exported as JSON lines, its frames fed again through the mission's perception."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from pegbot.commands._common import EXIT_MISSION_FAILED, EXIT_OK, check_output_file, load_params, write_atomic
+
+
+def cmd_log(args) -> int:
+    from pegbot.recording import Recording
+    from pegbot.recording import topics as T
+
+    out = check_output_file(args.out, "export", (".jsonl",)) if args.out else None
+    with Recording(args.recording) as rec:
+        if not (args.jsonl or args.serial):
+            counts: dict[str, int] = {}
+            first = last = None
+            for m in rec.messages():
+                counts[m.topic] = counts.get(m.topic, 0) + 1
+                first = m.t if first is None else first
+                last = m.t
+            types = rec.topics
+            data = {"file": str(rec.path), "duration_s": 0.0 if first is None else last - first}
+            data["topics"] = {t: {"type": types[t], "messages": n} for t, n in sorted(counts.items())}
+            if args.json:
+                print(json.dumps(data))
+            else:
+                print(f"{rec.path}: {data['duration_s']:.2f} s on the run's clock")
+                for t, v in data["topics"].items():
+                    print(f"  {v['messages']:6d}  {t}  ({v['type']})")
+            return EXIT_OK
+        records = rec.json_records(T.SERIAL if args.serial else T.EVENTS)
+    lines = "".join(json.dumps(r) + "\n" for r in records)
+    if out is None:
+        sys.stdout.write(lines)
+    else:
+        write_atomic(out, lambda tmp: tmp.write_text(lines))
+        print(f"wrote {len(records)} records to {out}")
+    return EXIT_OK
+
+
+def cmd_replay(args) -> int:
+    from pegbot.recording import Recording
+    from pegbot.recording.replay import replay
+
+    params = load_params(args)
+    with Recording(args.recording) as rec:
+        result = replay(rec, params)
+    data = result.to_json()
+    if args.json:
+        print(json.dumps(data))
+    else:
+        hole = (
+            "none"
+            if result.hole_B_m is None
+            else "[" + ", ".join(f"{x:.4f}" for x in result.hole_B_m) + "] m"
+        )
+        verdict = "the same as recorded" if result.same else f"{len(result.mismatches)} differ"
+        print(
+            f"replayed {result.detections} sightings on {result.frames} frames: {verdict}; hole in B {hole}"
+        )
+        for m in result.mismatches[:5]:
+            print(f"  t = {m['frame_t']:.3f} s ({m['phase']}): {', '.join(m['differs'])}")
+    return EXIT_OK if result.same else EXIT_MISSION_FAILED
+
+
+def register(sub, common) -> None:
+    p = sub.add_parser("log", parents=[common], help="a recording's topics, or its run log or serial lines")
+    p.add_argument("recording", metavar="RUN.mcap", help="a recording made with --record")
+    what = p.add_mutually_exclusive_group()
+    what.add_argument("--jsonl", action="store_true", help="the run log's events as JSON lines (SI units)")
+    what.add_argument(
+        "--serial", action="store_true", help='the serial lines as JSON lines {"t": s, "dir", "line"}'
+    )
+    p.add_argument("--out", metavar="FILE.jsonl", help="write the JSON lines there instead of stdout")
+    p.add_argument("--json", action="store_true", help="print the topics' summary as JSON (s)")
+    p.set_defaults(func=cmd_log)
+
+    p = sub.add_parser(
+        "replay",
+        parents=[common],
+        help="feed a recording's frames through the mission's perception and compare (m, px)",
+    )
+    p.add_argument("recording", metavar="RUN.mcap", help="a recording made with --record")
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print JSON {frames, detections, hole_B_m (m), recorded_hole_B_m (m), same, mismatches}",
+    )
+    p.set_defaults(func=cmd_replay)

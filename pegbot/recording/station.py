@@ -1,0 +1,256 @@
+"""Recording a run: `RunRecorder` turns what the mission sees and does into the
+recording's messages (topics.py), and `RecordingStation` passes every station call through
+to the station it wraps, recording the frames read, the commands sent and the echoed
+joints on the station's clock (s)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from pegbot.models import RobotParams
+from pegbot.models.depth import z16_counts
+from pegbot.models.servo_codec import ServoCodec
+from pegbot.models.urdf_arm import chain, joint_transforms
+from pegbot.planning.kinematics import ArmKinematics
+from pegbot.recording import topics as T
+from pegbot.recording.writer import McapRecorder, header, image_msg
+
+
+def _rotation_to_quaternion(R: np.ndarray) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of the rotation matrix R."""
+    from scipy.spatial.transform import Rotation
+
+    x, y, z, w = Rotation.from_matrix(R).as_quat()
+    return float(x), float(y), float(z), float(w)
+
+
+def model_record(params: RobotParams) -> dict:
+    """The model a recording was made with: what replay must use to see the same (intrinsics
+    px, the camera mount X_EC, the DH table m and rad, the files)."""
+    cam = params.camera.intrinsics
+    return {
+        "params_file": str(params.file),
+        "calibration_file": None if params.calibration_file is None else str(params.calibration_file),
+        "joint_names": list(params.joint_names),
+        "intrinsics": {k: getattr(cam, k) for k in ("width", "height", "fx", "fy", "cx", "cy")},
+        "X_EC": params.camera.X_EC,
+        "dh": {k: getattr(params.dh, k) for k in ("alpha", "a", "d")},
+        "depth_unit_m": params.camera.depth_unit_m,
+    }
+
+
+class RunRecorder:
+    """What a run records, into the MCAP file at `path`: the URDF and the model (latched),
+    then every frame, command, echo, sighting, run-log record and serial line as they come,
+    stamped on the station's clock (`attach`; before a station exists, at 0)."""
+
+    def __init__(self, path: Path | str, params: RobotParams):
+        self.params = params
+        self.out = McapRecorder(path)
+        self.store = self.out.store
+        self.kin = ArmKinematics.from_params(params)
+        self.codec = ServoCodec.from_params(params)
+        self._chain = chain(params.arm_urdf, params.base_frame, params.joint_names, params.tool_frame)
+        self._clock = None
+        self._last_frame_t = None
+        self._x_odom, self._v, self._t_odom = 0.0, 0.0, 0.0
+        self.frames = 0
+        String = self.store.types["std_msgs/msg/String"]
+        self.out.write(T.ROBOT_DESCRIPTION, String(data=Path(params.arm_urdf).read_text()), 0.0)
+        self.out.write_json(T.PARAMS, model_record(params), 0.0)
+
+    @property
+    def path(self) -> Path:
+        return self.out.path
+
+    def now(self) -> float:
+        return 0.0 if self._clock is None else float(self._clock())
+
+    def attach(self, station) -> RecordingStation:
+        """`station` wrapped so that what it does is recorded; its clock is the recording's."""
+        self._clock = station.time
+        self._t_odom = station.time()
+        return RecordingStation(station, self)
+
+    def listen(self, log=None, link=None, mission=None) -> None:
+        """Record the run log's records (`RunLog`), the serial link's lines (`SerialLink`)
+        and the mission's sightings (`Mission`) as they come."""
+        if log is not None:
+            log.listeners.append(self.event)
+        if link is not None:
+            link.log.listeners.append(self.serial)
+        if mission is not None:
+            mission.sight_listeners.append(self.sighting)
+
+    # ------------------------------------------------------------------ records
+    def event(self, rec: dict) -> None:
+        self.out.write_json(T.EVENTS, rec, self.now())
+
+    def serial(self, rec: dict) -> None:
+        self.out.write_json(T.SERIAL, rec, self.now())
+
+    def sighting(self, frame, det, m, phase: str | None, phase_index: int = -1) -> None:
+        """One sighted frame (the mission's sight listener)."""
+        self.out.write_json(T.DETECTIONS, self.sighting_record(frame, det, m, phase, phase_index), frame.t)
+
+    @staticmethod
+    def sighting_record(frame, det, m, phase: str | None, phase_index: int) -> dict:
+        """A sighting as recorded: the rings found (px), and the hole in B (m) with the
+        angles (rad) it was carried there with, when it was."""
+        tgt = det.target
+        return {
+            "frame_t": frame.t,
+            "phase": phase,
+            "phase_index": phase_index,
+            "found": bool(det.found),
+            "circles_px": [[c.u, c.v, c.r] for c in det.circles],
+            "uv_px": None if tgt is None else tgt.uv,
+            "radii_px": None if tgt is None else list(tgt.radii_px),
+            "confidence": None if tgt is None else tgt.confidence,
+            "q_rad": None if m is None else m.q,
+            "p_B_m": None if m is None else m.p_B,
+            "n_B": None if m is None else m.n_B,
+            "offset_m": None if m is None else m.offset_m,
+        }
+
+    def frame(self, frame) -> None:
+        """A frame the mission read, once (its colour, aligned depth in the Z16 unit, the
+        colour camera's intrinsics)."""
+        if frame is None or frame.t == self._last_frame_t:
+            return
+        self._last_frame_t = frame.t
+        st, t = self.store, frame.t
+        self.out.write(T.COLOR, image_msg(st, frame.color, "bgr8", t, T.CAMERA_OPTICAL), t)
+        depth = frame.depth_m
+        if depth is not None:
+            counts = z16_counts(depth, self.params.camera.depth_unit_m)
+            self.out.write(T.DEPTH, image_msg(st, counts, "16UC1", t, T.CAMERA_OPTICAL), t)
+        self.out.write(T.CAMERA_INFO, self._camera_info(t, frame.color.shape), t)
+        self.frames += 1
+
+    def _camera_info(self, t: float, shape):
+        c = self.params.camera.intrinsics
+        CameraInfo = self.store.types["sensor_msgs/msg/CameraInfo"]
+        RegionOfInterest = self.store.types["sensor_msgs/msg/RegionOfInterest"]
+        K = np.array([c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0])
+        P = np.array([c.fx, 0.0, c.cx, 0.0, 0.0, c.fy, c.cy, 0.0, 0.0, 0.0, 1.0, 0.0])
+        return CameraInfo(
+            header=header(self.store, t, T.CAMERA_OPTICAL),
+            height=int(shape[0]),
+            width=int(shape[1]),
+            distortion_model="plumb_bob",
+            d=np.zeros(5),
+            k=K,
+            r=np.eye(3).reshape(-1),
+            p=P,
+            binning_x=0,
+            binning_y=0,
+            roi=RegionOfInterest(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False),
+        )
+
+    def joints(self, q: np.ndarray) -> None:
+        """The echoed joints (rad) and the /tf tree they give."""
+        t = self.now()
+        JointState = self.store.types["sensor_msgs/msg/JointState"]
+        msg = JointState(
+            header=header(self.store, t, ""),
+            name=list(self.params.joint_names),
+            position=np.asarray(q, dtype=np.float64),
+            velocity=np.zeros(0),
+            effort=np.zeros(0),
+        )
+        self.out.write(T.JOINT_STATES, msg, t)
+        self._tf(t, q)
+
+    def command(self, q: np.ndarray | None, counts: np.ndarray) -> None:
+        """A servo command: the angles it stands for (rad) and its PCA9685 counts."""
+        t = self.now()
+        counts = np.asarray(counts, dtype=float)
+        if q is None:
+            q = self.codec.decode(counts)
+        JointCommand = self.store.types["pegbot_msgs/msg/JointCommand"]
+        msg = JointCommand(
+            header=header(self.store, t, ""),
+            name=list(self.params.joint_names),
+            position=np.asarray(q, dtype=np.float64),
+            counts=np.rint(counts).astype(np.uint16),
+        )
+        self.out.write(T.JOINT_COMMANDS, msg, t)
+
+    def base(self, v: float) -> None:
+        """The car's commanded speed (m/s): odom -> base dead-reckoned from it."""
+        t = self.now()
+        self._x_odom += self._v * max(0.0, t - self._t_odom)
+        self._v, self._t_odom = float(v), t
+
+    def _tf(self, t: float, q) -> None:
+        st = self.store
+        TFMessage = st.types["tf2_msgs/msg/TFMessage"]
+        x = self._x_odom + self._v * max(0.0, t - self._t_odom)
+        X_OB = np.eye(4)
+        X_OB[0, 3] = x
+        links = [(T.ODOM, self.params.base_frame, X_OB)]
+        links += joint_transforms(self._chain, self.params.joint_names, np.asarray(q, dtype=float))
+        links.append((self.params.tool_frame, T.CAMERA_OPTICAL, np.asarray(self.params.camera.X_EC)))
+        msg = TFMessage(transforms=[self._transform(t, a, b, X) for a, b, X in links])
+        self.out.write(T.TF, msg, t)
+
+    def _transform(self, t: float, parent: str, child: str, X: np.ndarray):
+        st = self.store
+        qx, qy, qz, qw = _rotation_to_quaternion(X[:3, :3])
+        return st.types["geometry_msgs/msg/TransformStamped"](
+            header=header(st, t, parent),
+            child_frame_id=child,
+            transform=st.types["geometry_msgs/msg/Transform"](
+                translation=st.types["geometry_msgs/msg/Vector3"](x=X[0, 3], y=X[1, 3], z=X[2, 3]),
+                rotation=st.types["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw),
+            ),
+        )
+
+    def close(self) -> Path:
+        return self.out.close()
+
+
+class RecordingStation:
+    """A station whose frames, commands and echoes `recorder` records; every call passes
+    through to `station` unchanged."""
+
+    def __init__(self, station, recorder: RunRecorder):
+        self._station, self.recorder = station, recorder
+        recorder.joints(station.servo_echo())
+
+    def __getattr__(self, name):
+        return getattr(self._station, name)
+
+    def read_frame(self):
+        frame = self._station.read_frame()
+        if frame is not None:
+            self.recorder.frame(frame)
+            self.recorder.joints(self._station.servo_echo())
+        return frame
+
+    def command_servos(self, q) -> None:
+        self._station.command_servos(q)
+        q = np.asarray(q, dtype=float)
+        if np.all(np.isfinite(q)):
+            self.recorder.command(None, self.recorder.codec.encode(q))
+
+    def command_counts(self, counts) -> None:
+        self._station.command_counts(counts)
+        self.recorder.command(None, self.recorder.codec.clip_counts(np.asarray(counts, dtype=float)))
+
+    def command_base(self, v: float) -> None:
+        self._station.command_base(v)
+        if math.isfinite(v):
+            self.recorder.base(v)
+
+    def wait(self, dt: float) -> None:
+        self._station.wait(dt)
+        self.recorder.joints(self._station.servo_echo())
+
+    def stop(self) -> None:
+        self._station.stop()
+        self.recorder.base(0.0)

@@ -1,0 +1,136 @@
+"""The MCAP writer: ROS 2 messages serialised as CDR (rosbags' types) into one MCAP file
+(the mcap library), each topic's stamps strictly increasing on the one clock given (s).
+The file is written under a temporary name and moved into place when closed, so that a
+path either holds a whole recording or nothing of this run."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from pegbot.exceptions import UsageError
+from pegbot.mission.runlog import plain
+from pegbot.recording.topics import LATCHED, TYPES
+
+EXTRA = "pegbot[record]"
+# rosbag2's QoS for a latched topic (transient local: a late subscriber gets the last message)
+LATCHED_QOS = (
+    "- history: 3\n  depth: 0\n  reliability: 1\n  durability: 1\n"
+    "  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n"
+    "  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n  liveliness: 1\n"
+    "  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n"
+    "  avoid_ros_namespace_conventions: false\n"
+)
+
+
+def require_record_extra(flag: str = "--record") -> None:
+    """Exit 2 (UsageError) naming the extra when mcap or rosbags is missing."""
+    try:
+        import mcap  # noqa: F401
+        import rosbags  # noqa: F401
+    except ImportError:
+        raise UsageError(f"{flag} needs the optional extra: pip install '{EXTRA}'") from None
+
+
+def stamp_ns(t_s: float) -> int:
+    """Seconds on the recording's clock as integer ns (never negative)."""
+    return max(0, int(round(t_s * 1e9)))
+
+
+def header(store, t_s: float, frame_id: str):
+    Time = store.types["builtin_interfaces/msg/Time"]
+    Header = store.types["std_msgs/msg/Header"]
+    ns = stamp_ns(t_s)
+    return Header(stamp=Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000), frame_id=frame_id)
+
+
+class McapRecorder:
+    """One run's MCAP file at `path`; `write(topic, msg, t_s)` adds a message of the topic's
+    type (topics.TYPES) stamped `t_s` (s), bumped 1 ns past the topic's last stamp when not
+    later. `close()` finishes the file and moves it into place."""
+
+    def __init__(self, path: Path | str):
+        from mcap.writer import Writer
+
+        from pegbot.recording.typestore import typestore
+
+        self.path = Path(path)
+        self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.part")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._f = open(self._tmp, "wb")  # noqa: SIM115  (kept open for the run)
+        self._w = Writer(self._f)
+        self._w.start(profile="ros2", library="pegbot")
+        self.store = typestore()
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._last: dict[str, int] = {}
+        self.counts: dict[str, int] = {}
+        self.closed = False
+
+    def _channel(self, topic: str) -> int:
+        if topic not in self._channels:
+            typename = TYPES[topic]
+            if typename not in self._schemas:
+                msgdef, _ = self.store.generate_msgdef(typename, ros_version=2)
+                self._schemas[typename] = self._w.register_schema(
+                    name=typename, encoding="ros2msg", data=msgdef.encode()
+                )
+            qos = {"offered_qos_profiles": LATCHED_QOS} if topic in LATCHED else {}
+            self._channels[topic] = self._w.register_channel(
+                topic=topic, message_encoding="cdr", schema_id=self._schemas[typename], metadata=qos
+            )
+        return self._channels[topic]
+
+    def write(self, topic: str, msg, t_s: float) -> int:
+        """Add `msg` on `topic` at `t_s` (s); returns its stamp (ns)."""
+        if self.closed:
+            return -1
+        ns = max(stamp_ns(t_s), self._last.get(topic, -1) + 1)
+        self._last[topic] = ns
+        data = self.store.serialize_cdr(msg, TYPES[topic])
+        n = self.counts.get(topic, 0)
+        self._w.add_message(self._channel(topic), log_time=ns, data=bytes(data), publish_time=ns, sequence=n)
+        self.counts[topic] = n + 1
+        return ns
+
+    def write_json(self, topic: str, record: dict, t_s: float) -> int:
+        """A std_msgs/String of `record` as JSON (numpy values made plain)."""
+        String = self.store.types["std_msgs/msg/String"]
+        return self.write(topic, String(data=json.dumps(plain(record))), t_s)
+
+    def close(self) -> Path:
+        """Finish the file and move it to `path`; returns the path."""
+        if not self.closed:
+            self.closed = True
+            self._w.finish()
+            self._f.flush()
+            os.fsync(self._f.fileno())
+            self._f.close()
+            os.replace(self._tmp, self.path)
+        return self.path
+
+    def discard(self) -> None:
+        """Drop the recording (nothing is left at `path` by this run)."""
+        if not self.closed:
+            self.closed = True
+            self._f.close()
+            self._tmp.unlink(missing_ok=True)
+
+
+def image_msg(store, array: np.ndarray, encoding: str, t_s: float, frame_id: str):
+    """A sensor_msgs/Image of `array` (H, W[, C]) in `encoding` ("bgr8", "16UC1")."""
+    Image = store.types["sensor_msgs/msg/Image"]
+    h, w = array.shape[:2]
+    flat = np.ascontiguousarray(array).reshape(-1).view(np.uint8)
+    return Image(
+        header=header(store, t_s, frame_id),
+        height=h,
+        width=w,
+        encoding=encoding,
+        is_bigendian=0,
+        step=flat.size // h,
+        data=flat,
+    )
