@@ -53,15 +53,10 @@ def cmd_replay(args) -> int:
     if args.json:
         print(json.dumps(data))
     else:
-        hole = (
-            "none"
-            if result.hole_B_m is None
-            else "[" + ", ".join(f"{x:.4f}" for x in result.hole_B_m) + "] m"
-        )
+        hole = "none" if result.hole_B_m is None else ", ".join(f"{x:.4f}" for x in result.hole_B_m)
         verdict = "the same as recorded" if result.same else f"{len(result.mismatches)} differ"
-        print(
-            f"replayed {result.detections} sightings on {result.frames} frames: {verdict}; hole in B {hole}"
-        )
+        print(f"replayed {result.detections} sightings on {result.frames} frames: {verdict}")
+        print(f"  hole in B (m): {hole}")
         for m in result.mismatches[:5]:
             print(f"  t = {m['frame_t']:.3f} s ({m['phase']}): {', '.join(m['differs'])}")
     return EXIT_OK if result.same else EXIT_MISSION_FAILED

@@ -1,0 +1,172 @@
+"""A run's recording: read back with rosbags (not pegbot's reader), its topics, types,
+stamps, frames, URDF, /tf against the DH kinematics, the commands' counts against the
+servo codec; `pegbot log --jsonl` against --log; `replay` the same on a simulated run."""
+
+import json
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.conftest import run_pegbot
+
+TOPICS = {
+    "/camera/color/image_raw": "sensor_msgs/msg/Image",
+    "/camera/aligned_depth_to_color/image_raw": "sensor_msgs/msg/Image",
+    "/camera/color/camera_info": "sensor_msgs/msg/CameraInfo",
+    "/joint_states": "sensor_msgs/msg/JointState",
+    "/joint_commands": "pegbot_msgs/msg/JointCommand",
+    "/tf": "tf2_msgs/msg/TFMessage",
+    "/robot_description": "std_msgs/msg/String",
+    "/pegbot/detections": "std_msgs/msg/String",
+    "/pegbot/events": "std_msgs/msg/String",
+}
+FK_TOL_M = 1e-9  # /tf's URDF chain against the DH table's forward kinematics (m, and rotation)
+DECODE_TOL_RAD = 1e-12
+
+
+def read_all(path: Path):
+    """Every message, decoded by rosbags from the file's own schemas."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    out = {}
+    with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        for c, ns, raw in reader.messages():
+            out.setdefault(c.topic, []).append((ns, reader.deserialize(raw, c.msgtype)))
+    return types, out
+
+
+def _X(tf) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    t, r = tf.transform.translation, tf.transform.rotation
+    X = np.eye(4)
+    X[:3, :3] = Rotation.from_quat([r.x, r.y, r.z, r.w]).as_matrix()
+    X[:3, 3] = [t.x, t.y, t.z]
+    return X
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory, params):
+    """A simulated mission recorded in this process, with the frames the station gave counted."""
+    from pegbot.mission.sim_run import run_sim_mission
+    from pegbot.models.scenario import Scenario
+    from pegbot.robot_io.sim.station import SimulatedStation
+
+    d = tmp_path_factory.mktemp("recorded")
+    read = []
+    original = SimulatedStation.read_frame
+
+    def counted(self):
+        f = original(self)
+        read.append(f.t)
+        return f
+
+    SimulatedStation.read_frame = counted
+    try:
+        report = run_sim_mission(params, Scenario(), log_path=d / "run.jsonl", record=d / "run.mcap")
+    finally:
+        SimulatedStation.read_frame = original
+    return d, report, sorted(set(read))
+
+
+@pytest.mark.slow
+def test_the_recording_holds_every_topic_on_one_clock(recorded, params, kin):
+    d, report, frames_read = recorded
+    assert report.success, report.reason
+    types, msgs = read_all(d / "run.mcap")
+    assert {t: types[t] for t in TOPICS} == TOPICS and types["/pegbot/params"] == "std_msgs/msg/String"
+    for topic, items in msgs.items():
+        stamps = [ns for ns, _ in items]
+        assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False)), topic
+    # one colour frame (and its depth) per frame the mission read
+    assert len(msgs["/camera/color/image_raw"]) == len(frames_read)
+    assert len(msgs["/camera/aligned_depth_to_color/image_raw"]) == len(frames_read)
+    img = msgs["/camera/color/image_raw"][0][1]
+    depth = msgs["/camera/aligned_depth_to_color/image_raw"][0][1]
+    assert (img.encoding, depth.encoding) == ("bgr8", "16UC1")
+    info = msgs["/camera/color/camera_info"][0][1]
+    cam = params.camera.intrinsics
+    assert np.array_equal(np.asarray(info.k).reshape(3, 3), cam.K) and (info.width, info.height) == cam.size
+    # the URDF, latched, with the arm's joints
+    urdf = ET.fromstring(msgs["/robot_description"][0][1].data)
+    movable = [j.get("name") for j in urdf.iter("joint") if j.get("type") != "fixed"]
+    assert tuple(movable) == params.joint_names
+
+
+@pytest.mark.slow
+def test_tf_is_the_arm_by_fk_and_the_commands_carry_their_counts(recorded, params, kin):
+    from pegbot.models.servo_codec import ServoCodec
+
+    d, _, _ = recorded
+    _, msgs = read_all(d / "run.mcap")
+    states = msgs["/joint_states"]
+    tfs = msgs["/tf"]
+    assert len(states) == len(tfs)
+    for (_, js), (_, tf) in list(zip(states, tfs, strict=True))[::25]:
+        by_child = {t.child_frame_id: (t.header.frame_id, _X(t)) for t in tf.transforms}
+        X, frame = np.eye(4), params.tool_frame
+        while frame != params.base_frame:  # up the URDF's chain to the base
+            parent, X_PC = by_child[frame]
+            X, frame = X_PC @ X, parent
+        assert np.allclose(X, kin.fk(np.asarray(js.position)), atol=FK_TOL_M)
+        assert by_child["camera_color_optical_frame"][0] == params.tool_frame
+        assert by_child[params.base_frame][0] == "odom"
+    codec = ServoCodec.from_params(params)
+    for _, cmd in msgs["/joint_commands"]:
+        assert tuple(cmd.name) == params.joint_names
+        assert np.allclose(codec.decode(np.asarray(cmd.counts, float)), cmd.position, atol=DECODE_TOL_RAD)
+
+
+@pytest.mark.slow
+def test_log_exports_the_run_log_and_replay_is_the_same(recorded):
+    d, _, _ = recorded
+    r = run_pegbot("log", d / "run.mcap", "--jsonl")
+    assert r.returncode == 0, r.stderr
+    exported = [json.loads(x) for x in r.stdout.splitlines()]
+    assert exported == [json.loads(x) for x in (d / "run.jsonl").read_text().splitlines()]
+    r = run_pegbot("replay", d / "run.mcap", "--json", "--calibration", "none")
+    assert r.returncode == 0, r.stdout + r.stderr
+    data = json.loads(r.stdout)
+    measured = [e for e in exported if e["event"] == "phase_end" and e["phase"] == "measure"][-1]
+    assert data["same"] is True and data["mismatches"] == []
+    assert data["hole_B_m"] == data["recorded_hole_B_m"] == measured["p_B"]
+    _, msgs = read_all(d / "run.mcap")
+    assert data["detections"] == len(msgs["/pegbot/detections"]) > 0
+    assert data["frames"] == len(msgs["/camera/color/image_raw"])
+
+
+@pytest.mark.slow
+def test_replay_notices_a_detector_that_sees_otherwise(recorded, params, monkeypatch):
+    from dataclasses import replace
+
+    from pegbot.perception.target import TargetDetector
+    from pegbot.recording import Recording
+    from pegbot.recording.replay import replay
+
+    d, _, _ = recorded
+    detect = TargetDetector.detect
+
+    def shifted(self, image, ignore=None):
+        det = detect(self, image, ignore)
+        if det.target is None:
+            return det
+        return replace(det, target=replace(det.target, uv=det.target.uv + 0.25))  # a quarter pixel
+
+    monkeypatch.setattr(TargetDetector, "detect", shifted)
+    with Recording(d / "run.mcap") as rec:
+        result = replay(rec, params)
+    assert not result.same and result.mismatches and "uv_px" in result.mismatches[0]["differs"]
+
+
+@pytest.mark.slow
+def test_replay_refuses_another_model(recorded, tmp_path):
+    d, _, _ = recorded
+    cal = tmp_path / "calibration.toml"
+    cal.write_text("[camera]\nfx = 620.0\n")  # another focal length (px)
+    r = run_pegbot("replay", d / "run.mcap", "--calibration", cal)
+    assert r.returncode == 2 and "another model" in r.stderr and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
