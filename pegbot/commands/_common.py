@@ -308,3 +308,52 @@ def add_record_arg(p, what: str = "the run") -> None:
         help=f"record {what} into one MCAP file (ROS 2 types: camera, depth in mm, joints in rad, "
         "PCA9685 counts, /tf, the URDF, detections, the run log and serial lines; needs pegbot[record])",
     )
+
+
+def add_viz_args(p) -> None:
+    p.add_argument(
+        "--viz",
+        action="store_true",
+        help="show the run in the Rerun viewer (spawned): the arm, the camera with its images, the "
+        "detections, the joints commanded and echoed (rad); needs pegbot[viz]",
+    )
+    p.add_argument("--viz-save", metavar="RUN.rrd", help="write what --viz shows to an .rrd file instead")
+
+
+def run_tap(args, params, with_record: bool = True):
+    """The run's RunTap from --record (when `with_record`), --viz and --viz-save (None
+    without any), each checked before the run: the extras installed, the files writable."""
+    sinks = []
+    record = record_arg(args) if with_record else None
+    viz, save = getattr(args, "viz", False), getattr(args, "viz_save", None)
+    if viz and save:
+        from pegbot.exceptions import UsageError
+
+        raise UsageError("--viz shows the run, --viz-save writes it: give one")
+    if viz or save:
+        from pegbot.recording.rerun_view import require_viz_extra
+
+        require_viz_extra("--viz-save" if save else "--viz")
+        if save:
+            save = check_output_file(save, "viewer recording", (".rrd",))
+    if record is None and not (viz or save):
+        return None
+    from pegbot.recording.station import RunRecorder, RunTap
+
+    if record is not None:
+        sinks.append(RunRecorder(record, params))
+    if viz or save:
+        from pegbot.recording.rerun_view import RerunView
+
+        sinks.append(RerunView(params, save))
+    return RunTap(params, sinks)
+
+
+def close_tap(tap, command: str) -> None:
+    """Close the run's recorder and viewer, saying on stderr what each wrote."""
+    import sys
+
+    for sink in tap.sinks:
+        path = sink.close()
+        if path is not None:
+            print(f"pegbot {command}: wrote {sink.frames} frames to {path}", file=sys.stderr)

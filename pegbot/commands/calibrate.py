@@ -12,8 +12,11 @@ from pegbot.commands._common import (
     EXIT_MISSION_FAILED,
     EXIT_OK,
     OUT_HELP,
+    add_record_arg,
+    add_viz_args,
     calibration_out,
     check_output_file,
+    close_tap,
     device_errors,
     emit,
     finite_float,
@@ -21,6 +24,7 @@ from pegbot.commands._common import (
     load_scenario_arg,
     open_board,
     reply_timeout,
+    run_tap,
     write_atomic,
     write_calibration_for,
 )
@@ -42,13 +46,20 @@ def cmd_calibrate_arm(args) -> int:
     if not 0.02 <= abs(args.travel) <= 0.3:
         raise UsageError(f"--travel must be 0.02-0.3 m in size, got {args.travel}")
     config = ArmCalibrationConfig(views=args.views, travel_m=args.travel, seed=args.seed)
+    tap = run_tap(args, params)
+    log = None
+    if tap is not None:
+        from pegbot.mission.runlog import RunLog
+
+        log = RunLog()
+        tap.listen(log=log)
     try:
-        station, closer = _station(args, params, spec, sim_calibration_scenario)
+        station, closer = _station(args, params, spec, sim_calibration_scenario, tap)
     except device_errors() as e:
         print(f"pegbot calibrate arm: error: {e}", file=sys.stderr)
         return EXIT_DEVICE
     try:
-        run = calibrate_arm(station, params, spec, config)
+        run = calibrate_arm(station, params, spec, config, log=log)
     except CalibrationError as e:
         station.stop()
         if args.json:
@@ -60,6 +71,8 @@ def cmd_calibrate_arm(args) -> int:
         return EXIT_DEVICE
     finally:
         closer()
+        if tap is not None:
+            close_tap(tap, "calibrate arm")
     r = run.result
     meta = {
         "method": "arm",
@@ -105,13 +118,15 @@ def cmd_calibrate_arm(args) -> int:
     return EXIT_OK
 
 
-def _station(args, params, spec, parked):
+def _station(args, params, spec, parked, tap=None):
     """The simulated robot parked in front of the ChArUco board (--sim), or the real one;
     with --sim --firmware, the simulated robot driven through the real robot's host code
     (serial link, driver, hardware station) and pegbot-fw under simavr, as `pegbot sim
-    --firmware` drives it: the hardware path of `calibrate arm`, on the simulation's clock."""
+    --firmware` drives it: the hardware path of `calibrate arm`, on the simulation's clock.
+    What it does goes to the RunTap `tap`'s sinks, if given. Returns (station, closer)."""
     from pegbot.stations import open_station
 
+    wrap = None if tap is None else tap.attach
     if args.sim and args.firmware:
         scenario = parked(load_scenario_arg(args.scenario))
         handle = open_station(
@@ -121,14 +136,16 @@ def _station(args, params, spec, parked):
             charuco=spec,
             timeout_s=args.timeout,
             serial_log=getattr(args, "serial_log", None),
+            start=None,
         )
-        return handle.station, lambda: _park_and_close(handle.station, params, handle.close)
+        return _started(handle, params, tap, wrap)
     if args.sim and args.serial_log:
         raise UsageError("--serial-log needs --port or --firmware (the plain simulation has no wire)")
     if args.sim:
         scenario = parked(load_scenario_arg(args.scenario))
         handle = open_station("sim", params, scenario=scenario, charuco=spec, start=None)
-        return handle.station, handle.close
+        station = handle.station if wrap is None else wrap(handle.station)
+        return station, handle.close
     if args.firmware:
         raise UsageError("--firmware needs --sim (the emulated Uno drives the simulated robot)")
     if args.port is None:
@@ -136,8 +153,20 @@ def _station(args, params, spec, parked):
     from pegbot.commands._common import open_realsense
 
     camera = open_realsense(params, None, "calibrate arm")
-    handle = open_board(args, params, camera=camera)
-    return handle.station, lambda: _park_and_close(handle.station, params, handle.close, camera.close)
+    handle = open_board(args, params, camera=camera, start=None)
+    return _started(handle, params, tap, wrap, camera.close)
+
+
+def _started(handle, params, tap, wrap, *closers):
+    """The board's station started (home), its serial lines to the tap first."""
+    if tap is not None:
+        tap.listen(link=handle.uno.link)
+    try:
+        station = handle.start("home", wrap=wrap)
+    except BaseException:
+        handle.close()
+        raise
+    return station, lambda: _park_and_close(station, params, handle.close, *closers)
 
 
 def _park_and_close(station, params, *closers) -> None:
@@ -362,6 +391,8 @@ def register(sub, common) -> None:
     )
     a.add_argument("--port", help="the Uno's serial port (real robot)")
     a.add_argument("--timeout", type=reply_timeout, default=0.1, help="serial reply timeout per attempt (s)")
+    add_record_arg(a, "the calibration's views")
+    add_viz_args(a)
     a.add_argument("--board", metavar="CHARUCO.toml", help="the ChArUco board (default: the packaged one; m)")
     a.add_argument("--views", type=int, default=20, help="views to take (count, at least 8)")
     a.add_argument(

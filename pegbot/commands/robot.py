@@ -11,16 +11,18 @@ from pegbot.commands._common import (
     EXIT_OK,
     EXIT_UNREACHABLE,
     add_record_arg,
+    add_viz_args,
     bounded_float,
     calibration_line,
+    close_tap,
     device_errors,
     emit,
     finite_float,
     load_params,
     open_board,
     open_realsense,
-    record_arg,
     reply_timeout,
+    run_tap,
 )
 from pegbot.exceptions import UsageError
 
@@ -125,7 +127,7 @@ def cmd_run(args) -> int:
     print(f"pegbot run: {calibration_line(params)}", file=sys.stderr, flush=True)
     log = RunLog(args.log, deferred=True)  # written once the board answers
     log.write("model", robot=params.file, calibration=params.calibration_file)
-    record = record_arg(args)
+    tap = run_tap(args, params)
     if args.camera == "realsense":
         camera = open_realsense(params, log, "run")
     elif args.camera.lower().endswith(".mcap"):
@@ -145,24 +147,19 @@ def cmd_run(args) -> int:
         meshcat.Delete()
         live = LiveArmView(params, meshcat)
         print(f"pegbot run: live view at {meshcat.web_url()}", file=sys.stderr, flush=True)
-    station = recorder = None
+    station = None
     try:
         handle = open_board(args, params, camera=camera, start=None)
-        if record is not None:
-            from pegbot.recording.station import RunRecorder
-
-            recorder = RunRecorder(record, params)
-            recorder.listen(log=log, link=handle.uno.link)
+        if tap is not None:
+            tap.listen(log=log, link=handle.uno.link)
         try:
-            station = handle.start("home", live, wrap=None if recorder is None else recorder.attach)
+            station = handle.start("home", live, wrap=None if tap is None else tap.attach)
         except BaseException:
             handle.close()
             raise
         log.begin()
         config = MissionConfig(search_timeout_s=args.search_timeout)
-        result = run_mission(
-            station, params, log, config, on_sight=None if recorder is None else recorder.sighting
-        )
+        result = run_mission(station, params, log, config, on_sight=None if tap is None else tap.sighting)
     except KeyboardInterrupt:
         if station is not None:
             station.stop()
@@ -176,8 +173,8 @@ def cmd_run(args) -> int:
         return EXIT_DEVICE
     finally:
         log.close()
-        if recorder is not None:
-            print(f"pegbot run: recorded {recorder.frames} frames to {recorder.close()}", file=sys.stderr)
+        if tap is not None:
+            close_tap(tap, "run")
     verdict = "done" if result.success else f"failed: {result.reason}"
     print(f"mission {verdict}; phases: " + ", ".join(p["name"] for p in result.phases))
     return EXIT_OK if result.success else EXIT_MISSION_FAILED
@@ -391,6 +388,7 @@ def register(sub, common) -> None:
                 help="give up the search after this long (s)",
             )
             add_record_arg(p)
+            add_viz_args(p)
             p.add_argument(
                 "--live",
                 action="store_true",

@@ -12,6 +12,7 @@ from pegbot.commands._common import (
     EXIT_MISSION_FAILED,
     EXIT_OK,
     add_record_arg,
+    add_viz_args,
     check_output_dir,
     check_output_file,
     device_errors,
@@ -19,7 +20,7 @@ from pegbot.commands._common import (
     finite_float,
     load_params,
     load_scenario_arg,
-    record_arg,
+    run_tap,
     write_atomic,
 )
 from pegbot.exceptions import UsageError
@@ -97,7 +98,7 @@ def cmd_sim(args) -> int:
     params = load_params(args)
     if args.html:
         check_output_file(args.html, "preview", (".html",))
-    record = record_arg(args)
+    tap = run_tap(args, params)
     scenario = load_scenario_arg(args.scenario)
     if args.seed is not None:
         scenario = scenario.with_changes(seed=args.seed)
@@ -118,7 +119,7 @@ def cmd_sim(args) -> int:
                 serial_log=args.serial_log,
                 meshcat=meshcat,
                 boot_delay_s=args.boot_delay,
-                record=record,
+                tap=tap,
             )
         except OSError as e:
             raise UsageError(f"cannot write a log: {e.strerror or e} ({e.filename})") from None
@@ -126,7 +127,7 @@ def cmd_sim(args) -> int:
             print(f"pegbot sim: error: {e}", file=sys.stderr)
             return EXIT_DEVICE
     else:
-        report = run_sim_mission(params, scenario, log_path=args.log, meshcat=meshcat, record=record)
+        report = run_sim_mission(params, scenario, log_path=args.log, meshcat=meshcat, tap=tap)
     if args.html:
         look_at_run(meshcat, scenario.p_WH())
         page = meshcat.StaticHtml()
@@ -203,6 +204,7 @@ def _register_sim(sub, common) -> None:
     )
     p.add_argument("--live", action="store_true", help="show the run live in Meshcat (prints its URL)")
     add_record_arg(p)
+    add_viz_args(p)
     p.add_argument(
         "--firmware",
         action="store_true",

@@ -69,20 +69,21 @@ def run_sim_mission(
     planner: VerifiedPlanner | None = None,
     config: MissionConfig | None = None,
     record: Path | str | None = None,
+    tap=None,
 ) -> SimReport:
     """Run the whole mission on the simulated station (closed at the end) and judge it
-    from the truth; `record`: the run's MCAP recording (pegbot.recording) goes there."""
+    from the truth; `record`: the run's MCAP recording (pegbot.recording) goes there;
+    `tap`: a RunTap whose sinks (a recorder, a viewer) see the run too."""
     from pegbot.stations import open_station
 
     t0 = time.perf_counter()
     handle = open_station("sim", params, scenario=scenario, meshcat=meshcat, start=None)
     station = handle.station
-    recorder = None
+    recorder = _tap(params, record, tap)
     try:
         judge = SimJudge(station)
         log = RunLog(log_path)
-        if record is not None:
-            recorder = _recorder(record, params)
+        if recorder is not None:
             recorder.listen(log=log)
             station = recorder.attach(station)
         log.write("scenario", seed=scenario.seed, p_WH=scenario.p_WH(), axis_W=scenario.axis_W())
@@ -113,10 +114,13 @@ def run_sim_mission(
         handle.close()  # its camera's world, freed now rather than never (SimStation.release)
 
 
-def _recorder(path: Path | str, params: RobotParams):
-    from pegbot.recording.station import RunRecorder
+def _tap(params: RobotParams, record: Path | str | None, tap):
+    """The run's tap: `tap`'s sinks, and a recorder to `record` when given (None: neither)."""
+    if record is None:
+        return tap or None
+    from pegbot.recording.station import RunRecorder, RunTap
 
-    return RunRecorder(path, params)
+    return RunTap(params, [RunRecorder(record, params), *(tap.sinks if tap else ())])
 
 
 def _judged(station, judge, result, depth_seen, planner, scenario, t0, **extra) -> SimReport:
@@ -232,6 +236,7 @@ def run_firmware_mission(
     boot_delay_s: float | None = None,
     timeout_s: float = 0.1,
     record: Path | str | None = None,
+    tap=None,
 ) -> SimReport:
     """The mission through the real robot's host code (`robot_run`: serial link, driver,
     hardware station) and the real firmware under simavr, on the simulated robot, all on the
@@ -259,9 +264,8 @@ def run_firmware_mission(
     )
     sim, loop, link = handle.sim, handle.loop, handle.uno.link
     log = RunLog(log_path)
-    recorder = None
-    if record is not None:
-        recorder = _recorder(record, params)
+    recorder = _tap(params, record, tap)
+    if recorder is not None:
         recorder.listen(log=log, link=link)
     log.write("scenario", seed=scenario.seed, p_WH=scenario.p_WH(), axis_W=scenario.axis_W())
     log.write("firmware", faults=[str(f) for f in faults], boot_delay_s=boot)

@@ -69,21 +69,10 @@ class RunRecorder:
     def now(self) -> float:
         return 0.0 if self._clock is None else float(self._clock())
 
-    def attach(self, station) -> RecordingStation:
-        """`station` wrapped so that what it does is recorded; its clock is the recording's."""
-        self._clock = station.time
-        self._t_odom = station.time()
-        return RecordingStation(station, self)
-
-    def listen(self, log=None, link=None, mission=None) -> None:
-        """Record the run log's records (`RunLog`), the serial link's lines (`SerialLink`)
-        and the mission's sightings (`Mission`) as they come."""
-        if log is not None:
-            log.listeners.append(self.event)
-        if link is not None:
-            link.log.listeners.append(self.serial)
-        if mission is not None:
-            mission.sight_listeners.append(self.sighting)
+    def set_clock(self, clock) -> None:
+        """Stamp what follows on `clock()` (s): the station's."""
+        self._clock = clock
+        self._t_odom = clock()
 
     # ------------------------------------------------------------------ records
     def event(self, rec: dict) -> None:
@@ -214,13 +203,69 @@ class RunRecorder:
         return self.out.close()
 
 
+class RunTap:
+    """What a run does, handed to each of its sinks (a `RunRecorder`, a viewer): the
+    station's frames, commands and echoes (`attach`), the run log's records, the serial
+    lines and the mission's sightings (`listen`). Each sink has the methods `set_clock`,
+    `frame`, `joints`, `command`, `base`, `event`, `serial`, `sighting` and `close`."""
+
+    def __init__(self, params: RobotParams, sinks=()):
+        self.params = params
+        self.sinks = [s for s in sinks if s is not None]
+        self.codec = ServoCodec.from_params(params)
+
+    def __bool__(self) -> bool:
+        return bool(self.sinks)
+
+    def attach(self, station) -> RecordingStation:
+        """`station` wrapped so that what it does reaches the sinks, on its clock."""
+        for s in self.sinks:
+            s.set_clock(station.time)
+        return RecordingStation(station, self)
+
+    def listen(self, log=None, link=None, mission=None) -> None:
+        """The run log's records (`RunLog`), the serial link's lines (`SerialLink`) and the
+        mission's sightings (`Mission`) to the sinks, as they come."""
+        if log is not None:
+            log.listeners.append(self.event)
+        if link is not None:
+            link.log.listeners.append(self.serial)
+        if mission is not None:
+            mission.sight_listeners.append(self.sighting)
+
+    def _each(name):
+        def fan(self, *args):
+            for s in self.sinks:
+                getattr(s, name)(*args)
+
+        fan.__name__ = name
+        return fan
+
+    frame = _each("frame")
+    joints = _each("joints")
+    command = _each("command")
+    base = _each("base")
+    event = _each("event")
+    serial = _each("serial")
+    sighting = _each("sighting")
+    del _each
+
+    def close(self) -> list:
+        """Close every sink; returns what each closed (a recording's path, a viewer's)."""
+        return [s.close() for s in self.sinks]
+
+    @property
+    def recorder(self) -> RunRecorder | None:
+        return next((s for s in self.sinks if isinstance(s, RunRecorder)), None)
+
+
 class RecordingStation:
-    """A station whose frames, commands and echoes `recorder` records; every call passes
+    """A station whose frames, commands and echoes go to the tap's sinks; every call passes
     through to `station` unchanged."""
 
-    def __init__(self, station, recorder: RunRecorder):
-        self._station, self.recorder = station, recorder
-        recorder.joints(station.servo_echo())
+    def __init__(self, station, tap: RunTap):
+        self._station, self.recorder = station, tap
+        tap.joints(station.servo_echo())
 
     def __getattr__(self, name):
         return getattr(self._station, name)

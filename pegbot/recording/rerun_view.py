@@ -1,0 +1,149 @@
+"""The live viewer (Rerun, the optional extra pegbot[viz]): the arm from its URDF moved by
+the echoed joints, the camera's frustum at the calibrated mount with the colour and depth
+images, the detected rings and the peg's mask drawn on them, commanded against echoed
+joints as plots (rad), the run log and the serial lines. A sink of `RunTap`; shown in a
+spawned viewer, or saved to an .rrd file. Times on the station's clock (s)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from pegbot.exceptions import UsageError
+from pegbot.models import RobotParams
+from pegbot.models.depth import z16_counts
+from pegbot.recording.topics import CAMERA_OPTICAL
+
+EXTRA = "pegbot[viz]"
+TIMELINE = "run_time"
+RING_POINTS = 48  # a ring drawn as a closed line of this many points (px)
+
+
+def require_viz_extra(flag: str = "--viz") -> None:
+    try:
+        import rerun  # noqa: F401
+    except ImportError:
+        raise UsageError(f"{flag} needs the optional extra: pip install '{EXTRA}'") from None
+
+
+def ring(u: float, v: float, r: float) -> np.ndarray:
+    a = np.linspace(0.0, 2 * np.pi, RING_POINTS + 1)
+    return np.stack([u + r * np.cos(a), v + r * np.sin(a)], axis=-1)
+
+
+class RerunView:
+    """A Rerun recording of the run: saved to `save` (.rrd) or, without, streamed to a
+    viewer it spawns."""
+
+    def __init__(self, params: RobotParams, save: Path | str | None = None):
+        import rerun as rr
+        from rerun.urdf import UrdfTree
+
+        self.rr, self.params = rr, params
+        self.rec = rr.RecordingStream("pegbot")
+        self.path = None if save is None else Path(save)
+        if self.path is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.rec.save(self.path)
+        else:
+            self.rec.spawn()
+        self._clock = None
+        self.frames = 0
+        self.rec.log_file_from_path(params.arm_urdf, static=True)
+        tree = UrdfTree.from_file_path(params.arm_urdf)
+        self._joints = {j.name: j for j in tree.joints() if j.name in params.joint_names}
+        X = np.asarray(params.camera.X_EC)
+        self.rec.log(
+            "transforms/camera",
+            rr.Transform3D(
+                translation=X[:3, 3],
+                mat3x3=X[:3, :3],
+                parent_frame=params.tool_frame,
+                child_frame=CAMERA_OPTICAL,
+            ),
+            static=True,
+        )
+        cam = params.camera.intrinsics
+        self.rec.log(
+            "camera",
+            rr.Pinhole(image_from_camera=cam.K, width=cam.width, height=cam.height),
+            rr.CoordinateFrame(CAMERA_OPTICAL),
+            static=True,
+        )
+        for name in params.joint_names:
+            self.rec.log(
+                f"joints/{name}/commanded", rr.SeriesLines(names=f"{name} commanded (rad)"), static=True
+            )
+            self.rec.log(f"joints/{name}/echoed", rr.SeriesLines(names=f"{name} echoed (rad)"), static=True)
+
+    def set_clock(self, clock) -> None:
+        self._clock = clock
+
+    def _at(self, t: float | None = None) -> None:
+        if t is None:
+            t = 0.0 if self._clock is None else float(self._clock())
+        self.rec.set_time(TIMELINE, duration=t)
+
+    def frame(self, frame) -> None:
+        if frame is None:
+            return
+        rr = self.rr
+        self._at(frame.t)
+        self.rec.log("camera/color", rr.Image(frame.color, color_model="BGR"))
+        depth = frame.depth_m
+        if depth is not None:
+            unit = self.params.camera.depth_unit_m
+            self.rec.log("camera/depth", rr.DepthImage(z16_counts(depth, unit), meter=1.0 / unit))
+        self.frames += 1
+
+    def sighting(self, frame, det, m, phase, phase_index: int = -1) -> None:
+        from pegbot.perception.peg import peg_ignore_mask
+
+        rr = self.rr
+        self._at(frame.t)
+        rings = [ring(c.u, c.v, c.r) for c in det.circles]
+        self.rec.log("camera/color/rings", rr.LineStrips2D(rings, colors=[(255, 200, 0)] * len(rings)))
+        if det.target is not None:
+            self.rec.log(
+                "camera/color/target",
+                rr.Points2D([det.target.uv], radii=4.0, colors=[(0, 255, 0) if m else (255, 0, 0)]),
+            )
+        self.rec.log("camera/color/peg", rr.SegmentationImage(peg_ignore_mask(frame.color).astype(np.uint8)))
+
+    def joints(self, q) -> None:
+        self._at()
+        rr = self.rr
+        for name, value in zip(self.params.joint_names, np.asarray(q, dtype=float), strict=True):
+            self.rec.log(f"joints/{name}/echoed", rr.Scalars(float(value)))
+            joint = self._joints.get(name)
+            if joint is not None:
+                self.rec.log(f"transforms/{name}", joint.compute_transform(float(value), clamp=False))
+
+    def command(self, q, counts) -> None:
+        self._at()
+        if q is None:
+            from pegbot.models.servo_codec import ServoCodec
+
+            q = ServoCodec.from_params(self.params).decode(np.asarray(counts, dtype=float))
+        for name, value in zip(self.params.joint_names, np.asarray(q, dtype=float), strict=True):
+            self.rec.log(f"joints/{name}/commanded", self.rr.Scalars(float(value)))
+
+    def base(self, v: float) -> None:
+        self._at()
+        self.rec.log("car/speed", self.rr.Scalars(float(v)))
+
+    def event(self, rec: dict) -> None:
+        self._at()
+        self.rec.log("events", self.rr.TextLog(json.dumps(rec, default=str)))
+
+    def serial(self, rec: dict) -> None:
+        self._at()
+        self.rec.log("serial", self.rr.TextLog(f"{rec['dir']} {rec['line']}"))
+
+    def close(self):
+        self.rec.flush()
+        if self.path is not None:
+            self.rec.disconnect()
+        return self.path
