@@ -124,17 +124,18 @@ def cmd_run(args) -> int:
     from pegbot.perception.sources import FolderSource
 
     params = load_params(args)
-    print(f"pegbot run: {calibration_line(params)}", file=sys.stderr, flush=True)
-    log = RunLog(args.log, deferred=True)  # written once the board answers
-    log.write("model", robot=params.file, calibration=params.calibration_file)
-    tap = run_tap(args, params)
-    if args.camera == "realsense":
-        camera = open_realsense(params, log, "run")
-    elif args.camera.lower().endswith(".mcap"):
+    camera = None
+    if args.camera.lower().endswith(".mcap"):
         from pegbot.recording.reader import RecordingCameraSource
 
         camera = RecordingCameraSource(args.camera)
-    else:
+    tap = run_tap(args, params)  # the outputs checked before anything starts
+    print(f"pegbot run: {calibration_line(params)}", file=sys.stderr, flush=True)
+    log = RunLog(args.log, deferred=True)  # written once the board answers
+    log.write("model", robot=params.file, calibration=params.calibration_file)
+    if camera is None and args.camera == "realsense":
+        camera = open_realsense(params, log, "run")
+    elif camera is None:
         try:
             camera = FolderSource(args.camera)
         except PerceptionError as e:

@@ -29,6 +29,7 @@ def files(tmp_path_factory):
     (d / "random.bin").write_bytes(rng.integers(0, 256, 2000, dtype=np.uint8).tobytes())
     (d / "png.bin").write_bytes(b"\x89PNG\r\n\x1a\n" + rng.integers(0, 256, 500, dtype=np.uint8).tobytes())
     (d / "bad.png").write_bytes((d / "png.bin").read_bytes())
+    (d / "random.mcap").write_bytes((d / "random.bin").read_bytes())
     (d / "deep.json").write_text("[" * 100_000 + "]" * 100_000)
     (d / "deep.toml").write_text("a = " + "[" * 100_000 + "]" * 100_000 + "\n")
     (d / "empty.toml").write_text("")
@@ -108,6 +109,21 @@ CASES = [
     (("drive", "--port", "/dev/null", "--duty", "10"), 2, "dead zone"),
     (("flash", "--port", "COM:3", "--dry-run"), 2, "':'"),
     (("calibrate", "target", "--out", "{d}/out/t.png"), 2, ".pdf"),
+    (("sim", "--record", "{d}/out/run.bag"), 2, ".mcap"),
+    (("sim", "--record", "{d}/dir"), 2, "folder"),
+    (("sim", "--viz", "--viz-save", "{d}/out/run.rrd"), 2, "give one"),
+    (("sim", "--viz-save", "{d}/out/run.mcap"), 2, ".rrd"),
+    (("run", "--port", "/dev/null", "--record", "{d}/random.bin/r.mcap"), 2, "not a folder"),
+    (("run", "--port", "/dev/null", "--camera", "{d}/none.mcap"), 2, "no such file"),
+    (("calibrate", "arm", "--sim", "--record", "{d}/out/c.txt"), 2, ".mcap"),
+    (("log", "{d}/none.mcap"), 2, "no such file"),
+    (("log", "{d}/random.bin"), 2, ".mcap"),
+    (("log", "{d}/random.mcap", "--jsonl"), 2, "not an MCAP"),
+    (("log", "{d}/random.mcap", "--jsonl", "--serial"), 2, "not allowed"),
+    (("replay", "{d}/one.png"), 2, ".mcap"),
+    (("replay", "{d}/random.mcap"), 2, "not an MCAP"),
+    (("eval", "--resume", "{d}/dir"), 2, "episodes.jsonl"),
+    (("eval", "--resume", "{d}/dir", "--out", "{d}/out"), 2, "drop --out"),
 ]
 
 
