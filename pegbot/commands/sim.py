@@ -15,6 +15,7 @@ from pegbot.commands._common import (
     add_viz_args,
     check_output_dir,
     check_output_file,
+    close_tap,
     device_errors,
     emit,
     finite_float,
@@ -128,6 +129,8 @@ def cmd_sim(args) -> int:
             return EXIT_DEVICE
     else:
         report = run_sim_mission(params, scenario, log_path=args.log, meshcat=meshcat, tap=tap)
+    if tap is not None:
+        close_tap(tap, "sim")
     if args.html:
         look_at_run(meshcat, scenario.p_WH())
         page = meshcat.StaticHtml()

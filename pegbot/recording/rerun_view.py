@@ -50,6 +50,8 @@ class RerunView:
         else:
             self.rec.spawn()
         self._clock = None
+        self._closed = False
+        self._last_frame_t = None
         self.frames = 0
         self.rec.log_file_from_path(params.arm_urdf, static=True)
         tree = UrdfTree.from_file_path(params.arm_urdf)
@@ -87,8 +89,10 @@ class RerunView:
         self.rec.set_time(TIMELINE, duration=t)
 
     def frame(self, frame) -> None:
-        if frame is None:
+        """A frame the mission read, once."""
+        if frame is None or frame.t == self._last_frame_t:
             return
+        self._last_frame_t = frame.t
         rr = self.rr
         self._at(frame.t)
         self.rec.log("camera/color", rr.Image(frame.color, color_model="BGR"))
@@ -143,7 +147,10 @@ class RerunView:
         self.rec.log("serial", self.rr.TextLog(f"{rec['dir']} {rec['line']}"))
 
     def close(self):
-        self.rec.flush()
-        if self.path is not None:
-            self.rec.disconnect()
+        """Flush (and, saving, finish the file); returns the .rrd path (None: spawned)."""
+        if not self._closed:
+            self._closed = True
+            self.rec.flush()
+            if self.path is not None:
+                self.rec.disconnect()
         return self.path
