@@ -11,7 +11,11 @@ Z16_MAX = 65535  # the largest count
 
 def z16_counts(depth_m: np.ndarray, unit_m: float) -> np.ndarray:
     """Depth (m, 0 or NaN = none) as uint16 counts of `unit_m` (m), rounded, saturated."""
-    return np.clip(np.rint(np.nan_to_num(depth_m) / unit_m), 0, Z16_MAX).astype(np.uint16)
+    x = np.multiply(depth_m, 1.0 / unit_m, dtype=np.float64)  # one scratch array, worked in place
+    np.nan_to_num(x, copy=False, nan=0.0)
+    np.clip(x, 0, Z16_MAX, out=x)
+    np.rint(x, out=x)
+    return x.astype(np.uint16)
 
 
 def z16_depth_m(counts: np.ndarray, unit_m: float) -> np.ndarray:

@@ -48,8 +48,8 @@ def run_ray(
     if address:
         del kwargs["include_dashboard"]
         ray.init(address=address, **kwargs)
-    else:
-        ray.init(num_cpus=workers, **kwargs)
+    else:  # "local": a new cluster of its own, never one already running on this machine
+        ray.init(address="local", num_cpus=workers, **kwargs)
     todo = list(range(spec.episodes)) if indices is None else list(indices)
     try:
         env = {k: os.environ.get(k, v) for k, v in WORKER_THREADS_ENV.items()}

@@ -13,7 +13,6 @@ import numpy as np
 
 from pegbot.exceptions import UsageError
 from pegbot.models import RobotParams
-from pegbot.models.depth import z16_counts
 from pegbot.recording.topics import CAMERA_OPTICAL
 
 EXTRA = "pegbot[viz]"
@@ -88,18 +87,18 @@ class RerunView:
             t = 0.0 if self._clock is None else float(self._clock())
         self.rec.set_time(TIMELINE, duration=t)
 
-    def frame(self, frame) -> None:
-        """A frame the mission read, once."""
+    def frame(self, frame, depth_counts: np.ndarray | None = None) -> None:
+        """A frame the mission read, once, with its depth in Z16 counts (None: none)."""
         if frame is None or frame.t == self._last_frame_t:
             return
         self._last_frame_t = frame.t
         rr = self.rr
         self._at(frame.t)
         self.rec.log("camera/color", rr.Image(frame.color, color_model="BGR"))
-        depth = frame.depth_m
-        if depth is not None:
-            unit = self.params.camera.depth_unit_m
-            self.rec.log("camera/depth", rr.DepthImage(z16_counts(depth, unit), meter=1.0 / unit))
+        if depth_counts is not None:
+            self.rec.log(
+                "camera/depth", rr.DepthImage(depth_counts, meter=1.0 / self.params.camera.depth_unit_m)
+            )
         self.frames += 1
 
     def sighting(self, frame, det, m, phase, phase_index: int = -1) -> None:

@@ -105,18 +105,16 @@ class RunRecorder:
             "offset_m": None if m is None else m.offset_m,
         }
 
-    def frame(self, frame) -> None:
-        """A frame the mission read, once (its colour, aligned depth in the Z16 unit, the
-        colour camera's intrinsics)."""
+    def frame(self, frame, depth_counts: np.ndarray | None = None) -> None:
+        """A frame the mission read, once: its colour, its aligned depth in counts of the Z16
+        unit (`depth_counts`, None: no depth), the colour camera's intrinsics."""
         if frame is None or frame.t == self._last_frame_t:
             return
         self._last_frame_t = frame.t
         st, t = self.store, frame.t
         self.out.write(T.COLOR, image_msg(st, frame.color, "bgr8", t, T.CAMERA_OPTICAL), t)
-        depth = frame.depth_m
-        if depth is not None:
-            counts = z16_counts(depth, self.params.camera.depth_unit_m)
-            self.out.write(T.DEPTH, image_msg(st, counts, "16UC1", t, T.CAMERA_OPTICAL), t)
+        if depth_counts is not None:
+            self.out.write(T.DEPTH, image_msg(st, depth_counts, "16UC1", t, T.CAMERA_OPTICAL), t)
         self.out.write(T.CAMERA_INFO, self._camera_info(t, frame.color.shape), t)
         self.frames += 1
 
@@ -241,7 +239,16 @@ class RunTap:
         fan.__name__ = name
         return fan
 
-    frame = _each("frame")
+    def frame(self, frame) -> None:
+        """A frame read: to each sink with its depth in Z16 counts (None without depth),
+        converted once."""
+        if frame is None:
+            return
+        depth = frame.depth_m
+        counts = None if depth is None else z16_counts(depth, self.params.camera.depth_unit_m)
+        for s in self.sinks:
+            s.frame(frame, counts)
+
     joints = _each("joints")
     command = _each("command")
     base = _each("base")
