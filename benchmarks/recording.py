@@ -1,7 +1,10 @@
 """Cost of recording a run, per camera frame (colour 640x480 BGR and aligned depth): into
 the MCAP recording (`--record`: CDR, zstd chunks, camera info) and into the Rerun viewer's
 file (`--viz-save`); against, in the same run, what the simulated camera takes to give that
-frame (render, noise, depth), the reference. The goal: saving costs at most 2 ms a frame.
+frame (render, noise, depth), the reference and the pace the frames are handed over at.
+Each is timed in the run's thread (what the mission waits for; the writers compress and
+write in threads of their own meanwhile) and with what is left for the closing. The goal:
+saving costs the run at most 2 ms a frame.
 Writes out/benchmarks/recording.json.
 
 Usage: python -m benchmarks.recording [--frames 60]
@@ -43,21 +46,29 @@ def sim_frames(params, n: int):
     return frames, took
 
 
-def per_frame(sink_factory, frames, unit: float, repeat: int) -> tuple[float, int]:
-    """Seconds per frame of handing `frames` to a fresh sink (their depth's conversion to
-    counts and the sink's closing included), best of `repeat` passes, and the output's size
-    (bytes)."""
-    best, size = float("inf"), 0
+def per_frame(sink_factory, frames, unit: float, repeat: int, pace_s: float) -> tuple[float, float, int]:
+    """Seconds per frame that handing `frames` to a fresh sink, one every `pace_s` (s, the
+    camera's own pace), costs the run's thread (the depth's conversion to counts included),
+    and its whole work (the sink's closing waited for, the pace left out), best of `repeat`
+    passes; and the output's size (bytes)."""
+    best_run = best_all = float("inf")
+    size = 0
     for _ in range(repeat):
         with tempfile.TemporaryDirectory() as d:
             sink, path = sink_factory(Path(d))
-            t0 = time.perf_counter()
+            spent = 0.0
             for f in frames:
+                t = time.perf_counter()
                 sink.frame(f, z16_counts(f.depth_m, unit))
+                spent += time.perf_counter() - t
+                time.sleep(pace_s)  # the camera's next frame: the writer's thread works meanwhile
+            t = time.perf_counter()
             sink.close()
-            best = min(best, (time.perf_counter() - t0) / len(frames))
+            closing = time.perf_counter() - t
+            best_run = min(best_run, spent / len(frames))
+            best_all = min(best_all, (spent + closing) / len(frames))
             size = path.stat().st_size
-    return best, size
+    return best_run, best_all, size
 
 
 def main(argv=None) -> int:
@@ -85,20 +96,22 @@ def main(argv=None) -> int:
     rows = [
         {
             "what": "simulated camera frame (reference)",
-            "ms_per_frame": 1e3 * reference,
-            "vs_reference": 1.0,
+            "run_ms_per_frame": 1e3 * reference,
+            "with_writer_ms": None,
+            "run_vs_reference": 1.0,
             "mb_per_frame": None,
         }
     ]
     for name, factory in (("MCAP recording (--record)", mcap), ("Rerun file (--viz-save)", rrd)):
-        s, size = per_frame(factory, frames, unit, args.repeat)
+        run_s, all_s, size = per_frame(factory, frames, unit, args.repeat, reference)
         rows.append(
             {
                 "what": name,
-                "ms_per_frame": 1e3 * s,
-                "vs_reference": s / reference,
+                "run_ms_per_frame": 1e3 * run_s,
+                "with_writer_ms": 1e3 * all_s,
+                "run_vs_reference": run_s / reference,
                 "mb_per_frame": size / len(frames) / 1e6,
-                "within_goal": 1e3 * s <= GOAL_MS,
+                "within_goal": 1e3 * run_s <= GOAL_MS,
             }
         )
     report(

@@ -12,8 +12,8 @@ Z16_MAX = 65535  # the largest count
 def z16_counts(depth_m: np.ndarray, unit_m: float) -> np.ndarray:
     """Depth (m, 0 or NaN = none) as uint16 counts of `unit_m` (m), rounded, saturated."""
     x = np.multiply(depth_m, 1.0 / unit_m, dtype=np.float64)  # one scratch array, worked in place
-    np.nan_to_num(x, copy=False, nan=0.0)
-    np.clip(x, 0, Z16_MAX, out=x)
+    x[np.isnan(x)] = 0.0
+    np.clip(x, 0, Z16_MAX, out=x)  # and the infinities
     np.rint(x, out=x)
     return x.astype(np.uint16)
 

@@ -1,12 +1,15 @@
 """The MCAP writer: ROS 2 messages serialised as CDR (rosbags' types) into one MCAP file
 (the mcap library), each topic's stamps strictly increasing on the one clock given (s).
-The file is written under a temporary name and moved into place when closed, so that a
-path either holds a whole recording or nothing of this run."""
+The caller only serialises; a thread of the writer's own compresses (zstd, which releases
+the GIL) and writes. The file is written under a temporary name and moved into place when
+closed, so that a path either holds a whole recording or nothing of this run."""
 
 from __future__ import annotations
 
 import json
 import os
+import queue
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +50,9 @@ def header(store, t_s: float, frame_id: str):
     return Header(stamp=Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000), frame_id=frame_id)
 
 
+QUEUE_MESSAGES = 32  # messages waiting for the writer's thread at most (some 50 MB of frames)
+
+
 class McapRecorder:
     """One run's MCAP file at `path`; `write(topic, msg, t_s)` adds a message of the topic's
     type (topics.TYPES) stamped `t_s` (s), bumped 1 ns past the topic's last stamp when not
@@ -69,6 +75,27 @@ class McapRecorder:
         self._last: dict[str, int] = {}
         self.counts: dict[str, int] = {}
         self.closed = False
+        self.error: BaseException | None = None
+        self._queue: queue.Queue = queue.Queue(maxsize=QUEUE_MESSAGES)
+        self._thread = threading.Thread(target=self._drain, name="mcap-writer", daemon=True)
+        self._thread.start()
+
+    def _drain(self) -> None:
+        """The writer's thread: every queued message into the file, in order (the mcap
+        writer is only ever used here)."""
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            if self.error is not None:
+                continue
+            topic, ns, data, seq = item
+            try:
+                self._w.add_message(
+                    self._channel(topic), log_time=ns, data=data, publish_time=ns, sequence=seq
+                )
+            except BaseException as e:  # kept, and raised by close()
+                self.error = e
 
     def _channel(self, topic: str) -> int:
         if topic not in self._channels:
@@ -90,9 +117,9 @@ class McapRecorder:
             return -1
         ns = max(stamp_ns(t_s), self._last.get(topic, -1) + 1)
         self._last[topic] = ns
-        data = self.store.serialize_cdr(msg, TYPES[topic])
+        data = bytes(self.store.serialize_cdr(msg, TYPES[topic]))
         n = self.counts.get(topic, 0)
-        self._w.add_message(self._channel(topic), log_time=ns, data=bytes(data), publish_time=ns, sequence=n)
+        self._queue.put((topic, ns, data, n))
         self.counts[topic] = n + 1
         return ns
 
@@ -101,10 +128,20 @@ class McapRecorder:
         String = self.store.types["std_msgs/msg/String"]
         return self.write(topic, String(data=json.dumps(plain(record))), t_s)
 
+    def _stop(self) -> None:
+        self.closed = True
+        self._queue.put(None)
+        self._thread.join()
+
     def close(self) -> Path:
-        """Finish the file and move it to `path`; returns the path."""
+        """Finish the file and move it to `path`; returns the path. An error the writer's
+        thread met (a full disk) is raised here, and nothing is left at `path`."""
         if not self.closed:
-            self.closed = True
+            self._stop()
+            if self.error is not None:
+                self._f.close()
+                self._tmp.unlink(missing_ok=True)
+                raise OSError(f"cannot write the recording {self.path}: {self.error}") from self.error
             self._w.finish()
             self._f.flush()
             os.fsync(self._f.fileno())
@@ -115,7 +152,7 @@ class McapRecorder:
     def discard(self) -> None:
         """Drop the recording (nothing is left at `path` by this run)."""
         if not self.closed:
-            self.closed = True
+            self._stop()
             self._f.close()
             self._tmp.unlink(missing_ok=True)
 
