@@ -223,30 +223,60 @@ def _intrinsics(stream_profile) -> dict:
     }
 
 
+# what librealsense records to and plays back: a rosbag2 SQLite file (.db3, SDK 2.56 on),
+# or a ROS 1 bag (.bag, the SDKs before)
+REALSENSE_RECORDINGS = (".db3", ".bag")
+
+
+def _rs():
+    try:
+        import pyrealsense2 as rs
+    except ImportError:
+        raise CameraError(
+            "the RealSense source needs pyrealsense2: pip install 'pegbot[realsense]'"
+        ) from None
+    return rs
+
+
 class RealSenseSource:
     """An Intel RealSense (D435i) with depth aligned to colour, through `pyrealsense2`: the
     colour stream at width x height, the depth stream at its own profile `depth_size`
     (its Min-Z depends on it: robot.toml's camera.depth.profile). `device` holds what the
-    camera says of its own intrinsics and extrinsic (`DeviceCalibration`)."""
+    camera says of its own intrinsics and extrinsic (`DeviceCalibration`). With
+    `record_to`, the raw streams also go to that file (librealsense's recorder; .db3 or
+    .bag, REALSENSE_RECORDINGS); `playback` plays such a file back instead of a camera,
+    every frame in turn, not in real time."""
 
     def __init__(
-        self, width: int = 640, height: int = 480, fps: int = 30, depth_size: tuple[int, int] = (424, 240)
+        self,
+        width: int = 640,
+        height: int = 480,
+        fps: int = 30,
+        depth_size: tuple[int, int] = (424, 240),
+        record_to: Path | str | None = None,
+        playback: Path | str | None = None,
     ):
-        try:
-            import pyrealsense2 as rs
-        except ImportError:
-            raise CameraError(
-                "the RealSense source needs pyrealsense2: pip install 'pegbot[realsense]'"
-            ) from None
-        self._rs = rs
+        rs = self._rs = _rs()
         self.pipeline = rs.pipeline()
         config = rs.config()
-        config.enable_stream(rs.stream.color, width, height, rs.format.bgr8, fps)
-        config.enable_stream(rs.stream.depth, int(depth_size[0]), int(depth_size[1]), rs.format.z16, fps)
+        self.playback = None if playback is None else Path(playback)
+        if self.playback is not None:
+            if not self.playback.is_file():
+                raise CameraError(f"RealSense recording {self.playback}: no such file")
+            config.enable_device_from_file(str(self.playback), repeat_playback=False)
+        else:
+            config.enable_stream(rs.stream.color, width, height, rs.format.bgr8, fps)
+            config.enable_stream(rs.stream.depth, int(depth_size[0]), int(depth_size[1]), rs.format.z16, fps)
+            if record_to is not None:
+                config.enable_record_to_file(str(record_to))
         try:
             profile = self.pipeline.start(config)
         except RuntimeError as e:
+            if self.playback is not None:
+                raise CameraError(f"cannot play {self.playback} back: {e}") from None
             raise CameraError(f"cannot start the RealSense: {e}; is it plugged in (USB 3)?") from None
+        if self.playback is not None:
+            profile.get_device().as_playback().set_real_time(False)  # every frame, at our pace
         self.depth_scale_m = profile.get_device().first_depth_sensor().get_depth_scale()
         self.align = rs.align(rs.stream.color)
         color, depth = profile.get_stream(rs.stream.color), profile.get_stream(rs.stream.depth)
@@ -261,10 +291,16 @@ class RealSenseSource:
         )
 
     def read(self, timeout_s: float = 1.0) -> Frame | None:
-        try:
-            frames = self.pipeline.wait_for_frames(int(timeout_s * 1000))
-        except RuntimeError as e:
-            raise CameraError(f"no RealSense frame within {timeout_s} s: {e}") from None
+        """The next frame; a recording played back gives None after its last."""
+        if self.playback is not None:
+            ok, frames = self.pipeline.try_wait_for_frames(int(timeout_s * 1000))
+            if not ok:
+                return None
+        else:
+            try:
+                frames = self.pipeline.wait_for_frames(int(timeout_s * 1000))
+            except RuntimeError as e:
+                raise CameraError(f"no RealSense frame within {timeout_s} s: {e}") from None
         frames = self.align.process(frames)
         color = np.asanyarray(frames.get_color_frame().get_data()).copy()
         depth = z16_depth_m(np.asanyarray(frames.get_depth_frame().get_data()), self.depth_scale_m)

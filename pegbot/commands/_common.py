@@ -145,11 +145,12 @@ def device_errors():
     return RobotIOError
 
 
-def open_realsense(params, log=None, command: str = "run"):
-    """The RealSense at robot.toml's colour size and depth profile; what the device says of
-    its intrinsics and extrinsic goes to `log` (event "camera_device"), and where it differs
-    from robot.toml a warning says so (`pegbot calibrate camera` writes the device's
-    intrinsics into calibration.toml)."""
+def open_realsense(params, log=None, command: str = "run", record_to=None, playback=None):
+    """The RealSense at robot.toml's colour size and depth profile (its raw streams also
+    recorded to `record_to`), or the RealSense recording `playback` played back; what the
+    device says of its intrinsics and extrinsic goes to `log` (event "camera_device"), and
+    where it differs from robot.toml a warning says so (`pegbot calibrate camera` writes the
+    device's intrinsics into calibration.toml)."""
     import sys
 
     from pegbot.exceptions import UsageError
@@ -159,7 +160,12 @@ def open_realsense(params, log=None, command: str = "run"):
     intr = params.camera.intrinsics
     try:
         camera = RealSenseSource(
-            intr.width, intr.height, round(params.camera.frame_rate_hz), depth_size=params.camera.depth.size
+            intr.width,
+            intr.height,
+            round(params.camera.frame_rate_hz),
+            depth_size=params.camera.depth.size,
+            record_to=record_to,
+            playback=playback,
         )
     except PerceptionError as e:
         raise UsageError(str(e)) from None

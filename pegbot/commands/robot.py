@@ -14,6 +14,7 @@ from pegbot.commands._common import (
     add_viz_args,
     bounded_float,
     calibration_line,
+    check_output_file,
     close_tap,
     device_errors,
     emit,
@@ -121,7 +122,7 @@ def cmd_run(args) -> int:
     from pegbot.mission.robot_run import run_mission, stop_after_fault
     from pegbot.mission.runlog import RunLog
     from pegbot.perception.exceptions import PerceptionError
-    from pegbot.perception.sources import FolderSource
+    from pegbot.perception.sources import REALSENSE_RECORDINGS, FolderSource
 
     params = load_params(args)
     camera = None
@@ -129,12 +130,17 @@ def cmd_run(args) -> int:
         from pegbot.recording.reader import RecordingCameraSource
 
         camera = RecordingCameraSource(args.camera)
+    playback = args.camera if args.camera.lower().endswith(REALSENSE_RECORDINGS) else None
+    if args.record_camera is not None:
+        if args.camera != "realsense":
+            raise UsageError("--record-camera records the RealSense's streams: it needs --camera realsense")
+        check_output_file(args.record_camera, "camera recording", REALSENSE_RECORDINGS)
     tap = run_tap(args, params)  # the outputs checked before anything starts
     print(f"pegbot run: {calibration_line(params)}", file=sys.stderr, flush=True)
     log = RunLog(args.log, deferred=True)  # written once the board answers
     log.write("model", robot=params.file, calibration=params.calibration_file)
-    if camera is None and args.camera == "realsense":
-        camera = open_realsense(params, log, "run")
+    if camera is None and (args.camera == "realsense" or playback is not None):
+        camera = open_realsense(params, log, "run", record_to=args.record_camera, playback=playback)
     elif camera is None:
         try:
             camera = FolderSource(args.camera)
@@ -373,8 +379,15 @@ def register(sub, common) -> None:
             p.add_argument(
                 "--camera",
                 default="realsense",
-                metavar="realsense|DIR|RUN.mcap",
-                help="the RealSense, a folder of colour/depth images, or a recording's frames",
+                metavar="realsense|DIR|RUN.mcap|FILE.db3",
+                help="the RealSense, a folder of colour/depth images, a recording's frames (--record), or "
+                "a RealSense recording (.db3, or .bag from SDKs before 2.56) played back, not in real time",
+            )
+            p.add_argument(
+                "--record-camera",
+                metavar="FILE.db3",
+                help="also record the RealSense's raw streams there (librealsense's recorder: .db3, or .bag "
+                "with SDKs before 2.56)",
             )
             p.add_argument(
                 "--log",
