@@ -3,13 +3,15 @@
 A local cluster (no address) runs on this machine's loopback only: every node and the
 driver on 127.0.0.1 (`LOOPBACK_ENV`), nothing listening on the network interface. At an
 address, a task whose node dies is retried on another (TASK_RETRIES) and every episode's
-record comes back exactly once."""
+record comes back exactly once. A failed episode's files (its scenario, its recording) come
+back inside its record and are written under the sweep's folder, on the driver's machine."""
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
-from pegbot.evaluation.episodes import EvalSpec, run_episode
+from pegbot.evaluation.episodes import EvalSpec, run_episode, write_shipped
 from pegbot.evaluation.pool import WORKER_THREADS_ENV, episodes_per_process, progress_bar
 
 TASK_RETRIES = 3  # a task lost with its node runs again this many times at most
@@ -51,6 +53,8 @@ def run_ray(
     else:  # "local": a new cluster of its own, never one already running on this machine
         ray.init(address="local", num_cpus=workers, **kwargs)
     todo = list(range(spec.episodes)) if indices is None else list(indices)
+    if spec.out_dir is not None:  # a worker node's disk is not ours: its files come back in the records
+        spec = dataclasses.replace(spec, ship_files=True)
     try:
         env = {k: os.environ.get(k, v) for k, v in WORKER_THREADS_ENV.items()}
         per_process = episodes_per_process(spec)
@@ -64,6 +68,8 @@ def run_ray(
             while pending:
                 done, pending = ray.wait(pending, num_returns=1)
                 for r in ray.get(done):
+                    if spec.out_dir is not None:
+                        r = write_shipped(r, spec.out_dir)
                     results.append(r)
                     if on_result is not None:
                         on_result(r)

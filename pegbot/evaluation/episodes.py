@@ -44,6 +44,9 @@ class EvalSpec:
     firmware: bool = False  # each episode through pegbot-fw under simavr (the robot's own code path)
     out_dir: str | None = None  # a failed episode's scenario and recording go to out_dir/episodes/NNN
     record: bool = True  # with out_dir: record each episode, kept where it fails (needs pegbot[record])
+    # the worker may be another machine: it writes a failed episode's files in a folder of its
+    # own and returns them in the record ("_shipped"), for the sweep to write under out_dir
+    ship_files: bool = False
 
 
 def draw_flaws(rng: np.random.Generator, base: Flaws) -> Flaws:
@@ -106,7 +109,12 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
     scenario = draw_scenario(spec, i)
     config = MissionConfig(approach=spec.approach, servo_mode=spec.servo_mode)
     params, planner, calibration, overlay = _CACHE["params"], _CACHE["planner"], None, None
-    folder = episode_dir(spec, i)
+    shipping = None
+    if spec.out_dir is not None and spec.ship_files:
+        import tempfile
+
+        shipping = tempfile.TemporaryDirectory(prefix="pegbot-episode-")
+    folder = episode_dir(spec, i, None if shipping is None else shipping.name)
     record = folder / "run.mcap" if folder is not None and spec.record else None
     try:
         if spec.calibrate:
@@ -118,7 +126,7 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
         rec = error_record(spec, i, f"{type(e).__name__}: {e}", traceback.format_exc())
         if folder is not None:
             rec.update(keep_episode(spec, i, scenario, folder, overlay))
-        return rec
+        return ship(rec, folder, shipping)
     finally:
         free_stations()
     files = {}
@@ -128,7 +136,7 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
         else:
             files = keep_episode(spec, i, scenario, folder, overlay)
     servo = [p for p in r.phases if p["name"] == "servo" and p["t_end"] is not None]
-    return {
+    record = {
         "episode": i,
         "success": r.success,
         "reason": r.reason,
@@ -145,13 +153,45 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
         "serial": r.serial,
         **files,
     }
+    return ship(record, folder, shipping)
 
 
-def episode_dir(spec: EvalSpec, i: int):
-    """Where episode i's files go (out_dir/episodes/NNN), or None without an out_dir."""
+def ship(record: dict, folder, shipping) -> dict:
+    """With `shipping` (a temporary folder), the files written in `folder` go into the
+    record ("_shipped": {path under out_dir: bytes}) and the temporary folder away."""
+    if shipping is None:
+        return record
+    try:
+        if folder is not None and folder.is_dir():
+            root = folder.parent.parent
+            record["_shipped"] = {str(p.relative_to(root)): p.read_bytes() for p in folder.iterdir()}
+    finally:
+        shipping.cleanup()
+    return record
+
+
+def write_shipped(record: dict, out_dir) -> dict:
+    """A shipped record's files written under `out_dir` (atomically each); the record
+    without them."""
     from pathlib import Path
 
-    return None if spec.out_dir is None else Path(spec.out_dir) / "episodes" / f"{i:03d}"
+    for rel, data in record.pop("_shipped", {}).items():
+        path = Path(out_dir) / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.part")
+        tmp.write_bytes(data)
+        os.replace(tmp, path)
+    return record
+
+
+def episode_dir(spec: EvalSpec, i: int, root: str | None = None):
+    """Where episode i's files go (out_dir/episodes/NNN; under `root` instead, if given), or
+    None without an out_dir."""
+    from pathlib import Path
+
+    if spec.out_dir is None:
+        return None
+    return Path(root or spec.out_dir) / "episodes" / f"{i:03d}"
 
 
 def drop_episode(folder) -> None:
@@ -167,6 +207,8 @@ def keep_episode(spec: EvalSpec, i: int, scenario: Scenario, folder, overlay: di
     """A failed episode's files: scenario.toml (and, for a calibrating sweep, the
     calibration `overlay` it ran with), beside its recording; returns the record's "files"
     and "reproduce" (the `pegbot sim` command that runs it again)."""
+    from pathlib import Path
+
     from pegbot.models.calibration import write_calibration
     from pegbot.models.scenario import scenario_to_toml
 
@@ -175,6 +217,7 @@ def keep_episode(spec: EvalSpec, i: int, scenario: Scenario, folder, overlay: di
     tmp.write_text(f"# pegbot eval --seed {spec.seed}, episode {i}\n" + scenario_to_toml(scenario))
     os.replace(tmp, folder / "scenario.toml")
     rel = f"episodes/{i:03d}"
+    public = Path(spec.out_dir) / rel  # where the sweep keeps them (the worker's folder may differ)
     files = {"scenario": f"{rel}/scenario.toml"}
     if (folder / "run.mcap").is_file():
         files["recording"] = f"{rel}/run.mcap"
@@ -182,8 +225,8 @@ def keep_episode(spec: EvalSpec, i: int, scenario: Scenario, folder, overlay: di
     if overlay is not None:
         write_calibration(folder / "calibration.toml", overlay, {"episode": i})
         files["calibration"] = f"{rel}/calibration.toml"
-        calibration = str(folder / "calibration.toml")
-    command = f"pegbot sim --scenario {folder / 'scenario.toml'} --calibration {calibration}"
+        calibration = str(public / "calibration.toml")
+    command = f"pegbot sim --scenario {public / 'scenario.toml'} --calibration {calibration}"
     return {"files": files, "reproduce": command + (" --firmware" if spec.firmware else "")}
 
 

@@ -38,3 +38,8 @@ def test_a_sweep_survives_a_lost_node_with_every_episode_once(tmp_path):
     assert sorted(x["episode"] for x in records) == list(range(EPISODES))  # each exactly once
     assert data["episodes"] == EPISODES
     assert not any(str(x.get("reason", "")).startswith("error:") for x in records)
+    failed = [x for x in records if not x["success"]]
+    assert failed and all("_shipped" not in x for x in records)
+    for x in failed:  # written by the driver, from what the worker sent back
+        assert (out / x["files"]["scenario"]).is_file() and (out / x["files"]["recording"]).stat().st_size > 0
+        assert str(out) in x["reproduce"]
