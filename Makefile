@@ -46,6 +46,7 @@ bench: $(STAMP)
 	$(BIN)/python -m benchmarks.station
 	$(BIN)/python -m benchmarks.io
 	$(BIN)/python -m benchmarks.firmware
+	$(BIN)/python -m benchmarks.recording
 
 clean:
 	rm -rf .venv .venv-* out build *.egg-info
