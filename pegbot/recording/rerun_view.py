@@ -32,6 +32,47 @@ def ring(u: float, v: float, r: float) -> np.ndarray:
     return np.stack([u + r * np.cos(a), v + r * np.sin(a)], axis=-1)
 
 
+VIEWER_PORT = 9876  # where a spawned Rerun viewer listens (127.0.0.1)
+VIEWER_START_S = 10.0  # a viewer not listening by then did not start
+
+
+def spawn_viewer(rec) -> None:
+    """Start a Rerun viewer and stream `rec` to it: the one installed beside this Python (a
+    venv's bin, which need not be on PATH) first. Without a display, or a viewer that is not
+    listening within VIEWER_START_S, a UsageError (the run would block on it)."""
+    import os
+    import shutil
+    import socket
+    import sys
+    import time
+
+    hint = "--viz-save RUN.rrd writes a file instead"
+    if sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    ):
+        raise UsageError(f"--viz needs a display for the Rerun viewer (no DISPLAY); {hint}")
+    here = os.path.dirname(sys.executable)
+    if shutil.which("rerun", path=here) and here not in os.environ.get("PATH", "").split(os.pathsep):
+        os.environ["PATH"] = here + os.pathsep + os.environ.get("PATH", "")
+    try:
+        rec.spawn(port=VIEWER_PORT)
+    except Exception as e:  # whatever the viewer's launcher raises
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise UsageError(f"cannot start the Rerun viewer ({first}); {hint}") from None
+    deadline = time.monotonic() + VIEWER_START_S
+    while True:
+        try:
+            socket.create_connection(("127.0.0.1", VIEWER_PORT), timeout=0.5).close()
+            return
+        except OSError:
+            if time.monotonic() > deadline:
+                rec.disconnect()
+                raise UsageError(
+                    f"the Rerun viewer did not start within {VIEWER_START_S:.0f} s; {hint}"
+                ) from None
+            time.sleep(0.2)
+
+
 class RerunView:
     """A Rerun recording of the run: saved to `save` (.rrd) or, without, streamed to a
     viewer it spawns."""
@@ -47,7 +88,7 @@ class RerunView:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self.rec.save(self.path)
         else:
-            self.rec.spawn()
+            spawn_viewer(self.rec)
         self._clock = None
         self._closed = False
         self._last_frame_t = None

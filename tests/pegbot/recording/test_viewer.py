@@ -56,3 +56,16 @@ def test_viz_without_the_extra_is_exit_2_naming_it(tmp_path):
         assert r.returncode == 2 and "pegbot[viz]" in r.stderr and "Traceback" not in r.stderr, r.stderr
         assert len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "r.rrd").exists()
+
+
+def test_viz_without_a_display_says_so_instead_of_blocking():
+    pytest.importorskip("rerun")
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    import subprocess
+    import sys
+
+    r = subprocess.run(
+        [sys.executable, "-m", "pegbot", "sim", "--viz"], capture_output=True, text=True, timeout=120, env=env
+    )
+    assert r.returncode == 2 and "needs a display" in r.stderr and "--viz-save" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
