@@ -166,7 +166,7 @@ def cmd_run(args) -> int:
             raise
         log.begin()
         config = MissionConfig(search_timeout_s=args.search_timeout)
-        result = run_mission(station, params, log, config, on_sight=None if tap is None else tap.sighting)
+        result = run_mission(station, params, log, config, observer=tap)
     except KeyboardInterrupt:
         if station is not None:
             station.stop()

@@ -98,6 +98,16 @@ class ApproachOutput:
     lost: bool = False
 
 
+def hole_in_frame(frame, detector, intrinsics):
+    """The target detected in `frame`, the peg masked out, and the hole in the camera frame
+    (None if unseen): the visual servo's sighting, and its replay's."""
+    ignore = peg_ignore_mask(frame.color)  # the peg is in front of the board
+    det = detector.detect(frame.color, ignore)
+    if not det.found or frame.depth_m is None:
+        return det, None
+    return det, estimate_hole(det.target, frame.depth_m, intrinsics, ignore)
+
+
 def camera_mount_from_peg(params: RobotParams, frames) -> tuple[np.ndarray, np.ndarray]:
     """X_EC corrected by where the peg appears (and how far its surface is) in `frames`,
     and that correction (m, in C): the camera's true place on the tool."""
@@ -144,6 +154,7 @@ class VisualApproach:
             kin, self.X_EC, params.camera.intrinsics, params.velocity_limits(), config.servo_mode
         )
         self.state: ApproachState | None = None
+        self.on_sight = None  # told of each frame's detection and hole (a recorder's)
 
     def start(self, q: np.ndarray, standoff_m: float, dt: float) -> ApproachState:
         """Begin at the servos' echo `q` (rad), servoing to `standoff_m` (m), one frame `dt` (s)."""
@@ -151,12 +162,12 @@ class VisualApproach:
         return self.state
 
     def see_hole(self, frame):
-        """The hole in `frame` (camera frame), the peg masked out; None if unseen."""
-        ignore = peg_ignore_mask(frame.color)  # the peg is in front of the board
-        det = self.detector.detect(frame.color, ignore)
-        if not det.found or frame.depth_m is None:
-            return None
-        return estimate_hole(det.target, frame.depth_m, self.params.camera.intrinsics, ignore)
+        """The hole in `frame` (camera frame), the peg masked out; None if unseen. Told to
+        `on_sight(frame, detection, hole)` when set."""
+        det, hole = hole_in_frame(frame, self.detector, self.params.camera.intrinsics)
+        if self.on_sight is not None:
+            self.on_sight(frame, det, hole)
+        return hole
 
     def command_for(self, q: np.ndarray) -> ApproachCommand:
         """The command for q: the PCA9685 counts that put the tool nearest where q would,

@@ -139,7 +139,7 @@ class Mission:
         config: MissionConfig | None = None,
         planner: VerifiedPlanner | None = None,
         on_insert_depth=None,
-        on_sight=None,
+        observer=None,
     ):
         self.station = station
         self.params = params
@@ -151,9 +151,11 @@ class Mission:
         self.planner = planner or VerifiedPlanner(params)
         self.phases: list[dict] = []
         self.on_insert_depth = on_insert_depth  # called at the deepest point (evaluation hook)
-        # called with (frame, detection, sighting or None, phase name, its index in `phases`)
-        # for every frame sighted
-        self.sight_listeners: list = [] if on_sight is None else [on_sight]
+        # told of every frame looked at (a recorder, a viewer): observer.sighting(frame,
+        # detection, sighting or None, phase name, its index in `phases`) for the search,
+        # align and measure phases' frames, observer.servo_sighting(frame, detection, hole in
+        # C or None, phase index) for the visual servo's
+        self.observer = observer
         self.last_sighting: Sighting | None = None
         self.frame_s = 1.0 / params.camera.frame_rate_hz  # one camera frame (s)
 
@@ -178,9 +180,9 @@ class Mission:
             self.last_sighting = m
         elif not det.found or det.target.confidence < self.config.min_confidence or frame.depth_m is None:
             self.last_sighting = Sighting(np.full(3, np.nan), np.full(3, np.nan), math.nan, det, frame)
-        phase = self.phases[-1]["name"] if self.phases else None
-        for listener in self.sight_listeners:
-            listener(frame, det, m, phase, len(self.phases) - 1)
+        if self.observer is not None:
+            phase = self.phases[-1]["name"] if self.phases else None
+            self.observer.sighting(frame, det, m, phase, len(self.phases) - 1)
         return m
 
     def aim(self, m: Sighting) -> None:
@@ -360,6 +362,9 @@ class Mission:
             frame = self.station.read_frame()
             frames.append(Frame(frame.color, frame.t, frame.depth_m))  # its depth read at its instant
         approach = VisualApproach(self.params, self.kin, self.planner.quantizer, c, self.detector, frames)
+        if self.observer is not None:
+            index = len(self.phases) - 1
+            approach.on_sight = lambda frame, det, hole: self.observer.servo_sighting(frame, det, hole, index)
         state = approach.start(self.station.servo_echo(), vp.plan.standoff_m, self.frame_s)
         t0 = self.station.time()
         while self.station.time() - t0 < c.servo_timeout_s:

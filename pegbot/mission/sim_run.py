@@ -291,7 +291,7 @@ def run_firmware_mission(
             config,
             planner=planner,
             on_insert_depth=at_depth,
-            on_sight=None if recorder is None else recorder.sighting,
+            observer=recorder,
         )
     except RobotIOError as e:
         error = e

@@ -85,6 +85,19 @@ class RunRecorder:
         """One sighted frame (the mission's sight listener)."""
         self.out.write_json(T.DETECTIONS, self.sighting_record(frame, det, m, phase, phase_index), frame.t)
 
+    def servo_sighting(self, frame, det, hole, phase_index: int = -1) -> None:
+        """One frame of the visual servo: the rings found (px) and the hole in C (m)."""
+        self.out.write_json(T.DETECTIONS, self.servo_record(frame, det, hole, phase_index), frame.t)
+
+    @staticmethod
+    def servo_record(frame, det, hole, phase_index: int) -> dict:
+        """A visual servo's sighting as recorded: the rings (px), the hole in the camera
+        frame C (m) when it was found."""
+        rec = RunRecorder.sighting_record(frame, det, None, "servo", phase_index)
+        rec["p_C_m"] = None if hole is None else hole.p_C
+        rec["n_C"] = None if hole is None else hole.n_C
+        return rec
+
     @staticmethod
     def sighting_record(frame, det, m, phase: str | None, phase_index: int) -> dict:
         """A sighting as recorded: the rings found (px), and the hole in B (m) with the
@@ -229,7 +242,7 @@ class RunTap:
         if link is not None:
             link.log.listeners.append(self.serial)
         if mission is not None:
-            mission.sight_listeners.append(self.sighting)
+            mission.observer = self
 
     def _each(name):
         def fan(self, *args):
@@ -255,6 +268,7 @@ class RunTap:
     event = _each("event")
     serial = _each("serial")
     sighting = _each("sighting")
+    servo_sighting = _each("servo_sighting")
     del _each
 
     def close(self) -> list:

@@ -57,7 +57,7 @@ def test_run_drives_the_mission_from_a_recording(firmware_run, emu, tmp_path):
         "run", "--port", emu.pty, "--camera", d / "run.mcap", "--record", tmp_path / "again.mcap", timeout=300
     )
     assert r.returncode in (0, 1), r.stderr  # the mission ends either way: its frames are not its motion
-    assert "Traceback" not in r.stderr and "recorded" in r.stderr
+    assert "Traceback" not in r.stderr and "frames to" in r.stderr
     _, source = read_all(d / "run.mcap")
     _, again = read_all(tmp_path / "again.mcap")
     frames = again["/camera/color/image_raw"]
