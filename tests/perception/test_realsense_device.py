@@ -91,8 +91,21 @@ def test_the_depth_stream_runs_at_the_profile_and_the_device_is_read(realsense, 
 
 
 def test_without_pyrealsense2_the_camera_commands_say_what_to_install(tmp_path):
-    r = run_pegbot("calibrate", "camera", "--out", tmp_path / "c.toml")
+    import os
+
+    stub = tmp_path / "stub" / "pyrealsense2"
+    stub.mkdir(parents=True)
+    (stub / "__init__.py").write_text("raise ImportError('no pyrealsense2 here')\n")
+    env = {"PYTHONPATH": str(stub.parent) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    r = run_pegbot("calibrate", "camera", "--out", tmp_path / "c.toml", env=env)
     assert r.returncode == 2 and "pyrealsense2" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_without_a_camera_plugged_in_it_is_one_line(tmp_path):
+    pytest.importorskip("pyrealsense2")
+    r = run_pegbot("calibrate", "camera", "--out", tmp_path / "c.toml")
+    assert r.returncode == 2 and "plugged in" in r.stderr and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
 
 
 def test_calibrate_camera_writes_the_device_intrinsics(realsense, params, tmp_path):
