@@ -22,7 +22,6 @@ import numpy as np
 
 from benchmarks._common import report
 from pegbot.models import load_robot_params
-from pegbot.models.depth import z16_counts
 from pegbot.models.scenario import Scenario
 
 GOAL_MS = 2.0
@@ -46,20 +45,20 @@ def sim_frames(params, n: int):
     return frames, took
 
 
-def per_frame(sink_factory, frames, unit: float, repeat: int, pace_s: float) -> tuple[float, float, int]:
-    """Seconds per frame that handing `frames` to a fresh sink, one every `pace_s` (s, the
-    camera's own pace), costs the run's thread (the depth's conversion to counts included),
-    and its whole work (the sink's closing waited for, the pace left out), best of `repeat`
-    passes; and the output's size (bytes)."""
+def per_frame(tap_factory, frames, repeat: int, pace_s: float) -> tuple[float, float, int]:
+    """Seconds per frame that handing `frames` to a fresh RunTap with one sink, one every
+    `pace_s` (s, the camera's own pace), costs the run's thread (the depth's conversion to
+    counts included; the sink works on a thread of its own), and with what is left at the
+    closing, best of `repeat` passes; and the output's size (bytes)."""
     best_run = best_all = float("inf")
     size = 0
     for _ in range(repeat):
         with tempfile.TemporaryDirectory() as d:
-            sink, path = sink_factory(Path(d))
+            sink, path = tap_factory(Path(d))
             spent = 0.0
             for f in frames:
                 t = time.perf_counter()
-                sink.frame(f, z16_counts(f.depth_m, unit))
+                sink.frame(f)
                 spent += time.perf_counter() - t
                 time.sleep(pace_s)  # the camera's next frame: the writer's thread works meanwhile
             t = time.perf_counter()
@@ -80,18 +79,15 @@ def main(argv=None) -> int:
     params = load_robot_params()  # the packaged robot as drawn
     frames, took = sim_frames(params, args.frames)
     reference = float(np.median(took))
-    unit = params.camera.depth_unit_m
 
     from pegbot.recording.rerun_view import RerunView
-    from pegbot.recording.station import RunRecorder
+    from pegbot.recording.station import RunRecorder, RunTap
 
     def mcap(d):
-        r = RunRecorder(d / "run.mcap", params)
-        return r, d / "run.mcap"
+        return RunTap(params, [RunRecorder(d / "run.mcap", params)]), d / "run.mcap"
 
     def rrd(d):
-        v = RerunView(params, d / "run.rrd")
-        return v, d / "run.rrd"
+        return RunTap(params, [RerunView(params, d / "run.rrd")]), d / "run.rrd"
 
     rows = [
         {
@@ -103,7 +99,7 @@ def main(argv=None) -> int:
         }
     ]
     for name, factory in (("MCAP recording (--record)", mcap), ("Rerun file (--viz-save)", rrd)):
-        run_s, all_s, size = per_frame(factory, frames, unit, args.repeat, reference)
+        run_s, all_s, size = per_frame(factory, frames, args.repeat, reference)
         rows.append(
             {
                 "what": name,

@@ -214,15 +214,83 @@ class RunRecorder:
         return self.out.close()
 
 
+QUEUE_ITEMS = 64  # calls waiting for a sink's thread at most (some 100 MB of frames)
+
+
+class ThreadedSink:
+    """A sink run on a thread of its own: each call is queued with the time it was made (on
+    the station's clock) and made in order on that thread, so that the run's thread only
+    hands over references (a frame's arrays are new each frame and never changed after).
+    An error the sink meets is raised by `close()`."""
+
+    METHODS = ("frame", "joints", "command", "base", "event", "serial", "sighting", "servo_sighting")
+
+    def __init__(self, sink):
+        import queue
+        import threading
+
+        self.sink = sink
+        self._clock = None
+        self._t = 0.0
+        self.error: BaseException | None = None
+        self._queue = queue.Queue(maxsize=QUEUE_ITEMS)
+        self._thread = threading.Thread(target=self._run, name=f"{type(sink).__name__}", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            name, args, t = item
+            if self.error is not None:
+                continue
+            self._t = t
+            try:
+                if name == "set_clock":
+                    self.sink.set_clock(lambda: self._t)
+                else:
+                    getattr(self.sink, name)(*args)
+            except BaseException as e:  # kept for close()
+                self.error = e
+
+    def _call(self, name: str, *args) -> None:
+        t = 0.0 if self._clock is None else float(self._clock())
+        self._queue.put((name, args, t))
+
+    def set_clock(self, clock) -> None:
+        self._clock = clock
+        self._call("set_clock")
+
+    def __getattr__(self, name):
+        if name in self.METHODS:
+            return lambda *args: self._call(name, *args)
+        return getattr(self.sink, name)
+
+    def close(self):
+        """Wait for the queued calls, then close the sink; returns what it closed."""
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join()
+        if self.error is not None:
+            from pegbot.exceptions import UsageError
+
+            error, self.error = self.error, None
+            raise UsageError(
+                f"cannot write {getattr(self.sink, 'path', 'the recording')}: {error}"
+            ) from error
+        return self.sink.close()
+
+
 class RunTap:
     """What a run does, handed to each of its sinks (a `RunRecorder`, a viewer): the
     station's frames, commands and echoes (`attach`), the run log's records, the serial
     lines and the mission's sightings (`listen`). Each sink has the methods `set_clock`,
     `frame`, `joints`, `command`, `base`, `event`, `serial`, `sighting` and `close`."""
 
-    def __init__(self, params: RobotParams, sinks=()):
+    def __init__(self, params: RobotParams, sinks=(), threaded: bool = True):
         self.params = params
-        self.sinks = [s for s in sinks if s is not None]
+        self.sinks = [ThreadedSink(s) if threaded else s for s in sinks if s is not None]
         self.codec = ServoCodec.from_params(params)
 
     def __bool__(self) -> bool:
@@ -262,8 +330,17 @@ class RunTap:
         for s in self.sinks:
             s.frame(frame, counts)
 
-    joints = _each("joints")
-    command = _each("command")
+    def joints(self, q) -> None:
+        q = np.array(q, dtype=float)  # a copy of its own: the sinks may use it later
+        for s in self.sinks:
+            s.joints(q)
+
+    def command(self, q, counts) -> None:
+        q = None if q is None else np.array(q, dtype=float)
+        counts = np.array(counts, dtype=float)
+        for s in self.sinks:
+            s.command(q, counts)
+
     base = _each("base")
     event = _each("event")
     serial = _each("serial")
@@ -277,7 +354,8 @@ class RunTap:
 
     @property
     def recorder(self) -> RunRecorder | None:
-        return next((s for s in self.sinks if isinstance(s, RunRecorder)), None)
+        inner = [getattr(s, "sink", s) for s in self.sinks]
+        return next((s for s in inner if isinstance(s, RunRecorder)), None)
 
 
 class RecordingStation:
