@@ -1,7 +1,8 @@
 """Recording a run: `RunRecorder` turns what the mission sees and does into the
-recording's messages (topics.py), and `RecordingStation` passes every station call through
-to the station it wraps, recording the frames read, the commands sent and the echoed
-joints on the station's clock (s)."""
+recording's messages (topics.py); `RunTap` hands it to each sink (the recorder, the
+viewer), each on a thread of its own (`ThreadedSink`); `RecordingStation` passes every
+station call through to the station it wraps and tells the tap of the frames read, the
+commands sent and the echoed joints, on the station's clock (s)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,6 @@ from pegbot.models import RobotParams
 from pegbot.models.depth import z16_counts
 from pegbot.models.servo_codec import ServoCodec
 from pegbot.models.urdf_arm import chain, joint_transforms
-from pegbot.planning.kinematics import ArmKinematics
 from pegbot.recording import topics as T
 from pegbot.recording.writer import McapRecorder, header, image_msg
 
@@ -51,7 +51,6 @@ class RunRecorder:
         self.params = params
         self.out = McapRecorder(path)
         self.store = self.out.store
-        self.kin = ArmKinematics.from_params(params)
         self.codec = ServoCodec.from_params(params)
         self._chain = chain(params.arm_urdf, params.base_frame, params.joint_names, params.tool_frame)
         self._clock = None

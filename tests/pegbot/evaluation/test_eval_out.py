@@ -4,7 +4,6 @@ show in Chromium, and `--resume` after a kill running only what is missing."""
 
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -65,9 +64,9 @@ def test_the_report_is_self_contained_and_its_plots_show(sweep, tmp_path):
     for r in journal(out):
         if not r["success"]:
             assert f'href="{r["files"]["recording"]}"' in page and r["reason"] in page
-    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
-    if chromium is None:
-        pytest.fail("Chromium is needed for the report's screenshot (apt-get install chromium)")
+    from tests.pegbot.test_preview import chromium as find_chromium
+
+    chromium = find_chromium()
     shot = tmp_path / "report.png"
     subprocess.run(
         [
