@@ -33,6 +33,11 @@ class Frame:
         self._depth, self._render, self._clock = depth_m, render_depth, clock
 
     @property
+    def depth_if_read(self) -> np.ndarray | None:
+        """The depth (m) if it was given or has been read, else None (never rendered here)."""
+        return self._depth
+
+    @property
     def depth_m(self) -> np.ndarray | None:
         if self._depth is None and self._render is not None:
             if self._clock is not None and self._clock() != self.t:

@@ -60,7 +60,8 @@ def _spec(args, out):
         calibration_file=None if calibration_path(args) is None else str(calibration_path(args)),
     )
     if out is not None:
-        spec = dataclasses.replace(spec, out_dir=str(out.resolve()), record=record_available())
+        record = record_available() and not args.no_record
+        spec = dataclasses.replace(spec, out_dir=str(out.resolve()), record=record)
     return spec
 
 
@@ -179,6 +180,12 @@ def register(sub, common) -> None:
         metavar="DIR",
         help="write there: episodes.jsonl (each episode as it ends), eval.json, report.html, plots, and "
         "for each failed episode episodes/NNN/{scenario.toml, run.mcap}",
+    )
+    p.add_argument(
+        "--no-record",
+        action="store_true",
+        help="with --out, keep a failed episode's scenario but not its recording (each episode recorded "
+        "costs a busy machine about a quarter of its episodes an hour)",
     )
     p.add_argument(
         "--resume",

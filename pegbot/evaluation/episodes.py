@@ -121,7 +121,7 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
             params, calibration, overlay = calibrate_episode(params, scenario)
             planner = VerifiedPlanner(params)
         run = run_firmware_mission if spec.firmware else run_sim_mission
-        r = run(params, scenario, planner=planner, config=config, record=record)
+        r = run(params, scenario, planner=planner, config=config, record=record, sweep=True)
     except Exception as e:  # a bug in one episode is that episode's failure, not the sweep's
         rec = error_record(spec, i, f"{type(e).__name__}: {e}", traceback.format_exc())
         if folder is not None:

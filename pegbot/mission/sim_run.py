@@ -70,16 +70,18 @@ def run_sim_mission(
     config: MissionConfig | None = None,
     record: Path | str | None = None,
     tap=None,
+    sweep: bool = False,
 ) -> SimReport:
     """Run the whole mission on the simulated station (closed at the end) and judge it
-    from the truth; `record`: the run's MCAP recording (pegbot.recording) goes there;
-    `tap`: a RunTap whose sinks (a recorder, a viewer) see the run too."""
+    from the truth; `record`: the run's MCAP recording (pegbot.recording) goes there (as a
+    sweep's episode records it, with `sweep`: `_tap`); `tap`: a RunTap whose sinks (a
+    recorder, a viewer) see the run too."""
     from pegbot.stations import open_station
 
     t0 = time.perf_counter()
     handle = open_station("sim", params, scenario=scenario, meshcat=meshcat, start=None)
     station = handle.station
-    recorder = _tap(params, record, tap)
+    recorder = _tap(params, record, tap, sweep)
     try:
         judge = SimJudge(station)
         log = RunLog(log_path)
@@ -114,13 +116,17 @@ def run_sim_mission(
         handle.close()  # its camera's world, freed now rather than never (SimStation.release)
 
 
-def _tap(params: RobotParams, record: Path | str | None, tap):
-    """The run's tap: `tap`'s sinks, and a recorder to `record` when given (None: neither)."""
+def _tap(params: RobotParams, record: Path | str | None, tap, sweep: bool = False):
+    """The run's tap: `tap`'s sinks, and a recorder to `record` when given (None: neither).
+    For a `sweep`, where every core already runs an episode, the recorder works in the
+    run's own thread (a thread of its own costs more there than it saves) and holds a
+    frame's depth only where the mission read it."""
     if record is None:
         return tap or None
     from pegbot.recording.station import RunRecorder, RunTap
 
-    return RunTap(params, [RunRecorder(record, params), *(tap.sinks if tap else ())])
+    sinks = [RunRecorder(record, params)] + ([] if tap is None else [s.sink for s in tap.sinks])
+    return RunTap(params, sinks, threaded=not sweep, every_depth=not sweep)
 
 
 def _judged(station, judge, result, depth_seen, planner, scenario, t0, **extra) -> SimReport:
@@ -237,6 +243,7 @@ def run_firmware_mission(
     timeout_s: float = 0.1,
     record: Path | str | None = None,
     tap=None,
+    sweep: bool = False,
 ) -> SimReport:
     """The mission through the real robot's host code (`robot_run`: serial link, driver,
     hardware station) and the real firmware under simavr, on the simulated robot, all on the
@@ -264,7 +271,7 @@ def run_firmware_mission(
     )
     sim, loop, link = handle.sim, handle.loop, handle.uno.link
     log = RunLog(log_path)
-    recorder = _tap(params, record, tap)
+    recorder = _tap(params, record, tap, sweep)
     if recorder is not None:
         recorder.listen(log=log, link=link)
     log.write("scenario", seed=scenario.seed, p_WH=scenario.p_WH(), axis_W=scenario.axis_W())

@@ -19,12 +19,11 @@ from pegbot.recording import topics as T
 from pegbot.recording.writer import McapRecorder, header, image_msg
 
 
-def _rotation_to_quaternion(R: np.ndarray) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of the rotation matrix R."""
+def quaternions(R: np.ndarray) -> np.ndarray:
+    """(x, y, z, w) rows of the rotation matrices R (N, 3, 3), in one call."""
     from scipy.spatial.transform import Rotation
 
-    x, y, z, w = Rotation.from_matrix(R).as_quat()
-    return float(x), float(y), float(z), float(w)
+    return Rotation.from_matrix(R).as_quat()
 
 
 def model_record(params: RobotParams) -> dict:
@@ -194,12 +193,15 @@ class RunRecorder:
         links = [(T.ODOM, self.params.base_frame, X_OB)]
         links += joint_transforms(self._chain, self.params.joint_names, np.asarray(q, dtype=float))
         links.append((self.params.tool_frame, T.CAMERA_OPTICAL, np.asarray(self.params.camera.X_EC)))
-        msg = TFMessage(transforms=[self._transform(t, a, b, X) for a, b, X in links])
+        quats = quaternions(np.array([X[:3, :3] for _, _, X in links]))
+        msg = TFMessage(
+            transforms=[self._transform(t, a, b, X, r) for (a, b, X), r in zip(links, quats, strict=True)]
+        )
         self.out.write(T.TF, msg, t)
 
-    def _transform(self, t: float, parent: str, child: str, X: np.ndarray):
+    def _transform(self, t: float, parent: str, child: str, X: np.ndarray, quat: np.ndarray):
         st = self.store
-        qx, qy, qz, qw = _rotation_to_quaternion(X[:3, :3])
+        qx, qy, qz, qw = (float(v) for v in quat)
         return st.types["geometry_msgs/msg/TransformStamped"](
             header=header(st, t, parent),
             child_frame_id=child,
@@ -287,10 +289,14 @@ class RunTap:
     lines and the mission's sightings (`listen`). Each sink has the methods `set_clock`,
     `frame`, `joints`, `command`, `base`, `event`, `serial`, `sighting` and `close`."""
 
-    def __init__(self, params: RobotParams, sinks=(), threaded: bool = True):
+    def __init__(self, params: RobotParams, sinks=(), threaded: bool = True, every_depth: bool = True):
         self.params = params
         self.sinks = [ThreadedSink(s) if threaded else s for s in sinks if s is not None]
         self.codec = ServoCodec.from_params(params)
+        # False: a simulated frame's depth only where the mission read it (the simulator
+        # renders depth on first read; a sweep's recordings then cost half as much)
+        self.every_depth = every_depth
+        self._pending = None
 
     def __bool__(self) -> bool:
         return bool(self.sinks)
@@ -321,10 +327,24 @@ class RunTap:
 
     def frame(self, frame) -> None:
         """A frame read: to each sink with its depth in Z16 counts (None without depth),
-        converted once."""
+        converted once; with `every_depth` False, held until the clock is to move on
+        (`flush_frame`), by when the mission has read its depth or will not."""
         if frame is None:
             return
-        depth = frame.depth_m
+        if self.every_depth:
+            self._send(frame, frame.depth_m)
+            return
+        if self._pending is not None and self._pending is not frame:
+            self.flush_frame()
+        self._pending = frame
+
+    def flush_frame(self) -> None:
+        """The frame held back, with its depth if the mission read it."""
+        frame, self._pending = self._pending, None
+        if frame is not None:
+            self._send(frame, getattr(frame, "depth_if_read", frame.depth_m))
+
+    def _send(self, frame, depth) -> None:
         counts = None if depth is None else z16_counts(depth, self.params.camera.depth_unit_m)
         for s in self.sinks:
             s.frame(frame, counts)
@@ -349,6 +369,7 @@ class RunTap:
 
     def close(self) -> list:
         """Close every sink; returns what each closed (a recording's path, a viewer's)."""
+        self.flush_frame()
         return [s.close() for s in self.sinks]
 
     @property
@@ -391,6 +412,7 @@ class RecordingStation:
             self.recorder.base(v)
 
     def wait(self, dt: float) -> None:
+        self.recorder.flush_frame()  # before the clock moves on: a simulated depth is of its instant
         self._station.wait(dt)
         self.recorder.joints(self._station.servo_echo())
 

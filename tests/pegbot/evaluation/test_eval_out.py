@@ -142,3 +142,16 @@ def test_resume_refuses_a_changed_sweep_and_a_folder_it_did_not_write(tmp_path):
     (tmp_path / "episodes.jsonl").write_text('{"episode": 0}\n')
     r = run_pegbot("eval", "--out", tmp_path)
     assert r.returncode == 2 and "--resume" in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.slow
+def test_no_record_keeps_the_scenarios_only(tmp_path):
+    out = tmp_path / "sweep"
+    two = ("--episodes", "2", *FAILING[2:])
+    r = run_pegbot("eval", *two, "--out", out, "--no-record", "--json", timeout=900)
+    assert r.returncode == 0, r.stderr
+    failed = [x for x in journal(out) if not x["success"]]
+    assert failed
+    for x in failed:
+        assert "recording" not in x["files"] and (out / x["files"]["scenario"]).is_file()
+        assert not list((out / "episodes").glob("*/run.mcap"))
