@@ -170,3 +170,25 @@ def test_replay_refuses_another_model(recorded, tmp_path):
     r = run_pegbot("replay", d / "run.mcap", "--calibration", cal)
     assert r.returncode == 2 and "another model" in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_calibrate_arm_records_its_views(tmp_path, params):
+    rec = tmp_path / "calibration.mcap"
+    r = run_pegbot(
+        "calibrate",
+        "arm",
+        "--sim",
+        "--views",
+        "8",
+        "--out",
+        tmp_path / "c.toml",
+        "--record",
+        rec,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    types, msgs = read_all(rec)
+    assert {t: types[t] for t in TOPICS if t in types} == {t: TOPICS[t] for t in types if t in TOPICS}
+    assert len(msgs["/camera/color/image_raw"]) >= 8  # every view it took, at least
+    assert len(msgs["/joint_commands"]) > 0 and len(msgs["/pegbot/events"]) > 0
