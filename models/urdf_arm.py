@@ -226,3 +226,57 @@ def joint_transforms(
             X = X @ R
         out.append((j.parent, j.child, X))
     return out
+
+
+CAMERA_OPTICAL_FRAME = "camera_color_optical_frame"  # the frame's name in ROS's RealSense wrapper
+
+
+def _rpy_of(R: np.ndarray) -> tuple[float, float, float]:
+    """URDF's rpy (fixed axes x, y, z: R = Rz(y) Ry(p) Rx(r)) of a rotation matrix."""
+    p = math.asin(float(np.clip(-R[2, 0], -1.0, 1.0)))
+    if abs(R[2, 0]) < 1.0 - 1e-12:
+        return math.atan2(R[2, 1], R[2, 2]), p, math.atan2(R[1, 0], R[0, 0])
+    return 0.0, p, math.atan2(-R[0, 1], R[1, 1])  # gimbal lock: the roll folded into the yaw
+
+
+def calibrated_urdf(params) -> str:
+    """The arm's URDF as the calibration in force has it, for other tools: its joints'
+    limits those in force (rad; narrowed to the servos' reach), and the camera's optical
+    frame CAMERA_OPTICAL_FRAME on the tool link at the calibrated mount X_EC (m). The
+    calibrated joint offsets live in the servos' zero angles, so a joint's angle here is the
+    true one. Geometry and inertias are the URDF's."""
+    urdf = Path(params.arm_urdf)
+    try:
+        tree = ET.parse(urdf)
+    except (OSError, ET.ParseError) as e:
+        raise ModelFileError(urdf, f"cannot parse URDF: {e}") from None
+    root = tree.getroot()
+    joints = {j.get("name"): j for j in root.iter("joint")}
+    for k, name in enumerate(params.joint_names):
+        limit = joints[name].find("limit")
+        if limit is None:
+            limit = ET.SubElement(joints[name], "limit")
+        limit.set("lower", repr(float(params.limits.lower[k])))
+        limit.set("upper", repr(float(params.limits.upper[k])))
+    for j in list(root.iter("joint")):
+        child = j.find("child")
+        if child is not None and child.get("link") == CAMERA_OPTICAL_FRAME:
+            root.remove(j)
+    for link in list(root.iter("link")):
+        if link.get("name") == CAMERA_OPTICAL_FRAME:
+            root.remove(link)
+    X = np.asarray(params.camera.X_EC, dtype=float)
+    ET.SubElement(root, "link", name=CAMERA_OPTICAL_FRAME)
+    joint = ET.SubElement(root, "joint", name=f"{CAMERA_OPTICAL_FRAME}_joint", type="fixed")
+    ET.SubElement(joint, "parent", link=params.tool_frame)
+    ET.SubElement(joint, "child", link=CAMERA_OPTICAL_FRAME)
+    ET.SubElement(
+        joint,
+        "origin",
+        xyz=" ".join(repr(float(v)) for v in X[:3, 3]),
+        rpy=" ".join(repr(float(v)) for v in _rpy_of(X[:3, :3])),
+    )
+    ET.indent(tree)
+    source = f"calibration {params.calibration_file}" if params.calibration_file else "no calibration"
+    note = f"<!-- written by pegbot model --urdf from {urdf} with {source} -->\n"
+    return '<?xml version="1.0"?>\n' + note + ET.tostring(root, encoding="unicode") + "\n"

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -131,9 +130,15 @@ def cmd_model(args) -> int:
             f"of the URDF's {u.lower[j]:.4f} to {u.upper[j]:.4f} rad (plans stay inside)"
         )
     if args.urdf:
+        from pegbot.models.urdf_arm import CAMERA_OPTICAL_FRAME, calibrated_urdf
+
         out = Path(args.urdf)
-        write_atomic(out, lambda tmp: shutil.copyfile(params.arm_urdf, tmp))
-        lines.append(f"wrote {out} (from {params.arm_urdf})")
+        text = calibrated_urdf(params)
+        write_atomic(out, lambda tmp: tmp.write_text(text))
+        lines.append(
+            f"wrote {out}: {params.arm_urdf} with the limits in force and {CAMERA_OPTICAL_FRAME} at the "
+            "calibrated camera mount"
+        )
         data["urdf_written"] = str(out)
     emit(data, args.json, "\n".join(lines))
     return EXIT_OK
@@ -187,7 +192,10 @@ def register(sub, common) -> None:
         help="the model files in force (robot.toml, URDFs, calibration); --urdf writes the arm's",
     )
     p.add_argument(
-        "--urdf", metavar="PATH", help="also write the arm's URDF there (lengths in m, masses in kg)"
+        "--urdf",
+        metavar="PATH.urdf",
+        help="also write the arm's URDF with the calibration laid over it there: the limits in force "
+        "(rad) and camera_color_optical_frame at the calibrated mount (m, kg)",
     )
     p.add_argument(
         "--json", action="store_true", help="print JSON {robot, arm_urdf, car_urdf, calibration, ...}"

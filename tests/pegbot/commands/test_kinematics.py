@@ -74,11 +74,43 @@ def test_bad_arguments_exit_2_one_line(args):
     assert len(r.stderr.strip().splitlines()) == 1
 
 
-def test_model_writes_urdf(tmp_path, params):
+CALIBRATED_FK_TOL_M = 1e-9  # Drake's FK of the written URDF against the calibrated model's
+
+
+def test_model_writes_the_calibrated_urdf_that_drake_parses(tmp_path, params, rng):
+    """The URDF `model --urdf` writes, parsed by Drake: the camera's optical frame where the
+    calibrated model has it at every configuration, the limits those in force."""
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from pegbot.models import load_robot_params
+    from pegbot.models.calibration import arm_overlay, write_calibration
+    from pegbot.planning.kinematics import ArmKinematics
+
+    cal = tmp_path / "calibration.toml"
+    overlay = arm_overlay(params, [0.02, -0.03, 0.04, 0.05], [0.004, -0.002, 0.003], [0.02, -0.01, 0.03])
+    write_calibration(cal, overlay, {"method": "test"})
+    calibrated = load_robot_params(None, cal)
     out = tmp_path / "arm.urdf"
-    r = run("model", "--urdf", str(out))
+    r = run("model", "--urdf", str(out), "--calibration", str(cal))
     assert r.returncode == 0, r.stderr
-    assert out.read_text() == params.arm_urdf.read_text()
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModels(str(out))
+    plant.Finalize()
+    ctx = plant.CreateDefaultContext()
+    base = plant.GetFrameByName(calibrated.base_frame)
+    camera = plant.GetFrameByName("camera_color_optical_frame")
+    kin = ArmKinematics.from_params(calibrated)
+    for _ in range(20):
+        q = rng.uniform(calibrated.limits.lower, calibrated.limits.upper)
+        for name, value in zip(calibrated.joint_names, q, strict=True):
+            plant.GetJointByName(name).set_angle(ctx, value)
+        X = plant.CalcRelativeTransform(ctx, base, camera).GetAsMatrix4()
+        assert np.allclose(X, kin.fk(q) @ calibrated.camera.X_EC, atol=CALIBRATED_FK_TOL_M)
+    for k, name in enumerate(calibrated.joint_names):
+        j = plant.GetJointByName(name)
+        assert j.position_lower_limits()[0] == calibrated.limits.lower[k]
+        assert j.position_upper_limits()[0] == calibrated.limits.upper[k]
 
 
 def test_help_mentions_units():
