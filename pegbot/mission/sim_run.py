@@ -274,50 +274,54 @@ def run_firmware_mission(
     recorder = _tap(params, record, tap, sweep)
     if recorder is not None:
         recorder.listen(log=log, link=link)
-    log.write("scenario", seed=scenario.seed, p_WH=scenario.p_WH(), axis_W=scenario.axis_W())
-    log.write("firmware", faults=[str(f) for f in faults], boot_delay_s=boot)
-    planner = planner or VerifiedPlanner(params)
-    depth_seen: dict = {}
-    station = result = error = None
-    judge = SimJudge(sim)  # its contacts and the peg read after the loop has synced the plant
-    judge.watch_contacts()
-    vis = sim.sim_station.visualizer
-    if vis is not None:
-        vis.StartRecording(set_transforms_while_recording=False)
     try:
-        station = handle.start(wrap=None if recorder is None else recorder.attach)
+        log.write("scenario", seed=scenario.seed, p_WH=scenario.p_WH(), axis_W=scenario.axis_W())
+        log.write("firmware", faults=[str(f) for f in faults], boot_delay_s=boot)
+        planner = planner or VerifiedPlanner(params)
+        depth_seen: dict = {}
+        station = result = error = None
+        judge = SimJudge(sim)  # its contacts and the peg read after the loop has synced the plant
+        judge.watch_contacts()
+        vis = sim.sim_station.visualizer
+        if vis is not None:
+            vis.StartRecording(set_transforms_while_recording=False)
+        try:
+            station = handle.start(wrap=None if recorder is None else recorder.attach)
 
-        def at_depth(vp):
-            loop.sync()
-            depth_seen["tip_H"] = judge.tool_tip_in_H()
+            def at_depth(vp):
+                loop.sync()
+                depth_seen["tip_H"] = judge.tool_tip_in_H()
 
-        result = run_mission(
-            station,
-            params,
-            log,
-            config,
-            planner=planner,
-            on_insert_depth=at_depth,
-            observer=recorder,
+            result = run_mission(
+                station,
+                params,
+                log,
+                config,
+                planner=planner,
+                on_insert_depth=at_depth,
+                observer=recorder,
+            )
+        except RobotIOError as e:
+            error = e
+            stop_after_fault(station, log, e, t=loop.now())
+        fault = _fault_report(loop, error)
+        loop.sync()
+        if vis is not None:
+            vis.StopRecording()
+            vis.PublishRecording()
+        serial_stats = dict(link.stats)
+        report = _judged(
+            sim, judge, result, depth_seen, planner, scenario, t0, serial=serial_stats, fault=fault
         )
-    except RobotIOError as e:
-        error = e
-        stop_after_fault(station, log, e, t=loop.now())
-    fault = _fault_report(loop, error)
-    loop.sync()
-    if vis is not None:
-        vis.StopRecording()
-        vis.PublishRecording()
-    serial_stats = dict(link.stats)
-    report = _judged(sim, judge, result, depth_seen, planner, scenario, t0, serial=serial_stats, fault=fault)
-    if error is not None:
-        report.success, report.reason = False, f"device: {error}"
-    log.write("judged", **{k: v for k, v in report.to_json().items() if k != "phases"})
-    log.close()
-    if recorder is not None:
-        recorder.close()
-    handle.close()
-    return report
+        if error is not None:
+            report.success, report.reason = False, f"device: {error}"
+        log.write("judged", **{k: v for k, v in report.to_json().items() if k != "phases"})
+        log.close()
+        return report
+    finally:
+        if recorder is not None:
+            recorder.close()  # a run that raised is recorded up to where it stopped
+        handle.close()
 
 
 def write_run_files(

@@ -342,7 +342,10 @@ class RunTap:
         """The frame held back, with its depth if the mission read it."""
         frame, self._pending = self._pending, None
         if frame is not None:
-            self._send(frame, getattr(frame, "depth_if_read", frame.depth_m))
+            # a simulated frame's depth if the mission read it (never rendered now: the clock
+            # may have moved on); any other frame's as it came
+            depth = frame.depth_if_read if hasattr(frame, "depth_if_read") else frame.depth_m
+            self._send(frame, depth)
 
     def _send(self, frame, depth) -> None:
         counts = None if depth is None else z16_counts(depth, self.params.camera.depth_unit_m)

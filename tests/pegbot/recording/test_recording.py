@@ -192,3 +192,32 @@ def test_calibrate_arm_records_its_views(tmp_path, params):
     assert {t: types[t] for t in TOPICS if t in types} == {t: TOPICS[t] for t in types if t in TOPICS}
     assert len(msgs["/camera/color/image_raw"]) >= 8  # every view it took, at least
     assert len(msgs["/joint_commands"]) > 0 and len(msgs["/pegbot/events"]) > 0
+
+
+def test_a_sweeps_tap_never_renders_a_depth_the_mission_did_not_read(params):
+    """Held until the clock moves on, a frame goes out with the depth the mission read, and
+    without one it did not: reading it then would be another instant's (an error)."""
+    from pegbot.recording.station import RunTap
+    from pegbot.robot_io.station import Frame
+
+    class Sink:
+        def __init__(self):
+            self.frames = []
+
+        def frame(self, frame, counts):
+            self.frames.append((frame.t, None if counts is None else counts.copy()))
+
+    def never():
+        raise AssertionError("rendered a depth nobody read")
+
+    sink = Sink()
+    tap = RunTap(params, [sink], threaded=False, every_depth=False)
+    color = np.zeros((4, 4, 3), np.uint8)
+    unread = Frame(color, 0.0, render_depth=never, clock=lambda: 0.0)
+    read = Frame(color, 0.1, render_depth=lambda: np.full((4, 4), 0.5), clock=lambda: 0.1)
+    tap.frame(unread)
+    tap.frame(read)  # the first goes out as the second comes
+    _ = read.depth_m  # the mission reads this one's depth
+    tap.flush_frame()
+    assert [t for t, _ in sink.frames] == [0.0, 0.1]
+    assert sink.frames[0][1] is None and np.all(sink.frames[1][1] == 500)
