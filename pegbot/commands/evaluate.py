@@ -36,6 +36,7 @@ def _spec(args, out):
 
     from pegbot.evaluation import EvalSpec
     from pegbot.evaluation.journal import Journal
+    from pegbot.recording.writer import have_record_extra
 
     if args.resume:
         given = [o for o in SPEC_OPTIONS if getattr(args, o) != args.defaults[o]]
@@ -44,7 +45,7 @@ def _spec(args, out):
             raise UsageError(f"--resume takes the sweep's options from {out}/spec.json; drop {flags}")
         saved = Journal(out).saved_spec()  # its files now go where the folder is
         return dataclasses.replace(
-            saved, out_dir=str(out.resolve()), record=saved.record and record_available()
+            saved, out_dir=str(out.resolve()), record=saved.record and have_record_extra()
         )
     spec = EvalSpec(
         episodes=args.episodes,
@@ -60,18 +61,9 @@ def _spec(args, out):
         calibration_file=None if calibration_path(args) is None else str(calibration_path(args)),
     )
     if out is not None:
-        record = record_available() and not args.no_record
+        record = have_record_extra() and not args.no_record
         spec = dataclasses.replace(spec, out_dir=str(out.resolve()), record=record)
     return spec
-
-
-def record_available() -> bool:
-    try:
-        import mcap  # noqa: F401
-        import rosbags  # noqa: F401
-    except ImportError:
-        return False
-    return True
 
 
 def cmd_eval(args) -> int:

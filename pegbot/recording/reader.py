@@ -26,10 +26,6 @@ def decode_image(msg) -> np.ndarray:
     raise ValueError(f"image encoding {msg.encoding!r}: pegbot reads bgr8 and 16UC1")
 
 
-def stamp_s(msg) -> float:
-    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-
-
 @dataclass
 class Message:
     topic: str

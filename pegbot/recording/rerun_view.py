@@ -173,10 +173,6 @@ class RerunView:
 
     def command(self, q, counts) -> None:
         self._at()
-        if q is None:
-            from pegbot.models.servo_codec import ServoCodec
-
-            q = ServoCodec.from_params(self.params).decode(np.asarray(counts, dtype=float))
         for name, value in zip(self.params.joint_names, np.asarray(q, dtype=float), strict=True):
             self.rec.log(f"joints/{name}/commanded", self.rr.Scalars(float(value)))
 

@@ -50,7 +50,6 @@ class RunRecorder:
         self.params = params
         self.out = McapRecorder(path)
         self.store = self.out.store
-        self.codec = ServoCodec.from_params(params)
         self._chain = chain(params.arm_urdf, params.base_frame, params.joint_names, params.tool_frame)
         self._clock = None
         self._last_frame_t = None
@@ -163,12 +162,9 @@ class RunRecorder:
         self.out.write(T.JOINT_STATES, msg, t)
         self._tf(t, q)
 
-    def command(self, q: np.ndarray | None, counts: np.ndarray) -> None:
+    def command(self, q: np.ndarray, counts: np.ndarray) -> None:
         """A servo command: the angles it stands for (rad) and its PCA9685 counts."""
         t = self.now()
-        counts = np.asarray(counts, dtype=float)
-        if q is None:
-            q = self.codec.decode(counts)
         JointCommand = self.store.types["pegbot_msgs/msg/JointCommand"]
         msg = JointCommand(
             header=header(self.store, t, ""),
@@ -357,9 +353,11 @@ class RunTap:
         for s in self.sinks:
             s.joints(q)
 
-    def command(self, q, counts) -> None:
-        q = None if q is None else np.array(q, dtype=float)
-        counts = np.array(counts, dtype=float)
+    def command(self, counts) -> None:
+        """A servo command's PCA9685 counts: to each sink with the angles they stand for
+        (rad), decoded once."""
+        counts = np.array(counts, dtype=float)  # a copy of its own: the sinks may use it later
+        q = self.codec.decode(counts)
         for s in self.sinks:
             s.command(q, counts)
 
@@ -403,11 +401,11 @@ class RecordingStation:
         self._station.command_servos(q)
         q = np.asarray(q, dtype=float)
         if np.all(np.isfinite(q)):
-            self.recorder.command(None, self.recorder.codec.encode(q))
+            self.recorder.command(self.recorder.codec.encode(q))
 
     def command_counts(self, counts) -> None:
         self._station.command_counts(counts)
-        self.recorder.command(None, self.recorder.codec.clip_counts(np.asarray(counts, dtype=float)))
+        self.recorder.command(self.recorder.codec.clip_counts(np.asarray(counts, dtype=float)))
 
     def command_base(self, v: float) -> None:
         self._station.command_base(v)

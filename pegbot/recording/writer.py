@@ -29,13 +29,20 @@ LATCHED_QOS = (
 )
 
 
-def require_record_extra(flag: str = "--record") -> None:
-    """Exit 2 (UsageError) naming the extra when mcap or rosbags is missing."""
+def have_record_extra() -> bool:
+    """Whether mcap and rosbags are installed."""
     try:
         import mcap  # noqa: F401
         import rosbags  # noqa: F401
     except ImportError:
-        raise UsageError(f"{flag} needs the optional extra: pip install '{EXTRA}'") from None
+        return False
+    return True
+
+
+def require_record_extra(flag: str = "--record") -> None:
+    """Exit 2 (UsageError) naming the extra when mcap or rosbags is missing."""
+    if not have_record_extra():
+        raise UsageError(f"{flag} needs the optional extra: pip install '{EXTRA}'")
 
 
 def stamp_ns(t_s: float) -> int:
@@ -148,13 +155,6 @@ class McapRecorder:
             self._f.close()
             os.replace(self._tmp, self.path)
         return self.path
-
-    def discard(self) -> None:
-        """Drop the recording (nothing is left at `path` by this run)."""
-        if not self.closed:
-            self._stop()
-            self._f.close()
-            self._tmp.unlink(missing_ok=True)
 
 
 def image_msg(store, array: np.ndarray, encoding: str, t_s: float, frame_id: str):
