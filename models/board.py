@@ -1,9 +1,11 @@
 """The target board: its geometry (from `board.toml`) and its Drake bodies.
 
 Frame H: origin at the centre of the hole's mouth, z_H along the hole's axis into the
-board, x_H horizontal. The hole is modelled for collision as a square opening of side
-2 * hole radius between four boxes (its inscribed circle is the round hole) with a
-bottom plate behind it; the rings are visual-only discs layered on the face.
+board, x_H horizontal. The hole is round, as drilled: for collision its wall is a regular
+HOLE_SIDES-gon of boxes whose inscribed circle is the hole (a peg touches it at most
+`hole_wall_excess_m` beyond the hole's own clearance: 0.01 mm for the packaged board), set
+in a plate of four boxes, with a bottom plate behind it; the rings are visual-only discs
+layered on the face. The judge's round clearance and this wall are the same hole.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.geometry import Box, Cylinder
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex, SpatialInertia, UnitInertia
 
@@ -22,6 +24,8 @@ from pegbot.models.toml_table import Table, read_toml
 
 DEFAULT_BOARD_FILE = DATA_DIR / "board.toml"
 RING_LAYER_M = 5e-5  # spacing of the printed layers in front of the face (m)
+HOLE_SIDES = 32  # the round hole's wall, as a regular polygon of boxes
+HOLE_WALL_M = 0.003  # radial thickness of the wall's boxes beyond the plate's square opening
 
 
 @dataclass(frozen=True)
@@ -39,6 +43,11 @@ class BoardSpec:
     def clearance_m(self, peg_radius_m: float) -> float:
         """Radial clearance (m) between the hole and a peg."""
         return self.hole_radius_m - peg_radius_m
+
+    def hole_wall_excess_m(self, peg_radius_m: float) -> float:
+        """How much further (m) than the clearance a peg's axis may stray from the hole's
+        before the polygonal wall stops it: the polygon's corners lie beyond the circle."""
+        return self.clearance_m(peg_radius_m) * (1.0 / np.cos(np.pi / HOLE_SIDES) - 1.0)
 
 
 def load_board(path: Path | str | None = None) -> BoardSpec:
@@ -105,20 +114,31 @@ def add_board(
             f"print_{k}",
             colour,
         )
-    # four boxes around the square opening, then the bottom of the blind hole
-    side_w = (W - 2 * r_h) / 2
-    side_h = (H - 2 * r_h) / 2
+    # the plate: four boxes around a square opening of half-side `a`, which the hole's wall
+    # of HOLE_SIDES boxes (tangent to the hole's circle) fills up to the circle
+    a = r_h + HOLE_WALL_M
+    side_w = (W - 2 * a) / 2
+    side_h = (H - 2 * a) / 2
     pieces = [
-        ("left", Box(side_w, H, t), [-(r_h + side_w / 2), 0, t / 2]),
-        ("right", Box(side_w, H, t), [r_h + side_w / 2, 0, t / 2]),
-        ("top", Box(2 * r_h, side_h, t), [0, -(r_h + side_h / 2), t / 2]),
-        ("bottom", Box(2 * r_h, side_h, t), [0, r_h + side_h / 2, t / 2]),
+        ("left", Box(side_w, H, t), np.array([-(a + side_w / 2), 0, t / 2]), None),
+        ("right", Box(side_w, H, t), np.array([a + side_w / 2, 0, t / 2]), None),
+        ("top", Box(2 * a, side_h, t), np.array([0, -(a + side_h / 2), t / 2]), None),
+        ("bottom", Box(2 * a, side_h, t), np.array([0, a + side_h / 2, t / 2]), None),
     ]
+    radial = a * np.sqrt(2.0) - r_h + 1e-4  # out past the opening's corners
+    tangential = 2.0 * (r_h + radial) * np.tan(np.pi / HOLE_SIDES)
+    for k in range(HOLE_SIDES):
+        angle = 2.0 * np.pi * k / HOLE_SIDES
+        centre = (r_h + radial / 2) * np.array([np.cos(angle), np.sin(angle), 0.0]) + [0, 0, t / 2]
+        pieces.append(
+            (f"wall_{k:02d}", Box(radial, tangential, t), centre, RotationMatrix.MakeZRotation(angle))
+        )
     back = t - spec.hole_depth_m
     if back > 1e-6:
-        pieces.append(("hole_end", Box(2 * r_h, 2 * r_h, back), [0, 0, spec.hole_depth_m + back / 2]))
-    for label, shape, p in pieces:
-        X = RigidTransform(p)
+        end = Box(2 * a, 2 * a, back)
+        pieces.append(("hole_end", end, np.array([0, 0, spec.hole_depth_m + back / 2]), None))
+    for label, shape, p, R in pieces:
+        X = RigidTransform(p) if R is None else RigidTransform(R, p)
         plant.RegisterCollisionGeometry(body, X, shape, f"{label}_collision", friction)
         plant.RegisterVisualGeometry(body, X, shape, f"{label}_visual", white)
     return instance

@@ -165,15 +165,15 @@
       <geometry><cylinder radius="0.004" length="0.02"/></geometry>
       <material name="peg_brass"/>
     </visual>
-    <collision>
+    <collision name="link4_beam">
       <origin xyz="0.0375 -0.02 0"/>
       <geometry><box size="0.055 0.02 0.03"/></geometry>
     </collision>
-    <collision>
+    <collision name="camera">
       <origin xyz="-0.0375 0.04 0"/>
       <geometry><box size="0.025 0.025 0.090"/></geometry>
     </collision>
-    <collision>
+    <collision name="peg">
       <origin xyz="0.085 0 0" rpy="0 1.5707963267948966 0"/>
       <geometry><cylinder radius="0.004" length="0.02"/></geometry>
     </collision>

@@ -86,7 +86,7 @@ def cmd_eval(args) -> int:
     if args.resume and not (out / JOURNAL).is_file():
         raise UsageError(f"--resume {out}: no {JOURNAL} there (not a folder eval --out wrote)")
     spec = _spec(args, out)
-    if out is not None and not spec.record:
+    if out is not None and not spec.record and not args.no_record:
         print("pegbot eval: failed episodes are not recorded (pip install 'pegbot[record]')", file=sys.stderr)
     if out is not None and not have_plotly():
         print(f"pegbot eval: no report.html without plotly (pip install '{EXTRA}')", file=sys.stderr)

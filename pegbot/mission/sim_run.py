@@ -3,6 +3,7 @@ the simulator's truth, never seen by the mission), and the run's report and file
 
 from __future__ import annotations
 
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -158,7 +159,8 @@ def _judged(station, judge, result, depth_seen, planner, scenario, t0, **extra) 
             )
         elif judge.contacts:
             c = judge.contacts[0]
-            success, reason = False, f"collision: {' / '.join(c['bodies'])} at t = {c['t']:.2f} s"
+            where = " / ".join(re.sub(r"(_\d+)?(_collision)?$", "", g.split("::")[-1]) for g in c["geometries"])
+            success, reason = False, f"collision: {' / '.join(c['bodies'])} ({where}) at t = {c['t']:.2f} s"
     return SimReport(
         success=success,
         reason=reason,

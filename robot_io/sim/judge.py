@@ -10,7 +10,8 @@ from pegbot.robot_io.sim.station import SimulatedStation
 
 class SimJudge:
     """The judge's truth, read from the simulator beside the station (never through the
-    station interface): contacts between the arm and the world after every wait, and the
+    station interface): contacts between the arm and the world after every wait (the bodies
+    and their collision geometries, e.g. "pegbot_arm::peg" / "board::wall_07"), and the
     peg's tip in the hole's frame H."""
 
     def __init__(self, station: SimulatedStation):
@@ -20,6 +21,7 @@ class SimJudge:
         self._pc = plant.GetMyContextFromRoot(station.context)
         arm = plant.GetModelInstanceByName("pegbot_arm")
         self._arm_bodies = {int(i) for i in plant.GetBodyIndices(arm)}
+        self._geometry_name = station.sim_station.scene_graph.model_inspector().GetName
         self.contacts: list[dict] = []
 
     def watch_contacts(self) -> None:
@@ -35,8 +37,17 @@ class SimJudge:
             if (a in self._arm_bodies) != (b in self._arm_bodies):
                 names = sorted(plant.get_body(type(info.bodyA_index())(x)).name() for x in (a, b))
                 force = float(np.linalg.norm(info.contact_force()))
+                pair = info.point_pair()
+                geometries = sorted(self._geometry_name(g) for g in (pair.id_A, pair.id_B))
                 if force > 0.05:
-                    self.contacts.append({"t": self.station.time(), "bodies": names, "force_n": force})
+                    self.contacts.append(
+                        {
+                            "t": self.station.time(),
+                            "bodies": names,
+                            "geometries": geometries,
+                            "force_n": force,
+                        }
+                    )
 
     def tool_tip_in_H(self) -> np.ndarray:
         """The peg's tip in the hole's frame H (m): z along the axis (depth), x, y lateral."""
