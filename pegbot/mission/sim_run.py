@@ -130,6 +130,12 @@ def _tap(params: RobotParams, record: Path | str | None, tap, sweep: bool = Fals
     return RunTap(params, sinks, threaded=not sweep, every_depth=not sweep)
 
 
+def _geometry_kind(name: str) -> str:
+    """A collision geometry's name without its model, index and suffix: "board::wall_07_collision"
+    is "wall"."""
+    return re.sub(r"(_\d+)?(_collision)?$", "", name.split("::")[-1])
+
+
 def _judged(station, judge, result, depth_seen, planner, scenario, t0, **extra) -> SimReport:
     """The report of a run from the simulator's truth: the hole estimate, the peg's depth and
     lateral error at the planned depth, contacts."""
@@ -159,7 +165,7 @@ def _judged(station, judge, result, depth_seen, planner, scenario, t0, **extra) 
             )
         elif judge.contacts:
             c = judge.contacts[0]
-            where = " / ".join(re.sub(r"(_\d+)?(_collision)?$", "", g.split("::")[-1]) for g in c["geometries"])
+            where = " / ".join(_geometry_kind(g) for g in c["geometries"])
             success, reason = False, f"collision: {' / '.join(c['bodies'])} ({where}) at t = {c['t']:.2f} s"
     return SimReport(
         success=success,
