@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 
 from pegbot.commands._common import (
     EXIT_OK,
     bounded_float,
     calibration_path,
     check_output_dir,
+    load_params,
     load_scenario_arg,
     write_atomic,
 )
@@ -40,6 +42,7 @@ def _spec(args, out):
 
     if args.resume:
         given = [o for o in SPEC_OPTIONS if getattr(args, o) != args.defaults[o]]
+        given += ["params"] if args.params is not None else []
         if given:
             flags = ", ".join("--" + o.replace("_", "-") for o in given)
             raise UsageError(f"--resume takes the sweep's options from {out}/spec.json; drop {flags}")
@@ -47,6 +50,7 @@ def _spec(args, out):
         return dataclasses.replace(
             saved, out_dir=str(out.resolve()), record=saved.record and have_record_extra()
         )
+    load_params(args)  # a robot.toml or calibration that does not load: one line, before the sweep
     spec = EvalSpec(
         episodes=args.episodes,
         seed=args.seed,
@@ -59,6 +63,7 @@ def _spec(args, out):
         calibrate=args.calibrate,
         firmware=args.firmware,
         calibration_file=None if calibration_path(args) is None else str(calibration_path(args)),
+        params_file=None if args.params is None else str(Path(args.params).resolve()),
     )
     if out is not None:
         record = have_record_extra() and not args.no_record

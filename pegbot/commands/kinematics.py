@@ -13,6 +13,7 @@ from pegbot.commands._common import (
     angles,
     arm_kinematics,
     check_angles_rad,
+    check_output_dir,
     check_output_file,
     check_point_m,
     emit,
@@ -144,6 +145,65 @@ def cmd_model(args) -> int:
     return EXIT_OK
 
 
+def cmd_model_new(args) -> int:
+    """Write DIR/robot.toml, DIR/arm.urdf (and the packaged car) for an arm of the packaged
+    kind with the given lengths, its search pose matched to the packaged camera view."""
+    import re
+    import shutil
+    import tempfile
+
+    from pegbot.exceptions import UsageError
+    from pegbot.mission import MissionConfig
+    from pegbot.models import load_robot_params
+    from pegbot.models.arm_design import ArmDesign, write_arm
+    from pegbot.planning.exceptions import PlanningError
+    from pegbot.planning.search_pose import search_pose
+
+    reference = load_params(args)
+    if args.servo is not None and args.servo != reference.servo.model:
+        raise UsageError(
+            f"--servo {args.servo}: the servos pegbot has figures for are {reference.servo.model} "
+            "(robot.toml [servo]); for another, edit [servo] in the robot.toml this writes"
+        )
+    out = check_output_dir(args.out, "arm folder")
+    taken = [n for n in ("robot.toml", "arm.urdf", "car.urdf") if (out / n).exists()]
+    if taken:
+        raise UsageError(f"{out} holds {', '.join(taken)} already: pick another --out or remove them")
+    design = ArmDesign(tuple(args.a), args.d1, None if args.link_mass is None else tuple(args.link_mass))
+    out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=out, prefix=".new-arm-") as tmp:
+        toml, _ = write_arm(design, Path(tmp))
+        try:
+            home, view_px = search_pose(load_robot_params(toml), reference, MissionConfig.search_tilts_rad)
+        except PlanningError as e:
+            raise UsageError(f"a {design.a_m} m arm: {e}") from None
+        pose = "[" + ", ".join(f"{x:.6f}" for x in home) + "]"
+        text = re.sub(
+            r"^(home_q|park_q) = \[.*\]$", lambda m: f"{m.group(1)} = {pose}", toml.read_text(), flags=re.M
+        )
+        toml.write_text(text)
+        params = load_robot_params(toml)  # what is written loads, or nothing is
+        for name in ("arm.urdf", "car.urdf", "robot.toml"):
+            shutil.move(str(Path(tmp) / name), str(out / name))
+    data = {
+        "robot": str(out / "robot.toml"),
+        "arm_urdf": str(out / "arm.urdf"),
+        "dh": {"alpha": list(params.dh.alpha), "a": list(params.dh.a), "d": list(params.dh.d)},
+        "pitch_links_kg": design.mass_kg(),
+        "home_q_rad": home.tolist(),
+        "search_view_margin_px": view_px,
+    }
+    text = (
+        f"wrote {out / 'robot.toml'}, {out / 'arm.urdf'} and {out / 'car.urdf'}\n"
+        f"  links a2, a3, a4 = {', '.join(f'{a:.4g}' for a in design.a_m)} m, d1 = {design.d1_m:.4g} m; "
+        f"pitch links {design.mass_kg():.3f} kg\n"
+        f"  search pose {np.round(home, 4).tolist()} rad, the task's holes in view ({view_px:.0f} px spare)\n"
+        f"next: pegbot model --params {out / 'robot.toml'}, then pegbot plan / sim / calibrate arm with it"
+    )
+    emit(data, args.json, text)
+    return EXIT_OK
+
+
 def register(sub, common) -> None:
     p = sub.add_parser("fk", parents=[common], help="forward kinematics: joint angles -> tool pose (m, rad)")
     for i in range(1, 5):  # four positionals: argparse cannot name the items of one
@@ -201,3 +261,36 @@ def register(sub, common) -> None:
         "--json", action="store_true", help="print JSON {robot, arm_urdf, car_urdf, calibration, ...}"
     )
     p.set_defaults(func=cmd_model)
+    actions = p.add_subparsers(dest="model_action", metavar="new")
+    n = actions.add_parser(
+        "new",
+        parents=[common],
+        help="write robot.toml and arm.urdf for an arm of the packaged kind with your link lengths (m)",
+    )
+    n.add_argument(
+        "--out", required=True, metavar="DIR", help="folder to write robot.toml, arm.urdf, car.urdf"
+    )
+    n.add_argument(
+        "--a",
+        nargs=3,
+        type=finite_float,
+        required=True,
+        metavar=("A2", "A3", "A4"),
+        help="link lengths (m): shoulder to elbow, elbow to wrist, wrist to the peg's tip",
+    )
+    n.add_argument(
+        "--d1", type=finite_float, default=0.023, metavar="M", help="yaw horn to shoulder axis (m)"
+    )
+    n.add_argument(
+        "--link-mass",
+        nargs=3,
+        type=finite_float,
+        metavar=("M2", "M3", "M4"),
+        help="each pitch link's mass with what it carries (kg); default: the packaged brackets' "
+        "mass per metre, the servos, the peg and the camera",
+    )
+    n.add_argument("--servo", metavar="NAME", help="the servo model (default: robot.toml's, MG996R)")
+    n.add_argument(
+        "--json", action="store_true", help="print JSON {robot, arm_urdf, dh, pitch_links_kg, home_q_rad}"
+    )
+    n.set_defaults(func=cmd_model_new)

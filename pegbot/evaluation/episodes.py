@@ -41,6 +41,7 @@ class EvalSpec:
     camera_rotation_max_rad: float = 0.0
     calibrate: bool = False
     calibration_file: str | None = None
+    params_file: str | None = None  # robot.toml (None: the packaged robot)
     firmware: bool = False  # each episode through pegbot-fw under simavr (the robot's own code path)
     out_dir: str | None = None  # a failed episode's scenario and recording go to out_dir/episodes/NNN
     record: bool = True  # with out_dir: record each episode, kept where it fails (needs pegbot[record])
@@ -103,9 +104,11 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
     from pegbot.models import load_robot_params
     from pegbot.planning.planner import VerifiedPlanner
 
-    if "params" not in _CACHE:
-        _CACHE["params"] = load_robot_params(None, spec.calibration_file)
+    model = (spec.params_file, spec.calibration_file)
+    if _CACHE.get("model") != model:  # one robot per process, loaded once
+        _CACHE["params"] = load_robot_params(*model)
         _CACHE["planner"] = VerifiedPlanner(_CACHE["params"])
+        _CACHE["model"] = model
     scenario = draw_scenario(spec, i)
     config = MissionConfig(approach=spec.approach, servo_mode=spec.servo_mode)
     params, planner, calibration, overlay = _CACHE["params"], _CACHE["planner"], None, None
@@ -227,6 +230,8 @@ def keep_episode(spec: EvalSpec, i: int, scenario: Scenario, folder, overlay: di
         files["calibration"] = f"{rel}/calibration.toml"
         calibration = str(public / "calibration.toml")
     command = f"pegbot sim --scenario {public / 'scenario.toml'} --calibration {calibration}"
+    if spec.params_file is not None:
+        command += f" --params {spec.params_file}"
     return {"files": files, "reproduce": command + (" --firmware" if spec.firmware else "")}
 
 
