@@ -49,6 +49,27 @@ def insertion_feasibility(
     return ok
 
 
+def placement_hole_B(lateral_m: float, height_m: float, yaw_rad: float, deck_m: float):
+    """The hole's mouth (m) and axis in B for a board `lateral_m` from the path with the hole
+    `height_m` above the floor, turned by `yaw_rad`, the car stopped where the hole's axis
+    crosses the yaw axis (B `deck_m` above the floor)."""
+    p = np.array([lateral_m * math.tan(yaw_rad), -lateral_m, height_m - deck_m])
+    return p, np.array([math.sin(yaw_rad), -math.cos(yaw_rad), 0.0])
+
+
+def out_of_reach(planner, placements, deck_m: float) -> list[tuple[tuple, InfeasiblePlanError]]:
+    """The placements (lateral m, height m, yaw rad) whose insertion `planner` (a
+    VerifiedPlanner) cannot plan, each with why."""
+    failed = []
+    for placement in placements:
+        p, axis = placement_hole_B(*placement, deck_m)
+        try:
+            planner.plan(p, axis)
+        except InfeasiblePlanError as e:
+            failed.append((tuple(placement), e))
+    return failed
+
+
 def plot_workspace(planner: InsertionPlanner, path, pitches=(-0.2, 0.0, 0.2)) -> dict:
     """Plot the band for each pitch with the required box (0.22-0.28 m, 0.02-0.13 m); returns
     the share of the required box that is feasible for each pitch."""
@@ -57,8 +78,9 @@ def plot_workspace(planner: InsertionPlanner, path, pitches=(-0.2, 0.0, 0.2)) ->
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    radii = np.linspace(0.12, 0.36, 49)
-    heights = np.linspace(-0.10, 0.25, 36)
+    reach = float(sum(planner.params.dh.a))  # the arm stretched out (m): the map scales with it
+    radii = np.linspace(0.3 * reach, 0.9 * reach, 49)
+    heights = np.linspace(-0.25 * reach, 0.6 * reach, 36)
     fig, axes = plt.subplots(1, len(pitches), figsize=(4.2 * len(pitches), 4), sharey=True)
     shares = {}
     for ax, pitch in zip(np.atleast_1d(axes), pitches, strict=True):

@@ -11,6 +11,7 @@ from pegbot.commands._common import (
     bounded_float,
     calibration_path,
     check_output_dir,
+    check_scenario_reach,
     load_params,
     load_scenario_arg,
     write_atomic,
@@ -50,7 +51,11 @@ def _spec(args, out):
         return dataclasses.replace(
             saved, out_dir=str(out.resolve()), record=saved.record and have_record_extra()
         )
-    load_params(args)  # a robot.toml or calibration that does not load: one line, before the sweep
+    params = load_params(args)  # a robot.toml or calibration that does not load: one line, before the sweep
+    from pegbot.evaluation.episodes import HEIGHT_M, LATERAL_M, YAW_RAD
+
+    corners = [(lat, h, y) for lat in LATERAL_M for h in HEIGHT_M for y in YAW_RAD]
+    check_scenario_reach(params, None, corners)  # the episodes' range, within this arm's reach
     spec = EvalSpec(
         episodes=args.episodes,
         seed=args.seed,

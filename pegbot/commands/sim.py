@@ -15,6 +15,7 @@ from pegbot.commands._common import (
     add_viz_args,
     check_output_dir,
     check_output_file,
+    check_scenario_reach,
     close_tap,
     device_errors,
     emit,
@@ -104,6 +105,7 @@ def cmd_sim(args) -> int:
     if args.seed is not None:
         scenario = scenario.with_changes(seed=args.seed)
     faults = _firmware_faults(args)
+    check_scenario_reach(params, scenario)
     meshcat = None
     if args.html or args.live:
         meshcat = shared_meshcat()
