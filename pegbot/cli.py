@@ -8,7 +8,19 @@ import re
 import sys
 from collections.abc import Sequence
 
-from pegbot.commands import calibrate, demo, detect, evaluate, jog, kinematics, plan, recording, robot, sim
+from pegbot.commands import (
+    calibrate,
+    demo,
+    design,
+    detect,
+    evaluate,
+    jog,
+    kinematics,
+    plan,
+    recording,
+    robot,
+    sim,
+)
 from pegbot.commands._common import EXIT_DEVICE, EXIT_USAGE, check_log_outputs, device_errors
 from pegbot.exceptions import PegbotError
 from pegbot.models import ModelError
@@ -67,7 +79,7 @@ def version_line() -> str:
 
 
 # the subcommands in the order `pegbot --help` lists them
-COMMAND_GROUPS = (kinematics, plan, detect, sim, robot, jog, calibrate, evaluate, recording, demo)
+COMMAND_GROUPS = (kinematics, plan, design, detect, sim, robot, jog, calibrate, evaluate, recording, demo)
 
 
 def build_parser() -> argparse.ArgumentParser:

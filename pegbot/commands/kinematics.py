@@ -148,16 +148,10 @@ def cmd_model(args) -> int:
 def cmd_model_new(args) -> int:
     """Write DIR/robot.toml, DIR/arm.urdf (and the packaged car) for an arm of the packaged
     kind with the given lengths, its search pose matched to the packaged camera view."""
-    import re
-    import shutil
-    import tempfile
-
+    from pegbot.design import NewArmError, write_new_arm
     from pegbot.exceptions import UsageError
     from pegbot.mission import MissionConfig
-    from pegbot.models import load_robot_params
-    from pegbot.models.arm_design import ArmDesign, write_arm
-    from pegbot.planning.exceptions import PlanningError
-    from pegbot.planning.search_pose import search_pose
+    from pegbot.models.arm_design import ArmDesign
 
     reference = load_params(args)
     if args.servo is not None and args.servo != reference.servo.model:
@@ -170,21 +164,11 @@ def cmd_model_new(args) -> int:
     if taken:
         raise UsageError(f"{out} holds {', '.join(taken)} already: pick another --out or remove them")
     design = ArmDesign(tuple(args.a), args.d1, None if args.link_mass is None else tuple(args.link_mass))
-    out.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=out, prefix=".new-arm-") as tmp:
-        toml, _ = write_arm(design, Path(tmp))
-        try:
-            home, view_px = search_pose(load_robot_params(toml), reference, MissionConfig.search_tilts_rad)
-        except PlanningError as e:
-            raise UsageError(f"a {design.a_m} m arm: {e}") from None
-        pose = "[" + ", ".join(f"{x:.6f}" for x in home) + "]"
-        text = re.sub(
-            r"^(home_q|park_q) = \[.*\]$", lambda m: f"{m.group(1)} = {pose}", toml.read_text(), flags=re.M
-        )
-        toml.write_text(text)
-        params = load_robot_params(toml)  # what is written loads, or nothing is
-        for name in ("arm.urdf", "car.urdf", "robot.toml"):
-            shutil.move(str(Path(tmp) / name), str(out / name))
+    try:
+        params, view_px = write_new_arm(design, out, reference, MissionConfig.search_tilts_rad)
+    except NewArmError as e:
+        raise UsageError(str(e)) from None
+    home = params.home_q
     data = {
         "robot": str(out / "robot.toml"),
         "arm_urdf": str(out / "arm.urdf"),

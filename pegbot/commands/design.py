@@ -1,0 +1,139 @@
+"""`pegbot design`: size the arm before building it (lengths m, masses kg, voltages V)."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from pegbot.commands._common import EXIT_OK, check_output_dir, emit, finite_float, load_params, write_atomic
+from pegbot.exceptions import UsageError
+
+MAX_STEPS = 12
+
+
+def _range(name: str, values) -> tuple[float, float]:
+    lo, hi = values
+    if not (0.0 < lo <= hi):
+        raise UsageError(f"--{name} {lo:g} {hi:g}: give 0 < MIN <= MAX (m)")
+    if hi > 1.0:
+        raise UsageError(f"--{name} {lo:g} {hi:g}: over 1 m; metres?")
+    return lo, hi
+
+
+def cmd_design(args) -> int:
+    import json
+    from concurrent.futures import ProcessPoolExecutor
+
+    from tqdm import tqdm
+
+    from pegbot.design import DesignTask, best_candidate, evaluate_candidate, placements, plot_design
+    from pegbot.mission import MissionConfig
+    from pegbot.models.arm_design import MIN_A4_M
+
+    reference = load_params(args)
+    if args.servo is not None and args.servo != reference.servo.model:
+        raise UsageError(
+            f"--servo {args.servo}: the servos pegbot has figures for are {reference.servo.model} "
+            "(robot.toml [servo]); for another, edit [servo] in robot.toml and pass it with --params"
+        )
+    if not 2 <= args.steps <= MAX_STEPS:
+        raise UsageError(f"--steps {args.steps}: give 2 to {MAX_STEPS} values a range")
+    if args.supply_voltage is not None:
+        lo, hi = min(reference.servo.voltages_v), max(reference.servo.voltages_v)
+        if not lo <= args.supply_voltage <= hi:
+            raise UsageError(
+                f"--supply-voltage {args.supply_voltage:g}: the {reference.servo.model}'s figures cover "
+                f"{lo:g}-{hi:g} V"
+            )
+    if args.workers < 1:
+        raise UsageError(f"--workers must be at least 1, got {args.workers}")
+    ranges = [_range("a2", args.a2), _range("a3", args.a3)]
+    a4_given = args.a4 is not None
+    ranges.append(_range("a4", args.a4) if a4_given else (reference.dh.a[3], reference.dh.a[3]))
+    if ranges[2][0] < MIN_A4_M:
+        raise UsageError(
+            f"--a4 from {ranges[2][0]:g} m: the last link carries the peg, at least {MIN_A4_M:g} m"
+        )
+    out = check_output_dir(args.out, "design folder") if args.out else None
+    grids = [np.linspace(lo, hi, args.steps) if hi > lo else np.array([lo]) for lo, hi in ranges]
+    tilts = tuple(MissionConfig.search_tilts_rad)
+    ref_file = str(reference.file)
+    tasks = [
+        DesignTask(tuple(float(x) for x in a), float(reference.dh.d[0]), args.supply_voltage, ref_file, tilts)
+        for a in itertools.product(*grids)
+    ]
+    candidates = []
+    bar = tqdm(total=len(tasks), desc="candidates", unit="arm", disable=args.json)
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        for record in pool.map(evaluate_candidate, tasks):
+            candidates.append(record)
+            bar.update(1)
+    bar.close()
+    fraction = reference.servo.usable_torque_fraction
+    best = best_candidate(candidates, fraction)
+    data = {
+        "candidates": candidates,
+        "best": best,
+        "placements": [list(p) for p in placements()],
+        "usable_torque_fraction": fraction,
+        "supply_voltage_v": args.supply_voltage or reference.servo.supply_voltage_v,
+        "servo": reference.servo.model,
+    }
+    written = []
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        a4 = best["a_m"][2] if best else float(grids[2][len(grids[2]) // 2])
+        plot = out / "design.png"
+        write_atomic(plot, lambda tmp: plot_design(candidates, a4, tmp, fraction))
+        report = out / "design.json"
+        write_atomic(report, lambda tmp: tmp.write_text(json.dumps(data, indent=2)))
+        written = [plot, report]
+    lines = [
+        f"{len(candidates)} candidates over {len(placements())} board placements ({reference.servo.model}, "
+        f"{data['supply_voltage_v']:g} V; usable torque {fraction:g} of stall)"
+    ]
+    lines.append("  a2 m    a3 m    a4 m    reach   torque  mass kg")
+    for c in candidates:
+        t = "  n/a " if c["torque_share_max"] is None else f"{c['torque_share_max']:.3f}"
+        a = "  ".join(f"{x:.4f}" for x in c["a_m"])
+        lines.append(f"  {a}  {c['reach_share']:.3f}   {t}   {c['mass_kg']:.3f}")
+    if best is None:
+        lines.append("best: none plans every placement within the usable torque; widen the ranges")
+    else:
+        lines.append(
+            f"best: a = {', '.join(f'{a:.4f}' for a in best['a_m'])} m, {best['mass_kg']:.3f} kg, "
+            f"torque {best['torque_share_max']:.3f} of stall; pegbot model new --out DIR --a "
+            + " ".join(f"{a:.4f}" for a in best["a_m"])
+        )
+    lines += [f"wrote {p}" for p in written]
+    emit(data, args.json, "\n".join(lines))
+    return EXIT_OK
+
+
+def register(sub, common) -> None:
+    p = sub.add_parser(
+        "design",
+        parents=[common],
+        help="size the arm: plan the task's board placements on candidate link lengths (m)",
+    )
+    kw = {"nargs": 2, "type": finite_float, "metavar": ("MIN", "MAX")}
+    p.add_argument("--a2", required=True, help="shoulder-to-elbow lengths to try (m)", **kw)
+    p.add_argument("--a3", required=True, help="elbow-to-wrist lengths to try (m)", **kw)
+    p.add_argument("--a4", help="wrist-to-tip lengths to try (m; default: robot.toml's)", **kw)
+    p.add_argument("--steps", type=int, default=5, metavar="N", help="values per range (count, 2-12)")
+    p.add_argument("--servo", metavar="NAME", help="the servo model (default: robot.toml's, MG996R)")
+    p.add_argument(
+        "--supply-voltage",
+        type=finite_float,
+        metavar="V",
+        help="the servos' supply (V; default: robot.toml's)",
+    )
+    p.add_argument("--workers", type=int, default=2, help="processes (count; one per core)")
+    p.add_argument(
+        "--json", action="store_true", help="print JSON {candidates: [{a_m, reach_share, ...}], best}"
+    )
+    p.add_argument(
+        "--out", metavar="DIR", help="write design.png (reach and torque over a2 x a3) and design.json"
+    )
+    p.set_defaults(func=cmd_design)
