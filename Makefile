@@ -47,6 +47,7 @@ bench: $(STAMP)
 	$(BIN)/python -m benchmarks.io
 	$(BIN)/python -m benchmarks.firmware
 	$(BIN)/python -m benchmarks.recording
+	$(BIN)/python -m benchmarks.tracking
 
 clean:
 	rm -rf .venv .venv-* out build *.egg-info

@@ -11,8 +11,8 @@ its mouth) it reports, across the axis (mm):
 - executed: where the tip really went (settled error, the servos' dynamics, their play);
 - drift: how far it moved from where it entered (what a visual servo that aimed the peg
   at the mouth still suffers);
-- jolt: the largest excursion within one frame beyond where that frame ended (a count's
-  step, before the servo settles).
+- jolt: the largest stray within one frame beyond the larger of where it started and where
+  it ended (a count's step overshooting, before the servos settle).
 
 Usage: python -m benchmarks.tracking [--play RAD] [--out FILE]
 """
@@ -76,10 +76,12 @@ def play_plan(params, planner: VerifiedPlanner, target: TargetPlacement, play_ra
     across = tips[:, :2]
     entry = across[np.argmax(inside)]
     jolt = 0.0
+    stray = np.linalg.norm(across, axis=1)
     for k in np.unique(frame_of[inside]):
-        m = inside & (frame_of == k)
-        end = across[np.flatnonzero(frame_of == k)[-1]]
-        jolt = max(jolt, float(np.linalg.norm(across[m] - end, axis=1).max()))
+        rows = np.flatnonzero(frame_of == k)
+        start = stray[rows[0] - 1] if rows[0] > 0 else stray[rows[0]]
+        m = inside[rows]
+        jolt = max(jolt, float(stray[rows][m].max() - max(start, stray[rows[-1]])))
     q_settled = frames.q_commanded - planner.quantizer.sag(
         frames.q_planned, vp.plan.evaluate(frames.t, 1), vp.plan.evaluate(frames.t, 2)
     )
