@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import os
 
 import numpy as np
 
@@ -23,6 +24,7 @@ def _range(name: str, values) -> tuple[float, float]:
 
 def cmd_design(args) -> int:
     import json
+    import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
     from tqdm import tqdm
@@ -65,7 +67,10 @@ def cmd_design(args) -> int:
     ]
     candidates = []
     bar = tqdm(total=len(tasks), desc="candidates", unit="arm", disable=args.json)
-    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+    # spawned, not forked: the parent has Drake loaded, whose threads a fork does not copy
+    with ProcessPoolExecutor(
+        max_workers=args.workers, mp_context=multiprocessing.get_context("spawn")
+    ) as pool:
         for record in pool.map(evaluate_candidate, tasks):
             candidates.append(record)
             bar.update(1)
@@ -129,7 +134,9 @@ def register(sub, common) -> None:
         metavar="V",
         help="the servos' supply (V; default: robot.toml's)",
     )
-    p.add_argument("--workers", type=int, default=2, help="processes (count; one per core)")
+    p.add_argument(
+        "--workers", type=int, default=os.cpu_count() or 1, help="processes (count; default: one per core)"
+    )
     p.add_argument(
         "--json", action="store_true", help="print JSON {candidates: [{a_m, reach_share, ...}], best}"
     )
