@@ -11,16 +11,9 @@ from pegbot.design import placements
 from pegbot.models import load_robot_params
 from pegbot.planning.workspace import placement_hole_B
 from tests.conftest import run_pegbot
+from tests.pegbot.commands.test_calibrate import PITCH_TOL_RAD, TRUTH, YAW_TOL_RAD
 
 SECOND_ARM = ("--a", 0.12, 0.15, 0.09, "--link-mass", 0.09, 0.10, 0.12)
-# offsets near a spline tooth's half and a camera bracket millimetres and degrees off
-TRUTH = {
-    "joint_offsets": [-0.0599, -0.0507, 0.0790, -0.1026],
-    "camera_offset": [0.0010, 0.0023, -0.0031],
-    "camera_rotation": [-0.0466, -0.0236, 0.0165],
-}
-YAW_TOL_RAD = np.radians(0.5)
-PITCH_TOL_RAD = np.radians(0.3)
 USABLE_SHARE_TOL = 1e-12
 PEG_CLEARANCE_KINDS = (
     "collision: board / link4 (wall / peg) at t = N s",
