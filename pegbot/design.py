@@ -85,7 +85,9 @@ def evaluate_candidate(task: DesignTask) -> dict:
     """A candidate's record: the share of the placements whose insertion plans and
     verifies (reach_share), the largest share of the stall torque any joint needs over
     them (torque_share_max; for a placement that fails on torque, its holding torque at
-    full depth), its mass (kg), and each failing placement with the planner's reason."""
+    full depth), its mass (kg), its search pose's view margin (px; None: no search pose
+    sees the task's range, and it reaches none), and each failing placement with the
+    planner's reason."""
     from pegbot.planning.planner import VerifiedPlanner
 
     design = ArmDesign(task.a_m, task.d1_m)
@@ -93,15 +95,16 @@ def evaluate_candidate(task: DesignTask) -> dict:
     record = {"a_m": list(task.a_m), "mass_kg": design.mass_kg()}
     with tempfile.TemporaryDirectory(prefix="pegbot-design-") as tmp:
         try:
-            params, _ = write_new_arm(
+            params, view_px = write_new_arm(
                 design, Path(tmp), reference, task.search_tilts_rad, task.supply_voltage_v
             )
-        except NewArmError as e:
+        except NewArmError as e:  # it could not search for the board: it reaches none
             return {
                 **record,
                 "reach_share": 0.0,
                 "torque_share_max": None,
-                "limited_by": [{"reason": str(e)}],
+                "search_view_margin_px": None,
+                "limited_by": [{"constraint": "search_view", "reason": str(e)}],
             }
         planner = VerifiedPlanner(params)
         stall = params.servo.stall_torque()
@@ -124,6 +127,7 @@ def evaluate_candidate(task: DesignTask) -> dict:
         **record,
         "reach_share": ok / n,
         "torque_share_max": max(shares) if shares else None,
+        "search_view_margin_px": view_px,
         "limited_by": limited,
     }
 

@@ -62,7 +62,13 @@ def cmd_design(args) -> int:
     tilts = tuple(MissionConfig.search_tilts_rad)
     ref_file = str(reference.file)
     tasks = [
-        DesignTask(tuple(float(x) for x in a), float(reference.dh.d[0]), args.supply_voltage, ref_file, tilts)
+        DesignTask(
+            tuple(round(float(x), 9) for x in a),
+            float(reference.dh.d[0]),
+            args.supply_voltage,
+            ref_file,
+            tilts,
+        )
         for a in itertools.product(*grids)
     ]
     candidates = []
@@ -98,11 +104,13 @@ def cmd_design(args) -> int:
         f"{len(candidates)} candidates over {len(placements())} board placements ({reference.servo.model}, "
         f"{data['supply_voltage_v']:g} V; usable torque {fraction:g} of stall)"
     ]
-    lines.append("  a2 m    a3 m    a4 m    reach   torque  mass kg")
+    lines.append("  a2 m    a3 m    a4 m    reach   mass kg torque")
     for c in candidates:
         t = "  n/a " if c["torque_share_max"] is None else f"{c['torque_share_max']:.3f}"
+        if c["search_view_margin_px"] is None:
+            t += "   (no search pose sees the task's range)"
         a = "  ".join(f"{x:.4f}" for x in c["a_m"])
-        lines.append(f"  {a}  {c['reach_share']:.3f}   {t}   {c['mass_kg']:.3f}")
+        lines.append(f"  {a}  {c['reach_share']:.3f}   {c['mass_kg']:.3f}   {t}")
     if best is None:
         lines.append("best: none plans every placement within the usable torque; widen the ranges")
     else:
