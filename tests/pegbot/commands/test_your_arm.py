@@ -10,7 +10,7 @@ import pytest
 from pegbot.design import placements
 from pegbot.models import load_robot_params
 from pegbot.planning.workspace import placement_hole_B
-from tests.conftest import run_pegbot
+from tests.conftest import require_toolchain, run_pegbot
 from tests.pegbot.commands.test_calibrate import PITCH_TOL_RAD, TRUTH, YAW_TOL_RAD
 
 SECOND_ARM = ("--a", 0.12, 0.15, 0.09, "--link-mass", 0.09, 0.10, 0.12)
@@ -86,13 +86,15 @@ def test_a_board_out_of_the_arms_reach_is_refused_naming_it(tmp_path):
 
 
 @pytest.mark.slow
-def test_the_second_arms_mission_succeeds_in_simulation_and_through_the_firmware(second_arm):
+@pytest.mark.parametrize("firmware", [False, True], ids=["sim", "firmware"])
+def test_the_second_arms_mission_succeeds_in_simulation_and_through_the_firmware(second_arm, firmware):
+    if firmware:
+        require_toolchain()
     toml, _ = second_arm
-    for extra in ((), ("--firmware",)):
-        r = run_pegbot("sim", "--params", toml, "--json", *extra, timeout=600)
-        assert r.returncode == 0, r.stderr
-        report = json.loads(r.stdout)
-        assert report["success"], report["reason"]
+    r = run_pegbot("sim", "--params", toml, "--json", *(["--firmware"] if firmware else []), timeout=600)
+    assert r.returncode == 0, r.stderr
+    report = json.loads(r.stdout)
+    assert report["success"], report["reason"]
 
 
 @pytest.mark.slow
