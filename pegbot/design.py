@@ -48,25 +48,34 @@ def write_new_arm(
     in once the whole arm loads), its search pose found by `search_pose` against
     `reference` (and, given, the servos' supply voltage, V); its params and the search
     pose's view margin (px). NewArmError when no search pose sees the task's range."""
+    made = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=out, prefix=".new-arm-") as tmp:
-        toml, _ = write_arm(design, Path(tmp))
-        try:
-            home, view_px = search_pose(load_robot_params(toml), reference, search_tilts_rad)
-        except PlanningError as e:
-            raise NewArmError(f"a {list(design.a_m)} m arm: {e}") from None
-        pose = "[" + ", ".join(repr(float(x)) for x in home) + "]"
-        text = re.sub(
-            r"^(home_q|park_q) = \[.*\]$", lambda m: f"{m.group(1)} = {pose}", toml.read_text(), flags=re.M
-        )
-        if supply_voltage_v is not None:
+    try:
+        with tempfile.TemporaryDirectory(dir=out, prefix=".new-arm-") as tmp:
+            toml, _ = write_arm(design, Path(tmp))
+            try:
+                home, view_px = search_pose(load_robot_params(toml), reference, search_tilts_rad)
+            except PlanningError as e:
+                raise NewArmError(f"a {list(design.a_m)} m arm: {e}") from None
+            pose = "[" + ", ".join(repr(float(x)) for x in home) + "]"
             text = re.sub(
-                r"^supply_voltage_v = .*$", f"supply_voltage_v = {supply_voltage_v:g}", text, flags=re.M
+                r"^(home_q|park_q) = \[.*\]$",
+                lambda m: f"{m.group(1)} = {pose}",
+                toml.read_text(),
+                flags=re.M,
             )
-        toml.write_text(text)
-        load_robot_params(toml)  # what is written loads, or nothing is
-        for name in ("arm.urdf", "car.urdf", "robot.toml"):
-            shutil.move(str(Path(tmp) / name), str(out / name))
+            if supply_voltage_v is not None:
+                text = re.sub(
+                    r"^supply_voltage_v = .*$", f"supply_voltage_v = {supply_voltage_v:g}", text, flags=re.M
+                )
+            toml.write_text(text)
+            load_robot_params(toml)  # what is written loads, or nothing is
+            for name in ("arm.urdf", "car.urdf", "robot.toml"):
+                shutil.move(str(Path(tmp) / name), str(out / name))
+    except BaseException:
+        if made and not any(out.iterdir()):
+            out.rmdir()  # nothing written: no folder left behind either
+        raise
     return load_robot_params(out / "robot.toml"), view_px
 
 

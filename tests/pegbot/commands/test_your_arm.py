@@ -57,13 +57,14 @@ def test_the_second_arm_plans_and_verifies_an_insertion(second_arm):
         (("--a", 0.12, 0.15, 0.01), "peg"),
         (("--a", 0.12, 0.15, 0.09, "--servo", "SG90"), "MG996R"),
         (("--a", 0.12, 0.15, 0.09, "--link-mass", 0.01, 0.1, 0.12), "carries"),
+        (("--a", 0.08, 0.2, 0.095), "see every hole"),  # no search pose sees the task's range
     ],
 )
 def test_model_new_refuses_what_cannot_be_an_arm_in_one_line(tmp_path, args, words):
     r = run_pegbot("model", "new", "--out", tmp_path / "arm", *args)
     assert r.returncode == 2
     assert words in r.stderr and len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
-    assert not (tmp_path / "arm" / "robot.toml").exists()
+    assert not (tmp_path / "arm").exists()
 
 
 def test_model_new_never_overwrites_an_arm(second_arm):
