@@ -20,7 +20,6 @@ Usage: python -m benchmarks.tracking [--play RAD] [--out FILE]
 from __future__ import annotations
 
 import argparse
-import itertools
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -32,12 +31,10 @@ from pegbot.models import load_robot_params
 from pegbot.models.scenario import Flaws, Scenario, TargetPlacement
 from pegbot.planning.exceptions import PlanningError
 from pegbot.planning.planner import VerifiedPlanner
+from pegbot.planning.workspace import task_placements
 from pegbot.robot_io.sim import ports
 from pegbot.robot_io.sim.station import build_sim_station, make_simulator
 
-LATERAL_M = (0.22, 0.25, 0.28)
-HEIGHT_M = (0.12, 0.175, 0.23)
-YAW_RAD = (-0.17, 0.0, 0.17)
 STEP_S = 0.002  # the tip is read this often (s)
 
 
@@ -113,7 +110,7 @@ def main(argv=None) -> int:
     rows, per = [], {}
     for play in (0.0, args.play):
         results = []
-        for lat, h, yaw in itertools.product(LATERAL_M, HEIGHT_M, YAW_RAD):
+        for lat, h, yaw in task_placements():
             r = play_plan(params, planner, placement(lat, h, yaw), play)
             if r is not None:
                 results.append({"lateral_m": lat, "height_m": h, "yaw_rad": yaw, **r})

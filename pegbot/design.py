@@ -6,7 +6,6 @@ the stall torque.
 
 from __future__ import annotations
 
-import itertools
 import re
 import shutil
 import tempfile
@@ -15,26 +14,18 @@ from pathlib import Path
 
 import numpy as np
 
+from pegbot.exceptions import NewArmError
 from pegbot.models import RobotParams, load_robot_params
 from pegbot.models.arm_design import ArmDesign, write_arm
 from pegbot.planning.exceptions import InfeasiblePlanError, PlanningError
 from pegbot.planning.search_pose import search_pose
-from pegbot.planning.workspace import placement_hole_B
-
-# the task's board placements (issue 28; SPEC): the face 0.22-0.28 m from the path, the hole
-# 0.12-0.23 m above the floor, the board turned by up to 0.17 rad either way
-PLACEMENT_LATERAL_M = (0.22, 0.25, 0.28)
-PLACEMENT_HEIGHT_M = (0.12, 0.175, 0.23)
-PLACEMENT_YAW_RAD = (-0.17, 0.0, 0.17)
+from pegbot.planning.workspace import placement_hole_B, task_placements
 
 
 def placements() -> list[tuple[float, float, float]]:
-    """The grid of (lateral m, height m, yaw rad) every candidate is planned for."""
-    return list(itertools.product(PLACEMENT_LATERAL_M, PLACEMENT_HEIGHT_M, PLACEMENT_YAW_RAD))
-
-
-class NewArmError(PlanningError):
-    """The arm cannot be made: its camera sees no search pose's view of the task."""
+    """The grid of (lateral m, height m, yaw rad) every candidate is planned for: the
+    task's range, its ends and middles (`task_placements`)."""
+    return task_placements()
 
 
 def write_new_arm(

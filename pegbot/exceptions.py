@@ -11,3 +11,8 @@ class UsageError(PegbotError):
     """A bad command-line argument or input file (exit status 2)."""
 
     exit_status = 2
+
+
+class NewArmError(UsageError):
+    """An arm of the packaged kind cannot be made from these lengths: from no search pose
+    does its camera see the task's range (exit status 2)."""

@@ -8,11 +8,10 @@ from __future__ import annotations
 import numpy as np
 
 from pegbot.models import RobotParams
+from pegbot.models.scenario import TASK_HEIGHT_M, TASK_LATERAL_M
 from pegbot.planning.exceptions import PlanningError
 from pegbot.planning.kinematics import ArmKinematics
 
-TASK_LATERAL_M = (0.22, 0.28)
-TASK_HEIGHT_M = (0.12, 0.23)
 RING_RADIUS_M = 0.0245  # the outer ring's outer edge (m): what must be in view around the hole
 
 

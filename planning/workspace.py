@@ -3,10 +3,12 @@ kinematically feasible within the joint limits and statically within the torque 
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
 
+from pegbot.models.scenario import TASK_HEIGHT_M, TASK_LATERAL_M, TASK_YAW_RAD
 from pegbot.planning.defaults import DEPTH_M, STANDOFF_M
 from pegbot.planning.exceptions import InfeasiblePlanError
 from pegbot.planning.insertion import HoleTarget, InsertionPlanner, InsertionRequest
@@ -47,6 +49,13 @@ def insertion_feasibility(
                     ok[i, j] = True
                     break
     return ok
+
+
+def task_placements() -> list[tuple[float, float, float]]:
+    """The task's range as a grid (lateral m, height m, yaw rad): each range's ends and
+    middle (27 placements)."""
+    grids = [(lo, (lo + hi) / 2, hi) for lo, hi in (TASK_LATERAL_M, TASK_HEIGHT_M, TASK_YAW_RAD)]
+    return [tuple(round(x, 12) for x in p) for p in itertools.product(*grids)]
 
 
 def placement_hole_B(lateral_m: float, height_m: float, yaw_rad: float, deck_m: float):

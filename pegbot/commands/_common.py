@@ -365,23 +365,37 @@ def close_tap(tap, command: str) -> None:
             print(f"pegbot {command}: wrote {sink.frames} frames to {path}", file=sys.stderr)
 
 
-def check_scenario_reach(params, scenario, placements=None) -> None:
+def check_scenario_reach(params, scenario, placements=None):
     """UsageError naming the board placement and the planner's reason where this arm cannot
     plan the scenario's insertion (or, given, any of `placements`: (lateral m, height m,
-    yaw rad)) with the car stopped where the hole's axis crosses the yaw axis."""
+    yaw rad)) with the car stopped where the hole's axis crosses the yaw axis; else the
+    VerifiedPlanner it planned with, for the run to use."""
     from pegbot.exceptions import UsageError
     from pegbot.planning.planner import VerifiedPlanner
     from pegbot.planning.workspace import out_of_reach
 
+    planner = VerifiedPlanner(params)
     if placements is None:
         if not scenario.target.present:
-            return
+            return planner
         t = scenario.target
         placements = [(t.lateral, t.height, t.yaw)]
-    failed = out_of_reach(VerifiedPlanner(params), placements, float(params.p_CarB[2]))
+    failed = out_of_reach(planner, placements, float(params.p_CarB[2]))
     if failed:
         (lat, h, yaw), e = failed[0]
         raise UsageError(
             f"the board {lat:g} m from the path with the hole {h:g} m high, turned {yaw:g} rad, is out of "
             f"this arm's reach ({params.file}): {e}. Move the board, or size the arm with pegbot design"
+        )
+    return planner
+
+
+def check_servo_name(name: str | None, params) -> None:
+    """UsageError unless `name` (None: robot.toml's) is the servo robot.toml has figures for."""
+    from pegbot.exceptions import UsageError
+
+    if name is not None and name != params.servo.model:
+        raise UsageError(
+            f"--servo {name}: the servos pegbot has figures for are {params.servo.model} (robot.toml "
+            "[servo]); for another, edit [servo] in a robot.toml and pass it with --params"
         )

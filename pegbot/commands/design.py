@@ -7,7 +7,15 @@ import os
 
 import numpy as np
 
-from pegbot.commands._common import EXIT_OK, check_output_dir, emit, finite_float, load_params, write_atomic
+from pegbot.commands._common import (
+    EXIT_OK,
+    check_output_dir,
+    check_servo_name,
+    emit,
+    finite_float,
+    load_params,
+    write_atomic,
+)
 from pegbot.exceptions import UsageError
 
 MAX_STEPS = 12
@@ -34,11 +42,7 @@ def cmd_design(args) -> int:
     from pegbot.models.arm_design import MIN_A4_M
 
     reference = load_params(args)
-    if args.servo is not None and args.servo != reference.servo.model:
-        raise UsageError(
-            f"--servo {args.servo}: the servos pegbot has figures for are {reference.servo.model} "
-            "(robot.toml [servo]); for another, edit [servo] in robot.toml and pass it with --params"
-        )
+    check_servo_name(args.servo, reference)
     if not 2 <= args.steps <= MAX_STEPS:
         raise UsageError(f"--steps {args.steps}: give 2 to {MAX_STEPS} values a range")
     if args.supply_voltage is not None:

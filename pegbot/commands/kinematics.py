@@ -16,6 +16,7 @@ from pegbot.commands._common import (
     check_output_dir,
     check_output_file,
     check_point_m,
+    check_servo_name,
     emit,
     finite_float,
     load_params,
@@ -148,26 +149,19 @@ def cmd_model(args) -> int:
 def cmd_model_new(args) -> int:
     """Write DIR/robot.toml, DIR/arm.urdf (and the packaged car) for an arm of the packaged
     kind with the given lengths, its search pose matched to the packaged camera view."""
-    from pegbot.design import NewArmError, write_new_arm
+    from pegbot.design import write_new_arm
     from pegbot.exceptions import UsageError
     from pegbot.mission import MissionConfig
     from pegbot.models.arm_design import ArmDesign
 
     reference = load_params(args)
-    if args.servo is not None and args.servo != reference.servo.model:
-        raise UsageError(
-            f"--servo {args.servo}: the servos pegbot has figures for are {reference.servo.model} "
-            "(robot.toml [servo]); for another, edit [servo] in the robot.toml this writes"
-        )
+    check_servo_name(args.servo, reference)
     out = check_output_dir(args.out, "arm folder")
     taken = [n for n in ("robot.toml", "arm.urdf", "car.urdf") if (out / n).exists()]
     if taken:
         raise UsageError(f"{out} holds {', '.join(taken)} already: pick another --out or remove them")
     design = ArmDesign(tuple(args.a), args.d1, None if args.link_mass is None else tuple(args.link_mass))
-    try:
-        params, view_px = write_new_arm(design, out, reference, MissionConfig.search_tilts_rad)
-    except NewArmError as e:
-        raise UsageError(str(e)) from None
+    params, view_px = write_new_arm(design, out, reference, MissionConfig.search_tilts_rad)
     home = params.home_q
     data = {
         "robot": str(out / "robot.toml"),

@@ -105,7 +105,7 @@ def cmd_sim(args) -> int:
     if args.seed is not None:
         scenario = scenario.with_changes(seed=args.seed)
     faults = _firmware_faults(args)
-    check_scenario_reach(params, scenario)
+    planner = check_scenario_reach(params, scenario)  # the run plans with it too
     meshcat = None
     if args.html or args.live:
         meshcat = shared_meshcat()
@@ -123,6 +123,7 @@ def cmd_sim(args) -> int:
                 meshcat=meshcat,
                 boot_delay_s=args.boot_delay,
                 tap=tap,
+                planner=planner,
             )
         except OSError as e:
             raise UsageError(f"cannot write a log: {e.strerror or e} ({e.filename})") from None
@@ -130,7 +131,9 @@ def cmd_sim(args) -> int:
             print(f"pegbot sim: error: {e}", file=sys.stderr)
             return EXIT_DEVICE
     else:
-        report = run_sim_mission(params, scenario, log_path=args.log, meshcat=meshcat, tap=tap)
+        report = run_sim_mission(
+            params, scenario, log_path=args.log, meshcat=meshcat, tap=tap, planner=planner
+        )
     if tap is not None:
         close_tap(tap, "sim")
     if args.html:

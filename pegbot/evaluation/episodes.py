@@ -11,13 +11,18 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from pegbot.models.scenario import Flaws, Scenario, TargetPlacement
+from pegbot.models.scenario import (
+    TASK_HEIGHT_M,
+    TASK_LATERAL_M,
+    TASK_YAW_RAD,
+    Flaws,
+    Scenario,
+    TargetPlacement,
+)
 
 # The mission's documented range (README, issue 7)
 TARGET_X_M = (0.3, 2.0)
-LATERAL_M = (0.22, 0.28)
-HEIGHT_M = (0.12, 0.23)
-YAW_RAD = (-0.17, 0.17)
+LATERAL_M, HEIGHT_M, YAW_RAD = TASK_LATERAL_M, TASK_HEIGHT_M, TASK_YAW_RAD
 # The robot's flaws (README, "The simulated robot's flaws"): MG996R horn play 0-0.5 deg;
 # a PCA9685 within 1% of the board the servo calibration was measured on; tracks losing up
 # to 10% of their travel and turning up to 0.9 deg over the longest (2 m) search

@@ -35,11 +35,11 @@ class SimJudge:
             info = results.point_pair_contact_info(i)
             a, b = int(info.bodyA_index()), int(info.bodyB_index())
             if (a in self._arm_bodies) != (b in self._arm_bodies):
-                names = sorted(plant.get_body(type(info.bodyA_index())(x)).name() for x in (a, b))
                 force = float(np.linalg.norm(info.contact_force()))
-                pair = info.point_pair()
-                geometries = sorted(self._geometry_name(g) for g in (pair.id_A, pair.id_B))
                 if force > 0.05:
+                    names = sorted(plant.get_body(type(info.bodyA_index())(x)).name() for x in (a, b))
+                    pair = info.point_pair()
+                    geometries = sorted(self._geometry_name(g) for g in (pair.id_A, pair.id_B))
                     self.contacts.append(
                         {
                             "t": self.station.time(),
