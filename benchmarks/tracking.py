@@ -7,12 +7,15 @@ gets a verified open-loop plan, whose servo frames are played on the simulated s
 its mouth) it reports, across the axis (mm):
 
 - settled: what the frames' counts leave once the servos settle on them (the plan's own
-  prediction: quantisation, the sag lead);
+  prediction: quantisation, the sag lead, the play);
 - executed: where the tip really went (settled error, the servos' dynamics, their play);
 - drift: how far it moved from where it entered (what a visual servo that aimed the peg
   at the mouth still suffers);
 - jolt: the largest stray within one frame beyond the larger of where it started and where
   it ended (a count's step overshooting, before the servos settle).
+
+The servos have robot.toml's play (what the host's model assumes), then `--play` (a worn
+servo's, which the model does not know).
 
 Usage: python -m benchmarks.tracking [--play RAD] [--out FILE]
 """
@@ -79,9 +82,7 @@ def play_plan(params, planner: VerifiedPlanner, target: TargetPlacement, play_ra
         start = stray[rows[0] - 1] if rows[0] > 0 else stray[rows[0]]
         m = inside[rows]
         jolt = max(jolt, float(stray[rows][m].max() - max(start, stray[rows[-1]])))
-    q_settled = frames.q_commanded - planner.quantizer.sag(
-        frames.q_planned, vp.plan.evaluate(frames.t, 1), vp.plan.evaluate(frames.t, 2)
-    )
+    q_settled = frames.q_settled
     kin = planner.quantizer.kin
     X_HB = np.linalg.inv(X_BH)
     settled_H = (kin.tool_point(q_settled) @ X_HB[:3, :3].T) + X_HB[:3, 3]
@@ -100,7 +101,10 @@ def play_plan(params, planner: VerifiedPlanner, target: TargetPlacement, play_ra
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument(
-        "--play", type=float, default=0.0087, help="the servos' horn play in the second run (rad)"
+        "--play",
+        type=float,
+        default=0.0087,
+        help="the servos' horn play in the second run (rad; the first: robot.toml's)",
     )
     ap.add_argument("--out", type=Path, help="JSON output path")
     args = ap.parse_args(argv)
@@ -108,7 +112,7 @@ def main(argv=None) -> int:
     planner = VerifiedPlanner(params)
     clearance = planner.clearance_m
     rows, per = [], {}
-    for play in (0.0, args.play):
+    for play in (params.servo.play_rad, args.play):
         results = []
         for lat, h, yaw in task_placements():
             r = play_plan(params, planner, placement(lat, h, yaw), play)

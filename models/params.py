@@ -93,6 +93,8 @@ class ServoSpec:
     stiffness_nm_per_rad: float = param("N m/rad", positive=True)
     damping_nms_per_rad: float = param("N m s/rad", positive=True)
     backlash_hold_nm: float = param("N m", positive=True)
+    play_rad: float = param("rad")
+    step_jolt_m: float = param("m")
 
     def __post_init__(self):
         n = len(self.voltages_v)
@@ -102,6 +104,10 @@ class ServoSpec:
             )
         if list(self.voltages_v) != sorted(self.voltages_v):
             raise FieldError("voltages_v", f"must be increasing, got {list(self.voltages_v)}")
+        if not 0.0 <= self.step_jolt_m < 0.01:
+            raise FieldError("step_jolt_m", f"must be in [0, 0.01) m, got {self.step_jolt_m}")
+        if not 0.0 <= self.play_rad < 0.2:
+            raise FieldError("play_rad", f"must be in [0, 0.2) rad, got {self.play_rad}")
         for name in ("usable_torque_fraction", "usable_speed_fraction"):
             if getattr(self, name) > 1.0:
                 raise FieldError(name, f"must be in (0, 1], got {getattr(self, name)}")

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pegbot.models.params import BaseControlSpec
+from pegbot.models.params import BaseControlSpec, MotorSpec
 
 
 def along_path_offset(p_BH: np.ndarray, axis_B: np.ndarray) -> float:
@@ -59,3 +59,35 @@ class BaseController:
             return BaseCommand(0.0, "stopped", offset_m)
         v = min(s.max_speed_m_s, max(s.min_speed_m_s, s.gain_per_s * abs(offset_m)))
         return BaseCommand(math.copysign(v, offset_m), "align", offset_m)
+
+
+def pulse_travel_m(speed_m_s: float, duration_s: float, motors: MotorSpec) -> float:
+    """How far (m) the car rolls for a speed command held `duration_s` (s) then cut, by the
+    motors' first-order lags (driven, then coasting): 0 inside their dead zone."""
+    v = min(abs(speed_m_s), motors.max_speed_m_s)
+    if v < motors.dead_zone_m_s or duration_s <= 0:
+        return 0.0
+    tau, tau_c = motors.time_constant_s, motors.coast_time_constant_s
+    rise = 1.0 - math.exp(-duration_s / tau)
+    return math.copysign(v * (duration_s - tau * rise) + v * rise * tau_c, speed_m_s)
+
+
+@dataclass(frozen=True)
+class Nudge:
+    """A short drive of the tracks: `speed_m_s` (m/s, signed) held `duration_s` (s), which
+    should roll the car `expected_m` (m)."""
+
+    speed_m_s: float
+    duration_s: float
+    expected_m: float
+
+
+def nudge_for(distance_m: float, duration_s: float, motors: MotorSpec, spec: BaseControlSpec) -> Nudge:
+    """The pulse of `duration_s` (s) that rolls the car nearest `distance_m` (m, signed):
+    its speed between the smallest that moves the car and the alignment's top speed (the
+    travel grows linearly with the speed above the dead zone)."""
+    per_speed = pulse_travel_m(motors.max_speed_m_s, duration_s, motors) / motors.max_speed_m_s
+    lo = max(spec.min_speed_m_s, motors.dead_zone_m_s)
+    v = min(max(abs(distance_m) / per_speed, lo), spec.max_speed_m_s)
+    v = math.copysign(v, distance_m)
+    return Nudge(v, duration_s, pulse_travel_m(v, duration_s, motors))

@@ -30,10 +30,13 @@ def plan_to_json(
     dynamics: ArmDynamics,
     clearance_m: float,
     rate_hz: float = SAMPLE_RATE_HZ,
+    execution=None,
 ) -> dict:
     """The plan, its verification, its samples (t s, q rad, qd rad/s, qdd rad/s^2, tau N m)
     and the servo frames it was verified with: PCA9685 counts per channel at the frame rate,
-    with the codec (tick and calibrations) that gives them their meaning."""
+    with the codec (tick and calibrations) that gives them their meaning. `clearance_m` is
+    the peg's room in the hole ("hole_clearance_m"); `execution` (an ExecutionCheck) gives
+    "clearance_m" (the arm's other bodies to the board), "margin_m" and "peg_stray_m"."""
     t, q, qd, qdd = plan.sample(rate_hz)
     tau = dynamics.inverse_dynamics_along(q, qd, qdd)
     return {
@@ -50,7 +53,10 @@ def plan_to_json(
         "peak_ratio": report.peak_ratio,
         "insertion_deviation_m": report.insertion_deviation_m,
         "quantisation_error_m": frames.insertion_error_m,
-        "clearance_m": clearance_m,
+        "hole_clearance_m": clearance_m,
+        "clearance_m": None if execution is None else execution.clearance_m,
+        "margin_m": None if execution is None else execution.margin_m,
+        "peg_stray_m": None if execution is None else execution.peg_stray_m,
         "verification": report.to_json(),
         "samples": {
             "t": t.tolist(),

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -19,8 +19,8 @@ from pegbot.planning.insertion import (
     Plan,
 )
 from pegbot.planning.plan_io import plan_to_json
-from pegbot.planning.servo_frames import ServoFrames, ServoQuantizer
-from pegbot.planning.verification import PlanVerifier, VerificationReport
+from pegbot.planning.servo_frames import ServoFrames, ServoQuantizer, ServoState
+from pegbot.planning.verification import ExecutionCheck, PlanVerifier, VerificationReport
 
 
 @dataclass
@@ -30,6 +30,11 @@ class VerifiedPlan:
     plan: Plan
     report: VerificationReport
     frames: ServoFrames
+    execution: ExecutionCheck | None = None
+
+
+MIN_DEPTH_SHARE = 0.6  # a plan may go this share of the asked depth, to keep the margin
+DEPTH_STEP_M = 5e-4  # and that much less deep again than the margin's shortfall
 
 
 class VerifiedPlanner:
@@ -45,7 +50,13 @@ class VerifiedPlanner:
 
     @property
     def clearance_m(self) -> float:
+        """The peg's room in the hole (m): the hole's radius less the peg's."""
         return self.board.clearance_m(self.params.tool.peg_radius_m)
+
+    @property
+    def margin_m(self) -> float:
+        """What every plan keeps beyond where its frames settle (m): the servos' step jolt."""
+        return self.params.servo.step_jolt_m
 
     def plan(
         self,
@@ -60,7 +71,9 @@ class VerifiedPlanner:
     ) -> VerifiedPlan:
         """Plan to the hole at p_BH (m, frame B) along axis_B (free pitch when None).
 
-        Raises InfeasiblePlanError when no plan exists or the verification fails.
+        Where an arm body would come nearer the board than the margin (`margin_m`) at
+        `depth_m`, the plan goes that much less deep, down to MIN_DEPTH_SHARE of it. Raises
+        InfeasiblePlanError when no plan exists or the verification fails.
         """
         q_start = self.params.home_q if q_start is None else np.asarray(q_start, dtype=float)
         request = InsertionRequest(
@@ -71,21 +84,34 @@ class VerifiedPlanner:
             axis_given=axis_B is not None,
             axis_miss_tol_m=axis_miss_tol_m,
         )
-        plan = self.planner.plan(request)
-        return self._verified(plan, check_collisions)
+        try:
+            return self._verified(self.planner.plan(request), check_collisions)
+        except InfeasiblePlanError as e:
+            # an arm body too near the board at full depth: insert less deep, once
+            shallower = depth_m - e.excess - DEPTH_STEP_M if e.constraint == "body_clearance" else 0.0
+            if shallower < MIN_DEPTH_SHARE * depth_m:
+                raise
+        return self._verified(self.planner.plan(replace(request, depth_m=shallower)), check_collisions)
 
     def plan_line_from(
-        self, q0, length_m: float, inside_m: float, q_return, direction_B: np.ndarray | None = None
+        self,
+        q0,
+        length_m: float,
+        inside_m: float,
+        q_return,
+        direction_B: np.ndarray | None = None,
+        servos: ServoState | None = None,
     ) -> VerifiedPlan:
         """A straight insertion from q0 along `direction_B` (default: the tool's current axis)
         after a visual servo, verified for limits and torques (the board's pose is the
-        servo's, not modelled here). Lengths in m."""
+        servo's, not modelled here), its frames sent from `servos` (where the servos
+        stand). Lengths in m."""
         plan = self.planner.plan_line_from(
             q0, length_m, inside_m, np.asarray(q_return, dtype=float), direction_B=direction_B
         )
-        return self._verified(plan, check_collisions=False)
+        return self._verified(plan, check_collisions=False, servos=servos)
 
-    def _verified(self, plan: Plan, check_collisions: bool) -> VerifiedPlan:
+    def _verified(self, plan: Plan, check_collisions: bool, servos: ServoState | None = None) -> VerifiedPlan:
         """Verify `plan` (raising InfeasiblePlanError with the first failure) and sample it."""
         report = self.verifier.verify(plan, check_collisions=check_collisions)
         if not report.passed:
@@ -97,9 +123,19 @@ class VerifiedPlanner:
                 t=f.t,
                 excess=f.excess,
             )
-        frames = self.quantizer.frames(plan)
+        frames = self.quantizer.frames(plan, start=servos)
         self._check_servo_range(plan, frames)
-        return VerifiedPlan(plan, report, frames)
+        execution = self.verifier.verify_frames(plan, frames, self.margin_m, check_collisions)
+        if execution.failures:
+            f = execution.failures[0]
+            raise InfeasiblePlanError(
+                f"the plan fails verification: {f.message}",
+                constraint=f.constraint,
+                phase=f.phase,
+                t=f.t,
+                excess=f.excess,
+            )
+        return VerifiedPlan(plan, report, frames, execution)
 
     def _check_servo_range(self, plan: Plan, frames: ServoFrames) -> None:
         """Raise InfeasiblePlanError (constraint "servo_range") where a frame needs a count
@@ -129,5 +165,11 @@ class VerifiedPlanner:
 
     def to_json(self, vp: VerifiedPlan) -> dict:
         return plan_to_json(
-            vp.plan, vp.report, vp.frames, self.quantizer.codec, self.dynamics, self.clearance_m
+            vp.plan,
+            vp.report,
+            vp.frames,
+            self.quantizer.codec,
+            self.dynamics,
+            self.clearance_m,
+            execution=vp.execution,
         )

@@ -16,7 +16,32 @@ from pegbot.models.servo_codec import ServoCodec
 from pegbot.planning.insertion import Plan
 from pegbot.planning.kinematics import ArmKinematics
 
-_CORNERS = np.array(list(itertools.product((0, 1), repeat=4)))  # floor/ceil per joint
+# floor/ceil of the yaw, and a count more either side of the pitch joints' floor/ceil: the
+# three pitch joints' counts together place the tip finer than any one of them
+_WIDE = np.array(list(itertools.product((0, 1), (-1, 0, 1, 2), (-1, 0, 1, 2), (-1, 0, 1, 2))))
+ALONG_WEIGHT = 0.5  # an error along the tool's axis weighs this much of one across it
+
+
+@dataclass(frozen=True)
+class ServoState:
+    """Where the servos stand: the counts last sent (4,) and the way each last moved (in
+    counts: +1, -1; 0 before any move), which decides the side of its play an unloaded horn
+    hangs on."""
+
+    counts: np.ndarray
+    direction: np.ndarray
+
+    @classmethod
+    def at(cls, counts) -> ServoState:
+        """Standing at `counts`, no move known."""
+        counts = np.asarray(counts, dtype=float).copy()
+        return cls(counts, np.zeros_like(counts))
+
+    def after(self, counts) -> ServoState:
+        """The state once `counts` (4,) are sent."""
+        counts = np.asarray(counts, dtype=float).copy()
+        step = np.sign(counts - self.counts)
+        return ServoState(counts, np.where(step != 0, step, self.direction))
 
 
 @dataclass(frozen=True)
@@ -27,9 +52,11 @@ class ServoFrames:
     q_planned: np.ndarray  # (N, 4) rad
     counts: np.ndarray  # (N, 4) PCA9685 counts sent, joint order
     q_commanded: np.ndarray  # (N, 4) rad the counts stand for
-    tool_error_m: np.ndarray  # (N,) |p_T(q_commanded - sag) - p_T(q_planned)|
+    q_settled: np.ndarray  # (N, 4) rad where the joints come to rest: less the sag, in the play
+    tool_error_m: np.ndarray  # (N,) |p_T(q_settled) - p_T(q_planned)|
     on_line: np.ndarray  # (N,) bool: frame inside an insert/retract phase
     needed_counts: np.ndarray  # (N, 4) fractional counts of the plan plus its sag lead, unclamped
+    end: ServoState | None = None  # where the servos stand after the last frame
 
     @property
     def insertion_error_m(self) -> float:
@@ -38,18 +65,25 @@ class ServoFrames:
 
 
 class ServoQuantizer:
-    """Joint angles -> PCA9685 counts through the servo codec, choosing per frame the rounding
-    (floor or ceil per joint) that puts the tool nearest its planned point.
+    """Joint angles -> PCA9685 counts through the servo codec, choosing per frame the counts
+    whose settled peg lies nearest the planned one.
 
     With `dynamics`, each command also leads the plan by the servo's predicted sag: a
     hobby servo's position loop is a stiff spring (robot.toml servo.stiffness_nm_per_rad),
-    so holding torque tau costs tau / stiffness of angle; the command adds it back."""
+    so holding torque tau costs tau / stiffness of angle; the command adds it back. And
+    each horn sits in its play (servo.play_rad) as the simulated servos' does: pressed back
+    against the load where gravity loads the joint beyond servo.backlash_hold_nm, else
+    behind its last move (`play_offset`)."""
 
     def __init__(self, params: RobotParams, dynamics=None):
         self.params = params
         self.kin = ArmKinematics.from_params(params)
         self.codec = ServoCodec.from_params(params)
         self.dynamics = dynamics
+        self.half_play = 0.5 * params.servo.play_rad
+        self.hold_nm = params.servo.backlash_hold_nm
+        # a count up turns each joint this way (+1 or -1): its servo's mounting
+        self._count_sign = np.sign([c.us_per_rad for c in self.codec.calibrations])
 
     def counts_to_q(self, counts: np.ndarray) -> np.ndarray:
         """(N, 4) PCA9685 counts -> (N, 4) joint angles (rad)."""
@@ -62,24 +96,81 @@ class ServoQuantizer:
         tau = self.dynamics.inverse_dynamics_along(q, qd, qdd)
         return tau / self.params.servo.stiffness_nm_per_rad
 
-    def quantize(
-        self, q: np.ndarray, best_rounding: bool = True, sag: np.ndarray | None = None
-    ) -> np.ndarray:
-        """Counts (N, 4) for joint angles (N, 4) rad (plus the predicted `sag`): nearest count
-        per joint, or, with `best_rounding`, the floor/ceil combination that puts the tool,
-        once the servos sag, nearest its planned point."""
+    def holding_torque(self, q: np.ndarray) -> np.ndarray:
+        """The torques (N, 4) N m that hold the arm still at q (N, 4); 0 without dynamics."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
-        sag = np.zeros_like(q) if sag is None else np.atleast_2d(sag)
-        exact = self.codec.exact_counts(q + sag)
-        if not best_rounding:
-            return self.codec.clip_counts(np.rint(exact))
-        cand = self.codec.clip_counts(np.floor(exact)[:, None, :] + _CORNERS[None, :, :])  # (N, 16, 4)
-        n = q.shape[0]
-        q_c = self.counts_to_q(cand.reshape(-1, 4)).reshape(n, 16, 4) - sag[:, None, :]
-        err = np.linalg.norm(self.kin.tool_point(q_c) - self.kin.tool_point(q)[:, None, :], axis=-1)
-        return cand[np.arange(n), np.argmin(err, axis=1)]
+        if self.dynamics is None:
+            return np.zeros_like(q)
+        z = np.zeros_like(q)
+        return self.dynamics.inverse_dynamics_along(q, z, z)
 
-    def frames(self, plan: Plan, best_rounding: bool = True) -> ServoFrames:
+    def play_offset(self, tau: np.ndarray, direction: np.ndarray) -> np.ndarray:
+        """Where each horn sits in its play from its setpoint (rad), for holding torques
+        `tau` (N m) and last moves `direction` (in counts: +1, -1, 0), broadcast together."""
+        loaded = np.abs(tau) > self.hold_nm
+        return -self.half_play * np.where(loaded, np.sign(tau), direction * self._count_sign)
+
+    def settled(self, counts, sag, tau, state: ServoState | None) -> tuple[np.ndarray, np.ndarray]:
+        """Where the joints come to rest (rad) for `counts` (M, 4) sent from `state`, with
+        the plan's `sag` (rad) and holding torques `tau` (N m); and each row's directions."""
+        counts = np.atleast_2d(counts)
+        if state is None:
+            direction = np.zeros_like(counts)
+        else:
+            step = np.sign(counts - state.counts)
+            direction = np.where(step != 0, step, state.direction)
+        return self.counts_to_q(counts) - sag + self.play_offset(tau, direction), direction
+
+    def _cost(self, q: np.ndarray, q_c: np.ndarray) -> np.ndarray:
+        """How far (m^2) the peg at each row of q_c (M, 4) settles from where q (4,) puts it:
+        across the tool's axis at the tip and at the root, and ALONG_WEIGHT of it along."""
+        L = self.params.tool.peg_length_m
+        u, tip = self.kin.tool_direction(q), self.kin.tool_point(q)
+        tips = self.kin.tool_point(q_c)
+        roots = tips - L * self.kin.tool_direction(q_c)
+        cost = (ALONG_WEIGHT * ((tips - tip) @ u)) ** 2
+        for d in (tips - tip, roots - (tip - L * u)):
+            cost = cost + np.sum(d * d, axis=1) - (d @ u) ** 2
+        return cost
+
+    def choose(
+        self,
+        q: np.ndarray,
+        sag: np.ndarray,
+        tau: np.ndarray,
+        state: ServoState | None = None,
+        yaw_count: float | None = None,
+        step_limit: bool = False,
+    ) -> np.ndarray:
+        """The counts (4,) for q (rad) whose settled peg lies nearest q's (`_cost`): the yaw's
+        floor or ceil (or `yaw_count`), the pitch joints' floor or ceil or a count beyond
+        either. With `step_limit` (a plan's frames), no joint steps from `state` more than
+        one count beyond what the nearest counts would."""
+        exact = self.codec.exact_counts((q + sag)[None, :])[0]
+        cand = np.floor(exact)[None, :] + _WIDE
+        if yaw_count is not None:
+            cand[:, 0] = yaw_count
+        cand = np.unique(self.codec.clip_counts(cand), axis=0)
+        if step_limit and state is not None:
+            allowed = 1.0 + np.abs(self.codec.clip_counts(np.rint(exact)) - state.counts)
+            keep = np.all(np.abs(cand - state.counts) <= allowed, axis=1)
+            cand = cand[keep] if keep.any() else cand
+        q_c, _ = self.settled(cand, sag, tau, state)
+        return cand[np.argmin(self._cost(q, q_c))]
+
+    def hold_counts(
+        self, q: np.ndarray, sag: np.ndarray, yaw_count: float | None = None, state: ServoState | None = None
+    ) -> np.ndarray:
+        """The counts (4,) to hold at q (rad, plus the predicted `sag`) from `state`, the
+        yaw at `yaw_count` when given (`choose`). For a pose held still, not a plan's frames:
+        neighbouring poses may step several counts apart."""
+        q = np.asarray(q, dtype=float)
+        return self.choose(q, np.asarray(sag, dtype=float), self.holding_torque(q)[0], state, yaw_count)
+
+    def frames(self, plan: Plan, best_rounding: bool = True, start: ServoState | None = None) -> ServoFrames:
+        """The plan's 50 Hz frames sent from `start` (unknown: the first frame's counts, no
+        move known): with `best_rounding`, each frame's counts chosen (`choose`, a step at a
+        time) so that its settled peg lies nearest the planned one; else the nearest counts."""
         rate = self.codec.pca.frame_hz
         n = int(np.floor(plan.duration * rate)) + 1
         t = np.arange(n) / rate
@@ -87,10 +178,21 @@ class ServoQuantizer:
             t = np.append(t, plan.duration)
         q = plan.evaluate(t)
         sag = self.sag(q, plan.evaluate(t, 1), plan.evaluate(t, 2))
-        counts = self.quantize(q, best_rounding, sag)
+        tau = self.holding_torque(q)
+        exact = self.codec.exact_counts(q + sag)
+        state = start
+        counts, q_settled = np.empty_like(q), np.empty_like(q)
+        for k in range(len(t)):
+            if best_rounding:
+                c = self.choose(q[k], sag[k], tau[k], state, step_limit=True)
+            else:
+                c = self.codec.clip_counts(np.rint(exact[k]))
+            q_settled[k] = self.settled(c, sag[k], tau[k], state)[0][0]
+            state = (ServoState.at(c) if state is None else state).after(c)
+            counts[k] = c
         q_c = self.counts_to_q(counts)
-        err = np.linalg.norm(self.kin.tool_point(q_c - sag) - self.kin.tool_point(q), axis=1)
+        err = np.linalg.norm(self.kin.tool_point(q_settled) - self.kin.tool_point(q), axis=1)
         idx = plan.phase_index(t)
         on_line = np.array([plan.phases[i].line is not None for i in idx])
         needed = self.codec.exact_counts(q + sag, clip_pulse=False)
-        return ServoFrames(t, q, counts, q_c, err, on_line, needed)
+        return ServoFrames(t, q, counts, q_c, q_settled, err, on_line, needed, state)

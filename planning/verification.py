@@ -20,11 +20,13 @@ from pegbot.models.scenario import hole_frame
 from pegbot.planning.dynamics import ArmDynamics
 from pegbot.planning.insertion import HoleTarget, Plan
 from pegbot.planning.kinematics import ArmKinematics
+from pegbot.planning.servo_frames import ServoFrames
 
 VERIFY_RATE_HZ = 500.0
 COLLISION_RATE_HZ = 100.0
 COLLISION_QUERY_M = 0.02  # distances beyond this are reported as this
 LIMIT_TOL = 1e-9
+BOARD_SCOPE, ARM_SCOPE = "board::", "pegbot_arm::"  # the collision geometries' model scopes
 
 
 def X_BH_of(hole: HoleTarget) -> RigidTransform:
@@ -124,15 +126,18 @@ class CollisionChecker:
         X_WB = self._frame_B.CalcPoseInWorld(self.plant_context)
         self.plant.SetFreeBodyPose(self.plant_context, self._board_body, X_WB @ X_from_matrix(X_BH))
 
-    def min_distance(self, q: np.ndarray) -> tuple[float, list[str]]:
-        """Smallest signed distance (m) between the arm and anything else at q, and the
-        names of the pairs in contact (distance < 0)."""
+    def _set_arm(self, q: np.ndarray) -> None:
         if self._arm is not None:
             self.plant.SetPositions(self.plant_context, self._arm, q)
         else:
             qp = self.plant.GetPositions(self.plant_context)
             qp[self._arm_idx] = q
             self.plant.SetPositions(self.plant_context, qp)
+
+    def min_distance(self, q: np.ndarray) -> tuple[float, list[str]]:
+        """Smallest signed distance (m) between the arm and anything else at q, and the
+        names of the pairs in contact (distance < 0)."""
+        self._set_arm(q)
         query = self._query_port.Eval(self.plant_context)
         pairs = query.ComputeSignedDistancePairwiseClosestPoints(COLLISION_QUERY_M)
         distances = [p.distance for p in pairs]
@@ -143,6 +148,38 @@ class CollisionChecker:
         return best, [
             f"{name(p.id_A)} / {name(p.id_B)}" for p, d in zip(pairs, distances, strict=True) if d < 0.0
         ]
+
+    def board_distance(self, q: np.ndarray, skip: tuple[str, ...] = ("peg",)) -> float:
+        """Smallest signed distance (m, at most COLLISION_QUERY_M) between the board and the
+        arm's collision geometries at q, those named in `skip` left out."""
+        self._set_arm(q)
+        query = self._query_port.Eval(self.plant_context)
+        name = self._inspector.GetName
+        best = COLLISION_QUERY_M
+        skipped = {f"{ARM_SCOPE}{s}" for s in skip}
+        for p in query.ComputeSignedDistancePairwiseClosestPoints(COLLISION_QUERY_M):
+            a, b = name(p.id_A), name(p.id_B)
+            if a.startswith(BOARD_SCOPE) == b.startswith(BOARD_SCOPE):
+                continue
+            arm = b if a.startswith(BOARD_SCOPE) else a
+            if arm.startswith(ARM_SCOPE) and arm not in skipped:
+                best = min(best, p.distance)
+        return best
+
+
+@dataclass(frozen=True)
+class ExecutionCheck:
+    """What the servos' frames leave of the plan's room, with the margin the executed
+    motion needs beyond them (the step jolt, robot.toml servo.step_jolt_m):
+    `peg_stray_m`, the largest distance of the settled peg (tip or root) from the
+    insertion's axis; `clearance_m`, the smallest distance from an arm body other than the
+    peg to the board from the mouth to full depth and back (None: no board modelled);
+    and the failures. Lengths in m."""
+
+    peg_stray_m: float
+    clearance_m: float | None
+    margin_m: float
+    failures: list[Failure]
 
 
 class PlanVerifier:
@@ -238,6 +275,75 @@ class PlanVerifier:
             starts_at_rest=starts,
             ends_at_rest=ends,
         )
+
+    def verify_frames(
+        self, plan: Plan, frames: ServoFrames, margin_m: float, check_collisions: bool = True
+    ) -> ExecutionCheck:
+        """Where the servos' frames settle (`frames.q_settled`: counts, sag and play), with
+        `margin_m` (m) kept for the executed motion: the peg, tip and root, within the
+        hole's clearance less the margin of the insertion's axis on the line phases
+        ("peg_clearance"), and, with the board modelled (`check_collisions`, the hole at
+        `plan.hole`), every other arm body at least the margin from the board from the
+        mouth in and back ("body_clearance")."""
+        failures = []
+        names = [p.name for p in plan.phases]
+        idx = plan.phase_index(frames.t)
+        L = self.params.tool.peg_length_m
+        tips = self.kin.tool_point(frames.q_settled)
+        roots = tips - L * self.kin.tool_direction(frames.q_settled)
+        stray, i_stray = 0.0, 0
+        for i, phase in enumerate(plan.phases):
+            m = idx == i
+            if phase.line is None or not m.any():
+                continue
+            p0, d = phase.line
+            for pts in (tips[m], roots[m]):
+                rel = pts - p0
+                lateral = np.linalg.norm(rel - np.outer(rel @ d, d), axis=1)
+                if lateral.max() > stray:
+                    stray, i_stray = float(lateral.max()), int(np.flatnonzero(m)[np.argmax(lateral)])
+        room = self.board.clearance_m(self.params.tool.peg_radius_m)
+        if stray + margin_m > room:
+            failures.append(
+                Failure(
+                    "peg_clearance",
+                    names[idx[i_stray]],
+                    float(frames.t[i_stray]),
+                    stray + margin_m - room,
+                    f"the settled peg strays {stray * 1e3:.2f} mm from the axis, and the servos' "
+                    f"{margin_m * 1e3:.2f} mm margin leaves no room in the {room * 1e3:.2f} mm "
+                    f"clearance ({names[idx[i_stray]]}, t = {frames.t[i_stray]:.3f} s)",
+                )
+            )
+        clearance = None
+        if check_collisions:
+            self.collisions.set_hole(plan.hole)
+            inside = np.flatnonzero(
+                np.isin(idx, [i for i, p in enumerate(plan.phases) if p.name != "approach"])
+            )
+            clearance, i_near = COLLISION_QUERY_M, None
+            last = None
+            for i in inside:
+                q = frames.q_settled[i]
+                if last is not None and np.array_equal(q, last):
+                    continue
+                last = q
+                dist = self.collisions.board_distance(q)
+                if dist < clearance:
+                    clearance, i_near = dist, int(i)
+            if clearance < margin_m:
+                where = names[idx[i_near]]
+                failures.append(
+                    Failure(
+                        "body_clearance",
+                        where,
+                        float(frames.t[i_near]),
+                        margin_m - clearance,
+                        f"the arm comes {clearance * 1e3:.2f} mm from the board, within the servos' "
+                        f"{margin_m * 1e3:.2f} mm margin ({where}, t = {frames.t[i_near]:.3f} s)",
+                    )
+                )
+        return ExecutionCheck(stray, clearance, margin_m, failures)
 
     def _collision_sweep(
         self, plan: Plan, q: np.ndarray, rate_hz: float

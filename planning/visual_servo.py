@@ -34,6 +34,9 @@ class ServoGains:
 
     gain: float = 8.0
     lateral_tol_m: float = 1e-3  # about the tool motion of one PCA9685 count; half the clearance
+    # with the yaw held (the car takes the sideways error): the error above or below the
+    # axis left to the three pitch joints, whose counts together place the tip finer
+    vertical_tol_m: float = 3e-4
     axial_tol_m: float = 1e-3
     angle_tol_rad: float = 0.02
     speed_share: float = 0.5
@@ -50,16 +53,37 @@ class VisualServoStep:
     converged: bool
     p_E: np.ndarray  # the hole's mouth in E (m), as this frame saw it
     n_E: np.ndarray  # the hole's axis in E (unit)
+    vertical_error_m: float = math.nan  # the lateral error's part out of the horizontal (m)
+    yaw_held: bool = False
 
     def tolerance_score(self, gains: ServoGains) -> float:
-        """The largest of the lateral, axial and angle errors over their tolerances: <= 1
-        means within every tolerance."""
+        """The largest of the lateral (with the yaw held: vertical), axial and angle errors
+        over their tolerances: <= 1 means within every tolerance."""
         e = self.position_error_m
-        return max(
-            float(np.hypot(e[1], e[2])) / gains.lateral_tol_m,
-            abs(e[0]) / gains.axial_tol_m,
-            self.angle_error_rad / gains.angle_tol_rad,
+        lateral = (
+            abs(self.vertical_error_m) / gains.vertical_tol_m
+            if self.yaw_held
+            else float(np.hypot(e[1], e[2])) / gains.lateral_tol_m
         )
+        return max(lateral, abs(e[0]) / gains.axial_tol_m, self.angle_error_rad / gains.angle_tol_rad)
+
+
+def sideways_miss_m(
+    q: np.ndarray, kin: ArmKinematics, p_E: np.ndarray, n_E: np.ndarray, depth_m: float
+) -> float:
+    """How far (m) the hole's axis, `depth_m` inside its mouth, lies beside the tool's axis,
+    horizontally (positive toward +z_B x the tool's horizontal direction, i.e. to the tool's
+    left): the miss an insertion along the tool's axis would make there, which only the yaw
+    or the car can take out. The mouth p_E (m) and axis n_E (unit, into the board) in E."""
+    T_E = np.array([*kin.p_ET, 0.0])
+    n = n_E / np.linalg.norm(n_E)
+    P = p_E + depth_m * n  # the axis that deep
+    miss_E = P - T_E
+    miss_E[0] = 0.0  # across the tool's axis only
+    R_BE = kin.fk(q)[:3, :3]
+    yaw = float(q[0])
+    h_B = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
+    return float(h_B @ (R_BE @ miss_E))
 
 
 @dataclass(frozen=True)
@@ -70,6 +94,7 @@ class AxisSample:
     q: np.ndarray
     p_E: np.ndarray
     n_E: np.ndarray
+    car_m: float = 0.0  # how far the car had rolled along +x_B by then (m, from the approach's start)
 
 
 def interaction_matrix(x: float, y: float, Z: float) -> np.ndarray:
@@ -109,8 +134,12 @@ class VisualServo:
         ox, oy = self.kin.p_ET
         return np.array([ox + standoff_m, oy, 0.0])
 
-    def step(self, q: np.ndarray, p_C: np.ndarray, n_C: np.ndarray, standoff_m: float) -> VisualServoStep:
-        """Joint velocity that moves the tool toward the pre-insert pose seen in this frame."""
+    def step(
+        self, q: np.ndarray, p_C: np.ndarray, n_C: np.ndarray, standoff_m: float, hold_yaw: bool = False
+    ) -> VisualServoStep:
+        """Joint velocity that moves the tool toward the pre-insert pose seen in this frame;
+        with `hold_yaw`, of the pitch joints alone (the yaw's rate is 0: the car's tracks
+        take the sideways error)."""
         R_EC, p_EC = self.X_EC[:3, :3], self.X_EC[:3, 3]
         p_E = R_EC @ p_C + p_EC
         n_E = R_EC @ n_C
@@ -127,6 +156,8 @@ class VisualServo:
         r = R_BE @ np.array([*self.kin.p_ET, 0.0])
         J_E = J.copy()
         J_E[3:] -= np.cross(J[:3].T, r).T
+        if hold_yaw:
+            J_E[:, 0] = 0.0
         goal_C = np.linalg.solve(self.X_EC, np.append(goal, 1.0))[:3]
         s = p_C[:2] / p_C[2]
         s_star = goal_C[:2] / goal_C[2]
@@ -152,12 +183,14 @@ class VisualServo:
         twist_B = np.concatenate([R_BE @ w_E, R_BE @ v_E])
         qd = self._solve(W[:, None] * J_E, W * twist_B)
         g = self.gains
-        converged = bool(
-            abs(e_p[0]) < g.axial_tol_m
-            and np.hypot(e_p[1], e_p[2]) < g.lateral_tol_m
-            and angle < g.angle_tol_rad
+        lateral_B = R_BE @ np.array([0.0, e_p[1], e_p[2]])
+        h_B = np.array([-math.sin(q[0]), math.cos(q[0]), 0.0])
+        vertical = float(np.sqrt(max(0.0, lateral_B @ lateral_B - (lateral_B @ h_B) ** 2)))
+        lateral_ok = vertical < g.vertical_tol_m if hold_yaw else np.hypot(e_p[1], e_p[2]) < g.lateral_tol_m
+        converged = bool(abs(e_p[0]) < g.axial_tol_m and lateral_ok and angle < g.angle_tol_rad)
+        return VisualServoStep(
+            qd, e_p, angle, image_err_px, converged, p_E, n_E, vertical_error_m=vertical, yaw_held=hold_yaw
         )
-        return VisualServoStep(qd, e_p, angle, image_err_px, converged, p_E, n_E)
 
 
 @dataclass(frozen=True)
@@ -180,8 +213,9 @@ def learned_insertion_line(
     min_samples: int = 10,
     min_span_m: float = 0.01,
     max_rms_m: float = 0.001,
-    max_turn_rad: float = 0.1,
+    max_turn_rad: float = 0.2,
     hold_yaw: bool = True,
+    car_m: float = 0.0,
 ) -> InsertionLine | None:
     """The hole's axis in the model's B frame, learned while the servo closed in, and the
     line from the tool now to `depth_m` inside the hole along it.
@@ -193,7 +227,10 @@ def learned_insertion_line(
     to follow, so a joint offset that bends the model's straight line (a wrist offset turns
     the tool's axis away from its motion) is followed rather than suffered. None when the
     samples are too few, too close together or too scattered, or the line turns more than
-    `max_turn_rad` from the tool's axis: then insert along the tool's axis.
+    `max_turn_rad` from the tool's axis (joint offsets of 2 deg each turn the model's axis
+    some 0.1 rad from the true one): then insert along the tool's axis. The car may have
+    rolled between samples (`car_m`: how far it has now, m, each sample's own in it):
+    each sample is carried into the B frame of now.
 
     With `hold_yaw`, only the fit's part in the vertical plane of the tool's axis (the
     pitch joints' plane) is followed: sideways the line stays on the tool's axis, so the yaw
@@ -208,7 +245,7 @@ def learned_insertion_line(
         n = sample.n_E / np.linalg.norm(sample.n_E)
         A_E = p_E + ((T_E - p_E) @ n) * n  # the seen axis, abreast of the tool
         X_BE = kin.fk(q)
-        A_B.append(X_BE[:3, :3] @ A_E + X_BE[:3, 3])
+        A_B.append(X_BE[:3, :3] @ A_E + X_BE[:3, 3] - [car_m - sample.car_m, 0.0, 0.0])
         d.append((p_E - T_E) @ n)  # standoff (m): the mouth's distance ahead of the tool
     A_B, d = np.array(A_B), np.array(d)
     if np.ptp(d) < min_span_m:

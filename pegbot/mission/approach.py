@@ -14,10 +14,14 @@ from pegbot.models import RobotParams
 from pegbot.perception.geometry import estimate_hole
 from pegbot.perception.peg import camera_offset_from_peg, observe_peg, peg_ignore_mask
 from pegbot.perception.target import TargetDetector
+from pegbot.planning.base_control import Nudge, nudge_for
+from pegbot.planning.defaults import DEPTH_M
 from pegbot.planning.kinematics import ArmKinematics
-from pegbot.planning.visual_servo import AxisSample, VisualServo, VisualServoStep
+from pegbot.planning.servo_frames import ServoState
+from pegbot.planning.visual_servo import AxisSample, VisualServo, VisualServoStep, sideways_miss_m
 
 PEG_FRAMES = 3  # frames read for the peg before the approach, one camera frame apart
+MIN_PATH_SHARE = 0.5  # the car nudges only where its travel moves the tool this much sideways
 
 
 @dataclass(frozen=True)
@@ -53,6 +57,26 @@ class ApproachState:
     t_closing: float | None = None
     step: VisualServoStep | None = None
     samples: list[AxisSample] = field(default_factory=list)
+    # the car's part: once closing in the yaw holds its count and the tracks take the
+    # sideways miss, a nudge at a time, each once the car has come to rest
+    servos: ServoState | None = None  # where the servos stand: the counts last sent
+    yaw_held: bool = False
+    yaw_count: float | None = None  # the yaw's PCA9685 count, once held
+    miss_m: float = math.nan  # the sideways miss at the insertion's depth, this frame (m)
+    nudges: list[dict] = field(default_factory=list)  # each: speed, expected and seen travel (m)
+    still: int = 0  # frames since the last nudge
+    travel_gain: float = 1.0  # the car's travel over the motors' model's, as the nudges show it
+    car_m: float = 0.0  # how far the nudges have rolled the car along +x_B (m, as best known)
+
+    def base_ready(self) -> bool:
+        """True when the car has nothing more to do: not nudging, or come to rest with the
+        miss within tolerance (or out of nudges)."""
+        c = self.config
+        if not self.yaw_held:
+            return not c.servo_base_nudge
+        return self.still >= c.servo_nudge_settle_frames and (
+            abs(self.miss_m) <= c.servo_nudge_tol_m or len(self.nudges) >= c.servo_max_nudges
+        )
 
     def lose_frame(self) -> bool:
         """One more frame without the hole; True once the target counts as lost."""
@@ -66,15 +90,17 @@ class ApproachState:
         c = self.config
         self.lost, self.step = 0, step
         if self.closing:
-            self.samples.append(AxisSample(self.q_held, step.p_E, step.n_E))
+            self.samples.append(AxisSample(self.q_held, step.p_E, step.n_E, self.car_m))
         if self.best is None or score < self.best.score:
             self.best, self.since_best = replace(command_for(self.q), score=score), 0
         else:
             self.since_best += 1
-        self.settled = self.settled + 1 if step.converged else 0
+        self.settled = self.settled + 1 if step.converged and self.base_ready() else 0
         # at the servos' resolution the loop may hop between two counts: keep the better
         self.at_resolution = (
-            self.since_best >= c.servo_stall_frames and self.best.score < c.servo_resolution_factor
+            self.since_best >= c.servo_stall_frames
+            and self.best.score < c.servo_resolution_factor
+            and self.base_ready()
         )
         if not self.closing and (score <= c.servo_closing_score or self.at_resolution):
             self.closing, self.settled, self.t_closing = True, 0, t
@@ -96,6 +122,7 @@ class ApproachOutput:
     counts: np.ndarray | None = None
     done: bool = False
     lost: bool = False
+    nudge: Nudge | None = None  # drive the tracks this way for one frame, then stop
 
 
 def hole_in_frame(frame, detector, intrinsics):
@@ -141,6 +168,7 @@ class VisualApproach:
         config,
         detector: TargetDetector,
         peg_frames,
+        depth_m: float = DEPTH_M,
     ):
         self.params, self.kin, self.quantizer, self.config, self.detector = (
             params,
@@ -153,12 +181,14 @@ class VisualApproach:
         self.law = VisualServo(
             kin, self.X_EC, params.camera.intrinsics, params.velocity_limits(), config.servo_mode
         )
+        self.depth_m = depth_m  # the insertion's depth (m): the car aims the axis right there
         self.state: ApproachState | None = None
         self.on_sight = None  # told of each frame's detection and hole (a recorder's)
 
     def start(self, q: np.ndarray, standoff_m: float, dt: float) -> ApproachState:
         """Begin at the servos' echo `q` (rad), servoing to `standoff_m` (m), one frame `dt` (s)."""
         self.state = ApproachState(self.config, q, q.copy(), standoff_m, dt)
+        self.state.servos = ServoState.at(self.quantizer.codec.encode(q))
         return self.state
 
     def see_hole(self, frame):
@@ -169,14 +199,18 @@ class VisualApproach:
             self.on_sight(frame, det, hole)
         return hole
 
-    def command_for(self, q: np.ndarray) -> ApproachCommand:
-        """The command for q: the PCA9685 counts that put the tool nearest where q would,
-        the servos' sag included (what the plan's frames do for a whole plan)."""
+    def command_for(
+        self, q: np.ndarray, yaw_count: float | None = None, servos: ServoState | None = None
+    ) -> ApproachCommand:
+        """The command for q: the PCA9685 counts that put the peg nearest where q would,
+        sent from `servos`, their sag and play included, the yaw at `yaw_count` when given
+        (`hold_counts`); and where the joints then settle."""
         z = np.zeros((1, 4))
-        sag = self.quantizer.sag(q[None, :], z, z)
-        counts = self.quantizer.quantize(q[None, :], True, sag)
-        command = self.quantizer.counts_to_q(counts)[0]
-        return ApproachCommand(counts[0], command - sag[0])
+        sag = self.quantizer.sag(q[None, :], z, z)[0]
+        counts = self.quantizer.hold_counts(q, sag, yaw_count, servos)
+        tau = self.quantizer.holding_torque(q)[0]
+        held, _ = self.quantizer.settled(counts, sag, tau, servos)
+        return ApproachCommand(counts, held[0])
 
     def on_frame(self, frame, t: float) -> ApproachOutput:
         """One frame, `t` s after the approach began: the command to send, or the end."""
@@ -184,11 +218,64 @@ class VisualApproach:
         hole = self.see_hole(frame)
         if hole is None:
             return ApproachOutput(lost=state.lose_frame())
-        step = self.law.step(state.q, hole.p_C, hole.n_C, state.standoff_m)
-        if state.observe(step, step.tolerance_score(self.law.gains), self.command_for, t):
+        step = self.law.step(state.q, hole.p_C, hole.n_C, state.standoff_m, hold_yaw=state.yaw_held)
+        state.still += 1
+        if state.yaw_held:
+            state.miss_m = sideways_miss_m(state.q, self.kin, step.p_E, step.n_E, self.depth_m)
+            self._saw_nudge(state)
+        command_for = lambda q: self.command_for(q, state.yaw_count, state.servos)  # noqa: E731
+        if state.observe(step, step.tolerance_score(self.law.gains), command_for, t):
             return ApproachOutput(done=True)
+        if state.closing and self.config.servo_base_nudge and not state.yaw_held:
+            # from here the yaw holds its count; the car takes the miss
+            state.yaw_held, state.yaw_count = True, float(command_for(state.q).counts[0])
         lo, hi = self.params.limits.lower, self.params.limits.upper
         state.q = np.clip(state.q + step.qd * state.dt, lo, hi)
-        cmd = self.command_for(state.q)
+        cmd = command_for(state.q)
         state.q_held = cmd.held
-        return ApproachOutput(counts=cmd.counts)
+        state.servos = state.servos.after(cmd.counts)
+        return ApproachOutput(counts=cmd.counts, nudge=self._nudge(state))
+
+    def _nudge(self, state: ApproachState) -> Nudge | None:
+        """The nudge that takes out this frame's sideways miss, when the car is at rest, the
+        miss is beyond tolerance and nudges are left; None otherwise."""
+        c = self.config
+        if (
+            not state.yaw_held
+            or not math.isfinite(state.miss_m)
+            or state.still < c.servo_nudge_settle_frames
+            or abs(state.miss_m) <= c.servo_nudge_tol_m
+            or len(state.nudges) >= c.servo_max_nudges
+        ):
+            return None
+        along = math.sin(float(state.q[0]))  # the miss one metre of the car's travel takes out
+        if abs(along) < MIN_PATH_SHARE:
+            return None
+        distance = -state.miss_m / along / state.travel_gain
+        nudge = nudge_for(distance, state.dt, self.params.motors, self.params.base_control)
+        predicted = nudge.expected_m * state.travel_gain
+        state.car_m += predicted
+        state.nudges.append(
+            {
+                "speed_m_s": nudge.speed_m_s,
+                "expected_m": nudge.expected_m,
+                "predicted_m": predicted,
+                "miss_before_m": state.miss_m,
+            }
+        )
+        state.still = 0
+        state.best, state.since_best, state.settled = None, 0, 0  # a new place for the car
+        return nudge
+
+    def _saw_nudge(self, state: ApproachState) -> None:
+        """Once the car is at rest after a nudge, what it travelled (m, from the miss it
+        took out), and the travel gain it shows (bounded, smoothed)."""
+        if state.still != self.config.servo_nudge_settle_frames or not state.nudges:
+            return
+        last = state.nudges[-1]
+        seen = (last["miss_before_m"] - state.miss_m) / -math.sin(float(state.q[0]))
+        last["seen_m"] = seen
+        state.car_m += seen - last["predicted_m"]
+        if abs(last["expected_m"]) >= self.config.servo_nudge_tol_m:
+            ratio = min(max(seen / last["expected_m"], 0.25), 4.0)
+            state.travel_gain = math.sqrt(state.travel_gain * ratio)

@@ -46,7 +46,7 @@ class MissionConfig:
     search_tilts_rad: tuple[float, ...] = (0.0, -0.2, 0.3)
     approach: str = "servo"  # "servo": close the loop on the camera from the standoff; "open-loop"
     servo_mode: str = "pbvs"  # or "ibvs"
-    servo_timeout_s: float = 5.0
+    servo_timeout_s: float = 8.0
     servo_lost_frames: int = 5  # consecutive frames without the target: back off and report
     servo_settled_frames: int = 3
     servo_stall_frames: int = 8  # no better frame for this long: settle on the best one seen
@@ -55,6 +55,12 @@ class MissionConfig:
     servo_closing_score: float = 3.0  # start closing in once within this many times every tolerance
     servo_resolution_factor: float = 1.3  # settle on the best frame if it is this near the tolerances
     back_off_m: float = 0.03
+    # the car's tracks take the sideways miss the yaw's counts leave (one count moves the
+    # tip some 2 mm): once closing in, the yaw holds and the car is nudged, a frame at a time
+    servo_base_nudge: bool = True
+    servo_nudge_tol_m: float = 0.0003  # sideways miss at the insertion's depth left to the car
+    servo_nudge_settle_frames: int = 4  # frames after a nudge before the next (the car coasts)
+    servo_max_nudges: int = 12
 
 
 @dataclass
@@ -361,7 +367,9 @@ class Mission:
             self.station.wait(self.frame_s)
             frame = self.station.read_frame()
             frames.append(Frame(frame.color, frame.t, frame.depth_m))  # its depth read at its instant
-        approach = VisualApproach(self.params, self.kin, self.planner.quantizer, c, self.detector, frames)
+        approach = VisualApproach(
+            self.params, self.kin, self.planner.quantizer, c, self.detector, frames, vp.plan.depth_m
+        )
         if self.observer is not None:
             index = len(self.phases) - 1
             approach.on_sight = lambda frame, det, hole: self.observer.servo_sighting(frame, det, hole, index)
@@ -378,6 +386,7 @@ class Mission:
                     self.station.command_counts(state.best.counts)
                     self.station.wait(0.1)
                     state.q_held = state.best.held
+                    state.servos = state.servos.after(state.best.counts)
                 step = state.step
                 self._end(
                     ph,
@@ -389,12 +398,17 @@ class Mission:
                     camera_offset_m=approach.camera_offset_m,
                     closing_from_s=state.t_closing,
                     servo_s=self.station.time() - t0,
+                    sideways_miss_m=state.miss_m,
+                    nudges=state.nudges,
+                    travel_gain=state.travel_gain,
                 )
                 return state
             if out.counts is not None:
                 self.station.command_counts(out.counts)
-                self.station.command_base(0.0)
+                self.station.command_base(0.0 if out.nudge is None else out.nudge.speed_m_s)
             self.station.wait(state.dt)
+            if out.nudge is not None:
+                self.station.command_base(0.0)
         step = state.step
         self._end(
             ph,
@@ -412,7 +426,7 @@ class Mission:
         self._end(ph)
         approach = self._approach(vp)
         q, samples = approach.q_held, approach.samples
-        learned = learned_insertion_line(self.kin, samples, q, plan.depth_m)
+        learned = learned_insertion_line(self.kin, samples, q, plan.depth_m, car_m=approach.car_m)
         self.log.write(
             "insertion_line",
             learned=learned is not None,
@@ -426,11 +440,20 @@ class Mission:
         try:
             if learned is None:
                 line = self.planner.plan_line_from(
-                    q, self.config.servo_final_standoff_m + plan.depth_m, plan.depth_m, self.params.home_q
+                    q,
+                    self.config.servo_final_standoff_m + plan.depth_m,
+                    plan.depth_m,
+                    self.params.home_q,
+                    servos=approach.servos,
                 )
             else:
                 line = self.planner.plan_line_from(
-                    q, learned.length_m, plan.depth_m, self.params.home_q, direction_B=learned.direction_B
+                    q,
+                    learned.length_m,
+                    plan.depth_m,
+                    self.params.home_q,
+                    direction_B=learned.direction_B,
+                    servos=approach.servos,
                 )
         except PlanningError as e:
             self._back_off(q)

@@ -11,7 +11,7 @@ from pegbot.planning.exceptions import InfeasiblePlanError
 from pegbot.planning.insertion import HoleTarget, InsertionPlanner, InsertionRequest, axis_miss_m
 from pegbot.planning.plan_io import load_plan
 from pegbot.planning.planner import VerifiedPlanner
-from pegbot.planning.servo_frames import ServoQuantizer
+from pegbot.planning.servo_frames import ALONG_WEIGHT, ServoQuantizer, ServoState
 from pegbot.planning.trajectories import PhaseTrajectory
 from tests.conftest import DEMO_PLAN_ARGS, run_pegbot
 
@@ -138,10 +138,41 @@ def test_quantisation(verified, params):
     assert best.t[1] - best.t[0] == pytest.approx(1 / 50)
     assert best.insertion_error_m <= nearest.insertion_error_m + 1e-12
     assert best.insertion_error_m < verified.clearance_m
-    # each count is within one count of the exact one (sag lead included)
+    # each count is within two counts of the exact one (sag lead included): a count beyond
+    # its floor or ceil at most
     sag = q.sag(best.q_planned, vp.plan.evaluate(best.t, 1), vp.plan.evaluate(best.t, 2))
     exact = q.codec.exact_counts(best.q_planned + sag)
-    assert np.all(np.abs(best.counts - exact) <= 1.0)
+    assert np.all(np.abs(best.counts - exact) < 2.0)
+
+
+def test_each_frame_settles_the_peg_no_worse_than_the_nearest_counts(verified, params):
+    """From where the servos stand (their play included), every frame's counts leave the
+    peg, tip and root, no further from the plan's than the nearest counts would."""
+    vp = verified.plan([0.0, -0.25, 0.05], [0.0, -1.0, 0.0])
+    quantizer = verified.quantizer
+    frames = vp.frames
+    plan = vp.plan
+    sag = quantizer.sag(frames.q_planned, plan.evaluate(frames.t, 1), plan.evaluate(frames.t, 2))
+    tau = quantizer.holding_torque(frames.q_planned)
+    exact = quantizer.codec.exact_counts(frames.q_planned + sag)
+    L = params.tool.peg_length_m
+    kin = quantizer.kin
+
+    def stray(q_planned, q_settled):  # m^2: across the planned axis at tip and root, and along
+        u, tip = kin.tool_direction(q_planned), kin.tool_point(q_planned)
+        tip_s = kin.tool_point(q_settled)
+        root_s = tip_s - L * kin.tool_direction(q_settled)
+        out = (ALONG_WEIGHT * ((tip_s - tip) @ u)) ** 2
+        for d in (tip_s - tip, root_s - (tip - L * u)):
+            out += d @ d - (d @ u) ** 2
+        return out
+
+    state = ServoState.at(frames.counts[0])
+    for k in range(1, len(frames.t)):
+        nearest = quantizer.codec.clip_counts(np.rint(exact[k]))
+        q_near = quantizer.settled(nearest, sag[k], tau[k], state)[0][0]
+        assert stray(frames.q_planned[k], frames.q_settled[k]) <= stray(frames.q_planned[k], q_near) + 1e-12
+        state = state.after(frames.counts[k])
 
 
 def test_plan_command_json_and_file(tmp_path):

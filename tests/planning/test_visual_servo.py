@@ -9,6 +9,7 @@ from pegbot.planning.visual_servo import (
     VisualServo,
     interaction_matrix,
     learned_insertion_line,
+    sideways_miss_m,
 )
 
 STANDOFF_M = 0.04
@@ -151,3 +152,36 @@ def test_learned_line_holds_the_yaw_and_follows_the_pitch_plane(params, kin, rng
     np.testing.assert_allclose(
         held.end_B - (held.end_B @ h) * h, free.end_B - (free.end_B @ h) * h, atol=1e-12
     )
+
+
+def test_sideways_miss_is_the_axis_beside_the_tool_at_depth(params, kin, rng):
+    depth = 0.025
+    for _ in range(20):
+        q = params.home_q + rng.uniform(-0.2, 0.2, 4)
+        X_BE = kin.fk(q)
+        tip, u = kin.tool_point(q), kin.tool_direction(q)
+        left = np.array([-np.sin(q[0]), np.cos(q[0]), 0.0])  # horizontal, to the tool's left
+        up = np.cross(u, left)
+        beside, above, turn = rng.uniform(-0.003, 0.003, 3) * [1, 1, 10]
+        mouth = tip + 0.04 * u + beside * left + above * up
+        axis = u + turn * left
+        axis /= np.linalg.norm(axis)
+        # independently, in B: how far the axis at that depth lies to the tool's left
+        expected = (mouth + depth * axis - tip) @ left
+        R, p = X_BE[:3, :3], X_BE[:3, 3]
+        miss = sideways_miss_m(q, kin, R.T @ (mouth - p), R.T @ axis, depth)
+        assert miss == pytest.approx(expected, abs=1e-12)
+        assert np.sign(miss) == np.sign(beside + depth * turn) or abs(beside + depth * turn) < 1e-4
+
+
+def test_a_held_yaw_leaves_the_sideways_error_to_the_car(params, kin):
+    X_EC = params.camera.X_EC
+    servo = VisualServo(kin, X_EC, params.camera.intrinsics, params.velocity_limits())
+    q = params.home_q.copy()
+    tip, u = kin.tool_point(q), kin.tool_direction(q)
+    left = np.array([-np.sin(q[0]), np.cos(q[0]), 0.0])
+    p_B = tip + STANDOFF_M * u + 0.002 * left + 0.002 * np.cross(u, left)
+    p_C, n_C = _hole_seen(kin, q, X_EC, p_B, u)
+    free, held = servo.step(q, p_C, n_C, STANDOFF_M), servo.step(q, p_C, n_C, STANDOFF_M, hold_yaw=True)
+    assert free.qd[0] != 0.0 and held.qd[0] == 0.0
+    assert np.any(held.qd[1:] != 0.0)  # the pitch joints still take the error above the axis
