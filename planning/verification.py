@@ -171,8 +171,8 @@ class CollisionChecker:
 class ExecutionCheck:
     """What the servos' frames leave of the plan's room, with the margin the executed
     motion needs beyond them (the step jolt, robot.toml servo.step_jolt_m):
-    `peg_stray_m`, the largest distance of the settled peg (tip or root) from the
-    insertion's axis; `clearance_m`, the smallest distance from an arm body other than the
+    `peg_stray_m`, the largest distance across the insertion of the settled peg (tip or
+    root) from the planned one; `clearance_m`, the smallest distance from an arm body other than the
     peg to the board from the mouth to full depth and back (None: no board modelled);
     and the failures. Lengths in m."""
 
@@ -280,25 +280,30 @@ class PlanVerifier:
         self, plan: Plan, frames: ServoFrames, margin_m: float, check_collisions: bool = True
     ) -> ExecutionCheck:
         """Where the servos' frames settle (`frames.q_settled`: counts, sag and play), with
-        `margin_m` (m) kept for the executed motion: the peg, tip and root, within the
-        hole's clearance less the margin of the insertion's axis on the line phases
-        ("peg_clearance"), and, with the board modelled (`check_collisions`, the hole at
+        `margin_m` (m) kept for the executed motion: the settled peg, tip and root, within
+        the hole's clearance less the margin, across the line, of where the plan puts it on
+        the line phases (whose own distance from the axis `verify` checks: "peg_clearance"),
+        and, with the board modelled (`check_collisions`, the hole at
         `plan.hole`), every other arm body at least the margin from the board from the
         mouth in and back ("body_clearance")."""
         failures = []
         names = [p.name for p in plan.phases]
         idx = plan.phase_index(frames.t)
         L = self.params.tool.peg_length_m
-        tips = self.kin.tool_point(frames.q_settled)
-        roots = tips - L * self.kin.tool_direction(frames.q_settled)
+
+        def peg(q):  # tip and root (m, in B)
+            tips = self.kin.tool_point(q)
+            return tips, tips - L * self.kin.tool_direction(q)
+
+        settled, planned = peg(frames.q_settled), peg(frames.q_planned)
         stray, i_stray = 0.0, 0
         for i, phase in enumerate(plan.phases):
             m = idx == i
             if phase.line is None or not m.any():
                 continue
-            p0, d = phase.line
-            for pts in (tips[m], roots[m]):
-                rel = pts - p0
+            d = phase.line[1]
+            for a, b in zip(settled, planned, strict=True):
+                rel = a[m] - b[m]  # where the frames leave the peg, from where the plan puts it
                 lateral = np.linalg.norm(rel - np.outer(rel @ d, d), axis=1)
                 if lateral.max() > stray:
                     stray, i_stray = float(lateral.max()), int(np.flatnonzero(m)[np.argmax(lateral)])

@@ -201,6 +201,10 @@ def test_plan_command_json_and_file(tmp_path):
     ):
         assert key in data
     assert data["feasible"] is True
+    # what the plan keeps: the arm's other bodies from the board, the margin it required
+    assert data["hole_clearance_m"] == pytest.approx(0.002)
+    assert data["margin_m"] > 0 and data["clearance_m"] >= data["margin_m"]
+    assert data["peg_stray_m"] + data["margin_m"] <= data["hole_clearance_m"]
     t = np.array(data["samples"]["t"])
     assert np.max(np.diff(t)) <= 0.01 + 1e-12
     assert set(data["samples"]) >= {"t", "q", "qd", "qdd", "tau"}
