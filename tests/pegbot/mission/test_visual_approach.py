@@ -98,3 +98,28 @@ def test_servo_succeeds_where_look_then_move_fails(params, planner):
 
 
 SEEDED_EPISODES = (4, 7)
+
+
+SIDEWAYS_AT_DEPTH_TOL_M = 4e-4  # the nudges' tolerance (0.3 mm) and the servos' settling
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("episode", [0, 4])
+def test_the_car_takes_the_sideways_miss_the_yaws_counts_leave(params, planner, episode):
+    """Episodes of `pegbot eval --seed 0 --joint-offset-max 0.035 --camera-offset-max 0.003`
+    where the yaw's count left the hole's axis beside the tool: the car is nudged until the
+    miss is within tolerance, and the judge finds the peg that near the axis, sideways, at
+    full depth."""
+    scenario = draw_scenario(EvalSpec(16, 0, Scenario(), JOINT_OFFSET_MAX_RAD, CAMERA_OFFSET_MAX_M), episode)
+    station = SimulatedStation(params, scenario)
+    judge = SimJudge(station)
+    tips, log, config = [], RunLog(), MissionConfig()
+    result = Mission(
+        station, params, log, config, planner, on_insert_depth=lambda vp: tips.append(judge.tool_tip_in_H())
+    ).run()
+    assert result.success, result.reason
+    servo = [r for r in log.records if r["event"] == "phase_end" and r["phase"] == "servo"][-1]
+    assert len(servo["nudges"]) >= 1
+    assert all(abs(n["seen_m"]) > 0 for n in servo["nudges"])  # each nudge moved the car
+    assert abs(servo["sideways_miss_m"]) <= config.servo_nudge_tol_m
+    assert abs(tips[0][0]) <= SIDEWAYS_AT_DEPTH_TOL_M  # x_H: across the axis, horizontally
