@@ -48,15 +48,20 @@ def check_plan(samples, params: RobotParams) -> list[str]:
     if np.any(counts < codec.count_min) or np.any(counts > codec.count_max):
         problems.append(f"a servo frame's counts leave the servos' range {codec.count_min}-{codec.count_max}")
     # the frames lead the plan by the servos' sag (at most the torque limit over the
-    # stiffness) and are whole counts
+    # stiffness) and their play, and are whole counts, each within a count of its floor or
+    # ceil (the planner picks among those for the settled peg)
     one_count = np.abs(codec.decode(codec.count_min + 1) - codec.decode(codec.count_min))
-    tol = params.torque_limits() / params.servo.stiffness_nm_per_rad + one_count
+    tol = (
+        params.torque_limits() / params.servo.stiffness_nm_per_rad
+        + 0.5 * params.servo.play_rad
+        + 2 * one_count
+    )
     dev = np.abs(codec.decode(counts) - samples.q_at(samples.frame_t))
     if np.any(dev > tol):
         j = int(np.argmax((dev / tol).max(axis=0)))
         problems.append(
             f"the servo frames stray from the plan's {params.joint_names[j]} angles by "
-            f"{dev[:, j].max():.4f} rad (more than the servos' sag and one count)"
+            f"{dev[:, j].max():.4f} rad (more than the servos' sag and play and two counts)"
         )
     return problems
 

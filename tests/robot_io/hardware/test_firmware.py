@@ -213,3 +213,27 @@ def test_park_holds_the_park_pose(emu, params):
     for _, _, (ch, c) in emu.events("SERVO")[n0:]:
         last[int(ch)] = int(c)
     assert last == want
+
+
+def test_a_frames_four_counts_reach_the_outputs_together(emu, params):
+    """One I2C transaction writes all four channels and the PCA9685 changes its outputs at
+    its STOP: every frame's four counts take effect at one instant, so no PWM period carries
+    half a frame (a shoulder's step without the elbow's)."""
+    link = SerialLink(emu.pty, timeout_s=0.2)
+    try:
+        uno = Uno(link, params)
+        uno.connect()
+        uno.set_servos(params.park_q)
+        n0 = len(emu.events("SERVO"))
+        q = params.park_q.copy()
+        for k in range(1, 6):  # every joint a few counts on, each frame
+            q = q + 0.02 * k * np.array([1.0, -1.0, 1.0, -1.0])
+            uno.set_servos(q)
+        assert wait_for(lambda: len(emu.events("SERVO")) >= n0 + 4 * 5)
+    finally:
+        link.close()
+    writes = emu.events("SERVO")[n0 : n0 + 4 * 5]
+    for f in range(5):
+        frame = writes[4 * f : 4 * f + 4]
+        assert {int(ch) for _, _, (ch, _) in frame} == {0, 1, 2, 3}
+        assert len({t for t, _, _ in frame}) == 1, frame  # one instant for the four

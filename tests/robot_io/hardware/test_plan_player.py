@@ -9,6 +9,7 @@ import pytest
 from pegbot.models import DEFAULT_PARAMS_FILE
 from pegbot.models.servo_codec import ServoCodec
 from pegbot.planning.planner import VerifiedPlanner
+from pegbot.planning.servo_frames import ServoState
 from pegbot.robot_io.firmware_loop.emulator import Emulator
 from tests.conftest import DEMO_PLAN_ARGS, require_toolchain, run_pegbot
 
@@ -46,11 +47,18 @@ def test_execute_on_the_emulated_uno_sends_the_verified_counts(demo, plan_path, 
     n = len(vp.frames.t)
     got = np.array([written[int(ch)][-n:] for ch in codec.channels]).T  # joint order
     np.testing.assert_array_equal(got, vp.frames.counts)
-    # where those register values put the tool: decoded, less the servos' sag, through FK
+    # where those register values put the tool: decoded, less the servos' sag, in their
+    # play (behind each servo's last move, from the first frame on), through FK
     q_planned = vp.frames.q_planned
-    sag = planner.quantizer.sag(q_planned, vp.plan.evaluate(vp.frames.t, 1), vp.plan.evaluate(vp.frames.t, 2))
-    kin = planner.quantizer.kin
-    p_tool = kin.tool_point(codec.decode(got) - sag)
+    quantizer = planner.quantizer
+    sag = quantizer.sag(q_planned, vp.plan.evaluate(vp.frames.t, 1), vp.plan.evaluate(vp.frames.t, 2))
+    tau = quantizer.holding_torque(q_planned)
+    q_settled, state = [], None
+    for k, counts in enumerate(got):
+        q_settled.append(quantizer.settled(counts, sag[k], tau[k], state)[0][0])
+        state = (ServoState.at(counts) if state is None else state).after(counts)
+    kin = quantizer.kin
+    p_tool = kin.tool_point(np.array(q_settled))
     on_line = vp.frames.on_line
     err = np.linalg.norm(p_tool - kin.tool_point(q_planned), axis=1)[on_line]
     assert err.max() <= vp.frames.insertion_error_m + FIGURE_TOL_M

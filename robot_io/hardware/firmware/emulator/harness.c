@@ -13,7 +13,9 @@
  *   <t_us> RESET watchdog|brown-out    the AVR's watchdog reset it, or a FAULT reset did
  *   <t_us> HANG                        a FAULT hang stopped the sketch
  *   <t_us> PCA <reg> <value>           a register write (hex)
- *   <t_us> SERVO <channel> <counts>    a channel's OFF count, once its 4 bytes are written
+ *   <t_us> SERVO <channel> <counts>    a channel's OFF count, at the STOP of the transaction
+ *                                      that wrote its 4 bytes: the PCA9685's outputs change
+ *                                      on STOP (MODE2.OCH = 0), all the transaction's at once
  *                                      (4096: full off, the output held low)
  *   <t_us> MOTOR <dutyA> <in1> <in2> <dutyB> <in3> <in4>   on every change
  * t_us is emulated time (microseconds). By default the emulation is paced to real time.
@@ -97,6 +99,8 @@ static int lockstep;
 static unsigned char outbuf[INBUF];
 static size_t out_len;
 static int servo_latched[4] = {4096, 4096, 4096, 4096};
+static int servo_pending[4];
+static int servo_pending_mask; /* the channels this transaction wrote, latched at its STOP */
 static long lockstep_baud;
 static unsigned long long hold_until_us; /* the bootloader holds the sketch until then */
 static unsigned resets;
@@ -180,7 +184,15 @@ static void twi_hook(struct avr_irq_t *irq, uint32_t value, void *param) {
   (void)irq; (void)param;
   avr_twi_msg_irq_t v;
   v.u.v = value;
-  if (v.u.twi.msg & TWI_COND_STOP) pca_selected = 0;
+  if (v.u.twi.msg & TWI_COND_STOP) {
+    pca_selected = 0;
+    for (int ch = 0; ch < 4; ch++) {
+      if (!(servo_pending_mask & (1 << ch))) continue;
+      servo_latched[ch] = servo_pending[ch];
+      logf_event("SERVO %d %d", ch, servo_pending[ch]);
+    }
+    servo_pending_mask = 0;
+  }
   if (v.u.twi.msg & TWI_COND_START) {
     pca_selected = 0;
     pca_index = 0;
@@ -201,8 +213,10 @@ static void twi_hook(struct avr_irq_t *irq, uint32_t value, void *param) {
         int ch = (pca_reg - 0x06) / 4;
         /* bit 12 (LEDn_OFF_H bit 4) is "full off": logged as 4096, no pulse at all */
         int counts = pca_regs[pca_reg - 1] | ((pca_regs[pca_reg] & 0x1F) << 8);
-        logf_event("SERVO %d %d", ch, counts);
-        if (ch < 4) servo_latched[ch] = counts & 0x1000 ? 4096 : counts;
+        if (ch < 4) {
+          servo_pending[ch] = counts & 0x1000 ? 4096 : counts;
+          servo_pending_mask |= 1 << ch;
+        }
       }
       if (pca_regs[0x00] & 0x20) pca_reg++; /* MODE1.AI: auto-increment */
     }

@@ -80,13 +80,20 @@ static void pca_write(uint8_t reg, uint8_t value) {
   Wire.endTransmission();
 }
 
-static void pca_set_counts(uint8_t channel, uint16_t off) {
+// All four channels in one transaction (register auto-increment, 17 bytes: within Wire's
+// 32-byte buffer): the PCA9685 changes its outputs at the STOP (MODE2.OCH = 0), so the
+// servos get a frame's counts together. Written a channel at a time, a PWM period could
+// start between two of them and carry a mix that no plan verified (a shoulder's step
+// without the elbow's: 1.6 mm of tip for 20 ms).
+static void pca_set_all_counts(const uint16_t *off) {
   Wire.beginTransmission(PCA_ADDR);
-  Wire.write(PCA_LED0_ON_L + 4 * channel);
-  Wire.write(0);
-  Wire.write(0);
-  Wire.write(off & 0xFF);
-  Wire.write(off >> 8);
+  Wire.write(PCA_LED0_ON_L);
+  for (uint8_t i = 0; i < N_SERVOS; i++) {
+    Wire.write(0);
+    Wire.write(0);
+    Wire.write(off[i] & 0xFF);
+    Wire.write(off[i] >> 8);
+  }
   Wire.endTransmission();
 }
 
@@ -245,7 +252,7 @@ static void handle_line() {
   if (good_lines < 65535) good_lines++;
   reply("ACK", seq, payload);
   if (write_servos) {
-    for (uint8_t i = 0; i < N_SERVOS; i++) pca_set_counts(i, servo_counts[i]);
+    pca_set_all_counts(servo_counts);
   }
 }
 
@@ -261,7 +268,7 @@ void setup() {
   Wire.begin();
   Wire.setClock(400000);  // PCA9685 Fast-mode: a four-servo update in about 0.6 ms
   pca_init();
-  for (uint8_t i = 0; i < N_SERVOS; i++) pca_set_counts(i, servo_counts[i]);
+  pca_set_all_counts(servo_counts);
   last_valid_ms = millis();
   wdt_enable(WDTO_250MS);
 }
