@@ -121,11 +121,13 @@ class ServoQuantizer:
             direction = np.where(step != 0, step, state.direction)
         return self.counts_to_q(counts) - sag + self.play_offset(tau, direction), direction
 
-    def _cost(self, q: np.ndarray, q_c: np.ndarray) -> np.ndarray:
-        """How far (m^2) the peg at each row of q_c (M, 4) settles from where q (4,) puts it:
-        across the tool's axis at the tip and at the root, and ALONG_WEIGHT of it along."""
+    def _cost(self, q: np.ndarray, q_c: np.ndarray, u=None, tip=None) -> np.ndarray:
+        """How far (m^2) the peg at each row of q_c (M, 4) settles from where q (4,) puts it
+        (its axis u and tip, when known): across the tool's axis at the tip and at the root,
+        and ALONG_WEIGHT of it along."""
         L = self.params.tool.peg_length_m
-        u, tip = self.kin.tool_direction(q), self.kin.tool_point(q)
+        u = self.kin.tool_direction(q) if u is None else u
+        tip = self.kin.tool_point(q) if tip is None else tip
         tips = self.kin.tool_point(q_c)
         roots = tips - L * self.kin.tool_direction(q_c)
         cost = (ALONG_WEIGHT * ((tips - tip) @ u)) ** 2
@@ -141,22 +143,25 @@ class ServoQuantizer:
         state: ServoState | None = None,
         yaw_count: float | None = None,
         step_limit: bool = False,
+        u: np.ndarray | None = None,
+        tip: np.ndarray | None = None,
     ) -> np.ndarray:
         """The counts (4,) for q (rad) whose settled peg lies nearest q's (`_cost`): the yaw's
         floor or ceil (or `yaw_count`), the pitch joints' floor or ceil or a count beyond
         either. With `step_limit` (a plan's frames), no joint steps from `state` more than
-        one count beyond what the nearest counts would."""
+        one count beyond what the nearest counts would. `u`, `tip`: q's tool axis and tip,
+        when known."""
         exact = self.codec.exact_counts((q + sag)[None, :])[0]
         cand = np.floor(exact)[None, :] + _WIDE
         if yaw_count is not None:
             cand[:, 0] = yaw_count
-        cand = np.unique(self.codec.clip_counts(cand), axis=0)
+        cand = self.codec.clip_counts(cand)  # the clipped repeat a row: the first is kept
         if step_limit and state is not None:
             allowed = 1.0 + np.abs(self.codec.clip_counts(np.rint(exact)) - state.counts)
             keep = np.all(np.abs(cand - state.counts) <= allowed, axis=1)
             cand = cand[keep] if keep.any() else cand
         q_c, _ = self.settled(cand, sag, tau, state)
-        return cand[np.argmin(self._cost(q, q_c))]
+        return cand[np.argmin(self._cost(q, q_c, u, tip))]
 
     def hold_counts(
         self, q: np.ndarray, sag: np.ndarray, yaw_count: float | None = None, state: ServoState | None = None
@@ -182,9 +187,10 @@ class ServoQuantizer:
         exact = self.codec.exact_counts(q + sag)
         state = start
         counts, q_settled = np.empty_like(q), np.empty_like(q)
+        u, tips = self.kin.tool_direction(q), self.kin.tool_point(q)
         for k in range(len(t)):
             if best_rounding:
-                c = self.choose(q[k], sag[k], tau[k], state, step_limit=True)
+                c = self.choose(q[k], sag[k], tau[k], state, step_limit=True, u=u[k], tip=tips[k])
             else:
                 c = self.codec.clip_counts(np.rint(exact[k]))
             q_settled[k] = self.settled(c, sag[k], tau[k], state)[0][0]

@@ -27,6 +27,7 @@ COLLISION_RATE_HZ = 100.0
 COLLISION_QUERY_M = 0.02  # distances beyond this are reported as this
 LIMIT_TOL = 1e-9
 BOARD_SCOPE, ARM_SCOPE = "board::", "pegbot_arm::"  # the collision geometries' model scopes
+INSERTION = ("insert", "dwell", "retract")  # the phases the body clearance is taken over
 
 
 def X_BH_of(hole: HoleTarget) -> RigidTransform:
@@ -285,7 +286,7 @@ class PlanVerifier:
         the line phases (whose own distance from the axis `verify` checks: "peg_clearance"),
         and, with the board modelled (`check_collisions`, the hole at
         `plan.hole`), every other arm body at least the margin from the board from the
-        mouth in and back ("body_clearance")."""
+        mouth in and back (the INSERTION phases: "body_clearance")."""
         failures = []
         names = [p.name for p in plan.phases]
         idx = plan.phase_index(frames.t)
@@ -324,7 +325,7 @@ class PlanVerifier:
         if check_collisions:
             self.collisions.set_hole(plan.hole)
             inside = np.flatnonzero(
-                np.isin(idx, [i for i, p in enumerate(plan.phases) if p.name != "approach"])
+                np.isin(idx, [i for i, p in enumerate(plan.phases) if p.name in INSERTION])
             )
             clearance, i_near = COLLISION_QUERY_M, None
             last = None

@@ -8,7 +8,7 @@ import pytest
 
 from pegbot.planning.exceptions import InfeasiblePlanError
 from pegbot.planning.planner import VerifiedPlanner
-from pegbot.planning.verification import CollisionChecker
+from pegbot.planning.verification import INSERTION, CollisionChecker
 
 HOLE_B = [0.0, -0.25, 0.05]
 AXIS_B = [0.0, -1.0, 0.0]
@@ -54,7 +54,7 @@ def test_the_plan_reports_what_it_keeps(planner, params):
     checker = CollisionChecker(params, planner.board)
     checker.set_hole(vp.plan.hole)
     phase = vp.plan.phase_index(vp.frames.t)
-    inside = [k for k in range(len(vp.frames.t)) if vp.plan.phases[phase[k]].name != "approach"]
+    inside = [k for k in range(len(vp.frames.t)) if vp.plan.phases[phase[k]].name in INSERTION]
     nearest = min(checker.board_distance(vp.frames.q_settled[k]) for k in inside)
     assert ex.clearance_m == pytest.approx(nearest, abs=1e-9)
     assert ex.clearance_m >= ex.margin_m
