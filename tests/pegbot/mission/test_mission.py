@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -40,9 +41,13 @@ def documented_scenarios(n, seed, flaws=None):
 
 
 @pytest.mark.slow
-def test_the_ideal_robot_measures_the_hole_within_its_tolerance(params, planner):
+def test_the_ideal_robot_measures_the_hole_within_its_tolerance(params):
+    """The ideal robot's own parameters: its servos have no play (the host that foresaw the
+    real servos' 0.005 rad would misplace the wrist by half of it at each reversal)."""
+    ideal = replace(params, servo=replace(params.servo, play_rad=0.0))
+    planner = VerifiedPlanner(ideal)
     for scenario in documented_scenarios(2, 7, Flaws.ideal()):
-        r = run_sim_mission(params, scenario, planner=planner)
+        r = run_sim_mission(ideal, scenario, planner=planner)
         assert r.success, (scenario.target, r.reason)
         assert r.hole_estimate_error_m < HOLE_ESTIMATE_TOL_M
 
