@@ -114,27 +114,11 @@ class VerifiedPlanner:
     def _verified(self, plan: Plan, check_collisions: bool, servos: ServoState | None = None) -> VerifiedPlan:
         """Verify `plan` (raising InfeasiblePlanError with the first failure) and sample it."""
         report = self.verifier.verify(plan, check_collisions=check_collisions)
-        if not report.passed:
-            f = report.failures[0]
-            raise InfeasiblePlanError(
-                f"the plan fails verification: {f.message}",
-                constraint=f.constraint,
-                phase=f.phase,
-                t=f.t,
-                excess=f.excess,
-            )
+        _raise_first(report.failures)
         frames = self.quantizer.frames(plan, start=servos)
         self._check_servo_range(plan, frames)
         execution = self.verifier.verify_frames(plan, frames, self.margin_m, check_collisions)
-        if execution.failures:
-            f = execution.failures[0]
-            raise InfeasiblePlanError(
-                f"the plan fails verification: {f.message}",
-                constraint=f.constraint,
-                phase=f.phase,
-                t=f.t,
-                excess=f.excess,
-            )
+        _raise_first(execution.failures)
         return VerifiedPlan(plan, report, frames, execution)
 
     def _check_servo_range(self, plan: Plan, frames: ServoFrames) -> None:
@@ -172,4 +156,17 @@ class VerifiedPlanner:
             self.dynamics,
             self.clearance_m,
             execution=vp.execution,
+        )
+
+
+def _raise_first(failures) -> None:
+    """Raise InfeasiblePlanError with the first of a verification's `failures`, if any."""
+    if failures:
+        f = failures[0]
+        raise InfeasiblePlanError(
+            f"the plan fails verification: {f.message}",
+            constraint=f.constraint,
+            phase=f.phase,
+            t=f.t,
+            excess=f.excess,
         )
