@@ -169,7 +169,13 @@ static void uart_out_hook(struct avr_irq_t *irq, uint32_t value, void *param) {
 static void uart_xon_hook(struct avr_irq_t *irq, uint32_t value, void *param) { (void)irq; (void)value; (void)param; uart_xon = 1; }
 static void uart_xoff_hook(struct avr_irq_t *irq, uint32_t value, void *param) { (void)irq; (void)value; (void)param; uart_xon = 0; }
 
+static int host_opened(void);
+static void reset_for_host(void);
+
+/* the host's bytes, after any open that came before them: the kernel queues IN_OPEN at the
+   open() itself, so a HELLO written at once after opening is never read ahead of its reset */
 static void pump_input(void) {
+  if (host_opened()) reset_for_host();
   if (in_head == in_tail) in_head = in_tail = 0;
   if (INBUF - in_tail > 256) {
     ssize_t n = read(pty_master, inbuf + in_tail, INBUF - in_tail);
@@ -304,21 +310,23 @@ static void reset_for_host(void) {
    be missed otherwise); POLLHUP's open-to-closed state is the fallback without inotify. */
 static int open_watch = -1;
 
+static int host_opened(void) { /* an IN_OPEN since the last look (inotify only) */
+  int opened = 0;
+  if (open_watch < 0) return 0;
+  char buf[4096] __attribute__((aligned(__alignof__(struct inotify_event))));
+  ssize_t n;
+  while ((n = read(open_watch, buf, sizeof buf)) > 0) {
+    for (char *p = buf; p < buf + n; p += sizeof(struct inotify_event) + ((struct inotify_event *)p)->len)
+      if (((struct inotify_event *)p)->mask & IN_OPEN) opened = 1;
+  }
+  return opened;
+}
+
 static void watch_host(void) {
   struct pollfd pfd = {pty_master, POLLIN, 0};
   poll(&pfd, 1, 0);
   int open_now = !(pfd.revents & POLLHUP);
-  int opened = 0;
-  if (open_watch >= 0) {
-    char buf[4096] __attribute__((aligned(__alignof__(struct inotify_event))));
-    ssize_t n;
-    while ((n = read(open_watch, buf, sizeof buf)) > 0) {
-      for (char *p = buf; p < buf + n; p += sizeof(struct inotify_event) + ((struct inotify_event *)p)->len)
-        if (((struct inotify_event *)p)->mask & IN_OPEN) opened = 1;
-    }
-  } else {
-    opened = open_now && !host_open;
-  }
+  int opened = open_watch >= 0 ? host_opened() : open_now && !host_open;
   if (opened) reset_for_host();
   host_open = open_now;
 }
