@@ -16,6 +16,8 @@ shapes robot.toml gives them) plus a `[calibration]` table saying what was measu
     [camera]
     R_EC = [[...], [...], [...]]
     p_EC = [...]                   # m
+    [servo]
+    play_rad = 0.0061              # rad: the horns' play, measured (`calibrate arm`)
 
 Sign conventions (those of the scenario's `[calibration_error]`): a joint offset is the
 true joint angle minus the model's (rad); the camera's offset t (m) and rotation r (rad,
@@ -40,6 +42,7 @@ CALIBRATION_ENV = "PEGBOT_CALIBRATION"
 CALIBRATABLE = {
     "servos": ("pulse_us", "horn_angle_rad", "joint_zero_horn_rad"),
     "camera": ("R_EC", "p_EC", "width", "height", "fx", "fy", "cx", "cy"),
+    "servo": ("play_rad",),
 }
 META_TABLE = "calibration"
 
@@ -158,12 +161,14 @@ def arm_overlay(
     camera_offset_m,
     camera_rotation_rad,
     oscillator_scale: float = 1.0,
+    play_rad: float | None = None,
 ) -> dict:
     """The robot.toml keys that make `params`' model the measured robot: each servo's
     horn zero moved by its joint offset (true = model + offset, so the horn angle for a
     joint angle q is that the model gave for q - offset), its pulses scaled by the PCA9685's
-    measured oscillator scale (the board's pulses are that much shorter than commanded), and
-    the camera mount X_EC' = X_EC X_CC'."""
+    measured oscillator scale (the board's pulses are that much shorter than commanded),
+    the camera mount X_EC' = X_EC X_CC', and, when given, the horns' measured play (rad;
+    a negative estimate, within its noise of none, is written as 0)."""
     delta = np.asarray(joint_offsets_rad, dtype=float)
     servos = {}
     for j, c in enumerate(params.calibrations):
@@ -174,10 +179,13 @@ def arm_overlay(
     X = params.camera.X_EC @ X_CC_error(camera_offset_m, camera_rotation_rad)
     U, _, Vt = np.linalg.svd(X[:3, :3])  # exactly orthonormal, as robot.toml's check wants
     R = U @ Vt
-    return {
+    tables = {
         "servos": servos,
         "camera": {"R_EC": [[float(x) for x in row] for row in R], "p_EC": [float(x) for x in X[:3, 3]]},
     }
+    if play_rad is not None:
+        tables["servo"] = {"play_rad": max(0.0, float(play_rad))}
+    return tables
 
 
 def servo_overlay(joint: str, pulse_us, horn_angle_rad) -> dict:

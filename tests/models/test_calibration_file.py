@@ -46,6 +46,16 @@ def test_the_oscillator_scale_scales_the_commanded_pulses(params):
         assert np.allclose(np.array(b.pulse_us), 1.01 * np.array(a.pulse_us))
 
 
+def test_the_measured_play_becomes_the_hosts_play(params, tmp_path):
+    tables = arm_overlay(params, np.zeros(4), np.zeros(3), np.zeros(3), play_rad=0.0071)
+    path = write_calibration(tmp_path / "calibration.toml", tables, {"method": "arm"})
+    assert load_robot_params(None, path).servo.play_rad == 0.0071
+    assert params.servo.play_rad != 0.0071
+    none = arm_overlay(params, np.zeros(4), np.zeros(3), np.zeros(3), play_rad=-2e-5)  # noise about 0
+    assert calibrated_params(params, none).servo.play_rad == 0.0
+    assert "servo" not in arm_overlay(params, np.zeros(4), np.zeros(3), np.zeros(3))
+
+
 def test_a_written_calibration_loads_back(params, tmp_path, rng):
     delta = rng.uniform(-0.1, 0.1, 4)
     tables = arm_overlay(params, delta, [0.001, 0, 0], [0, 0.01, 0])
@@ -68,6 +78,8 @@ def test_a_written_calibration_loads_back(params, tmp_path, rng):
         ("[camera]\np_EC = [0.0, 0.0]\n", "camera.p_EC"),
         ("[camera]\nR_EC = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 2.0]]\n", "camera.R_EC"),
         ("[motors]\nmax_speed_m_s = 1.0\n", "motors"),
+        ("[servo]\nstep_jolt_m = 0.001\n", "servo.step_jolt_m"),
+        ("[servo]\nplay_rad = -0.001\n", "servo.play_rad"),
     ],
 )
 def test_a_calibration_that_does_not_match_the_robot_is_refused(tmp_path, text, key):

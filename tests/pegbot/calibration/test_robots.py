@@ -13,6 +13,7 @@ YAW_TOL_RAD = np.radians(0.5)
 PITCH_TOL_RAD = np.radians(0.3)
 CAMERA_TOL_M = 1e-3
 CAMERA_TOL_RAD = np.radians(0.3)
+PLAY_TOL_RAD = 2e-4  # 0.2 mrad; six sweep robots were measured within 0.03 mrad of their play
 SPEC = EvalSpec(
     episodes=1000,
     seed=7,
@@ -38,10 +39,13 @@ def test_seeded_robots_are_recovered_within_the_goals(params, spec, episode):
     scenario = draw_scenario(spec, episode)  # the robot's flaws drawn too (play, oscillator, ...)
     board = load_charuco()
     station = SimulatedStation(params, sim_calibration_scenario(scenario), charuco=board)
-    r = calibrate_arm(station, params, board).result
+    run = calibrate_arm(station, params, board)
+    r = run.result
     assert r.views <= 20 and r.held == {}
     err = np.abs(r.joint_offsets_rad - scenario.joint_offsets)
     assert err[0] < YAW_TOL_RAD and np.all(err[1:] < PITCH_TOL_RAD), np.degrees(err)
     assert np.all(np.abs(r.camera_offset_m - scenario.camera_offset) < CAMERA_TOL_M)
     assert np.all(np.abs(r.camera_rotation_rad - scenario.camera_rotation) < CAMERA_TOL_RAD)
     assert abs(r.oscillator_scale - scenario.flaws.oscillator_scale) < 3 * r.std["oscillator_scale"] + 1e-4
+    assert abs(2 * r.half_play_rad - scenario.flaws.servo_backlash_rad) < PLAY_TOL_RAD
+    assert run.overlay["servo"]["play_rad"] == max(0.0, 2 * r.half_play_rad)  # the host's model follows
