@@ -218,22 +218,30 @@ def test_park_holds_the_park_pose(emu, params):
 def test_a_frames_four_counts_reach_the_outputs_together(emu, params):
     """One I2C transaction writes all four channels and the PCA9685 changes its outputs at
     its STOP: every frame's four counts take effect at one instant, so no PWM period carries
-    half a frame (a shoulder's step without the elbow's)."""
+    half a frame (a shoulder's step without the elbow's). The writes are grouped by their
+    instant (the log may be read while a STOP's lines are still being written)."""
     link = SerialLink(emu.pty, timeout_s=0.2)
+
+    def instants(after):
+        groups: dict[int, dict[int, int]] = {}
+        for t, _, (ch, c) in emu.events("SERVO"):
+            if t > after:
+                groups.setdefault(t, {})[int(ch)] = int(c)
+        return [groups[t] for t in sorted(groups)]
+
     try:
         uno = Uno(link, params)
         uno.connect()
         uno.set_servos(params.park_q)
-        n0 = len(emu.events("SERVO"))
+        assert wait_for(lambda: len(emu.events("SERVO")) > 0)
+        t0 = max(t for t, _, _ in emu.events("SERVO"))  # the park's, and any before it
         q = params.park_q.copy()
         for k in range(1, 6):  # every joint a few counts on, each frame
             q = q + 0.02 * k * np.array([1.0, -1.0, 1.0, -1.0])
             uno.set_servos(q)
-        assert wait_for(lambda: len(emu.events("SERVO")) >= n0 + 4 * 5)
+        assert wait_for(lambda: len(instants(t0)) >= 5 and len(instants(t0)[4]) == 4)
     finally:
         link.close()
-    writes = emu.events("SERVO")[n0 : n0 + 4 * 5]
-    for f in range(5):
-        frame = writes[4 * f : 4 * f + 4]
-        assert {int(ch) for _, _, (ch, _) in frame} == {0, 1, 2, 3}
-        assert len({t for t, _, _ in frame}) == 1, frame  # one instant for the four
+    frames = instants(t0)
+    assert len(frames) == 5
+    assert all(set(frame) == {0, 1, 2, 3} for frame in frames)  # the four at one instant each
