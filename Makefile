@@ -3,7 +3,10 @@
 #   make test                          # python3, in .venv
 #   make test PYTHON=python3.13        # any interpreter (name or path), in .venv-3.13
 #   make test PYTHON=... VENV=DIR      # that interpreter, in DIR
+#   make test PYTEST_ARGS=             # the tests in one process (default: one per core, up to 4)
 PYTHON ?= python3
+# pytest-xdist: a test file's tests run in one process (they share its module fixtures)
+PYTEST_ARGS ?= -n auto --maxprocesses 4 --dist loadfile
 # The interpreter's own path. A pyenv shim that runs only when its version is selected
 # (python3.13 beside a global 3.11) is resolved through `pyenv whence`.
 PYTHON_EXE := $(shell $(PYTHON) -c 'import sys; print(sys.executable)' 2>/dev/null || \
@@ -37,7 +40,7 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check .
 
 test: lint
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest $(PYTEST_ARGS)
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks.kinematics
