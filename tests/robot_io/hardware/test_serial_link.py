@@ -41,8 +41,9 @@ def test_opening_the_port_resets_the_board_and_the_host_waits_for_its_boot(emu, 
 def test_a_port_closed_and_opened_again_at_once_resets_the_board_again(emu, params):
     """A real Uno resets on every open (DTR), however soon after the last close: a HELLO
     right after reopening a running board's port is lost in the bootloader's wait. The
-    emulator notices an open through inotify; on a loaded machine it may notice one late
-    and the running sketch answers, so the reopening is tried up to REOPEN_TRIES times."""
+    emulator sees an open through inotify before it reads what follows it; where it has
+    only POLLHUP to go by it may notice one late and the running sketch answers, so the
+    reopening is tried up to REOPEN_TRIES times."""
     lost = False
     for _ in range(REOPEN_TRIES):
         link = SerialLink(emu.pty, timeout_s=0.2)
