@@ -253,8 +253,9 @@ def free_stations() -> None:
 def calibrate_episode(params, scenario: Scenario):
     """`pegbot calibrate arm --sim` on the episode's robot (its errors and flaws, parked in
     front of the ChArUco board): the params it gives, what it recovered (the estimates'
-    largest errors against the scenario's truth, rad and m, and its fit, px) and its
-    overlay. A calibration that fails leaves the model as it was (recorded; no overlay)."""
+    largest errors against the scenario's truth, rad and m, the measured play's error, rad,
+    and its fit, px) and its overlay. A calibration that fails leaves the model as it was
+    (recorded; no overlay)."""
     from pegbot.calibration.procedure import calibrate_arm, sim_calibration_scenario
     from pegbot.models.charuco import load_charuco
     from pegbot.models.params import calibrated_params
@@ -278,6 +279,7 @@ def calibrate_episode(params, scenario: Scenario):
         "camera_rotation_error_max_rad": float(
             np.max(np.abs(r.camera_rotation_rad - scenario.camera_rotation))
         ),
+        "play_error_rad": float(2 * r.half_play_rad - scenario.flaws.servo_backlash_rad),
         "residual_px": r.residual_px,
         "views": r.views,
         "held": sorted(r.held),
