@@ -239,8 +239,10 @@ def _rss_mb() -> float:
 
 # A station's camera (its private world, render engine and noise banks) is some 60 MB;
 # pydrake 1.51 keeps every diagram holding Python systems (RobotLocomotion/drake#23161),
-# so a station left open stays whole in the process. Closed, about 7 MB of it stays.
+# so a station left open stays whole in the process. Closed and collected, 3.5 MB of it
+# stays with pydrake 1.51 and 0.1 MB with 1.58 (measured after three first stations).
 CLOSED_STATION_GROWTH_MB = 20.0
+FIRST_STATIONS = 3  # the renderer's and the allocator's first-use costs: 130, 55, 15-19 MB
 
 
 def test_a_closed_station_frees_its_camera_and_says_so_when_read(params):
@@ -254,11 +256,15 @@ def test_a_closed_station_frees_its_camera_and_says_so_when_read(params):
         station.close()
         return station
 
-    for _ in range(2):  # the renderer's and the allocator's first-use costs
+    # the cyclic collector frees a closed station in its own time (RSS then grows by 20 MB
+    # a station for a while, then not at all): collected at once, each keeps what it keeps
+    for _ in range(FIRST_STATIONS):
         one_station()
+        gc.collect()
     before, n = _rss_mb(), 6
     for _ in range(n):
         station = one_station()
+        gc.collect()
     growth = (_rss_mb() - before) / n
     assert growth < CLOSED_STATION_GROWTH_MB, f"{growth:.1f} MB a closed station"
     station.wait(0.05)  # a closed station still steps
