@@ -258,13 +258,18 @@ class ArmCalibration:
     peg_dropped: int = 0
     poorly_determined: list = field(default_factory=list)
 
+    @property
+    def play_rad(self) -> float:
+        """The servos' measured play (rad): twice the half the solve estimates."""
+        return 2 * self.half_play_rad
+
     def to_json(self) -> dict:
         return {
             "joint_offsets_rad": self.joint_offsets_rad.tolist(),
             "camera_offset_m": self.camera_offset_m.tolist(),
             "camera_rotation_rad": self.camera_rotation_rad.tolist(),
             "oscillator_scale": self.oscillator_scale,
-            "servo_play_rad": 2 * self.half_play_rad,
+            "servo_play_rad": self.play_rad,
             "std": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in self.std.items()},
             "residual_px": self.residual_px,
             "peg_residual_m": self.peg_residual_m,

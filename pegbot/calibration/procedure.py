@@ -167,7 +167,7 @@ def calibrate_arm(
         result.camera_offset_m,
         result.camera_rotation_rad,
         result.oscillator_scale,
-        play_rad=2 * result.half_play_rad,
+        play_rad=result.play_rad,
     )
     return ArmCalibrationRun(result, overlay, views, len(tips), station.time() - t0, tips)
 

@@ -83,7 +83,7 @@ def cmd_calibrate_arm(args) -> int:
         "camera_offset_m": r.camera_offset_m,
         "camera_rotation_rad": r.camera_rotation_rad,
         "oscillator_scale": r.oscillator_scale,
-        "servo_play_rad": 2 * r.half_play_rad,
+        "servo_play_rad": r.play_rad,
         "std": {k: v for k, v in r.std.items() if k != "car_travel_m"},
         "source": "simulation" if args.sim else str(args.port),
     }
@@ -104,7 +104,7 @@ def cmd_calibrate_arm(args) -> int:
         f"  camera rotation (deg): {np.round(deg(r.camera_rotation_rad), 3).tolist()} "
         f"+- {np.round(deg(r.std['camera_rotation_rad']), 3).tolist()}\n"
         f"  PCA9685 oscillator scale: {r.oscillator_scale:.5f}; "
-        f"servo play: {1000 * 2 * r.half_play_rad:.2f} mrad"
+        f"servo play: {1000 * r.play_rad:.2f} mrad"
     )
     for name, why in r.held.items():
         text += f"\n  held: {name}: {why}"

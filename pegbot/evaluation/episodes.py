@@ -279,7 +279,7 @@ def calibrate_episode(params, scenario: Scenario):
         "camera_rotation_error_max_rad": float(
             np.max(np.abs(r.camera_rotation_rad - scenario.camera_rotation))
         ),
-        "play_error_rad": float(2 * r.half_play_rad - scenario.flaws.servo_backlash_rad),
+        "play_error_rad": float(r.play_rad - scenario.flaws.servo_backlash_rad),
         "residual_px": r.residual_px,
         "views": r.views,
         "held": sorted(r.held),

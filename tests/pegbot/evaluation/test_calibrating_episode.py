@@ -4,24 +4,16 @@ the model it hands the mission."""
 import numpy as np
 import pytest
 
-from pegbot.evaluation import EvalSpec, draw_scenario
+from pegbot.evaluation import draw_scenario
 from pegbot.evaluation.episodes import calibrate_episode
+from tests.pegbot.calibration.test_robots import PLAY_TOL_RAD, SWEEP
 
-PLAY_TOL_RAD = 2e-4  # as tests/pegbot/calibration/test_robots.py
 JOINT_TOL_RAD = np.radians(0.5)
-SPEC = EvalSpec(
-    episodes=200,
-    seed=0,
-    joint_offset_max_rad=0.1257,
-    camera_offset_max_m=0.005,
-    camera_rotation_max_rad=0.0524,
-    calibrate=True,
-)
 
 
 @pytest.mark.slow
 def test_a_calibrating_episode_hands_the_mission_the_measured_robot(params):
-    scenario = draw_scenario(SPEC, 2)  # a worn servo's play: 7.6 mrad, where robot.toml says 5
+    scenario = draw_scenario(SWEEP, 2)  # a worn servo's play: 7.6 mrad, where robot.toml says 5
     calibrated, record, overlay = calibrate_episode(params, scenario)
     truth = scenario.flaws.servo_backlash_rad
     assert abs(truth - params.servo.play_rad) > 2e-3

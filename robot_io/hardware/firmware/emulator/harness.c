@@ -322,12 +322,11 @@ static int host_opened(void) { /* an IN_OPEN since the last look (inotify only) 
   return opened;
 }
 
-static void watch_host(void) {
+static void watch_host(void) { /* without inotify (pump_input reads it before any byte) */
   struct pollfd pfd = {pty_master, POLLIN, 0};
   poll(&pfd, 1, 0);
   int open_now = !(pfd.revents & POLLHUP);
-  int opened = open_watch >= 0 ? host_opened() : open_now && !host_open;
-  if (opened) reset_for_host();
+  if (open_watch < 0 && open_now && !host_open) reset_for_host();
   host_open = open_now;
 }
 
