@@ -23,6 +23,10 @@ AXIS_MISS_TOL_M = 1e-4  # default: an axis that misses the yaw axis by less is f
 LINE_STEP_M = 1e-3  # IK sample spacing along the insertion line
 JOINT_MOVE_GRID = 80
 LINE_GRID = 150
+# the capped tool speed starts this far before the mouth and holds this far out of it (m):
+# the servos' lag behind a fast approach (planning.servo_response) settles before the peg
+# meets the hole
+CAPPED_BEFORE_MOUTH_M = 0.01
 MAX_JOINT_STEP_RAD = 0.2  # a larger jump between line samples is a branch flip
 
 
@@ -292,11 +296,13 @@ class InsertionPlanner:
 
     def _line_move(self, s, q_line, inside_from: float, inside_to: float, cap: float, phase: str):
         path = spline_path(s, q_line)
+        slow_from = max(s[0], inside_from - CAPPED_BEFORE_MOUTH_M)
+        slow_to = min(s[-1], inside_to + CAPPED_BEFORE_MOUTH_M)
 
         def cap_at(si: np.ndarray) -> np.ndarray:
-            return np.where((inside_from - 1e-9 <= si) & (si <= inside_to + 1e-9), cap, math.inf)
+            return np.where((slow_from - 1e-9 <= si) & (si <= slow_to + 1e-9), cap, math.inf)
 
-        grid = np.union1d(np.linspace(s[0], s[-1], LINE_GRID), [inside_from, inside_to])
+        grid = np.union1d(np.linspace(s[0], s[-1], LINE_GRID), [slow_from, inside_from, inside_to, slow_to])
         return time_parameterize(
             path,
             self.limits,

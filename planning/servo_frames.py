@@ -13,13 +13,15 @@ import numpy as np
 
 from pegbot.models import RobotParams
 from pegbot.models.servo_codec import ServoCodec
-from pegbot.planning.insertion import Plan
+from pegbot.planning.insertion import CAPPED_BEFORE_MOUTH_M, Plan
 from pegbot.planning.kinematics import ArmKinematics
+from pegbot.planning.servo_response import TICK_S, ResponseState, ServoResponse
 
 # floor/ceil of the yaw, and a count more either side of the pitch joints' floor/ceil: the
 # three pitch joints' counts together place the tip finer than any one of them
 _WIDE = np.array(list(itertools.product((0, 1), (-1, 0, 1, 2), (-1, 0, 1, 2), (-1, 0, 1, 2))))
 ALONG_WEIGHT = 0.5  # an error along the tool's axis weighs this much of one across it
+PATH_WEIGHT = 10.0  # in the hole, the predicted path's largest stray weighs this much of the settled cost
 
 
 @dataclass(frozen=True)
@@ -57,6 +59,15 @@ class ServoFrames:
     on_line: np.ndarray  # (N,) bool: frame inside an insert/retract phase
     needed_counts: np.ndarray  # (N, 4) fractional counts of the plan plus its sag lead, unclamped
     end: ServoState | None = None  # where the servos stand after the last frame
+    # (N, T, 4) rad: the joints every TICK_S through each frame as ServoResponse foresees
+    # them (T ticks of a frame); None without the arm's dynamics
+    q_path: np.ndarray | None = None
+    in_hole: np.ndarray | None = None  # (N,) bool: the frames whose counts were chosen by their path
+
+    def path_times(self) -> np.ndarray:
+        """(N, T) s: the instants of `q_path`."""
+        ticks = self.q_path.shape[1]
+        return self.t[:, None] + TICK_S * np.arange(1, ticks + 1)[None, :]
 
     @property
     def insertion_error_m(self) -> float:
@@ -80,6 +91,7 @@ class ServoQuantizer:
         self.kin = ArmKinematics.from_params(params)
         self.codec = ServoCodec.from_params(params)
         self.dynamics = dynamics
+        self.response = None if dynamics is None else ServoResponse(params, dynamics)
         self.half_play = 0.5 * params.servo.play_rad
         self.hold_nm = params.servo.backlash_hold_nm
         # a count up turns each joint this way (+1 or -1): its servo's mounting
@@ -151,6 +163,12 @@ class ServoQuantizer:
         either. With `step_limit` (a plan's frames), no joint steps from `state` more than
         one count beyond what the nearest counts would. `u`, `tip`: q's tool axis and tip,
         when known."""
+        cand = self._candidates(q, sag, state, yaw_count, step_limit)
+        q_c, _ = self.settled(cand, sag, tau, state)
+        return cand[np.argmin(self._cost(q, q_c, u, tip))]
+
+    def _candidates(self, q, sag, state: ServoState | None, yaw_count=None, step_limit=False) -> np.ndarray:
+        """The counts (M, 4) `choose` weighs for q (rad) plus `sag` (rad)."""
         exact = self.codec.exact_counts((q + sag)[None, :])[0]
         cand = np.floor(exact)[None, :] + _WIDE
         if yaw_count is not None:
@@ -160,8 +178,29 @@ class ServoQuantizer:
             allowed = 1.0 + np.abs(self.codec.clip_counts(np.rint(exact)) - state.counts)
             keep = np.all(np.abs(cand - state.counts) <= allowed, axis=1)
             cand = cand[keep] if keep.any() else cand
-        q_c, _ = self.settled(cand, sag, tau, state)
-        return cand[np.argmin(self._cost(q, q_c, u, tip))]
+        return cand
+
+    def _path_stray(self, path: np.ndarray, q_planned: np.ndarray, axis: np.ndarray) -> np.ndarray:
+        """The largest squared distance (m^2) across `axis` of the peg's tip and root on
+        `path` (T, B, 4) from where the plan puts them at the same instants (q_planned
+        (T, 4)), for each of the B candidates."""
+        L = self.params.tool.peg_length_m
+        tip_p = self.kin.tool_point(q_planned)[:, None, :]
+        root_p = tip_p - L * self.kin.tool_direction(q_planned)[:, None, :]
+        tips = self.kin.tool_point(path)
+        worst = np.zeros(path.shape[1])
+        for d in (tips - tip_p, tips - L * self.kin.tool_direction(path) - root_p):
+            lateral = np.sum(d * d, axis=-1) - (d @ axis) ** 2
+            worst = np.maximum(worst, lateral.max(axis=0))
+        return worst
+
+    def in_hole(self, plan: Plan, t: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """(N,) bool: the instants t (s) of the insertion's phases (insert, dwell, retract)
+        whose planned tip (at q, rad) is in the hole or within CAPPED_BEFORE_MOUTH_M of its mouth."""
+        idx = plan.phase_index(t)
+        names = np.array([plan.phases[i].name for i in idx])
+        depth = (self.kin.tool_point(q) - plan.hole.p_BH) @ plan.hole.axis_B
+        return np.isin(names, ("insert", "dwell", "retract")) & (depth >= -CAPPED_BEFORE_MOUTH_M)
 
     def hold_counts(
         self, q: np.ndarray, sag: np.ndarray, yaw_count: float | None = None, state: ServoState | None = None
@@ -188,12 +227,32 @@ class ServoQuantizer:
         state = start
         counts, q_settled = np.empty_like(q), np.empty_like(q)
         u, tips = self.kin.tool_direction(q), self.kin.tool_point(q)
+        foresee = best_rounding and self.response is not None
+        ticks = int(round(1.0 / (rate * TICK_S)))
+        in_hole = self.in_hole(plan, t, q) if foresee else np.zeros(len(t), dtype=bool)
+        q_path = np.empty((len(t), ticks, 4)) if foresee else None
+        moving: ResponseState | None = None
+        if foresee:  # the plan starts at rest: the arm settled on the counts it starts from
+            rest = state if state is not None else ServoState.at(self.codec.clip_counts(np.rint(exact[0])))
+            q_rest = self.settled(rest.counts, sag[0], tau[0], rest)[0][0]
+            moving = self.response.at_rest(q_rest, self.counts_to_q(rest.counts[None, :])[0])
         for k in range(len(t)):
-            if best_rounding:
-                c = self.choose(q[k], sag[k], tau[k], state, step_limit=True, u=u[k], tip=tips[k])
-            else:
+            if not best_rounding:
                 c = self.codec.clip_counts(np.rint(exact[k]))
+            elif in_hole[k]:
+                cand = self._candidates(q[k], sag[k], state, step_limit=True)
+                q_c, _ = self.settled(cand, sag[k], tau[k], state)
+                paths, ends = self.response.advance(moving.repeat(len(cand)), self.counts_to_q(cand), ticks)
+                t_path = np.minimum(t[k] + TICK_S * np.arange(1, ticks + 1), plan.duration)
+                stray = self._path_stray(paths, plan.evaluate(t_path), plan.hole.axis_B)
+                best = int(np.argmin(self._cost(q[k], q_c, u[k], tips[k]) + PATH_WEIGHT * stray))
+                c, moving, q_path[k] = cand[best], ends.row(best), paths[:, best]
+            else:
+                c = self.choose(q[k], sag[k], tau[k], state, step_limit=True, u=u[k], tip=tips[k])
             q_settled[k] = self.settled(c, sag[k], tau[k], state)[0][0]
+            if foresee and not in_hole[k]:
+                path, moving = self.response.advance(moving, self.counts_to_q(c[None, :]), ticks)
+                q_path[k] = path[:, 0]
             state = (ServoState.at(c) if state is None else state).after(c)
             counts[k] = c
         q_c = self.counts_to_q(counts)
@@ -201,4 +260,4 @@ class ServoQuantizer:
         idx = plan.phase_index(t)
         on_line = np.array([plan.phases[i].line is not None for i in idx])
         needed = self.codec.exact_counts(q + sag, clip_pulse=False)
-        return ServoFrames(t, q, counts, q_c, q_settled, err, on_line, needed, state)
+        return ServoFrames(t, q, counts, q_c, q_settled, err, on_line, needed, state, q_path, in_hole)

@@ -181,6 +181,7 @@ class ExecutionCheck:
     clearance_m: float | None
     margin_m: float
     failures: list[Failure]
+    path_stray_m: float | None = None  # the same of the foreseen path in the hole (frames.q_path)
 
 
 class PlanVerifier:
@@ -298,8 +299,9 @@ class PlanVerifier:
 
         settled, planned = peg(frames.q_settled), peg(frames.q_planned)
         stray, i_stray = 0.0, 0
+        foreseen = frames.in_hole if frames.q_path is not None else np.zeros(len(frames.t), dtype=bool)
         for i, phase in enumerate(plan.phases):
-            m = idx == i
+            m = (idx == i) & ~foreseen  # where the path is foreseen, it is checked instead
             if phase.line is None or not m.any():
                 continue
             d = phase.line[1]
@@ -308,6 +310,11 @@ class PlanVerifier:
                 lateral = np.linalg.norm(rel - np.outer(rel @ d, d), axis=1)
                 if lateral.max() > stray:
                     stray, i_stray = float(lateral.max()), int(np.flatnonzero(m)[np.argmax(lateral)])
+        path_stray, what = None, "settled peg"
+        if frames.q_path is not None and frames.in_hole.any():
+            path_stray, i_path = self._path_stray(plan, frames)
+            if path_stray > stray:
+                stray, i_stray, what = path_stray, i_path, "peg's foreseen path"
         room = self.board.clearance_m(self.params.tool.peg_radius_m)
         if stray + margin_m > room:
             failures.append(
@@ -316,7 +323,7 @@ class PlanVerifier:
                     names[idx[i_stray]],
                     float(frames.t[i_stray]),
                     stray + margin_m - room,
-                    f"the settled peg strays {stray * 1e3:.2f} mm from the axis, and the servos' "
+                    f"the {what} strays {stray * 1e3:.2f} mm from the axis, and the servos' "
                     f"{margin_m * 1e3:.2f} mm margin leaves no room in the {room * 1e3:.2f} mm "
                     f"clearance ({names[idx[i_stray]]}, t = {frames.t[i_stray]:.3f} s)",
                 )
@@ -349,7 +356,25 @@ class PlanVerifier:
                         f"{margin_m * 1e3:.2f} mm margin ({where}, t = {frames.t[i_near]:.3f} s)",
                     )
                 )
-        return ExecutionCheck(stray, clearance, margin_m, failures)
+        return ExecutionCheck(stray, clearance, margin_m, failures, path_stray)
+
+    def _path_stray(self, plan: Plan, frames: ServoFrames) -> tuple[float, int]:
+        """The largest distance (m) across the hole's axis of the peg, tip or root, on the
+        frames' foreseen path in the hole from where the plan puts it at the same instant,
+        and the frame it is met in."""
+        rows = np.flatnonzero(frames.in_hole)
+        t = np.minimum(frames.path_times()[rows], plan.duration)
+        q_path, q_plan = frames.q_path[rows], plan.evaluate(t)
+        axis, L = plan.hole.axis_B, self.params.tool.peg_length_m
+        worst = np.zeros(len(rows))
+        tips, tips_plan = self.kin.tool_point(q_path), self.kin.tool_point(q_plan)
+        roots = tips - L * self.kin.tool_direction(q_path)
+        roots_plan = tips_plan - L * self.kin.tool_direction(q_plan)
+        for d in (tips - tips_plan, roots - roots_plan):
+            lateral = np.sqrt(np.maximum(np.sum(d * d, axis=-1) - (d @ axis) ** 2, 0.0))
+            worst = np.maximum(worst, lateral.max(axis=1))
+        i = int(np.argmax(worst))
+        return float(worst[i]), int(rows[i])
 
     def _collision_sweep(
         self, plan: Plan, q: np.ndarray, rate_hz: float

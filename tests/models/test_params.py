@@ -71,7 +71,7 @@ def test_calibration_round_trip_and_clamp(params, rng):
         ("frame_rate_hz = 30.0", "frame_rate_hz = 0.0", "camera.frame_rate_hz"),
         ("play_rad = 0.005\n", "play_rad = -0.005\n", "servo.play_rad"),
         ("play_rad = 0.005\n", "", "servo.play_rad"),  # a robot.toml of an earlier release
-        ("step_jolt_m = 0.0008\n", "step_jolt_m = 0.8\n", "servo.step_jolt_m"),
+        ("step_jolt_m = 0.0005\n", "step_jolt_m = 0.8\n", "servo.step_jolt_m"),
     ],
 )
 def test_bad_key_names_key_and_file(tmp_path, old, new, key):

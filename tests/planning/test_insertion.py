@@ -146,8 +146,9 @@ def test_quantisation(verified, params):
 
 
 def test_each_frame_settles_the_peg_no_worse_than_the_nearest_counts(verified, params):
-    """From where the servos stand (their play included), every frame's counts leave the
-    peg, tip and root, no further from the plan's than the nearest counts would."""
+    """From where the servos stand (their play included), every frame's counts outside the
+    hole leave the peg, tip and root, no further from the plan's than the nearest counts
+    would (in it, the foreseen path weighs too: test_servo_response)."""
     vp = verified.plan([0.0, -0.25, 0.05], [0.0, -1.0, 0.0])
     quantizer = verified.quantizer
     frames = vp.frames
@@ -171,7 +172,8 @@ def test_each_frame_settles_the_peg_no_worse_than_the_nearest_counts(verified, p
     for k in range(1, len(frames.t)):
         nearest = quantizer.codec.clip_counts(np.rint(exact[k]))
         q_near = quantizer.settled(nearest, sag[k], tau[k], state)[0][0]
-        assert stray(frames.q_planned[k], frames.q_settled[k]) <= stray(frames.q_planned[k], q_near) + 1e-12
+        if not frames.in_hole[k]:
+            assert stray(frames.q_planned[k], frames.q_settled[k]) <= stray(frames.q_planned[k], q_near) + 1e-12
         state = state.after(frames.counts[k])
 
 

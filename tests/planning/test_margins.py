@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from pegbot.planning.exceptions import InfeasiblePlanError
-from pegbot.planning.planner import VerifiedPlanner
-from pegbot.planning.verification import INSERTION, CollisionChecker
+from pegbot.planning.planner import DEPTH_STEP_M, MIN_DEPTH_SHARE, VerifiedPlanner
+from pegbot.planning.verification import INSERTION, CollisionChecker, Failure
 
 HOLE_B = [0.0, -0.25, 0.05]
 AXIS_B = [0.0, -1.0, 0.0]
@@ -24,8 +24,9 @@ def planner(params):
 
 
 def settled_stray_m(planner, vp) -> float:
-    """Independently: the largest distance across the insert and retract lines of the
-    settled peg (tip and root) from the planned one (m)."""
+    """Independently: the largest distance across the insert and retract lines of the peg
+    (tip and root) from the planned one (m): settled on the frames outside the hole, on
+    the foreseen path (2 ms apart) in it."""
     kin, L = planner.quantizer.kin, planner.params.tool.peg_length_m
 
     def peg(q):
@@ -37,10 +38,15 @@ def settled_stray_m(planner, vp) -> float:
     for i, ph in enumerate(vp.plan.phases):
         if ph.line is None:
             continue
-        m = phase == i
+        m = (phase == i) & ~vp.frames.in_hole
         d = ph.line[1]
         for a, b in zip(peg(vp.frames.q_settled[m]), peg(vp.frames.q_planned[m]), strict=True):
             stray = max(stray, float(np.max(np.linalg.norm(np.cross(a - b, d), axis=1), initial=0.0)))
+    for k in np.flatnonzero(vp.frames.in_hole):
+        t = np.minimum(vp.frames.t[k] + 0.002 * np.arange(1, vp.frames.q_path.shape[1] + 1), vp.plan.duration)
+        planned = peg(vp.plan.evaluate(t))
+        for a, b in zip(peg(vp.frames.q_path[k]), planned, strict=True):
+            stray = max(stray, float(np.max(np.linalg.norm(np.cross(a - b, vp.plan.hole.axis_B), axis=1))))
     return stray
 
 
@@ -69,10 +75,27 @@ def test_a_margin_the_hole_cannot_give_is_infeasible_and_named(planner, params):
     assert info.value.excess == pytest.approx(1e-4, abs=2e-5)
 
 
-def test_the_depth_gives_way_to_the_margin_from_the_board(planner):
-    deep = 0.029  # the arm's bracket within the margin of the board's face there
-    vp = planner.plan(HOLE_B, AXIS_B, depth_m=deep)
-    assert vp.plan.depth_m < deep
-    assert vp.execution.clearance_m >= planner.margin_m
-    shallow = planner.plan(HOLE_B, AXIS_B, depth_m=vp.plan.depth_m)
-    assert shallow.plan.depth_m == vp.plan.depth_m  # that depth keeps the margin as asked
+def test_the_depth_gives_way_to_the_margin_from_the_board(params, monkeypatch):
+    """Where the frames leave an arm body within the margin of the board at the asked depth
+    (here told so by the check, for the packaged arm's bracket meets the board's face only
+    where the plan itself would touch it), the plan goes that much less deep, once."""
+    planner = VerifiedPlanner(params)
+    check = planner.verifier.verify_frames
+    face = {"m": 0.022}  # deeper than this, the check finds a body within the margin
+
+    def near_the_face(plan, frames, margin_m, check_collisions=True):
+        ex = check(plan, frames, margin_m, check_collisions)
+        excess = plan.depth_m - face["m"]
+        if excess > 0:
+            failure = Failure("body_clearance", "insert", 1.0, excess, "the arm comes near the board")
+            ex = replace(ex, failures=[failure, *ex.failures])
+        return ex
+
+    monkeypatch.setattr(planner.verifier, "verify_frames", near_the_face)
+    vp = planner.plan(HOLE_B, AXIS_B, depth_m=0.025)
+    assert vp.plan.depth_m == pytest.approx(face["m"] - DEPTH_STEP_M, abs=1e-12)
+    face["m"] = 0.012  # 0.6 of the asked 0.029 is deeper: refused, the constraint named
+    assert face["m"] - DEPTH_STEP_M < MIN_DEPTH_SHARE * 0.029
+    with pytest.raises(InfeasiblePlanError) as info:
+        planner.plan(HOLE_B, AXIS_B, depth_m=0.029)
+    assert info.value.constraint == "body_clearance"

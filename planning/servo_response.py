@@ -1,0 +1,121 @@
+"""How the arm really follows its servo frames between them: each servo's position loop
+(robot.toml servo.stiffness_nm_per_rad, damping_nms_per_rad, saturated at the stall
+torque), its setpoint slewing to each new count at the no-load speed, the horn in its
+play, and the arm's own inertia, gravity and velocity terms (ArmDynamics), stepped every
+TICK_S. Angles in rad, rates in rad/s, torques in N m, times in s.
+
+This is what tells a shoulder's count step from an elbow's within a frame: a joint loaded
+against its step (the stall torque less the holding torque to accelerate with) starts
+slower than one that gravity helps, and the tip strays across the hole while the faster
+one runs ahead. Batched: B candidate frames from one state at a time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pegbot.models import RobotParams
+from pegbot.planning.dynamics import ArmDynamics
+
+TICK_S = 2e-3  # the model's step (s): the simulated servos' and plant's own
+_SATURATION_PASSES = 4  # joints found saturated one at a time, at most this many passes
+
+
+@dataclass(frozen=True)
+class ResponseState:
+    """Where the arm and its servos stand, each (B, 4): the joints `q` (rad) and their rates
+    `v` (rad/s), each servo's `setpoint` (rad, slewing to its count's angle), its `horn`
+    (rad, the setpoint within the play) and the horn's rate `horn_rate` (rad/s)."""
+
+    q: np.ndarray
+    v: np.ndarray
+    setpoint: np.ndarray
+    horn: np.ndarray
+    horn_rate: np.ndarray
+
+    def row(self, i: int) -> ResponseState:
+        """Candidate i's state, as a batch of one."""
+        return ResponseState(*(x[i : i + 1].copy() for x in self._fields()))
+
+    def repeat(self, n: int) -> ResponseState:
+        """This state (a batch of one) for n candidates."""
+        return ResponseState(*(np.repeat(x, n, axis=0) for x in self._fields()))
+
+    def _fields(self) -> tuple[np.ndarray, ...]:
+        return self.q, self.v, self.setpoint, self.horn, self.horn_rate
+
+
+class ServoResponse:
+    """The servos' and arm's motion under held counts, predicted tick by tick."""
+
+    def __init__(self, params: RobotParams, dynamics: ArmDynamics):
+        s = params.servo
+        self.kp, self.kd = s.stiffness_nm_per_rad, s.damping_nms_per_rad
+        self.stall_nm = s.stall_torque()
+        self.slew_rad = s.no_load_speed() * TICK_S
+        self.half_play = 0.5 * s.play_rad
+        self.hold_nm = s.backlash_hold_nm
+        self.dynamics = dynamics
+
+    def at_rest(self, q: np.ndarray, setpoint: np.ndarray) -> ResponseState:
+        """The arm at rest at joints `q` (4,) rad, the servos' setpoints at `setpoint` (4,) rad:
+        each horn where its spring holds the arm there (q plus the holding torque's sag)."""
+        q = np.asarray(q, dtype=float)[None, :]
+        tau = self.dynamics.inverse_dynamics_along(q, np.zeros_like(q), np.zeros_like(q))
+        z = np.zeros_like(q)
+        return ResponseState(q.copy(), z, np.asarray(setpoint, dtype=float)[None, :].copy(), q + tau / self.kp, z)
+
+    def inertia(self, q: np.ndarray) -> np.ndarray:
+        """The joint-space inertia M(q) (4, 4), kg m^2, from the inverse dynamics."""
+        q = np.repeat(np.asarray(q, dtype=float)[None, :], 5, axis=0)
+        z = np.zeros_like(q)
+        tau = self.dynamics.inverse_dynamics_along(q, z, np.vstack([np.zeros(4), np.eye(4)]))
+        return (tau[1:] - tau[0]).T
+
+    def advance(self, state: ResponseState, goal: np.ndarray, ticks: int) -> tuple[np.ndarray, ResponseState]:
+        """The joints (ticks, B, 4) rad at each of `ticks` ticks after the servos are given
+        `goal` (B, 4) rad (their counts' angles) from `state`, and the state after the last.
+
+        Each tick: the joints step with the position loops' torques implicit (a saturated
+        joint at the stall torque), the inertia of the state's first row, then each
+        setpoint slews and each horn follows it in its play: pressed back against the
+        load where gravity loads the joint beyond servo.backlash_hold_nm, else dragged."""
+        q, v, sp, horn, hr = (x.copy() for x in state._fields())
+        goal = np.broadcast_to(np.asarray(goal, dtype=float), q.shape)
+        M = self.inertia(q[0]) / TICK_S
+        eye = np.eye(4)
+        implicit = self.kp * TICK_S + self.kd
+        hold = self.dynamics.inverse_dynamics_along(q[:1], np.zeros((1, 4)), np.zeros((1, 4)))[0]
+        pressed = np.abs(hold) > self.hold_nm
+        p = self.half_play
+        path = np.empty((ticks,) + q.shape)
+        for k in range(ticks):
+            bias = self.dynamics.inverse_dynamics_along(q, v, np.zeros_like(q))
+            spring = self.kp * (horn - q) + self.kd * hr
+            base = v @ M.T - bias
+            sign = np.zeros_like(q)
+            for _ in range(_SATURATION_PASSES):
+                free = sign == 0
+                A = M[None] + (free * implicit)[:, :, None] * eye[None]
+                rhs = base + np.where(free, spring, sign * self.stall_nm)
+                v_new = np.linalg.solve(A, rhs[..., None])[..., 0]
+                tau = self.kp * (horn - q - TICK_S * v_new) + self.kd * (hr - v_new)
+                over = free & (np.abs(tau) > self.stall_nm)
+                if not over.any():
+                    break
+                sign = np.where(over, np.sign(tau), sign)
+            v = v_new
+            q = q + TICK_S * v
+            sp = sp + np.clip(goal - sp, -self.slew_rad, self.slew_rad)
+            if p > 0:
+                new_horn = np.where(
+                    pressed, np.where(hold > 0, sp - p, sp + p), np.clip(horn, sp - p, sp + p)
+                )
+            else:
+                new_horn = sp
+            hr = (new_horn - horn) / TICK_S
+            horn = new_horn
+            path[k] = q
+        return path, ResponseState(q, v, sp, horn, hr)
