@@ -65,7 +65,9 @@ class ServoResponse:
         q = np.asarray(q, dtype=float)[None, :]
         tau = self.dynamics.inverse_dynamics_along(q, np.zeros_like(q), np.zeros_like(q))
         z = np.zeros_like(q)
-        return ResponseState(q.copy(), z, np.asarray(setpoint, dtype=float)[None, :].copy(), q + tau / self.kp, z)
+        return ResponseState(
+            q.copy(), z, np.asarray(setpoint, dtype=float)[None, :].copy(), q + tau / self.kp, z
+        )
 
     def inertia(self, q: np.ndarray) -> np.ndarray:
         """The joint-space inertia M(q) (4, 4), kg m^2, from the inverse dynamics."""

@@ -173,7 +173,9 @@ def test_each_frame_settles_the_peg_no_worse_than_the_nearest_counts(verified, p
         nearest = quantizer.codec.clip_counts(np.rint(exact[k]))
         q_near = quantizer.settled(nearest, sag[k], tau[k], state)[0][0]
         if not frames.in_hole[k]:
-            assert stray(frames.q_planned[k], frames.q_settled[k]) <= stray(frames.q_planned[k], q_near) + 1e-12
+            assert (
+                stray(frames.q_planned[k], frames.q_settled[k]) <= stray(frames.q_planned[k], q_near) + 1e-12
+            )
         state = state.after(frames.counts[k])
 
 
