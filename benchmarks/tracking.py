@@ -12,7 +12,9 @@ its mouth) it reports, across the axis (mm):
 - drift: how far it moved from where it entered (what a visual servo that aimed the peg
   at the mouth still suffers);
 - jolt: the largest stray within one frame beyond the larger of where it started and where
-  it ended (a count's step overshooting, before the servos settle).
+  it ended (a count's step overshooting, before the servos settle);
+- beyond foreseen: executed less the verified plan's foreseen path stray (ServoFrames.q_path,
+  planning.servo_response), what the margin (robot.toml servo.step_jolt_m) is kept for.
 
 The servos have robot.toml's play (what the host's model assumes), then `--play` (a worn
 servo's, which the model does not know).
@@ -95,6 +97,8 @@ def play_plan(params, planner: VerifiedPlanner, target: TargetPlacement, play_ra
         "executed_m": float(np.linalg.norm(across[inside], axis=1).max()),
         "drift_m": float(np.linalg.norm(across[inside] - entry, axis=1).max()),
         "jolt_m": jolt,
+        "beyond_foreseen_m": float(np.linalg.norm(across[inside], axis=1).max())
+        - (vp.execution.path_stray_m or 0.0),
     }
 
 
@@ -126,7 +130,7 @@ def main(argv=None) -> int:
             return float(np.median(v)), float(v.max())
 
         row = {"play_rad": play, "placements": len(results), "entered": len(entered)}
-        for key in ("settled_m", "executed_m", "drift_m", "jolt_m"):
+        for key in ("settled_m", "executed_m", "drift_m", "jolt_m", "beyond_foreseen_m"):
             med, top = stat(key)
             row[f"{key[:-2]}_median_mm"], row[f"{key[:-2]}_max_mm"] = med, top
         row["beyond_clearance"] = sum(r["executed_m"] > clearance for r in entered)

@@ -36,7 +36,8 @@ def plan_to_json(
     and the servo frames it was verified with: PCA9685 counts per channel at the frame rate,
     with the codec (tick and calibrations) that gives them their meaning. `clearance_m` is
     the peg's room in the hole ("hole_clearance_m"); `execution` (an ExecutionCheck) gives
-    "clearance_m" (the arm's other bodies to the board), "margin_m" and "peg_stray_m"."""
+    "clearance_m" (the arm's other bodies to the board), "margin_m", "peg_stray_m" and
+    "path_stray_m" (the foreseen path's in the hole; None without it)."""
     t, q, qd, qdd = plan.sample(rate_hz)
     tau = dynamics.inverse_dynamics_along(q, qd, qdd)
     return {
@@ -57,6 +58,7 @@ def plan_to_json(
         "clearance_m": None if execution is None else execution.clearance_m,
         "margin_m": None if execution is None else execution.margin_m,
         "peg_stray_m": None if execution is None else execution.peg_stray_m,
+        "path_stray_m": None if execution is None else execution.path_stray_m,
         "verification": report.to_json(),
         "samples": {
             "t": t.tolist(),
