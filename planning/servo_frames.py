@@ -214,7 +214,10 @@ class ServoQuantizer:
     def frames(self, plan: Plan, best_rounding: bool = True, start: ServoState | None = None) -> ServoFrames:
         """The plan's 50 Hz frames sent from `start` (unknown: the first frame's counts, no
         move known): with `best_rounding`, each frame's counts chosen (`choose`, a step at a
-        time) so that its settled peg lies nearest the planned one; else the nearest counts."""
+        time) so that its settled peg lies nearest the planned one; else the nearest counts.
+        With the arm's dynamics, the servos' response is followed through every frame
+        (`q_path`), and in the hole (`in_hole`) the counts also weigh the peg's foreseen
+        path: its largest stray across the hole's axis, PATH_WEIGHT times."""
         rate = self.codec.pca.frame_hz
         n = int(np.floor(plan.duration * rate)) + 1
         t = np.arange(n) / rate
