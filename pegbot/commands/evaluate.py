@@ -26,6 +26,7 @@ SPEC_OPTIONS = (
     "camera_offset_max",
     "camera_rotation_max",
     "firmware",
+    "fault_rate",
     "calibrate",
     "approach",
     "servo_mode",
@@ -67,6 +68,7 @@ def _spec(args, out):
         camera_rotation_max_rad=args.camera_rotation_max,
         calibrate=args.calibrate,
         firmware=args.firmware,
+        fault_rate=args.fault_rate,
         calibration_file=None if calibration_path(args) is None else str(calibration_path(args)),
         params_file=None if args.params is None else str(Path(args.params).resolve()),
     )
@@ -85,6 +87,8 @@ def cmd_eval(args) -> int:
         raise UsageError(f"--episodes must be at least 1, got {args.episodes}")
     if args.workers < 1:
         raise UsageError(f"--workers must be at least 1, got {args.workers}")
+    if args.fault_rate > 0 and not args.firmware and not args.resume:
+        raise UsageError(f"--fault-rate {args.fault_rate:g} draws serial line noise: it needs --firmware")
     if args.resume and args.out:
         raise UsageError("--resume DIR writes to DIR: drop --out")
     folder = args.resume or args.out
@@ -160,6 +164,14 @@ def register(sub, common) -> None:
         action="store_true",
         help="run each episode through pegbot-fw under simavr: the serial link, the Uno driver and the "
         "hardware station, as on the robot (needs the AVR toolchain and libsimavr)",
+    )
+    p.add_argument(
+        "--fault-rate",
+        type=bounded_float(0.0, 0.5, "per byte"),
+        default=0.0,
+        metavar="RATE",
+        help="with --firmware, each episode's serial line corrupts bytes (one bit each, both ways, from "
+        "the start) at a rate drawn uniformly up to this (per byte, at most 0.5; 0: a clean line)",
     )
     p.add_argument(
         "--calibrate",

@@ -48,6 +48,9 @@ class EvalSpec:
     calibration_file: str | None = None
     params_file: str | None = None  # robot.toml (None: the packaged robot)
     firmware: bool = False  # each episode through pegbot-fw under simavr (the robot's own code path)
+    # with firmware: each episode's serial line corrupts bytes, both ways and from the start,
+    # at a rate drawn uniformly in [0, fault_rate] per byte (0: a clean line)
+    fault_rate: float = 0.0
     out_dir: str | None = None  # a failed episode's scenario and recording go to out_dir/episodes/NNN
     record: bool = True  # with out_dir: record each episode, kept where it fails (needs pegbot[record])
     # the worker may be another machine: it writes a failed episode's files in a folder of its
@@ -67,6 +70,17 @@ def draw_flaws(rng: np.random.Generator, base: Flaws) -> Flaws:
         if base.heading_drift_rad_per_m != 0
         else 0.0,
     )
+
+
+FAULT_STREAM = 1  # the line noise's own generator, (seed, i, FAULT_STREAM): the other draws stay
+
+
+def draw_noise_rate(spec: EvalSpec, i: int) -> float:
+    """Episode i's serial line noise (per byte): uniform in [0, spec.fault_rate], from a
+    generator of its own seeded by (seed, i), so a sweep's other draws do not change."""
+    if spec.fault_rate <= 0.0:
+        return 0.0
+    return float(np.random.default_rng([spec.seed, i, FAULT_STREAM]).uniform(0.0, spec.fault_rate))
 
 
 def draw_scenario(spec: EvalSpec, i: int) -> Scenario:
@@ -128,8 +142,18 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
         if spec.calibrate:
             params, calibration, overlay = calibrate_episode(params, scenario)
             planner = VerifiedPlanner(params)
-        run = run_firmware_mission if spec.firmware else run_sim_mission
-        r = run(params, scenario, planner=planner, config=config, record=record, sweep=True)
+        if spec.firmware:
+            r = run_firmware_mission(
+                params,
+                scenario,
+                planner=planner,
+                config=config,
+                record=record,
+                sweep=True,
+                faults=noise_faults(draw_noise_rate(spec, i)),
+            )
+        else:
+            r = run_sim_mission(params, scenario, planner=planner, config=config, record=record, sweep=True)
     except Exception as e:  # a bug in one episode is that episode's failure, not the sweep's
         rec = error_record(spec, i, f"{type(e).__name__}: {e}", traceback.format_exc())
         if folder is not None:
@@ -159,9 +183,20 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
         "pid": os.getpid(),
         "calibration": calibration,
         "serial": r.serial,
+        "noise_rate": draw_noise_rate(spec, i) if spec.firmware else None,
+        "fault": r.fault if spec.firmware else None,
         **files,
     }
     return ship(record, folder, shipping)
+
+
+def noise_faults(rate: float) -> tuple:
+    """The firmware loop's faults for line noise at `rate` per byte from t = 0 (none at 0)."""
+    if rate <= 0.0:
+        return ()
+    from pegbot.robot_io.firmware_loop.loop import Fault
+
+    return (Fault("noise", 0.0, rate),)
 
 
 def ship(record: dict, folder, shipping) -> dict:
@@ -237,7 +272,11 @@ def keep_episode(spec: EvalSpec, i: int, scenario: Scenario, folder, overlay: di
     command = f"pegbot sim --scenario {public / 'scenario.toml'} --calibration {calibration}"
     if spec.params_file is not None:
         command += f" --params {spec.params_file}"
-    return {"files": files, "reproduce": command + (" --firmware" if spec.firmware else "")}
+    if spec.firmware:
+        command += " --firmware"
+        rate = draw_noise_rate(spec, i)
+        command += f" --fault noise:{rate:.6g}@0" if rate > 0 else ""
+    return {"files": files, "reproduce": command}
 
 
 def free_stations() -> None:

@@ -153,6 +153,7 @@ def report_html(spec: EvalSpec, summary: dict) -> str:
         f"{spec.camera_offset_max_m} m, rotations up to {spec.camera_rotation_max_rad} rad"
         + (", calibrated first" if spec.calibrate else "")
         + (", through the firmware" if spec.firmware else "")
+        + (f", serial line noise up to {spec.fault_rate:g} per byte" if spec.fault_rate > 0 else "")
     )
     head = (
         f"<h1>pegbot eval: {summary['successes']}/{summary['episodes']} succeeded "

@@ -81,6 +81,7 @@ def summarize(spec: EvalSpec, results: list[dict], wall_time_s: float) -> dict:
         "camera_rotation_max_rad": spec.camera_rotation_max_rad,
         "calibrate": spec.calibrate,
         "firmware": spec.firmware,
+        "fault_rate": spec.fault_rate,
         "versions": versions(),
         "episodes_detail": results,
     }

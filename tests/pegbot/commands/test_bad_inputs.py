@@ -98,6 +98,8 @@ CASES = [
     (("render", "--out", "{d}/random.bin"), 2, "is a file"),
     (("eval", "--joint-offset-max", "7", "--episodes", "1"), 2, "rad"),
     (("eval", "--camera-offset-max", "3", "--episodes", "1"), 2, "m"),
+    (("eval", "--fault-rate", "0.001", "--episodes", "1"), 2, "needs --firmware"),
+    (("eval", "--firmware", "--fault-rate", "0.7", "--episodes", "1"), 2, "per byte"),
     (("eval", "--episodes", "1", "--out", "{d}/random.bin"), 2, "is a file"),
     (("design", "--a2", "0.1", "0.12", "--a3", "0.15", "0.17", "--params", "{d}/random.bin"), 2, "not UTF-8"),
     (("design", "--a2", "0.1", "0.12", "--a3", "0.15", "0.17", "--out", "{d}/random.bin"), 2, "is a file"),
