@@ -10,13 +10,19 @@ from pegbot.models.scenario import Scenario, scenario_to_toml
 
 
 def test_line_noise_is_drawn_per_episode_without_moving_the_other_draws():
-    clean, noisy = EvalSpec(episodes=40, seed=7), EvalSpec(episodes=40, seed=7, firmware=True, fault_rate=0.004)
+    clean, noisy = (
+        EvalSpec(episodes=40, seed=7),
+        EvalSpec(episodes=40, seed=7, firmware=True, fault_rate=0.004),
+    )
     rates = [draw_noise_rate(noisy, i) for i in range(40)]
     assert all(0.0 <= r <= 0.004 for r in rates) and len(set(rates)) == 40
     assert rates == [draw_noise_rate(noisy, i) for i in range(40)]  # seeded by (seed, episode)
     assert max(rates) > 0.003 and min(rates) < 0.001  # spread over the range, not a constant
     assert all(draw_noise_rate(clean, i) == 0.0 for i in range(40)) and noise_faults(0.0) == ()
-    assert all(scenario_to_toml(draw_scenario(clean, i)) == scenario_to_toml(draw_scenario(noisy, i)) for i in range(40))
+    assert all(
+        scenario_to_toml(draw_scenario(clean, i)) == scenario_to_toml(draw_scenario(noisy, i))
+        for i in range(40)
+    )
     (fault,) = noise_faults(rates[0])
     assert (fault.kind, fault.t_s, fault.rate) == ("noise", 0.0, rates[0])
 

@@ -42,7 +42,9 @@ def test_eval_through_the_firmware_draws_line_noise_per_episode(tmp_path):
     it corrupted are retried (or the run stops, saying so), and the records say the rate."""
     require_toolchain()
     out = tmp_path / "noisy"
-    r = run_pegbot("eval", "--firmware", "--fault-rate", NOISE_RATE, *DRAWS, "--json", "--out", out, timeout=900)
+    r = run_pegbot(
+        "eval", "--firmware", "--fault-rate", NOISE_RATE, *DRAWS, "--json", "--out", out, timeout=900
+    )
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["fault_rate"] == float(NOISE_RATE)
     for ep in json.loads((out / "eval.json").read_text())["episodes_detail"]:
