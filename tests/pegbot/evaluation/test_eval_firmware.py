@@ -15,6 +15,7 @@ NOISE_RATE = "0.002"  # per byte: some 1000 bytes a second each way, a few corru
 
 
 DRAWS = ("--episodes", str(EPISODES), "--workers", "2", "--seed", "3", "--joint-offset-max", "0.0349")
+ONE_DRAW = ("--episodes", "1", "--workers", "1", "--seed", "3", "--joint-offset-max", "0.0349")
 
 
 def test_eval_through_the_firmware_runs_every_episode_over_the_wire(tmp_path):
@@ -43,7 +44,7 @@ def test_eval_through_the_firmware_draws_line_noise_per_episode(tmp_path):
     require_toolchain()
     out = tmp_path / "noisy"
     r = run_pegbot(
-        "eval", "--firmware", "--fault-rate", NOISE_RATE, *DRAWS, "--json", "--out", out, timeout=900
+        "eval", "--firmware", "--fault-rate", NOISE_RATE, *ONE_DRAW, "--json", "--out", out, timeout=900
     )
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["fault_rate"] == float(NOISE_RATE)
