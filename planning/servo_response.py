@@ -1,7 +1,7 @@
 """How the arm really follows its servo frames between them: each servo's position loop
 (robot.toml servo.stiffness_nm_per_rad, damping_nms_per_rad, saturated at the stall
 torque), its setpoint slewing to each new count at the no-load speed, the horn in its
-play, and the arm's own inertia, gravity and velocity terms (ArmDynamics), stepped every
+play, and the arm's own inertia and gravity (ArmDynamics, linearised over each frame), stepped every
 TICK_S. Angles in rad, rates in rad/s, torques in N m, times in s.
 
 This is what tells a shoulder's count step from an elbow's within a frame: a joint loaded
@@ -21,6 +21,7 @@ from pegbot.planning.dynamics import ArmDynamics
 
 TICK_S = 2e-3  # the model's step (s): the simulated servos' and plant's own
 _SATURATION_PASSES = 4  # joints found saturated one at a time, at most this many passes
+GRAVITY_STEP_RAD = 1e-4  # the holding torque's gradient by this forward difference
 
 
 @dataclass(frozen=True)
@@ -69,32 +70,40 @@ class ServoResponse:
             q.copy(), z, np.asarray(setpoint, dtype=float)[None, :].copy(), q + tau / self.kp, z
         )
 
-    def inertia(self, q: np.ndarray) -> np.ndarray:
-        """The joint-space inertia M(q) (4, 4), kg m^2, from the inverse dynamics."""
-        q = np.repeat(np.asarray(q, dtype=float)[None, :], 5, axis=0)
-        z = np.zeros_like(q)
-        tau = self.dynamics.inverse_dynamics_along(q, z, np.vstack([np.zeros(4), np.eye(4)]))
-        return (tau[1:] - tau[0]).T
+    def linearised(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """At joints q (4,) rad, in one batched inverse dynamics: the inertia M(q) (4, 4)
+        kg m^2, the holding torque (4,) N m and its gradient (4, 4) N m/rad."""
+        q = np.asarray(q, dtype=float)
+        eye = np.eye(4)
+        rows = np.vstack([q[None, :], np.repeat(q[None, :], 4, axis=0), q + GRAVITY_STEP_RAD * eye])
+        acc = np.vstack([np.zeros((1, 4)), eye, np.zeros((4, 4))])
+        tau = self.dynamics.inverse_dynamics_along(rows, np.zeros_like(rows), acc)
+        hold = tau[0]
+        return (tau[1:5] - hold).T, hold, (tau[5:9] - hold).T / GRAVITY_STEP_RAD
 
     def advance(self, state: ResponseState, goal: np.ndarray, ticks: int) -> tuple[np.ndarray, ResponseState]:
         """The joints (ticks, B, 4) rad at each of `ticks` ticks after the servos are given
         `goal` (B, 4) rad (their counts' angles) from `state`, and the state after the last.
 
         Each tick: the joints step with the position loops' torques implicit (a saturated
-        joint at the stall torque), the inertia of the state's first row, then each
+        joint at the stall torque), the inertia and the gravity (linear in the joints) of
+        the state's first row, then each
         setpoint slews and each horn follows it in its play: pressed back against the
         load where gravity loads the joint beyond servo.backlash_hold_nm, else dragged."""
         q, v, sp, horn, hr = (x.copy() for x in state._fields())
         goal = np.broadcast_to(np.asarray(goal, dtype=float), q.shape)
-        M = self.inertia(q[0]) / TICK_S
+        q0 = q[0].copy()
+        M, hold, gradient = self.linearised(q0)
+        M = M / TICK_S
         eye = np.eye(4)
         implicit = self.kp * TICK_S + self.kd
-        hold = self.dynamics.inverse_dynamics_along(q[:1], np.zeros((1, 4)), np.zeros((1, 4)))[0]
         pressed = np.abs(hold) > self.hold_nm
         p = self.half_play
         path = np.empty((ticks,) + q.shape)
         for k in range(ticks):
-            bias = self.dynamics.inverse_dynamics_along(q, v, np.zeros_like(q))
+            bias = (
+                hold + (q - q0) @ gradient.T
+            )  # gravity, linear over a frame (the velocity terms: < 1e-3 N m)
             spring = self.kp * (horn - q) + self.kd * hr
             base = v @ M.T - bias
             sign = np.zeros_like(q)
