@@ -66,8 +66,12 @@ class ServoFrames:
 
     def path_times(self) -> np.ndarray:
         """(N, T) s: the instants of `q_path`."""
-        ticks = self.q_path.shape[1]
-        return self.t[:, None] + TICK_S * np.arange(1, ticks + 1)[None, :]
+        return path_times(self.t, self.q_path.shape[1])
+
+
+def path_times(t: np.ndarray, ticks: int) -> np.ndarray:
+    """(N, T) s: the `ticks` instants TICK_S apart after each frame time in t (N,) s."""
+    return t[:, None] + TICK_S * np.arange(1, ticks + 1)[None, :]
 
     @property
     def insertion_error_m(self) -> float:
@@ -234,6 +238,9 @@ class ServoQuantizer:
         ticks = int(round(1.0 / (rate * TICK_S)))
         in_hole = self.in_hole(plan, t, q) if foresee else np.zeros(len(t), dtype=bool)
         q_path = np.empty((len(t), ticks, 4)) if foresee else None
+        # where the plan puts the joints at each tick of the frames in the hole, in one call
+        q_ticks = plan.evaluate(np.minimum(path_times(t[in_hole], ticks), plan.duration))
+        row_of = np.cumsum(in_hole) - 1
         moving: ResponseState | None = None
         if foresee:  # the plan starts at rest: the arm settled on the counts it starts from
             rest = state if state is not None else ServoState.at(self.codec.clip_counts(np.rint(exact[0])))
@@ -246,8 +253,7 @@ class ServoQuantizer:
                 cand = self._candidates(q[k], sag[k], state, step_limit=True)
                 q_c, _ = self.settled(cand, sag[k], tau[k], state)
                 paths, ends = self.response.advance(moving.repeat(len(cand)), self.counts_to_q(cand), ticks)
-                t_path = np.minimum(t[k] + TICK_S * np.arange(1, ticks + 1), plan.duration)
-                stray = self._path_stray(paths, plan.evaluate(t_path), plan.hole.axis_B)
+                stray = self._path_stray(paths, q_ticks[row_of[k]], plan.hole.axis_B)
                 best = int(np.argmin(self._cost(q[k], q_c, u[k], tips[k]) + PATH_WEIGHT * stray))
                 c, moving, q_path[k] = cand[best], ends.row(best), paths[:, best]
             else:
