@@ -68,15 +68,15 @@ class ServoFrames:
         """(N, T) s: the instants of `q_path`."""
         return path_times(self.t, self.q_path.shape[1])
 
-
-def path_times(t: np.ndarray, ticks: int) -> np.ndarray:
-    """(N, T) s: the `ticks` instants TICK_S apart after each frame time in t (N,) s."""
-    return t[:, None] + TICK_S * np.arange(1, ticks + 1)[None, :]
-
     @property
     def insertion_error_m(self) -> float:
         """Largest tool error (m) over the frames of the straight insertion and retraction."""
         return float(self.tool_error_m[self.on_line].max()) if self.on_line.any() else 0.0
+
+
+def path_times(t: np.ndarray, ticks: int) -> np.ndarray:
+    """(N, T) s: the `ticks` instants TICK_S apart after each frame time in t (N,) s."""
+    return t[:, None] + TICK_S * np.arange(1, ticks + 1)[None, :]
 
 
 class ServoQuantizer:
