@@ -383,11 +383,13 @@ class InsertionPlanner:
         dwell_s: float = 0.3,
         tool_speed_cap_m_s: float = 0.03,
         direction_B: np.ndarray | None = None,
+        hole: HoleTarget | None = None,
     ) -> Plan:
         """Insert straight from configuration q0 (where a visual servo left it) along
         `direction_B` (unit, in B; default: the tool's own axis), the tool's pitch held:
         `length_m` in total, the last `inside_m` of it inside the hole at the capped speed;
-        dwell, retract the same way, return to q_return."""
+        dwell, retract the same way, return to q_return. The plan's hole is `hole`, as the
+        servo saw it (default: the line itself, its mouth `inside_m` before its end)."""
         q0 = np.asarray(q0, dtype=float)
         p0 = self.kin.tool_point(q0)
         d = self.kin.tool_direction(q0) if direction_B is None else np.asarray(direction_B, dtype=float)
@@ -420,7 +422,7 @@ class InsertionPlanner:
                 s, q_line, p0, d, (length_m - inside_m, length_m), dwell_s, tool_speed_cap_m_s, q_return
             )
         )
-        hole = HoleTarget(p0 + (length_m - inside_m) * d, d)
+        hole = hole or HoleTarget(p0 + (length_m - inside_m) * d, d)
         return Plan(phases, hole, length_m - inside_m, inside_m, BRANCHES[b], phi)
 
     def plan(self, request: InsertionRequest) -> Plan:

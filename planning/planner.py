@@ -101,13 +101,16 @@ class VerifiedPlanner:
         q_return,
         direction_B: np.ndarray | None = None,
         servos: ServoState | None = None,
+        hole: HoleTarget | None = None,
     ) -> VerifiedPlan:
         """A straight insertion from q0 along `direction_B` (default: the tool's current axis)
         after a visual servo, verified for limits and torques (the board's pose is the
         servo's, not modelled here), its frames sent from `servos` (where the servos
-        stand). Lengths in m."""
+        stand), the peg's foreseen path in the hole kept within the clearance, less the
+        margin, of the axis of `hole` as the servo saw it (default: the line's own), so the
+        servo's residual counts against the room. Lengths in m."""
         plan = self.planner.plan_line_from(
-            q0, length_m, inside_m, np.asarray(q_return, dtype=float), direction_B=direction_B
+            q0, length_m, inside_m, np.asarray(q_return, dtype=float), direction_B=direction_B, hole=hole
         )
         return self._verified(plan, check_collisions=False, servos=servos)
 

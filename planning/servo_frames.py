@@ -13,7 +13,7 @@ import numpy as np
 
 from pegbot.models import RobotParams
 from pegbot.models.servo_codec import ServoCodec
-from pegbot.planning.insertion import CAPPED_BEFORE_MOUTH_M, Plan
+from pegbot.planning.insertion import CAPPED_BEFORE_MOUTH_M, HoleTarget, Plan
 from pegbot.planning.kinematics import ArmKinematics
 from pegbot.planning.servo_response import TICK_S, ResponseState, ServoResponse
 
@@ -184,16 +184,19 @@ class ServoQuantizer:
             cand = cand[keep] if keep.any() else cand
         return cand
 
-    def _path_stray(self, path: np.ndarray, q_planned: np.ndarray, axis: np.ndarray) -> np.ndarray:
-        """The largest squared distance (m^2) across `axis` of the peg's tip and root on
-        `path` (T, B, 4) from where the plan puts them at the same instants (q_planned
-        (T, 4)), for each of the B candidates."""
-        L = self.params.tool.peg_length_m
+    def _path_stray(self, path: np.ndarray, q_planned: np.ndarray, hole: HoleTarget) -> np.ndarray:
+        """The largest squared distance (m^2) across the hole's axis of the peg on `path`
+        (T, B, 4), for each of the B candidates: the tip's from the axis (the line through
+        the hole's mouth along axis_B), the root's from where the plan puts it at the same
+        instants (q_planned (T, 4)) plus the planned tip's from the axis (the model's tool
+        direction and the line it moves on may differ by the joints' offsets: only the
+        peg's turn from the plan is its own)."""
+        L, axis = self.params.tool.peg_length_m, hole.axis_B
         tip_p = self.kin.tool_point(q_planned)[:, None, :]
         root_p = tip_p - L * self.kin.tool_direction(q_planned)[:, None, :]
         tips = self.kin.tool_point(path)
         worst = np.zeros(path.shape[1])
-        for d in (tips - tip_p, tips - L * self.kin.tool_direction(path) - root_p):
+        for d in (tips - hole.p_BH, tips - L * self.kin.tool_direction(path) - root_p + tip_p - hole.p_BH):
             lateral = np.sum(d * d, axis=-1) - (d @ axis) ** 2
             worst = np.maximum(worst, lateral.max(axis=0))
         return worst
@@ -253,7 +256,7 @@ class ServoQuantizer:
                 cand = self._candidates(q[k], sag[k], state, step_limit=True)
                 q_c, _ = self.settled(cand, sag[k], tau[k], state)
                 paths, ends = self.response.advance(moving.repeat(len(cand)), self.counts_to_q(cand), ticks)
-                stray = self._path_stray(paths, q_ticks[row_of[k]], plan.hole.axis_B)
+                stray = self._path_stray(paths, q_ticks[row_of[k]], plan.hole)
                 best = int(np.argmin(self._cost(q[k], q_c, u[k], tips[k]) + PATH_WEIGHT * stray))
                 c, moving, q_path[k] = cand[best], ends.row(best), paths[:, best]
             else:

@@ -282,9 +282,11 @@ class PlanVerifier:
         self, plan: Plan, frames: ServoFrames, margin_m: float, check_collisions: bool = True
     ) -> ExecutionCheck:
         """Where the servos' frames settle (`frames.q_settled`: counts, sag and play), with
-        `margin_m` (m) kept for the executed motion: the settled peg, tip and root, within
-        the hole's clearance less the margin, across the line, of where the plan puts it on
-        the line phases (whose own distance from the axis `verify` checks: "peg_clearance"),
+        `margin_m` (m) kept for the executed motion: the peg, tip and root, within the hole's
+        clearance less the margin; in the hole (`frames.in_hole`) its foreseen path from the
+        hole's axis (`plan.hole`), elsewhere on the line phases the settled peg across the
+        line from where the plan puts it (whose own distance from the axis `verify` checks:
+        "peg_clearance"),
         and, with the board modelled (`check_collisions`, the hole at
         `plan.hole`), every other arm body at least the margin from the board from the
         mouth in and back (the INSERTION phases: "body_clearance")."""
@@ -359,9 +361,12 @@ class PlanVerifier:
         return ExecutionCheck(stray, clearance, margin_m, failures, path_stray)
 
     def _path_stray(self, plan: Plan, frames: ServoFrames) -> tuple[float, int]:
-        """The largest distance (m) across the hole's axis of the peg, tip or root, on the
-        frames' foreseen path in the hole from where the plan puts it at the same instant,
-        and the frame it is met in."""
+        """The largest distance (m) across the hole's axis (`plan.hole`: for a line after the
+        visual servo, the axis the servo saw) of the peg on the frames' foreseen path in the
+        hole, and the frame it is met in: the tip's from the axis, the root's from where the
+        plan puts it at the same instant plus the planned tip's from the axis (the peg's
+        own turn; the model's tool direction may differ from its line's by the joints'
+        offsets)."""
         rows = np.flatnonzero(frames.in_hole)
         t = np.minimum(frames.path_times()[rows], plan.duration)
         q_path, q_plan = frames.q_path[rows], plan.evaluate(t)
@@ -370,7 +375,8 @@ class PlanVerifier:
         tips, tips_plan = self.kin.tool_point(q_path), self.kin.tool_point(q_plan)
         roots = tips - L * self.kin.tool_direction(q_path)
         roots_plan = tips_plan - L * self.kin.tool_direction(q_plan)
-        for d in (tips - tips_plan, roots - roots_plan):
+        placed = tips_plan - plan.hole.p_BH  # where the plan puts the tip, from the mouth
+        for d in (tips - plan.hole.p_BH, roots - roots_plan + placed):
             lateral = np.sqrt(np.maximum(np.sum(d * d, axis=-1) - (d @ axis) ** 2, 0.0))
             worst = np.maximum(worst, lateral.max(axis=1))
         i = int(np.argmax(worst))

@@ -196,13 +196,25 @@ class VisualServo:
 @dataclass(frozen=True)
 class InsertionLine:
     """The straight insertion that the servo's own approach traced: from the tool point
-    now to `end_B` (m, in B as the model reckons it), `length_m` long along `direction_B`."""
+    now to `end_B` (m, in B as the model reckons it), `length_m` long along `direction_B`;
+    and the hole's axis as the samples saw it (mouth `mouth_B`, m, and unit `axis_B` into
+    the hole, in B), which the insertion's peg is checked against."""
 
     direction_B: np.ndarray
     end_B: np.ndarray
     length_m: float
     rms_m: float  # scatter of the samples about the fitted axis
     samples: int
+    mouth_B: np.ndarray
+    axis_B: np.ndarray
+
+
+def seen_hole_B(kin: ArmKinematics, q: np.ndarray, p_E: np.ndarray, n_E: np.ndarray):
+    """The hole seen from configuration q (rad), its mouth p_E (m) and axis n_E in E,
+    carried into B by the model: (mouth (m), unit axis into the hole)."""
+    X_BE = kin.fk(np.asarray(q, dtype=float))
+    n = X_BE[:3, :3] @ (n_E / np.linalg.norm(n_E))
+    return X_BE[:3, :3] @ p_E + X_BE[:3, 3], n / np.linalg.norm(n)
 
 
 def learned_insertion_line(
@@ -216,6 +228,7 @@ def learned_insertion_line(
     max_turn_rad: float = 0.2,
     hold_yaw: bool = True,
     car_m: float = 0.0,
+    miss_m: float = 0.0,
 ) -> InsertionLine | None:
     """The hole's axis in the model's B frame, learned while the servo closed in, and the
     line from the tool now to `depth_m` inside the hole along it.
@@ -235,7 +248,9 @@ def learned_insertion_line(
     With `hold_yaw`, only the fit's part in the vertical plane of the tool's axis (the
     pitch joints' plane) is followed: sideways the line stays on the tool's axis, so the yaw
     servo, whose one PCA9685 count moves the tip some 2 mm, holds the count the servo
-    settled on instead of stepping (and the fit's sideways scatter is not extrapolated)."""
+    settled on instead of stepping (and the fit's sideways scatter is not extrapolated);
+    the hole's axis as seen (`mouth_B`, `axis_B`) is then the fit's in that plane, beside it
+    by `miss_m` (m, the car's last measured sideways miss at depth, `sideways_miss_m`)."""
     if len(samples) < min_samples:
         return None
     T_E = np.array([*kin.p_ET, 0.0])
@@ -255,14 +270,18 @@ def learned_insertion_line(
     rms = float(np.sqrt(np.mean(np.sum((A_B - D @ coef) ** 2, axis=1))))
     end_B = coef[0] - depth_m * coef[1]  # standoff -depth: that far inside
     start_B = kin.tool_point(np.asarray(q_now, dtype=float))
+    mouth, axis = coef[0], -coef[1] / np.linalg.norm(coef[1])  # the standoff shrinks going in
     if hold_yaw:  # onto the vertical plane through the yaw axis and the tool point
         yaw = math.atan2(start_B[1], start_B[0])
         h = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
         end_B = end_B - ((end_B - start_B) @ h) * h
+        mouth = mouth - ((mouth - start_B) @ h - miss_m) * h
+        axis = axis - (axis @ h) * h
+        axis /= np.linalg.norm(axis)
     line = end_B - start_B
     length = float(np.linalg.norm(line))
     direction = line / length
     turn = float(np.arccos(np.clip(direction @ kin.tool_direction(q_now), -1.0, 1.0)))
     if rms > max_rms_m or turn > max_turn_rad:
         return None
-    return InsertionLine(direction, end_B, length, rms, len(samples))
+    return InsertionLine(direction, end_B, length, rms, len(samples), mouth, axis)

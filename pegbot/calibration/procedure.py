@@ -251,16 +251,40 @@ def _visit_views(station, params: RobotParams, dyn, config, picks, capture, note
 
 def _solve_with_peg(params: RobotParams, model, views, pegs, config, note):
     """The board alone sees the wrist offset and the mount only together: solve without the
-    peg (the wrist held), then find the wrist offset whose mount puts the peg where it is
-    seen (`split_wrist`), then solve with the peg from there, refitting it through each
-    solve's mount until it settles. Returns the result and the peg tips used (m, in C)."""
+    peg (the wrist held), then find the wrist offsets whose mounts put the peg where it is
+    seen (`wrist_candidates`), then solve with the peg from each, refitting it through each
+    solve's mount until it settles, and keep the solve that fits the views best. Returns
+    the result and the peg tips used (m, in C)."""
     result = solve(model, views, None, estimate_oscillator=config.estimate_oscillator)
     peg_fit = _PegFit(params, pegs)
-    tips = np.zeros((0, 3))
     if not pegs:
-        return result, tips
-    x0 = split_wrist(model, model.pack(result), peg_fit)
+        return result, np.zeros((0, 3))
+    tried = [
+        _peg_rounds(model, views, peg_fit, x0, config)
+        for x0 in wrist_candidates(model, model.pack(result), peg_fit)
+    ]
+    if len(tried) > 1:
+        note(
+            "calibration_wrist",
+            candidates_rad=[float(r.joint_offsets_rad[3]) for r, _ in tried],
+            residual_px=[r.residual_px for r, _ in tried],
+            peg_residual_m=[r.peg_residual_m for r, _ in tried],
+        )
+    fits = [(r, tips) for r, tips in tried if r.peg_residual_m <= PEG_MAX_RESIDUAL_M]
+    if fits:
+        return min(fits, key=lambda rt: rt[0].residual_px)
+    note("calibration_peg_dropped", residual_m=min(r.peg_residual_m for r, _ in tried))
+    result.held["joint_offsets_rad[3]"] = (
+        "the peg's sightings disagree with the board's views: the camera's mount absorbs the wrist offset"
+    )
+    return result, np.zeros((0, 3))
+
+
+def _peg_rounds(model, views, peg_fit, x0: np.ndarray, config):
+    """The solve with the peg from `x0`, the peg refitted through each solve's mount until
+    its tip moves less than PEG_SETTLED_M (at most PEG_ROUNDS): (the result, the tips, m in C)."""
     X_ref = model.X_EC_true(x0)
+    tips = np.zeros((0, 3))
     for _ in range(PEG_ROUNDS):
         new = peg_fit.tips(X_ref)
         trial = solve(model, views, new, x0=x0, estimate_oscillator=config.estimate_oscillator)
@@ -270,13 +294,7 @@ def _solve_with_peg(params: RobotParams, model, views, pegs, config, note):
         tips, peg_result = new, trial
         if moved < PEG_SETTLED_M:
             break
-    if peg_result.peg_residual_m <= PEG_MAX_RESIDUAL_M:
-        return peg_result, tips
-    note("calibration_peg_dropped", residual_m=peg_result.peg_residual_m)
-    result.held["joint_offsets_rad[3]"] = (
-        "the peg's sightings disagree with the board's views: the camera's mount absorbs the wrist offset"
-    )
-    return result, np.zeros((0, 3))
+    return peg_result, tips
 
 
 WRIST_SEARCH_RAD = np.radians(np.arange(-10.0, 10.5, 0.5))  # wrist offsets tried (rad)
@@ -315,12 +333,18 @@ def centring_step(model: CalibrationModel, view: BoardView) -> np.ndarray:
     return out
 
 
-def split_wrist(model: CalibrationModel, x_board: np.ndarray, peg_fit) -> np.ndarray:
+WRIST_CANDIDATE_M = 1e-3  # a wrist offset whose peg mismatch is below this (m) is solved from
+
+
+def wrist_candidates(model: CalibrationModel, x_board: np.ndarray, peg_fit) -> list[np.ndarray]:
     """From a board-only solution (the wrist offset held at 0, the mount absorbing it), the
-    parameters with the wrist offset h that makes the peg appear where its mount predicts:
-    every h gives a mount with the same views of the board (`CalibrationModel.wrist_turned`),
-    through which the peg is fitted; the peg's mismatch across the optical axis is least at
-    the true h (a 1-D search, then its parabola's vertex)."""
+    parameters with each wrist offset h that makes the peg appear where its mount predicts,
+    the best first: every h gives a mount with the same views of the board
+    (`CalibrationModel.wrist_turned`), through which the peg is fitted; the peg's mismatch
+    across the optical axis is least at the true h (a 1-D search over WRIST_SEARCH_RAD, then
+    each local minimum's parabola vertex). The peg's fit may jump between two mounts, and
+    leave a second dip beside the true one: every minimum under WRIST_CANDIDATE_M (and
+    always the least) is a candidate, for the solve with the peg to decide."""
     p_E = np.append(model.p_E_tip, 1.0)
 
     def mismatch(h):
@@ -331,12 +355,17 @@ def split_wrist(model: CalibrationModel, x_board: np.ndarray, peg_fit) -> np.nda
         return float(np.linalg.norm((seen - predicted)[:2]))
 
     cost = np.array([mismatch(h) for h in WRIST_SEARCH_RAD])
-    k = int(np.clip(np.argmin(cost), 1, len(cost) - 2))
-    c0, c1, c2 = cost[k - 1 : k + 2]
     step = WRIST_SEARCH_RAD[1] - WRIST_SEARCH_RAD[0]
-    curv = c0 - 2 * c1 + c2
-    h = WRIST_SEARCH_RAD[k] + (0.5 * step * (c0 - c2) / curv if curv > 0 else 0.0)
-    return model.wrist_turned(x_board, h)
+    minima = [k for k in range(1, len(cost) - 1) if cost[k] <= cost[k - 1] and cost[k] <= cost[k + 1]]
+    best = int(np.clip(np.argmin(cost), 1, len(cost) - 2))
+    ks = sorted({best, *(k for k in minima if cost[k] < WRIST_CANDIDATE_M)}, key=lambda k: cost[k])
+    out = []
+    for k in ks:
+        c0, c1, c2 = cost[k - 1 : k + 2]
+        curv = c0 - 2 * c1 + c2
+        h = WRIST_SEARCH_RAD[k] + (0.5 * step * (c0 - c2) / curv if curv > 0 else 0.0)
+        out.append(model.wrist_turned(x_board, h))
+    return out
 
 
 def approach_sides(dyn, q: np.ndarray, yaw_side: float = 1.0) -> np.ndarray:

@@ -131,6 +131,12 @@ def cmd_eval(args) -> int:
                 f"  visual servo: median {st['median']:.2f} s, longest {st['max']:.2f} s of sim time; "
                 f"{st['share_within_goal'] * 100:.0f}% within {st['goal_s']:.0f} s"
             )
+        gap = data["wall_gap_m"]
+        if gap is not None:
+            print(
+                f"  the peg's smallest gap to the hole's wall: {gap['min'] * 1e3:.2f} mm; "
+                f"5th percentile {gap['p05'] * 1e3:.2f} mm, median {gap['median'] * 1e3:.2f} mm"
+            )
         for reason, n in sorted(data["failures"].items(), key=lambda x: -x[1]):
             print(f"  {n:4d}  {reason}")
     return EXIT_OK

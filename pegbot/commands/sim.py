@@ -183,7 +183,8 @@ def _sim_summary(data: dict) -> str:
     text = (
         f"mission: {verdict}\n  phases: {phases}\n"
         f"  hole estimate error {_mm(data['hole_estimate_error_m'])}, "
-        f"insertion lateral error {_mm(data['insertion_error_m'])}\n"
+        f"insertion lateral error {_mm(data['insertion_error_m'])}, "
+        f"the peg's smallest gap to the hole's wall {_mm(data.get('wall_gap_m'))}\n"
         f"  {data['sim_time_s']:.1f} s simulated in {data['wall_time_s']:.1f} s"
     )
     if "serial" in data:

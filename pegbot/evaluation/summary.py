@@ -46,6 +46,20 @@ def _servo_times(results: list[dict]) -> dict | None:
     }
 
 
+def _wall_gaps(results: list[dict]) -> dict | None:
+    """The peg's smallest gap to the hole's wall in each episode it entered the hole (m, the
+    judge's truth): the smallest, the 5th percentile and the median over the episodes."""
+    g = np.array([r["wall_gap_m"] for r in results if r.get("wall_gap_m") is not None])
+    if g.size == 0:
+        return None
+    return {
+        "min": float(g.min()),
+        "p05": float(np.percentile(g, 5)),
+        "median": float(np.median(g)),
+        "episodes": int(g.size),
+    }
+
+
 def versions() -> dict:
     """The Python and Drake a sweep ran on (its figures depend on both)."""
     import platform
@@ -71,6 +85,7 @@ def summarize(spec: EvalSpec, results: list[dict], wall_time_s: float) -> dict:
             "insertion": [r["insertion_error_m"] for r in results if r["insertion_error_m"] is not None],
         },
         "servo_time_s": _servo_times(results),
+        "wall_gap_m": _wall_gaps(results),
         "wall_time_s": wall_time_s,
         # the largest resident memory any worker reached (MiB), at the end of its episodes
         "peak_rss_mb": max((r.get("peak_rss_mb") or 0.0 for r in results), default=None),

@@ -21,9 +21,10 @@ from pegbot.perception.peg import peg_ignore_mask
 from pegbot.perception.target import Detection, TargetDetector
 from pegbot.planning.base_control import BaseController, along_path_offset
 from pegbot.planning.exceptions import PlanningError
+from pegbot.planning.insertion import HoleTarget
 from pegbot.planning.kinematics import ArmKinematics
 from pegbot.planning.planner import VerifiedPlan, VerifiedPlanner
-from pegbot.planning.visual_servo import learned_insertion_line
+from pegbot.planning.visual_servo import learned_insertion_line, seen_hole_B
 from pegbot.robot_io.station import Frame, Station
 
 
@@ -426,7 +427,10 @@ class Mission:
         self._end(ph)
         approach = self._approach(vp)
         q, samples = approach.q_held, approach.samples
-        learned = learned_insertion_line(self.kin, samples, q, plan.depth_m, car_m=approach.car_m)
+        miss = approach.miss_m if math.isfinite(approach.miss_m) else 0.0
+        learned = learned_insertion_line(
+            self.kin, samples, q, plan.depth_m, car_m=approach.car_m, miss_m=miss
+        )
         self.log.write(
             "insertion_line",
             learned=learned is not None,
@@ -437,14 +441,16 @@ class Mission:
             if learned is None
             else float(np.arccos(np.clip(learned.direction_B @ self.kin.tool_direction(q), -1, 1))),
         )
-        try:
+        try:  # the line's peg is checked against the hole's axis as the servo saw it
             if learned is None:
+                step = approach.step
                 line = self.planner.plan_line_from(
                     q,
                     self.config.servo_final_standoff_m + plan.depth_m,
                     plan.depth_m,
                     self.params.home_q,
                     servos=approach.servos,
+                    hole=HoleTarget(*seen_hole_B(self.kin, q, step.p_E, step.n_E)),
                 )
             else:
                 line = self.planner.plan_line_from(
@@ -454,11 +460,20 @@ class Mission:
                     self.params.home_q,
                     direction_B=learned.direction_B,
                     servos=approach.servos,
+                    hole=HoleTarget(learned.mouth_B, learned.axis_B),
                 )
         except PlanningError as e:
             self._back_off(q)
             raise MissionFailed(f"plan infeasible: {e}") from None
-        ph = self._phase("insert", plan_duration_s=line.plan.duration, approach="servo")
+        check = line.execution
+        ph = self._phase(
+            "insert",
+            plan_duration_s=line.plan.duration,
+            approach="servo",
+            peg_stray_m=check.peg_stray_m,
+            path_stray_m=check.path_stray_m,
+            margin_m=check.margin_m,
+        )
         dwell = next(p for p in line.plan.phases if p.name == "dwell")
         ph = self._play(line, split_at=dwell.t_end)
         self._end(ph)

@@ -33,6 +33,7 @@ class SimReport:
     sim_time_s: float
     wall_time_s: float
     contacts: list[dict] = field(default_factory=list)
+    wall_gap_m: float | None = None  # the peg's smallest gap to the hole's wall (m; None: never in)
     result: MissionResult | None = None
     serial: dict | None = None
     fault: dict | None = None
@@ -53,6 +54,7 @@ class SimReport:
             "sim_time_s": self.sim_time_s,
             "wall_time_s": self.wall_time_s,
             "contacts": self.contacts[:20],
+            "wall_gap_m": self.wall_gap_m,
         }
         if self.serial is not None:
             data["serial"] = self.serial
@@ -177,6 +179,7 @@ def _judged(station, judge, result, depth_seen, planner, scenario, t0, **extra) 
         sim_time_s=station.time(),
         wall_time_s=time.perf_counter() - t0,
         contacts=list(judge.contacts),
+        wall_gap_m=judge.wall_gap_m,
         result=result,
         **extra,
     )

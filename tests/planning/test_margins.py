@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from pegbot.planning.exceptions import InfeasiblePlanError
+from pegbot.planning.insertion import HoleTarget
 from pegbot.planning.planner import DEPTH_STEP_M, MIN_DEPTH_SHARE, VerifiedPlanner
 from pegbot.planning.verification import INSERTION, CollisionChecker, Failure
 
@@ -24,9 +25,10 @@ def planner(params):
 
 
 def settled_stray_m(planner, vp) -> float:
-    """Independently: the largest distance across the insert and retract lines of the peg
-    (tip and root) from the planned one (m): settled on the frames outside the hole, on
-    the foreseen path (2 ms apart) in it."""
+    """Independently: the largest distance of the peg (tip and root) across the insert and
+    retract lines from the planned one, settled, on the frames outside the hole; in it, on
+    the foreseen path (2 ms apart), the tip's from the hole's axis and the root's from the
+    planned root plus the planned tip's from the axis (m)."""
     kin, L = planner.quantizer.kin, planner.params.tool.peg_length_m
 
     def peg(q):
@@ -42,11 +44,12 @@ def settled_stray_m(planner, vp) -> float:
         d = ph.line[1]
         for a, b in zip(peg(vp.frames.q_settled[m]), peg(vp.frames.q_planned[m]), strict=True):
             stray = max(stray, float(np.max(np.linalg.norm(np.cross(a - b, d), axis=1), initial=0.0)))
+    hole = vp.plan.hole
     for k in np.flatnonzero(vp.frames.in_hole):
         t = np.minimum(vp.frames.t[k] + 0.002 * np.arange(1, vp.frames.q_path.shape[1] + 1), vp.plan.duration)
-        planned = peg(vp.plan.evaluate(t))
-        for a, b in zip(peg(vp.frames.q_path[k]), planned, strict=True):
-            stray = max(stray, float(np.max(np.linalg.norm(np.cross(a - b, vp.plan.hole.axis_B), axis=1))))
+        (tip_plan, root_plan), (tip, root) = peg(vp.plan.evaluate(t)), peg(vp.frames.q_path[k])
+        for a in (tip - hole.p_BH, root - root_plan + tip_plan - hole.p_BH):
+            stray = max(stray, float(np.max(np.linalg.norm(np.cross(a, hole.axis_B), axis=1))))
     return stray
 
 
@@ -73,6 +76,33 @@ def test_a_margin_the_hole_cannot_give_is_infeasible_and_named(planner, params):
         VerifiedPlanner(with_margin(params, margin)).plan(HOLE_B, AXIS_B)
     assert info.value.constraint == "peg_clearance"
     assert info.value.excess == pytest.approx(1e-4, abs=2e-5)
+
+
+def test_a_line_is_checked_against_the_hole_the_servo_saw(planner, params):
+    """After the visual servo the line's peg is checked against the hole's axis as the
+    servo saw it: seen beside the line, the residual counts against the room, no more than
+    the offset (the frames may choose the same counts, or ones nearer the seen axis); seen
+    beyond what the room leaves, the line is infeasible and the peg's clearance named."""
+    vp = planner.plan(HOLE_B, AXIS_B)
+    q0 = vp.plan.evaluate(vp.plan.phases[0].t_end)  # the standoff, on the axis
+    length, depth = vp.plan.standoff_m + vp.plan.depth_m, vp.plan.depth_m
+    own = planner.plan_line_from(q0, length, depth, params.home_q)
+    hole, side = own.plan.hole, np.array([0.0, 0.0, 1.0])
+    base = own.execution.path_stray_m
+    for offset in (2e-4, 4e-4):
+        seen = HoleTarget(hole.p_BH + offset * side, hole.axis_B)
+        line = planner.plan_line_from(q0, length, depth, params.home_q, hole=seen)
+        assert line.plan.hole is seen
+        stray = line.execution.path_stray_m
+        assert stray <= base + offset + 1e-9
+        assert stray == pytest.approx(settled_stray_m(planner, line), abs=1e-12)
+    offset = planner.clearance_m - planner.margin_m + 1e-4
+    with pytest.raises(InfeasiblePlanError) as info:
+        planner.plan_line_from(
+            q0, length, depth, params.home_q, hole=HoleTarget(hole.p_BH + offset * side, hole.axis_B)
+        )
+    assert info.value.constraint == "peg_clearance"
+    assert "foreseen path" in str(info.value)
 
 
 def test_the_depth_gives_way_to_the_margin_from_the_board(params, monkeypatch):

@@ -9,6 +9,7 @@ from pegbot.planning.visual_servo import (
     VisualServo,
     interaction_matrix,
     learned_insertion_line,
+    seen_hole_B,
     sideways_miss_m,
 )
 
@@ -117,6 +118,36 @@ def test_insertion_line_learned_from_the_approach_follows_the_true_axis(params, 
             errs.setdefault(plan is learned, []).append(err)
     assert max(errs[True]) < LEARNED_END_TOL_M
     assert np.median(errs[True]) < 0.5 * np.median(errs[False]), errs
+
+
+def test_the_hole_is_seen_where_it_is_with_a_true_model(params, kin, rng):
+    """With the model true, the hole carried into B from one sighting (`seen_hole_B`) and
+    the axis fitted over the approach's samples (the yaw free) are the hole itself."""
+    yaw, r, z = -1.5, 0.25, 0.08
+    d = np.array([np.cos(yaw + 0.05), np.sin(yaw + 0.05), 0.02])
+    d /= np.linalg.norm(d)
+    p_B = np.array([r * np.cos(yaw), r * np.sin(yaw), z])
+    samples, q = [], params.home_q
+    for s in np.linspace(0.04, 0.004, 30):
+        q = kin.ik(p_B - s * d, 0.0, q).q
+        X = kin.fk(q)
+        p_E, n_E = X[:3, :3].T @ (p_B - X[:3, 3]), X[:3, :3].T @ d
+        mouth, axis = seen_hole_B(kin, q, p_E, n_E)
+        np.testing.assert_allclose(mouth, p_B, atol=1e-12)
+        np.testing.assert_allclose(axis, d, atol=1e-12)
+        samples.append(AxisSample(q, p_E, n_E))
+    free = learned_insertion_line(kin, samples, q, DEPTH_M, max_turn_rad=0.3, hold_yaw=False)
+    assert free is not None
+    np.testing.assert_allclose(free.mouth_B, p_B, atol=1e-9)
+    np.testing.assert_allclose(free.axis_B, d, atol=1e-9)
+    # holding the yaw, the seen axis is the fit's in the pitch plane, beside it by the miss given
+    held = learned_insertion_line(kin, samples, q, DEPTH_M, max_turn_rad=0.3, miss_m=4e-4)
+    start = kin.tool_point(q)
+    h = np.array([-start[1], start[0], 0.0]) / np.hypot(start[0], start[1])
+    assert abs(held.axis_B @ h) < 1e-12 and (held.mouth_B - start) @ h == pytest.approx(4e-4, abs=1e-12)
+    in_plane = lambda v: v - (v @ h) * h  # noqa: E731
+    np.testing.assert_allclose(in_plane(held.mouth_B - start), in_plane(free.mouth_B - start), atol=1e-12)
+    np.testing.assert_allclose(held.axis_B, in_plane(d) / np.linalg.norm(in_plane(d)), atol=1e-9)
 
 
 def test_too_few_or_scattered_samples_fall_back_to_the_tool_axis(kin, params):

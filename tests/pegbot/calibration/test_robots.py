@@ -49,3 +49,29 @@ def test_seeded_robots_are_recovered_within_the_goals(params, spec, episode):
     assert abs(r.oscillator_scale - scenario.flaws.oscillator_scale) < 3 * r.std["oscillator_scale"] + 1e-4
     assert abs(2 * r.half_play_rad - scenario.flaws.servo_backlash_rad) < PLAY_TOL_RAD
     assert run.overlay["servo"]["play_rad"] == max(0.0, 2 * r.half_play_rad)  # the host's model follows
+
+
+@pytest.mark.slow
+def test_a_second_dip_of_the_pegs_mismatch_is_solved_from_and_the_better_fit_kept(params, monkeypatch):
+    """The sweep's episode 28 (its wrist 4.24 deg off): the peg's fit jumps between two
+    mounts near 7 deg, which leaves a second dip in its mismatch beside the true one, and
+    a calibration that took that dip left the wrist 2.95 deg off. Both are solved from;
+    given the wrong one first, the solve that fits the views better is still the true one."""
+    import pegbot.calibration.procedure as procedure
+
+    found, candidates = [], procedure.wrist_candidates
+
+    def wrong_first(*args):
+        out = candidates(*args)
+        found.append(len(out))
+        return out[::-1]
+
+    monkeypatch.setattr(procedure, "wrist_candidates", wrong_first)
+    scenario = draw_scenario(SWEEP, 28)
+    board = load_charuco()
+    station = SimulatedStation(params, sim_calibration_scenario(scenario), charuco=board)
+    r = calibrate_arm(station, params, board).result
+    assert found == [2]
+    err = np.abs(r.joint_offsets_rad - scenario.joint_offsets)
+    assert err[0] < YAW_TOL_RAD and np.all(err[1:] < PITCH_TOL_RAD), np.degrees(err)
+    assert np.all(np.abs(r.camera_rotation_rad - scenario.camera_rotation) < CAMERA_TOL_RAD)

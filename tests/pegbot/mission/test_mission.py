@@ -77,6 +77,10 @@ def test_mission_succeeds_on_seeded_scenarios(params, planner, tmp_path):
         successes += 1
         assert r.hole_estimate_error_m < REALISTIC_HOLE_ESTIMATE_TOL_M
         assert r.insertion_error_m < planner.clearance_m
+        # the judge's nearest approach to the wall includes the instant the depth was read
+        assert 0.0 < r.wall_gap_m <= planner.clearance_m - r.insertion_error_m + 1e-12
+        insert = next(x for x in records if x["event"] == "phase_start" and x["phase"] == "insert")
+        assert insert["path_stray_m"] + insert["margin_m"] <= planner.clearance_m
         assert [p["name"] for p in r.phases] == [
             "search",
             "align",
@@ -176,6 +180,7 @@ def test_sim_command(tmp_path):
         "phases",
         "hole_estimate_error_m",
         "insertion_error_m",
+        "wall_gap_m",
         "sim_time_s",
         "wall_time_s",
     }
