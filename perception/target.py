@@ -127,6 +127,30 @@ def _crossings(rows: np.ndarray, windows: list[tuple[int, int, bool]]) -> np.nda
 MIN_SEEN_SHARE = 0.25
 
 
+# An edge's ellipse centre this far (px) from the line through the others' (against their
+# squared radii) is left out: an edge mostly hidden (the hole behind the peg) fits a short
+# arc, and its centre can be tens of pixels off.
+EDGE_OUTLIER_PX = 1.5
+MIN_EDGES = 3
+
+
+def centre_intercept(cs: np.ndarray, rs: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The hole's image (px): the intercept at radius 0 of the edges' ellipse centres `cs`
+    (N, 2) against their squared radii `rs` (px), weighted by `w` (their rays), after leaving
+    out, one at a time and worst first, each edge more than EDGE_OUTLIER_PX off the others'
+    line while more than MIN_EDGES remain. Returns (centre, the edges kept)."""
+    kept = np.ones(len(cs), bool)
+    A = np.stack([np.ones_like(rs), rs**2], 1)
+    while True:
+        sw = np.sqrt(w[kept])[:, None]
+        coef, *_ = np.linalg.lstsq(A[kept] * sw, cs[kept] * sw, rcond=None)
+        miss = np.linalg.norm(cs - A @ coef, axis=1)
+        worst = int(np.argmax(np.where(kept, miss, -1.0)))
+        if miss[worst] <= EDGE_OUTLIER_PX or kept.sum() <= MIN_EDGES:
+            return coef[0], kept
+        kept[worst] = False
+
+
 def _deciles(profile: np.ndarray) -> tuple[float, float]:
     """The 10th and 90th percentiles of a finite 1-D profile: np.percentile's linear
     interpolation (numpy 2's `_lerp`), step for step, on Python floats; np.percentile's
@@ -272,9 +296,10 @@ class TargetDetector:
                 windows.append((mid, min(polar.shape[1], (e + next_s) // 2 + 1), True))
             edges = _crossings(polar, windows)  # per edge: the radius (px) of the edge on every ray
             fits = []
-            for radii in edges:
-                ray = np.flatnonzero(np.isfinite(radii))  # the rays on which the edge was found...
-                ray = ray[inside[ray, radii[ray].astype(int)]]  # ... where it is seen
+            for radii, (lo, hi, _) in zip(edges, windows, strict=True):
+                # the rays on which the edge was found, its whole window seen: an occluder or
+                # the image's border in the window shifts the crossing's level, or is the edge
+                ray = np.flatnonzero(np.isfinite(radii) & inside[:, lo:hi].all(axis=1))
                 if ray.size < 20:
                     continue
                 r = radii[ray]
@@ -286,9 +311,8 @@ class TargetDetector:
             cs = np.array([f[0][0] for f in fits])
             rs = np.array([0.25 * (f[0][1][0] + f[0][1][1]) for f in fits])
             w = np.array([f[1] for f in fits], dtype=float)
-            A = np.stack([np.ones_like(rs), rs**2], 1) * np.sqrt(w)[:, None]
-            coef, *_ = np.linalg.lstsq(A, cs * np.sqrt(w)[:, None], rcond=None)
-            new_centre = coef[0]
+            new_centre, kept = centre_intercept(cs, rs, w)
+            fits = [f for f, k in zip(fits, kept, strict=True) if k]
             coverage = np.isfinite(edges).mean(axis=1).min()
             confidence = float(np.clip(coverage, 0, 1) * np.clip(contrast / (3 * p.min_contrast_grey), 0, 1))
             ring_radii = tuple(float(0.5 * (s + e)) for s, e in rings)

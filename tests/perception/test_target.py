@@ -190,6 +190,65 @@ def test_the_peg_in_front_of_the_board_is_left_out(intr, board):
     np.testing.assert_allclose(hole.n_C, view.n_C_true, atol=0.02)
 
 
+def test_a_peg_over_the_hole_near_the_image_edge_does_not_pull_the_centre(intr, board):
+    """At the final standoff the hole sits low in the image (its outer ring cut by the
+    border) and the peg covers its centre, the peg's shaded side too dark for its colour
+    mask: the hole's own edge is then mostly hidden, and its short arc's ellipse is left
+    out rather than pulling the centre (it pulled the simulated servo's by up to 5 px)."""
+    import cv2
+
+    from pegbot.perception.peg import peg_ignore_mask
+
+    view = render_view(
+        intr,
+        board,
+        look_at_board(0.128, 0.0, 0.0, (0.003, 0.033)),
+        ViewOptions(noise_grey=2.0, blur_sigma_px=0.8, seed=3),
+    )
+    u, v = (int(x) for x in view.uv_true)
+    assert v + board.ring_centre_radii_m[-1] / 0.128 * intr.fy > intr.height  # the outer ring is cut
+    color = view.color.copy()
+    cv2.rectangle(color, (u - 20, v - 5), (u + 20, v + 55), (40, 150, 200), -1)
+    cv2.ellipse(color, (u, v - 5), (20, 8), 0, 0, 360, (40, 150, 200), -1)
+    cv2.circle(color, (u + 5, v + 55), 22, (200, 160, 60), -1)
+    for k, g in enumerate((22, 28, 34, 40)):  # the shaded side: dark, of no hue the mask takes
+        cv2.rectangle(color, (u - 24 + 2 * k, v - 5), (u - 23 + 2 * k, v + 55), (g + 8, g, g - 6), -1)
+    ignore = peg_ignore_mask(color)
+    assert not ignore[v, u - 23]  # the shade is not masked: the detector must cope with it
+    det = TargetDetector().detect(color, ignore)
+    assert det.found
+    assert np.linalg.norm(det.target.uv - view.uv_true) < OCCLUDED_CENTRE_TOL_PX
+
+
+EDGE_LINE_TOL_PX = 1e-9
+
+
+def test_the_centre_is_the_edges_intercept_without_the_odd_edge(rng):
+    """Ellipse centres drifting linearly with the squared radius give the intercept; an
+    edge far off that line is left out, and the rest give the intercept again."""
+    from pegbot.perception.target import EDGE_OUTLIER_PX, centre_intercept
+
+    c0, drift = np.array([320.4, 250.7]), np.array([2e-4, -3e-4])
+    rs = np.array([20.0, 33.0, 45.0, 58.0, 70.0, 83.0, 95.0])
+    cs = c0 + rs[:, None] ** 2 * drift
+    w = rng.uniform(100, 360, len(rs))
+    centre, kept = centre_intercept(cs, rs, w)
+    np.testing.assert_allclose(centre, c0, atol=EDGE_LINE_TOL_PX)
+    assert kept.all()
+    odd = cs.copy()
+    odd[0] += [17.6, 12.4]  # the hole's edge fitted on a short arc
+    centre, kept = centre_intercept(odd, rs, w)
+    np.testing.assert_allclose(centre, c0, atol=EDGE_LINE_TOL_PX)
+    assert kept.tolist() == [False] + [True] * 6
+    near = cs.copy()
+    near[3] += [0.5 * EDGE_OUTLIER_PX, 0.0]  # within the tolerance: kept, and it counts
+    A = np.stack([np.ones_like(rs), rs**2], 1) * np.sqrt(w)[:, None]
+    expected = np.linalg.lstsq(A, near * np.sqrt(w)[:, None], rcond=None)[0][0]
+    centre, kept = centre_intercept(near, rs, w)
+    assert kept.all()
+    np.testing.assert_allclose(centre, expected, atol=EDGE_LINE_TOL_PX)
+
+
 def test_column_nanmedian_matches_numpy(rng):
     from pegbot.perception.target import _column_nanmedian
 
