@@ -422,7 +422,8 @@ class InsertionPlanner:
                 s, q_line, p0, d, (length_m - inside_m, length_m), dwell_s, tool_speed_cap_m_s, q_return
             )
         )
-        hole = hole or HoleTarget(p0 + (length_m - inside_m) * d, d)
+        if hole is None:
+            hole = HoleTarget(p0 + (length_m - inside_m) * d, d)
         return Plan(phases, hole, length_m - inside_m, inside_m, BRANCHES[b], phi)
 
     def plan(self, request: InsertionRequest) -> Plan:

@@ -79,6 +79,26 @@ def path_times(t: np.ndarray, ticks: int) -> np.ndarray:
     return t[:, None] + TICK_S * np.arange(1, ticks + 1)[None, :]
 
 
+def peg_stray_sq(
+    kin: ArmKinematics, peg_length_m: float, q_path: np.ndarray, q_plan: np.ndarray, hole: HoleTarget
+) -> np.ndarray:
+    """The squared distance (m^2) across the hole's axis of the peg at each instant of
+    `q_path` (..., 4), the plan there `q_plan` (broadcast against it), the larger of its
+    tip's and its root's: the tip's from the axis (the line through the hole's mouth along
+    axis_B), the root's from where the plan puts it plus the planned tip's from the axis
+    (the model's tool direction and the line it moves on may differ by the joints'
+    offsets: only the peg's turn from the plan is its own). May be a rounding below 0."""
+    tips, tips_plan = kin.tool_point(q_path), kin.tool_point(q_plan)
+    roots = tips - peg_length_m * kin.tool_direction(q_path)
+    roots_plan = tips_plan - peg_length_m * kin.tool_direction(q_plan)
+    placed = tips_plan - hole.p_BH  # where the plan puts the tip, from the mouth
+
+    def across(d):
+        return np.sum(d * d, axis=-1) - (d @ hole.axis_B) ** 2
+
+    return np.maximum(across(tips - hole.p_BH), across(roots - roots_plan + placed))
+
+
 class ServoQuantizer:
     """Joint angles -> PCA9685 counts through the servo codec, choosing per frame the counts
     whose settled peg lies nearest the planned one.
@@ -186,20 +206,11 @@ class ServoQuantizer:
 
     def _path_stray(self, path: np.ndarray, q_planned: np.ndarray, hole: HoleTarget) -> np.ndarray:
         """The largest squared distance (m^2) across the hole's axis of the peg on `path`
-        (T, B, 4), for each of the B candidates: the tip's from the axis (the line through
-        the hole's mouth along axis_B), the root's from where the plan puts it at the same
-        instants (q_planned (T, 4)) plus the planned tip's from the axis (the model's tool
-        direction and the line it moves on may differ by the joints' offsets: only the
-        peg's turn from the plan is its own)."""
-        L, axis = self.params.tool.peg_length_m, hole.axis_B
-        tip_p = self.kin.tool_point(q_planned)[:, None, :]
-        root_p = tip_p - L * self.kin.tool_direction(q_planned)[:, None, :]
-        tips = self.kin.tool_point(path)
-        worst = np.zeros(path.shape[1])
-        for d in (tips - hole.p_BH, tips - L * self.kin.tool_direction(path) - root_p + tip_p - hole.p_BH):
-            lateral = np.sum(d * d, axis=-1) - (d @ axis) ** 2
-            worst = np.maximum(worst, lateral.max(axis=0))
-        return worst
+        (T, B, 4), for each of the B candidates, the plan at the same instants q_planned
+        (T, 4): `peg_stray_sq`."""
+        return peg_stray_sq(self.kin, self.params.tool.peg_length_m, path, q_planned[:, None, :], hole).max(
+            axis=0
+        )
 
     def in_hole(self, plan: Plan, t: np.ndarray, q: np.ndarray) -> np.ndarray:
         """(N,) bool: the instants t (s) of the insertion's phases (insert, dwell, retract)

@@ -20,7 +20,7 @@ from pegbot.models.scenario import hole_frame
 from pegbot.planning.dynamics import ArmDynamics
 from pegbot.planning.insertion import HoleTarget, Plan
 from pegbot.planning.kinematics import ArmKinematics
-from pegbot.planning.servo_frames import ServoFrames
+from pegbot.planning.servo_frames import ServoFrames, peg_stray_sq
 
 VERIFY_RATE_HZ = 500.0
 COLLISION_RATE_HZ = 100.0
@@ -369,16 +369,10 @@ class PlanVerifier:
         offsets)."""
         rows = np.flatnonzero(frames.in_hole)
         t = np.minimum(frames.path_times()[rows], plan.duration)
-        q_path, q_plan = frames.q_path[rows], plan.evaluate(t)
-        axis, L = plan.hole.axis_B, self.params.tool.peg_length_m
-        worst = np.zeros(len(rows))
-        tips, tips_plan = self.kin.tool_point(q_path), self.kin.tool_point(q_plan)
-        roots = tips - L * self.kin.tool_direction(q_path)
-        roots_plan = tips_plan - L * self.kin.tool_direction(q_plan)
-        placed = tips_plan - plan.hole.p_BH  # where the plan puts the tip, from the mouth
-        for d in (tips - plan.hole.p_BH, roots - roots_plan + placed):
-            lateral = np.sqrt(np.maximum(np.sum(d * d, axis=-1) - (d @ axis) ** 2, 0.0))
-            worst = np.maximum(worst, lateral.max(axis=1))
+        sq = peg_stray_sq(
+            self.kin, self.params.tool.peg_length_m, frames.q_path[rows], plan.evaluate(t), plan.hole
+        )
+        worst = np.sqrt(np.maximum(sq.max(axis=1), 0.0))
         i = int(np.argmax(worst))
         return float(worst[i]), int(rows[i])
 
