@@ -222,26 +222,35 @@ def test_a_frames_four_counts_reach_the_outputs_together(emu, params):
     instant (the log may be read while a STOP's lines are still being written)."""
     link = SerialLink(emu.pty, timeout_s=0.2)
 
-    def instants(after):
+    def instants():
         groups: dict[int, dict[int, int]] = {}
         for t, _, (ch, c) in emu.events("SERVO"):
-            if t > after:
-                groups.setdefault(t, {})[int(ch)] = int(c)
+            groups.setdefault(t, {})[int(ch)] = int(c)
         return [groups[t] for t in sorted(groups)]
+
+    def after_park(park):
+        """The instants after the park's last one (the boot's writes, or a park logged
+        late, are before it; the frames are sent after the park, so they follow it)."""
+        groups = instants()
+        last = max((i for i, g in enumerate(groups) if g == park), default=None)
+        return [] if last is None else groups[last + 1 :]
 
     try:
         uno = Uno(link, params)
         uno.connect()
+        park = {
+            c.channel: int(k)
+            for c, k in zip(params.calibrations, uno.codec.encode(params.park_q), strict=True)
+        }
         uno.set_servos(params.park_q)
-        assert wait_for(lambda: len(emu.events("SERVO")) > 0)
-        t0 = max(t for t, _, _ in emu.events("SERVO"))  # the park's, and any before it
+        assert wait_for(lambda: park in instants())
         q = params.park_q.copy()
         for k in range(1, 6):  # every joint a few counts on, each frame
             q = q + 0.02 * k * np.array([1.0, -1.0, 1.0, -1.0])
             uno.set_servos(q)
-        assert wait_for(lambda: len(instants(t0)) >= 5 and len(instants(t0)[4]) == 4)
+        assert wait_for(lambda: len(after_park(park)) >= 5 and len(after_park(park)[4]) == 4)
     finally:
         link.close()
-    frames = instants(t0)
+    frames = after_park(park)
     assert len(frames) == 5
     assert all(set(frame) == {0, 1, 2, 3} for frame in frames)  # the four at one instant each
