@@ -213,7 +213,7 @@ def seen_hole_B(kin: ArmKinematics, q: np.ndarray, p_E: np.ndarray, n_E: np.ndar
     """The hole seen from configuration q (rad), its mouth p_E (m) and axis n_E in E,
     carried into B by the model: (mouth (m), unit axis into the hole)."""
     X_BE = kin.fk(np.asarray(q, dtype=float))
-    n = X_BE[:3, :3] @ (n_E / np.linalg.norm(n_E))
+    n = X_BE[:3, :3] @ n_E
     return X_BE[:3, :3] @ p_E + X_BE[:3, 3], n / np.linalg.norm(n)
 
 

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pegbot.models.servo_codec import ServoCodec
 from pegbot.robot_io.exceptions import DeviceRejectedError
 from pegbot.robot_io.firmware_loop.emulator import Emulator, make_vars, wait_for
 from pegbot.robot_io.hardware.drivers import Uno
@@ -201,14 +202,17 @@ def test_from_boot_the_outputs_are_off_and_no_pulse_jumps_more_than_the_slew_lim
     assert len(first) >= abs(int(sent[2]) - first[0]) / slew  # the swing took that many lines
 
 
+def park_counts(params) -> dict[int, int]:
+    """The park pose's PCA9685 count on each servo's channel."""
+    counts = ServoCodec.from_params(params).encode(params.park_q)
+    return {c.channel: int(k) for c, k in zip(params.calibrations, counts, strict=True)}
+
+
 def test_park_holds_the_park_pose(emu, params):
     n0 = len(emu.events("SERVO"))
     r = run_pegbot("park", "--port", emu.pty, "--hold", "0.2", "--json")
     assert r.returncode == 0, r.stderr
-    from pegbot.models.servo_codec import ServoCodec
-
-    counts = ServoCodec.from_params(params).encode(params.park_q)
-    want = {c.channel: int(k) for c, k in zip(params.calibrations, counts, strict=True)}
+    want = park_counts(params)
     last = {}
     for _, _, (ch, c) in emu.events("SERVO")[n0:]:
         last[int(ch)] = int(c)
@@ -238,10 +242,7 @@ def test_a_frames_four_counts_reach_the_outputs_together(emu, params):
     try:
         uno = Uno(link, params)
         uno.connect()
-        park = {
-            c.channel: int(k)
-            for c, k in zip(params.calibrations, uno.codec.encode(params.park_q), strict=True)
-        }
+        park = park_counts(params)
         uno.set_servos(params.park_q)
         assert wait_for(lambda: park in instants())
         q = params.park_q.copy()
