@@ -35,6 +35,8 @@ CAMERA_BRACKET_MASS_KG = 0.010
 CAMERA_FACE_BEHIND_WRIST_M = 0.0245  # the camera frame C: the box's front face, behind the wrist
 LINK4_BRACKET_Y_M = -0.02  # link 4's bracket runs below the link's axis, clear of the view
 MAX_LENGTH_M = 1.0
+# a pitch link of a hobby-servo arm weighs less than this (kg); more is a unit mistake
+MAX_LINK_MASS_KG = 5.0
 MIN_A4_M = PEG_LENGTH_M + 0.02  # the last link carries the peg and a bracket before it
 
 
@@ -93,6 +95,12 @@ class ArmDesign:
                         "<arm design>",
                         f"link_mass[{i + 2}]",
                         f"{m} kg: link {i + 2} carries {least:.3f} kg of servo, peg or camera; give more",
+                    )
+                if m > MAX_LINK_MASS_KG:
+                    raise ParameterError(
+                        "<arm design>",
+                        f"link_mass[{i + 2}]",
+                        f"{m:g} kg is over {MAX_LINK_MASS_KG:g} kg for a link of a hobby-servo arm: kg?",
                     )
 
     @staticmethod

@@ -12,6 +12,7 @@ import numpy as np
 
 from pegbot.models.exceptions import ModelFileError, ParameterError
 from pegbot.models.toml_table import FieldError, Table, param, read_dataclass, read_toml
+from pegbot.models.urdf_files import check_urdf_files
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 DEFAULT_PARAMS_FILE = DATA_DIR / "robot.toml"
@@ -201,14 +202,35 @@ class BaseControlSpec:
             raise FieldError("min_speed_m_s", "must be in [0, max_speed_m_s]")
 
 
+# the PCA9685's counter (12 bits), its clock (internal 25 MHz, an external one up to 50 MHz)
+# and the range of its PRE_SCALE register (datasheet 7.3.5)
+PCA9685_STEPS = 4096
+PCA9685_OSCILLATOR_HZ = (1.0e6, 50.0e6)
+PCA9685_PRESCALE = (3, 255)
+
+
 @dataclass(frozen=True)
 class PCA9685Spec:
     """PCA9685 PWM board: internal oscillator (Hz), steps per period, frame rate (Hz)."""
 
     oscillator_hz: float = param("Hz", positive=True)
-    steps: int = param()
+    steps: int = param(choices=(PCA9685_STEPS,))
     frame_hz: float = param("Hz", positive=True)
     i2c_address: int = param(choices=tuple(range(0x08, 0x78)))
+
+    def __post_init__(self):
+        low, high = PCA9685_OSCILLATOR_HZ
+        if not low <= self.oscillator_hz <= high:
+            raise FieldError(
+                "oscillator_hz",
+                f"{self.oscillator_hz:g} Hz: the PCA9685 runs on {low:g} to {high:g} Hz (Hz?)",
+            )
+        if not PCA9685_PRESCALE[0] <= self.prescale <= PCA9685_PRESCALE[1]:
+            raise FieldError(
+                "frame_hz",
+                f"{self.frame_hz:g} Hz needs a prescale of {self.prescale}, outside the chip's "
+                f"{PCA9685_PRESCALE[0]} to {PCA9685_PRESCALE[1]} (servos run at 50 Hz)",
+            )
 
     @property
     def prescale(self) -> int:
@@ -678,6 +700,7 @@ def _read_arm(root: Table, path: Path) -> dict:
     arm.finish()
     if not arm_urdf.is_file():
         raise ParameterError(path, "arm.urdf", f"file {arm_urdf} does not exist")
+    check_urdf_files(arm_urdf)
     dh, dh_source = _dh_in_force(arm_urdf, base_frame, joint_names, tool_frame, given, path)
     limits = read_joint_limits(arm_urdf, joint_names)
     for name, q in (("home_q", home_q), ("park_q", park_q)):
@@ -710,6 +733,7 @@ def _read_car(root: Table, path: Path) -> tuple[Path, np.ndarray]:
     car.finish()
     if not car_urdf.is_file():
         raise ParameterError(path, "car.urdf", f"file {car_urdf} does not exist")
+    check_urdf_files(car_urdf)
     return car_urdf, p_CarB
 
 

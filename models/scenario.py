@@ -121,6 +121,21 @@ class Scenario:
         return replace(self, **changes)
 
 
+# a scenario's lengths beyond these are a unit mistake (millimetres written for metres):
+# a place in a room, a depth camera's noise, a camera mount's error (m), a horn's error (rad)
+MAX_SCENE_M = 20.0
+MAX_DEPTH_NOISE_M = 0.1
+MAX_MOUNT_ERROR_M = 0.1
+MAX_JOINT_OFFSET_RAD = 0.5
+
+
+def _check_metres(table, key: str, value: float, limit: float, what: str) -> None:
+    if abs(value) > limit:
+        raise table.error(
+            key, f"{value:g} m is over {limit:g} m {what}: scenario lengths are in metres (mm?)"
+        )
+
+
 def scenario_from_dict(data: dict, file: Path | str = "<scenario>") -> Scenario:
     """Validate a scenario given as a dict (the parsed TOML)."""
     root = Table(data, file)
@@ -136,11 +151,14 @@ def scenario_from_dict(data: dict, file: Path | str = "<scenario>") -> Scenario:
     )
     if not isinstance(t.data.get("present", True), bool):
         raise t.error("present", "must be true or false")
+    for name in ("x", "lateral", "height"):
+        _check_metres(t, name, getattr(target, name), MAX_SCENE_M, "for a place in a room")
     if abs(target.yaw) > math.pi / 2:
         raise t.error("yaw", f"must be within +-pi/2 rad (the board faces the path), got {target.yaw}")
     t.finish()
     c = root.table("car", {})
     start_x = c.float("start_x", d.car_start_x)
+    _check_metres(c, "start_x", start_x, MAX_SCENE_M, "for a place in a room")
     c.finish()
     f = d.flaws
     cam = root.table("camera", {})
@@ -148,6 +166,7 @@ def scenario_from_dict(data: dict, file: Path | str = "<scenario>") -> Scenario:
     pixel_noise = cam.float("pixel_noise", d.pixel_noise)
     if depth_noise < 0 or pixel_noise < 0:
         raise cam.error("depth_noise_m" if depth_noise < 0 else "pixel_noise", "must be >= 0")
+    _check_metres(cam, "depth_noise_m", depth_noise, MAX_DEPTH_NOISE_M, "for a depth camera's noise")
     camera_ideal = _flag(cam, "ideal")
     cam.finish()
     sv = root.table("servos", {})
@@ -177,6 +196,19 @@ def scenario_from_dict(data: dict, file: Path | str = "<scenario>") -> Scenario:
     joint_offsets = cal.floats("joint_offsets", 4, d.joint_offsets)
     camera_offset = cal.floats("camera_offset", 3, d.camera_offset)
     camera_rotation = cal.floats("camera_rotation", 3, d.camera_rotation)
+    _check_metres(
+        cal,
+        "camera_offset",
+        float(np.max(np.abs(camera_offset))),
+        MAX_MOUNT_ERROR_M,
+        "for a camera mount's error",
+    )
+    if np.max(np.abs(joint_offsets)) > MAX_JOINT_OFFSET_RAD:
+        raise cal.error(
+            "joint_offsets",
+            f"{list(joint_offsets)} rad: a servo horn is off by less than {MAX_JOINT_OFFSET_RAD:g} rad "
+            "(degrees? give rad)",
+        )
     if np.linalg.norm(camera_rotation) > 0.35:
         raise cal.error(
             "camera_rotation", f"must be under 0.35 rad (20 deg) in all, got {list(camera_rotation)}"

@@ -21,7 +21,13 @@ from pegbot.commands import (
     robot,
     sim,
 )
-from pegbot.commands._common import EXIT_DEVICE, EXIT_USAGE, check_log_outputs, device_errors
+from pegbot.commands._common import (
+    EXIT_DEVICE,
+    EXIT_USAGE,
+    check_log_outputs,
+    check_renderer_env,
+    device_errors,
+)
 from pegbot.exceptions import PegbotError
 from pegbot.models import ModelError
 from pegbot.planning.exceptions import InvalidInputError
@@ -107,8 +113,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    from pegbot import interrupts
+
+    interrupts.install()
     try:
+        args = build_parser().parse_args(argv)
+    except KeyboardInterrupt as e:
+        return interrupts.exit_status(e)
+    try:
+        check_renderer_env()
         check_log_outputs(args)
         return args.func(args)
     except (ModelError, InvalidInputError) as e:
@@ -120,9 +133,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except device_errors() as e:
         print(f"pegbot {args.command}: error: {e}", file=sys.stderr)
         return EXIT_DEVICE
-    except KeyboardInterrupt:
-        print(f"pegbot {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as e:
+        print(interrupts.interrupted_line(args.command, e), file=sys.stderr)
+        return interrupts.exit_status(e)
     except BrokenPipeError:
         # the reader of stdout went away (`pegbot ... --json | head -c 100`): as cat does,
         # stop quietly; stdout is pointed at /dev/null so the interpreter's own flush is quiet

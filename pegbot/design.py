@@ -17,6 +17,7 @@ import numpy as np
 from pegbot.exceptions import NewArmError
 from pegbot.models import RobotParams, load_robot_params
 from pegbot.models.arm_design import ArmDesign, write_arm
+from pegbot.models.exceptions import ParameterError
 from pegbot.planning.exceptions import InfeasiblePlanError, PlanningError
 from pegbot.planning.search_pose import search_pose
 from pegbot.planning.workspace import placement_hole_B, task_placements
@@ -45,7 +46,15 @@ def write_new_arm(
         with tempfile.TemporaryDirectory(dir=out, prefix=".new-arm-") as tmp:
             toml, _ = write_arm(design, Path(tmp))
             try:
-                home, view_px = search_pose(load_robot_params(toml), reference, search_tilts_rad)
+                drawn = load_robot_params(toml)
+            except ParameterError as e:
+                reason = e.reason.split(":")[0]
+                raise NewArmError(
+                    f"a {list(design.a_m)} m arm cannot be made: its {e.key} would be out of range "
+                    f"({reason}; --a and --d1 are in metres)"
+                ) from None
+            try:
+                home, view_px = search_pose(drawn, reference, search_tilts_rad)
             except PlanningError as e:
                 raise NewArmError(f"a {list(design.a_m)} m arm: {e}") from None
             pose = "[" + ", ".join(repr(float(x)) for x in home) + "]"

@@ -16,3 +16,9 @@ class UsageError(PegbotError):
 class NewArmError(UsageError):
     """An arm of the packaged kind cannot be made from these lengths: from no search pose
     does its camera see the task's range (exit status 2)."""
+
+
+class DeviceError(PegbotError):
+    """A device (the board, the camera) is not there or does not answer (exit status 4)."""
+
+    exit_status = 4

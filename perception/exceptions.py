@@ -20,3 +20,8 @@ class ImageReadError(PerceptionError):
 
 class CameraError(PerceptionError):
     """A camera source cannot deliver frames (missing driver, unplugged, timeout)."""
+
+
+class CameraUnavailableError(CameraError):
+    """The camera is not there or will not start (unplugged, busy, USB 2): a device's
+    failure, not a bad input."""

@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 from pegbot.models.depth import z16_counts, z16_depth_m
-from pegbot.perception.exceptions import CameraError, ImageReadError
+from pegbot.perception.exceptions import CameraError, CameraUnavailableError, ImageReadError
 
 DEPTH_UNIT_M = 0.001
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
@@ -43,6 +43,19 @@ class FrameSource(Protocol):
 MIN_IMAGE_PX = 32
 
 
+# the largest image (px) pegbot decodes: above any camera's (a D435i's colour is 2 Mpx)
+MAX_IMAGE_PIXELS = 64 * 1024 * 1024
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _png_size(data: np.ndarray) -> tuple[int, int] | None:
+    """A PNG's (width, height) px as its IHDR chunk claims them, None for any other file."""
+    head = data[:24].tobytes()
+    if len(head) < 24 or not head.startswith(_PNG_SIGNATURE) or head[12:16] != b"IHDR":
+        return None
+    return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+
+
 def _imread(path: Path, flags: int, what: str) -> np.ndarray:
     """The image file's bytes decoded by OpenCV (read here, so that a pipe is refused and
     OpenCV prints no warning of its own); ImageReadError when it is none, or smaller than
@@ -58,8 +71,17 @@ def _imread(path: Path, flags: int, what: str) -> np.ndarray:
     log = cv2.utils.logging
     level = log.getLogLevel()
     log.setLogLevel(log.LOG_LEVEL_SILENT)  # a broken file is our one-line error, not OpenCV's
+    claimed = _png_size(data)
+    if claimed is not None and claimed[0] * claimed[1] > MAX_IMAGE_PIXELS:
+        raise ImageReadError(
+            path,
+            f"its header claims {claimed[0]}x{claimed[1]} px, more than any camera's image "
+            f"({MAX_IMAGE_PIXELS} px): not an image of this robot's",
+        )
     try:
         img = cv2.imdecode(data, flags) if data.size else None
+    except cv2.error:
+        img = None
     finally:
         log.setLogLevel(level)
     if img is None:
@@ -274,7 +296,9 @@ class RealSenseSource:
         except RuntimeError as e:
             if self.playback is not None:
                 raise CameraError(f"cannot play {self.playback} back: {e}") from None
-            raise CameraError(f"cannot start the RealSense: {e}; is it plugged in (USB 3)?") from None
+            raise CameraUnavailableError(
+                f"cannot start the RealSense: {e}; is it plugged in (USB 3)?"
+            ) from None
         if self.playback is not None:
             profile.get_device().as_playback().set_real_time(False)  # every frame, at our pace
         self.depth_scale_m = profile.get_device().first_depth_sensor().get_depth_scale()

@@ -91,3 +91,15 @@ def last_servo_counts(emu):
     for _, _, (ch, c) in emu.events("SERVO"):
         counts[int(ch)] = int(c)
     return counts
+
+
+def ros2_messages(path):
+    """(topic, decoded message) of every message in the MCAP at `path`, read by mcap_ros2's
+    decoder: an independent reader (neither rosbags nor pegbot's)."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _, channel, _, msg in reader.iter_decoded_messages():
+            yield channel.topic, msg

@@ -71,15 +71,17 @@ def finite_float(text: str) -> float:
     return value
 
 
-def bounded_float(low: float, high: float, unit: str, *, open_low: bool = False):
+def bounded_float(low: float, high: float, unit: str, *, open_low: bool = False, hint: str = ""):
     """An argparse type: a finite number in [low, high] (or (low, high] with `open_low`),
-    in `unit`; outside it, a one-line usage error that says the range and the unit."""
+    in `unit`; outside it, a one-line usage error that says the range and the unit (and
+    `hint`, e.g. "metres?")."""
 
     def parse(text: str) -> float:
         value = finite_float(text)
         if value > high or value < low or (open_low and value == low):
             left = "(" if open_low else "["
-            raise argparse.ArgumentTypeError(f"must be in {left}{low:g}, {high:g}] {unit}, got {text}")
+            more = f" ({hint})" if hint else ""
+            raise argparse.ArgumentTypeError(f"must be in {left}{low:g}, {high:g}] {unit}, got {text}{more}")
         return value
 
     parse.__name__ = f"number in {unit}"
@@ -153,8 +155,8 @@ def open_realsense(params, log=None, command: str = "run", record_to=None, playb
     device's intrinsics into calibration.toml)."""
     import sys
 
-    from pegbot.exceptions import UsageError
-    from pegbot.perception.exceptions import PerceptionError
+    from pegbot.exceptions import DeviceError, UsageError
+    from pegbot.perception.exceptions import CameraUnavailableError, PerceptionError
     from pegbot.perception.sources import RealSenseSource
 
     intr = params.camera.intrinsics
@@ -167,6 +169,8 @@ def open_realsense(params, log=None, command: str = "run", record_to=None, playb
             record_to=record_to,
             playback=playback,
         )
+    except CameraUnavailableError as e:
+        raise DeviceError(str(e)) from None
     except PerceptionError as e:
         raise UsageError(str(e)) from None
     problems = camera.device.mismatches(intr, params.camera.depth.size)
@@ -185,10 +189,37 @@ OUT_HELP = (
 )
 
 
+def _probe_folder(folder, what: str, target) -> None:
+    """UsageError unless a file can be created in the existing `folder` (tried: a file made
+    and removed there, so a read-only mount, /proc or a full disk is found before the work)."""
+    import os
+    import tempfile
+
+    from pegbot.exceptions import UsageError
+
+    if not folder.is_dir():
+        raise UsageError(f"cannot write the {what} {target}: {folder} is not a folder")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".pegbot-probe-", dir=folder)
+    except OSError as e:
+        raise UsageError(
+            f"cannot write the {what} {target}: no file can be made in {folder} ({e.strerror or e})"
+        ) from None
+    os.close(fd)
+    os.unlink(probe)
+
+
+def _nearest_existing(path):
+    for folder in (path, *path.parents):
+        if folder.exists():
+            return folder
+    return path.anchor
+
+
 def check_output_file(path, what: str = "output", suffixes: tuple[str, ...] = ()):
     """`path` as a Path if a file can be written there, checked before the work starts:
-    not a folder, its folder (made when missing) not a file, writable, and ending in one
-    of `suffixes` when given; else a UsageError naming it."""
+    not a folder, a FIFO or a device, its folder (made when missing) not a file, a file
+    creatable in it, and ending in one of `suffixes` when given; else a UsageError naming it."""
     import os
     from pathlib import Path
 
@@ -197,16 +228,11 @@ def check_output_file(path, what: str = "output", suffixes: tuple[str, ...] = ()
     path = Path(path)
     if path.is_dir():
         raise UsageError(f"the {what} {path} is a folder; name a file in it")
+    if path.exists() and not path.is_file():
+        raise UsageError(f"the {what} {path} is not a regular file (a pipe or a device?); name a file")
     if suffixes and path.suffix.lower() not in suffixes:
         raise UsageError(f"the {what} {path} must end in {' or '.join(suffixes)}")
-    parent = path.parent
-    for folder in (parent, *parent.parents):
-        if folder.exists():
-            if not folder.is_dir():
-                raise UsageError(f"cannot write the {what} {path}: {folder} is not a folder")
-            if not os.access(folder, os.W_OK | os.X_OK):
-                raise UsageError(f"cannot write the {what} {path}: {folder} is not writable")
-            break
+    _probe_folder(_nearest_existing(path.parent), what, path)
     if path.exists() and not os.access(path, os.W_OK):
         raise UsageError(f"cannot write the {what} {path}: it is read-only")
     return path
@@ -214,23 +240,36 @@ def check_output_file(path, what: str = "output", suffixes: tuple[str, ...] = ()
 
 def check_output_dir(path, what: str = "output folder"):
     """`path` as a Path if a folder can be made or written there, checked before the work
-    starts: not a file, no file on the way to it, writable; else a UsageError naming it."""
-    import os
+    starts: not a file, no file on the way to it, a file creatable in it; else a UsageError
+    naming it."""
     from pathlib import Path
 
     from pegbot.exceptions import UsageError
 
     path = Path(path)
-    for folder in (path, *path.parents):
-        if folder.exists():
-            if not folder.is_dir():
-                if folder == path:
-                    raise UsageError(f"the {what} {path} is a file; name a folder")
-                raise UsageError(f"cannot make the {what} {path}: {folder} is not a folder")
-            if not os.access(folder, os.W_OK | os.X_OK):
-                raise UsageError(f"cannot write the {what} {path}: {folder} is not writable")
-            break
+    folder = _nearest_existing(path)
+    if folder == path and not path.is_dir():
+        raise UsageError(f"the {what} {path} is a file; name a folder")
+    if not Path(folder).is_dir():
+        raise UsageError(f"cannot make the {what} {path}: {folder} is not a folder")
+    _probe_folder(Path(folder), what, path)
     return path
+
+
+def check_renderer_env() -> None:
+    """$PEGBOT_RENDERER names a render engine (gl, vtk, auto) or is unset: checked before any
+    command starts (a misspelt name is the user's input, exit 2)."""
+    import os
+
+    from pegbot.exceptions import UsageError
+    from pegbot.robot_io.sim.render import ENV, RENDERERS
+
+    asked = os.environ.get(ENV, "auto").strip().lower() or "auto"
+    if asked not in (*RENDERERS, "auto"):
+        raise UsageError(
+            f"{ENV}={os.environ[ENV]!r} is not a render engine: give one of {', '.join(RENDERERS)}, auto "
+            "(unset: auto)"
+        )
 
 
 def check_log_outputs(args) -> None:
@@ -252,7 +291,12 @@ def calibration_out(args):
     named = getattr(args, "calibration", None)
     if given is None:
         given = named if named is not None and named.lower() != "none" else default_write_path()
-    return check_output_file(given, "calibration", (".toml",))
+    out = check_output_file(given, "calibration", (".toml",))
+    if out.exists():
+        from pegbot.models.toml_table import read_toml
+
+        read_toml(out)  # the file the result is merged into must read, before any view is taken
+    return out
 
 
 def write_calibration_for(args, params, out, tables: dict, meta: dict) -> str:
@@ -326,10 +370,10 @@ def add_viz_args(p) -> None:
     p.add_argument("--viz-save", metavar="RUN.rrd", help="write what --viz shows to an .rrd file instead")
 
 
-def run_tap(args, params, with_record: bool = True):
-    """The run's RunTap from --record (when `with_record`), --viz and --viz-save (None
-    without any), each checked before the run: the extras installed, the files writable."""
-    sinks = []
+def check_tap_outputs(args, with_record: bool = True):
+    """--record (when `with_record`), --viz and --viz-save checked before the run: the
+    extras installed, the files writable. Returns (record path or None, viz, save path or
+    None); nothing is opened."""
     record = record_arg(args) if with_record else None
     viz, save = getattr(args, "viz", False), getattr(args, "viz_save", None)
     if viz and save:
@@ -342,10 +386,19 @@ def run_tap(args, params, with_record: bool = True):
         require_viz_extra("--viz-save" if save else "--viz")
         if save:
             save = check_output_file(save, "viewer recording", (".rrd",))
+    return record, viz, save
+
+
+def run_tap(args, params, with_record: bool = True):
+    """The run's RunTap from --record (when `with_record`), --viz and --viz-save (None
+    without any), each checked (`check_tap_outputs`) and then opened: open it once every
+    other input is checked, so that a refused run leaves no file."""
+    record, viz, save = check_tap_outputs(args, with_record)
     if record is None and not (viz or save):
         return None
     from pegbot.recording.station import RunRecorder, RunTap
 
+    sinks = []
     if record is not None:
         sinks.append(RunRecorder(record, params))
     if viz or save:

@@ -30,6 +30,10 @@ from pegbot.commands._common import (
 )
 from pegbot.exceptions import UsageError
 
+# the views `calibrate arm` takes: fewer do not determine its unknowns; beyond this many a
+# greedy choice adds nothing a view (and no parking spot offers many more that see the board)
+MIN_VIEWS, MAX_VIEWS = 8, 100
+
 
 def cmd_calibrate_arm(args) -> int:
     import json
@@ -41,8 +45,8 @@ def cmd_calibrate_arm(args) -> int:
     params = load_params(args)
     out = calibration_out(args)
     spec = load_charuco(args.board)
-    if args.views < 8:
-        raise UsageError(f"--views must be at least 8 (count), got {args.views}")
+    if not MIN_VIEWS <= args.views <= MAX_VIEWS:
+        raise UsageError(f"--views must be {MIN_VIEWS} to {MAX_VIEWS} (count), got {args.views}")
     if not 0.02 <= abs(args.travel) <= 0.3:
         raise UsageError(f"--travel must be 0.02-0.3 m in size, got {args.travel}")
     config = ArmCalibrationConfig(views=args.views, travel_m=args.travel, seed=args.seed)
@@ -394,7 +398,7 @@ def register(sub, common) -> None:
     add_record_arg(a, "the calibration's views")
     add_viz_args(a)
     a.add_argument("--board", metavar="CHARUCO.toml", help="the ChArUco board (default: the packaged one; m)")
-    a.add_argument("--views", type=int, default=20, help="views to take (count, at least 8)")
+    a.add_argument("--views", type=int, default=20, help=f"views to take (count, {MIN_VIEWS} to {MAX_VIEWS})")
     a.add_argument(
         "--travel", type=finite_float, default=0.08, help="the car's travel between its two stops (m)"
     )

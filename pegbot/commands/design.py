@@ -38,6 +38,7 @@ def cmd_design(args) -> int:
     from tqdm import tqdm
 
     from pegbot.design import DesignTask, best_candidate, evaluate_candidate, placements, plot_design
+    from pegbot.evaluation.pool import end_workers, exit_with_parent
     from pegbot.mission import MissionConfig
     from pegbot.models.arm_design import MIN_A4_M
 
@@ -78,13 +79,22 @@ def cmd_design(args) -> int:
     candidates = []
     bar = tqdm(total=len(tasks), desc="candidates", unit="arm", disable=args.json)
     # spawned, not forked: the parent has Drake loaded, whose threads a fork does not copy
+    # the workers leave a Ctrl-C or hangup to this process, which ends them at once
     with ProcessPoolExecutor(
-        max_workers=args.workers, mp_context=multiprocessing.get_context("spawn")
+        max_workers=args.workers,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=exit_with_parent,
+        initargs=(os.getpid(),),
     ) as pool:
-        for record in pool.map(evaluate_candidate, tasks):
-            candidates.append(record)
-            bar.update(1)
-    bar.close()
+        try:
+            for record in pool.map(evaluate_candidate, tasks):
+                candidates.append(record)
+                bar.update(1)
+        except BaseException:
+            end_workers(pool)
+            raise
+        finally:
+            bar.close()
     fraction = reference.servo.usable_torque_fraction
     best = best_candidate(candidates, fraction)
     data = {

@@ -18,6 +18,7 @@ from pegbot.commands._common import (
 )
 from pegbot.exceptions import UsageError
 
+DEFAULT_EPISODES = 20
 SPEC_OPTIONS = (
     "episodes",
     "scenario",
@@ -43,14 +44,28 @@ def _spec(args, out):
     from pegbot.recording.writer import have_record_extra
 
     if args.resume:
-        given = [o for o in SPEC_OPTIONS if getattr(args, o) != args.defaults[o]]
+        given = [o for o in SPEC_OPTIONS if o != "episodes" and getattr(args, o) != args.defaults[o]]
         given += ["params"] if args.params is not None else []
         if given:
             flags = ", ".join("--" + o.replace("_", "-") for o in given)
-            raise UsageError(f"--resume takes the sweep's options from {out}/spec.json; drop {flags}")
+            raise UsageError(
+                f"--resume takes the sweep's options from {out}/spec.json (only --episodes may grow it); "
+                f"drop {flags}"
+            )
         saved = Journal(out).saved_spec()  # its files now go where the folder is
+        episodes = saved.episodes
+        if args.episodes is not None:
+            if args.episodes < saved.episodes:
+                raise UsageError(
+                    f"--episodes {args.episodes}: the sweep in {out} has {saved.episodes} already; a "
+                    "resumed sweep grows (give more) or keeps its size (drop --episodes)"
+                )
+            episodes = args.episodes
         return dataclasses.replace(
-            saved, out_dir=str(out.resolve()), record=saved.record and have_record_extra()
+            saved,
+            episodes=episodes,
+            out_dir=str(out.resolve()),
+            record=saved.record and have_record_extra(),
         )
     params = load_params(args)  # a robot.toml or calibration that does not load: one line, before the sweep
     from pegbot.evaluation.episodes import HEIGHT_M, LATERAL_M, YAW_RAD
@@ -83,7 +98,9 @@ def cmd_eval(args) -> int:
     from pegbot.evaluation.journal import JOURNAL
     from pegbot.evaluation.report import EXTRA, have_plotly, report_html
 
-    if args.episodes < 1:
+    if args.episodes is None and not args.resume:
+        args.episodes = DEFAULT_EPISODES
+    if args.episodes is not None and args.episodes < 1:
         raise UsageError(f"--episodes must be at least 1, got {args.episodes}")
     if args.workers < 1:
         raise UsageError(f"--workers must be at least 1, got {args.workers}")
@@ -144,7 +161,12 @@ def cmd_eval(args) -> int:
 
 def register(sub, common) -> None:
     p = sub.add_parser("eval", parents=[common], help="Monte-Carlo evaluation of the mission in simulation")
-    p.add_argument("--episodes", type=int, default=20, help="number of randomized episodes (count)")
+    p.add_argument(
+        "--episodes",
+        type=int,
+        help=f"number of randomized episodes (count; default {DEFAULT_EPISODES}; with --resume, the "
+        "sweep's, or more to grow it)",
+    )
     p.add_argument("--scenario", metavar="FILE", help="base scenario TOML (m, rad)")
     p.add_argument("--seed", type=int, default=0, help="episode i of seed S is always the same (integer)")
     p.add_argument(
@@ -210,7 +232,8 @@ def register(sub, common) -> None:
     p.add_argument(
         "--resume",
         metavar="DIR",
-        help="run only the episodes missing from DIR/episodes.jsonl, with the sweep's saved options",
+        help="run only the episodes missing from DIR/episodes.jsonl, with the sweep's saved options; "
+        "with --episodes N, grow the sweep to N episodes (the same draws)",
     )
     p.set_defaults(func=cmd_eval)
     p.set_defaults(defaults={o: p.get_default(o) for o in SPEC_OPTIONS})

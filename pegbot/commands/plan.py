@@ -9,6 +9,7 @@ import numpy as np
 from pegbot.commands._common import (
     EXIT_OK,
     EXIT_UNREACHABLE,
+    bounded_float,
     check_angles_rad,
     check_output_file,
     check_point_m,
@@ -18,6 +19,9 @@ from pegbot.commands._common import (
     write_atomic,
 )
 from pegbot.planning.defaults import DEPTH_M, STANDOFF_M
+
+# no insertion line of an arm this size is longer than this (m): more is a unit mistake
+MAX_LINE_M = 1.0
 
 
 def cmd_plan(args) -> int:
@@ -102,9 +106,17 @@ def register(sub, common) -> None:
         help="start (and end) configuration (rad; default: the home pose of robot.toml)",
     )
     p.add_argument(
-        "--standoff", type=finite_float, default=STANDOFF_M, help="pre-insert distance from the mouth (m)"
+        "--standoff",
+        type=bounded_float(0.0, MAX_LINE_M, "m", hint="metres?"),
+        default=STANDOFF_M,
+        help="pre-insert distance from the mouth (m)",
     )
-    p.add_argument("--depth", type=finite_float, default=DEPTH_M, help="insertion depth (m)")
+    p.add_argument(
+        "--depth",
+        type=bounded_float(0.0, MAX_LINE_M, "m", open_low=True, hint="metres?"),
+        default=DEPTH_M,
+        help="insertion depth (m)",
+    )
     p.add_argument("--json", action="store_true", help="print the plan as JSON (SI units)")
     p.add_argument("--out", metavar="PLAN.json", help="write the plan JSON for `pegbot execute`")
     p.add_argument("--plot", metavar="PLOT.png", help="plot q (rad), qd (rad/s), tau (N m) against limits")

@@ -7,6 +7,7 @@ import json
 import sys
 
 from pegbot.commands._common import EXIT_MISSION_FAILED, EXIT_OK, check_output_file, load_params, write_atomic
+from pegbot.exceptions import UsageError
 
 
 def cmd_log(args) -> int:
@@ -32,7 +33,13 @@ def cmd_log(args) -> int:
                 for t, v in data["topics"].items():
                     print(f"  {v['messages']:6d}  {t}  ({v['type']})")
             return EXIT_OK
-        records = rec.json_records(T.SERIAL if args.serial else T.EVENTS)
+        topic = T.SERIAL if args.serial else T.EVENTS
+        if topic not in rec.topics:
+            what = "serial lines (a run without a board: --serial reads runs on the robot or --firmware)"
+            raise UsageError(
+                f"recording {rec.path} holds no {what if args.serial else 'run log'} (no {topic} topic)"
+            )
+        records = rec.json_records(topic)
     lines = "".join(json.dumps(r) + "\n" for r in records)
     if out is None:
         sys.stdout.write(lines)

@@ -29,8 +29,6 @@ from pegbot.exceptions import UsageError
 
 
 def cmd_emulate(args) -> int:
-    import signal
-
     from pegbot.robot_io.firmware_loop.emulator import Emulator, make_vars
 
     params = load_params(args)  # the firmware is built with its PCA9685 figures
@@ -38,8 +36,7 @@ def cmd_emulate(args) -> int:
         print(" ".join(f"{k}={v}" for k, v in make_vars(params).items()))
         return EXIT_OK
     with Emulator(realtime=not args.free_running, log_path=args.log, params=params) as emu:
-        # before the PTY line: whoever reads it may stop us at once, and the harness must go too
-        signal.signal(signal.SIGTERM, lambda *a: (_ for _ in ()).throw(KeyboardInterrupt()))
+        # SIGTERM and SIGHUP end it as Ctrl-C does (pegbot.interrupts): the harness goes too
         print(f"PTY {emu.pty}", flush=True)
         print(
             f"pegbot emulate: pegbot-fw under simavr; event log {emu.log_path}; Ctrl-C to stop",
@@ -118,6 +115,7 @@ def cmd_execute(args) -> int:
 
 
 def cmd_run(args) -> int:
+    from pegbot.interrupts import exit_status, interrupted_line
     from pegbot.mission import MissionConfig
     from pegbot.mission.robot_run import run_mission, stop_after_fault
     from pegbot.mission.runlog import RunLog
@@ -154,31 +152,29 @@ def cmd_run(args) -> int:
         meshcat.Delete()
         live = LiveArmView(params, meshcat)
         print(f"pegbot run: live view at {meshcat.web_url()}", file=sys.stderr, flush=True)
-    station = None
+    station = handle = None
     try:
         handle = open_board(args, params, camera=camera, start=None)
         if tap is not None:
             tap.listen(log=log, link=handle.uno.link)
-        try:
-            station = handle.start("home", live, wrap=None if tap is None else tap.attach)
-        except BaseException:
-            handle.close()
-            raise
+        station = handle.start("home", live, wrap=None if tap is None else tap.attach)
         log.begin()
         config = MissionConfig(search_timeout_s=args.search_timeout)
         result = run_mission(station, params, log, config, observer=tap)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
         if station is not None:
             station.stop()
         log.write("interrupted")
-        print("pegbot run: interrupted: motors stopped, servos holding", file=sys.stderr)
-        return 130
+        print(f"{interrupted_line('run', e)}; motors stopped, servos holding", file=sys.stderr)
+        return exit_status(e)
     except device_errors() as e:
         stopped = stop_after_fault(station, log, e)
         how = "car stopped" if stopped else "the board's watchdog stops the car"
         print(f"pegbot run: error: {e} ({how})", file=sys.stderr)
         return EXIT_DEVICE
     finally:
+        if handle is not None:
+            handle.close()  # the arm's last pose recorded (the next jog starts there), the link closed
         log.close()
         if tap is not None:
             close_tap(tap, "run")
@@ -191,14 +187,17 @@ def cmd_park(args) -> int:
     from pegbot.robot_io.hardware.station import park_pose
 
     params = load_params(args)
+    handle = None
     try:
         handle = open_board(args, params, start="park")
         handle.station.wait(args.hold)
         handle.station.stop()
-        handle.close()
     except device_errors() as e:
         print(f"pegbot park: error: {e}", file=sys.stderr)
         return EXIT_DEVICE
+    finally:
+        if handle is not None:
+            handle.close()
     q = park_pose(params)
     emit(
         {"park_q": q.tolist()},
@@ -252,6 +251,17 @@ def cmd_drive(args) -> int:
     return EXIT_OK
 
 
+def avrdude_reason(output: str) -> str:
+    """Why avrdude failed, from its output: the first line that says so (an error, a port it
+    cannot open, a programmer that does not answer), not its sign-off "avrdude done"."""
+    import re
+
+    lines = [x.strip() for x in output.splitlines() if x.strip()]
+    lines = [x for x in lines if not re.search(r"avrdude(\.exe)?(:)? done|thank you", x, re.I)]
+    said = [x for x in lines if re.search(r"error|can't|cannot|not |fail|timeout|refused|denied", x, re.I)]
+    return (said or lines or ["no output"])[0]
+
+
 def avrdude_command(port: str, hex_path) -> list[str]:
     """avrdude's argument list that uploads `hex_path` to an Uno on `port` through its
     bootloader (115,200 baud): no shell, so no path is split at a space."""
@@ -287,8 +297,8 @@ def cmd_flash(args) -> int:
         return EXIT_OK
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
-        tail = (r.stderr or r.stdout).strip().splitlines()[-1:] or ["no output"]
-        print(f"pegbot flash: error: avrdude failed on {args.port}: {tail[0]}", file=sys.stderr)
+        reason = avrdude_reason(f"{r.stderr}\n{r.stdout}")
+        print(f"pegbot flash: error: avrdude failed on {args.port}: {reason}", file=sys.stderr)
         return EXIT_DEVICE
     emit(
         data,

@@ -16,6 +16,7 @@ from pegbot.commands._common import (
     check_output_dir,
     check_output_file,
     check_scenario_reach,
+    check_tap_outputs,
     close_tap,
     device_errors,
     emit,
@@ -100,12 +101,13 @@ def cmd_sim(args) -> int:
     params = load_params(args)
     if args.html:
         check_output_file(args.html, "preview", (".html",))
-    tap = run_tap(args, params)
+    check_tap_outputs(args)
     scenario = load_scenario_arg(args.scenario)
     if args.seed is not None:
         scenario = scenario.with_changes(seed=args.seed)
     faults = _firmware_faults(args)
     planner = check_scenario_reach(params, scenario)  # the run plans with it too
+    tap = run_tap(args, params)  # opened once every input is checked
     meshcat = None
     if args.html or args.live:
         meshcat = shared_meshcat()

@@ -29,7 +29,7 @@ def evaluate(
 
     t0 = time.perf_counter()
     journal = None if spec.out_dir is None else Journal(spec.out_dir)
-    done = journal.finished() if journal is not None and resume else []
+    done = journal.finished(spec) if journal is not None and resume else []
     finished = {r["episode"] for r in done}
     todo = [i for i in range(spec.episodes) if i not in finished]
     on_result = None
@@ -44,6 +44,20 @@ def evaluate(
             results = run_pool(spec, workers, progress, indices=todo, on_result=on_result)
         else:
             results = run_ray(spec, ray_address or None, workers, progress, indices=todo, on_result=on_result)
+    except KeyboardInterrupt:
+        if journal is not None:
+            from pegbot.interrupts import kept
+
+            journal.close()
+            finished = {r["episode"] for r in journal.finished(spec)}
+            drop_unfinished(spec, finished)
+            kept(
+                "the sweep's journal",
+                journal.path,
+                f"{len(finished)} of {spec.episodes} episodes; "
+                f"pegbot eval --resume {spec.out_dir} runs the rest",
+            )
+        raise
     finally:
         if journal is not None:
             journal.close()
@@ -51,6 +65,20 @@ def evaluate(
     summary = summarize(spec, everything, time.perf_counter() - t0)
     summary["resumed_episodes"] = len(done)
     return summary
+
+
+def drop_unfinished(spec: EvalSpec, finished: set[int]) -> None:
+    """Remove the files of every episode the journal does not hold (an interrupted sweep's
+    episodes under way: their recordings end mid-run, and a resume runs them again)."""
+    import shutil
+    from pathlib import Path
+
+    root = Path(spec.out_dir) / "episodes"
+    if not root.is_dir():
+        return
+    for folder in root.iterdir():
+        if folder.is_dir() and not (folder.name.isdigit() and int(folder.name) in finished):
+            shutil.rmtree(folder, ignore_errors=True)
 
 
 __all__ = [

@@ -18,31 +18,58 @@ JOURNAL = "episodes.jsonl"
 SPEC = "spec.json"
 
 
+# the spec's fields that do not change what an episode is: where its files go, whether they
+# are kept, how they travel, and how many episodes the sweep has (a sweep grows)
+NOT_IDENTITY = ("episodes", "out_dir", "record", "ship_files")
+SWEEP_KEY = "sweep"
+
+
 def spec_to_json(spec: EvalSpec) -> dict:
     data = dataclasses.asdict(spec)
     data["base"] = scenario_to_toml(spec.base)
     return data
 
 
+def sweep_id(spec: EvalSpec) -> str:
+    """The sweep's identity: a hash of the options that decide its episodes' draws and
+    runs (everything but NOT_IDENTITY), so a record or spec of another sweep is told apart."""
+    import hashlib
+
+    data = {k: v for k, v in spec_to_json(spec).items() if k not in NOT_IDENTITY}
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
+
+
 def spec_from_json(data: dict, path: Path) -> EvalSpec:
     import tomllib
 
+    if not isinstance(data, dict):
+        raise UsageError(f"{path}: not a pegbot eval spec (not a JSON object)")
+    data = dict(data)
+    stored_id = data.pop(SWEEP_KEY, None)
     fields = {f.name for f in dataclasses.fields(EvalSpec)}
     unknown = sorted(set(data) - fields)
     if unknown:
         raise UsageError(f"{path}: not a pegbot eval spec (unknown keys {unknown})")
-    data = dict(data)
     data["base"] = scenario_from_dict(tomllib.loads(data["base"]), path)
-    return EvalSpec(**data)
+    spec = EvalSpec(**data)
+    if stored_id is not None and stored_id != sweep_id(spec):
+        raise UsageError(
+            f"{path}: its options were edited after the sweep started (sweep {stored_id}, the options "
+            f"give {sweep_id(spec)}): restore it or start a new sweep with --out"
+        )
+    return spec
 
 
 class Journal:
-    """DIR/episodes.jsonl and DIR/spec.json of one sweep."""
+    """DIR/episodes.jsonl and DIR/spec.json of one sweep. Each record carries the sweep's
+    id; a last line cut short by a kill is cut off (and synced) before the next append, and
+    any other line that is not one of this sweep's records is refused with its number."""
 
     def __init__(self, folder: Path | str):
         self.folder = Path(folder)
         self.path = self.folder / JOURNAL
         self._f = None
+        self._id: str | None = None
 
     def saved_spec(self) -> EvalSpec:
         """The spec the sweep in this folder was started with (UsageError when there is none)."""
@@ -53,36 +80,74 @@ class Journal:
             )
         try:
             return spec_from_json(json.loads(path.read_text()), path)
-        except (ValueError, TypeError, KeyError) as e:
+        except (ValueError, TypeError, KeyError, AttributeError) as e:
             raise UsageError(f"{path}: not a pegbot eval spec ({e})") from None
 
     def start(self, spec: EvalSpec) -> None:
-        """Write spec.json (atomically) and open the journal for appending."""
+        """Cut off a torn last line (synced), write spec.json (atomically) and open the
+        journal for appending."""
         self.folder.mkdir(parents=True, exist_ok=True)
+        self._id = sweep_id(spec)
+        self._cut_torn_tail()
         tmp = self.folder / f".{SPEC}.{os.getpid()}.tmp"
-        tmp.write_text(json.dumps(spec_to_json(spec), indent=2))
+        tmp.write_text(json.dumps({**spec_to_json(spec), SWEEP_KEY: self._id}, indent=2))
         os.replace(tmp, self.folder / SPEC)
         self._f = open(self.path, "a", buffering=1)  # noqa: SIM115  (kept open for the sweep)
 
-    def finished(self) -> list[dict]:
-        """The episodes recorded so far, each once (the first record of an index kept); a
-        last line cut short by a kill is left out."""
+    def _cut_torn_tail(self) -> None:
+        if not self.path.is_file():
+            return
+        data = self.path.read_bytes()
+        keep = data.rfind(b"\n") + 1
+        if keep == len(data):
+            return
+        with open(self.path, "r+b") as f:
+            f.truncate(keep)
+            f.flush()
+            os.fsync(f.fileno())
+
+    def finished(self, spec: EvalSpec) -> list[dict]:
+        """The records of `spec`'s sweep so far, one an episode (the first of an index); a
+        last line without its newline (cut short by a kill) is left out, that episode runs
+        again. UsageError, with its line number, for any other line that is not a record of
+        this sweep (not JSON, no episode index of the sweep, another sweep's id)."""
         if not self.path.is_file():
             return []
+        data = self.path.read_bytes()
+        lines = data.split(b"\n")
+        complete = lines[:-1]  # the last item is b"" after a newline, or the torn line
+        ident = sweep_id(spec)
         seen: dict[int, dict] = {}
-        for line in self.path.read_text().splitlines():
+        for number, line in enumerate(complete, 1):
+            if not line.strip():
+                continue
+            where = f"{self.path}: line {number}"
             try:
                 rec = json.loads(line)
             except ValueError:
-                continue  # a line the kill cut short: that episode runs again
-            if isinstance(rec, dict) and isinstance(rec.get("episode"), int):
-                seen.setdefault(rec["episode"], rec)
+                raise UsageError(
+                    f"{where} is not JSON: the journal was edited or damaged; remove that line to run "
+                    "its episode again"
+                ) from None
+            episode = rec.get("episode") if isinstance(rec, dict) else None
+            if type(episode) is not int or not 0 <= episode < spec.episodes:
+                raise UsageError(
+                    f"{where}: not an episode record of this sweep (episode {episode!r}, the sweep has "
+                    f"0 to {spec.episodes - 1}); remove that line"
+                )
+            other = rec.get(SWEEP_KEY)
+            if other is not None and other != ident:
+                raise UsageError(
+                    f"{where}: a record of another sweep ({other}; {SPEC} is sweep {ident}): "
+                    "the journal and its spec do not belong together"
+                )
+            seen.setdefault(episode, rec)
         return [seen[i] for i in sorted(seen)]
 
     def append(self, record: dict) -> None:
         if self._f is None:
             return
-        self._f.write(json.dumps(record) + "\n")
+        self._f.write(json.dumps({**record, SWEEP_KEY: self._id}) + "\n")
         self._f.flush()
         os.fsync(self._f.fileno())
 

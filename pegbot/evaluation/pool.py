@@ -19,7 +19,13 @@ PARENT_CHECK_S = 1.0
 
 def exit_with_parent(parent_pid: int) -> None:
     """In a worker: end this process within PARENT_CHECK_S (s) of the sweep's process
-    ending (killed, interrupted), instead of running its batch on for nobody."""
+    ending (killed), instead of running its batch on for nobody. A Ctrl-C or hangup, sent
+    to the terminal's every process, is the sweep's to handle: the worker ignores it (the
+    sweep then ends its workers)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
 
     def watch() -> None:
         while True:
@@ -115,6 +121,8 @@ def run_pool(
         pending.put(batch)
     results: list[dict] = []
     lock = threading.Lock()
+    pools: list[ProcessPoolExecutor] = []
+    stopping = threading.Event()
 
     def slot(bar) -> None:
         while True:
@@ -122,19 +130,27 @@ def run_pool(
                 batch = pending.get_nowait()
             except queue.Empty:
                 return
+            if stopping.is_set():
+                return
             with ProcessPoolExecutor(
                 max_workers=1,
                 mp_context=get_context("spawn"),
                 initializer=exit_with_parent,
                 initargs=(os.getpid(),),
             ) as pool:
+                with lock:
+                    pools.append(pool)
                 futures = {pool.submit(run_episode, spec, i): i for i in batch}
                 for f in as_completed(futures):
                     try:
                         r = f.result()
                     except Exception as e:  # the process died (BrokenProcessPool) or could not start
+                        if stopping.is_set():
+                            return
                         r = error_record(spec, futures[f], f"worker process failed: {e}", "", False)
                     with lock:
+                        if stopping.is_set():
+                            return
                         results.append(r)
                         if on_result is not None:
                             on_result(r)
@@ -144,6 +160,24 @@ def run_pool(
         threads = [threading.Thread(target=slot, args=(bar,), daemon=True) for _ in range(max(1, workers))]
         for t in threads:
             t.start()
-        for t in threads:
-            t.join()
+        try:
+            for t in threads:
+                t.join()
+        except BaseException:  # interrupted: no record is taken from now, the workers end
+            stopping.set()
+            with lock:
+                for pool in pools:
+                    end_workers(pool)
+            raise
     return sorted(results, key=lambda r: r["episode"])
+
+
+def end_workers(pool: ProcessPoolExecutor) -> None:
+    """Terminate `pool`'s worker processes now (an interrupted sweep computes no further)
+    and wait for each to end, so that nothing writes into the sweep's folder after."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())  # 3.14: terminate_workers()
+    for process in processes:
+        process.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.join(5.0)

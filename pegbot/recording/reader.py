@@ -45,6 +45,10 @@ class Recording:
 
     def __init__(self, path: Path | str):
         self.path = Path(path)
+        if self.path.is_dir():
+            raise UsageError(f"recording {self.path}: a folder, not an MCAP file")
+        if self.path.exists() and not self.path.is_file():
+            raise UsageError(f"recording {self.path}: not a regular file (a pipe or a device?)")
         if not self.path.is_file():
             raise UsageError(f"recording {self.path}: no such file")
         try:
@@ -79,12 +83,23 @@ class Recording:
 
     def messages(self, topics: tuple[str, ...] | None = None) -> Iterator[Message]:
         conns = [c for c in self._reader.connections if topics is None or c.topic in topics]
+        if not conns:
+            return  # rosbags reads an empty list of connections as all of them
         for c, ns, raw in self._reader.messages(connections=conns):
             yield Message(c.topic, c.msgtype, ns, self._reader.deserialize(raw, c.msgtype))
 
     def json_records(self, topic: str) -> list[dict]:
-        """The JSON records of a std_msgs/String topic (events, serial, detections)."""
-        return [json.loads(m.msg.data) for m in self.messages((topic,))]
+        """The JSON records of a std_msgs/String topic (events, serial, detections); a
+        UsageError naming the message where one is not a JSON record."""
+        records = []
+        for n, m in enumerate(self.messages((topic,)), 1):
+            try:
+                records.append(json.loads(m.msg.data))
+            except (ValueError, AttributeError):
+                raise UsageError(
+                    f"recording {self.path}: message {n} on {topic} is not a JSON record (not pegbot's)"
+                ) from None
+        return records
 
     def model(self) -> dict | None:
         """The model the run was recorded with (`station.model_record`), if it was recorded."""

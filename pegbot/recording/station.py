@@ -53,6 +53,7 @@ class RunRecorder:
         self._chain = chain(params.arm_urdf, params.base_frame, params.joint_names, params.tool_frame)
         self._clock = None
         self._last_frame_t = None
+        self._last_joints_t = None
         self._x_odom, self._v, self._t_odom = 0.0, 0.0, 0.0
         self.frames = 0
         String = self.store.types["std_msgs/msg/String"]
@@ -149,8 +150,12 @@ class RunRecorder:
         )
 
     def joints(self, q: np.ndarray) -> None:
-        """The echoed joints (rad) and the /tf tree they give."""
+        """The echoed joints (rad) and the /tf tree they give, once an instant (a frame read
+        and a wait that ends at that instant echo the same joints)."""
         t = self.now()
+        if t == self._last_joints_t:
+            return
+        self._last_joints_t = t
         JointState = self.store.types["sensor_msgs/msg/JointState"]
         msg = JointState(
             header=header(self.store, t, ""),
@@ -369,9 +374,13 @@ class RunTap:
     del _each
 
     def close(self) -> list:
-        """Close every sink; returns what each closed (a recording's path, a viewer's)."""
-        self.flush_frame()
-        return [s.close() for s in self.sinks]
+        """Close every sink, whole even when a signal comes meanwhile; returns what each
+        closed (a recording's path, a viewer's)."""
+        from pegbot.interrupts import shielded
+
+        with shielded():
+            self.flush_frame()
+            return [s.close() for s in self.sinks]
 
     @property
     def recorder(self) -> RunRecorder | None:

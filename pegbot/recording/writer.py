@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from pegbot.exceptions import UsageError
+from pegbot.interrupts import kept, shielded
 from pegbot.mission.runlog import plain
 from pegbot.recording.topics import LATCHED, TYPES
 
@@ -63,7 +64,7 @@ QUEUE_MESSAGES = 32  # messages waiting for the writer's thread at most (some 50
 class McapRecorder:
     """One run's MCAP file at `path`; `write(topic, msg, t_s)` adds a message of the topic's
     type (topics.TYPES) stamped `t_s` (s), bumped 1 ns past the topic's last stamp when not
-    later. `close()` finishes the file and moves it into place."""
+    later (its header's stamp too). `close()` finishes the file and moves it into place."""
 
     def __init__(self, path: Path | str):
         from mcap.writer import Writer
@@ -124,6 +125,9 @@ class McapRecorder:
             return -1
         ns = max(stamp_ns(t_s), self._last.get(topic, -1) + 1)
         self._last[topic] = ns
+        stamp = getattr(getattr(msg, "header", None), "stamp", None)
+        if stamp is not None:  # the header's stamp is the log time: it strictly increases too
+            stamp.sec, stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
         data = bytes(self.store.serialize_cdr(msg, TYPES[topic]))
         n = self.counts.get(topic, 0)
         self._queue.put((topic, ns, data, n))
@@ -143,7 +147,9 @@ class McapRecorder:
     def close(self) -> Path:
         """Finish the file and move it to `path`; returns the path. An error the writer's
         thread met (a full disk) is raised here, and nothing is left at `path`."""
-        if not self.closed:
+        if self.closed:
+            return self.path
+        with shielded():  # a signal now waits for the file to be whole
             self._stop()
             if self.error is not None:
                 self._f.close()
@@ -154,6 +160,7 @@ class McapRecorder:
             os.fsync(self._f.fileno())
             self._f.close()
             os.replace(self._tmp, self.path)
+            kept("recording", self.path)
         return self.path
 
 

@@ -43,8 +43,42 @@ def files(tmp_path_factory):
     import cv2
 
     cv2.imwrite(str(d / "one.png"), np.zeros((1, 1, 3), np.uint8))
+    (d / "huge.png").write_bytes(png_claiming(100_000, 100_000))
+    (d / "corrupt.toml").write_text("[calibration\nsource = \n")
+    (d / "steps0.toml").write_text(ROBOT_TOML.replace("steps = 4096", "steps = 0"))
+    (d / "scenario_mm.toml").write_text("[target]\nx = 800.0\nlateral = 250.0\nheight = 150.0\n")
+    for name, mesh in (("pkgmesh", "package://nowhere/part.stl"), ("nomesh", "meshes/part.stl")):
+        arm = d / name
+        arm.mkdir()
+        urdf = (DEFAULT_PARAMS_FILE.parent / "arm.urdf").read_text()
+        (arm / "arm.urdf").write_text(
+            urdf.replace('<box size="0.05 0.03 0.016"/>', f'<mesh filename="{mesh}"/>', 1)
+        )
+        (arm / "car.urdf").write_text((DEFAULT_PARAMS_FILE.parent / "car.urdf").read_text())
+        (arm / "robot.toml").write_text(DEFAULT_PARAMS_FILE.read_text())
+    (d / "dir.mcap").mkdir()
+    os.mkfifo(d / "fifo.mcap")
+    from pegbot.recording.writer import McapRecorder
+
+    rec = McapRecorder(d / "events.mcap")  # a run's log and no serial line, as a simulated run's
+    rec.write_json("/pegbot/events", {"event": "mission_start", "t": 0.0}, 0.0)
+    rec.close()
     (d / "out").mkdir()
     return d
+
+
+def png_claiming(width: int, height: int) -> bytes:
+    """A PNG of a few bytes whose header claims width x height px."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    return (
+        b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"")) + chunk(b"IEND", b"")
+    )
 
 
 HOLE = ("--hole", "0", "-0.25", "0.05")
@@ -134,6 +168,59 @@ CASES = [
     (("replay", "{d}/random.mcap"), 2, "not an MCAP"),
     (("eval", "--resume", "{d}/dir"), 2, "episodes.jsonl"),
     (("eval", "--resume", "{d}/dir", "--out", "{d}/out"), 2, "drop --out"),
+    # issue 40: outputs that cannot be made, refused before the work
+    (("model", "new", "--out", "/proc/pegbot-arm", "--a", "0.12", "0.15", "0.09"), 2, "no file can be made"),
+    (("sim", "--record", "/proc/x.mcap"), 2, "no file can be made"),
+    (("sim", "--log", "/proc/x.jsonl"), 2, "no file can be made"),
+    (("sim", "--viz-save", "/proc/x.rrd"), 2, "no file can be made"),
+    (("sim", "--html", "/proc/p.html"), 2, "no file can be made"),
+    (("run", "--port", "/dev/null", "--record", "/proc/x.mcap"), 2, "no file can be made"),
+    (("design", "--a2", "0.1", "0.12", "--a3", "0.15", "0.17", "--out", "/proc/x"), 2, "no file can be made"),
+    (("plan", *HOLE, "--out", "/dev/null"), 2, "not a regular file"),
+    (("plan", *HOLE, "--out", "{d}/fifo"), 2, "not a regular file"),
+    (("sim", "--log", "{d}/fifo"), 2, "not a regular file"),
+    # refused before the views are taken: no recording of them is left
+    (
+        ("calibrate", "arm", "--sim", "--out", "{d}/corrupt.toml", "--record", "{d}/out/c.mcap"),
+        2,
+        "not valid TOML",
+    ),
+    # a builder's own files, checked as Drake loads them
+    (("model", "--params", "{d}/pkgmesh/robot.toml"), 2, "package://"),
+    (("plan", *HOLE, "--params", "{d}/pkgmesh/robot.toml"), 2, "package://"),
+    (("sim", "--params", "{d}/pkgmesh/robot.toml"), 2, "package://"),
+    (("model", "--params", "{d}/nomesh/robot.toml"), 2, "no such file"),
+    (("plan", *HOLE, "--params", "{d}/nomesh/robot.toml"), 2, "no such file"),
+    (
+        (
+            "model",
+            "new",
+            "--out",
+            "{d}/out/arm",
+            "--a",
+            "0.12",
+            "0.15",
+            "0.09",
+            "--link-mass",
+            "1e308",
+            "1e308",
+            "1e308",
+        ),
+        2,
+        "kg",
+    ),
+    (("model", "new", "--out", "{d}/out/arm", "--a", "1", "1", "1"), 2, "--a and --d1 are in metres"),
+    (("flash", "--port", "/dev/ttyACM0", "--dry-run", "--params", "{d}/steps0.toml"), 2, "pca9685.steps"),
+    # bad data files
+    (("detect", "{d}/huge.png"), 2, "claims 100000x100000 px"),
+    (("log", "{d}/events.mcap", "--serial"), 2, "holds no serial lines"),
+    (("log", "{d}/dir.mcap"), 2, "a folder"),
+    (("log", "{d}/fifo.mcap"), 2, "not a regular file"),
+    # exit statuses and units as documented
+    (("calibrate", "arm", "--sim", "--views", "100000"), 2, "8 to 100"),
+    (("plan", *HOLE, "--depth", "20"), 2, "metres?"),
+    (("plan", *HOLE, "--standoff", "40"), 2, "metres?"),
+    (("sim", "--scenario", "{d}/scenario_mm.toml"), 2, "metres"),
 ]
 
 
@@ -174,3 +261,37 @@ def test_the_list_covers_every_command():
     untested = set(sub.choices) - covered - {"emulate"}  # emulate reads no file a user names
     assert not untested, untested
     assert all(json.dumps(c[0]) for c in CASES)
+
+
+def test_an_unknown_renderer_is_a_usage_error():
+    r = subprocess.run(
+        [sys.executable, "-m", "pegbot", "render", "--out", "out/never"],
+        capture_output=True,
+        text=True,
+        timeout=HANG_S,
+        env=os.environ | {"PEGBOT_RENDERER": "bogus"},
+    )
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "PEGBOT_RENDERER='bogus'" in r.stderr, r.stderr
+
+
+def test_calibrate_camera_without_a_realsense_is_a_device_error():
+    pytest.importorskip("pyrealsense2")
+    r = subprocess.run(
+        [sys.executable, "-m", "pegbot", "calibrate", "camera", "--out", "never.toml"],
+        capture_output=True,
+        text=True,
+        timeout=HANG_S,
+    )
+    assert r.returncode == 4 and "RealSense" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert not os.path.exists("never.toml")
+
+
+def test_avrdude_says_why_it_failed_not_its_sign_off():
+    from pegbot.commands.robot import avrdude_reason
+
+    output = (
+        "avrdude OS error: cannot set attributes for port /dev/null: Inappropriate ioctl for device\n"
+        "avrdude error: unable to open programmer arduino on port /dev/null\n\navrdude done.  Thank you.\n"
+    )
+    assert avrdude_reason(output).startswith("avrdude OS error: cannot set attributes")
+    assert avrdude_reason("avrdude done.  Thank you.\n") == "no output"

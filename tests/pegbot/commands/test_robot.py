@@ -1,10 +1,12 @@
 """`pegbot ping`, `jog`, `park` and `run` against pegbot-fw under simavr."""
 
+import os
+
 import numpy as np
 import pytest
 
 from pegbot.robot_io.hardware.protocol import PROTOCOL_VERSION
-from tests.conftest import run_pegbot
+from tests.conftest import last_servo_counts, run_pegbot
 
 FUZZ_LINES = 10_000
 FULL_OFF = 4096  # the event log's count for an output held low (no pulse)
@@ -105,6 +107,69 @@ def test_run_on_the_emulated_board_stops_the_car_when_nothing_is_found(emu, tmp_
 
 
 @pytest.mark.slow
+def test_an_interrupted_run_closes_its_station_and_the_next_jog_starts_where_it_left_the_arm(
+    emu, params, tmp_path
+):
+    """SIGTERM during the search: exit 143, one line, the car stopped and the arm held; the
+    handle closed, so the next one-shot jog's first frame is the run's last pose (not park)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import cv2
+
+    from pegbot.models.servo_codec import ServoCodec
+
+    cam = tmp_path / "camera"
+    cam.mkdir()
+    for i in range(400):
+        cv2.imwrite(str(cam / f"{i:04d}.png"), np.full((480, 640, 3), 180, np.uint8))
+    state = {"XDG_STATE_HOME": str(tmp_path / "state")}
+    n0 = len(emu.events("MOTOR"))
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "pegbot",
+            "run",
+            "--port",
+            emu.pty,
+            "--camera",
+            str(cam),
+            "--search-timeout",
+            "60",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=os.environ | state,
+    )
+    deadline = time.monotonic() + 90
+    while not any(int(f[0]) > 0 for _, _, f in emu.events("MOTOR")[n0:]):  # searching: driving
+        assert p.poll() is None and time.monotonic() < deadline, p.communicate()
+        time.sleep(0.2)
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=60)
+    ours = [x for x in err.strip().splitlines() if not x.startswith("INFO:drake:")]
+    assert p.returncode == 143 and "Traceback" not in err, err
+    assert ours[-1].startswith("pegbot run: interrupted (SIGTERM)") and "servos holding" in ours[-1]
+    assert [int(x) for x in emu.events("MOTOR")[-1][2]] == [0, 0, 0, 0, 0, 0]
+    held = last_servo_counts(emu)
+    codec = ServoCodec.from_params(params)
+    assert [held[c.channel] for c in params.calibrations] != list(codec.encode(params.park_q))
+    n1 = len(emu.events("SERVO"))
+    r = run_pegbot("jog", "--port", emu.pty, "--joint", "elbow", "--to", "-2.5", env=state)
+    assert r.returncode == 0, r.stderr
+    first: dict[int, int] = {}
+    for _, _, (ch, c) in emu.events("SERVO")[n1:]:
+        if int(c) != FULL_OFF:
+            first.setdefault(int(ch), int(c))
+    yaw = params.calibrations[0].channel
+    assert first[yaw] == held[yaw]  # the joint not jogged starts (and stays) where the run left it
+
+
+@pytest.mark.slow
 def test_run_stops_the_car_at_once_when_the_camera_gives_no_frame(emu, tmp_path):
     """A camera that stops giving frames while the car searches: a device error (exit 4,
     one line, no traceback), the car stopped by the host at once, the run log complete."""
@@ -164,7 +229,7 @@ def test_flash_builds_for_the_robot_toml_and_names_avrdude(tmp_path):
     """--dry-run: the image built with robot.toml's figures, the avrdude command as a list
     (no shell); without avrdude on PATH, one line that says how to install it."""
     import json
-    import os
+    import shutil
 
     from pegbot.robot_io.firmware_loop.emulator import make_vars
     from tests.conftest import require_toolchain
@@ -179,3 +244,7 @@ def test_flash_builds_for_the_robot_toml_and_names_avrdude(tmp_path):
     no_avrdude = {"PATH": str(tmp_path)}  # nothing on it
     r = run_pegbot("flash", "--port", "/dev/ttyACM0", timeout=300, env=no_avrdude)
     assert r.returncode == 2 and "apt-get install avrdude" in r.stderr
+    if shutil.which("avrdude") is not None:  # a port that is no Uno: why avrdude failed, not its sign-off
+        r = run_pegbot("flash", "--port", "/dev/null", timeout=300)
+        assert r.returncode == 4 and "Thank you" not in r.stderr and "/dev/null" in r.stderr, r.stderr
+        assert r.stderr.count("\n") == 1

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.conftest import run_pegbot
+from tests.conftest import ros2_messages, run_pegbot
 
 TOPICS = {
     "/camera/color/image_raw": "sensor_msgs/msg/Image",
@@ -95,6 +95,25 @@ def test_the_recording_holds_every_topic_on_one_clock(recorded, params, kin):
     urdf = ET.fromstring(msgs["/robot_description"][0][1].data)
     movable = [j.get("name") for j in urdf.iter("joint") if j.get("type") != "fixed"]
     assert tuple(movable) == params.joint_names
+
+
+@pytest.mark.slow
+def test_an_independent_reader_finds_each_message_once_its_header_stamps_increasing(recorded):
+    """mcap_ros2 (not rosbags, not pegbot's reader): per topic, header stamps strictly
+    increase, and no echo of the joints is written twice."""
+    d, _, _ = recorded
+    stamps: dict[str, list[int]] = {}
+    joints = []
+    for topic, msg in ros2_messages(d / "run.mcap"):
+        header = getattr(msg, "header", None)
+        if header is not None:
+            stamps.setdefault(topic, []).append(header.stamp.sec * 10**9 + header.stamp.nanosec)
+        if topic == "/joint_states":
+            joints.append((msg.header.stamp.sec, msg.header.stamp.nanosec))
+    assert {"/joint_states", "/joint_commands", "/camera/color/image_raw"} <= set(stamps)
+    for topic, ns in stamps.items():
+        assert all(b > a for a, b in zip(ns, ns[1:], strict=False)), topic
+    assert len(joints) == len(set(joints)) > 10
 
 
 @pytest.mark.slow
