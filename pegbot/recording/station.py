@@ -53,7 +53,6 @@ class RunRecorder:
         self._chain = chain(params.arm_urdf, params.base_frame, params.joint_names, params.tool_frame)
         self._clock = None
         self._last_frame_t = None
-        self._last_joints_t = None
         self._x_odom, self._v, self._t_odom = 0.0, 0.0, 0.0
         self.frames = 0
         String = self.store.types["std_msgs/msg/String"]
@@ -150,12 +149,9 @@ class RunRecorder:
         )
 
     def joints(self, q: np.ndarray) -> None:
-        """The echoed joints (rad) and the /tf tree they give, once an instant (a frame read
-        and a wait that ends at that instant echo the same joints)."""
+        """The echoed joints (rad) and the /tf tree they give (`RunTap` hands each instant's
+        echo over once)."""
         t = self.now()
-        if t == self._last_joints_t:
-            return
-        self._last_joints_t = t
         JointState = self.store.types["sensor_msgs/msg/JointState"]
         msg = JointState(
             header=header(self.store, t, ""),
@@ -298,6 +294,8 @@ class RunTap:
         # renders depth on first read; a sweep's recordings then cost half as much)
         self.every_depth = every_depth
         self._pending = None
+        self._clock = None
+        self._last_joints_t = None
 
     def __bool__(self) -> bool:
         return bool(self.sinks)
@@ -306,6 +304,7 @@ class RunTap:
         """`station` wrapped so that what it does reaches the sinks, on its clock."""
         for s in self.sinks:
             s.set_clock(station.time)
+        self._clock = station.time
         return RecordingStation(station, self)
 
     def listen(self, log=None, link=None, mission=None) -> None:
@@ -354,6 +353,13 @@ class RunTap:
             s.frame(frame, counts)
 
     def joints(self, q) -> None:
+        """The echoed joints (rad) to each sink, once an instant of the station's clock (a
+        frame read and a wait that ends at that instant echo the same joints)."""
+        if self._clock is not None:
+            t = float(self._clock())
+            if t == self._last_joints_t:
+                return
+            self._last_joints_t = t
         q = np.array(q, dtype=float)  # a copy of its own: the sinks may use it later
         for s in self.sinks:
             s.joints(q)

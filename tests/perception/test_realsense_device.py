@@ -9,6 +9,7 @@ import types
 import numpy as np
 import pytest
 
+from pegbot.commands._common import EXIT_DEVICE
 from tests.conftest import run_pegbot
 
 
@@ -104,7 +105,7 @@ def test_without_pyrealsense2_the_camera_commands_say_what_to_install(tmp_path):
 def test_without_a_camera_plugged_in_it_is_one_line(tmp_path):
     pytest.importorskip("pyrealsense2")
     r = run_pegbot("calibrate", "camera", "--out", tmp_path / "c.toml")
-    assert r.returncode == 2 and "plugged in" in r.stderr and "Traceback" not in r.stderr
+    assert r.returncode == EXIT_DEVICE and "plugged in" in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
 
 

@@ -138,7 +138,7 @@ def test_resume_refuses_a_changed_sweep_and_a_folder_it_did_not_write(tmp_path):
     (tmp_path / "episodes.jsonl").write_text("")
     (tmp_path / "spec.json").write_text("{}")
     r = run_pegbot("eval", "--resume", tmp_path, "--episodes", "9")
-    assert r.returncode == 2 and "drop --episodes" in r.stderr
+    assert r.returncode == 2 and "not a pegbot eval spec (missing keys" in r.stderr
     (tmp_path / "episodes.jsonl").write_text('{"episode": 0}\n')
     r = run_pegbot("eval", "--out", tmp_path)
     assert r.returncode == 2 and "--resume" in r.stderr and "Traceback" not in r.stderr
