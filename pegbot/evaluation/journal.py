@@ -50,11 +50,12 @@ def spec_from_json(data: dict, path: Path) -> EvalSpec:
     unknown = sorted(set(data) - fields)
     if unknown:
         raise UsageError(f"{path}: not a pegbot eval spec (unknown keys {unknown})")
-    missing = sorted(
+    required = [
         f.name
         for f in dataclasses.fields(EvalSpec)
-        if f.name not in data and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
-    )
+        if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+    ]
+    missing = sorted(set(required) - set(data))
     if missing or "base" not in data:
         raise UsageError(f"{path}: not a pegbot eval spec (missing keys {missing or ['base']})")
     data["base"] = scenario_from_dict(tomllib.loads(data["base"]), path)
