@@ -9,11 +9,15 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from pegbot.blas_threads import limit_blas_threads
+
 OUT_DIR = Path(__file__).resolve().parent.parent / "out" / "benchmarks"
 
 
 def pin_one_core() -> None:
-    """Run on one core, as the goals are stated (best effort)."""
+    """Run on one core, as the goals are stated (best effort), BLAS on one thread as
+    `pegbot` runs it (pegbot.blas_threads)."""
+    limit_blas_threads()
     try:
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     except (AttributeError, OSError):

@@ -8,6 +8,7 @@ import re
 import sys
 from collections.abc import Sequence
 
+from pegbot.blas_threads import limit_blas_threads
 from pegbot.commands import (
     calibrate,
     demo,
@@ -123,6 +124,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         check_renderer_env()
         check_log_outputs(args)
+        limit_blas_threads()
         return args.func(args)
     except (ModelError, InvalidInputError) as e:
         print(f"pegbot {args.command}: error: {e}", file=sys.stderr)

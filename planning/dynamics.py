@@ -90,6 +90,18 @@ class ArmDynamics:
             return self.chain.inverse_dynamics(q, qd, qdd)
         return np.array([self.inverse_dynamics(a, b, c) for a, b, c in zip(q, qd, qdd, strict=True)])
 
+    def linearised(self, q, step_rad: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """At joints q (4,) rad, from Drake point by point (a handful of calls beats one
+        batched chain call this small): the inertia M(q) (4, 4) kg m^2, the holding torque
+        (4,) N m and its gradient (4, 4) N m/rad by a forward difference of `step_rad` rad."""
+        q = np.asarray(q, dtype=float)
+        self.plant.SetPositions(self._context, q)
+        M = self.plant.CalcMassMatrix(self._context)
+        z = np.zeros(4)
+        hold = self.inverse_dynamics(q, z, z)
+        moved = [self.inverse_dynamics(q + step_rad * e, z, z) for e in np.eye(4)]
+        return M, hold, (np.column_stack(moved) - hold[:, None]) / step_rad
+
     def gravity_torque(self, q) -> np.ndarray:
         """Static torques (N m) that hold the arm still at q."""
         return self.inverse_dynamics(q, np.zeros(4), np.zeros(4))

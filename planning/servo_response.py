@@ -71,62 +71,35 @@ class ServoResponse:
         )
 
     def linearised(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """At joints q (4,) rad, in one batched inverse dynamics: the inertia M(q) (4, 4)
-        kg m^2, the holding torque (4,) N m and its gradient (4, 4) N m/rad."""
-        q = np.asarray(q, dtype=float)
-        eye = np.eye(4)
-        rows = np.vstack([q[None, :], np.repeat(q[None, :], 4, axis=0), q + GRAVITY_STEP_RAD * eye])
-        acc = np.vstack([np.zeros((1, 4)), eye, np.zeros((4, 4))])
-        tau = self.dynamics.inverse_dynamics_along(rows, np.zeros_like(rows), acc)
-        hold = tau[0]
-        return (tau[1:5] - hold).T, hold, (tau[5:9] - hold).T / GRAVITY_STEP_RAD
+        """At joints q (4,) rad: the inertia M(q) (4, 4) kg m^2, the holding torque (4,) N m
+        and its gradient (4, 4) N m/rad (`ArmDynamics.linearised`)."""
+        return self.dynamics.linearised(q, GRAVITY_STEP_RAD)
 
     def advance(self, state: ResponseState, goal: np.ndarray, ticks: int) -> tuple[np.ndarray, ResponseState]:
         """The joints (ticks, B, 4) rad at each of `ticks` ticks after the servos are given
         `goal` (B, 4) rad (their counts' angles) from `state`, and the state after the last.
 
         Each tick: the joints step with the position loops' torques implicit (a saturated
-        joint at the stall torque), the inertia and the gravity (linear in the joints) of
-        the state's first row, then each
-        setpoint slews and each horn follows it in its play: pressed back against the
-        load where gravity loads the joint beyond servo.backlash_hold_nm, else dragged."""
-        q, v, sp, horn, hr = (x.copy() for x in state._fields())
-        goal = np.broadcast_to(np.asarray(goal, dtype=float), q.shape)
+        joint at the stall torque, the saturated joints found one set at a time in at most
+        _SATURATION_PASSES solves), the inertia and the gravity (linear in the joints) of
+        the state's first row, then each setpoint slews and each horn follows it in its
+        play: pressed back against the load where gravity loads the joint beyond
+        servo.backlash_hold_nm, else dragged. The step's matrix for each set of saturated
+        joints is inverted once a frame; the ticks run compiled (`servo_kernel`)."""
+        from pegbot.planning.servo_kernel import step_frame
+
+        q = np.ascontiguousarray(state.q, dtype=float)
+        goal = np.ascontiguousarray(np.broadcast_to(np.asarray(goal, dtype=float), q.shape))
         q0 = q[0].copy()
         M, hold, gradient = self.linearised(q0)
         M = M / TICK_S
-        eye = np.eye(4)
-        implicit = self.kp * TICK_S + self.kd
-        pressed = np.abs(hold) > self.hold_nm
-        p = self.half_play
-        path = np.empty((ticks,) + q.shape)
-        for k in range(ticks):
-            bias = (
-                hold + (q - q0) @ gradient.T
-            )  # gravity, linear over a frame (the velocity terms: < 1e-3 N m)
-            spring = self.kp * (horn - q) + self.kd * hr
-            base = v @ M.T - bias
-            sign = np.zeros_like(q)
-            for _ in range(_SATURATION_PASSES):
-                free = sign == 0
-                A = M[None] + (free * implicit)[:, :, None] * eye[None]
-                rhs = base + np.where(free, spring, sign * self.stall_nm)
-                v_new = np.linalg.solve(A, rhs[..., None])[..., 0]
-                tau = self.kp * (horn - q - TICK_S * v_new) + self.kd * (hr - v_new)
-                over = free & (np.abs(tau) > self.stall_nm)
-                if not over.any():
-                    break
-                sign = np.where(over, np.sign(tau), sign)
-            v = v_new
-            q = q + TICK_S * v
-            sp = sp + np.clip(goal - sp, -self.slew_rad, self.slew_rad)
-            if p > 0:
-                new_horn = np.where(
-                    pressed, np.where(hold > 0, sp - p, sp + p), np.clip(horn, sp - p, sp + p)
-                )
-            else:
-                new_horn = sp
-            hr = (new_horn - horn) / TICK_S
-            horn = new_horn
-            path[k] = q
-        return path, ResponseState(q, v, sp, horn, hr)
+        saturated = (np.arange(16)[:, None] >> np.arange(4)) & 1  # row i: the joints of bit set i
+        implicit = (self.kp * TICK_S + self.kd) * (1 - saturated)
+        inverse = np.linalg.inv(M[None] + implicit[:, :, None] * np.eye(4)[None])
+        path, *end = step_frame(
+            q, *(np.ascontiguousarray(x, dtype=float) for x in state._fields()[1:]), goal, int(ticks),
+            M, hold, gradient, q0, inverse, np.abs(hold) > self.hold_nm,
+            float(self.kp), float(self.kd), float(self.stall_nm), float(self.slew_rad),
+            float(self.half_play), TICK_S, _SATURATION_PASSES,
+        )  # fmt: skip
+        return path, ResponseState(*end)

@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
@@ -153,19 +154,36 @@ class CollisionChecker:
     def board_distance(self, q: np.ndarray, skip: tuple[str, ...] = ("peg",)) -> float:
         """Smallest signed distance (m, at most COLLISION_QUERY_M) between the board and the
         arm's collision geometries at q, those named in `skip` left out."""
-        self._set_arm(q)
-        query = self._query_port.Eval(self.plant_context)
+        return float(self.board_distances(np.asarray(q, dtype=float)[None, :], skip)[0])
+
+    def board_distances(self, qs: np.ndarray, skip: tuple[str, ...] = ("peg",)) -> np.ndarray:
+        """`board_distance` at each row of qs (N, 4) rad: (N,) m. The pairs it does not read
+        (the skipped geometries' and the car's) are filtered out of SceneGraph's query for
+        the while (a transient collision filter), so it computes only the distances read."""
         name = self._inspector.GetName
-        best = COLLISION_QUERY_M
+        ids = [i for i in self._inspector.GetAllGeometryIds() if self._inspector.GetProximityProperties(i)]
         skipped = {f"{ARM_SCOPE}{s}" for s in skip}
-        for p in query.ComputeSignedDistancePairwiseClosestPoints(COLLISION_QUERY_M):
-            a, b = name(p.id_A), name(p.id_B)
-            if a.startswith(BOARD_SCOPE) == b.startswith(BOARD_SCOPE):
-                continue
-            arm = b if a.startswith(BOARD_SCOPE) else a
-            if arm.startswith(ARM_SCOPE) and arm not in skipped:
-                best = min(best, p.distance)
-        return best
+        board = [i for i in ids if name(i).startswith(BOARD_SCOPE)]
+        arm = [i for i in ids if name(i).startswith(ARM_SCOPE) and name(i) not in skipped]
+        unread = [i for i in ids if i not in board and i not in arm]
+        declaration = CollisionFilterDeclaration().ExcludeBetween(GeometrySet(unread), GeometrySet(board))
+        manager = self.scene_graph.collision_filter_manager(self.sg_context)
+        transient = manager.ApplyTransient(declaration)
+        try:
+            out = np.full(len(qs), COLLISION_QUERY_M)
+            for k, q in enumerate(qs):
+                self._set_arm(q)
+                query = self._query_port.Eval(self.plant_context)
+                for p in query.ComputeSignedDistancePairwiseClosestPoints(COLLISION_QUERY_M):
+                    a, b = name(p.id_A), name(p.id_B)
+                    if a.startswith(BOARD_SCOPE) == b.startswith(BOARD_SCOPE):
+                        continue
+                    arm_name = b if a.startswith(BOARD_SCOPE) else a
+                    if arm_name.startswith(ARM_SCOPE) and arm_name not in skipped:
+                        out[k] = min(out[k], p.distance)
+        finally:
+            manager.RemoveDeclaration(transient)
+        return out
 
 
 @dataclass(frozen=True)
@@ -336,16 +354,15 @@ class PlanVerifier:
             inside = np.flatnonzero(
                 np.isin(idx, [i for i, p in enumerate(plan.phases) if p.name in INSERTION])
             )
+            q_inside = frames.q_settled[inside]
+            held = np.zeros(len(inside), dtype=bool)  # a frame the same as the one before: once
+            held[1:] = np.all(q_inside[1:] == q_inside[:-1], axis=1)
             clearance, i_near = COLLISION_QUERY_M, None
-            last = None
-            for i in inside:
-                q = frames.q_settled[i]
-                if last is not None and np.array_equal(q, last):
-                    continue
-                last = q
-                dist = self.collisions.board_distance(q)
-                if dist < clearance:
-                    clearance, i_near = dist, int(i)
+            if (~held).any():
+                dist = self.collisions.board_distances(q_inside[~held])
+                k = int(np.argmin(dist))
+                if dist[k] < clearance:
+                    clearance, i_near = float(dist[k]), int(inside[~held][k])
             if clearance < margin_m:
                 where = names[idx[i_near]]
                 failures.append(

@@ -10,11 +10,14 @@ import tempfile
 import numpy as np
 import pytest
 
+from pegbot.blas_threads import limit_blas_threads
 from pegbot.models import load_robot_params
 from pegbot.planning.kinematics import ArmKinematics
 from pegbot.robot_io.firmware_loop.emulator import Emulator
 from pegbot.robot_io.hardware.drivers import Uno
 from pegbot.robot_io.hardware.serial_link import SerialLink
+
+limit_blas_threads()  # as `pegbot` runs: its products are small (pegbot.blas_threads)
 
 # a calibration file in the user's default location must not change what the tests see,
 # and a calibration written to the default location must not land in the user's

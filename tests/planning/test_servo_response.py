@@ -97,3 +97,73 @@ def test_in_the_hole_the_executed_peg_stays_within_what_was_verified(played):
     executed = np.linalg.norm(np.cross(d, axis), axis=-1).max()
     assert vp.execution.path_stray_m is not None
     assert executed <= vp.execution.path_stray_m + vp.execution.margin_m <= planner.clearance_m
+
+
+KERNEL_TOL_RAD = 1e-12  # the compiled ticks against the dense solve, same arithmetic in another order
+
+
+def reference_advance(response, state, goal, ticks):
+    """The servos' response stepped as the model's docstring says, with a dense solve of
+    every candidate's step and its saturated joints found pass by pass: what the compiled
+    kernel must reproduce."""
+    q, v, sp, horn, hr = (x.copy() for x in state._fields())
+    goal = np.broadcast_to(np.asarray(goal, dtype=float), q.shape)
+    q0 = q[0].copy()
+    M, hold, gradient = response.linearised(q0)
+    M = M / TICK_S
+    implicit = response.kp * TICK_S + response.kd
+    pressed, p = np.abs(hold) > response.hold_nm, response.half_play
+    path = np.empty((ticks,) + q.shape)
+    for k in range(ticks):
+        base = v @ M.T - hold - (q - q0) @ gradient.T
+        spring = response.kp * (horn - q) + response.kd * hr
+        sign = np.zeros_like(q)
+        for _ in range(4):
+            free = sign == 0
+            A = M[None] + (free * implicit)[:, :, None] * np.eye(4)[None]
+            rhs = base + np.where(free, spring, sign * response.stall_nm)
+            v_new = np.linalg.solve(A, rhs[..., None])[..., 0]
+            tau = response.kp * (horn - q - TICK_S * v_new) + response.kd * (hr - v_new)
+            over = free & (np.abs(tau) > response.stall_nm)
+            if not over.any():
+                break
+            sign = np.where(over, np.sign(tau), sign)
+        v, q = v_new, q + TICK_S * v_new
+        sp = sp + np.clip(goal - sp, -response.slew_rad, response.slew_rad)
+        new = (
+            np.where(pressed, np.where(hold > 0, sp - p, sp + p), np.clip(horn, sp - p, sp + p))
+            if p > 0
+            else sp
+        )
+        hr, horn = (new - horn) / TICK_S, new
+        path[k] = q
+    return path, (q, v, sp, horn, hr)
+
+
+@pytest.mark.parametrize("play", [True, False])
+def test_the_compiled_ticks_are_the_dense_solves(params, play):
+    """Seeded candidates from a moving state, steps of 0 to 40 counts (the large ones
+    saturate the loops for several ticks): every joint, every tick, and the end state as
+    the dense reference steps them."""
+    from pegbot.planning.servo_response import ResponseState, ServoResponse
+
+    if not play:
+        params = replace(params, servo=replace(params.servo, play_rad=0.0))
+    planner = VerifiedPlanner(params)
+    response = ServoResponse(params, planner.dynamics)
+    rng = np.random.default_rng(11)
+    for trial in range(6):
+        q = params.home_q + rng.uniform(-0.3, 0.3, 4)
+        rest = response.at_rest(q, q + rng.uniform(-0.01, 0.01, 4))
+        moving, _ = response.advance(rest, q + rng.uniform(-0.05, 0.05, 4), 7)
+        start = ResponseState(
+            moving[-1], rng.uniform(-0.5, 0.5, (1, 4)), rest.setpoint, rest.horn, rest.horn_rate
+        ).repeat(24)
+        goal = start.setpoint + rng.integers(-40, 41, (24, 4)) * 7.5e-3 * rng.uniform(0, 1, (24, 1))
+        path, end = response.advance(start, goal, 10)
+        ref_path, ref_end = reference_advance(response, start, goal, 10)
+        assert np.abs(path - ref_path).max() <= KERNEL_TOL_RAD, trial
+        for got, want in zip(end._fields(), ref_end, strict=True):
+            assert np.abs(got - want).max() <= KERNEL_TOL_RAD / TICK_S, trial
+    saturating = np.abs(goal - start.setpoint).max() > 0.1
+    assert saturating  # the draw holds steps that saturate
