@@ -1,7 +1,8 @@
-"""Planning time and plan duration on a fixed set of holes, against two references measured
-in the same run: Drake's own Toppra on the same path and limits, and toppra on a
-2,000-point grid (the near-optimal duration). One core; each time is the shortest of --repeats calls.
-Writes out/benchmarks/planning.json.
+"""Planning time and plan duration on a fixed set of holes: the plan, its verification,
+its servo frames and their check, and the whole verified plan a command waits for; against
+two references measured in the same run: Drake's own Toppra on the same path and limits,
+and toppra on a 2,000-point grid (the near-optimal duration). One core; each time is the
+shortest of --repeats calls. Writes out/benchmarks/planning.json.
 
 Usage: python -m benchmarks.planning [--holes 10] [--repeats 3]
 """
@@ -67,6 +68,14 @@ def main(argv=None) -> int:
         rep_fast, verify_fast_t = best_of(
             lambda plan=plan: vp.verifier.verify(plan, check_collisions=False), args.repeats
         )
+        # what `pegbot plan` and the mission wait for: the plan, its verification, its servo
+        # frames (each chosen on the servos' foreseen path in the hole) and their check
+        frames, frames_t = best_of(lambda plan=plan: vp.quantizer.frames(plan), args.repeats)
+        _, frames_check_t = best_of(
+            lambda plan=plan, frames=frames: vp.verifier.verify_frames(plan, frames, vp.margin_m),
+            args.repeats,
+        )
+        _, whole_t = best_of(lambda p=p, a=a: vp.plan(p, a), args.repeats)
         # references on the insertion line of the chosen branch, same limits
         option = next(o for o in options if o.branch == plan.branch)
         s, q_line = option.s, option.q_line
@@ -90,6 +99,9 @@ def main(argv=None) -> int:
                 "plan_ms": plan_t * 1e3,
                 "verify_ms": verify_t * 1e3,
                 "verify_no_coll_ms": verify_fast_t * 1e3,
+                "frames_ms": frames_t * 1e3,
+                "frames_check_ms": frames_check_t * 1e3,
+                "verified_plan_ms": whole_t * 1e3,
                 "plan_s": plan.duration,
                 "line_ours_ms": ours_t * 1e3,
                 "line_drake_ms": drake_t * 1e3,
@@ -104,6 +116,9 @@ def main(argv=None) -> int:
         "median_plan_plus_verify_ms": float(np.median([r["plan_ms"] + r["verify_ms"] for r in rows])),
         "median_plan_ms": med("plan_ms"),
         "median_verify_ms": med("verify_ms"),
+        "median_frames_ms": med("frames_ms"),
+        "median_frames_check_ms": med("frames_check_ms"),
+        "median_verified_plan_ms": med("verified_plan_ms"),
         "median_line_toppra_vs_drake_time_ratio": float(
             np.median([r["line_ours_ms"] / r["line_drake_ms"] for r in rows])
         ),

@@ -23,10 +23,18 @@ Sign conventions (those of the scenario's `[calibration_error]`): a joint offset
 true joint angle minus the model's (rad); the camera's offset t (m) and rotation r (rad,
 a rotation vector) are the true camera frame C' in the model's C, X_CC' = [R(r) | t].
 
-Where a command looks for the file when `--calibration` is not given:
-`$PEGBOT_CALIBRATION` when set (an empty value: none), else
-`$XDG_CONFIG_HOME/pegbot/calibration.toml` (`~/.config/pegbot/calibration.toml`), when
-that file exists.
+Each robot keeps its own calibrations, named by the robot (robot.toml's `[robot] name`)
+and an id its builder gives (`--id`, default "default"), and `[calibration]` says for which
+robot and where each was made (`robot`, `id`, `source`: "simulation" or the port):
+
+    ~/.config/pegbot/calibration/ROBOT/ID.toml       # the real robot's: every command reads it
+    ~/.config/pegbot/calibration/ROBOT/sim/ID.toml   # made in simulation: only the simulator
+
+Where a command looks when `--calibration` is not given: `$PEGBOT_CALIBRATION` when set
+(an empty value: none), else the robot's file for its id (the simulator's: `sim/`) when it
+exists, else, for the packaged robot, `~/.config/pegbot/calibration.toml` (the one file of
+every robot before this layout) when it exists. A calibration of another robot is refused
+everywhere; one made in simulation by every command that drives the real robot.
 """
 
 from __future__ import annotations
@@ -47,29 +55,106 @@ CALIBRATABLE = {
 META_TABLE = "calibration"
 
 
-def user_calibration_file() -> Path:
-    """The user's calibration file: `$XDG_CONFIG_HOME/pegbot/calibration.toml`
-    (`~/.config/pegbot/calibration.toml`), whether it exists or not."""
+SIMULATION = "simulation"  # [calibration] source of a calibration made in simulation
+DEFAULT_ID = "default"  # the calibration of a robot that its builder gave no --id
+
+
+def config_dir() -> Path:
+    """$XDG_CONFIG_HOME/pegbot (~/.config/pegbot)."""
     base = os.environ.get("XDG_CONFIG_HOME") or str(Path.home() / ".config")
-    return Path(base) / "pegbot" / "calibration.toml"
+    return Path(base) / "pegbot"
 
 
-def default_calibration_path() -> Path | None:
-    """The calibration file a command reads without `--calibration`, or None (see the
-    module's docstring for the order)."""
+def legacy_calibration_file() -> Path:
+    """The one calibration file of every robot before each robot kept its own:
+    ~/.config/pegbot/calibration.toml. Read as the packaged robot's."""
+    return config_dir() / "calibration.toml"
+
+
+def robot_calibration_file(robot: str, ident: str = DEFAULT_ID, simulated: bool = False) -> Path:
+    """Robot `robot`'s calibration `ident`: ~/.config/pegbot/calibration/ROBOT/ID.toml, or,
+    made in simulation, ~/.config/pegbot/calibration/ROBOT/sim/ID.toml (what the simulator
+    reads; no real robot's command reads it)."""
+    folder = config_dir() / "calibration" / robot
+    return (folder / "sim" if simulated else folder) / f"{ident}.toml"
+
+
+def default_calibration_path(
+    robot: str, ident: str = DEFAULT_ID, simulated: bool = False, packaged: bool = False
+) -> tuple[Path | None, str | None]:
+    """The calibration a command reads without `--calibration`, and a line to say when it
+    is a file from before calibrations were kept per robot: $PEGBOT_CALIBRATION when set
+    (empty: none), else `robot_calibration_file` when it exists, else (the packaged robot,
+    not in simulation) `legacy_calibration_file` when it exists."""
     env = os.environ.get(CALIBRATION_ENV)
     if env is not None:
-        return Path(env) if env.strip() else None
-    path = user_calibration_file()
-    return path if path.is_file() else None
+        return (Path(env) if env.strip() else None), None
+    path = robot_calibration_file(robot, ident, simulated)
+    if path.is_file():
+        return path, None
+    legacy = legacy_calibration_file()
+    if packaged and not simulated and legacy.is_file():
+        return legacy, (
+            f"reading {legacy} as {robot}'s calibration (a file from before each robot kept its own; "
+            f"the next pegbot calibrate writes {path})"
+        )
+    return None, None
 
 
-def default_write_path() -> Path:
+def default_write_path(robot: str, ident: str = DEFAULT_ID, simulated: bool = False) -> Path:
     """Where `pegbot calibrate` writes without `--out` or `--calibration`: the file the
-    commands will then read, `$PEGBOT_CALIBRATION` when set and not empty, else the
-    user's calibration file."""
+    commands will then read, `$PEGBOT_CALIBRATION` when set and not empty, else
+    `robot_calibration_file`."""
     env = os.environ.get(CALIBRATION_ENV)
-    return Path(env) if env and env.strip() else user_calibration_file()
+    return Path(env) if env and env.strip() else robot_calibration_file(robot, ident, simulated)
+
+
+def calibration_meta(path: Path | str) -> dict:
+    """The `[calibration]` table of the calibration file at `path` ({} without one)."""
+    from pegbot.models.toml_table import read_toml
+
+    meta = read_toml(path).get(META_TABLE, {})
+    return meta if isinstance(meta, dict) else {}
+
+
+def made_in_simulation(meta: dict) -> bool:
+    """Whether a calibration's `[calibration]` table says it was made in simulation."""
+    return meta.get("source") == SIMULATION
+
+
+def check_calibration_for(path: Path | str, robot: str, packaged: bool, drives_robot: bool) -> str | None:
+    """CalibrationMismatchError unless the calibration at `path` may be read for robot
+    `robot` (`packaged`: the packaged robot) by a command that drives the real robot
+    (`drives_robot`) or not: made for that robot (a file naming no robot, from before
+    calibrations named theirs, is the packaged robot's), and not made in simulation when it
+    drives the real one. Returns a line to say when a file naming no robot is read."""
+    from pegbot.models.exceptions import CalibrationMismatchError
+
+    meta = calibration_meta(path)
+    made_for, source = meta.get("robot"), meta.get("source")
+    note = None
+    if made_for is None:
+        if not packaged:
+            raise CalibrationMismatchError(
+                path, None, robot, source,
+                f"names no robot (a file from before calibrations named theirs, read as the packaged "
+                f"robot's); if it was made for {robot}, add robot = \"{robot}\" under [calibration]",
+            )  # fmt: skip
+        note = f"{path} names no robot: read as the packaged robot {robot}'s"
+    elif made_for != robot:
+        raise CalibrationMismatchError(
+            path, made_for, robot, source,
+            f"a calibration of robot {made_for!r}, not of {robot!r}: calibrate {robot} (pegbot calibrate) "
+            "or pass --calibration none",
+        )  # fmt: skip
+    if drives_robot and made_in_simulation(meta):
+        raise CalibrationMismatchError(
+            path, made_for, robot, source,
+            "made in simulation (pegbot calibrate --sim): a command that drives the real robot never "
+            "reads one; calibrate the robot itself (pegbot calibrate arm --port P) or pass "
+            "--calibration none",
+        )  # fmt: skip
+    return note
 
 
 def overlay(base: dict, cal: dict, cal_file: Path, params) -> dict:
@@ -249,18 +334,18 @@ def write_calibration(path: Path | str, tables: dict, meta: dict) -> Path:
     return path
 
 
-def update_calibration(path: Path | str, tables: dict, meta: dict, params) -> Path:
+def update_calibration(path: Path | str, tables: dict, meta: dict, params, into_file: bool = True) -> Path:
     """Merge `tables` (what one calibration measured) into the calibration at `path` and
     write it atomically: the file's other keys stay (another servo's two points, the
-    camera's intrinsics). Where `path` holds no file yet, the new file starts from the
-    calibration in force for `params`. The meta table records this calibration's run. A
+    camera's intrinsics). Where `path` holds no file yet (or `into_file` is False), the new
+    file starts from the calibration in force for `params`. The meta table records this calibration's run. A
     merged calibration that would not load (a ParameterError naming the key) is not
     written: the file stays as it was."""
     from pegbot.models.params import calibrated_params
     from pegbot.models.toml_table import read_toml
 
     path = Path(path)
-    if path.is_file():
+    if into_file and path.is_file():
         existing = {k: v for k, v in read_toml(path).items() if k != META_TABLE}
     else:
         existing = current_overlay(params)
@@ -287,8 +372,11 @@ __all__ = [
     "arm_overlay",
     "current_overlay",
     "default_write_path",
+    "check_calibration_for",
+    "robot_calibration_file",
+    "legacy_calibration_file",
     "update_calibration",
-    "user_calibration_file",
+    "config_dir",
     "default_calibration_path",
     "merge_overlays",
     "overlay",

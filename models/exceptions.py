@@ -32,3 +32,22 @@ class ModelFileError(ModelError):
         self.file = Path(file)
         self.reason = reason
         super().__init__(f"{self.file}: {reason}")
+
+
+class CalibrationMismatchError(ModelError):
+    """A calibration file is not this robot's to read: made for another robot, or made in
+    simulation and given to a command that drives the real one.
+
+    Attributes:
+        file: the calibration file.
+        made_for: the robot it says it was made for (None: a file from before calibrations
+            named their robot).
+        robot: the robot the command drives.
+        source: where it was made ("simulation", or the port it was measured on).
+        reason: what is wrong and what to do.
+    """
+
+    def __init__(self, file: Path | str, made_for: str | None, robot: str, source: str | None, reason: str):
+        self.file = Path(file)
+        self.made_for, self.robot, self.source, self.reason = made_for, robot, source, reason
+        super().__init__(f"{self.file}: {reason}")

@@ -498,6 +498,9 @@ class RobotParams:
     servo_narrowed: tuple[str, ...] = ()
     urdf_limits: JointLimits | None = None
     dh_source: str = ""  # where the DH table in force came from
+    # the robot's name (robot.toml's [robot] name; default: PACKAGED_ROBOT for the packaged
+    # robot.toml, else its folder's name): whose calibrations are whose (models.calibration)
+    name: str = ""
 
     @property
     def as_built(self) -> RobotParams:
@@ -600,9 +603,11 @@ def params_from_dict(data: dict, path: Path) -> RobotParams:
     arm = _within_servo_reach(arm, calibrations, path)
     camera = _read_camera(root)
     tool = _read_table(root, "tool", ToolSpec)
+    name = _read_name(root, path)
     root.finish()
     return RobotParams(
         file=path,
+        name=name,
         **arm,
         car_urdf=car_urdf,
         p_CarB=p_CarB,
@@ -614,6 +619,42 @@ def params_from_dict(data: dict, path: Path) -> RobotParams:
         camera=camera,
         tool=tool,
     )
+
+
+PACKAGED_ROBOT = "tracked4r"  # the packaged robot's name: four MG996R on a PCA9685, tracks, a D435i
+_NAME_CHARS = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-.")
+
+
+def _read_name(root: Table, path: Path) -> str:
+    """`[robot] name` (letters, digits, '_', '-', '.'): the packaged robot's PACKAGED_ROBOT,
+    a builder's robot its folder's name unless robot.toml names it."""
+    default = (
+        PACKAGED_ROBOT
+        if Path(path).resolve() == DEFAULT_PARAMS_FILE.resolve()
+        else Path(path).resolve().parent.name
+    )
+    if not root.has("robot"):
+        return check_robot_name(default, path, "robot.name")
+    t = root.table("robot")
+    name = t.str("name", default)
+    t.finish()
+    return check_robot_name(name, path, "robot.name")
+
+
+def robot_name_from(folder: str) -> str:
+    """A robot name made of a folder's name: each character a name cannot hold made '-'."""
+    name = "".join(c if c in _NAME_CHARS else "-" for c in folder).lstrip(".")
+    return name or "robot"
+
+
+def check_robot_name(name: str, path, key: str) -> str:
+    """`name` if it can name a folder of calibrations (letters, digits, '_', '-', '.'), else
+    a ParameterError at `key` of `path`."""
+    if not name or name.startswith(".") or not set(name) <= _NAME_CHARS:
+        raise ParameterError(
+            path, key, f"{name!r} cannot name a robot: use letters, digits, '_', '-' or '.' (not first)"
+        )
+    return name
 
 
 # a servo's reach inside the URDF's limit by less than this (rad) leaves the limit as it is

@@ -99,8 +99,15 @@ def build_parser() -> argparse.ArgumentParser:
     common.add_argument(
         "--calibration",
         metavar="FILE",
-        help="calibration overlay of robot.toml (rad, m, us; 'none': none; default: "
-        "$PEGBOT_CALIBRATION, else ~/.config/pegbot/calibration.toml when present)",
+        help="calibration overlay of robot.toml (rad, m, us; 'none': read none, and calibrate writes "
+        "nothing without --out; default: $PEGBOT_CALIBRATION, else the robot's own, "
+        "~/.config/pegbot/calibration/ROBOT/ID.toml, sim/ID.toml in simulation, when present)",
+    )
+    common.add_argument(
+        "--id",
+        metavar="ID",
+        help="which of the robot's calibrations to read and write (a name: letters, digits, _ - .; "
+        "default: default)",
     )
     parser = _Parser(
         prog="pegbot",

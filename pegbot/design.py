@@ -6,6 +6,7 @@ the stall torque.
 
 from __future__ import annotations
 
+import json
 import re
 import shutil
 import tempfile
@@ -18,6 +19,7 @@ from pegbot.exceptions import NewArmError
 from pegbot.models import RobotParams, load_robot_params
 from pegbot.models.arm_design import ArmDesign, write_arm
 from pegbot.models.exceptions import ParameterError
+from pegbot.models.params import robot_name_from
 from pegbot.planning.exceptions import InfeasiblePlanError, PlanningError
 from pegbot.planning.search_pose import search_pose
 from pegbot.planning.workspace import placement_hole_B, task_placements
@@ -45,6 +47,7 @@ def write_new_arm(
     try:
         with tempfile.TemporaryDirectory(dir=out, prefix=".new-arm-") as tmp:
             toml, _ = write_arm(design, Path(tmp))
+            name_robot(toml, robot_name_from(out.resolve().name))
             try:
                 drawn = load_robot_params(toml)
             except ParameterError as e:
@@ -77,6 +80,19 @@ def write_new_arm(
             out.rmdir()  # nothing written: no folder left behind either
         raise
     return load_robot_params(out / "robot.toml"), view_px
+
+
+def name_robot(toml: Path, name: str) -> None:
+    """Give the robot.toml at `toml` a `[robot] name` (whose calibrations are whose), before
+    its first table."""
+    lines = toml.read_text().splitlines(keepends=True)
+    first = next(i for i, line in enumerate(lines) if line.startswith("["))
+    table = [
+        "[robot]\n",
+        f"name = {json.dumps(name)}  # its calibrations: ~/.config/pegbot/calibration/{name}/\n",
+        "\n",
+    ]
+    toml.write_text("".join(lines[:first] + table + lines[first:]))
 
 
 @dataclass(frozen=True)

@@ -28,33 +28,93 @@ def angles(values: Sequence[float], degrees: bool) -> np.ndarray:
     return np.radians(q) if degrees else q
 
 
-def calibration_path(args):
-    """The calibration file in force: --calibration (\"none\": none), else the default
-    location (pegbot.models.calibration) when a file is there."""
+# the commands that drive the real robot: they never read a calibration made in simulation
+DRIVES_ROBOT = ("run", "execute", "jog", "park", "drive")
+
+
+def calibration_use(args) -> str:
+    """Whose calibration a command reads by default: "sim" (the simulator's: `sim`, `demo`,
+    `eval`, `render`, `calibrate ... --sim`), "robot" (a command that drives the real robot,
+    `DRIVES_ROBOT` and `calibrate` on it: never one made in simulation), else "model" (the
+    real robot's, for commands that only compute: `plan`, `ik`, `model`, ...)."""
+    command = getattr(args, "command", None)
+    if command == "calibrate":
+        if getattr(args, "sim", False):
+            return "sim"
+        return "robot" if getattr(args, "what", None) in ("arm", "servo") else "model"
+    if command in ("sim", "demo", "eval", "render"):
+        return "sim"
+    return "robot" if command in DRIVES_ROBOT else "model"
+
+
+def calibration_path(args, robot=None):
+    """The calibration file in force for `robot` (its RobotParams as drawn; default:
+    --params'), and a line to say of it (None): --calibration ("none": none), else the
+    robot's default (pegbot.models.calibration) when a file is there; a calibration of
+    another robot, or made in simulation for a command that drives the robot, is a
+    CalibrationMismatchError. `calibrate ... --sim` reads none unless --calibration names
+    one: every simulated robot is drawn anew."""
     from pathlib import Path
 
-    from pegbot.models.calibration import default_calibration_path
+    from pegbot.models.calibration import check_calibration_for, default_calibration_path
+    from pegbot.models.params import DEFAULT_PARAMS_FILE
 
+    robot = robot or load_robot_params(args.params)
+    use = calibration_use(args)
+    packaged = Path(robot.file).resolve() == DEFAULT_PARAMS_FILE.resolve()
     given = getattr(args, "calibration", None)
-    if given is None:
-        return default_calibration_path()
-    return None if given.lower() == "none" else Path(given)
+    note = None
+    if given is not None:
+        path = None if given.lower() == "none" else Path(given)
+    elif getattr(args, "command", None) == "calibrate" and use == "sim":
+        path = None
+    else:
+        path, note = default_calibration_path(robot.name, calibration_id(args), use == "sim", packaged)
+    if path is not None and path.is_file():
+        said = check_calibration_for(path, robot.name, packaged, use == "robot")
+        note = note or said
+    return path, note
+
+
+def calibration_id(args) -> str:
+    """--id (which of the robot's calibrations; default "default"), a name a file can take."""
+    from pegbot.exceptions import UsageError
+    from pegbot.models.calibration import DEFAULT_ID
+    from pegbot.models.exceptions import ParameterError
+    from pegbot.models.params import check_robot_name
+
+    ident = getattr(args, "id", None)
+    if ident is None:
+        return DEFAULT_ID
+    try:
+        return check_robot_name(ident, "--id", "id")
+    except ParameterError:
+        raise UsageError(
+            f"--id {ident!r} cannot name a calibration: use letters, digits, '_', '-' or '.'"
+        ) from None
 
 
 def load_params(args):
-    """robot.toml (--params) with the calibration in force laid over it."""
-    return load_robot_params(args.params, calibration_path(args))
+    """robot.toml (--params) with the calibration in force laid over it (`calibration_path`;
+    its line, when it has one, said on stderr)."""
+    import sys
+
+    robot = load_robot_params(args.params)
+    path, note = calibration_path(args, robot)
+    if note:
+        print(f"pegbot {getattr(args, 'command', '')}: note: {note}", file=sys.stderr)
+    return robot if path is None else load_robot_params(args.params, path)
 
 
 def calibration_line(params) -> str:
     """What a run says of its calibration: the file in force, or that there is none."""
     if params.calibration_file is None:
         return (
-            "calibration: none (the robot as drawn in robot.toml; pegbot calibrate servo|arm|camera "
+            f"calibration: none ({params.name} as drawn in robot.toml; pegbot calibrate servo|arm|camera "
             "writes one, docs/calibration.md)"
         )
     narrowed = f"; servo reach narrows {', '.join(params.servo_narrowed)}" if params.servo_narrowed else ""
-    return f"calibration: {params.calibration_file}{narrowed} (pegbot model says how)"
+    return f"calibration: {params.calibration_file}, {params.name}'s{narrowed} (pegbot model says how)"
 
 
 def arm_kinematics(args) -> ArmKinematics:
@@ -185,7 +245,8 @@ def open_realsense(params, log=None, command: str = "run", record_to=None, playb
 
 OUT_HELP = (
     "where to write the calibration, merged into what the file holds (default: the file the "
-    "commands read: --calibration, else $PEGBOT_CALIBRATION, else ~/.config/pegbot/calibration.toml)"
+    "commands read: --calibration, else $PEGBOT_CALIBRATION, else the robot's own "
+    "~/.config/pegbot/calibration/ROBOT/ID.toml, or with --sim its sim/ID.toml)"
 )
 
 
@@ -281,41 +342,92 @@ def check_log_outputs(args) -> None:
             check_output_file(value, what)
 
 
-def calibration_out(args):
-    """Where `pegbot calibrate` writes: --out, else the file the commands read (the
-    --calibration named, else $PEGBOT_CALIBRATION, else the user's calibration file),
-    checked before the calibration runs."""
-    from pegbot.models.calibration import default_write_path
+def calibration_out(args, params):
+    """Where `pegbot calibrate` writes for `params`' robot, checked before the calibration
+    runs: --out, else the --calibration named, else the robot's default
+    (`default_write_path`: made in simulation, its `sim/` file); None with
+    `--calibration none` and no --out (nothing written). A file that holds a calibration
+    made the other way (in simulation, or on the robot) or for another robot is refused:
+    the two never mix."""
+    from pegbot.exceptions import UsageError
+    from pegbot.models.calibration import calibration_meta, default_write_path, made_in_simulation
 
+    simulated = calibration_use(args) == "sim"
     given = getattr(args, "out", None)
     named = getattr(args, "calibration", None)
     if given is None:
-        given = named if named is not None and named.lower() != "none" else default_write_path()
+        if named is not None and named.lower() == "none":
+            return None
+        given = (
+            named if named is not None else default_write_path(params.name, calibration_id(args), simulated)
+        )
     out = check_output_file(given, "calibration", (".toml",))
     if out.exists():
-        from pegbot.models.toml_table import read_toml
-
-        read_toml(out)  # the file the result is merged into must read, before any view is taken
+        meta = calibration_meta(out)  # the file the result is merged into must read, before any view
+        made_for = meta.get("robot")
+        if made_for is not None and made_for != params.name:
+            raise UsageError(
+                f"{out} holds a calibration of robot {made_for!r}, not {params.name!r}: name another --out"
+            )
+        if meta and made_in_simulation(meta) != simulated:
+            made = (
+                "in simulation"
+                if made_in_simulation(meta)
+                else f"on the robot ({meta.get('source', 'a port')})"
+            )
+            raise UsageError(
+                f"{out} holds a calibration made {made}: a calibration made "
+                f"{'in simulation' if simulated else 'on the robot'} is not merged into it; "
+                "name another --out"
+            )
     return out
 
 
 def write_calibration_for(args, params, out, tables: dict, meta: dict) -> str:
-    """Merge what a calibration measured into `out` (atomically) and say whether it is now
-    the calibration in force: the line to print after "wrote ..."."""
+    """Merge what a calibration measured into `out` (atomically; its `[calibration]` names
+    the robot, the id and, made in simulation, source "simulation") and say where it went
+    and which commands read it: the line to print after "wrote ...". An arm calibration
+    made in simulation lays over the calibration read (none by default), not over what
+    `out` held: each simulated robot is drawn anew (a servo's two points, which depend on
+    no other key, join the file's). `out` None: nothing written."""
     from pegbot.exceptions import UsageError
-    from pegbot.models.calibration import update_calibration
+    from pegbot.models.calibration import SIMULATION, update_calibration
 
+    simulated = calibration_use(args) == "sim"
+    if out is None:
+        return (
+            "nothing written (--calibration none reads none and writes nothing): pass --out FILE to keep it"
+        )
+    meta = {**meta, "robot": params.name, "id": calibration_id(args)}
+    if simulated:
+        meta["source"] = SIMULATION
     try:
-        update_calibration(out, tables, meta, params)
+        update_calibration(
+            out, tables, meta, params, into_file=not simulated or meta.get("method") == "servo"
+        )
     except OSError as e:
         raise UsageError(f"cannot write {out}: {e.strerror or e}") from None
-    in_force = calibration_path(args)
+    from pegbot.models.exceptions import CalibrationMismatchError
+
+    readers = "pegbot sim, demo and eval" if simulated else "every pegbot command"
+    reader = argparse_copy(args, command="sim" if simulated else "run", calibration=None, out=None)
+    try:  # what the readers take without --calibration
+        in_force, _ = calibration_path(reader, params.as_built)
+    except CalibrationMismatchError:
+        in_force = None
     if in_force is not None and in_force.resolve() == out.resolve():
-        return f"{out} is the calibration in force"
+        return f"{out} is {params.name}'s calibration in force: {readers} read it"
     return (
-        f"{out} is not the calibration in force ({in_force or 'none'}): pass --calibration {out} "
+        f"{out} is not {params.name}'s calibration in force ({in_force or 'none'}): pass --calibration {out} "
         f"or set PEGBOT_CALIBRATION={out}"
     )
+
+
+def argparse_copy(args, **changes):
+    """A copy of the argparse namespace `args` with `changes`."""
+    import argparse
+
+    return argparse.Namespace(**{**vars(args), **changes})
 
 
 def write_atomic(path, write) -> None:

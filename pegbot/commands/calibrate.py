@@ -43,7 +43,7 @@ def cmd_calibrate_arm(args) -> int:
     from pegbot.planning.exceptions import CalibrationError
 
     params = load_params(args)
-    out = calibration_out(args)
+    out = calibration_out(args, params)
     spec = load_charuco(args.board)
     if not MIN_VIEWS <= args.views <= MAX_VIEWS:
         raise UsageError(f"--views must be {MIN_VIEWS} to {MAX_VIEWS} (count), got {args.views}")
@@ -194,7 +194,7 @@ def cmd_calibrate_camera(args) -> int:
     from pegbot.commands._common import open_realsense
 
     params = load_params(args)
-    out = calibration_out(args)
+    out = calibration_out(args, params)
     camera = open_realsense(params, None, "calibrate camera")
     try:
         device = camera.device

@@ -9,7 +9,6 @@ from pathlib import Path
 from pegbot.commands._common import (
     EXIT_OK,
     bounded_float,
-    calibration_path,
     check_output_dir,
     check_scenario_reach,
     load_params,
@@ -84,7 +83,7 @@ def _spec(args, out):
         calibrate=args.calibrate,
         firmware=args.firmware,
         fault_rate=args.fault_rate,
-        calibration_file=None if calibration_path(args) is None else str(calibration_path(args)),
+        calibration_file=None if params.calibration_file is None else str(params.calibration_file),
         params_file=None if args.params is None else str(Path(args.params).resolve()),
     )
     if out is not None:

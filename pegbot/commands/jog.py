@@ -124,7 +124,7 @@ def cmd_calibrate_servo(args) -> int:
     from pegbot.models.calibration import servo_overlay
 
     params = load_params(args)
-    out = calibration_out(args)
+    out = calibration_out(args, params)
     if args.name not in params.joint_names:
         raise UsageError(f"no joint {args.name!r}; the joints are {list(params.joint_names)}")
     a, b = args.horn_angles

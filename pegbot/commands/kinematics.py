@@ -12,6 +12,7 @@ from pegbot.commands._common import (
     EXIT_UNREACHABLE,
     angles,
     arm_kinematics,
+    calibration_id,
     check_angles_rad,
     check_output_dir,
     check_output_file,
@@ -88,16 +89,21 @@ def cmd_ik(args) -> int:
 
 
 def cmd_model(args) -> int:
-    from pegbot.models.calibration import CALIBRATION_ENV, META_TABLE
+    from pegbot.models.calibration import META_TABLE, robot_calibration_file
     from pegbot.models.toml_table import read_toml
 
     params = load_params(args)
+    sim_file = robot_calibration_file(params.name, calibration_id(args), simulated=True)
+    own_file = robot_calibration_file(params.name, calibration_id(args))
     if args.urdf:
         check_output_file(args.urdf, "URDF", (".urdf",))
     cal = params.calibration_file
     meta = read_toml(cal).get(META_TABLE, {}) if cal is not None else {}
     data = {
         "robot": str(params.file),
+        "robot_name": params.name,
+        "calibration_robot": meta.get("robot", params.name) if cal is not None else None,
+        "sim_calibration": str(sim_file) if sim_file.is_file() else None,
         "arm_urdf": str(params.arm_urdf),
         "car_urdf": str(params.car_urdf),
         "calibration": str(cal) if cal is not None else None,
@@ -108,7 +114,7 @@ def cmd_model(args) -> int:
         "servo_narrowed": list(params.servo_narrowed),
     }
     lines = [
-        f"robot parameters: {params.file}",
+        f"robot: {params.name} ({params.file})",
         f"arm URDF: {params.arm_urdf}",
         f"car URDF: {params.car_urdf}",
         f"DH (alpha rad, a m, d m), from {params.dh_source}: "
@@ -119,11 +125,18 @@ def cmd_model(args) -> int:
     ]
     if cal is None:
         lines.append(
-            f"calibration: none (--calibration FILE, ${CALIBRATION_ENV} or ~/.config/pegbot/calibration.toml)"
+            f"calibration: none ({own_file} when pegbot calibrate has written it, or --calibration FILE)"
         )
     else:
         what = ", ".join(f"{k} {v}" for k, v in meta.items() if isinstance(v, (int, float, str)))
-        lines.append(f"calibration: {cal}" + (f" ({what})" if what else ""))
+        lines.append(
+            f"calibration: {cal}, made for {meta.get('robot', params.name)}" + (f" ({what})" if what else "")
+        )
+    if sim_file.is_file():
+        lines.append(
+            f"calibration made in simulation: {sim_file} "
+            "(pegbot sim, demo and eval read it; no real robot's command)"
+        )
     for name in params.servo_narrowed:
         j = params.joint_names.index(name)
         u = params.urdf_limits

@@ -1,6 +1,7 @@
-"""One calibration in force: `pegbot calibrate` writes where the commands read (the user's
-calibration file unless one is named), merges into what the file holds, writes it whole or
-not at all, and says whether what it wrote is in force; `run` says which file it uses."""
+"""One calibration in force: `pegbot calibrate` writes where the commands read (the robot's
+own file unless one is named; made in simulation, the simulator's), merges into what the
+file holds, writes it whole or not at all, and says whether what it wrote is in force;
+`run` says which file it uses."""
 
 import json
 import os
@@ -12,6 +13,7 @@ import pytest
 
 from pegbot.models import ParameterError, load_robot_params
 from pegbot.models.calibration import update_calibration, write_calibration
+from pegbot.models.params import PACKAGED_ROBOT
 
 # the gauge's two points, moving the horn by whole keys (tests/pegbot/commands/test_jog.py)
 SERVO_META = {"method": "servo"}
@@ -32,10 +34,11 @@ def pegbot(env, *args, text=None):
 
 @pytest.fixture
 def user_env(tmp_path):
-    """A user without $PEGBOT_CALIBRATION whose config folder is empty."""
+    """A user without $PEGBOT_CALIBRATION whose config folder is empty, and the file the
+    packaged robot's calibrations made in simulation go to."""
     env = {k: v for k, v in os.environ.items() if k != "PEGBOT_CALIBRATION"}
     env["XDG_CONFIG_HOME"] = str(tmp_path / "config")
-    return env, tmp_path / "config" / "pegbot" / "calibration.toml"
+    return env, tmp_path / "config" / "pegbot" / "calibration" / PACKAGED_ROBOT / "sim" / "default.toml"
 
 
 def test_calibrating_without_out_writes_the_file_the_commands_read(user_env):
@@ -45,9 +48,9 @@ def test_calibrating_without_out_writes_the_file_the_commands_read(user_env):
     r = pegbot(env, "calibrate", "servo", "elbow", "--sim", "--json", text=KEYS)
     assert r.returncode == 0, r.stderr
     data = json.loads(r.stdout.strip().splitlines()[-1])
-    assert data["out"] == str(user_file) and "is the calibration in force" in data["note"]
+    assert data["out"] == str(user_file) and "is tracked4r's calibration in force" in data["note"]
     r = pegbot(env, "model", "--json")
-    assert json.loads(r.stdout)["calibration"] == str(user_file)
+    assert json.loads(r.stdout)["sim_calibration"] == str(user_file)
     elbow = load_robot_params(None, user_file).calibrations[2]
     assert list(elbow.pulse_us) == data["pulse_us"]
 
@@ -61,14 +64,17 @@ def test_calibrating_without_out_writes_the_file_the_commands_read(user_env):
 
 
 def test_a_file_named_with_out_is_said_not_to_be_in_force(user_env, tmp_path):
-    env, _ = user_env
+    env, user_file = user_env
     out = tmp_path / "elsewhere.toml"
     r = pegbot(env, "calibrate", "servo", "elbow", "--sim", "--out", out, text=KEYS)
     assert r.returncode == 0, r.stderr
-    assert f"{out} is not the calibration in force" in r.stdout and f"--calibration {out}" in r.stdout
+    assert f"{out} is not tracked4r's calibration in force" in r.stdout and f"--calibration {out}" in r.stdout
     r = pegbot(env, "calibrate", "servo", "elbow", "--sim", "--calibration", out, text=KEYS)
     assert r.returncode == 0, r.stderr
-    assert f"{out} is the calibration in force" in r.stdout
+    assert f"{out} is not tracked4r's calibration in force" in r.stdout  # the simulator reads its own
+    r = pegbot(env, "calibrate", "servo", "elbow", "--sim", "--out", user_file, text=KEYS)
+    assert r.returncode == 0, r.stderr
+    assert f"{user_file} is tracked4r's calibration in force" in r.stdout
 
 
 def test_a_calibration_that_cannot_be_written_is_refused_before_it_runs(user_env, tmp_path):
@@ -101,8 +107,8 @@ def test_an_update_merges_and_a_write_is_whole(params, tmp_path):
 @pytest.mark.slow
 def test_a_first_build_in_simulation_reaches_a_calibrated_mission(user_env, tmp_path):
     """The README's path without hardware: calibrate the arm (no --out) on a robot whose
-    joints and camera are off, the file lands where every command reads it, and the mission
-    then runs with it and succeeds."""
+    joints and camera are off, the file lands where the simulator reads it (and no real
+    robot's command), and the mission then runs with it and succeeds."""
     env, user_file = user_env
     scenario = tmp_path / "robot.toml"
     scenario.write_text(
@@ -115,7 +121,8 @@ def test_a_first_build_in_simulation_reaches_a_calibrated_mission(user_env, tmp_
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["out"] == str(user_file)
     r = pegbot(env, "model", "--json")
-    assert json.loads(r.stdout)["calibration"] == str(user_file)
+    assert json.loads(r.stdout)["sim_calibration"] == str(user_file)
+    assert json.loads(r.stdout)["calibration"] is None
     r = pegbot(env, "sim", "--scenario", scenario, "--json")
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["success"]
