@@ -51,6 +51,7 @@ bench: $(STAMP)
 	$(BIN)/python -m benchmarks.firmware
 	$(BIN)/python -m benchmarks.recording
 	$(BIN)/python -m benchmarks.tracking
+	$(BIN)/python -m benchmarks.gate
 
 clean:
 	rm -rf .venv .venv-* out build *.egg-info
