@@ -122,26 +122,16 @@ def made_in_simulation(meta: dict) -> bool:
     return meta.get("source") == SIMULATION
 
 
-def check_calibration_for(path: Path | str, robot: str, packaged: bool, drives_robot: bool) -> str | None:
+def check_calibration_for(path: Path | str, robot: str, drives_robot: bool) -> None:
     """CalibrationMismatchError unless the calibration at `path` may be read for robot
-    `robot` (`packaged`: the packaged robot) by a command that drives the real robot
-    (`drives_robot`) or not: made for that robot (a file naming no robot, from before
-    calibrations named theirs, is the packaged robot's), and not made in simulation when it
-    drives the real one. Returns a line to say when a file naming no robot is read."""
+    `robot` by a command that drives the real robot (`drives_robot`) or not: made for that
+    robot (a file naming none, written by hand or before calibrations named their robot,
+    is the reader's choice), and not made in simulation when it drives the real one."""
     from pegbot.models.exceptions import CalibrationMismatchError
 
     meta = calibration_meta(path)
     made_for, source = meta.get("robot"), meta.get("source")
-    note = None
-    if made_for is None:
-        if not packaged:
-            raise CalibrationMismatchError(
-                path, None, robot, source,
-                f"names no robot (a file from before calibrations named theirs, read as the packaged "
-                f"robot's); if it was made for {robot}, add robot = \"{robot}\" under [calibration]",
-            )  # fmt: skip
-        note = f"{path} names no robot: read as the packaged robot {robot}'s"
-    elif made_for != robot:
+    if made_for is not None and made_for != robot:
         raise CalibrationMismatchError(
             path, made_for, robot, source,
             f"a calibration of robot {made_for!r}, not of {robot!r}: calibrate {robot} (pegbot calibrate) "
@@ -154,7 +144,6 @@ def check_calibration_for(path: Path | str, robot: str, packaged: bool, drives_r
             "reads one; calibrate the robot itself (pegbot calibrate arm --port P) or pass "
             "--calibration none",
         )  # fmt: skip
-    return note
 
 
 def overlay(base: dict, cal: dict, cal_file: Path, params) -> dict:

@@ -71,8 +71,7 @@ def calibration_path(args, robot=None):
     else:
         path, note = default_calibration_path(robot.name, calibration_id(args), use == "sim", packaged)
     if path is not None and path.is_file():
-        said = check_calibration_for(path, robot.name, packaged, use == "robot")
-        note = note or said
+        check_calibration_for(path, robot.name, use == "robot")
     return path, note
 
 

@@ -1,7 +1,7 @@
 """A calibration belongs to one robot: each robot (and id) keeps its own file, one made in
 simulation stays with the simulator and never drives the real arm, one made for another
 robot is refused, and the one file of every robot from before is read as the packaged
-robot's."""
+robot's (a file naming no robot, named by hand, is the reader's choice)."""
 
 import json
 import os
@@ -131,7 +131,22 @@ def test_a_calibration_of_another_robot_is_refused_and_the_old_file_is_the_packa
     assert r.returncode == 0 and json.loads(r.stdout)["calibration"] is None, r.stderr
     assert json.loads(r.stdout)["robot_name"] == "myarm"
     r = pegbot("model", "--params", mine / "robot.toml", "--calibration", legacy)
-    assert r.returncode == 2 and 'add robot = "myarm" under [calibration]' in r.stderr, r.stderr
+    assert r.returncode == 0 and "note" not in r.stderr, r.stderr  # named by hand: the reader's choice
+    # what pegbot writes names its robot, and only that robot reads it
+    r = pegbot(
+        "calibrate",
+        "servo",
+        "elbow",
+        "--sim",
+        "--params",
+        mine / "robot.toml",
+        "--out",
+        tmp_path / "m.toml",
+        text=KEYS,
+    )
+    assert r.returncode == 0, r.stderr
+    r = pegbot("model", "--calibration", tmp_path / "m.toml")
+    assert r.returncode == 2 and "a calibration of robot 'myarm', not of 'tracked4r'" in r.stderr, r.stderr
 
 
 @pytest.mark.slow
