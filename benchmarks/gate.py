@@ -66,6 +66,7 @@ FIGURES = (
     ),
     Figure("target detection, median", "perception", "row:0:ms_median", "ms", 5.0),
     Figure("target detection with the peg in view", "perception", "peg_in_view_ms_median", "ms"),
+    Figure("a sweep's episode after the first, median", "sweep", "later_episode_median_s", "s"),
 )
 
 
