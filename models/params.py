@@ -559,8 +559,12 @@ def load_robot_params(path: Path | str | None = None, calibration: Path | str | 
     """
     path = Path(path) if path is not None else DEFAULT_PARAMS_FILE
     params = params_from_dict(read_toml(path), path)
-    if calibration is None:
-        return params
+    return params if calibration is None else with_calibration(params, calibration)
+
+
+def with_calibration(params: RobotParams, calibration: Path | str) -> RobotParams:
+    """`params`' robot as drawn with the calibration file at `calibration` laid over it
+    (its `calibration_file`): `load_robot_params`' overlay, on a robot already loaded."""
     cal_path = Path(calibration)
     calibrated = calibrated_params(params, read_toml(cal_path), cal_path)
     return dataclasses.replace(calibrated, calibration_file=cal_path)

@@ -16,7 +16,7 @@ import numpy as np
 from pegbot.models.exceptions import ParameterError
 from pegbot.models.toml_table import Table, read_toml
 
-# The task's range of board placements (SPEC.md): the board's face this far from the path
+# The task's range of board placements: the board's face this far from the path
 # (m), the hole this high above the floor (m), the board turned by this much (rad)
 TASK_LATERAL_M = (0.22, 0.28)
 TASK_HEIGHT_M = (0.12, 0.23)

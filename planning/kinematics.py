@@ -167,7 +167,7 @@ class ArmKinematics:
         return X
 
     def tool_point(self, q: np.ndarray) -> np.ndarray:
-        """p_BT (m) for q (..., 4), through the closed form of SPEC.md (no matrix products)."""
+        """p_BT (m) for q (..., 4), through its closed form (no matrix products)."""
         q = _finite("q", q, (4,))
         dh = self.dh
         c1, s1 = np.cos(q[..., 0]), np.sin(q[..., 0])

@@ -11,7 +11,7 @@ from numba import njit
 
 
 @njit(cache=True, nogil=True)
-def step_frame(  # noqa: PLR0913 (the frame's figures, passed flat to the compiled loop)
+def step_frame(  # the frame's figures, passed flat to the compiled loop
     q,
     v,
     setpoint,

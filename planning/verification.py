@@ -169,17 +169,14 @@ class CollisionChecker:
         declaration = CollisionFilterDeclaration().ExcludeBetween(GeometrySet(unread), GeometrySet(board))
         manager = self.scene_graph.collision_filter_manager(self.sg_context)
         transient = manager.ApplyTransient(declaration)
-        try:
+        board_ids = set(board)
+        try:  # what the filter leaves of the board's pairs is each with a geometry it reads
             out = np.full(len(qs), COLLISION_QUERY_M)
             for k, q in enumerate(qs):
                 self._set_arm(q)
                 query = self._query_port.Eval(self.plant_context)
                 for p in query.ComputeSignedDistancePairwiseClosestPoints(COLLISION_QUERY_M):
-                    a, b = name(p.id_A), name(p.id_B)
-                    if a.startswith(BOARD_SCOPE) == b.startswith(BOARD_SCOPE):
-                        continue
-                    arm_name = b if a.startswith(BOARD_SCOPE) else a
-                    if arm_name.startswith(ARM_SCOPE) and arm_name not in skipped:
+                    if p.id_A in board_ids or p.id_B in board_ids:
                         out[k] = min(out[k], p.distance)
         finally:
             manager.RemoveDeclaration(transient)

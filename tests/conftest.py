@@ -44,14 +44,19 @@ def rng():
 DEMO_PLAN_ARGS = ("plan", "--hole", "0", "-0.25", "0.05", "--axis", "0", "-1", "0")
 
 
-def run_pegbot(*args, timeout=300, env=None):
-    """The `pegbot` command in a subprocess (as a user runs it); `env` over the tests' own."""
+def run_pegbot(*args, timeout=300, env=None, text=None):
+    """The `pegbot` command in a subprocess (as a user runs it), `text` on its stdin; `env`
+    over the tests' own (a variable given as None: unset)."""
+    merged = None
+    if env is not None:
+        merged = {k: v for k, v in (os.environ | env).items() if v is not None}
     return subprocess.run(
         [sys.executable, "-m", "pegbot", *map(str, args)],
+        input=text,
         capture_output=True,
         text=True,
         timeout=timeout,
-        env=None if env is None else os.environ | env,
+        env=merged,
     )
 
 

@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <!--
   pegbot arm: base yaw, then three parallel pitch joints (MG996R hobby servos).
-  Link frames are the standard (distal) DH frames of SPEC.md, so that
+  Link frames are the standard (distal) DH frames (docs/design.md), so that
   X_B(link i+1) = prod_k Rz(theta_k) Tz(d_k) Tx(a_k) Rx(alpha_k) for k <= i, with
   (alpha, a, d) = (pi/2, 0, 0.023), (0, 0.1004, 0), (0, 0.170, 0), (0, 0.095, 0) m.
   "base_link" is the arm's base frame B (x ahead, y left, z up, on the yaw axis);

@@ -102,7 +102,9 @@ def load_params(args):
     path, note = calibration_path(args, robot)
     if note:
         print(f"pegbot {getattr(args, 'command', '')}: note: {note}", file=sys.stderr)
-    return robot if path is None else load_robot_params(args.params, path)
+    from pegbot.models.params import with_calibration
+
+    return robot if path is None else with_calibration(robot, path)
 
 
 def calibration_line(params) -> str:

@@ -4,15 +4,13 @@ robot is refused, and the one file of every robot from before is read as the pac
 robot's (a file naming no robot, named by hand, is the reader's choice)."""
 
 import json
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
 from pegbot.models.calibration import write_calibration
 from pegbot.models.params import PACKAGED_ROBOT
+from tests.conftest import run_pegbot
 
 KEYS = "]]]]" + "+" * 3 + "\n" + "]" + "+" * 5 + "\n"  # the gauge's two points (test_jog.py)
 OFFSET_TOL_RAD = np.radians(0.3)  # a simulated calibration recovers its scenario's joint offsets
@@ -27,18 +25,10 @@ ELBOW = {
 @pytest.fixture
 def user(tmp_path):
     """A user without $PEGBOT_CALIBRATION whose config folder starts empty: (run, config)."""
-    env = {k: v for k, v in os.environ.items() if k != "PEGBOT_CALIBRATION"}
-    env["XDG_CONFIG_HOME"] = str(tmp_path / "config")
+    home = {"PEGBOT_CALIBRATION": None, "XDG_CONFIG_HOME": str(tmp_path / "config")}
 
     def pegbot(*args, text=None, extra=None):
-        return subprocess.run(
-            [sys.executable, "-m", "pegbot", *map(str, args)],
-            input=text,
-            capture_output=True,
-            text=True,
-            timeout=600,
-            env=env | (extra or {}),
-        )
+        return run_pegbot(*args, timeout=600, env=home | (extra or {}), text=text)
 
     return pegbot, tmp_path / "config" / "pegbot"
 
