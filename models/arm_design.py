@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from pegbot.models.exceptions import ParameterError
-from pegbot.models.params import DATA_DIR
+from pegbot.models.params import DEFAULT_PARAMS_FILE
 
 SERVO_BOX_M = (0.0407, 0.0197, 0.0429)  # an MG996R's body (m)
 SERVO_MASS_KG = 0.055
@@ -213,7 +213,8 @@ class ArmDesign:
     def robot_toml(self, packaged: str | None = None) -> str:
         """robot.toml for this arm: the packaged one's servos, camera, car and the rest, its
         URDF beside it, no [arm.dh] (read from the URDF), the camera mount at the new link 4."""
-        text = packaged if packaged is not None else (DATA_DIR / "robot.toml").read_text()
+        text = packaged if packaged is not None else DEFAULT_PARAMS_FILE.read_text()
+        text = re.sub(r"^\[robot\]\nname = .*\n\n", "", text, flags=re.M)  # the builder's robot names itself
         text = re.sub(r"\n\[arm\.dh\]\n(?:#.*\n|alpha.*\n|a = .*\n|d = .*\n)*", "\n", text)
         p = self.p_EC()
         text = re.sub(r"^p_EC = \[.*\]$", f"p_EC = [{_f(p[0])}, {_f(p[1])}, {_f(p[2])}]", text, flags=re.M)
@@ -356,7 +357,7 @@ def write_arm(design: ArmDesign, out_dir: Path) -> tuple[Path, Path]:
     files = {
         "arm.urdf": design.urdf(),
         "robot.toml": design.robot_toml(),
-        "car.urdf": (DATA_DIR / "car.urdf").read_text(),
+        "car.urdf": (DEFAULT_PARAMS_FILE.parent / "car.urdf").read_text(),
     }
     for name, text in files.items():
         tmp = out_dir / f".{name}.part"

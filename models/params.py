@@ -14,8 +14,11 @@ from pegbot.models.exceptions import ModelFileError, ParameterError
 from pegbot.models.toml_table import FieldError, Table, param, read_dataclass, read_toml
 from pegbot.models.urdf_files import check_urdf_files
 
-DATA_DIR = Path(__file__).resolve().parent / "data"
-DEFAULT_PARAMS_FILE = DATA_DIR / "robot.toml"
+DATA_DIR = Path(__file__).resolve().parent / "data"  # the world's files: the board, the ChArUco board
+# the packaged robots, a folder each: its robot.toml, URDFs and whatever they name
+ROBOTS_DIR = Path(__file__).resolve().parent / "robots"
+PACKAGED_ROBOT = "tracked4r"  # the default robot: four MG996R on a PCA9685, tracks, a D435i
+DEFAULT_PARAMS_FILE = ROBOTS_DIR / PACKAGED_ROBOT / "robot.toml"
 N_JOINTS = 4
 # no part of a small mobile manipulator is a metre long: a larger length is in millimetres
 MAX_PART_M = 1.0
@@ -470,6 +473,23 @@ class ToolSpec:
 
 
 @dataclass(frozen=True)
+class Parts:
+    """The kind of each of the robot's parts (robot.toml's `[parts]`): names that
+    `pegbot.robot_io.parts` knows, each supplying its simulated model, its driver and its
+    emulator. A robot.toml without `[parts]` has the packaged robot's."""
+
+    actuators: str = "mg996r-pca9685"  # the arm's servos and what drives them
+    base: str = "tracks-l298n"  # what moves the car
+    camera: str = "d435i"  # the camera on the last link
+
+    ROLES = ("actuators", "base", "camera")
+
+    def items(self) -> list[tuple[str, str]]:
+        """(role, kind) of each part."""
+        return [(role, getattr(self, role)) for role in self.ROLES]
+
+
+@dataclass(frozen=True)
 class RobotParams:
     """Everything about the robot that planning, perception and IO need."""
 
@@ -501,6 +521,7 @@ class RobotParams:
     # the robot's name (robot.toml's [robot] name; default: PACKAGED_ROBOT for the packaged
     # robot.toml, else its folder's name): whose calibrations are whose (models.calibration)
     name: str = ""
+    parts: Parts = Parts()
 
     @property
     def as_built(self) -> RobotParams:
@@ -608,10 +629,12 @@ def params_from_dict(data: dict, path: Path) -> RobotParams:
     camera = _read_camera(root)
     tool = _read_table(root, "tool", ToolSpec)
     name = _read_name(root, path)
+    parts = _read_parts(root)
     root.finish()
     return RobotParams(
         file=path,
         name=name,
+        parts=parts,
         **arm,
         car_urdf=car_urdf,
         p_CarB=p_CarB,
@@ -625,18 +648,23 @@ def params_from_dict(data: dict, path: Path) -> RobotParams:
     )
 
 
-PACKAGED_ROBOT = "tracked4r"  # the packaged robot's name: four MG996R on a PCA9685, tracks, a D435i
 _NAME_CHARS = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-.")
 
 
+def _read_parts(root: Table) -> Parts:
+    """`[parts]`: a kind name per role (default: the packaged robot's)."""
+    if not root.has("parts"):
+        return Parts()
+    t = root.table("parts")
+    parts = Parts(**{role: t.str(role, getattr(Parts, role)) for role in Parts.ROLES})
+    t.finish()
+    return parts
+
+
 def _read_name(root: Table, path: Path) -> str:
-    """`[robot] name` (letters, digits, '_', '-', '.'): the packaged robot's PACKAGED_ROBOT,
-    a builder's robot its folder's name unless robot.toml names it."""
-    default = (
-        PACKAGED_ROBOT
-        if Path(path).resolve() == DEFAULT_PARAMS_FILE.resolve()
-        else Path(path).resolve().parent.name
-    )
+    """`[robot] name` (letters, digits, '_', '-', '.'): a robot's folder's name unless
+    robot.toml names it (a packaged robot's folder is its name)."""
+    default = Path(path).resolve().parent.name
     if not root.has("robot"):
         return check_robot_name(default, path, "robot.name")
     t = root.table("robot")

@@ -20,18 +20,16 @@ from pegbot.commands import (
     plan,
     recording,
     robot,
+    robots,
     sim,
 )
 from pegbot.commands._common import (
-    EXIT_DEVICE,
     EXIT_USAGE,
     check_log_outputs,
     check_renderer_env,
-    device_errors,
+    resolve_robot,
 )
-from pegbot.exceptions import PegbotError
-from pegbot.models import ModelError
-from pegbot.planning.exceptions import InvalidInputError
+from pegbot.models.exceptions import PegbotError
 
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a command killed by it
 
@@ -86,15 +84,33 @@ def version_line() -> str:
 
 
 # the subcommands in the order `pegbot --help` lists them
-COMMAND_GROUPS = (kinematics, plan, design, detect, sim, robot, jog, calibrate, evaluate, recording, demo)
+COMMAND_GROUPS = (
+    robots,
+    kinematics,
+    plan,
+    design,
+    detect,
+    sim,
+    robot,
+    jog,
+    calibrate,
+    evaluate,
+    recording,
+    demo,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
     common = _Parser(add_help=False)
     common.add_argument(
+        "--robot",
+        metavar="NAME",
+        help="a packaged robot by name (`pegbot robots` lists them; default: tracked4r)",
+    )
+    common.add_argument(
         "--params",
         metavar="ROBOT.toml",
-        help="robot parameter file (SI units; default: the packaged robot.toml)",
+        help="a robot of your own: its robot.toml (SI units; instead of --robot)",
     )
     common.add_argument(
         "--calibration",
@@ -129,19 +145,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt as e:
         return interrupts.exit_status(e)
     try:
+        resolve_robot(args)
         check_renderer_env()
         check_log_outputs(args)
         limit_blas_threads()
         return args.func(args)
-    except (ModelError, InvalidInputError) as e:
-        print(f"pegbot {args.command}: error: {e}", file=sys.stderr)
-        return EXIT_USAGE
-    except PegbotError as e:
+    except PegbotError as e:  # every package's errors: their line and their exit status
         print(f"pegbot {args.command}: error: {e}", file=sys.stderr)
         return e.exit_status
-    except device_errors() as e:
-        print(f"pegbot {args.command}: error: {e}", file=sys.stderr)
-        return EXIT_DEVICE
     except KeyboardInterrupt as e:
         print(interrupts.interrupted_line(args.command, e), file=sys.stderr)
         return interrupts.exit_status(e)

@@ -1,16 +1,14 @@
-"""Errors of the application layer."""
+"""Errors of the application layer (the family's base: `pegbot.models.exceptions`)."""
 
+from pegbot.models.exceptions import EXIT_DEVICE, EXIT_USAGE, PegbotError
 
-class PegbotError(Exception):
-    """Base of every error raised by `pegbot`; carries the exit status to use."""
-
-    exit_status = 1
+__all__ = ["PegbotError", "UsageError", "NewArmError", "DeviceError"]
 
 
 class UsageError(PegbotError):
     """A bad command-line argument or input file (exit status 2)."""
 
-    exit_status = 2
+    exit_status = EXIT_USAGE
 
 
 class NewArmError(UsageError):
@@ -21,4 +19,4 @@ class NewArmError(UsageError):
 class DeviceError(PegbotError):
     """A device (the board, the camera) is not there or does not answer (exit status 4)."""
 
-    exit_status = 4
+    exit_status = EXIT_DEVICE

@@ -16,6 +16,7 @@ from pegbot.models.board import add_board, load_board
 from pegbot.models.plant import add_arm
 from pegbot.planning.insertion import Plan
 from pegbot.planning.verification import X_BH_of
+from pegbot.robot_io.station import StationWrapper
 
 PREVIEW_RATE_HZ = 30.0
 CAMERA_IN_WORLD = np.array([0.55, 0.35, 0.45])  # m, behind-left of the car, looking at the arm
@@ -131,17 +132,15 @@ class LiveArmView:
         return plant.GetPositions(pc)[idx]
 
 
-class LiveStation:
+class LiveStation(StationWrapper):
     """A station that draws itself in a LiveArmView as it runs (at most LIVE_RATE_HZ on its
     clock): every call passes through to `station` unchanged."""
 
     def __init__(self, station, view: LiveArmView):
-        self._station, self.view = station, view
+        super().__init__(station)
+        self.view = view
         self._q = np.asarray(station.servo_echo(), dtype=float)
         self._next = -np.inf
-
-    def __getattr__(self, name):
-        return getattr(self._station, name)
 
     def _draw(self, force: bool = False) -> None:
         t = self._station.time()
@@ -163,6 +162,6 @@ class LiveStation:
         self._station.wait(dt)
         self._draw()
 
-    def stop(self) -> None:
-        self._station.stop()
+    def halt(self) -> None:
+        self._station.halt()
         self._draw(force=True)

@@ -4,9 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from pegbot.models.exceptions import EXIT_DEVICE, EXIT_USAGE, PegbotError
 
-class PerceptionError(Exception):
-    """Base of every error raised by `perception`."""
+
+class PerceptionError(PegbotError):
+    """Base of every error raised by `perception`: a bad image or recording (exit 2)."""
+
+    exit_status = EXIT_USAGE
 
 
 class ImageReadError(PerceptionError):
@@ -20,6 +24,8 @@ class ImageReadError(PerceptionError):
 
 class CameraError(PerceptionError):
     """A camera source cannot deliver frames (missing driver, unplugged, timeout)."""
+
+    exit_status = EXIT_DEVICE
 
 
 class CameraUnavailableError(CameraError):

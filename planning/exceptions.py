@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from pegbot.models.exceptions import EXIT_UNREACHABLE, EXIT_USAGE, PegbotError
 
-class PlanningError(Exception):
-    """Base of every error raised by `planning`."""
+
+class PlanningError(PegbotError):
+    """Base of every error raised by `planning` (exit 1)."""
 
 
 class InvalidInputError(PlanningError, ValueError):
-    """An input is NaN, infinite or of the wrong shape."""
+    """An input is NaN, infinite or of the wrong shape (exit 2)."""
+
+    exit_status = EXIT_USAGE
 
     def __init__(self, name: str, value: object, reason: str = "must be finite numbers"):
         self.name = name
@@ -26,6 +30,8 @@ class UnreachableError(PlanningError):
         miss_m: how far (m) the wrist point lies outside the two-link annulus, for the
         closest branch (front or back reach).
     """
+
+    exit_status = EXIT_UNREACHABLE
 
     def __init__(self, p_BT: np.ndarray, phi: float, miss_m: float):
         self.p_BT = np.asarray(p_BT, dtype=float)
@@ -43,6 +49,8 @@ class OutsideJointLimitsError(PlanningError):
     Attributes: p_BT (m), phi (rad), solutions (the real ones), excess_rad (how far the
     least-bad solution lies outside its limits).
     """
+
+    exit_status = EXIT_UNREACHABLE
 
     def __init__(self, p_BT: np.ndarray, phi: float, solutions: list, excess_rad: float):
         self.p_BT = np.asarray(p_BT, dtype=float)
@@ -67,6 +75,8 @@ class InfeasiblePlanError(PlanningError):
         excess: by how much it fails, in the constraint's unit (N m, m, rad ...).
         joint: the joint at fault, when one is.
     """
+
+    exit_status = EXIT_UNREACHABLE
 
     def __init__(
         self,

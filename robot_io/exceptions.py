@@ -2,13 +2,40 @@
 
 from __future__ import annotations
 
+from pegbot.models.exceptions import EXIT_DEVICE, EXIT_FAILED, EXIT_USAGE, PegbotError
 
-class RobotIOError(Exception):
-    """Base of every error raised by `robot_io`."""
+
+class RobotIOError(PegbotError):
+    """Base of every error raised by `robot_io`: a device that is not there or does not
+    answer (exit 4)."""
+
+    exit_status = EXIT_DEVICE
+
+
+class UnknownPartError(RobotIOError):
+    """robot.toml names a part kind (or a board) that no module has registered.
+
+    Attributes:
+        name: the kind named.
+        role: its role ("actuators", "base", "camera", "board"; None: any).
+        known: the kinds of that role there are.
+    """
+
+    exit_status = EXIT_USAGE
+
+    def __init__(self, name: str, role: str | None, known: list[str]):
+        self.name, self.role, self.known = name, role, list(known)
+        what = f"{role} kind" if role else "part kind"
+        super().__init__(
+            f"no {what} named {name!r} (known: {', '.join(self.known) or 'none'}); "
+            "`pegbot robots` lists them, and a plug-in registers its own (pegbot.robot_io.parts)"
+        )
 
 
 class StationClosedError(RobotIOError):
     """The simulated station was closed: its camera's world and noise are freed."""
+
+    exit_status = EXIT_FAILED
 
     def __init__(self, what: str):
         self.what = what

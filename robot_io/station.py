@@ -6,6 +6,7 @@ angles in rad, speeds in m/s; frames carry colour (BGR) and depth in m (0 = no r
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -49,6 +50,17 @@ class Frame:
         return self._depth
 
 
+@dataclass(frozen=True)
+class CommandEcho:
+    """What the actuators were last told: the angles `q` (rad, after clamping and
+    quantisation) and the same command in the actuators' own units, `raw` (`units` names
+    them: "PCA9685 counts" for hobby servos on a PCA9685), in joint order."""
+
+    q: np.ndarray
+    raw: np.ndarray
+    units: str
+
+
 @runtime_checkable
 class Station(Protocol):
     """A robot the mission can drive: simulated, real, or firmware in the loop."""
@@ -66,8 +78,9 @@ class Station(Protocol):
         """Joint angles (4,) rad, clamped to the limits and quantised by the servo codec."""
 
     def command_counts(self, counts: np.ndarray) -> None:
-        """PCA9685 counts (4,) in joint order, clipped to the servos' safe range and sent as
-        they are (a verified plan's frames: no angle is encoded again on the way)."""
+        """The actuators' own units (PCA9685 counts, (4,) in joint order), clipped to the
+        servos' safe range and sent as they are (a verified plan's frames: no angle is
+        encoded again on the way)."""
 
     def command_base(self, v: float) -> None:
         """Car speed along its path (m/s, positive ahead), clamped by the motor model."""
@@ -75,5 +88,55 @@ class Station(Protocol):
     def servo_echo(self) -> np.ndarray:
         """The angles (4,) rad that the servos were last told, after clamping and quantisation."""
 
-    def stop(self) -> None:
-        """Stop the car at once; the servos hold where they are."""
+    def command_echo(self) -> CommandEcho:
+        """What the actuators were last told, in rad and in their own units."""
+
+    def halt(self) -> None:
+        """Stop the base at once; the arm holds where it is (what a fault or Ctrl-C calls)."""
+
+    def close(self) -> None:
+        """Release what the station holds; the handle that opened it calls this."""
+
+
+class StationWrapper:
+    """A station that passes every call of the interface through to `inner` (subclasses
+    watch some of them: a recorder, a live view). Nothing else of the inner station shows
+    through."""
+
+    def __init__(self, inner: Station):
+        self._station = inner
+
+    @property
+    def units(self) -> str:
+        """The actuators' own units (CommandEcho.units)."""
+        return self._station.units
+
+    def time(self) -> float:
+        return self._station.time()
+
+    def wait(self, dt: float) -> None:
+        self._station.wait(dt)
+
+    def read_frame(self) -> Frame | None:
+        return self._station.read_frame()
+
+    def command_servos(self, q: np.ndarray) -> None:
+        self._station.command_servos(q)
+
+    def command_counts(self, counts: np.ndarray) -> None:
+        self._station.command_counts(counts)
+
+    def command_base(self, v: float) -> None:
+        self._station.command_base(v)
+
+    def servo_echo(self) -> np.ndarray:
+        return self._station.servo_echo()
+
+    def command_echo(self) -> CommandEcho:
+        return self._station.command_echo()
+
+    def halt(self) -> None:
+        self._station.halt()
+
+    def close(self) -> None:
+        self._station.close()

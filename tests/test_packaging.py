@@ -80,9 +80,9 @@ def test_the_wheel_holds_one_namespace_with_its_data(wheel):
     names = zipfile.ZipFile(wheel).namelist()
     assert {n.split("/")[0] for n in names if not n.startswith("pegbot-")} == {"pegbot"}
     for path in (
-        "pegbot/models/data/robot.toml",
-        "pegbot/models/data/arm.urdf",
-        "pegbot/models/data/car.urdf",
+        "pegbot/models/robots/tracked4r/robot.toml",
+        "pegbot/models/robots/tracked4r/arm.urdf",
+        "pegbot/models/robots/tracked4r/car.urdf",
         "pegbot/models/data/board.toml",
         "pegbot/robot_io/hardware/firmware/Makefile",
         "pegbot/robot_io/hardware/firmware/pegbot_fw/pegbot_fw.ino",

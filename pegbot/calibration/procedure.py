@@ -24,7 +24,6 @@ from pegbot.models import RobotParams
 from pegbot.models.board import load_board
 from pegbot.models.calibration import arm_overlay
 from pegbot.models.charuco import X_HK, CharucoSpec
-from pegbot.models.servo_codec import ServoCodec
 from pegbot.perception.charuco import CharucoFinder
 from pegbot.perception.peg import camera_offset_from_peg, observe_peg
 from pegbot.planning.calibration import (
@@ -144,7 +143,6 @@ def calibrate_arm(
     and solve. Raises CalibrationError (no board at home, too few views, a bad fit)."""
     config = config or ArmCalibrationConfig()
     finder = CharucoFinder(spec)
-    codec = ServoCodec.from_params(params)
     model = calibration_model(params, spec)
     dyn = ArmDynamics(params)
     t0 = station.time()
@@ -154,7 +152,7 @@ def calibrate_arm(
             log.write(event, **data)
 
     def capture(stop, side=None):
-        return _capture(station, params, codec, finder, stop, dyn, side)
+        return _capture(station, params, finder, stop, dyn, side)
 
     view0 = _find_and_centre_board(station, params, model, config, capture)
     picks = _choose_views(params, spec, model, dyn, config, view0, note)
@@ -378,9 +376,7 @@ def approach_sides(dyn, q: np.ndarray, yaw_side: float = 1.0) -> np.ndarray:
     return side
 
 
-def _capture(
-    station, params: RobotParams, codec: ServoCodec, finder: CharucoFinder, stop: int, dyn=None, side=None
-):
+def _capture(station, params: RobotParams, finder: CharucoFinder, stop: int, dyn=None, side=None):
     """The board's corners and the peg (a PegView, or None) at the current pose, or None if
     the board is not seen."""
     frame = station.read_frame()
@@ -389,8 +385,8 @@ def _capture(
     seen = finder.find(frame.color)
     if seen is None:
         return None
-    q_model = station.servo_echo()
-    pulse = codec.encode(q_model) * params.pca9685.tick_s * 1e6
+    echo = station.command_echo()
+    q_model, pulse = echo.q, echo.raw * params.pca9685.tick_s * 1e6
     peg = observe_peg(frame.color, frame.depth_m, params.camera.intrinsics)
     sag = np.zeros(4) if dyn is None else joint_sag(dyn, params, q_model)
     side = np.ones(4) if side is None else side

@@ -10,13 +10,11 @@ from collections.abc import Sequence
 import numpy as np
 
 from pegbot.models import load_robot_params
+from pegbot.models.exceptions import EXIT_DEVICE, EXIT_FAILED, EXIT_UNREACHABLE, EXIT_USAGE  # noqa: F401
 from pegbot.planning.kinematics import ArmKinematics
 
 EXIT_OK = 0
-EXIT_MISSION_FAILED = 1  # sim, run, demo: the mission ended without inserting the peg
-EXIT_USAGE = 2
-EXIT_UNREACHABLE = 3
-EXIT_DEVICE = 4
+EXIT_MISSION_FAILED = EXIT_FAILED  # sim, run, demo: the mission ended without inserting the peg
 
 
 def emit(data: dict, as_json: bool, text: str) -> None:
@@ -30,6 +28,20 @@ def angles(values: Sequence[float], degrees: bool) -> np.ndarray:
 
 # the commands that drive the real robot: they never read a calibration made in simulation
 DRIVES_ROBOT = ("run", "execute", "jog", "park", "drive")
+
+
+def resolve_robot(args) -> None:
+    """--robot NAME made the robot.toml it names (`args.params`); --robot with --params is a
+    UsageError (one robot a command)."""
+    from pegbot.exceptions import UsageError
+    from pegbot.models.robot_folders import robot_file
+
+    name = getattr(args, "robot", None)
+    if name is None:
+        return
+    if getattr(args, "params", None) is not None:
+        raise UsageError(f"--robot {name} and --params {args.params}: give one of them")
+    args.params = str(robot_file(name))
 
 
 def calibration_use(args) -> str:
@@ -98,7 +110,10 @@ def load_params(args):
     its line, when it has one, said on stderr)."""
     import sys
 
+    from pegbot.robot_io.parts import robot_parts
+
     robot = load_robot_params(args.params)
+    robot_parts(robot)  # every part's kind known: an unknown one is refused before any work
     path, note = calibration_path(args, robot)
     if note:
         print(f"pegbot {getattr(args, 'command', '')}: note: {note}", file=sys.stderr)
@@ -193,8 +208,8 @@ def open_board(args, params, **options):
     from pegbot.stations import open_station
 
     return open_station(
-        "hardware",
         params,
+        "hardware",
         port=args.port,
         timeout_s=args.timeout,
         serial_log=getattr(args, "serial_log", None),

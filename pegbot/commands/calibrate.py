@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 
 from pegbot.commands._common import (
-    EXIT_DEVICE,
     EXIT_MISSION_FAILED,
     EXIT_OK,
     OUT_HELP,
@@ -57,22 +56,15 @@ def cmd_calibrate_arm(args) -> int:
 
         log = RunLog()
         tap.listen(log=log)
-    try:
-        station, closer = _station(args, params, spec, sim_calibration_scenario, tap)
-    except device_errors() as e:
-        print(f"pegbot calibrate arm: error: {e}", file=sys.stderr)
-        return EXIT_DEVICE
+    station, closer = _station(args, params, spec, sim_calibration_scenario, tap)
     try:
         run = calibrate_arm(station, params, spec, config, log=log)
     except CalibrationError as e:
-        station.stop()
+        station.halt()
         if args.json:
             print(json.dumps(e.to_json()))
         print(f"pegbot calibrate arm: {e}", file=sys.stderr)
         return EXIT_MISSION_FAILED
-    except device_errors() as e:
-        print(f"pegbot calibrate arm: error: {e}", file=sys.stderr)
-        return EXIT_DEVICE
     finally:
         closer()
         if tap is not None:
@@ -134,8 +126,8 @@ def _station(args, params, spec, parked, tap=None):
     if args.sim and args.firmware:
         scenario = parked(load_scenario_arg(args.scenario))
         handle = open_station(
-            "firmware",
             params,
+            "firmware",
             scenario=scenario,
             charuco=spec,
             timeout_s=args.timeout,
@@ -147,7 +139,7 @@ def _station(args, params, spec, parked, tap=None):
         raise UsageError("--serial-log needs --port or --firmware (the plain simulation has no wire)")
     if args.sim:
         scenario = parked(load_scenario_arg(args.scenario))
-        handle = open_station("sim", params, scenario=scenario, charuco=spec, start=None)
+        handle = open_station(params, "sim", scenario=scenario, charuco=spec, start=None)
         station = handle.station if wrap is None else wrap(handle.station)
         return station, handle.close
     if args.firmware:
@@ -164,7 +156,7 @@ def _station(args, params, spec, parked, tap=None):
 def _started(handle, params, tap, wrap, *closers):
     """The board's station started (home), its serial lines to the tap first."""
     if tap is not None:
-        tap.listen(link=handle.uno.link)
+        tap.listen(link=handle.board.link)
     try:
         station = handle.start("home", wrap=wrap)
     except BaseException:
@@ -181,7 +173,7 @@ def _park_and_close(station, params, *closers) -> None:
 
     try:
         move_arm(station, params, park_pose(params))
-        station.stop()
+        station.halt()
     except device_errors() as e:
         print(f"pegbot calibrate arm: could not park the arm: {e}", file=sys.stderr)
     finally:

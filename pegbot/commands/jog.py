@@ -7,11 +7,9 @@ import math
 import sys
 
 from pegbot.commands._common import (
-    EXIT_DEVICE,
     EXIT_OK,
     OUT_HELP,
     calibration_out,
-    device_errors,
     emit,
     finite_float,
     load_params,
@@ -32,13 +30,15 @@ def open_jog_station(args, params):
     if args.sim:
         from pegbot.commands._common import load_scenario_arg
 
-        handle = open_station("sim", params, scenario=load_scenario_arg(args.scenario), start=None)
+        handle = open_station(params, "sim", scenario=load_scenario_arg(args.scenario), start=None)
         return handle.station, handle.station.servo_echo(), handle.close
     handle = open_board(args, params, start="last")
 
     def close():
-        handle.station.stop()
-        handle.close()
+        try:
+            handle.station.halt()
+        finally:
+            handle.close()  # the arm's pose recorded: the next command on this port starts there
 
     return handle.station, handle.station.servo_echo(), close
 
@@ -90,11 +90,7 @@ def cmd_jog(args) -> int:
     if args.channel is not None and args.channel not in channels:
         raise UsageError(f"--channel {args.channel}: the servos are on channels {channels}")
     target = _target(args, params)
-    try:
-        station, q0, close = open_jog_station(args, params)
-    except device_errors() as e:
-        print(f"pegbot jog: error: {e}", file=sys.stderr)
-        return EXIT_DEVICE
+    station, q0, close = open_jog_station(args, params)
     try:
         jogger = Jogger(station, params, q0)
         if target is not None:
@@ -106,9 +102,6 @@ def cmd_jog(args) -> int:
             interactive(jogger, sys.stdin, sys.stdout)
             return EXIT_OK
         station.wait(0.2)
-    except device_errors() as e:
-        print(f"pegbot jog: error: {e}", file=sys.stderr)
-        return EXIT_DEVICE
     finally:
         close()
     s = jogger.state()
@@ -130,11 +123,7 @@ def cmd_calibrate_servo(args) -> int:
     a, b = args.horn_angles
     if not (0.0 <= a <= math.pi and 0.0 <= b <= math.pi) or abs(a - b) < 0.5:
         raise UsageError(f"--horn-angles must lie in [0, pi] rad and at least 0.5 rad apart, got {a} {b}")
-    try:
-        station, q0, close = open_jog_station(args, params)
-    except device_errors() as e:
-        print(f"pegbot calibrate servo: error: {e}", file=sys.stderr)
-        return EXIT_DEVICE
+    station, q0, close = open_jog_station(args, params)
     jogger = Jogger(station, params, q0)
     j = jogger.joint_index(args.name)
     jogger.joint = j
@@ -143,7 +132,7 @@ def cmd_calibrate_servo(args) -> int:
     angles = (a, b)
 
     def record(jg) -> bool:
-        pulses.append(float(jg.codec.encode(jg.q)[j] * tick_us))  # what the board is sent
+        pulses.append(float(station.command_echo().raw[j] * tick_us))  # what the board was sent
         print(f"recorded {pulses[-1]:.1f} us at horn angle {angles[len(pulses) - 1]:.4f} rad", flush=True)
         if len(pulses) < 2:
             print(f"now bring the horn to {math.degrees(b):.1f} deg on the gauge, Enter", flush=True)
@@ -152,9 +141,6 @@ def cmd_calibrate_servo(args) -> int:
     try:
         jg_prompt = f"bring {args.name}'s horn to {math.degrees(a):.1f} deg on the gauge (+/- move it), Enter"
         interactive(jogger, sys.stdin, sys.stdout, on_enter=record, prompt=jg_prompt)
-    except device_errors() as e:
-        print(f"pegbot calibrate servo: error: {e}", file=sys.stderr)
-        return EXIT_DEVICE
     finally:
         close()
     if len(pulses) < 2:

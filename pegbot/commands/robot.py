@@ -50,21 +50,14 @@ def cmd_emulate(args) -> int:
     return EXIT_OK
 
 
-def _open_uno(args, params):
-    from pegbot.stations import open_uno
-
-    return open_uno(params, args.port, args.timeout, getattr(args, "serial_log", None))
-
-
 def cmd_ping(args) -> int:
     params = load_params(args)
+    handle = open_board(args, params, start=None)
     try:
-        uno = _open_uno(args, params)
-        hello = uno.connect()
-        status = uno.status()
-    except device_errors() as e:
-        print(f"pegbot ping: error: {e}", file=sys.stderr)
-        return EXIT_DEVICE
+        hello = handle.board.connect()
+        status = handle.board.status()
+    finally:
+        handle.close()
     data = {"firmware": hello["firmware"], "protocol": hello["protocol"], "status": status}
     text = (
         f"{hello['firmware']} protocol {hello['protocol']} on {args.port}\n"
@@ -72,7 +65,6 @@ def cmd_ping(args) -> int:
         f"lines: {status['good_lines']} good, {status['bad_lines']} bad; last error {status['last_error']}"
     )
     emit(data, args.json, text)
-    uno.link.close()
     return EXIT_OK
 
 
@@ -102,14 +94,13 @@ def cmd_execute(args) -> int:
         return EXIT_OK
     if args.port is None:
         raise UsageError("--port is needed to play a plan (or --dry-run to print its lines)")
+    handle = open_board(args, params, start=None)
     try:
-        uno = _open_uno(args, params)
-        uno.handshake()
-        n = play(samples, uno.set_servo_counts)
-        uno.stop()
-    except device_errors() as e:
-        print(f"pegbot execute: error: {e}", file=sys.stderr)
-        return EXIT_DEVICE
+        handle.board.handshake()
+        n = play(samples, handle.board.set_servo_counts)
+        handle.board.stop()
+    finally:
+        handle.close()
     print(f"played {n} servo frames at {rate:g} Hz over {samples.t[-1]:.3f} s on {args.port}")
     return EXIT_OK
 
@@ -156,14 +147,14 @@ def cmd_run(args) -> int:
     try:
         handle = open_board(args, params, camera=camera, start=None)
         if tap is not None:
-            tap.listen(log=log, link=handle.uno.link)
+            tap.listen(log=log, link=handle.board.link)
         station = handle.start("home", live, wrap=None if tap is None else tap.attach)
         log.begin()
         config = MissionConfig(search_timeout_s=args.search_timeout)
         result = run_mission(station, params, log, config, observer=tap)
     except KeyboardInterrupt as e:
         if station is not None:
-            station.stop()
+            station.halt()
         log.write("interrupted")
         print(f"{interrupted_line('run', e)}; motors stopped, servos holding", file=sys.stderr)
         return exit_status(e)
@@ -187,17 +178,9 @@ def cmd_park(args) -> int:
     from pegbot.robot_io.hardware.station import park_pose
 
     params = load_params(args)
-    handle = None
-    try:
-        handle = open_board(args, params, start="park")
-        handle.station.wait(args.hold)
-        handle.station.stop()
-    except device_errors() as e:
-        print(f"pegbot park: error: {e}", file=sys.stderr)
-        return EXIT_DEVICE
-    finally:
-        if handle is not None:
-            handle.close()
+    with open_board(args, params, start="park") as station:
+        station.wait(args.hold)
+        station.halt()
     q = park_pose(params)
     emit(
         {"park_q": q.tolist()},
@@ -223,25 +206,21 @@ def cmd_drive(args) -> int:
     if not 0.0 <= args.pause <= 5.0:
         raise UsageError(f"--pause must be 0-5 s, got {args.pause:g}")
     steps = track_steps(duty)
+    handle = open_board(args, params, start=None)
+    board, done = handle.board, []
     try:
-        uno = _open_uno(args, params)
-    except device_errors() as e:
-        print(f"pegbot drive: error: {e}", file=sys.stderr)
-        return EXIT_DEVICE
-    done = []
-    try:
-        uno.handshake()
+        board.handshake()
         for step in steps:
             if not args.json:
                 print(f"now {step.what} (PWM {step.left} / {step.right}) for {args.seconds:g} s", flush=True)
-            run_step(uno, step, args.seconds)
+            run_step(board, step, args.seconds)
             done.append({"what": step.what, "left_pwm": step.left, "right_pwm": step.right})
-            uno.link.clock.sleep(args.pause)
+            board.link.clock.sleep(args.pause)
     except device_errors() as e:
         print(f"pegbot drive: error: {e} (motors stopped by the board's watchdog)", file=sys.stderr)
         return EXIT_DEVICE
     finally:
-        uno.link.close()
+        handle.close()
     emit(
         {"steps": done, "seconds": args.seconds},
         args.json,

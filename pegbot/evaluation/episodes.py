@@ -304,7 +304,7 @@ def calibrate_episode(params, scenario: Scenario):
 
     spec = load_charuco()
     handle = open_station(
-        "sim", params, scenario=sim_calibration_scenario(scenario), charuco=spec, start=None
+        params, "sim", scenario=sim_calibration_scenario(scenario), charuco=spec, start=None
     )
     try:
         run = calibrate_arm(handle.station, params, spec)

@@ -185,10 +185,12 @@ class VisualApproach:
         self.state: ApproachState | None = None
         self.on_sight = None  # told of each frame's detection and hole (a recorder's)
 
-    def start(self, q: np.ndarray, standoff_m: float, dt: float) -> ApproachState:
-        """Begin at the servos' echo `q` (rad), servoing to `standoff_m` (m), one frame `dt` (s)."""
+    def start(self, echo, standoff_m: float, dt: float) -> ApproachState:
+        """Begin at the actuators' echo `echo` (a CommandEcho: rad and counts), servoing to
+        `standoff_m` (m), one frame `dt` (s)."""
+        q = np.asarray(echo.q, dtype=float)
         self.state = ApproachState(self.config, q, q.copy(), standoff_m, dt)
-        self.state.servos = ServoState.at(self.quantizer.codec.encode(q))
+        self.state.servos = ServoState.at(np.asarray(echo.raw, dtype=float))
         return self.state
 
     def see_hole(self, frame):

@@ -235,7 +235,7 @@ class Mission:
             cmd = self.controller.command(None, self.station.time())
             self.station.command_base(cmd.v)
             self.station.wait(max(c.control_period_s, move_s + 2 * self.frame_s))
-        self.station.stop()
+        self.station.halt()
         self._end(ph, found=False)
         raise MissionFailed("target not found", searched_s=c.search_timeout_s)
 
@@ -249,7 +249,7 @@ class Mission:
             cmd = self.controller.command(None if m is None else m.offset_m, self.station.time())
             self.station.command_base(cmd.v)
             if cmd.mode == "lost":
-                self.station.stop()
+                self.station.halt()
                 self._end(ph, aligned=False)
                 raise MissionFailed("target lost", lost_for_s=self.params.base_control.lost_timeout_s)
             if cmd.mode == "stopped" and m is not None:
@@ -263,7 +263,7 @@ class Mission:
             m = self.sight()
             if m is not None:
                 self.aim(m)
-        self.station.stop()
+        self.station.halt()
         self._end(ph, aligned=False)
         raise MissionFailed("alignment timed out", timeout_s=c.align_timeout_s)
 
@@ -374,7 +374,7 @@ class Mission:
         if self.observer is not None:
             index = len(self.phases) - 1
             approach.on_sight = lambda frame, det, hole: self.observer.servo_sighting(frame, det, hole, index)
-        state = approach.start(self.station.servo_echo(), vp.plan.standoff_m, self.frame_s)
+        state = approach.start(self.station.command_echo(), vp.plan.standoff_m, self.frame_s)
         t0 = self.station.time()
         while self.station.time() - t0 < c.servo_timeout_s:
             out = approach.on_frame(self.station.read_frame(), self.station.time() - t0)
@@ -501,11 +501,11 @@ class Mission:
                 self._execute(vp)
             ph = self._phase("done")
             self._end(ph)
-            self.station.stop()
+            self.station.halt()
             self.log.write("mission_end", success=True, t=self.station.time())
             return MissionResult(True, None, self.phases, hole_B, axis_B, vp, self.last_sighting)
         except MissionFailed as e:
-            self.station.stop()
+            self.station.halt()
             ph = self._phase("failed", reason=e.reason)
             self._end(ph)
             self.log.write("mission_end", success=False, reason=e.reason, t=self.station.time(), **e.fields)

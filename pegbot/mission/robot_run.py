@@ -50,7 +50,7 @@ def stop_after_fault(station, log: RunLog, error: Exception, t: float | None = N
     if station is None:
         return False
     try:
-        station.uno.stop()
+        station.halt()
     except RobotIOError as e:
         log.write("stop_failed", message=str(e))
         return False

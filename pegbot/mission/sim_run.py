@@ -82,7 +82,7 @@ def run_sim_mission(
     from pegbot.stations import open_station
 
     t0 = time.perf_counter()
-    handle = open_station("sim", params, scenario=scenario, meshcat=meshcat, start=None)
+    handle = open_station(params, "sim", scenario=scenario, meshcat=meshcat, start=None)
     station = handle.station
     recorder = _tap(params, record, tap, sweep)
     try:
@@ -98,7 +98,7 @@ def run_sim_mission(
         def at_depth(vp):
             depth_seen["tip_H"] = judge.tool_tip_in_H()
 
-        vis = station.sim_station.visualizer
+        vis = handle.sim.sim_station.visualizer
         if vis is not None:
             vis.StartRecording(set_transforms_while_recording=False)
         mission = Mission(station, params, log, config, planner, on_insert_depth=at_depth)
@@ -270,8 +270,8 @@ def run_firmware_mission(
     t0 = time.perf_counter()
     boot = STOCK_BOOT_DELAY_S if boot_delay_s is None else boot_delay_s
     handle = open_station(
-        "firmware",
         params,
+        "firmware",
         scenario=scenario,
         meshcat=meshcat,
         faults=faults,
@@ -280,7 +280,7 @@ def run_firmware_mission(
         serial_log=serial_log,
         start=None,
     )
-    sim, loop, link = handle.sim, handle.loop, handle.uno.link
+    sim, loop, link = handle.sim, handle.loop, handle.board.link
     log = RunLog(log_path)
     recorder = _tap(params, record, tap, sweep)
     if recorder is not None:

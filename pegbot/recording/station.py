@@ -17,6 +17,7 @@ from pegbot.models.servo_codec import ServoCodec
 from pegbot.models.urdf_arm import chain, joint_transforms
 from pegbot.recording import topics as T
 from pegbot.recording.writer import McapRecorder, header, image_msg
+from pegbot.robot_io.station import StationWrapper
 
 
 def quaternions(R: np.ndarray) -> np.ndarray:
@@ -394,16 +395,14 @@ class RunTap:
         return next((s for s in inner if isinstance(s, RunRecorder)), None)
 
 
-class RecordingStation:
+class RecordingStation(StationWrapper):
     """A station whose frames, commands and echoes go to the tap's sinks; every call passes
     through to `station` unchanged."""
 
     def __init__(self, station, tap: RunTap):
-        self._station, self.recorder = station, tap
+        super().__init__(station)
+        self.recorder = tap
         tap.joints(station.servo_echo())
-
-    def __getattr__(self, name):
-        return getattr(self._station, name)
 
     def read_frame(self):
         frame = self._station.read_frame()
@@ -414,13 +413,12 @@ class RecordingStation:
 
     def command_servos(self, q) -> None:
         self._station.command_servos(q)
-        q = np.asarray(q, dtype=float)
-        if np.all(np.isfinite(q)):
-            self.recorder.command(self.recorder.codec.encode(q))
+        if np.all(np.isfinite(np.asarray(q, dtype=float))):
+            self.recorder.command(self._station.command_echo().raw)
 
     def command_counts(self, counts) -> None:
         self._station.command_counts(counts)
-        self.recorder.command(self.recorder.codec.clip_counts(np.asarray(counts, dtype=float)))
+        self.recorder.command(self._station.command_echo().raw)
 
     def command_base(self, v: float) -> None:
         self._station.command_base(v)
@@ -432,6 +430,6 @@ class RecordingStation:
         self._station.wait(dt)
         self.recorder.joints(self._station.servo_echo())
 
-    def stop(self) -> None:
-        self._station.stop()
+    def halt(self) -> None:
+        self._station.halt()
         self.recorder.base(0.0)

@@ -26,6 +26,8 @@ import serial
 from pegbot.models.servo_codec import ServoCodec
 from pegbot.robot_io.exceptions import EmulatorError
 from pegbot.robot_io.firmware_loop.emulator import FIRMWARE_BAUD, build, current_build, make_vars, read_events
+from pegbot.robot_io.hardware.drivers import Uno
+from pegbot.robot_io.hardware.serial_link import SerialLink
 from pegbot.robot_io.hardware.station import HardwareStation
 
 CHUNK_S = 2e-3  # the longest step of the board: the plant's own step (s)
@@ -195,7 +197,7 @@ class FirmwareLoop:
         self.port: EmulatedPort | None = None
         self._tx = bytearray()
         self._rx = bytearray()
-        self._counts = sim.commanded_counts()
+        self._counts = sim.command_echo().raw
         self._t = sim.time()
         self._outputs = (board.state.channel_counts, board.state.track_duties())
         self._v = 0.0
@@ -387,15 +389,56 @@ class FirmwareStation(HardwareStation):
     """The hardware station on a FirmwareLoop: the same host code as on the real robot, its
     clock the simulation's (`time()` is simulated time, as in the serial log)."""
 
-    def __init__(self, uno, params, camera, q0=None, *, loop: FirmwareLoop):
+    def __init__(self, board, params, camera, q0=None, *, loop: FirmwareLoop):
         self.loop = loop
-        super().__init__(uno, params, camera, q0)
+        super().__init__(board, params, camera, q0)
 
     def time(self) -> float:
         return self.loop.now()
 
 
+@dataclass
+class EmulatedUno:
+    """The host's Uno driver on pegbot-fw under simavr in lockstep with the simulated robot:
+    the loop, the driver on its serial link, the camera read through the loop, and the
+    station class that runs on the loop's clock."""
+
+    loop: FirmwareLoop
+    driver: Uno
+    camera: LoopCamera
+    station_cls: type = FirmwareStation
+
+    def close(self) -> None:
+        """Close the host's link, then the emulated board."""
+        try:
+            self.driver.close()
+        finally:
+            self.loop.close()
+
+
+def emulated_uno(
+    sim, params, faults=(), boot_delay_s: float | None = None, seed: int = 0, timeout_s: float = 0.1,
+    serial_log=None,
+) -> EmulatedUno:  # fmt: skip
+    """pegbot-fw (built for `params`) under simavr driving the simulated station `sim`, with
+    `faults` injected on its wire and `boot_delay_s` its bootloader's wait (s, default the
+    stock one); the host's driver on it waits `timeout_s` (s) for a reply and writes every
+    line to `serial_log`."""
+    boot = STOCK_BOOT_DELAY_S if boot_delay_s is None else boot_delay_s
+    loop = FirmwareLoop(sim, EmulatedBoard(params=params, boot_delay_s=boot), faults, seed=seed)
+    try:
+        link = SerialLink(
+            "emulated-uno", timeout_s=timeout_s, log_path=serial_log, clock=loop, opener=loop.open_port
+        )
+    except BaseException:
+        loop.close()
+        raise
+    return EmulatedUno(loop, Uno(link, params), loop.camera)
+
+
 __all__ = [
+    "EmulatedUno",
+    "emulated_uno",
     "BoardState",
     "Fault",
     "FirmwareLoop",

@@ -41,6 +41,10 @@ class Uno:
         if channels != [0, 1, 2, 3]:
             raise ValueError(f"pegbot-fw drives PCA9685 channels 0-3; the calibration uses {channels}")
 
+    def close(self) -> None:
+        """Close the serial link."""
+        self.link.close()
+
     def hello(self) -> dict:
         payload = self.link.command("HELLO")
         name, _, version = payload.partition(" ")
@@ -114,3 +118,9 @@ class Uno:
     def stop(self) -> None:
         """Motors off; servos hold their last pulse."""
         self.link.command("M", 0, 0)
+
+
+def open_uno(params: RobotParams, port: str, timeout_s: float, serial_log=None) -> Uno:
+    """The Uno's driver on `port` (`timeout_s` a reply's wait, s; every line to the file
+    `serial_log`, whose OSError is raised as it is)."""
+    return Uno(SerialLink(port, timeout_s=timeout_s, log_path=serial_log), params)

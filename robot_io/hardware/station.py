@@ -12,7 +12,8 @@ import numpy as np
 from pegbot.models import RobotParams
 from pegbot.robot_io.exceptions import CameraLostError, CameraTimeoutError
 from pegbot.robot_io.hardware.drivers import Uno
-from pegbot.robot_io.station import Frame
+from pegbot.robot_io.parts import robot_parts
+from pegbot.robot_io.station import CommandEcho, Frame
 
 CAMERA_TIMEOUT_S = 1.0
 
@@ -24,26 +25,28 @@ def park_pose(params: RobotParams) -> np.ndarray:
 
 
 class HardwareStation:
-    """The real robot: `uno` drives the servos and the tracks, `camera` is a frame source
+    """The real robot: `board` (its driver: `codec`, `link`, `set_servo_counts`,
+    `set_speed`, `stop`, `last_frame`) drives the servos and the base, `camera` is a frame source
     (`read(timeout_s)` returning an object with color, depth_m, t and name, or None). The
     first servo frame holds `q0` (rad; default home): `park_pose`, where the arm was left
     when the board (its outputs off after the reset) gets its first frame, from which a move
     at the speed limit starts without a jump."""
 
-    def __init__(self, uno: Uno, params: RobotParams, camera, q0=None):
-        self.uno, self.params, self.camera = uno, params, camera
-        self.clock = uno.link.clock
+    def __init__(self, board: Uno, params: RobotParams, camera, q0=None):
+        self.board, self.params, self.camera = board, params, camera
+        self.clock = board.link.clock
         self.frame_s = 1.0 / params.pca9685.frame_hz
+        self.units = robot_parts(params)["actuators"].units
         q0 = params.home_q if q0 is None else np.asarray(q0, dtype=float)
-        self._counts = uno.codec.encode(q0)
+        self._counts = board.codec.encode(q0)
         self._v = 0.0
         self._t0 = self.clock.now()
         self._send()
 
     def _send(self) -> None:
         self._next_send = self.clock.now() + self.frame_s
-        self.uno.set_servo_counts(self._counts)
-        self.uno.set_speed(self._v)
+        self.board.set_servo_counts(self._counts)
+        self.board.set_speed(self._v)
 
     def time(self) -> float:
         return self.clock.now() - self._t0
@@ -74,19 +77,26 @@ class HardwareStation:
         return Frame(f.color, self.time(), f.depth_m, name=f.name)
 
     def command_servos(self, q) -> None:
-        self.command_counts(self.uno.codec.encode(np.asarray(q, dtype=float)))
+        self.command_counts(self.board.codec.encode(np.asarray(q, dtype=float)))
 
     def command_counts(self, counts) -> None:
-        self._counts = self.uno.set_servo_counts(counts).counts
+        self._counts = self.board.set_servo_counts(counts).counts
 
     def command_base(self, v: float) -> None:
         self._v = float(v)
-        self.uno.set_speed(self._v)
+        self.board.set_speed(self._v)
 
     def servo_echo(self) -> np.ndarray:
-        return self.uno.last_frame.q_commanded.copy()  # the first frame went out in __init__
+        return self.board.last_frame.q_commanded.copy()  # the first frame went out in __init__
 
-    def stop(self) -> None:
+    def command_echo(self) -> CommandEcho:
+        frame = self.board.last_frame
+        return CommandEcho(frame.q_commanded.copy(), frame.counts.copy(), self.units)
+
+    def halt(self) -> None:
         self._v = 0.0
-        self.uno.stop()
-        self.uno.set_servo_counts(self._counts)
+        self.board.stop()
+        self.board.set_servo_counts(self._counts)
+
+    def close(self) -> None:
+        """Nothing of its own: the handle closes the board and the camera."""

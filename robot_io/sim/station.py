@@ -37,7 +37,6 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, CoulombFriction
 from pydrake.multibody.tree import PdControllerGains, PrismaticJoint, RevoluteJoint, SpatialInertia
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import MatrixGain
 from pydrake.systems.sensors import CameraInfo, ImageDepth32F, ImageRgba8U, RgbdSensor
 
 from pegbot.models import RobotParams
@@ -48,6 +47,7 @@ from pegbot.models.drake_compat import weak_calc
 from pegbot.models.plant import X_from_matrix, add_arm, exclude_arm_self_collisions
 from pegbot.models.scenario import Scenario
 from pegbot.robot_io.exceptions import StationClosedError
+from pegbot.robot_io.parts import resolve, robot_parts
 from pegbot.robot_io.sim import ports
 from pegbot.robot_io.sim.actuators import ServoBank, TrackMotors
 from pegbot.robot_io.sim.d435 import (
@@ -59,8 +59,9 @@ from pegbot.robot_io.sim.d435 import (
     motion_blur,
     rolling_shutter,
 )
+from pegbot.robot_io.sim.parts import SimWorld
 from pegbot.robot_io.sim.render import make_render_engine, renderer
-from pegbot.robot_io.station import Frame
+from pegbot.robot_io.station import CommandEcho, Frame
 
 TIME_STEP_S = 2e-3
 FLOOR_TOP_M = -0.001  # just below the tracks, so that the car glides on its joint
@@ -151,6 +152,7 @@ class SimStation:
     car_q_index: int
     X_EC_true: RigidTransform
     camera_systems: tuple = ()
+    camera: object = None  # the camera part's SimCamera (robot_io.sim.parts), None without one
 
     def release(self) -> None:
         """Free what the camera holds (its private world and render engine, its noise banks:
@@ -433,14 +435,6 @@ class D435iEffects(LeafSystem):
         self.aligner(z_D, out=output.get_mutable_value().mutable_data[..., 0])
 
 
-def _selector(plant, arm, params) -> np.ndarray:
-    """(4, nx) matrix picking the arm's joint angles out of the plant's state."""
-    S = np.zeros((4, plant.num_multibody_states()))
-    for j, name in enumerate(params.joint_names):
-        S[j, plant.GetJointByName(name, arm).position_start()] = 1.0
-    return S
-
-
 def build_sim_station(
     params: RobotParams,
     scenario: Scenario,
@@ -460,11 +454,15 @@ def build_sim_station(
         builder, params, scenario, board, TIME_STEP_S, charuco
     )
     _add_plant_actuators(plant, scene_graph, params, arm, car_joints)
-    servos, motors = _add_servos_and_tracks(builder, plant, params, scenario, arm, car, q0)
-    # the camera rides on the tool frame E (a body welded to link 4), with the mount error
-    built = params.as_built  # the world, the camera included, is the robot as built
-    X_EC_true = X_from_matrix(built.camera.X_EC @ scenario.X_CC_error())
-    camera_systems = _add_camera(builder, plant, built, scenario, board, X_EC_true, charuco) if camera else ()
+    kinds = robot_parts(params)
+    # the camera rides on the tool frame E (a body welded to link 4), with the mount error;
+    # the world, the camera included, is the robot as built
+    X_EC_true = X_from_matrix(params.as_built.camera.X_EC @ scenario.X_CC_error())
+    world = SimWorld(builder, plant, scene_graph, arm, car, params, scenario, board, q0, charuco, X_EC_true)
+    servos = resolve(kinds["actuators"].simulated)(world)
+    motors = resolve(kinds["base"].simulated)(world)
+    builder.ExportOutput(plant.get_state_output_port(), ports.TRUE_STATE)
+    sim_camera = resolve(kinds["camera"].simulated)(world) if camera else None
     visualizer = None
     if meshcat is not None:
         visualizer = MeshcatVisualizer.AddToBuilder(
@@ -489,7 +487,8 @@ def build_sim_station(
         arm_idx,
         car_joints[0].position_start(),
         X_EC_true,
-        camera_systems,
+        () if sim_camera is None else tuple(sim_camera.systems),
+        sim_camera,
     )
 
 
@@ -514,31 +513,9 @@ def _add_plant_actuators(plant, scene_graph, params: RobotParams, arm, car_joint
         )
 
 
-def _add_servos_and_tracks(builder, plant, params: RobotParams, scenario: Scenario, arm, car, q0):
-    """The servo bank (PCA9685 counts in, the arm's desired state out) and the track motors
-    (speed in, m/s), wired to the plant and exported as the station's ports."""
-    f = scenario.flaws
-    servos = builder.AddSystem(
-        ServoBank(params, q0, scenario.joint_offsets, f.servo_backlash_rad, f.oscillator_scale)
-    )
-    servos.set_name("servos")
-    motors = builder.AddSystem(
-        TrackMotors(params, scenario.car_start_x, f.track_slip, f.heading_drift_rad_per_m)
-    )
-    motors.set_name("track_motors")
-    builder.Connect(servos.GetOutputPort("desired_state"), plant.get_desired_state_input_port(arm))
-    arm_q = builder.AddSystem(MatrixGain(_selector(plant, arm, params)))
-    builder.Connect(plant.get_state_output_port(), arm_q.get_input_port())
-    builder.Connect(arm_q.get_output_port(), servos.GetInputPort("arm_q"))
-    builder.Connect(motors.GetOutputPort("desired_state"), plant.get_desired_state_input_port(car))
-    builder.ExportInput(servos.GetInputPort("servo_counts"), ports.SERVO_COUNTS)
-    builder.ExportInput(motors.GetInputPort("base_velocity"), ports.BASE_VELOCITY)
-    builder.ExportOutput(servos.GetOutputPort("servo_command_echo"), ports.SERVO_COMMAND_ECHO)
-    builder.ExportOutput(plant.get_state_output_port(), ports.TRUE_STATE)
-    return servos, motors
-
-
-def _add_camera(builder, plant, built: RobotParams, scenario: Scenario, board, X_EC_true, charuco) -> tuple:
+def add_rgbd_camera(
+    builder, plant, built: RobotParams, scenario: Scenario, board, X_EC_true, charuco
+) -> tuple:
     """The rendered RGB-D camera at `X_EC_true` on the tool and its D435i effects (or, with
     an ideal camera, plain noise), exported as the colour and depth ports. Returns the
     camera's systems (released by `SimStation.release`)."""
@@ -663,12 +640,13 @@ class SimulatedStation:
         self.params, self.scenario = params, scenario
         self.sim_station = build_sim_station(params, scenario, meshcat=meshcat, charuco=charuco, q0=q0)
         self.simulator, self.context = make_simulator(self.sim_station, q0)
-        self.camera = SimCameraSource(self.sim_station, self.simulator, self.context)
+        self.camera = self.sim_station.camera.source(self.sim_station, self.simulator, self.context)
         self._servo = self.sim_station.port(ports.SERVO_COUNTS)
         self._codec = self.sim_station.servos.codec
         self._counts = self._codec.encode(self.params.home_q if q0 is None else np.asarray(q0, dtype=float))
         self._base = self.sim_station.port(ports.BASE_VELOCITY)
         self._echo = self.sim_station.port(ports.SERVO_COMMAND_ECHO)
+        self.units = robot_parts(params)["actuators"].units
         self.listeners: list = []
 
     def time(self) -> float:
@@ -693,17 +671,16 @@ class SimulatedStation:
         self._counts = self._codec.clip_counts(np.asarray(counts, dtype=float))
         self._servo.FixValue(self.context, self._counts)
 
-    def commanded_counts(self) -> np.ndarray:
-        """The PCA9685 counts (4,) last commanded, in joint order."""
-        return self._counts.copy()
-
     def command_base(self, v: float) -> None:
         self._base.FixValue(self.context, [float(v)])
 
     def servo_echo(self) -> np.ndarray:
         return self._echo.Eval(self.context).copy()
 
-    def stop(self) -> None:
+    def command_echo(self) -> CommandEcho:
+        return CommandEcho(self.servo_echo(), self._counts.copy(), self.units)
+
+    def halt(self) -> None:
         self.command_base(0.0)
         self.command_counts(self._counts)  # the servos hold the counts they have
 

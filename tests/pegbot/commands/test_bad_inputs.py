@@ -45,6 +45,7 @@ def files(tmp_path_factory):
     cv2.imwrite(str(d / "one.png"), np.zeros((1, 1, 3), np.uint8))
     (d / "huge.png").write_bytes(png_claiming(100_000, 100_000))
     (d / "corrupt.toml").write_text("[calibration\nsource = \n")
+    (d / "oddparts.toml").write_text(ROBOT_TOML.replace('base = "tracks-l298n"', 'base = "hovercraft"'))
     (d / "steps0.toml").write_text(ROBOT_TOML.replace("steps = 4096", "steps = 0"))
     (d / "scenario_mm.toml").write_text("[target]\nx = 800.0\nlateral = 250.0\nheight = 150.0\n")
     for name, mesh in (("pkgmesh", "package://nowhere/part.stl"), ("nomesh", "meshes/part.stl")):
@@ -84,6 +85,9 @@ def png_claiming(width: int, height: int) -> bytes:
 HOLE = ("--hole", "0", "-0.25", "0.05")
 # (arguments, exit status, a word the line must hold); {d} is the folder of bad files
 CASES = [
+    (("robots", "--robot", "nope"), 2, "no packaged robot named 'nope'"),
+    (("model", "--robot", "tracked4r", "--params", "{d}/robot_mm.toml"), 2, "give one of them"),
+    (("model", "--params", "{d}/oddparts.toml"), 2, "no base kind named 'hovercraft'"),
     (("model", "--params", "{d}/random.bin"), 2, "not UTF-8"),
     (("model", "--calibration", "{d}/random.bin"), 2, "not UTF-8"),
     (("model", "--params", "{d}/deep.toml"), 2, "nested too deep"),

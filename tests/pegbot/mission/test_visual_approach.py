@@ -37,7 +37,7 @@ class BlindAfterApproach(SimulatedStation):
 
     def command_counts(self, counts):
         super().command_counts(counts)
-        self.commands.append(self.servo_echo_of(self.commanded_counts()))
+        self.commands.append(self.servo_echo_of(self.command_echo().raw))
 
     def servo_echo_of(self, counts):
         """The angles (rad) the counts stand for, as the host reckons them."""

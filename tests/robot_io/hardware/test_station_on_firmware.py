@@ -27,6 +27,6 @@ def test_hardware_station_sends_servo_frames_at_the_frame_rate(emu, params):
     station.wait(0.5)
     frames = (len(emu.events("SERVO")) - n0) / 4
     assert 0.5 * params.pca9685.frame_hz * 0.8 <= frames <= 0.5 * params.pca9685.frame_hz * 1.1
-    one_count = np.abs(station.uno.codec.decode(station.uno.last_frame.counts + 1) - station.servo_echo())
+    one_count = np.abs(station.board.codec.decode(station.board.last_frame.counts + 1) - station.servo_echo())
     assert np.all(np.abs(station.servo_echo() - q) <= 0.5 * one_count + 1e-12)
     link.close()
