@@ -16,9 +16,9 @@ import sys
 import numpy as np
 
 from benchmarks._common import pin_one_core, report
-from pegbot.mission.sim_run import run_firmware_mission, run_sim_mission
 from pegbot.models import load_robot_params
 from pegbot.models.scenario import Scenario, TargetPlacement
+from pegbot.runs.sim_run import run_firmware_mission, run_sim_mission
 
 
 def scenarios(n: int, seed: int):

@@ -21,9 +21,9 @@ import numpy as np
 from benchmarks._common import pin_one_core, report
 from pegbot.evaluation.episodes import EvalSpec, draw_scenario, free_stations
 from pegbot.mission import MissionConfig
-from pegbot.mission.sim_run import run_sim_mission
 from pegbot.models import load_robot_params
 from pegbot.planning.planner import VerifiedPlanner
+from pegbot.runs.sim_run import run_sim_mission
 
 
 def episode_parts(log: Path, t_call: float, t_return: float) -> dict[str, float]:

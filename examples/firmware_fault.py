@@ -15,11 +15,11 @@ import sys
 import tempfile
 from pathlib import Path
 
-from pegbot.mission.sim_run import run_firmware_mission
 from pegbot.models import load_robot_params
 from pegbot.models.scenario import load_scenario
 from pegbot.robot_io.exceptions import EmulatorError
 from pegbot.robot_io.firmware_loop.loop import FAULT_KINDS, Fault
+from pegbot.runs.sim_run import run_firmware_mission
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -11,9 +11,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from pegbot.mission.sim_run import run_sim_mission
 from pegbot.models import ModelError, load_robot_params
 from pegbot.models.scenario import load_scenario
+from pegbot.runs.sim_run import run_sim_mission
 
 
 def main(argv=None) -> int:

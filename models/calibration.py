@@ -201,18 +201,11 @@ def _put(target: dict, source: dict, allowed: tuple[str, ...], file: Path, prefi
 
 
 def rotation_vector_matrix(r) -> np.ndarray:
-    """The rotations (..., 3, 3) of rotation vectors `r` (..., 3) rad: axis times angle
-    (Rodrigues)."""
+    """The rotations (..., 3, 3) of rotation vectors `r` (..., 3) rad: axis times angle."""
+    from scipy.spatial.transform import Rotation
+
     r = np.asarray(r, dtype=float)
-    th = np.linalg.norm(r, axis=-1)[..., None, None]
-    K = np.zeros(r.shape[:-1] + (3, 3))
-    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -r[..., 2], r[..., 1], -r[..., 0]
-    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = r[..., 2], -r[..., 1], r[..., 0]
-    small = th < 1e-12
-    ths = np.where(small, 1.0, th)
-    A = np.where(small, 1.0, np.sin(ths) / ths)
-    B = np.where(small, 0.5, (1 - np.cos(ths)) / ths**2)
-    return np.eye(3) + A * K + B * K @ K
+    return Rotation.from_rotvec(r.reshape(-1, 3)).as_matrix().reshape(r.shape[:-1] + (3, 3))
 
 
 def rotvec_pose(rotation_rad, p_m) -> np.ndarray:

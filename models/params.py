@@ -263,6 +263,17 @@ def _show(v) -> str:
     return ", ".join(f"{x:g}" for x in np.atleast_1d(v))
 
 
+def pulse_of_horn(horn, p0, h0, dp, dh):
+    """The pulse (us) of a horn angle (rad) on a servo's two-point line: through (h0, p0)
+    with slope dp/dh (us/rad). Arrays broadcast (ServoCodec runs it on every joint at once)."""
+    return p0 + (horn - h0) * dp / dh
+
+
+def horn_of_pulse(pulse_us, p0, h0, dp, dh):
+    """The horn angle (rad) of a pulse (us) on the line `pulse_of_horn` draws."""
+    return h0 + (pulse_us - p0) * dh / dp
+
+
 @dataclass(frozen=True)
 class ServoCalibration:
     """One joint's servo: channel, pulse widths at two horn angles, and its mounting.
@@ -321,13 +332,13 @@ class ServoCalibration:
         """Joint angle (rad) to pulse width (us), clamped to [pulse_min_us, pulse_max_us]."""
         (p0, p1), (h0, h1) = self.pulse_us, self.horn_angle_rad
         horn = self.joint_zero_horn_rad + self.direction * np.asarray(q_rad, dtype=float)
-        pulse = p0 + (horn - h0) * (p1 - p0) / (h1 - h0)
+        pulse = pulse_of_horn(horn, p0, h0, p1 - p0, h1 - h0)
         return np.clip(pulse, self.pulse_min_us, self.pulse_max_us)
 
     def pulse_us_to_joint(self, pulse_us: np.ndarray | float) -> np.ndarray:
         """Pulse width (us) to joint angle (rad)."""
         (p0, p1), (h0, h1) = self.pulse_us, self.horn_angle_rad
-        horn = h0 + (np.asarray(pulse_us, dtype=float) - p0) * (h1 - h0) / (p1 - p0)
+        horn = horn_of_pulse(np.asarray(pulse_us, dtype=float), p0, h0, p1 - p0, h1 - h0)
         return (horn - self.joint_zero_horn_rad) / self.direction
 
 

@@ -11,7 +11,7 @@ from dataclasses import asdict
 
 import numpy as np
 
-from pegbot.models.params import PCA9685Spec, RobotParams, ServoCalibration
+from pegbot.models.params import PCA9685Spec, RobotParams, ServoCalibration, horn_of_pulse, pulse_of_horn
 
 
 class ServoCodec:
@@ -51,7 +51,7 @@ class ServoCodec:
         """Fractional counts (..., 4) for angles `q` (rad), clamped to the joint limits and
         (unless `clip_pulse` is False) to each servo's pulse range."""
         horn = self._zero_horn + self._direction * self.clamp(q)
-        us = self._p0 + (horn - self._h0) * self._dp / self._dh
+        us = pulse_of_horn(horn, self._p0, self._h0, self._dp, self._dh)
         if clip_pulse:
             us = np.clip(us, self._pulse_min, self._pulse_max)
         return us * 1e-6 / self.pca.tick_s
@@ -74,7 +74,7 @@ class ServoCodec:
     def decode(self, counts: np.ndarray) -> np.ndarray:
         """Joint angles (..., 4) rad that counts (..., 4) in joint order stand for."""
         us = np.asarray(counts, dtype=float) * self.pca.tick_s * 1e6
-        horn = self._h0 + (us - self._p0) * self._dh / self._dp
+        horn = horn_of_pulse(us, self._p0, self._h0, self._dp, self._dh)
         return (horn - self._zero_horn) / self._direction
 
     def quantise(self, q: np.ndarray) -> np.ndarray:

@@ -204,10 +204,10 @@ def dh_from_urdf(urdf: Path | str, base: str, joint_names: tuple[str, ...], tool
 
 
 def _axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
-    """Rotation matrix of `angle` (rad) about the unit `axis` (Rodrigues)."""
-    x, y, z = axis
-    K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
+    """Rotation matrix of `angle` (rad) about the unit `axis`."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_rotvec(np.asarray(axis, dtype=float) * angle).as_matrix()
 
 
 def joint_transforms(

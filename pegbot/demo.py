@@ -6,11 +6,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from pegbot.mission.sim_run import run_sim_mission, write_run_files
 from pegbot.models import load_robot_params
 from pegbot.models.scenario import Scenario
 from pegbot.planning.planner import VerifiedPlanner
 from pegbot.preview import look_at_run, shared_meshcat
+from pegbot.runs.sim_run import run_sim_mission, write_run_files
 
 
 def run_demo(out_dir: Path, params_file: str | None = None, scenario: Scenario | None = None) -> dict:

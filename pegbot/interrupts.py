@@ -70,10 +70,6 @@ def kept(what: str, path: Path | str, note: str = "") -> None:
     _kept.append((what, Path(path), note))
 
 
-def kept_files() -> list[tuple[str, Path, str]]:
-    return list(_kept)
-
-
 def interrupted_line(command: str, e: KeyboardInterrupt) -> str:
     """`pegbot CMD: interrupted (SIGTERM); kept: ...` naming each file the run kept."""
     name = signal.Signals(exit_status(e) - 128).name

@@ -49,14 +49,6 @@ class Jogger:
         """Move the selected joint by `steps` times the step (rad)."""
         return self.set_joint(self.joint, self.q[self.joint] + steps * self.step_rad)
 
-    def set_pulse(self, channel: int, pulse_us: float) -> np.ndarray:
-        """Move the joint on PCA9685 `channel` to the angle of `pulse_us` (us), clamped."""
-        for j, c in enumerate(self.params.calibrations):
-            if c.channel == channel:
-                return self.set_joint(j, float(c.pulse_us_to_joint(pulse_us)))
-        channels = sorted(c.channel for c in self.params.calibrations)
-        raise ValueError(f"no servo on channel {channel}; the servos are on {channels}")
-
     def state(self, j: int | None = None) -> dict:
         """Joint j (default: the selected one): its angle (rad), pulse (us) and count."""
         j = self.joint if j is None else j

@@ -47,15 +47,6 @@ def _peg_component(color: np.ndarray, low, high) -> np.ndarray | None:
     return labels == k
 
 
-def peg_top(color: np.ndarray, low=PEG_HSV_LOW, high=PEG_HSV_HIGH) -> np.ndarray | None:
-    """Image point (u, v) px of the top of the peg's silhouette (the tip's upper rim, in the
-    default mount): the mean column of its first row, and the row half a pixel up (a pixel
-    is the peg's when its centre is, so the rim lies within the pixel above the first row's
-    centre); None when the peg is not in view."""
-    view = observe_peg(color, None, None, low, high)
-    return None if view is None else view.top_uv
-
-
 @dataclass(frozen=True)
 class PegView:
     """The peg in one frame: its silhouette's top (u, v) px and its surface points in C (m),

@@ -164,8 +164,7 @@ class CalibrationModel:
     @property
     def K(self) -> np.ndarray:
         """The colour camera's matrix (3x3, px)."""
-        i = self.intr
-        return np.array([[i.fx, 0.0, i.cx], [0.0, i.fy, i.cy], [0.0, 0.0, 1.0]])
+        return self.intr.K
 
     def pack(self, r: ArmCalibration) -> np.ndarray:
         """The parameter vector of a result (the inverse of `split`)."""

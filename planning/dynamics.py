@@ -6,8 +6,6 @@ arm's base frame B (the car stands on level ground).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from pydrake.multibody.tree import MultibodyForces
 
@@ -17,20 +15,6 @@ from pegbot.planning.rnea import SerialChain
 
 GRAVITY_M_S2 = 9.81
 CHAIN_CHECK_TOL_NM = 1e-9  # the batched chain must agree with Drake this well, else Drake is used
-
-
-@dataclass(frozen=True)
-class TorqueCheck:
-    """Result of a torque check: peak |tau| per joint (N m), limit (N m), margin (N m)."""
-
-    peak_nm: np.ndarray
-    limit_nm: np.ndarray
-    margin_nm: np.ndarray
-    worst_index: int
-
-    @property
-    def ok(self) -> bool:
-        return bool(np.all(self.margin_nm >= 0.0))
 
 
 class ArmDynamics:
@@ -111,10 +95,3 @@ class ArmDynamics:
         if voltage_v is None:
             return self.params.torque_limits()
         return np.minimum(self.params.servo.torque_limit(voltage_v), self.params.limits.effort)
-
-    def check_torques(self, tau: np.ndarray, voltage_v: float | None = None) -> TorqueCheck:
-        """Margin per joint between the peak |tau| over `tau` (N, 4) and the limit."""
-        peak = np.max(np.abs(np.atleast_2d(tau)), axis=0)
-        limit = self.torque_limits(voltage_v)
-        margin = limit - peak
-        return TorqueCheck(peak, limit, margin, int(np.argmin(margin)))

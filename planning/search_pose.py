@@ -27,7 +27,7 @@ def _margins_px(params: RobotParams, q: np.ndarray) -> np.ndarray:
     intr = params.camera.intrinsics
     X_CB = np.linalg.inv(camera_pose(params, q))
     p_C = task_holes_B(params) @ X_CB[:3, :3].T + X_CB[:3, 3]
-    uv = p_C[:, :2] / p_C[:, 2:3] * [intr.fx, intr.fy] + [intr.cx, intr.cy]
+    uv = intr.project(p_C)
     ring = RING_RADIUS_M * intr.fx / p_C[:, 2]
     w, h = intr.size
     border = np.minimum.reduce([uv[:, 0], w - uv[:, 0], uv[:, 1], h - uv[:, 1]]) - ring

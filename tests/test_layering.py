@@ -1,7 +1,9 @@
 """The import rules, checked on the code's own imports (function-local ones included):
 pegbot -> planning, perception, robot_io -> models; the middle three never import each
 other; robot_io's hardware path never imports the simulator; the station interface
-imports no backend; and no cycle among the modules' top-level imports."""
+imports no backend; no cycle among the modules' top-level imports; and within pegbot/,
+commands -> runs -> stations -> mission -> (recording sinks, preview) -> its base, with no
+cycle even through a function-local import."""
 
 import ast
 from pathlib import Path
@@ -33,6 +35,18 @@ ROBOT_IO_FORBIDDEN = [
     ("pegbot.robot_io.station", "pegbot.robot_io.sim"),
     ("pegbot.robot_io.station", "pegbot.robot_io.firmware_loop"),
 ]
+
+# within pegbot/: a module imports only modules of its own rank or lower (function-local
+# imports included); every module of pegbot/ has a rank
+PEGBOT_RANKS = {
+    5: ("pegbot.cli", "pegbot.__main__", "pegbot.commands"),
+    4: ("pegbot.runs", "pegbot.evaluation", "pegbot.demo", "pegbot.design"),
+    3: ("pegbot.stations",),
+    2: ("pegbot.mission", "pegbot.calibration", "pegbot.jog", "pegbot.drive"),
+    1: ("pegbot.recording", "pegbot.preview"),
+    0: ("pegbot.exceptions", "pegbot.arm_motion", "pegbot.arm_state", "pegbot.interrupts")
+    + ("pegbot.blas_threads", "pegbot.runlog"),
+}
 
 
 def module_name(path: Path, root: Path = ROOT) -> str:
@@ -107,13 +121,14 @@ def violations(files: list[Path], root: Path = ROOT) -> list[str]:
     return found
 
 
-def cycles(files: list[Path], root: Path = ROOT) -> list[list[str]]:
-    """Cycles among the modules' top-level imports (what runs when a module is imported)."""
+def cycles(files: list[Path], root: Path = ROOT, local: bool = False) -> list[list[str]]:
+    """Cycles among the modules' top-level imports (what runs when a module is imported;
+    with `local`, function-local imports too)."""
     names = {module_name(p, root): p for p in files}
     graph = {}
     for name, path in names.items():
         deps = set()
-        for _, target in imports(path, name, top_level_only=True):
+        for _, target in imports(path, name, top_level_only=not local):
             while target and target not in names:
                 target = target.rpartition(".")[0]
             if target and target != name and not name.startswith(target + "."):
@@ -136,6 +151,36 @@ def cycles(files: list[Path], root: Path = ROOT) -> list[list[str]]:
     return found
 
 
+def pegbot_rank(module: str) -> int | None:
+    """The rank of a module of pegbot/ (PEGBOT_RANKS; the package itself 0), None if unranked."""
+    if module == "pegbot":
+        return 0
+    for rank, prefixes in PEGBOT_RANKS.items():
+        if any(_within(module, p) for p in prefixes):
+            return rank
+    return None
+
+
+def pegbot_violations(files: list[Path], root: Path = ROOT) -> list[str]:
+    """Every import inside pegbot/ of a higher rank, and every unranked module."""
+    mods = {module_name(p, root): p for p in files if layer(module_name(p, root)) == "pegbot"}
+    found = []
+    for module, path in mods.items():
+        here = pegbot_rank(module)
+        if here is None:
+            found.append(f"{path.relative_to(root)}: {module} has no rank in PEGBOT_RANKS")
+            continue
+        for line, target in imports(path, module):
+            while target and target not in mods:
+                target = target.rpartition(".")[0]
+            there = pegbot_rank(target) if target else None
+            if there is not None and there > here:
+                found.append(
+                    f"{path.relative_to(root)}:{line}: {module} (rank {here}) imports {target} (rank {there})"
+                )
+    return list(dict.fromkeys(found))
+
+
 def test_the_code_keeps_the_import_rules():
     files = source_files()
     assert len(files) > 50
@@ -144,6 +189,45 @@ def test_the_code_keeps_the_import_rules():
 
 def test_no_import_cycle():
     assert cycles(source_files()) == []
+
+
+def test_pegbot_keeps_its_ranks():
+    assert pegbot_violations(source_files()) == []
+
+
+def test_pegbot_has_no_cycle_even_through_a_local_import():
+    files = [p for p in source_files() if p.relative_to(ROOT).parts[0] == "pegbot"]
+    assert cycles(files, local=True) == []
+
+
+@pytest.mark.parametrize(
+    ("path", "source", "found"),
+    [
+        ("pegbot/mission/bad.py", "def f():\n    from pegbot.stations import open_station\n", "rank 3"),
+        ("pegbot/recording/bad.py", "from pegbot.mission import Mission\n", "rank 2"),
+        ("pegbot/unranked.py", "", "has no rank"),
+    ],
+)
+def test_a_broken_pegbot_rank_is_found(tmp_path, path, source, found):
+    for folder in PACKAGES:
+        (tmp_path / folder).mkdir()
+    for sub in ("mission", "recording"):
+        (tmp_path / "pegbot" / sub).mkdir()
+        (tmp_path / "pegbot" / sub / "__init__.py").write_text("")
+    (tmp_path / "pegbot/stations.py").write_text("")
+    (tmp_path / path).write_text(source)
+    problems = pegbot_violations(source_files(tmp_path), tmp_path)
+    assert len(problems) == 1 and found in problems[0], problems
+
+
+def test_a_local_import_cycle_is_found(tmp_path):
+    for folder in PACKAGES:
+        (tmp_path / folder).mkdir()
+    (tmp_path / "pegbot/a.py").write_text("def f():\n    from pegbot import b\n")
+    (tmp_path / "pegbot/b.py").write_text("import pegbot.a\n")
+    files = source_files(tmp_path)
+    assert cycles(files, tmp_path) == []
+    assert cycles(files, tmp_path, local=True) == [["pegbot.a", "pegbot.b", "pegbot.a"]]
 
 
 @pytest.mark.parametrize(

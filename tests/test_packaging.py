@@ -116,7 +116,7 @@ def test_installed_commands_run_outside_the_checkout(venv, tmp_path, params):
     assert r.returncode == 0 and str(venv) in r.stdout, (r.stdout, r.stderr)
 
     r = run_in(
-        venv, tmp_path, "python", "-c", "import pegbot.mission.sim_run, pegbot.evaluation, pegbot.stations"
+        venv, tmp_path, "python", "-c", "import pegbot.runs.sim_run, pegbot.evaluation, pegbot.stations"
     )
     assert r.returncode == 0, r.stderr
     r = run_in(

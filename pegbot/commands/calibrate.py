@@ -52,7 +52,7 @@ def cmd_calibrate_arm(args) -> int:
     tap = run_tap(args, params)
     log = None
     if tap is not None:
-        from pegbot.mission.runlog import RunLog
+        from pegbot.runlog import RunLog
 
         log = RunLog()
         tap.listen(log=log)

@@ -51,7 +51,7 @@ def cmd_log(args) -> int:
 
 def cmd_replay(args) -> int:
     from pegbot.recording import Recording
-    from pegbot.recording.replay import replay
+    from pegbot.runs.replay import replay
 
     params = load_params(args)
     with Recording(args.recording) as rec:

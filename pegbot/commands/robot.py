@@ -108,10 +108,10 @@ def cmd_execute(args) -> int:
 def cmd_run(args) -> int:
     from pegbot.interrupts import exit_status, interrupted_line
     from pegbot.mission import MissionConfig
-    from pegbot.mission.robot_run import run_mission, stop_after_fault
-    from pegbot.mission.runlog import RunLog
     from pegbot.perception.exceptions import PerceptionError
     from pegbot.perception.sources import REALSENSE_RECORDINGS, FolderSource
+    from pegbot.runlog import RunLog
+    from pegbot.runs.robot_run import run_mission, stop_after_fault
 
     params = load_params(args)
     camera = None

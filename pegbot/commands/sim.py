@@ -95,8 +95,8 @@ def _register_render(sub, common) -> None:
 
 
 def cmd_sim(args) -> int:
-    from pegbot.mission.sim_run import run_firmware_mission, run_sim_mission
     from pegbot.preview import look_at_run, shared_meshcat
+    from pegbot.runs.sim_run import run_firmware_mission, run_sim_mission
 
     params = load_params(args)
     if args.html:

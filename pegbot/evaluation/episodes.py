@@ -119,9 +119,9 @@ _CACHE: dict = {}
 def run_episode(spec: EvalSpec, i: int) -> dict:
     """One episode (in whatever process runs it): the mission on scenario i, judged."""
     from pegbot.mission import MissionConfig
-    from pegbot.mission.sim_run import run_firmware_mission, run_sim_mission
     from pegbot.models import load_robot_params
     from pegbot.planning.planner import VerifiedPlanner
+    from pegbot.runs.sim_run import run_firmware_mission, run_sim_mission
 
     model = (spec.params_file, spec.calibration_file)
     if _CACHE.get("model") != model:  # one robot per process, loaded once

@@ -3,7 +3,6 @@ errors (m), the visual approach's times (s), memory and the versions it ran on."
 
 from __future__ import annotations
 
-import math
 import re
 from collections import Counter
 
@@ -12,15 +11,14 @@ import numpy as np
 from pegbot.evaluation.episodes import EvalSpec
 
 
-def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95% Wilson score interval of a success rate k/n."""
+def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """The Wilson score interval (at `confidence`) of a success rate k/n (scipy's)."""
     if n == 0:
         return (0.0, 1.0)
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return (max(0.0, c - h), min(1.0, c + h))
+    from scipy.stats import binomtest
+
+    ci = binomtest(k, n).proportion_ci(confidence_level=confidence, method="wilson")
+    return (float(ci.low), float(ci.high))
 
 
 def failure_kind(reason: str | None) -> str:

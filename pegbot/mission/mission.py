@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pegbot.mission.approach import PEG_FRAMES, ApproachState, VisualApproach
-from pegbot.mission.runlog import RunLog
 from pegbot.models import RobotParams
 from pegbot.perception.geometry import estimate_hole, to_base
 from pegbot.perception.peg import peg_ignore_mask
@@ -26,6 +25,7 @@ from pegbot.planning.kinematics import ArmKinematics
 from pegbot.planning.planner import VerifiedPlan, VerifiedPlanner
 from pegbot.planning.visual_servo import learned_insertion_line, seen_hole_B
 from pegbot.robot_io.station import Frame, Station
+from pegbot.runlog import RunLog
 
 
 @dataclass(frozen=True)

@@ -133,8 +133,8 @@ class RunRecorder:
         c = self.params.camera.intrinsics
         CameraInfo = self.store.types["sensor_msgs/msg/CameraInfo"]
         RegionOfInterest = self.store.types["sensor_msgs/msg/RegionOfInterest"]
-        K = np.array([c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0])
-        P = np.array([c.fx, 0.0, c.cx, 0.0, 0.0, c.fy, c.cy, 0.0, 0.0, 0.0, 1.0, 0.0])
+        K = c.K.ravel()
+        P = np.hstack([c.K, np.zeros((3, 1))]).ravel()
         return CameraInfo(
             header=header(self.store, t, T.CAMERA_OPTICAL),
             height=int(shape[0]),

@@ -16,8 +16,8 @@ import numpy as np
 
 from pegbot.exceptions import UsageError
 from pegbot.interrupts import kept, shielded
-from pegbot.mission.runlog import plain
 from pegbot.recording.topics import LATCHED, TYPES
+from pegbot.runlog import plain
 
 EXTRA = "pegbot[record]"
 # rosbag2's QoS for a latched topic (transient local: a late subscriber gets the last message)

@@ -1,5 +1,5 @@
 """The serial link to the Uno: pyserial, sequence numbers and checksums, a timeout on
-every read, retries on a missing ACK, reconnection, and a JSONL log of every line."""
+every read, retries on a missing ACK, and a JSONL log of every line."""
 
 from __future__ import annotations
 
@@ -126,18 +126,6 @@ class SerialLink:
             raise DeviceLostError(self.port, f"cannot set {baud} baud: {e}") from None
         self.baud = int(baud)
         self.ser.reset_input_buffer()
-
-    def reconnect(self, attempts: int = 3, wait_s: float = 0.5) -> None:
-        """Close and open the port again (after an unplug, say)."""
-        self.close_port()
-        for i in range(attempts):
-            try:
-                self.open()
-                return
-            except PortNotFoundError:
-                if i == attempts - 1:
-                    raise
-                self.clock.sleep(wait_s)
 
     def close_port(self) -> None:
         if self.ser is not None:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pegbot.models.scenario import Flaws, Scenario, TargetPlacement
-from pegbot.perception.peg import camera_offset_from_peg, observe_peg, peg_top
+from pegbot.perception.peg import camera_offset_from_peg, observe_peg
 from pegbot.robot_io.sim.station import SimCameraSource, build_sim_station, make_simulator
 
 # Across the peg the depth image's thousands of surface points pin the offset down; along
@@ -46,14 +46,14 @@ def test_offset_in_all_three_axes_from_the_rendered_peg(params, rng, camera_idea
         assert abs(along) < ALONG_TOL_M, (offset, err)
         assert np.linalg.norm(err - along * a_C) < ACROSS_TOL_M, (offset, err)
         # without depth only the shift across the optical axis is seen; along it is lost
-        image_only = camera_offset_from_peg(peg_top(frame.color), X_EC, intr, r)
+        image_only = camera_offset_from_peg(observe_peg(frame.color, None, None).top_uv, X_EC, intr, r)
         assert image_only[2] == 0.0
 
 
 def test_no_peg_in_view_is_none(params):
     grey = np.full((480, 640, 3), 128, np.uint8)
     assert observe_peg(grey, np.zeros((480, 640)), params.camera.intrinsics) is None
-    assert peg_top(grey) is None
+    assert observe_peg(grey, None, None) is None
 
 
 def test_depth_points_a_whole_mount_offset_away_are_still_fitted(params, rng):

@@ -73,7 +73,7 @@ def realsense(monkeypatch, params):
 
 def test_the_depth_stream_runs_at_the_profile_and_the_device_is_read(realsense, params):
     from pegbot.commands._common import open_realsense
-    from pegbot.mission.runlog import RunLog
+    from pegbot.runlog import RunLog
 
     log = RunLog()
     cam = open_realsense(params, log)

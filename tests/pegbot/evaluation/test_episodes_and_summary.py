@@ -99,13 +99,13 @@ def test_batches_cover_every_episode_once_and_feed_every_worker():
 
 
 def test_an_episode_that_raises_is_a_failure_not_the_end_of_the_sweep(monkeypatch):
-    import pegbot.mission.sim_run
+    import pegbot.runs.sim_run
     from pegbot.evaluation import run_episode
 
     def broken(*a, **k):
         raise RuntimeError("the simulator fell over")
 
-    monkeypatch.setattr(pegbot.mission.sim_run, "run_sim_mission", broken)
+    monkeypatch.setattr(pegbot.runs.sim_run, "run_sim_mission", broken)
     r = run_episode(EvalSpec(1, 3, Scenario()), 0)
     assert r["success"] is False and r["reason"] == "error: RuntimeError: the simulator fell over"
     assert "Traceback" in r["traceback"]

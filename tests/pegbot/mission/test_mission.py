@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from pegbot.mission import MissionConfig
-from pegbot.mission.sim_run import run_sim_mission
 from pegbot.models.scenario import Flaws, Scenario, TargetPlacement
 from pegbot.planning.base_control import BaseController, along_path_offset
 from pegbot.planning.planner import VerifiedPlanner
+from pegbot.runs.sim_run import run_sim_mission
 
 HOLE_ESTIMATE_TOL_M = 0.003  # the ideal robot: the measurement chain itself
 # the realistic robot: its PCA9685 runs 0.5% fast and its horns sit in their play, which

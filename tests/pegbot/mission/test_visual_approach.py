@@ -5,12 +5,12 @@ import pytest
 
 from pegbot.evaluation import EvalSpec, draw_scenario
 from pegbot.mission import Mission, MissionConfig
-from pegbot.mission.runlog import RunLog
-from pegbot.mission.sim_run import run_sim_mission
 from pegbot.models.scenario import Scenario, TargetPlacement
 from pegbot.planning.planner import VerifiedPlanner
 from pegbot.robot_io.sim.judge import SimJudge
 from pegbot.robot_io.sim.station import SimulatedStation
+from pegbot.runlog import RunLog
+from pegbot.runs.sim_run import run_sim_mission
 
 JOINT_OFFSET_MAX_RAD = 0.035  # 2 deg
 CAMERA_OFFSET_MAX_M = 0.003

@@ -52,9 +52,9 @@ def _X(tf) -> np.ndarray:
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory, params):
     """A simulated mission recorded in this process, with the frames the station gave counted."""
-    from pegbot.mission.sim_run import run_sim_mission
     from pegbot.models.scenario import Scenario
     from pegbot.robot_io.sim.station import SimulatedStation
+    from pegbot.runs.sim_run import run_sim_mission
 
     d = tmp_path_factory.mktemp("recorded")
     read = []
@@ -164,7 +164,7 @@ def test_replay_notices_a_detector_that_sees_otherwise(recorded, params, monkeyp
 
     from pegbot.perception.target import TargetDetector
     from pegbot.recording import Recording
-    from pegbot.recording.replay import replay
+    from pegbot.runs.replay import replay
 
     d, _, _ = recorded
     detect = TargetDetector.detect

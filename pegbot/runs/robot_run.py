@@ -6,29 +6,10 @@ from __future__ import annotations
 
 from pegbot.arm_motion import move_arm
 from pegbot.mission import Mission, MissionConfig, MissionResult
-from pegbot.mission.runlog import RunLog
 from pegbot.models import RobotParams
 from pegbot.robot_io.exceptions import RobotIOError
-from pegbot.robot_io.hardware.station import HardwareStation, park_pose
-
-
-def start_robot(
-    uno, params: RobotParams, camera, station_cls=HardwareStation, live=None, wrap=None, **station_kw
-):
-    """Greet the board (waiting out its boot), then hold the park pose (its outputs are off
-    after the reset; the first frame is where the arm was left) and go home from there at
-    the speed limits. Returns the station (drawn in the LiveArmView `live`, if given; then
-    passed through `wrap(station)`, e.g. a recorder's, if given)."""
-    uno.handshake()
-    station = station_cls(uno, params, camera, q0=park_pose(params), **station_kw)
-    if live is not None:
-        from pegbot.preview import LiveStation
-
-        station = LiveStation(station, live)
-    if wrap is not None:
-        station = wrap(station)
-    move_arm(station, params, params.home_q)
-    return station
+from pegbot.robot_io.hardware.station import park_pose
+from pegbot.runlog import RunLog
 
 
 def run_mission(

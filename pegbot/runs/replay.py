@@ -13,7 +13,6 @@ import numpy as np
 from pegbot.exceptions import UsageError
 from pegbot.mission.approach import hole_in_frame
 from pegbot.mission.mission import MissionConfig, hole_from_sightings, sight_frame
-from pegbot.mission.runlog import plain
 from pegbot.models import RobotParams
 from pegbot.models.depth import z16_depth_m
 from pegbot.perception.target import TargetDetector
@@ -23,6 +22,7 @@ from pegbot.recording.reader import Recording
 from pegbot.recording.station import RunRecorder, model_record
 from pegbot.recording.writer import stamp_ns
 from pegbot.robot_io.station import Frame
+from pegbot.runlog import plain
 
 COMPARED = ("found", "circles_px", "uv_px", "radii_px", "confidence", "p_B_m", "n_B", "offset_m")
 SERVO_KEYS = ("found", "circles_px", "uv_px", "radii_px", "confidence", "p_C_m", "n_C")

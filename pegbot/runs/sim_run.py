@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 
 from pegbot.mission import Mission, MissionConfig, MissionResult
-from pegbot.mission.runlog import RunLog
 from pegbot.models import RobotParams
 from pegbot.models.scenario import Scenario
 from pegbot.planning.planner import VerifiedPlanner
 from pegbot.robot_io.sim.judge import SimJudge
+from pegbot.runlog import RunLog
 
 DEPTH_TOL_M = 0.003  # the tip must reach the planned depth within this
 
@@ -262,9 +262,9 @@ def run_firmware_mission(
     error ends the run as on the robot (the car stopped if the board still answers); the
     world then runs on POST_FAULT_S with the host silent, and the report's `fault` says how
     the robot behaved. `record`: the run's MCAP recording (with the serial lines) goes there."""
-    from pegbot.mission.robot_run import run_mission, stop_after_fault
     from pegbot.robot_io.exceptions import RobotIOError
     from pegbot.robot_io.firmware_loop.loop import STOCK_BOOT_DELAY_S
+    from pegbot.runs.robot_run import run_mission, stop_after_fault
     from pegbot.stations import open_station
 
     t0 = time.perf_counter()

@@ -10,8 +10,8 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
-from pegbot.mission.sim_run import run_firmware_mission, run_sim_mission
 from pegbot.models.scenario import scenario_to_toml
+from pegbot.runs.sim_run import run_firmware_mission, run_sim_mission
 from tests.conftest import require_toolchain, run_pegbot
 from tests.pegbot.mission.test_mission import documented_scenarios
 
