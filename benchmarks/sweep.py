@@ -20,7 +20,6 @@ import numpy as np
 
 from benchmarks._common import pin_one_core, report
 from pegbot.evaluation.episodes import EvalSpec, draw_scenario, free_stations
-from pegbot.mission import MissionConfig
 from pegbot.models import load_robot_params
 from pegbot.planning.planner import VerifiedPlanner
 from pegbot.runs.sim_run import run_sim_mission
@@ -66,7 +65,7 @@ def main(argv=None) -> int:
                 draw_scenario(spec, i),
                 log_path=log,
                 planner=planner,
-                config=MissionConfig(approach=spec.approach, servo_mode=spec.servo_mode),
+                config=spec.mission_config(),
                 sweep=True,
             )
             free_stations()

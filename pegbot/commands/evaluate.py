@@ -8,6 +8,7 @@ from pathlib import Path
 
 from pegbot.commands._common import (
     EXIT_OK,
+    add_approach_args,
     bounded_float,
     check_output_dir,
     check_scenario_reach,
@@ -29,7 +30,7 @@ SPEC_OPTIONS = (
     "fault_rate",
     "calibrate",
     "approach",
-    "servo_mode",
+    "visual_mode",
 )
 
 
@@ -78,7 +79,7 @@ def _spec(args, out):
         joint_offset_max_rad=args.joint_offset_max,
         camera_offset_max_m=args.camera_offset_max,
         approach=args.approach,
-        servo_mode=args.servo_mode,
+        visual_mode=args.visual_mode,
         camera_rotation_max_rad=args.camera_rotation_max,
         calibrate=args.calibrate,
         firmware=args.firmware,
@@ -141,10 +142,10 @@ def cmd_eval(args) -> int:
             f"95% CI {lo * 100:.1f}-{hi * 100:.1f}%) with approach {spec.approach} "
             f"in {data['wall_time_s']:.0f} s; workers' peak memory {data['peak_rss_mb']:.0f} MiB"
         )
-        st = data["servo_time_s"]
+        st = data["visual_time_s"]
         if st is not None:
             print(
-                f"  visual servo: median {st['median']:.2f} s, longest {st['max']:.2f} s of sim time; "
+                f"  visual approach: median {st['median']:.2f} s, longest {st['max']:.2f} s of sim time; "
                 f"{st['share_within_goal'] * 100:.0f}% within {st['goal_s']:.0f} s"
             )
         gap = data["wall_gap_m"]
@@ -205,8 +206,7 @@ def register(sub, common) -> None:
         action="store_true",
         help="calibrate each episode's robot first (pegbot calibrate arm --sim) and run with the result",
     )
-    p.add_argument("--approach", choices=["servo", "open-loop"], default="servo", help="final approach")
-    p.add_argument("--servo-mode", choices=["pbvs", "ibvs"], default="pbvs", help="visual servo law")
+    add_approach_args(p)
     p.add_argument("--workers", type=int, default=2, help="parallel processes or Ray CPUs (count)")
     p.add_argument(
         "--ray",

@@ -107,7 +107,7 @@ def cmd_execute(args) -> int:
 
 def cmd_run(args) -> int:
     from pegbot.interrupts import exit_status, interrupted_line
-    from pegbot.mission import MissionConfig
+    from pegbot.mission import MissionConfig, SearchConfig
     from pegbot.perception.exceptions import PerceptionError
     from pegbot.perception.sources import REALSENSE_RECORDINGS, FolderSource
     from pegbot.runlog import RunLog
@@ -150,7 +150,7 @@ def cmd_run(args) -> int:
             tap.listen(log=log, link=handle.board.link)
         station = handle.start("home", live, wrap=None if tap is None else tap.attach)
         log.begin()
-        config = MissionConfig(search_timeout_s=args.search_timeout)
+        config = MissionConfig(search=SearchConfig(timeout_s=args.search_timeout))
         result = run_mission(station, params, log, config, observer=tap)
     except KeyboardInterrupt as e:
         if station is not None:

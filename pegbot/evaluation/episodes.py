@@ -41,8 +41,8 @@ class EvalSpec:
     base: Scenario = Scenario()
     joint_offset_max_rad: float = 0.0
     camera_offset_max_m: float = 0.0
-    approach: str = "servo"
-    servo_mode: str = "pbvs"
+    approach: str = "visual"  # or "open-loop"
+    visual_mode: str = "pbvs"  # the visual approach's law: "pbvs" or "ibvs"
     camera_rotation_max_rad: float = 0.0
     calibrate: bool = False
     calibration_file: str | None = None
@@ -56,6 +56,17 @@ class EvalSpec:
     # the worker may be another machine: it writes a failed episode's files in a folder of its
     # own and returns them in the record ("_shipped"), for the sweep to write under out_dir
     ship_files: bool = False
+
+    def __post_init__(self):
+        from pegbot.mission.config import approach_name
+
+        object.__setattr__(self, "approach", approach_name(self.approach))
+
+    def mission_config(self):
+        """The MissionConfig each episode runs with."""
+        from pegbot.mission import MissionConfig, VisualApproachConfig
+
+        return MissionConfig(approach=self.approach, visual=VisualApproachConfig(mode=self.visual_mode))
 
 
 def draw_flaws(rng: np.random.Generator, base: Flaws) -> Flaws:
@@ -118,7 +129,6 @@ _CACHE: dict = {}
 
 def run_episode(spec: EvalSpec, i: int) -> dict:
     """One episode (in whatever process runs it): the mission on scenario i, judged."""
-    from pegbot.mission import MissionConfig
     from pegbot.models import load_robot_params
     from pegbot.planning.planner import VerifiedPlanner
     from pegbot.runs.sim_run import run_firmware_mission, run_sim_mission
@@ -129,7 +139,7 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
         _CACHE["planner"] = VerifiedPlanner(_CACHE["params"])
         _CACHE["model"] = model
     scenario = draw_scenario(spec, i)
-    config = MissionConfig(approach=spec.approach, servo_mode=spec.servo_mode)
+    config = spec.mission_config()
     params, planner, calibration, overlay = _CACHE["params"], _CACHE["planner"], None, None
     shipping = None
     if spec.out_dir is not None and spec.ship_files:
@@ -167,7 +177,7 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
             drop_episode(folder)
         else:
             files = keep_episode(spec, i, scenario, folder, overlay)
-    servo = [p for p in r.phases if p["name"] == "servo" and p["t_end"] is not None]
+    visual = [p for p in r.phases if p["name"] == "visual" and p["t_end"] is not None]
     record = {
         "episode": i,
         "success": r.success,
@@ -177,7 +187,7 @@ def run_episode(spec: EvalSpec, i: int) -> dict:
         "wall_gap_m": r.wall_gap_m,
         "joint_offset_max_abs_rad": float(np.max(np.abs(scenario.joint_offsets))),
         "camera_offset_max_abs_m": float(np.max(np.abs(scenario.camera_offset))),
-        "servo_time_s": servo[0]["t_end"] - servo[0]["t_start"] if servo else None,
+        "visual_time_s": visual[0]["t_end"] - visual[0]["t_start"] if visual else None,
         "sim_time_s": r.sim_time_s,
         "wall_time_s": r.wall_time_s,
         "peak_rss_mb": peak_rss_mb(),
@@ -341,7 +351,7 @@ def error_record(spec: EvalSpec, i: int, error: str, tb: str, in_worker: bool = 
         "wall_gap_m": None,
         "joint_offset_max_abs_rad": float(np.max(np.abs(scenario.joint_offsets))),
         "camera_offset_max_abs_m": float(np.max(np.abs(scenario.camera_offset))),
-        "servo_time_s": None,
+        "visual_time_s": None,
         "sim_time_s": None,
         "wall_time_s": None,
         "peak_rss_mb": peak_rss_mb() if in_worker else None,

@@ -22,6 +22,28 @@ SPEC = "spec.json"
 # are kept, how they travel, and how many episodes the sweep has (a sweep grows)
 NOT_IDENTITY = ("episodes", "out_dir", "record", "ship_files")
 SWEEP_KEY = "sweep"
+# options renamed since sweeps were first saved (old -> new): a saved sweep reads as it was,
+# and its id, hashed under the old names, stays its own
+RENAMED_KEYS = {"servo_mode": "visual_mode"}
+RENAMED_APPROACHES = {"servo": "visual"}
+
+
+def _under_old_names(data: dict) -> dict:
+    """`data` (spec_to_json's) with the renamed options under their old names."""
+    old_key = {new: prev for prev, new in RENAMED_KEYS.items()}
+    old = {old_key.get(k, k): v for k, v in data.items()}
+    old_of = {new: prev for prev, new in RENAMED_APPROACHES.items()}
+    if "approach" in old:
+        old["approach"] = old_of.get(old["approach"], old["approach"])
+    return old
+
+
+def _under_new_names(data: dict) -> dict:
+    """A saved spec's `data` with the renamed options under their new names."""
+    new = {RENAMED_KEYS.get(k, k): v for k, v in data.items()}
+    if "approach" in new:
+        new["approach"] = RENAMED_APPROACHES.get(new["approach"], new["approach"])
+    return new
 
 
 def spec_to_json(spec: EvalSpec) -> dict:
@@ -35,7 +57,7 @@ def sweep_id(spec: EvalSpec) -> str:
     runs (everything but NOT_IDENTITY), so a record or spec of another sweep is told apart."""
     import hashlib
 
-    data = {k: v for k, v in spec_to_json(spec).items() if k not in NOT_IDENTITY}
+    data = {k: v for k, v in _under_old_names(spec_to_json(spec)).items() if k not in NOT_IDENTITY}
     return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -44,7 +66,7 @@ def spec_from_json(data: dict, path: Path) -> EvalSpec:
 
     if not isinstance(data, dict):
         raise UsageError(f"{path}: not a pegbot eval spec (not a JSON object)")
-    data = dict(data)
+    data = _under_new_names(dict(data))
     stored_id = data.pop(SWEEP_KEY, None)
     fields = {f.name for f in dataclasses.fields(EvalSpec)}
     unknown = sorted(set(data) - fields)

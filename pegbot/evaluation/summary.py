@@ -27,20 +27,25 @@ def failure_kind(reason: str | None) -> str:
     return re.sub(r"(?<![A-Za-z_\d])-?\d+(\.\d+)?", "N", reason or "unknown")
 
 
-SERVO_GOAL_S = 2.0  # the final approach's visual servo should converge within this (sim time)
+VISUAL_GOAL_S = 2.0  # the visual approach should converge within this (sim time)
 
 
-def _servo_times(results: list[dict]) -> dict | None:
-    """The visual servo's phase durations (s of simulated time): median, largest, and the
-    share of the servoed episodes within SERVO_GOAL_S."""
-    t = np.array([r["servo_time_s"] for r in results if r.get("servo_time_s") is not None])
+def _visual_time(r: dict) -> float | None:
+    """An episode's visual approach time (s; "servo_time_s" in records made before 0.2)."""
+    return r.get("visual_time_s", r.get("servo_time_s"))
+
+
+def _visual_times(results: list[dict]) -> dict | None:
+    """The visual approach's durations (s of simulated time): median, largest, and the
+    share of the episodes that ran it within VISUAL_GOAL_S."""
+    t = np.array([_visual_time(r) for r in results if _visual_time(r) is not None])
     if t.size == 0:
         return None
     return {
         "median": float(np.median(t)),
         "max": float(t.max()),
-        "share_within_goal": float(np.mean(t <= SERVO_GOAL_S)),
-        "goal_s": SERVO_GOAL_S,
+        "share_within_goal": float(np.mean(t <= VISUAL_GOAL_S)),
+        "goal_s": VISUAL_GOAL_S,
     }
 
 
@@ -82,7 +87,7 @@ def summarize(spec: EvalSpec, results: list[dict], wall_time_s: float) -> dict:
             ],
             "insertion": [r["insertion_error_m"] for r in results if r["insertion_error_m"] is not None],
         },
-        "servo_time_s": _servo_times(results),
+        "visual_time_s": _visual_times(results),
         "wall_gap_m": _wall_gaps(results),
         "wall_time_s": wall_time_s,
         # the largest resident memory any worker reached (MiB), at the end of its episodes

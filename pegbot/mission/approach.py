@@ -10,6 +10,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from pegbot.mission.config import VisualApproachConfig
 from pegbot.models import RobotParams
 from pegbot.perception.geometry import estimate_hole
 from pegbot.perception.peg import camera_offset_from_peg, observe_peg, peg_ignore_mask
@@ -43,7 +44,7 @@ class ApproachState:
     converged and no-better frames, the best command so far, and the axis samples taken
     while closing in."""
 
-    config: object  # MissionConfig: its servo_* thresholds
+    config: VisualApproachConfig
     q: np.ndarray
     q_held: np.ndarray
     standoff_m: float
@@ -73,15 +74,15 @@ class ApproachState:
         miss within tolerance (or out of nudges)."""
         c = self.config
         if not self.yaw_held:
-            return not c.servo_base_nudge
-        return self.still >= c.servo_nudge_settle_frames and (
-            abs(self.miss_m) <= c.servo_nudge_tol_m or len(self.nudges) >= c.servo_max_nudges
+            return not c.base_nudge
+        return self.still >= c.nudge_settle_frames and (
+            abs(self.miss_m) <= c.nudge_tol_m or len(self.nudges) >= c.max_nudges
         )
 
     def lose_frame(self) -> bool:
         """One more frame without the hole; True once the target counts as lost."""
         self.lost += 1
-        return self.lost >= self.config.servo_lost_frames
+        return self.lost >= self.config.lost_frames
 
     def observe(self, step: VisualServoStep, score: float, command_for, t: float) -> bool:
         """Take one frame's step (its tolerance score, `command_for(q) -> ApproachCommand`,
@@ -98,19 +99,15 @@ class ApproachState:
         self.settled = self.settled + 1 if step.converged and self.base_ready() else 0
         # at the servos' resolution the loop may hop between two counts: keep the better
         self.at_resolution = (
-            self.since_best >= c.servo_stall_frames
-            and self.best.score < c.servo_resolution_factor
-            and self.base_ready()
+            self.since_best >= c.stall_frames and self.best.score < c.resolution_factor and self.base_ready()
         )
-        if not self.closing and (score <= c.servo_closing_score or self.at_resolution):
+        if not self.closing and (score <= c.closing_score or self.at_resolution):
             self.closing, self.settled, self.t_closing = True, 0, t
-        if self.closing and self.standoff_m > c.servo_final_standoff_m:
-            self.standoff_m = max(
-                c.servo_final_standoff_m, self.standoff_m - c.servo_closing_speed_m_s * self.dt
-            )
+        if self.closing and self.standoff_m > c.final_standoff_m:
+            self.standoff_m = max(c.final_standoff_m, self.standoff_m - c.closing_speed_m_s * self.dt)
             self.best, self.since_best, self.at_resolution = None, 0, False
             return False
-        return self.closing and (self.settled >= c.servo_settled_frames or self.at_resolution)
+        return self.closing and (self.settled >= c.settled_frames or self.at_resolution)
 
 
 @dataclass(frozen=True)
@@ -156,7 +153,7 @@ def camera_mount_from_peg(params: RobotParams, frames) -> tuple[np.ndarray, np.n
 
 class VisualApproach:
     """The final approach's control loop, frame by frame: the camera mount read off the
-    peg in `peg_frames`, then PBVS or IBVS (`config.servo_mode`) through the arm's
+    peg in `peg_frames`, then PBVS or IBVS (`config.mode`) through the arm's
     Jacobian, within the joint limits, each command rounded to the PCA9685 counts that put
     the tool nearest its target, the servos' sag included (`quantizer`)."""
 
@@ -179,7 +176,7 @@ class VisualApproach:
         )
         self.X_EC, self.camera_offset_m = camera_mount_from_peg(params, peg_frames)
         self.law = VisualServo(
-            kin, self.X_EC, params.camera.intrinsics, params.velocity_limits(), config.servo_mode
+            kin, self.X_EC, params.camera.intrinsics, params.velocity_limits(), config.mode
         )
         self.depth_m = depth_m  # the insertion's depth (m): the car aims the axis right there
         self.state: ApproachState | None = None
@@ -228,7 +225,7 @@ class VisualApproach:
         command_for = lambda q: self.command_for(q, state.yaw_count, state.servos)  # noqa: E731
         if state.observe(step, step.tolerance_score(self.law.gains), command_for, t):
             return ApproachOutput(done=True)
-        if state.closing and self.config.servo_base_nudge and not state.yaw_held:
+        if state.closing and self.config.base_nudge and not state.yaw_held:
             # from here the yaw holds its count; the car takes the miss
             state.yaw_held, state.yaw_count = True, float(command_for(state.q).counts[0])
         lo, hi = self.params.limits.lower, self.params.limits.upper
@@ -245,9 +242,9 @@ class VisualApproach:
         if (
             not state.yaw_held
             or not math.isfinite(state.miss_m)
-            or state.still < c.servo_nudge_settle_frames
-            or abs(state.miss_m) <= c.servo_nudge_tol_m
-            or len(state.nudges) >= c.servo_max_nudges
+            or state.still < c.nudge_settle_frames
+            or abs(state.miss_m) <= c.nudge_tol_m
+            or len(state.nudges) >= c.max_nudges
         ):
             return None
         along = math.sin(float(state.q[0]))  # the miss one metre of the car's travel takes out
@@ -272,12 +269,12 @@ class VisualApproach:
     def _saw_nudge(self, state: ApproachState) -> None:
         """Once the car is at rest after a nudge, what it travelled (m, from the miss it
         took out), and the travel gain it shows (bounded, smoothed)."""
-        if state.still != self.config.servo_nudge_settle_frames or not state.nudges:
+        if state.still != self.config.nudge_settle_frames or not state.nudges:
             return
         last = state.nudges[-1]
         seen = (last["miss_before_m"] - state.miss_m) / -math.sin(float(state.q[0]))
         last["seen_m"] = seen
         state.car_m += seen - last["predicted_m"]
-        if abs(last["expected_m"]) >= self.config.servo_nudge_tol_m:
+        if abs(last["expected_m"]) >= self.config.nudge_tol_m:
             ratio = min(max(seen / last["expected_m"], 0.25), 4.0)
             state.travel_gain = math.sqrt(state.travel_gain * ratio)

@@ -159,8 +159,8 @@ class RerunView:
             )
         self.rec.log("camera/color/peg", rr.SegmentationImage(peg_ignore_mask(frame.color).astype(np.uint8)))
 
-    def servo_sighting(self, frame, det, hole, phase_index: int = -1) -> None:
-        self.sighting(frame, det, hole, "servo", phase_index)
+    def visual_sighting(self, frame, det, hole, phase_index: int = -1) -> None:
+        self.sighting(frame, det, hole, "visual", phase_index)
 
     def joints(self, q) -> None:
         self._at()

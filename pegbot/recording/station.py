@@ -83,15 +83,15 @@ class RunRecorder:
         """One sighted frame (the mission's sight listener)."""
         self.out.write_json(T.DETECTIONS, self.sighting_record(frame, det, m, phase, phase_index), frame.t)
 
-    def servo_sighting(self, frame, det, hole, phase_index: int = -1) -> None:
-        """One frame of the visual servo: the rings found (px) and the hole in C (m)."""
-        self.out.write_json(T.DETECTIONS, self.servo_record(frame, det, hole, phase_index), frame.t)
+    def visual_sighting(self, frame, det, hole, phase_index: int = -1) -> None:
+        """One frame of the visual approach: the rings found (px) and the hole in C (m)."""
+        self.out.write_json(T.DETECTIONS, self.visual_record(frame, det, hole, phase_index), frame.t)
 
     @staticmethod
-    def servo_record(frame, det, hole, phase_index: int) -> dict:
-        """A visual servo's sighting as recorded: the rings (px), the hole in the camera
+    def visual_record(frame, det, hole, phase_index: int) -> dict:
+        """A visual approach's sighting as recorded: the rings (px), the hole in the camera
         frame C (m) when it was found."""
-        rec = RunRecorder.sighting_record(frame, det, None, "servo", phase_index)
+        rec = RunRecorder.sighting_record(frame, det, None, "visual", phase_index)
         rec["p_C_m"] = None if hole is None else hole.p_C
         rec["n_C"] = None if hole is None else hole.n_C
         return rec
@@ -222,7 +222,7 @@ class ThreadedSink:
     hands over references (a frame's arrays are new each frame and never changed after).
     An error the sink meets is raised by `close()`."""
 
-    METHODS = ("frame", "joints", "command", "base", "event", "serial", "sighting", "servo_sighting")
+    METHODS = ("frame", "joints", "command", "base", "event", "serial", "sighting", "visual_sighting")
 
     def __init__(self, sink):
         import queue
@@ -316,7 +316,7 @@ class RunTap:
         if link is not None:
             link.log.listeners.append(self.serial)
         if mission is not None:
-            mission.observer = self
+            mission.ctx.observer = self
 
     def _each(name):
         def fan(self, *args):
@@ -377,7 +377,7 @@ class RunTap:
     event = _each("event")
     serial = _each("serial")
     sighting = _each("sighting")
-    servo_sighting = _each("servo_sighting")
+    visual_sighting = _each("visual_sighting")
     del _each
 
     def close(self) -> list:

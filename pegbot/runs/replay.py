@@ -12,7 +12,8 @@ import numpy as np
 
 from pegbot.exceptions import UsageError
 from pegbot.mission.approach import hole_in_frame
-from pegbot.mission.mission import MissionConfig, hole_from_sightings, sight_frame
+from pegbot.mission.config import MissionConfig
+from pegbot.mission.sighting import hole_from_sightings, sight_frame
 from pegbot.models import RobotParams
 from pegbot.models.depth import z16_depth_m
 from pegbot.perception.target import TargetDetector
@@ -25,7 +26,7 @@ from pegbot.robot_io.station import Frame
 from pegbot.runlog import plain
 
 COMPARED = ("found", "circles_px", "uv_px", "radii_px", "confidence", "p_B_m", "n_B", "offset_m")
-SERVO_KEYS = ("found", "circles_px", "uv_px", "radii_px", "confidence", "p_C_m", "n_C")
+VISUAL_KEYS = ("found", "circles_px", "uv_px", "radii_px", "confidence", "p_C_m", "n_C")
 MODEL_TOL = 1e-12  # the replay's model must be the recording's within this (px, m, rad)
 
 
@@ -103,16 +104,16 @@ def replay(recording: Recording, params: RobotParams, config: MissionConfig | No
         for d in by_ns.get(stamp_ns(t_ns_s), []):
             depth = None if counts is None else z16_depth_m(counts, unit)
             frame = Frame(color, d["frame_t"], depth)
-            if "p_C_m" in d:  # the visual servo's: the hole in the camera frame
+            if "p_C_m" in d:  # the visual approach's: the hole in the camera frame
                 det, hole = hole_in_frame(frame, detector, params.camera.intrinsics)
                 again, m, keys = (
-                    RunRecorder.servo_record(frame, det, hole, d["phase_index"]),
+                    RunRecorder.visual_record(frame, det, hole, d["phase_index"]),
                     None,
-                    SERVO_KEYS,
+                    VISUAL_KEYS,
                 )
             else:
                 q = np.asarray(d["q_rad"], float) if d["q_rad"] is not None else echo_at(d["frame_t"])
-                det, m = sight_frame(frame, lambda q=q: q, detector, params, kin, config)
+                det, m = sight_frame(frame, lambda q=q: q, detector, params, kin, config.min_confidence)
                 again = RunRecorder.sighting_record(frame, det, m, d["phase"], d["phase_index"])
                 keys = COMPARED
             redone[id(d)] = (d, again, m)

@@ -66,7 +66,7 @@ def test_failures_are_counted_by_kind():
 def test_eval_on_the_process_pool():
     summary = evaluate(EvalSpec(2, 3, Scenario()), workers=2, progress=False)
     assert summary["episodes"] == 2 and [e["episode"] for e in summary["episodes_detail"]] == [0, 1]
-    assert summary["servo_time_s"] is None or summary["servo_time_s"]["max"] > 0
+    assert summary["visual_time_s"] is None or summary["visual_time_s"]["max"] > 0
     gaps = [e["wall_gap_m"] for e in summary["episodes_detail"] if e["wall_gap_m"] is not None]
     if gaps:  # the summary's are the episodes' own
         assert summary["wall_gap_m"]["min"] == min(gaps) and summary["wall_gap_m"]["episodes"] == len(gaps)

@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from pegbot.mission import MissionConfig
+from pegbot.mission import MissionConfig, SearchConfig
 from pegbot.models.scenario import Flaws, Scenario, TargetPlacement
 from pegbot.planning.base_control import BaseController, along_path_offset
 from pegbot.planning.planner import VerifiedPlanner
@@ -87,7 +87,7 @@ def test_mission_succeeds_on_seeded_scenarios(params, planner, tmp_path):
             "measure",
             "plan",
             "approach",
-            "servo",
+            "visual",
             "insert",
             "retract",
             "done",
@@ -98,7 +98,7 @@ def test_mission_succeeds_on_seeded_scenarios(params, planner, tmp_path):
 @pytest.mark.slow
 def test_no_target_fails_after_the_search_timeout_with_the_car_stopped(params, planner):
     scenario = Scenario(target=TargetPlacement(present=False))
-    config = MissionConfig(search_timeout_s=3.0)
+    config = MissionConfig(search=SearchConfig(timeout_s=3.0))
     r = run_sim_mission(params, scenario, planner=planner, config=config)
     assert not r.success and r.reason == "target not found"
     search = r.phases[0]

@@ -1,4 +1,4 @@
-"""The visual-servo approach in the simulated mission."""
+"""The visual approach in the simulated mission."""
 
 import numpy as np
 import pytest
@@ -52,7 +52,7 @@ class BlindWhenTheApproachStarts(RunLog):
         self.station = station
 
     def write(self, event: str, **fields) -> dict:
-        if event == "phase_start" and fields.get("phase") == "servo":
+        if event == "phase_start" and fields.get("phase") == "visual":
             self.station.blind = True
         return super().write(event, **fields)
 
@@ -68,21 +68,21 @@ def test_target_lost_mid_approach_backs_off_and_reports(params, planner):
     assert tip[2] < -0.02  # backed off: the tip is well out of the hole
     np.testing.assert_allclose(station.commands[-1], params.home_q, atol=0.02)
     names = [p["name"] for p in result.phases]
-    assert "servo" in names and names.count("insert") == 0
+    assert "visual" in names and names.count("insert") == 0
 
 
 @pytest.mark.slow
-def test_servo_commands_stay_within_the_joint_limits(params, planner):
+def test_the_visual_approach_commands_stay_within_the_joint_limits(params, planner):
     scenario = draw_scenario(EvalSpec(1, 11, Scenario(), JOINT_OFFSET_MAX_RAD, CAMERA_OFFSET_MAX_M), 0)
     station = BlindAfterApproach(params, scenario)
-    result = Mission(station, params, RunLog(), MissionConfig(approach="servo"), planner).run()
+    result = Mission(station, params, RunLog(), MissionConfig(approach="visual"), planner).run()
     q = np.array(station.commands)
     assert np.all(q >= params.limits.lower - 1e-9) and np.all(q <= params.limits.upper + 1e-9)
     assert result.reason != "target lost during the final approach"
 
 
 @pytest.mark.slow
-def test_servo_succeeds_where_look_then_move_fails(params, planner):
+def test_the_visual_approach_succeeds_where_look_then_move_fails(params, planner):
     """Seeded scenarios with 2 deg joint offsets and 3 mm camera offsets (episodes of
     `pegbot eval --seed 0 --joint-offset-max 0.035 --camera-offset-max 0.003`)."""
     spec = EvalSpec(16, 0, Scenario(), JOINT_OFFSET_MAX_RAD, CAMERA_OFFSET_MAX_M)
@@ -90,7 +90,7 @@ def test_servo_succeeds_where_look_then_move_fails(params, planner):
     for i in SEEDED_EPISODES:
         scenario = draw_scenario(spec, i)
         ol = run_sim_mission(params, scenario, planner=planner, config=MissionConfig(approach="open-loop"))
-        vs = run_sim_mission(params, scenario, planner=planner, config=MissionConfig(approach="servo"))
+        vs = run_sim_mission(params, scenario, planner=planner, config=MissionConfig(approach="visual"))
         open_fail += not ol.success
         servo_ok += vs.success and not ol.success
     assert open_fail == len(SEEDED_EPISODES)
@@ -118,8 +118,8 @@ def test_the_car_takes_the_sideways_miss_the_yaws_counts_leave(params, planner, 
         station, params, log, config, planner, on_insert_depth=lambda vp: tips.append(judge.tool_tip_in_H())
     ).run()
     assert result.success, result.reason
-    servo = [r for r in log.records if r["event"] == "phase_end" and r["phase"] == "servo"][-1]
+    servo = [r for r in log.records if r["event"] == "phase_end" and r["phase"] == "visual"][-1]
     assert len(servo["nudges"]) >= 1
     assert all(abs(n["seen_m"]) > 0 for n in servo["nudges"])  # each nudge moved the car
-    assert abs(servo["sideways_miss_m"]) <= config.servo_nudge_tol_m
+    assert abs(servo["sideways_miss_m"]) <= config.visual.nudge_tol_m
     assert abs(tips[0][0]) <= SIDEWAYS_AT_DEPTH_TOL_M  # x_H: across the axis, horizontally
