@@ -39,7 +39,7 @@ def cmd_design(args) -> int:
 
     from pegbot.design import DesignTask, best_candidate, evaluate_candidate, placements, plot_design
     from pegbot.evaluation.pool import end_workers, exit_with_parent
-    from pegbot.mission import MissionConfig
+    from pegbot.mission import SearchConfig
     from pegbot.models.arm_design import MIN_A4_M
 
     reference = load_params(args)
@@ -64,7 +64,7 @@ def cmd_design(args) -> int:
         )
     out = check_output_dir(args.out, "design folder") if args.out else None
     grids = [np.linspace(lo, hi, args.steps) if hi > lo else np.array([lo]) for lo, hi in ranges]
-    tilts = tuple(MissionConfig.search_tilts_rad)
+    tilts = tuple(SearchConfig().tilts_rad)
     ref_file = str(reference.file)
     tasks = [
         DesignTask(

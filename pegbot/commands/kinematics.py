@@ -164,7 +164,7 @@ def cmd_model_new(args) -> int:
     kind with the given lengths, its search pose matched to the packaged camera view."""
     from pegbot.design import write_new_arm
     from pegbot.exceptions import UsageError
-    from pegbot.mission import MissionConfig
+    from pegbot.mission import SearchConfig
     from pegbot.models.arm_design import ArmDesign
 
     reference = load_params(args)
@@ -174,7 +174,7 @@ def cmd_model_new(args) -> int:
     if taken:
         raise UsageError(f"{out} holds {', '.join(taken)} already: pick another --out or remove them")
     design = ArmDesign(tuple(args.a), args.d1, None if args.link_mass is None else tuple(args.link_mass))
-    params, view_px = write_new_arm(design, out, reference, MissionConfig.search_tilts_rad)
+    params, view_px = write_new_arm(design, out, reference, SearchConfig().tilts_rad)
     home = params.home_q
     data = {
         "robot": str(out / "robot.toml"),

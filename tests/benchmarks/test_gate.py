@@ -79,15 +79,15 @@ def test_an_episodes_parts_add_up_to_its_wall_time(tmp_path):
         ("scenario", {}, t + 0.5),
         ("phase_start", {"phase": "search"}, t + 0.6),
         ("phase_end", {"phase": "search"}, t + 2.6),
-        ("phase_start", {"phase": "servo"}, t + 2.7),
-        ("phase_end", {"phase": "servo"}, t + 5.7),
+        ("phase_start", {"phase": "visual"}, t + 2.7),
+        ("phase_end", {"phase": "visual"}, t + 5.7),
         ("judged", {}, t + 5.8),
     ]
     log = tmp_path / "run.jsonl"
     log.write_text("".join(json.dumps({"event": e, "wall_time": w, **f}) + "\n" for e, f, w in events))
     parts = episode_parts(log, t, t + 6.0)
     assert parts["station build"] == pytest.approx(0.5)
-    assert parts["search"] == pytest.approx(2.0) and parts["servo"] == pytest.approx(3.0)
+    assert parts["search"] == pytest.approx(2.0) and parts["visual"] == pytest.approx(3.0)
     assert parts["judge and close"] == pytest.approx(0.2)
     assert parts["other (between phases)"] == pytest.approx(0.3)
     assert (

@@ -24,7 +24,7 @@ STOP_WITHIN_S = 0.6  # the car keeps moving at most this long after a fault
 ARM_DRIFT_RAD = 2e-3
 CAMERA_FAULTS = ("camera-timeout", "camera-lost")
 FAULT_KINDS = ("unplug", "reset", "stall", "camera-timeout", "camera-lost")
-FAULT_PHASES = ("search", "servo", "insert")
+FAULT_PHASES = ("search", "visual", "insert")
 NOISE_RATE = 1e-4  # bytes corrupted per byte, both ways
 
 
