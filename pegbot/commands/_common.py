@@ -622,3 +622,14 @@ def add_approach_args(p) -> None:
         action=_Deprecated,
         help="the visual approach's law: position- or image-based",
     )
+
+
+def require_port(args) -> None:
+    """--port given, else a UsageError saying where one comes from."""
+    from pegbot.exceptions import UsageError
+
+    if getattr(args, "port", None) is None:
+        raise UsageError(
+            "--port is needed: the board's serial port (/dev/ttyACM0, say; "
+            "`pegbot emulate` prints an emulated one)"
+        )

@@ -1,9 +1,10 @@
-"""`pegbot calibrate arm|board|gauge`: measuring the robot (rad, m, us)."""
+"""`pegbot calibrate arm|servo|camera|board|gauge|target`: measuring the robot, and the sheets to
+print for it (rad, m, us)."""
 
 from __future__ import annotations
 
+import math
 import sys
-from pathlib import Path
 
 import numpy as np
 
@@ -22,11 +23,12 @@ from pegbot.commands._common import (
     load_params,
     load_scenario_arg,
     open_board,
-    reply_timeout,
     run_tap,
-    write_atomic,
     write_calibration_for,
 )
+from pegbot.commands.jog import open_jog_station
+from pegbot.commands.options import add_command, board_options, json_option, sim_options
+from pegbot.commands.printouts import gauge_pdf, image_pdf, target_pdf
 from pegbot.exceptions import UsageError
 
 # the views `calibrate arm` takes: fewer do not determine its unknowns; beyond this many a
@@ -69,8 +71,20 @@ def cmd_calibrate_arm(args) -> int:
         closer()
         if tap is not None:
             close_tap(tap, "calibrate arm")
-    r = run.result
-    meta = {
+    note = write_calibration_for(args, params, out, run.overlay, _arm_meta(args, run.result))
+    data = run.result.to_json() | {
+        "out": str(out),
+        "note": note,
+        "peg_sightings": run.peg_sightings,
+        "sim_time_s": run.sim_time_s,
+    }
+    emit(data, args.json, f"wrote {out}: {_arm_text(run.result)}\n{note}" + _poorly(run.result))
+    return EXIT_OK
+
+
+def _arm_meta(args, r) -> dict:
+    """What a calibration file says of how `calibrate arm` measured it."""
+    return {
         "method": "arm",
         "views": r.views,
         "corners": r.corners,
@@ -83,16 +97,13 @@ def cmd_calibrate_arm(args) -> int:
         "std": {k: v for k, v in r.std.items() if k != "car_travel_m"},
         "source": "simulation" if args.sim else str(args.port),
     }
-    note = write_calibration_for(args, params, out, run.overlay, meta)
-    data = r.to_json() | {
-        "out": str(out),
-        "note": note,
-        "peg_sightings": run.peg_sightings,
-        "sim_time_s": run.sim_time_s,
-    }
+
+
+def _arm_text(r) -> str:
+    """The arm calibration's figures with their standard deviations (deg, mm, mrad)."""
     deg = np.degrees
     text = (
-        f"wrote {out}: {r.views} views, {r.residual_px:.2f} px RMS\n"
+        f"{r.views} views, {r.residual_px:.2f} px RMS\n"
         f"  joint offsets (deg): {np.round(deg(r.joint_offsets_rad), 3).tolist()} "
         f"+- {np.round(deg(r.std['joint_offsets_rad']), 3).tolist()}\n"
         f"  camera offset (mm): {np.round(1000 * r.camera_offset_m, 2).tolist()} "
@@ -102,16 +113,16 @@ def cmd_calibrate_arm(args) -> int:
         f"  PCA9685 oscillator scale: {r.oscillator_scale:.5f}; "
         f"servo play: {1000 * r.play_rad:.2f} mrad"
     )
-    for name, why in r.held.items():
-        text += f"\n  held: {name}: {why}"
-    text += f"\n{note}"
-    if r.poorly_determined:
-        text += (
-            f"\n  poorly determined (standard deviation beyond the goal): {', '.join(r.poorly_determined)}; "
-            "take more views (--views) or another --seed"
-        )
-    emit(data, args.json, text)
-    return EXIT_OK
+    return text + "".join(f"\n  held: {name}: {why}" for name, why in r.held.items())
+
+
+def _poorly(r) -> str:
+    if not r.poorly_determined:
+        return ""
+    return (
+        f"\n  poorly determined (standard deviation beyond the goal): {', '.join(r.poorly_determined)}; "
+        "take more views (--views) or another --seed"
+    )
 
 
 def _station(args, params, spec, parked, tap=None):
@@ -181,6 +192,65 @@ def _park_and_close(station, params, *closers) -> None:
             close()
 
 
+def cmd_calibrate_servo(args) -> int:
+
+    from pegbot.jog import Jogger, interactive
+    from pegbot.models.calibration import servo_overlay
+
+    params = load_params(args)
+    out = calibration_out(args, params)
+    if args.name not in params.joint_names:
+        raise UsageError(f"no joint {args.name!r}; the joints are {list(params.joint_names)}")
+    a, b = args.horn_angles
+    if not (0.0 <= a <= math.pi and 0.0 <= b <= math.pi) or abs(a - b) < 0.5:
+        raise UsageError(f"--horn-angles must lie in [0, pi] rad and at least 0.5 rad apart, got {a} {b}")
+    station, q0, close = open_jog_station(args, params)
+    jogger = Jogger(station, params, q0)
+    j = jogger.joint_index(args.name)
+    jogger.joint = j
+    tick_us = params.pca9685.tick_s * 1e6
+    pulses: list[float] = []
+    angles = (a, b)
+
+    def record(jg) -> bool:
+        pulses.append(float(station.command_echo().raw[j] * tick_us))  # what the board was sent
+        print(f"recorded {pulses[-1]:.1f} us at horn angle {angles[len(pulses) - 1]:.4f} rad", flush=True)
+        if len(pulses) < 2:
+            print(f"now bring the horn to {math.degrees(b):.1f} deg on the gauge, Enter", flush=True)
+        return len(pulses) < 2
+
+    try:
+        jg_prompt = f"bring {args.name}'s horn to {math.degrees(a):.1f} deg on the gauge (+/- move it), Enter"
+        interactive(jogger, sys.stdin, sys.stdout, on_enter=record, prompt=jg_prompt)
+    finally:
+        close()
+    if len(pulses) < 2:
+        print(
+            "pegbot calibrate servo: stopped before both points were recorded; nothing written",
+            file=sys.stderr,
+        )
+        return 1
+    if abs(pulses[1] - pulses[0]) < 100.0:
+        raise UsageError(
+            f"the two points are {abs(pulses[1] - pulses[0]):.1f} us apart; at least 100 us needed"
+        )
+    meta = {"method": "servo", "joint": args.name, "pulse_us": pulses, "horn_angle_rad": list(angles)}
+    note = write_calibration_for(args, params, out, servo_overlay(args.name, pulses, angles), meta)
+    emit(
+        {
+            "out": str(out),
+            "joint": args.name,
+            "pulse_us": pulses,
+            "horn_angle_rad": list(angles),
+            "note": note,
+        },
+        args.json,
+        f"wrote {out}: {args.name} {pulses[0]:.1f} us at {a:.4f} rad, "
+        f"{pulses[1]:.1f} us at {b:.4f} rad\n{note}",
+    )
+    return EXIT_OK
+
+
 def cmd_calibrate_camera(args) -> int:
     """The RealSense's own colour intrinsics into calibration.toml's [camera]."""
     from pegbot.commands._common import open_realsense
@@ -211,7 +281,7 @@ def cmd_calibrate_board(args) -> int:
     spec = load_charuco(args.board)
     w, h = spec.size_m
     margin = 0.01
-    _pdf(
+    image_pdf(
         out,
         spec.image(px_per_m=20000, margin_m=margin),
         w + 2 * margin,
@@ -231,7 +301,7 @@ def cmd_calibrate_gauge(args) -> int:
     if not 0.02 <= args.radius <= 0.08:
         raise UsageError(f"--radius must be 0.02-0.08 m to fit an A4 page, got {args.radius}")
     out = check_output_file(args.out, "gauge sheet", (".pdf",))
-    _gauge(out, args.radius)
+    gauge_pdf(out, args.radius)
     emit(
         {"out": str(out), "radius_m": args.radius},
         args.json,
@@ -245,7 +315,7 @@ def cmd_calibrate_target(args) -> int:
 
     out = check_output_file(args.out, "target sheet", (".pdf",))
     board = load_board(args.board)
-    _target(out, board)
+    target_pdf(out, board)
     emit(
         {
             "out": str(out),
@@ -261,118 +331,33 @@ def cmd_calibrate_target(args) -> int:
     return EXIT_OK
 
 
-def _target(out: Path, board) -> None:
-    """The three dark rings at true size on an A4 page (vector), the board's outline and a
-    cross at the hole's centre, to glue on the board and drill through."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Annulus, Rectangle
-
-    w_mm, h_mm = 210.0, 297.0
-    fig = plt.figure(figsize=(w_mm / 25.4, h_mm / 25.4))
-    ax = fig.add_axes([0, 0, 1, 1])
-    ax.set_xlim(-w_mm / 2, w_mm / 2)
-    ax.set_ylim(-h_mm / 2, h_mm / 2)
-    ax.set_aspect("equal")
-    ax.set_axis_off()
-    half = 500 * board.ring_width_m
-    for r in board.ring_centre_radii_m:
-        ax.add_patch(Annulus((0, 0), 1000 * r + half, 2 * half, color="black", lw=0))
-    bw, bh = 1000 * board.width_m, 1000 * board.height_m
-    ax.add_patch(Rectangle((-bw / 2, -bh / 2), bw, bh, fill=False, lw=0.3, ls="--"))
-    cross = 1000 * board.hole_radius_m
-    ax.plot([-cross, cross], [0, 0], "k-", lw=0.3)
-    ax.plot([0, 0], [-cross, cross], "k-", lw=0.3)
-    ax.text(
-        0,
-        -bh / 2 - 8,
-        f"pegbot target: print at 100 %, cut on the dashed line ({bw:g} x {bh:g} mm), drill a "
-        f"{2 * cross:g} mm hole at the cross",
-        ha="center",
-        fontsize=7,
-    )
-    _save(fig, out)
-
-
-def _pdf(out: Path, image: np.ndarray, width_m: float, height_m: float, caption: str) -> None:
-    """`image` on an A4 page at its true size (m), with a caption under it."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig = plt.figure(figsize=(210 / 25.4, 297 / 25.4))
-    left, bottom = (0.21 - width_m) / 2 / 0.21, (0.297 - height_m) / 2 / 0.297
-    ax = fig.add_axes([left, bottom, width_m / 0.21, height_m / 0.297])
-    ax.imshow(image, cmap="gray", vmin=0, vmax=255, interpolation="nearest")
-    ax.set_axis_off()
-    fig.text(0.5, bottom - 0.02, caption, ha="center", va="top", fontsize=7)
-    fig.text(0.5, 0.04, "A4 page (210 x 297 mm); print without scaling", ha="center", fontsize=6)
-    _save(fig, out)
-
-
-def _gauge(out: Path, radius_m: float) -> None:
-    """A half-circle protractor (ticks every degree, long every 5, numbered every 15) of
-    `radius_m`, centre marked: hold the horn's axis on the centre, read its arm's angle."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig = plt.figure(figsize=(210 / 25.4, 297 / 25.4))
-    s = 1000 * radius_m
-    size = 1.25 * s
-    w_mm, h_mm = 210.0, 297.0
-    ax = fig.add_axes(
-        [(w_mm / 2 - size) / w_mm, (h_mm / 2 - size / 2) / h_mm, 2 * size / w_mm, 1.25 * size / h_mm]
-    )
-    ax.set_xlim(-size, size)
-    ax.set_ylim(-0.25 * size, size)
-    ax.set_aspect("equal")
-    ax.set_axis_off()
-    for deg in range(0, 181):
-        a = np.radians(deg)
-        r0 = s * (0.85 if deg % 5 == 0 else 0.92)
-        ax.plot(
-            [r0 * np.cos(a), s * np.cos(a)], [r0 * np.sin(a), s * np.sin(a)], "k-", lw=0.3 if deg % 5 else 0.6
-        )
-        if deg % 15 == 0:
-            ax.text(
-                0.78 * s * np.cos(a), 0.78 * s * np.sin(a), f"{deg}", ha="center", va="center", fontsize=6
-            )
-        if deg % 45 == 0:
-            ax.plot([0, s * np.cos(a)], [0, s * np.sin(a)], "k-", lw=0.25)
-    ax.plot([-s, s], [0, 0], "k-", lw=0.5)
-    ax.plot(0, 0, "k+", ms=12)
-    ax.text(0, -0.12 * s, f"pegbot angle gauge, radius {s:g} mm: print at 100 %", ha="center", fontsize=7)
-    _save(fig, out)
-
-
-def _save(fig, out: Path) -> None:
-    import matplotlib.pyplot as plt
-
-    try:
-        write_atomic(out, lambda tmp: fig.savefig(tmp))
-    finally:
-        plt.close(fig)
-
-
-def register(sub, common) -> None:
+def register(sub) -> None:
     p = sub.add_parser(
         "calibrate", help="measure the robot: the arm and camera, the board and gauge to print"
     )
     cal = p.add_subparsers(dest="what", required=True, metavar="WHAT")
-
-    a = cal.add_parser(
-        "arm",
-        parents=[common],
-        help="kinematic and hand-eye calibration from views of a ChArUco board (writes calibration.toml)",
+    _register_arm(cal)
+    _register_servo(cal)
+    c = add_command(
+        cal,
+        "camera",
+        cmd_calibrate_camera,
+        "the RealSense's own intrinsics (px) into calibration.toml",
+        json_option(),
     )
-    a.add_argument("--sim", action="store_true", help="calibrate the simulated robot of --scenario")
-    a.add_argument(
-        "--scenario", metavar="FILE", help="with --sim: the robot's errors and flaws (TOML, m, rad)"
+    c.add_argument("--out", metavar="FILE.toml", help=OUT_HELP)
+    _register_sheets(cal)
+
+
+def _register_arm(cal) -> None:
+    a = add_command(
+        cal,
+        "arm",
+        cmd_calibrate_arm,
+        "kinematic and hand-eye calibration from views of a ChArUco board (writes calibration.toml)",
+        sim_options(),
+        board_options(),
+        json_option(),
     )
     a.add_argument(
         "--firmware",
@@ -380,13 +365,6 @@ def register(sub, common) -> None:
         help="with --sim: through the real robot's host code and pegbot-fw under simavr (firmware "
         "in the loop, on the simulation's clock; needs the firmware toolchain and libsimavr)",
     )
-    a.add_argument(
-        "--serial-log",
-        metavar="FILE",
-        help="every serial line sent and received (JSON lines; --port or --firmware)",
-    )
-    a.add_argument("--port", help="the Uno's serial port (real robot)")
-    a.add_argument("--timeout", type=reply_timeout, default=0.1, help="serial reply timeout per attempt (s)")
     add_record_arg(a, "the calibration's views")
     add_viz_args(a)
     a.add_argument("--board", metavar="CHARUCO.toml", help="the ChArUco board (default: the packaged one; m)")
@@ -396,40 +374,53 @@ def register(sub, common) -> None:
     )
     a.add_argument("--seed", type=int, default=0, help="seed of the candidate poses (integer)")
     a.add_argument("--out", metavar="FILE.toml", help=OUT_HELP)
-    a.add_argument("--json", action="store_true", help="print JSON {joint_offsets_rad, camera_offset_m, ...}")
-    a.set_defaults(func=cmd_calibrate_arm)
 
-    from pegbot.commands.jog import register_calibrate
 
-    register_calibrate(cal, common)
-
-    c = cal.add_parser(
-        "camera", parents=[common], help="the RealSense's own intrinsics (px) into calibration.toml"
+def _register_servo(cal) -> None:
+    p = add_command(
+        cal,
+        "servo",
+        cmd_calibrate_servo,
+        "two-point pulse calibration of one servo against the printed gauge (writes calibration.toml)",
+        sim_options(),
+        board_options(),
+        json_option(),
     )
-    c.add_argument("--out", metavar="FILE.toml", help=OUT_HELP)
-    c.add_argument("--json", action="store_true", help="print JSON {out, color, depth, ...} (px, m)")
-    c.set_defaults(func=cmd_calibrate_camera)
+    p.add_argument("name", help="the joint (yaw, shoulder, elbow, wrist)")
+    p.add_argument(
+        "--horn-angles",
+        nargs=2,
+        type=finite_float,
+        default=(math.pi / 4, 3 * math.pi / 4),
+        metavar=("A", "B"),
+        help="the two gauge angles the horn is brought to (rad; default 45 and 135 deg)",
+    )
+    p.add_argument("--out", metavar="FILE.toml", help=OUT_HELP)
 
-    b = cal.add_parser("board", parents=[common], help="write the ChArUco board to print (PDF, true size)")
+
+def _register_sheets(cal) -> None:
+    b = add_command(
+        cal, "board", cmd_calibrate_board, "write the ChArUco board to print (PDF, true size)", json_option()
+    )
     b.add_argument("--board", metavar="CHARUCO.toml", help="the ChArUco board (default: the packaged one; m)")
     b.add_argument("--out", required=True, metavar="FILE.pdf", help="where to write it")
-    b.add_argument("--json", action="store_true", help="print JSON {out, width_m, height_m}")
-    b.set_defaults(func=cmd_calibrate_board)
-
-    g = cal.add_parser(
-        "gauge", parents=[common], help="write a printable angle gauge for the servo horns (PDF)"
+    g = add_command(
+        cal,
+        "gauge",
+        cmd_calibrate_gauge,
+        "write a printable angle gauge for the servo horns (PDF)",
+        json_option(),
     )
     g.add_argument("--out", required=True, metavar="FILE.pdf", help="where to write it")
     g.add_argument("--radius", type=finite_float, default=0.06, help="the gauge's radius (m)")
-    g.add_argument("--json", action="store_true", help="print JSON {out, radius_m}")
-    g.set_defaults(func=cmd_calibrate_gauge)
-
-    t = cal.add_parser(
-        "target", parents=[common], help="write the three-ring target to print at true size (PDF)"
+    t = add_command(
+        cal,
+        "target",
+        cmd_calibrate_target,
+        "write the three-ring target to print at true size (PDF)",
+        json_option(),
     )
     t.add_argument("--out", required=True, metavar="FILE.pdf", help="where to write it")
     t.add_argument(
         "--board", metavar="BOARD.toml", help="the board and its rings (m; default: the packaged one)"
     )
-    t.add_argument("--json", action="store_true", help="print JSON {out, ring_centre_radii_m, ring_width_m}")
-    t.set_defaults(func=cmd_calibrate_target)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pegbot.commands._common import EXIT_MISSION_FAILED, EXIT_OK, check_output_dir
+from pegbot.commands.options import add_command
 
 
 def cmd_demo(args) -> int:
@@ -14,9 +15,6 @@ def cmd_demo(args) -> int:
     return EXIT_OK if report["success"] else EXIT_MISSION_FAILED
 
 
-def register(sub, common) -> None:
-    p = sub.add_parser(
-        "demo", parents=[common], help="run the demo and write its report (SI units) under --out"
-    )
+def register(sub) -> None:
+    p = add_command(sub, "demo", cmd_demo, "run the demo and write its report (SI units) under --out")
     p.add_argument("--out", default="out/demo", metavar="DIR", help="output folder (default: out/demo)")
-    p.set_defaults(func=cmd_demo)

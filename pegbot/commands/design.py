@@ -16,6 +16,7 @@ from pegbot.commands._common import (
     load_params,
     write_atomic,
 )
+from pegbot.commands.options import add_command, json_option
 from pegbot.exceptions import UsageError
 
 MAX_STEPS = 12
@@ -30,19 +31,10 @@ def _range(name: str, values) -> tuple[float, float]:
     return lo, hi
 
 
-def cmd_design(args) -> int:
-    import json
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
-    from tqdm import tqdm
-
-    from pegbot.design import DesignTask, best_candidate, evaluate_candidate, placements, plot_design
-    from pegbot.evaluation.pool import end_workers, exit_with_parent
-    from pegbot.mission import SearchConfig
+def _check(args, reference) -> list[tuple[float, float]]:
+    """The options checked against the reference robot; the a2, a3, a4 ranges (m)."""
     from pegbot.models.arm_design import MIN_A4_M
 
-    reference = load_params(args)
     check_servo_name(args.servo, reference)
     if not 2 <= args.steps <= MAX_STEPS:
         raise UsageError(f"--steps {args.steps}: give 2 to {MAX_STEPS} values a range")
@@ -56,32 +48,30 @@ def cmd_design(args) -> int:
     if args.workers < 1:
         raise UsageError(f"--workers must be at least 1, got {args.workers}")
     ranges = [_range("a2", args.a2), _range("a3", args.a3)]
-    a4_given = args.a4 is not None
-    ranges.append(_range("a4", args.a4) if a4_given else (reference.dh.a[3], reference.dh.a[3]))
+    ranges.append(_range("a4", args.a4) if args.a4 is not None else (reference.dh.a[3], reference.dh.a[3]))
     if ranges[2][0] < MIN_A4_M:
         raise UsageError(
             f"--a4 from {ranges[2][0]:g} m: the last link carries the peg, at least {MIN_A4_M:g} m"
         )
-    out = check_output_dir(args.out, "design folder") if args.out else None
-    grids = [np.linspace(lo, hi, args.steps) if hi > lo else np.array([lo]) for lo, hi in ranges]
-    tilts = tuple(SearchConfig().tilts_rad)
-    ref_file = str(reference.file)
-    tasks = [
-        DesignTask(
-            tuple(round(float(x), 9) for x in a),
-            float(reference.dh.d[0]),
-            args.supply_voltage,
-            ref_file,
-            tilts,
-        )
-        for a in itertools.product(*grids)
-    ]
+    return ranges
+
+
+def _evaluate(tasks, workers: int, quiet: bool) -> list[dict]:
+    """Each candidate's record, computed in `workers` spawned processes."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from tqdm import tqdm
+
+    from pegbot.design import evaluate_candidate
+    from pegbot.evaluation.pool import end_workers, exit_with_parent
+
     candidates = []
-    bar = tqdm(total=len(tasks), desc="candidates", unit="arm", disable=args.json)
+    bar = tqdm(total=len(tasks), desc="candidates", unit="arm", disable=quiet)
     # spawned, not forked: the parent has Drake loaded, whose threads a fork does not copy
     # the workers leave a Ctrl-C or hangup to this process, which ends them at once
     with ProcessPoolExecutor(
-        max_workers=args.workers,
+        max_workers=workers,
         mp_context=multiprocessing.get_context("spawn"),
         initializer=exit_with_parent,
         initargs=(os.getpid(),),
@@ -95,6 +85,25 @@ def cmd_design(args) -> int:
             raise
         finally:
             bar.close()
+    return candidates
+
+
+def cmd_design(args) -> int:
+    import json
+
+    from pegbot.design import DesignTask, best_candidate, placements, plot_design
+    from pegbot.mission import SearchConfig
+
+    reference = load_params(args)
+    ranges = _check(args, reference)
+    out = check_output_dir(args.out, "design folder") if args.out else None
+    grids = [np.linspace(lo, hi, args.steps) if hi > lo else np.array([lo]) for lo, hi in ranges]
+    tilts, ref_file, d1 = tuple(SearchConfig().tilts_rad), str(reference.file), float(reference.dh.d[0])
+    tasks = [
+        DesignTask(tuple(round(float(x), 9) for x in a), d1, args.supply_voltage, ref_file, tilts)
+        for a in itertools.product(*grids)
+    ]
+    candidates = _evaluate(tasks, args.workers, args.json)
     fraction = reference.servo.usable_torque_fraction
     best = best_candidate(candidates, fraction)
     data = {
@@ -109,17 +118,23 @@ def cmd_design(args) -> int:
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         a4 = best["a_m"][2] if best else float(grids[2][len(grids[2]) // 2])
-        plot = out / "design.png"
+        plot, report = out / "design.png", out / "design.json"
         write_atomic(plot, lambda tmp: plot_design(candidates, a4, tmp, fraction))
-        report = out / "design.json"
         write_atomic(report, lambda tmp: tmp.write_text(json.dumps(data, indent=2)))
         written = [plot, report]
+    emit(data, args.json, "\n".join(_table(data, len(placements())) + [f"wrote {p}" for p in written]))
+    return EXIT_OK
+
+
+def _table(data: dict, n_placements: int) -> list[str]:
+    """The candidates as a table (m, kg, share of stall torque) and the best of them."""
+    fraction, best = data["usable_torque_fraction"], data["best"]
     lines = [
-        f"{len(candidates)} candidates over {len(placements())} board placements ({reference.servo.model}, "
-        f"{data['supply_voltage_v']:g} V; usable torque {fraction:g} of stall)"
+        f"{len(data['candidates'])} candidates over {n_placements} board placements ({data['servo']}, "
+        f"{data['supply_voltage_v']:g} V; usable torque {fraction:g} of stall)",
+        "  a2 m    a3 m    a4 m    reach   mass kg torque",
     ]
-    lines.append("  a2 m    a3 m    a4 m    reach   mass kg torque")
-    for c in candidates:
+    for c in data["candidates"]:
         t = "  n/a " if c["torque_share_max"] is None else f"{c['torque_share_max']:.3f}"
         if c["search_view_margin_px"] is None:
             t += "   (no search pose sees the task's range)"
@@ -133,16 +148,16 @@ def cmd_design(args) -> int:
             f"torque {best['torque_share_max']:.3f} of stall; pegbot model new --out DIR --a "
             + " ".join(f"{a:.4f}" for a in best["a_m"])
         )
-    lines += [f"wrote {p}" for p in written]
-    emit(data, args.json, "\n".join(lines))
-    return EXIT_OK
+    return lines
 
 
-def register(sub, common) -> None:
-    p = sub.add_parser(
+def register(sub) -> None:
+    p = add_command(
+        sub,
         "design",
-        parents=[common],
-        help="size the arm: plan the task's board placements on candidate link lengths (m)",
+        cmd_design,
+        "size the arm: plan the task's board placements on candidate link lengths (m)",
+        json_option(),
     )
     kw = {"nargs": 2, "type": finite_float, "metavar": ("MIN", "MAX")}
     p.add_argument("--a2", required=True, help="shoulder-to-elbow lengths to try (m)", **kw)
@@ -160,9 +175,5 @@ def register(sub, common) -> None:
         "--workers", type=int, default=os.cpu_count() or 1, help="processes (count; default: one per core)"
     )
     p.add_argument(
-        "--json", action="store_true", help="print JSON {candidates: [{a_m, reach_share, ...}], best}"
-    )
-    p.add_argument(
         "--out", metavar="DIR", help="write design.png (reach and torque over a2 x a3) and design.json"
     )
-    p.set_defaults(func=cmd_design)

@@ -9,6 +9,7 @@ from pegbot.commands._common import (
     load_params,
     write_atomic,
 )
+from pegbot.commands.options import add_command, json_option
 from pegbot.exceptions import UsageError
 
 
@@ -74,9 +75,9 @@ def cmd_detect(args) -> int:
     return EXIT_OK
 
 
-def register(sub, common) -> None:
-    p = sub.add_parser(
-        "detect", parents=[common], help="find the three-ring target in an image (px; m with depth)"
+def register(sub) -> None:
+    p = add_command(
+        sub, "detect", cmd_detect, "find the three-ring target in an image (px; m with depth)", json_option()
     )
     p.add_argument("image", help="colour or grey PNG/JPEG")
     p.add_argument(
@@ -88,6 +89,4 @@ def register(sub, common) -> None:
         default="hough",
         help="circle finder: the seed's Hough transform or cv2.HoughCircles",
     )
-    p.add_argument("--json", action="store_true", help="print JSON (uv and radii in px, p_C in m)")
     p.add_argument("--annotate", metavar="OUT.png", help="write the image with what was found drawn on it")
-    p.set_defaults(func=cmd_detect)

@@ -8,15 +8,12 @@ import sys
 
 from pegbot.commands._common import (
     EXIT_OK,
-    OUT_HELP,
-    calibration_out,
     emit,
     finite_float,
     load_params,
     open_board,
-    reply_timeout,
-    write_calibration_for,
 )
+from pegbot.commands.options import add_command, board_options, json_option, sim_options
 from pegbot.exceptions import UsageError
 
 
@@ -27,6 +24,8 @@ def open_jog_station(args, params):
     record: `pegbot.arm_state`), so that one jog after another does not snap it to park."""
     from pegbot.stations import open_station
 
+    if args.sim and args.port is not None:
+        raise UsageError("--sim or --port: the simulated robot or the board, not both")
     if args.sim:
         from pegbot.commands._common import load_scenario_arg
 
@@ -111,82 +110,17 @@ def cmd_jog(args) -> int:
     return EXIT_OK
 
 
-def cmd_calibrate_servo(args) -> int:
-
-    from pegbot.jog import Jogger, interactive
-    from pegbot.models.calibration import servo_overlay
-
-    params = load_params(args)
-    out = calibration_out(args, params)
-    if args.name not in params.joint_names:
-        raise UsageError(f"no joint {args.name!r}; the joints are {list(params.joint_names)}")
-    a, b = args.horn_angles
-    if not (0.0 <= a <= math.pi and 0.0 <= b <= math.pi) or abs(a - b) < 0.5:
-        raise UsageError(f"--horn-angles must lie in [0, pi] rad and at least 0.5 rad apart, got {a} {b}")
-    station, q0, close = open_jog_station(args, params)
-    jogger = Jogger(station, params, q0)
-    j = jogger.joint_index(args.name)
-    jogger.joint = j
-    tick_us = params.pca9685.tick_s * 1e6
-    pulses: list[float] = []
-    angles = (a, b)
-
-    def record(jg) -> bool:
-        pulses.append(float(station.command_echo().raw[j] * tick_us))  # what the board was sent
-        print(f"recorded {pulses[-1]:.1f} us at horn angle {angles[len(pulses) - 1]:.4f} rad", flush=True)
-        if len(pulses) < 2:
-            print(f"now bring the horn to {math.degrees(b):.1f} deg on the gauge, Enter", flush=True)
-        return len(pulses) < 2
-
-    try:
-        jg_prompt = f"bring {args.name}'s horn to {math.degrees(a):.1f} deg on the gauge (+/- move it), Enter"
-        interactive(jogger, sys.stdin, sys.stdout, on_enter=record, prompt=jg_prompt)
-    finally:
-        close()
-    if len(pulses) < 2:
-        print(
-            "pegbot calibrate servo: stopped before both points were recorded; nothing written",
-            file=sys.stderr,
-        )
-        return 1
-    if abs(pulses[1] - pulses[0]) < 100.0:
-        raise UsageError(
-            f"the two points are {abs(pulses[1] - pulses[0]):.1f} us apart; at least 100 us needed"
-        )
-    meta = {"method": "servo", "joint": args.name, "pulse_us": pulses, "horn_angle_rad": list(angles)}
-    note = write_calibration_for(args, params, out, servo_overlay(args.name, pulses, angles), meta)
-    emit(
-        {
-            "out": str(out),
-            "joint": args.name,
-            "pulse_us": pulses,
-            "horn_angle_rad": list(angles),
-            "note": note,
-        },
-        args.json,
-        f"wrote {out}: {args.name} {pulses[0]:.1f} us at {a:.4f} rad, "
-        f"{pulses[1]:.1f} us at {b:.4f} rad\n{note}",
-    )
-    return EXIT_OK
-
-
-def _robot_args(p) -> None:
-    where = p.add_mutually_exclusive_group()
-    where.add_argument("--sim", action="store_true", help="the simulated robot instead of the board")
-    where.add_argument("--port", help="the Uno's serial port")
-    p.add_argument("--scenario", metavar="FILE", help="with --sim: the simulated world (TOML, m, rad)")
-    p.add_argument("--timeout", type=reply_timeout, default=0.1, help="serial reply timeout per attempt (s)")
-    p.add_argument("--json", action="store_true", help="print JSON")
-
-
-def register(sub, common) -> None:
-    p = sub.add_parser(
+def register(sub) -> None:
+    p = add_command(
+        sub,
         "jog",
-        parents=[common],
-        help="move one joint (rad, deg with --degrees) or channel (us) at the speed limit; a target outside "
+        cmd_jog,
+        "move one joint (rad, deg with --degrees) or channel (us) at the speed limit; a target outside "
         "its range is refused",
+        sim_options(),
+        board_options(),
+        json_option(),
     )
-    _robot_args(p)
     which = p.add_mutually_exclusive_group()
     which.add_argument("--joint", help="the joint to move (yaw, shoulder, elbow, wrist)")
     which.add_argument("--channel", type=int, help="a PCA9685 channel instead of a joint")
@@ -202,25 +136,3 @@ def register(sub, common) -> None:
         metavar="PULSE",
         help="with --channel: the pulse (us), inside its servo's range and its joint's limits",
     )
-    p.set_defaults(func=cmd_jog)
-
-
-def register_calibrate(cal, common) -> None:
-    """`pegbot calibrate servo NAME` (added to `pegbot calibrate`)."""
-    p = cal.add_parser(
-        "servo",
-        parents=[common],
-        help="two-point pulse calibration of one servo against the printed gauge (writes calibration.toml)",
-    )
-    p.add_argument("name", help="the joint (yaw, shoulder, elbow, wrist)")
-    _robot_args(p)
-    p.add_argument(
-        "--horn-angles",
-        nargs=2,
-        type=finite_float,
-        default=(math.pi / 4, 3 * math.pi / 4),
-        metavar=("A", "B"),
-        help="the two gauge angles the horn is brought to (rad; default 45 and 135 deg)",
-    )
-    p.add_argument("--out", metavar="FILE.toml", help=OUT_HELP)
-    p.set_defaults(func=cmd_calibrate_servo)

@@ -18,6 +18,7 @@ from pegbot.commands._common import (
     load_params,
     write_atomic,
 )
+from pegbot.commands.options import add_command, json_option
 from pegbot.planning.defaults import DEPTH_M, STANDOFF_M
 
 # no insertion line of an arm this size is longer than this (m): more is a unit mistake
@@ -78,9 +79,9 @@ def cmd_plan(args) -> int:
     return EXIT_OK
 
 
-def register(sub, common) -> None:
-    p = sub.add_parser(
-        "plan", parents=[common], help="plan, verify and sample a time-optimal insertion (m, rad, s)"
+def register(sub) -> None:
+    p = add_command(
+        sub, "plan", cmd_plan, "plan, verify and sample a time-optimal insertion (m, rad, s)", json_option()
     )
     p.add_argument(
         "--hole",
@@ -117,10 +118,8 @@ def register(sub, common) -> None:
         default=DEPTH_M,
         help="insertion depth (m)",
     )
-    p.add_argument("--json", action="store_true", help="print the plan as JSON (SI units)")
     p.add_argument("--out", metavar="PLAN.json", help="write the plan JSON for `pegbot execute`")
     p.add_argument("--plot", metavar="PLOT.png", help="plot q (rad), qd (rad/s), tau (N m) against limits")
     p.add_argument(
         "--html", metavar="PREVIEW.html", help="write a Meshcat preview of the plan (self-contained HTML)"
     )
-    p.set_defaults(func=cmd_plan)

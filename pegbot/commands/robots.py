@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pegbot.commands._common import EXIT_OK, emit
+from pegbot.commands.options import add_command, json_option
 
 
 def robot_entry(name: str) -> dict:
@@ -51,7 +52,5 @@ def cmd_robots(args) -> int:
     return EXIT_OK
 
 
-def register(sub, common) -> None:
-    p = sub.add_parser("robots", parents=[common], help="the packaged robots and the kinds of their parts")
-    p.add_argument("--json", action="store_true", help="print JSON")
-    p.set_defaults(func=cmd_robots)
+def register(sub) -> None:
+    add_command(sub, "robots", cmd_robots, "the packaged robots and the kinds of their parts", json_option())

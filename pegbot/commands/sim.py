@@ -5,93 +5,25 @@ from __future__ import annotations
 import json
 import sys
 
-import numpy as np
-
 from pegbot.commands._common import (
     EXIT_DEVICE,
     EXIT_MISSION_FAILED,
     EXIT_OK,
     add_record_arg,
     add_viz_args,
-    check_output_dir,
     check_output_file,
     check_scenario_reach,
     check_tap_outputs,
     close_tap,
     device_errors,
-    emit,
     finite_float,
     load_params,
     load_scenario_arg,
     run_tap,
     write_atomic,
 )
+from pegbot.commands.options import add_command, json_option, serial_log_option
 from pegbot.exceptions import UsageError
-
-
-def cmd_render(args) -> int:
-    import cv2
-
-    from pegbot.robot_io.sim.station import SimCameraSource, build_sim_station, make_simulator
-
-    params = load_params(args)
-    out = check_output_dir(args.out)
-    scenario = load_scenario_arg(args.scenario)
-    q = np.array(args.q) if args.q is not None else params.home_q
-    if not params.limits.contains(q):
-        raise UsageError(f"--q {q.tolist()} rad is outside the joint limits")
-    station = build_sim_station(params, scenario, q0=q)
-    sim, context = make_simulator(station, q)
-    frame = SimCameraSource(station, sim, context).read()
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise UsageError(f"cannot create {out}: {e.strerror or e}") from None
-    from pegbot.perception.sources import write_depth
-
-    cv2.imwrite(str(out / "color.png"), frame.color)
-    write_depth(out / "color.depth.png", frame.depth_m, params.camera.depth_unit_m)
-    X_WC = station.X_WC_true(context)
-    info = {"q": q.tolist(), "t": frame.t, "X_WC": X_WC.tolist(), "p_WH": scenario.p_WH().tolist()}
-    (out / "camera.json").write_text(json.dumps(info, indent=2))
-    cam = params.camera
-    w, h = cam.intrinsics.size if scenario.flaws.camera_ideal else cam.depth.size
-    data = {
-        "color": str(out / "color.png"),
-        "depth": str(out / "color.depth.png"),
-        "camera": str(out / "camera.json"),
-        "depth_profile": f"{w}x{h}",
-        "depth_min_m": cam.depth_min_m,
-    }
-    text = (
-        f"wrote {out / 'color.png'}, {out / 'color.depth.png'} (16-bit mm, 0 = no depth; profile {w}x{h}, "
-        f"Min-Z {cam.depth_min_m} m) and {out / 'camera.json'}"
-    )
-    emit(data, args.json, text)
-    return EXIT_OK
-
-
-def _register_render(sub, common) -> None:
-    p = sub.add_parser(
-        "render", parents=[common], help="render the simulated camera's colour and depth (mm) images"
-    )
-    p.add_argument(
-        "--scenario", metavar="FILE", help="scenario TOML (m, rad; default: the built-in scenario)"
-    )
-    p.add_argument(
-        "--q",
-        nargs=4,
-        type=finite_float,
-        metavar=("Q1", "Q2", "Q3", "Q4"),
-        help="arm configuration (rad; default: home)",
-    )
-    p.add_argument("--out", default="out/render", metavar="DIR", help="output folder (default: out/render)")
-    p.add_argument(
-        "--json",
-        action="store_true",
-        help="print JSON {color, depth, depth_profile (WxH px), depth_min_m (m)}",
-    )
-    p.set_defaults(func=cmd_render)
 
 
 def cmd_sim(args) -> int:
@@ -202,13 +134,19 @@ def _sim_summary(data: dict) -> str:
     return text
 
 
-def _register_sim(sub, common) -> None:
-    p = sub.add_parser("sim", parents=[common], help="run the whole mission in simulation (m, rad, s)")
+def register(sub) -> None:
+    p = add_command(
+        sub,
+        "sim",
+        cmd_sim,
+        "run the whole mission in simulation (m, rad, s)",
+        json_option(),
+        serial_log_option(),
+    )
     p.add_argument(
         "--scenario", metavar="FILE", help="scenario TOML (m, rad; default: the built-in scenario)"
     )
     p.add_argument("--seed", type=int, help="override the scenario's seed (integer)")
-    p.add_argument("--json", action="store_true", help="print the result as JSON (m, s)")
     p.add_argument("--html", metavar="PREVIEW.html", help="save the Meshcat recording of the run")
     p.add_argument(
         "--log", metavar="RUN.jsonl", help="write the run log (JSON lines, SI units) as the run goes"
@@ -231,20 +169,8 @@ def _register_sim(sub, common) -> None:
         "camera-lost (repeatable)",
     )
     p.add_argument(
-        "--serial-log",
-        metavar="LINES.jsonl",
-        help='with --firmware, every line sent and received: {"t": s of simulated time, '
-        '"dir": "tx"|"rx", "line"}',
-    )
-    p.add_argument(
         "--boot-delay",
         type=finite_float,
         metavar="S",
         help="with --firmware, the bootloader's wait after the port opens (s; default 1.0, a stock Uno's)",
     )
-    p.set_defaults(func=cmd_sim)
-
-
-def register(sub, common) -> None:
-    _register_render(sub, common)
-    _register_sim(sub, common)

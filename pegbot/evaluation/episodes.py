@@ -7,7 +7,7 @@ import gc
 import os
 import resource
 import traceback
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -32,25 +32,73 @@ TRACK_SLIP = (0.0, 0.10)
 HEADING_DRIFT_RAD_PER_M = (-0.008, 0.008)
 
 
+def _cli(flag: str, help: str, **bounds) -> dict:
+    """A field's command-line option (pegbot.commands.options.add_config_options)."""
+    return {"cli": {"flag": flag, "help": help, **bounds}}
+
+
 @dataclass(frozen=True)
 class EvalSpec:
-    """What to evaluate: the base scenario, the calibration error sizes, the approach."""
+    """What to evaluate: the base scenario, the calibration error sizes, the approach. The
+    fields with an option (`_cli`) are `pegbot eval`'s, declared here once."""
 
     episodes: int
-    seed: int = 0
+    seed: int = field(default=0, metadata=_cli("--seed", "episode i of seed S is always the same (integer)"))
     base: Scenario = Scenario()
-    joint_offset_max_rad: float = 0.0
-    camera_offset_max_m: float = 0.0
+    joint_offset_max_rad: float = field(
+        default=0.0,
+        metadata=_cli(
+            "--joint-offset-max", "joint offsets up to this (rad, at most 0.35: 20 deg)", unit="rad", max=0.35
+        ),
+    )
+    camera_offset_max_m: float = field(
+        default=0.0,
+        metadata=_cli(
+            "--camera-offset-max", "camera mount offsets up to this (m, at most 0.05)", unit="m", max=0.05
+        ),
+    )
     approach: str = "visual"  # or "open-loop"
     visual_mode: str = "pbvs"  # the visual approach's law: "pbvs" or "ibvs"
-    camera_rotation_max_rad: float = 0.0
-    calibrate: bool = False
+    camera_rotation_max_rad: float = field(
+        default=0.0,
+        metadata=_cli(
+            "--camera-rotation-max",
+            "camera mount rotations up to this per axis (rad, at most 0.35)",
+            unit="rad",
+            max=0.35,
+        ),
+    )
+    calibrate: bool = field(
+        default=False,
+        metadata=_cli(
+            "--calibrate",
+            "calibrate each episode's robot first (pegbot calibrate arm --sim) and run with the result",
+        ),
+    )
     calibration_file: str | None = None
     params_file: str | None = None  # robot.toml (None: the packaged robot)
-    firmware: bool = False  # each episode through pegbot-fw under simavr (the robot's own code path)
+    # each episode through pegbot-fw under simavr (the robot's own code path)
+    firmware: bool = field(
+        default=False,
+        metadata=_cli(
+            "--firmware",
+            "run each episode through pegbot-fw under simavr: the serial link, the Uno driver and the "
+            "hardware station, as on the robot (needs the AVR toolchain and libsimavr)",
+        ),
+    )
     # with firmware: each episode's serial line corrupts bytes, both ways and from the start,
     # at a rate drawn uniformly in [0, fault_rate] per byte (0: a clean line)
-    fault_rate: float = 0.0
+    fault_rate: float = field(
+        default=0.0,
+        metadata=_cli(
+            "--fault-rate",
+            "with --firmware, each episode's serial line corrupts bytes (one bit each, both ways, from "
+            "the start) at a rate drawn uniformly up to this (per byte, at most 0.5; 0: a clean line)",
+            unit="per byte",
+            max=0.5,
+            metavar="RATE",
+        ),
+    )
     out_dir: str | None = None  # a failed episode's scenario and recording go to out_dir/episodes/NNN
     record: bool = True  # with out_dir: record each episode, kept where it fails (needs pegbot[record])
     # the worker may be another machine: it writes a failed episode's files in a folder of its

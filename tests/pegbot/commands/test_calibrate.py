@@ -113,7 +113,7 @@ def test_the_printed_target_has_the_boards_rings_at_true_size(tmp_path):
     at the rings' radii and widths (within a pixel); the command writes a PDF."""
     import cv2
 
-    from pegbot.commands.calibrate import _target
+    from pegbot.commands.printouts import target_pdf as _target
     from pegbot.models.board import load_board
 
     board = load_board()

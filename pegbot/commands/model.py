@@ -1,91 +1,23 @@
-"""`pegbot fk`, `ik` and `model`: the arm's kinematics and its URDF (m, rad)."""
+"""`pegbot model` and `pegbot model new`: the model files in force, and an arm of your own."""
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 
 from pegbot.commands._common import (
     EXIT_OK,
-    EXIT_UNREACHABLE,
-    angles,
-    arm_kinematics,
     calibration_id,
-    check_angles_rad,
     check_output_dir,
     check_output_file,
-    check_point_m,
     check_servo_name,
     emit,
     finite_float,
     load_params,
     write_atomic,
 )
-from pegbot.planning.exceptions import OutsideJointLimitsError, UnreachableError
-
-
-def cmd_fk(args) -> int:
-    k = arm_kinematics(args)
-    q = angles([args.q1, args.q2, args.q3, args.q4], args.degrees)
-    check_angles_rad("q", q)
-    X = k.fk(q)
-    data = {"p_BE": X[:3, 3].tolist(), "phi": float(k.pitch(q)), "X_BE": X.tolist()}
-    p = X[:3, 3]
-    phi = f"{math.degrees(data['phi']):.6f} deg" if args.degrees else f"{data['phi']:.6f} rad"
-    text = f"p_BE = [{p[0]:.6f}, {p[1]:.6f}, {p[2]:.6f}] m, phi = {phi}\n" + "\n".join(
-        "  " + " ".join(f"{v: .6f}" for v in row) for row in X
-    )
-    emit(data, args.json, text)
-    return EXIT_OK
-
-
-def _solution_json(s) -> dict:
-    return {"q": s.q.tolist(), "within_limits": s.within_limits, "branch": s.branch}
-
-
-def cmd_ik(args) -> int:
-    k = arm_kinematics(args)
-    p = np.array([args.x, args.y, args.z], dtype=float)
-    check_point_m("the tool point", p)
-    near = angles(args.near, args.degrees) if args.near is not None else None
-    try:
-        if args.phi is None:
-            res = k.ik_free_pitch(p)
-            if near is not None:
-                res = k.ik(p, res.phi, near)
-        else:
-            phi = math.radians(args.phi) if args.degrees else args.phi
-            res = k.ik(p, phi, near)
-    except UnreachableError as e:
-        emit({"error": "unreachable", "message": str(e), "miss_m": e.miss_m}, args.json, f"error: {e}")
-        return EXIT_UNREACHABLE
-    except OutsideJointLimitsError as e:
-        data = {
-            "error": "outside_limits",
-            "message": str(e),
-            "excess_rad": e.excess_rad,
-            "solutions": [_solution_json(s) for s in e.solutions],
-        }
-        emit(data, args.json, f"error: {e}")
-        return EXIT_UNREACHABLE
-    out = np.degrees(res.q) if args.degrees else res.q
-    unit = "deg" if args.degrees else "rad"
-    data = {
-        "q": res.q.tolist(),
-        "phi": res.phi,
-        "branch": res.branch,
-        "solutions": [_solution_json(s) for s in res.solutions],
-    }
-    phi = math.degrees(res.phi) if args.degrees else res.phi
-    lines = [f"q = [{', '.join(f'{v:.6f}' for v in out)}] {unit} ({res.branch}, phi = {phi:.6f} {unit})"]
-    for s in res.solutions:
-        qs = np.degrees(s.q) if args.degrees else s.q
-        mark = "within limits" if s.within_limits else "outside limits"
-        lines.append(f"  {s.branch:17s} [{', '.join(f'{v:.6f}' for v in qs)}] {unit}  {mark}")
-    emit(data, args.json, "\n".join(lines))
-    return EXIT_OK
+from pegbot.commands.options import add_command, json_option
 
 
 def cmd_model(args) -> int:
@@ -113,8 +45,28 @@ def cmd_model(args) -> int:
         "limits_rad": {"lower": params.limits.lower.tolist(), "upper": params.limits.upper.tolist()},
         "servo_narrowed": list(params.servo_narrowed),
     }
+    data["parts"] = dict(params.parts.items())
+    lines = _model_lines(params, cal, meta, own_file, sim_file)
+    if args.urdf:
+        from pegbot.models.urdf_arm import CAMERA_OPTICAL_FRAME, calibrated_urdf
+
+        out = Path(args.urdf)
+        text = calibrated_urdf(params)
+        write_atomic(out, lambda tmp: tmp.write_text(text))
+        lines.append(
+            f"wrote {out}: {params.arm_urdf} with the limits in force and {CAMERA_OPTICAL_FRAME} at the "
+            "calibrated camera mount"
+        )
+        data["urdf_written"] = str(out)
+    emit(data, args.json, "\n".join(lines))
+    return EXIT_OK
+
+
+def _model_lines(params, cal, meta: dict, own_file, sim_file) -> list[str]:
+    """What `pegbot model` says of the files in force, the DH table and the calibrations."""
     lines = [
         f"robot: {params.name} ({params.file})",
+        "parts: " + ", ".join(f"{role} {kind}" for role, kind in params.parts.items()),
         f"arm URDF: {params.arm_urdf}",
         f"car URDF: {params.car_urdf}",
         f"DH (alpha rad, a m, d m), from {params.dh_source}: "
@@ -144,19 +96,7 @@ def cmd_model(args) -> int:
             f"  {name}: its servo reaches {params.limits.lower[j]:.4f} to {params.limits.upper[j]:.4f} rad "
             f"of the URDF's {u.lower[j]:.4f} to {u.upper[j]:.4f} rad (plans stay inside)"
         )
-    if args.urdf:
-        from pegbot.models.urdf_arm import CAMERA_OPTICAL_FRAME, calibrated_urdf
-
-        out = Path(args.urdf)
-        text = calibrated_urdf(params)
-        write_atomic(out, lambda tmp: tmp.write_text(text))
-        lines.append(
-            f"wrote {out}: {params.arm_urdf} with the limits in force and {CAMERA_OPTICAL_FRAME} at the "
-            "calibrated camera mount"
-        )
-        data["urdf_written"] = str(out)
-    emit(data, args.json, "\n".join(lines))
-    return EXIT_OK
+    return lines
 
 
 def cmd_model_new(args) -> int:
@@ -195,52 +135,13 @@ def cmd_model_new(args) -> int:
     return EXIT_OK
 
 
-def register(sub, common) -> None:
-    p = sub.add_parser("fk", parents=[common], help="forward kinematics: joint angles -> tool pose (m, rad)")
-    for i in range(1, 5):  # four positionals: argparse cannot name the items of one
-        p.add_argument(
-            f"q{i}", type=finite_float, metavar=f"Q{i}", help=f"joint angle q{i} (rad; deg with --degrees)"
-        )
-    p.add_argument(
-        "--degrees", action="store_true", help="the angles given and printed in degrees (JSON stays in rad)"
-    )
-    p.add_argument("--json", action="store_true", help="print JSON {p_BE (m), phi (rad), X_BE (4x4, m)}")
-    p.set_defaults(func=cmd_fk)
-
-    p = sub.add_parser(
-        "ik", parents=[common], help="inverse kinematics: tool point (m) -> every branch (rad)"
-    )
-    for axis in "xyz":
-        p.add_argument(
-            axis, type=finite_float, metavar=axis.upper(), help=f"tool point's {axis} in the base frame B (m)"
-        )
-    p.add_argument(
-        "--phi",
-        type=finite_float,
-        help="tool pitch q2+q3+q4 (rad; deg with --degrees); "
-        "default: the pitch with the best joint-limit margin",
-    )
-    p.add_argument(
-        "--near",
-        nargs=4,
-        type=finite_float,
-        metavar=("Q1", "Q2", "Q3", "Q4"),
-        help="choose the solution nearest these angles (rad)",
-    )
-    p.add_argument(
-        "--degrees",
-        action="store_true",
-        help="the angles given (--phi, --near) and printed in degrees (JSON stays in rad)",
-    )
-    p.add_argument(
-        "--json", action="store_true", help="print JSON {q (rad), solutions: [{q, within_limits, branch}]}"
-    )
-    p.set_defaults(func=cmd_ik)
-
-    p = sub.add_parser(
+def register(sub) -> None:
+    p = add_command(
+        sub,
         "model",
-        parents=[common],
-        help="the model files in force (robot.toml, URDFs, calibration); --urdf writes the arm's",
+        cmd_model,
+        "the model files in force (robot.toml, URDFs, calibration); --urdf writes the arm's",
+        json_option(),
     )
     p.add_argument(
         "--urdf",
@@ -248,15 +149,13 @@ def register(sub, common) -> None:
         help="also write the arm's URDF with the calibration laid over it there: the limits in force "
         "(rad) and camera_color_optical_frame at the calibrated mount (m, kg)",
     )
-    p.add_argument(
-        "--json", action="store_true", help="print JSON {robot, arm_urdf, car_urdf, calibration, ...}"
-    )
-    p.set_defaults(func=cmd_model)
     actions = p.add_subparsers(dest="model_action", metavar="new")
-    n = actions.add_parser(
+    n = add_command(
+        actions,
         "new",
-        parents=[common],
-        help="write robot.toml and arm.urdf for an arm of the packaged kind with your link lengths (m)",
+        cmd_model_new,
+        "write robot.toml and arm.urdf for an arm of the packaged kind with your link lengths (m)",
+        json_option(),
     )
     n.add_argument(
         "--out", required=True, metavar="DIR", help="folder to write robot.toml, arm.urdf, car.urdf"
@@ -281,7 +180,3 @@ def register(sub, common) -> None:
         "mass per metre, the servos, the peg and the camera",
     )
     n.add_argument("--servo", metavar="NAME", help="the servo model (default: robot.toml's, MG996R)")
-    n.add_argument(
-        "--json", action="store_true", help="print JSON {robot, arm_urdf, dh, pitch_links_kg, home_q_rad}"
-    )
-    n.set_defaults(func=cmd_model_new)

@@ -1,12 +1,12 @@
-"""`pegbot log` and `replay`: a run's recording (MCAP) read back, its events and serial
-lines exported as JSON lines, its frames fed again through the mission's perception."""
+"""`pegbot log`: a recording's topics, run log or serial lines."""
 
 from __future__ import annotations
 
 import json
 import sys
 
-from pegbot.commands._common import EXIT_MISSION_FAILED, EXIT_OK, check_output_file, load_params, write_atomic
+from pegbot.commands._common import EXIT_OK, check_output_file, write_atomic
+from pegbot.commands.options import add_command, json_option
 from pegbot.exceptions import UsageError
 
 
@@ -49,28 +49,10 @@ def cmd_log(args) -> int:
     return EXIT_OK
 
 
-def cmd_replay(args) -> int:
-    from pegbot.recording import Recording
-    from pegbot.runs.replay import replay
-
-    params = load_params(args)
-    with Recording(args.recording) as rec:
-        result = replay(rec, params)
-    data = result.to_json()
-    if args.json:
-        print(json.dumps(data))
-    else:
-        hole = "none" if result.hole_B_m is None else ", ".join(f"{x:.4f}" for x in result.hole_B_m)
-        verdict = "the same as recorded" if result.same else f"{len(result.mismatches)} differ"
-        print(f"replayed {result.detections} sightings on {result.frames} frames: {verdict}")
-        print(f"  hole in B (m): {hole}")
-        for m in result.mismatches[:5]:
-            print(f"  t = {m['frame_t']:.3f} s ({m['phase']}): {', '.join(m['differs'])}")
-    return EXIT_OK if result.same else EXIT_MISSION_FAILED
-
-
-def register(sub, common) -> None:
-    p = sub.add_parser("log", parents=[common], help="a recording's topics, or its run log or serial lines")
+def register(sub) -> None:
+    p = add_command(
+        sub, "log", cmd_log, "a recording's topics, or its run log or serial lines", json_option()
+    )
     p.add_argument("recording", metavar="RUN.mcap", help="a recording made with --record")
     what = p.add_mutually_exclusive_group()
     what.add_argument("--jsonl", action="store_true", help="the run log's events as JSON lines (SI units)")
@@ -78,18 +60,3 @@ def register(sub, common) -> None:
         "--serial", action="store_true", help='the serial lines as JSON lines {"t": s, "dir", "line"}'
     )
     p.add_argument("--out", metavar="FILE.jsonl", help="write the JSON lines there instead of stdout")
-    p.add_argument("--json", action="store_true", help="print the topics' summary as JSON (s)")
-    p.set_defaults(func=cmd_log)
-
-    p = sub.add_parser(
-        "replay",
-        parents=[common],
-        help="feed a recording's frames through the mission's perception and compare (m, px)",
-    )
-    p.add_argument("recording", metavar="RUN.mcap", help="a recording made with --record")
-    p.add_argument(
-        "--json",
-        action="store_true",
-        help="print JSON {frames, detections, hole_B_m (m), recorded_hole_B_m (m), same, mismatches}",
-    )
-    p.set_defaults(func=cmd_replay)

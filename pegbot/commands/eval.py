@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -9,45 +10,40 @@ from pathlib import Path
 from pegbot.commands._common import (
     EXIT_OK,
     add_approach_args,
-    bounded_float,
     check_output_dir,
     check_scenario_reach,
     load_params,
     load_scenario_arg,
     write_atomic,
 )
+from pegbot.commands.options import add_command, add_config_options, config_from_args, json_option
 from pegbot.exceptions import UsageError
 
 DEFAULT_EPISODES = 20
-SPEC_OPTIONS = (
-    "episodes",
-    "scenario",
-    "seed",
-    "joint_offset_max",
-    "camera_offset_max",
-    "camera_rotation_max",
-    "firmware",
-    "fault_rate",
-    "calibrate",
-    "approach",
-    "visual_mode",
-)
+
+
+def spec_options() -> dict[str, str]:
+    """The options that make a sweep's spec, by dest: their flags (--resume takes them from
+    the saved spec, so none may be given with it)."""
+    from pegbot.evaluation import EvalSpec
+
+    flags = {f.name: f.metadata["cli"]["flag"] for f in dataclasses.fields(EvalSpec) if "cli" in f.metadata}
+    return flags | {"scenario": "--scenario", "approach": "--approach", "visual_mode": "--visual-mode"}
 
 
 def _spec(args, out):
     """The sweep's spec: from the options, or with --resume the one saved in the folder
     (then no option of the spec may be given)."""
-    import dataclasses
-
     from pegbot.evaluation import EvalSpec
     from pegbot.evaluation.journal import Journal
     from pegbot.recording.writer import have_record_extra
 
     if args.resume:
-        given = [o for o in SPEC_OPTIONS if o != "episodes" and getattr(args, o) != args.defaults[o]]
-        given += ["params"] if args.params is not None else []
+        options = spec_options()
+        given = [flag for dest, flag in options.items() if getattr(args, dest) != args.defaults[dest]]
+        given += ["--params"] if args.params is not None else []
         if given:
-            flags = ", ".join("--" + o.replace("_", "-") for o in given)
+            flags = ", ".join(given)
             raise UsageError(
                 f"--resume takes the sweep's options from {out}/spec.json (only --episodes may grow it); "
                 f"drop {flags}"
@@ -72,18 +68,13 @@ def _spec(args, out):
 
     corners = [(lat, h, y) for lat in LATERAL_M for h in HEIGHT_M for y in YAW_RAD]
     check_scenario_reach(params, None, corners)  # the episodes' range, within this arm's reach
-    spec = EvalSpec(
+    spec = config_from_args(
+        EvalSpec,
+        args,
         episodes=args.episodes,
-        seed=args.seed,
         base=load_scenario_arg(args.scenario),
-        joint_offset_max_rad=args.joint_offset_max,
-        camera_offset_max_m=args.camera_offset_max,
         approach=args.approach,
         visual_mode=args.visual_mode,
-        camera_rotation_max_rad=args.camera_rotation_max,
-        calibrate=args.calibrate,
-        firmware=args.firmware,
-        fault_rate=args.fault_rate,
         calibration_file=None if params.calibration_file is None else str(params.calibration_file),
         params_file=None if args.params is None else str(Path(args.params).resolve()),
     )
@@ -133,34 +124,40 @@ def cmd_eval(args) -> int:
         except OSError as e:
             raise UsageError(f"cannot write to {out}: {e.strerror or e}") from None
     data = {k: v for k, v in summary.items() if k != "episodes_detail"}
-    if args.json:
-        print(json.dumps(data))
-    else:
-        lo, hi = data["ci95"]
-        print(
-            f"{data['successes']}/{data['episodes']} succeeded ({data['success_rate'] * 100:.1f}%, "
-            f"95% CI {lo * 100:.1f}-{hi * 100:.1f}%) with approach {spec.approach} "
-            f"in {data['wall_time_s']:.0f} s; workers' peak memory {data['peak_rss_mb']:.0f} MiB"
-        )
-        st = data["visual_time_s"]
-        if st is not None:
-            print(
-                f"  visual approach: median {st['median']:.2f} s, longest {st['max']:.2f} s of sim time; "
-                f"{st['share_within_goal'] * 100:.0f}% within {st['goal_s']:.0f} s"
-            )
-        gap = data["wall_gap_m"]
-        if gap is not None:
-            print(
-                f"  the peg's smallest gap to the hole's wall: {gap['min'] * 1e3:.2f} mm; "
-                f"5th percentile {gap['p05'] * 1e3:.2f} mm, median {gap['median'] * 1e3:.2f} mm"
-            )
-        for reason, n in sorted(data["failures"].items(), key=lambda x: -x[1]):
-            print(f"  {n:4d}  {reason}")
+    print(json.dumps(data) if args.json else summary_text(data, spec.approach))
     return EXIT_OK
 
 
-def register(sub, common) -> None:
-    p = sub.add_parser("eval", parents=[common], help="Monte-Carlo evaluation of the mission in simulation")
+def summary_text(data: dict, approach: str) -> str:
+    """The sweep's summary as a person reads it (%, s, mm)."""
+    lo, hi = data["ci95"]
+    lines = [
+        f"{data['successes']}/{data['episodes']} succeeded ({data['success_rate'] * 100:.1f}%, "
+        f"95% CI {lo * 100:.1f}-{hi * 100:.1f}%) with approach {approach} "
+        f"in {data['wall_time_s']:.0f} s; workers' peak memory {data['peak_rss_mb']:.0f} MiB"
+    ]
+    st = data["visual_time_s"]
+    if st is not None:
+        lines.append(
+            f"  visual approach: median {st['median']:.2f} s, longest {st['max']:.2f} s of sim time; "
+            f"{st['share_within_goal'] * 100:.0f}% within {st['goal_s']:.0f} s"
+        )
+    gap = data["wall_gap_m"]
+    if gap is not None:
+        lines.append(
+            f"  the peg's smallest gap to the hole's wall: {gap['min'] * 1e3:.2f} mm; "
+            f"5th percentile {gap['p05'] * 1e3:.2f} mm, median {gap['median'] * 1e3:.2f} mm"
+        )
+    lines += [f"  {n:4d}  {reason}" for reason, n in sorted(data["failures"].items(), key=lambda x: -x[1])]
+    return "\n".join(lines)
+
+
+def register(sub) -> None:
+    from pegbot.evaluation import EvalSpec
+
+    p = add_command(
+        sub, "eval", cmd_eval, "Monte-Carlo evaluation of the mission in simulation", json_option()
+    )
     p.add_argument(
         "--episodes",
         type=int,
@@ -168,44 +165,7 @@ def register(sub, common) -> None:
         "sweep's, or more to grow it)",
     )
     p.add_argument("--scenario", metavar="FILE", help="base scenario TOML (m, rad)")
-    p.add_argument("--seed", type=int, default=0, help="episode i of seed S is always the same (integer)")
-    p.add_argument(
-        "--joint-offset-max",
-        type=bounded_float(0.0, 0.35, "rad"),
-        default=0.0,
-        help="joint offsets up to this (rad, at most 0.35: 20 deg)",
-    )
-    p.add_argument(
-        "--camera-offset-max",
-        type=bounded_float(0.0, 0.05, "m"),
-        default=0.0,
-        help="camera mount offsets up to this (m, at most 0.05)",
-    )
-    p.add_argument(
-        "--camera-rotation-max",
-        type=bounded_float(0.0, 0.35, "rad"),
-        default=0.0,
-        help="camera mount rotations up to this per axis (rad, at most 0.35)",
-    )
-    p.add_argument(
-        "--firmware",
-        action="store_true",
-        help="run each episode through pegbot-fw under simavr: the serial link, the Uno driver and the "
-        "hardware station, as on the robot (needs the AVR toolchain and libsimavr)",
-    )
-    p.add_argument(
-        "--fault-rate",
-        type=bounded_float(0.0, 0.5, "per byte"),
-        default=0.0,
-        metavar="RATE",
-        help="with --firmware, each episode's serial line corrupts bytes (one bit each, both ways, from "
-        "the start) at a rate drawn uniformly up to this (per byte, at most 0.5; 0: a clean line)",
-    )
-    p.add_argument(
-        "--calibrate",
-        action="store_true",
-        help="calibrate each episode's robot first (pegbot calibrate arm --sim) and run with the result",
-    )
+    add_config_options(p, EvalSpec)
     add_approach_args(p)
     p.add_argument("--workers", type=int, default=2, help="parallel processes or Ray CPUs (count)")
     p.add_argument(
@@ -215,7 +175,6 @@ def register(sub, common) -> None:
         metavar="ADDRESS",
         help="run as Ray tasks (a local cluster without ADDRESS; needs pegbot[ray])",
     )
-    p.add_argument("--json", action="store_true", help="print the summary as JSON (errors in m)")
     p.add_argument(
         "--out",
         metavar="DIR",
@@ -234,5 +193,4 @@ def register(sub, common) -> None:
         help="run only the episodes missing from DIR/episodes.jsonl, with the sweep's saved options; "
         "with --episodes N, grow the sweep to N episodes (the same draws)",
     )
-    p.set_defaults(func=cmd_eval)
-    p.set_defaults(defaults={o: p.get_default(o) for o in SPEC_OPTIONS})
+    p.set_defaults(defaults={dest: p.get_default(dest) for dest in spec_options()})

@@ -1,0 +1,77 @@
+"""`pegbot render`: the simulated camera's colour and depth (mm) images."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from pegbot.commands._common import (
+    EXIT_OK,
+    check_output_dir,
+    emit,
+    finite_float,
+    load_params,
+    load_scenario_arg,
+)
+from pegbot.commands.options import add_command, json_option
+from pegbot.exceptions import UsageError
+
+
+def cmd_render(args) -> int:
+    import cv2
+
+    from pegbot.robot_io.sim.station import SimCameraSource, build_sim_station, make_simulator
+
+    params = load_params(args)
+    out = check_output_dir(args.out)
+    scenario = load_scenario_arg(args.scenario)
+    q = np.array(args.q) if args.q is not None else params.home_q
+    if not params.limits.contains(q):
+        raise UsageError(f"--q {q.tolist()} rad is outside the joint limits")
+    station = build_sim_station(params, scenario, q0=q)
+    sim, context = make_simulator(station, q)
+    frame = SimCameraSource(station, sim, context).read()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise UsageError(f"cannot create {out}: {e.strerror or e}") from None
+    from pegbot.perception.sources import write_depth
+
+    cv2.imwrite(str(out / "color.png"), frame.color)
+    write_depth(out / "color.depth.png", frame.depth_m, params.camera.depth_unit_m)
+    X_WC = station.X_WC_true(context)
+    info = {"q": q.tolist(), "t": frame.t, "X_WC": X_WC.tolist(), "p_WH": scenario.p_WH().tolist()}
+    (out / "camera.json").write_text(json.dumps(info, indent=2))
+    cam = params.camera
+    w, h = cam.intrinsics.size if scenario.flaws.camera_ideal else cam.depth.size
+    data = {
+        "color": str(out / "color.png"),
+        "depth": str(out / "color.depth.png"),
+        "camera": str(out / "camera.json"),
+        "depth_profile": f"{w}x{h}",
+        "depth_min_m": cam.depth_min_m,
+    }
+    text = (
+        f"wrote {out / 'color.png'}, {out / 'color.depth.png'} (16-bit mm, 0 = no depth; profile {w}x{h}, "
+        f"Min-Z {cam.depth_min_m} m) and {out / 'camera.json'}"
+    )
+    emit(data, args.json, text)
+    return EXIT_OK
+
+
+def register(sub) -> None:
+    p = add_command(
+        sub, "render", cmd_render, "render the simulated camera's colour and depth (mm) images", json_option()
+    )
+    p.add_argument(
+        "--scenario", metavar="FILE", help="scenario TOML (m, rad; default: the built-in scenario)"
+    )
+    p.add_argument(
+        "--q",
+        nargs=4,
+        type=finite_float,
+        metavar=("Q1", "Q2", "Q3", "Q4"),
+        help="arm configuration (rad; default: home)",
+    )
+    p.add_argument("--out", default="out/render", metavar="DIR", help="output folder (default: out/render)")
