@@ -150,7 +150,7 @@ CASES = [
     (("run", "--port", "/dev/null", "--search-timeout", "-1"), 2, "s"),
     (("run", "--port", "/dev/null", "--log", "{d}/dir"), 2, "folder"),
     (("park", "--port", "/dev/null", "--hold", "-5"), 2, "s"),
-    (("jog", "--sim", "--port", "/dev/null", "--joint", "elbow", "--to", "-1"), 2, "not allowed"),
+    (("jog", "--sim", "--port", "/dev/null", "--joint", "elbow", "--to", "-1"), 2, "not both"),
     (("jog", "--sim", "--joint", "elbow", "--channel", "2", "--to", "1"), 2, "not allowed"),
     (("jog", "--sim", "--joint", "wrist", "--to", "90"), 2, "--degrees"),
     (("jog", "--sim", "--channel", "3", "--us", "1.5"), 2, "microseconds"),
@@ -291,7 +291,7 @@ def test_calibrate_camera_without_a_realsense_is_a_device_error():
 
 
 def test_avrdude_says_why_it_failed_not_its_sign_off():
-    from pegbot.commands.robot import avrdude_reason
+    from pegbot.commands.flash import avrdude_reason
 
     output = (
         "avrdude OS error: cannot set attributes for port /dev/null: Inappropriate ioctl for device\n"
