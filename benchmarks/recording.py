@@ -29,19 +29,18 @@ GOAL_MS = 2.0
 
 def sim_frames(params, n: int):
     """`n` frames of the simulated camera as the car drives (and the time each took, s)."""
-    from pegbot.robot_io.sim.station import SimulatedStation
+    from pegbot.stations import open_station
 
-    station = SimulatedStation(params, Scenario())
-    station.command_base(0.2)
     frames, took = [], []
-    for _ in range(n):
-        station.wait(1.0 / params.camera.frame_rate_hz)
-        t0 = time.perf_counter()
-        f = station.read_frame()
-        _ = f.depth_m
-        took.append(time.perf_counter() - t0)
-        frames.append(f)
-    station.close()
+    with open_station(params, "sim", scenario=Scenario()) as station:
+        station.command_base(0.2)
+        for _ in range(n):
+            station.wait(1.0 / params.camera.frame_rate_hz)
+            t0 = time.perf_counter()
+            f = station.read_frame()
+            _ = f.depth_m
+            took.append(time.perf_counter() - t0)
+            frames.append(f)
     return frames, took
 
 
@@ -81,7 +80,7 @@ def main(argv=None) -> int:
     reference = float(np.median(took))
 
     from pegbot.recording.rerun_view import RerunView
-    from pegbot.recording.station import RunRecorder, RunTap
+    from pegbot.recording.tap import RunRecorder, RunTap
 
     def mcap(d):
         return RunTap(params, [RunRecorder(d / "run.mcap", params)]), d / "run.mcap"

@@ -25,7 +25,7 @@ from benchmarks._common import pin_one_core, report
 from pegbot.models import load_robot_params
 from pegbot.models.scenario import Scenario, TargetPlacement
 from pegbot.robot_io.sim import ports
-from pegbot.robot_io.sim.station import build_sim_station, make_simulator
+from pegbot.robot_io.sim.simulated import build_sim_diagram, make_simulator
 
 STAGES = ("render_color_ms", "render_depth_ms", "effects_color_ms", "effects_depth_ms")
 
@@ -34,7 +34,7 @@ def run(params, scenario, camera: bool, seconds: float) -> tuple[float, dict]:
     """Wall time (s) of `seconds` of simulated time, and with the camera, each frame's
     stages (ms): the renderer's colour and depth passes (the `camera` system's outputs),
     then the D435i's effects on each (the station's outputs, the renders cached)."""
-    station = build_sim_station(params, scenario, camera=camera)
+    station = build_sim_diagram(params, scenario, camera=camera)
     sim, ctx = make_simulator(station)
     station.port(ports.BASE_VELOCITY).FixValue(ctx, [0.1])
     if camera:
@@ -74,7 +74,7 @@ def colour_pass_bounds(params, frames: int = 40) -> tuple[float, float]:
     and of a view filled by one lit box, in the station's lights (the box nudged each frame
     so that every frame is rendered)."""
     from pegbot.robot_io.sim.render import BoxScene, renderer
-    from pegbot.robot_io.sim.station import camera_info, camera_lights
+    from pegbot.robot_io.sim.simulated import camera_info, camera_lights
 
     scene = BoxScene(renderer(), camera_info(params.camera.intrinsics), camera_lights(), (4.0, 4.0, 0.1))
     ms = []

@@ -38,7 +38,7 @@ from pegbot.planning.exceptions import PlanningError
 from pegbot.planning.planner import VerifiedPlanner
 from pegbot.planning.workspace import task_placements
 from pegbot.robot_io.sim import ports
-from pegbot.robot_io.sim.station import build_sim_station, make_simulator
+from pegbot.robot_io.sim.simulated import build_sim_diagram, make_simulator
 
 STEP_S = 0.002  # the tip is read this often (s)
 
@@ -53,7 +53,7 @@ def play_plan(params, planner: VerifiedPlanner, target: TargetPlacement, play_ra
     no plan reaches it."""
     flaws = replace(Flaws.ideal(), servo_backlash_rad=play_rad)  # the servos' play alone
     scenario = Scenario(target=target, flaws=flaws)
-    station = build_sim_station(params, scenario, camera=False)
+    station = build_sim_diagram(params, scenario, camera=False)
     simulator, context = make_simulator(station)
     X_BH = np.linalg.inv(station.X_WB(context)) @ scenario.X_WH()
     try:

@@ -21,7 +21,7 @@ from pegbot.models.calibration import write_calibration
 from pegbot.models.charuco import load_charuco
 from pegbot.models.scenario import Scenario
 from pegbot.planning.exceptions import CalibrationError
-from pegbot.robot_io.sim.station import SimulatedStation
+from pegbot.stations import open_station
 
 
 def main(argv=None) -> int:
@@ -45,9 +45,9 @@ def main(argv=None) -> int:
         camera_rotation=tuple(args.camera_rotation),
     )
     spec = load_charuco()
-    station = SimulatedStation(params, sim_calibration_scenario(truth), charuco=spec)
     try:
-        run = calibrate_arm(station, params, spec)
+        with open_station(params, "sim", scenario=sim_calibration_scenario(truth), charuco=spec) as station:
+            run = calibrate_arm(station, params, spec)
     except CalibrationError as e:
         print(f"calibration failed: {e}", file=sys.stderr)
         return 1

@@ -23,9 +23,8 @@ from pegbot.planning.exceptions import PlanningError
 from pegbot.planning.plan_io import load_plan
 from pegbot.planning.planner import VerifiedPlanner
 from pegbot.robot_io.exceptions import RobotIOError
-from pegbot.robot_io.hardware.drivers import Uno
 from pegbot.robot_io.hardware.plan_player import check_plan, play
-from pegbot.robot_io.hardware.serial_link import SerialLink
+from pegbot.stations import open_station
 
 
 def main(argv=None) -> int:
@@ -56,11 +55,14 @@ def main(argv=None) -> int:
             from pegbot.robot_io.firmware_loop.emulator import Emulator
 
             emu = Emulator(realtime=True)
-        uno = Uno(SerialLink(args.port or emu.pty, timeout_s=0.2, log_path=args.log), params)
-        hello = uno.handshake()
-        n = play(samples, uno.set_servo_counts)
-        uno.stop()
-        uno.link.close()
+        handle = open_station(
+            params, "hardware", start=None, port=args.port or emu.pty, timeout_s=0.2, serial_log=args.log
+        )
+        with handle:
+            uno = handle.board
+            hello = uno.handshake()
+            n = play(samples, uno.set_servo_counts)
+            uno.stop()
     except RobotIOError as e:
         print(f"error: {e}", file=sys.stderr)
         return 4

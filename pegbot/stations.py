@@ -52,9 +52,10 @@ def backends() -> list[str]:
 @dataclass(frozen=True)
 class StationOptions:
     """What a backend may use: the simulated world (`scenario`, the ChArUco board `charuco`
-    in the target's place, `meshcat` to draw in), the board's `port` and reply `timeout_s`
-    (s), `serial_log` (every line written there), the hardware `camera` source, and for the
-    firmware in the loop the `faults` injected and the bootloader's `boot_delay_s` (s)."""
+    in the target's place, `meshcat` to draw in, the arm's start `q0`), the board's `port`
+    and reply `timeout_s` (s), `serial_log` (every line written there), the hardware
+    `camera` source, and for the firmware in the loop the `faults` injected and the
+    bootloader's `boot_delay_s` (s)."""
 
     scenario: Scenario | None = None
     charuco: object = None
@@ -65,6 +66,7 @@ class StationOptions:
     camera: object = None
     faults: tuple = ()
     boot_delay_s: float | None = None
+    q0: object = None  # the simulated arm's start (rad; default: home, the park pose under "firmware")
 
 
 @dataclass
@@ -174,7 +176,7 @@ def _board_of(params: RobotParams):
 
 
 def _simulated(handle: StationHandle, o: StationOptions, q0=None):
-    from pegbot.robot_io.sim.station import SimulatedStation
+    from pegbot.robot_io.sim.simulated import SimulatedStation
 
     handle.sim = SimulatedStation(
         handle.params, o.scenario or Scenario(), meshcat=o.meshcat, charuco=o.charuco, q0=q0
@@ -185,8 +187,8 @@ def _simulated(handle: StationHandle, o: StationOptions, q0=None):
 
 @backend("sim")
 def _open_sim(handle: StationHandle, o: StationOptions) -> None:
-    """The simulated robot, at home."""
-    handle.station = _simulated(handle, o)
+    """The simulated robot, at `o.q0` (default: home)."""
+    handle.station = _simulated(handle, o, o.q0)
 
 
 @backend("hardware")

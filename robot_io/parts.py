@@ -4,7 +4,7 @@ A robot.toml names the kind of each of its parts (`[parts]`, `pegbot.models.para
 the station backends (`pegbot.stations`) build a robot from its parts' kinds, never from the
 kinds' names. A kind supplies, as "module:attribute" references or callables:
 
-- `simulated`: adds the part to the simulated world (`pegbot.robot_io.sim.world.SimWorld`)
+- `simulated`: adds the part to the simulated world (`pegbot.robot_io.sim.world.SimBuild`)
   and returns its handle there (see `robot_io/sim/parts.py` for the packaged kinds');
 - `board`: the link and the board it is driven over (parts on one board share it); the
   board's `driver` opens it on a port, its `emulator` puts the real driver in the loop;

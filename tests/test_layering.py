@@ -237,7 +237,7 @@ def test_a_local_import_cycle_is_found(tmp_path):
         ("perception/bad.py", "def f():\n    import pegbot.robot_io.station\n", "perception may import"),
         ("models/bad.py", "from pegbot.planning import kinematics\n", "models may import"),
         ("robot_io/bad.py", "from pegbot.mission import Mission\n", "robot_io may import"),
-        ("robot_io/hardware/bad.py", "from pegbot.robot_io.sim.station import SimulatedStation\n", "never"),
+        ("robot_io/hardware/bad.py", "from pegbot.robot_io.sim.simulated import SimulatedStation\n", "never"),
         ("robot_io/hardware/bad.py", "from ..sim import render\n", "never imports pegbot.robot_io.sim"),
     ],
 )
@@ -253,7 +253,7 @@ def test_a_broken_rule_is_found(tmp_path, path, source, rule):
         (tmp_path / target).write_text("")
     (tmp_path / "robot_io/sim").mkdir()
     (tmp_path / "robot_io/sim/__init__.py").write_text("")
-    (tmp_path / "robot_io/sim/station.py").write_text("")
+    (tmp_path / "robot_io/sim/simulated.py").write_text("")
     (tmp_path / "robot_io/sim/render.py").write_text("")
     (tmp_path / "robot_io/hardware").mkdir()
     (tmp_path / path).write_text(source)

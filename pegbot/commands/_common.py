@@ -524,7 +524,7 @@ def run_tap(args, params, with_record: bool = True):
     record, viz, save = check_tap_outputs(args, with_record)
     if record is None and not (viz or save):
         return None
-    from pegbot.recording.station import RunRecorder, RunTap
+    from pegbot.recording.tap import RunRecorder, RunTap
 
     sinks = []
     if record is not None:

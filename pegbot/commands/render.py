@@ -21,7 +21,7 @@ from pegbot.exceptions import UsageError
 def cmd_render(args) -> int:
     import cv2
 
-    from pegbot.robot_io.sim.station import SimCameraSource, build_sim_station, make_simulator
+    from pegbot.stations import open_station
 
     params = load_params(args)
     out = check_output_dir(args.out)
@@ -29,9 +29,12 @@ def cmd_render(args) -> int:
     q = np.array(args.q) if args.q is not None else params.home_q
     if not params.limits.contains(q):
         raise UsageError(f"--q {q.tolist()} rad is outside the joint limits")
-    station = build_sim_station(params, scenario, q0=q)
-    sim, context = make_simulator(station, q)
-    frame = SimCameraSource(station, sim, context).read()
+    handle = open_station(params, "sim", start=None, scenario=scenario, q0=q)
+    with handle as station:
+        station.wait(1.0 / params.camera.frame_rate_hz)
+        frame = station.read_frame()
+        depth_m = frame.depth_m
+        X_WC = handle.sim.world.X_WC_true(handle.sim.context)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -39,8 +42,7 @@ def cmd_render(args) -> int:
     from pegbot.perception.sources import write_depth
 
     cv2.imwrite(str(out / "color.png"), frame.color)
-    write_depth(out / "color.depth.png", frame.depth_m, params.camera.depth_unit_m)
-    X_WC = station.X_WC_true(context)
+    write_depth(out / "color.depth.png", depth_m, params.camera.depth_unit_m)
     info = {"q": q.tolist(), "t": frame.t, "X_WC": X_WC.tolist(), "p_WH": scenario.p_WH().tolist()}
     (out / "camera.json").write_text(json.dumps(info, indent=2))
     cam = params.camera

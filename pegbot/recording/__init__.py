@@ -3,7 +3,7 @@ what the detector found, what the servos were told and echoed, the run log and t
 lines, on the station's clock), read back for export, replay and viewing."""
 
 from pegbot.recording.reader import Recording
-from pegbot.recording.station import RecordingStation
+from pegbot.recording.tap import RecordingStation
 from pegbot.recording.writer import McapRecorder
 
 __all__ = ["McapRecorder", "Recording", "RecordingStation"]

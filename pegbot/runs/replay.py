@@ -20,7 +20,7 @@ from pegbot.perception.target import TargetDetector
 from pegbot.planning.kinematics import ArmKinematics
 from pegbot.recording import topics as T
 from pegbot.recording.reader import Recording
-from pegbot.recording.station import RunRecorder, model_record
+from pegbot.recording.tap import RunRecorder, model_record
 from pegbot.recording.writer import stamp_ns
 from pegbot.robot_io.station import Frame
 from pegbot.runlog import plain

@@ -98,7 +98,7 @@ def run_sim_mission(
         def at_depth(vp):
             depth_seen["tip_H"] = judge.tool_tip_in_H()
 
-        vis = handle.sim.sim_station.visualizer
+        vis = handle.sim.world.visualizer
         if vis is not None:
             vis.StartRecording(set_transforms_while_recording=False)
         mission = Mission(station, params, log, config, planner, on_insert_depth=at_depth)
@@ -116,7 +116,7 @@ def run_sim_mission(
     finally:
         if recorder is not None:
             recorder.close()  # a run that raised is recorded up to where it stopped
-        handle.close()  # its camera's world, freed now rather than never (SimStation.release)
+        handle.close()  # its camera's world, freed now rather than never (SimDiagram.release)
 
 
 def _tap(params: RobotParams, record: Path | str | None, tap, sweep: bool = False):
@@ -126,7 +126,7 @@ def _tap(params: RobotParams, record: Path | str | None, tap, sweep: bool = Fals
     frame's depth only where the mission read it."""
     if record is None:
         return tap or None
-    from pegbot.recording.station import RunRecorder, RunTap
+    from pegbot.recording.tap import RunRecorder, RunTap
 
     sinks = [RunRecorder(record, params)] + ([] if tap is None else [s.sink for s in tap.sinks])
     return RunTap(params, sinks, threaded=not sweep, every_depth=not sweep)
@@ -143,7 +143,7 @@ def _judged(station, judge, result, depth_seen, planner, scenario, t0, **extra) 
     lateral error at the planned depth, contacts."""
     hole_err = None
     if result is not None and result.hole_B is not None:
-        X_WB = station.sim_station.X_WB(station.context)
+        X_WB = station.world.X_WB(station.context)
         p_W = (X_WB @ np.append(result.hole_B, 1.0))[:3]
         hole_err = float(np.linalg.norm(p_W - scenario.p_WH()))
     ins_err = ins_depth = None
@@ -212,14 +212,14 @@ def _after_fault(loop, t_fault: float) -> dict:
     holds: nothing)."""
     sim = loop.sim
     loop.sync()
-    q_before = sim.sim_station.true_arm_q(sim.context).copy()
+    q_before = sim.world.true_arm_q(sim.context).copy()
     t_silent = loop.now()
     loop.advance(0.5 * POST_FAULT_S)
     loop.sync()
-    q_mid = sim.sim_station.true_arm_q(sim.context).copy()
+    q_mid = sim.world.true_arm_q(sim.context).copy()
     loop.advance(0.5 * POST_FAULT_S)
     loop.sync()
-    q_after = sim.sim_station.true_arm_q(sim.context)
+    q_after = sim.world.true_arm_q(sim.context)
     before = [d for t, d in loop.drive if t <= t_fault]
     off_from = t_fault if not (before and any(before[-1])) else None  # None: the drive is on
     for t, duties in loop.drive:
@@ -293,7 +293,7 @@ def run_firmware_mission(
         station = result = error = None
         judge = SimJudge(sim)  # its contacts and the peg read after the loop has synced the plant
         judge.watch_contacts()
-        vis = sim.sim_station.visualizer
+        vis = sim.world.visualizer
         if vis is not None:
             vis.StartRecording(set_transforms_while_recording=False)
         try:

@@ -215,7 +215,7 @@ class FirmwareLoop:
         """Bring the simulated robot to the board's time."""
         if self.sim.time() < self._t:
             self.sim.simulator.AdvanceTo(self._t)
-        self.car.append((self._t, self.sim.sim_station.true_car_x(self.sim.context)))
+        self.car.append((self._t, self.sim.world.true_car_x(self.sim.context)))
 
     def stamp(self) -> float:
         return self.now()

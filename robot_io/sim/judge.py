@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pegbot.robot_io.sim.station import SimulatedStation
+from pegbot.robot_io.sim.simulated import SimulatedStation
 
 
 class SimJudge:
@@ -17,12 +17,12 @@ class SimJudge:
 
     def __init__(self, station: SimulatedStation):
         self.station = station
-        self.sim = station.sim_station
+        self.sim = station.world
         plant = self.sim.plant
         self._pc = plant.GetMyContextFromRoot(station.context)
         arm = plant.GetModelInstanceByName("pegbot_arm")
         self._arm_bodies = {int(i) for i in plant.GetBodyIndices(arm)}
-        self._geometry_name = station.sim_station.scene_graph.model_inspector().GetName
+        self._geometry_name = station.world.scene_graph.model_inspector().GetName
         self.contacts: list[dict] = []
         self.wall_gap_m: float | None = None  # None until the peg's tip has been in the hole
         self._board = self.sim.board

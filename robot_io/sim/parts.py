@@ -1,7 +1,7 @@
 """The packaged parts' simulated models, each added to the simulated world by its kind's
 `simulated` hook (`pegbot.robot_io.part_kinds`): the hobby servos, the tracks, the D435i.
 
-A hook takes the world being built (`SimWorld`: the builder, the finalized plant and what
+A hook takes the world being built (`SimBuild`: the builder, the finalized plant and what
 the scenario draws) and returns the part's handle: an actuator bank with its `codec`, a
 base, or a `SimCamera`. Each exports the station's ports of its role (`robot_io.sim.ports`).
 """
@@ -21,7 +21,7 @@ from pegbot.robot_io.sim.actuators import ServoBank, TrackMotors
 
 
 @dataclass
-class SimWorld:
+class SimBuild:
     """The simulated world as the parts are added to it: Drake's builder, the finalized
     plant, the arm's and the car's model instances, the robot as built, the scenario, the
     target board, the arm's start `q0` (rad), the ChArUco board (or None) and the camera's
@@ -57,7 +57,7 @@ def _selector(plant, arm, params) -> np.ndarray:
     return S
 
 
-def add_hobby_servos(world: SimWorld) -> ServoBank:
+def add_hobby_servos(world: SimBuild) -> ServoBank:
     """The servo bank (PCA9685 counts in, the arm's desired state out: each servo's
     position loop, slew, dead band and play), wired to the plant and exported as the
     servo ports."""
@@ -75,7 +75,7 @@ def add_hobby_servos(world: SimWorld) -> ServoBank:
     return servos
 
 
-def add_tracks(world: SimWorld) -> TrackMotors:
+def add_tracks(world: SimBuild) -> TrackMotors:
     """The track motors (speed along the path in, m/s; first-order lag, dead zone, slip,
     drift), wired to the car's joints and exported as the base port."""
     b, f = world.builder, world.scenario.flaws
@@ -88,11 +88,11 @@ def add_tracks(world: SimWorld) -> TrackMotors:
     return motors
 
 
-def add_d435i(world: SimWorld) -> SimCamera:
+def add_d435i(world: SimBuild) -> SimCamera:
     """The rendered RGB-D camera at `X_EC_true` on the tool with the D435i's effects
     (auto-exposure, blur, rolling shutter, stereo depth; with an ideal camera plain noise),
     exported as the colour and depth ports; read through `SimCameraSource`."""
-    from pegbot.robot_io.sim.station import SimCameraSource, add_rgbd_camera
+    from pegbot.robot_io.sim.simulated import SimCameraSource, add_rgbd_camera
 
     systems = add_rgbd_camera(
         world.builder,

@@ -23,9 +23,9 @@ class ToySource:
 
     frames_read = 0
 
-    def __init__(self, sim_station, simulator, context):
+    def __init__(self, world, simulator, context):
         self.context = context
-        self.shape = (sim_station.params.camera.intrinsics.height, sim_station.params.camera.intrinsics.width)
+        self.shape = (world.params.camera.intrinsics.height, world.params.camera.intrinsics.width)
 
     def pattern(self, t: float) -> np.ndarray:
         rng = np.random.default_rng(round(t * 1e3))

@@ -7,7 +7,7 @@ import pytest
 
 from pegbot.models.scenario import Flaws, Scenario, TargetPlacement
 from pegbot.perception.peg import camera_offset_from_peg, observe_peg
-from pegbot.robot_io.sim.station import SimCameraSource, build_sim_station, make_simulator
+from pegbot.robot_io.sim.simulated import SimCameraSource, build_sim_diagram, make_simulator
 
 # Across the peg the depth image's thousands of surface points pin the offset down; along
 # it only the tip's rim does, within about a pixel row (0.6 mm of peg at this view).
@@ -24,7 +24,7 @@ def _frame(params, offset, depth_noise_m, camera_ideal):
         pixel_noise=3.0,
         flaws=replace(Flaws(), camera_ideal=camera_ideal),
     )
-    station = build_sim_station(params, scenario)
+    station = build_sim_diagram(params, scenario)
     sim, ctx = make_simulator(station, params.home_q)
     return SimCameraSource(station, sim, ctx).read()
 

@@ -9,7 +9,7 @@ from pegbot.models.scenario import Flaws, Scenario
 from pegbot.planning.planner import VerifiedPlanner
 from pegbot.planning.servo_frames import ServoState
 from pegbot.robot_io.sim import ports
-from pegbot.robot_io.sim.station import build_sim_station, make_simulator
+from pegbot.robot_io.sim.simulated import build_sim_diagram, make_simulator
 
 SETTLE_S = 0.4
 SETTLED_TOL_RAD = 3e-4  # the sim's PD settles within this of its static sag
@@ -26,7 +26,7 @@ def test_the_settled_angles_foresee_the_simulated_play(params, quantizer):
     move by half the play, either way; the loaded shoulder and elbow hang against their
     load whichever way they move. The host's settled angles say so, joint by joint."""
     flaws = replace(Flaws.ideal(), servo_backlash_rad=params.servo.play_rad)
-    station = build_sim_station(params, Scenario(flaws=flaws), camera=False)
+    station = build_sim_diagram(params, Scenario(flaws=flaws), camera=False)
     simulator, context = make_simulator(station)
     port = station.port(ports.SERVO_COUNTS)
     codec = quantizer.codec

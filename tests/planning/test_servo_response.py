@@ -10,7 +10,7 @@ from pegbot.models.scenario import Flaws, Scenario, TargetPlacement
 from pegbot.planning.planner import VerifiedPlanner
 from pegbot.planning.servo_response import TICK_S
 from pegbot.robot_io.sim import ports
-from pegbot.robot_io.sim.station import build_sim_station, make_simulator
+from pegbot.robot_io.sim.simulated import build_sim_diagram, make_simulator
 
 # a two-count step (15 mrad), tick by tick: the shoulder's reaction to the elbow's step
 # differs most (3.1 mrad)
@@ -26,7 +26,7 @@ def played(params):
     planner = VerifiedPlanner(params)
     flaws = replace(Flaws.ideal(), servo_backlash_rad=params.servo.play_rad)
     scenario = Scenario(target=TargetPlacement(x=0.0, lateral=0.22, height=0.175, yaw=0.0), flaws=flaws)
-    station = build_sim_station(params, scenario, camera=False)
+    station = build_sim_diagram(params, scenario, camera=False)
     simulator, context = make_simulator(station)
     X_BH = np.linalg.inv(station.X_WB(context)) @ scenario.X_WH()
     vp = planner.plan(X_BH[:3, 3], X_BH[:3, 2])
@@ -48,7 +48,7 @@ def test_a_count_step_is_followed_as_the_simulated_servo_follows_it(params):
     response, codec = planner.quantizer.response, planner.quantizer.codec
     flaws = replace(Flaws.ideal(), servo_backlash_rad=params.servo.play_rad)
     scenario = Scenario(target=TargetPlacement(0.0, 0.22, 0.175, 0.0), flaws=flaws)
-    station = build_sim_station(params, scenario, camera=False)
+    station = build_sim_diagram(params, scenario, camera=False)
     simulator, context = make_simulator(station)
     port = station.port(ports.SERVO_COUNTS)
     c0 = codec.encode(params.home_q)

@@ -7,7 +7,7 @@ import pytest
 from pegbot.calibration.procedure import calibrate_arm, sim_calibration_scenario
 from pegbot.evaluation import EvalSpec, draw_scenario
 from pegbot.models.charuco import load_charuco
-from pegbot.robot_io.sim.station import SimulatedStation
+from pegbot.robot_io.sim.simulated import SimulatedStation
 
 YAW_TOL_RAD = np.radians(0.5)
 PITCH_TOL_RAD = np.radians(0.3)

@@ -10,7 +10,7 @@ from pegbot.arm_motion import joint_path
 from pegbot.jog import Jogger, read_keys
 from pegbot.models import load_robot_params
 from pegbot.models.scenario import Scenario
-from pegbot.robot_io.sim.station import SimulatedStation
+from pegbot.robot_io.sim.simulated import SimulatedStation
 from tests.conftest import run_pegbot
 
 ANGLE_TOL_RAD = 1e-9

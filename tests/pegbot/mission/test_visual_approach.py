@@ -8,7 +8,7 @@ from pegbot.mission import Mission, MissionConfig
 from pegbot.models.scenario import Scenario, TargetPlacement
 from pegbot.planning.planner import VerifiedPlanner
 from pegbot.robot_io.sim.judge import SimJudge
-from pegbot.robot_io.sim.station import SimulatedStation
+from pegbot.robot_io.sim.simulated import SimulatedStation
 from pegbot.runlog import RunLog
 from pegbot.runs.sim_run import run_sim_mission
 
@@ -41,7 +41,7 @@ class BlindAfterApproach(SimulatedStation):
 
     def servo_echo_of(self, counts):
         """The angles (rad) the counts stand for, as the host reckons them."""
-        return self.sim_station.servos.codec.decode(counts)
+        return self.world.servos.codec.decode(counts)
 
 
 class BlindWhenTheApproachStarts(RunLog):

@@ -53,7 +53,7 @@ def _X(tf) -> np.ndarray:
 def recorded(tmp_path_factory, params):
     """A simulated mission recorded in this process, with the frames the station gave counted."""
     from pegbot.models.scenario import Scenario
-    from pegbot.robot_io.sim.station import SimulatedStation
+    from pegbot.robot_io.sim.simulated import SimulatedStation
     from pegbot.runs.sim_run import run_sim_mission
 
     d = tmp_path_factory.mktemp("recorded")
@@ -216,7 +216,7 @@ def test_calibrate_arm_records_its_views(tmp_path, params):
 def test_a_sweeps_tap_never_renders_a_depth_the_mission_did_not_read(params):
     """Held until the clock moves on, a frame goes out with the depth the mission read, and
     without one it did not: reading it then would be another instant's (an error)."""
-    from pegbot.recording.station import RunTap
+    from pegbot.recording.tap import RunTap
     from pegbot.robot_io.station import Frame
 
     class Sink:

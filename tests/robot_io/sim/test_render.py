@@ -26,7 +26,7 @@ from pegbot.models.charuco import load_charuco
 from pegbot.models.scenario import Flaws, Scenario, TargetPlacement
 from pegbot.perception.charuco import CharucoFinder
 from pegbot.robot_io.sim.render import renderer
-from pegbot.robot_io.sim.station import SimulatedStation
+from pegbot.robot_io.sim.simulated import SimulatedStation
 
 params = load_robot_params()
 out = {"renderer": renderer()}

@@ -1,5 +1,5 @@
 """The simulated station: the car, the arm and the target board in one Drake diagram, with
-the camera rendered by OpenGL or VTK (`render.py`; `build_sim_station`, ports named in
+the camera rendered by OpenGL or VTK (`render.py`; `build_sim_diagram`, ports named in
 `robot_io.sim.ports`), and `SimulatedStation`, that diagram behind the station interface
 (`robot_io.station`).
 
@@ -59,7 +59,7 @@ from pegbot.robot_io.sim.d435 import (
     motion_blur,
     rolling_shutter,
 )
-from pegbot.robot_io.sim.parts import SimWorld
+from pegbot.robot_io.sim.parts import SimBuild
 from pegbot.robot_io.sim.render import make_render_engine, renderer
 from pegbot.robot_io.station import CommandEcho, Frame
 
@@ -114,7 +114,7 @@ class CameraNoise(LeafSystem):
         return int(round(context.get_time() * self.frame_rate_hz)) % self.BANK
 
     def release(self) -> None:
-        """Free the noise banks (see SimStation.release)."""
+        """Free the noise banks (see SimDiagram.release)."""
         self._pix = self._dep = None
 
     def _out_color(self, context, output):
@@ -135,7 +135,7 @@ class CameraNoise(LeafSystem):
 
 
 @dataclass
-class SimStation:
+class SimDiagram:
     """The built diagram and handles to what controllers and tests need."""
 
     diagram: object
@@ -324,7 +324,7 @@ class RenderedCamera(LeafSystem):
         self.DeclareVectorOutputPort("velocity", 6, self._velocity)
 
     def release(self) -> None:
-        """Free the private world and its render engine (see SimStation.release)."""
+        """Free the private world and its render engine (see SimDiagram.release)."""
         self._diagram = self._context = self._plant = self._sensor = None
         self._plant_context = self._sensor_context = self._tool_frame = None
 
@@ -404,7 +404,7 @@ class D435iEffects(LeafSystem):
         return int(round(context.get_time() * self.frame_rate_hz)) % self.BANK
 
     def release(self) -> None:
-        """Free the noise banks, the work images and the aligner's tables (see SimStation.release)."""
+        """Free the noise banks, the work images and the aligner's tables (see SimDiagram.release)."""
         self._pix = self._dep = self.aligner = self._rgb = self._noisy = self._linear = None
 
     def _out_color(self, context, output):
@@ -435,7 +435,7 @@ class D435iEffects(LeafSystem):
         self.aligner(z_D, out=output.get_mutable_value().mutable_data[..., 0])
 
 
-def build_sim_station(
+def build_sim_diagram(
     params: RobotParams,
     scenario: Scenario,
     *,
@@ -444,7 +444,7 @@ def build_sim_station(
     q0: np.ndarray | None = None,
     board: BoardSpec | None = None,
     charuco: CharucoSpec | None = None,
-) -> SimStation:
+) -> SimDiagram:
     """Build the simulated station for `scenario`; the arm starts at `q0` (default: home).
     With `charuco`, that calibration board stands where the scenario's target board would."""
     board = board or load_board()
@@ -458,7 +458,7 @@ def build_sim_station(
     # the camera rides on the tool frame E (a body welded to link 4), with the mount error;
     # the world, the camera included, is the robot as built
     X_EC_true = X_from_matrix(params.as_built.camera.X_EC @ scenario.X_CC_error())
-    world = SimWorld(builder, plant, scene_graph, arm, car, params, scenario, board, q0, charuco, X_EC_true)
+    world = SimBuild(builder, plant, scene_graph, arm, car, params, scenario, board, q0, charuco, X_EC_true)
     servos = resolve(kinds["actuators"].simulated)(world)
     motors = resolve(kinds["base"].simulated)(world)
     builder.ExportOutput(plant.get_state_output_port(), ports.TRUE_STATE)
@@ -473,7 +473,7 @@ def build_sim_station(
         )
     diagram = builder.Build()
     arm_idx = np.array([plant.GetJointByName(n, arm).position_start() for n in params.joint_names])
-    return SimStation(
+    return SimDiagram(
         diagram,
         plant,
         scene_graph,
@@ -518,7 +518,7 @@ def add_rgbd_camera(
 ) -> tuple:
     """The rendered RGB-D camera at `X_EC_true` on the tool and its D435i effects (or, with
     an ideal camera, plain noise), exported as the colour and depth ports. Returns the
-    camera's systems (released by `SimStation.release`)."""
+    camera's systems (released by `SimDiagram.release`)."""
     intr = built.camera.intrinsics
     ideal = scenario.flaws.camera_ideal
     rgbd = builder.AddSystem(
@@ -549,7 +549,7 @@ def add_rgbd_camera(
     return (rgbd, noise)
 
 
-def make_simulator(station: SimStation, q0: np.ndarray | None = None) -> tuple[Simulator, object]:
+def make_simulator(station: SimDiagram, q0: np.ndarray | None = None) -> tuple[Simulator, object]:
     """A simulator with the arm at `q0` (+ the scenario's joint offsets), at rest, the car at its start."""
     params, scenario = station.params, station.scenario
     q0 = params.home_q if q0 is None else np.asarray(q0, dtype=float)
@@ -587,7 +587,7 @@ class SimCameraSource:
     """The simulated station's camera as a frame source: each read advances the simulator
     to the next camera frame and returns what the camera saw."""
 
-    def __init__(self, station: SimStation, simulator: Simulator, context):
+    def __init__(self, station: SimDiagram, simulator: Simulator, context):
         self.station, self.simulator, self.context = station, simulator, context
         # the real camera's depth comes in whole millimetres (Z16); the ideal one's as rendered
         ideal = station.scenario.flaws.camera_ideal
@@ -624,7 +624,7 @@ class SimCameraSource:
 
 class SimulatedStation:
     """The simulated robot behind the station interface, stepped by the mission's waits.
-    The simulator's truth stays out of the interface: `sim_station`, `simulator` and
+    The simulator's truth stays out of the interface: `world`, `simulator` and
     `context` are there for a judge beside it, which may watch every wait through
     `listeners` (callables run after each advance). The arm starts at rest at `q0` (rad,
     default home)."""
@@ -638,14 +638,14 @@ class SimulatedStation:
         q0: np.ndarray | None = None,
     ):
         self.params, self.scenario = params, scenario
-        self.sim_station = build_sim_station(params, scenario, meshcat=meshcat, charuco=charuco, q0=q0)
-        self.simulator, self.context = make_simulator(self.sim_station, q0)
-        self.camera = self.sim_station.camera.source(self.sim_station, self.simulator, self.context)
-        self._servo = self.sim_station.port(ports.SERVO_COUNTS)
-        self._codec = self.sim_station.servos.codec
+        self.world = build_sim_diagram(params, scenario, meshcat=meshcat, charuco=charuco, q0=q0)
+        self.simulator, self.context = make_simulator(self.world, q0)
+        self.camera = self.world.camera.source(self.world, self.simulator, self.context)
+        self._servo = self.world.port(ports.SERVO_COUNTS)
+        self._codec = self.world.servos.codec
         self._counts = self._codec.encode(self.params.home_q if q0 is None else np.asarray(q0, dtype=float))
-        self._base = self.sim_station.port(ports.BASE_VELOCITY)
-        self._echo = self.sim_station.port(ports.SERVO_COMMAND_ECHO)
+        self._base = self.world.port(ports.BASE_VELOCITY)
+        self._echo = self.world.port(ports.SERVO_COMMAND_ECHO)
         self.units = robot_parts(params)["actuators"].units
         self.listeners: list = []
 
@@ -685,6 +685,6 @@ class SimulatedStation:
         self.command_counts(self._counts)  # the servos hold the counts they have
 
     def close(self) -> None:
-        """Free the camera's world and noise (SimStation.release): call when done with the
+        """Free the camera's world and noise (SimDiagram.release): call when done with the
         station; its simulator still steps, its camera no longer reads."""
-        self.sim_station.release()
+        self.world.release()

@@ -15,7 +15,7 @@ from pegbot.models.scenario import Flaws, Scenario, TargetPlacement, load_scenar
 from pegbot.perception.geometry import estimate_hole, to_base
 from pegbot.perception.target import TargetDetector
 from pegbot.robot_io.sim import ports
-from pegbot.robot_io.sim.station import SimCameraSource, build_sim_station, make_simulator
+from pegbot.robot_io.sim.simulated import SimCameraSource, build_sim_diagram, make_simulator
 
 UV_TOL_PX = 1.0
 HOLE_TOL_M = 0.003
@@ -70,7 +70,7 @@ def test_the_hole_frame():
 
 
 def test_held_servo_command_within_quantisation(params, rng):
-    station = build_sim_station(params, Scenario(flaws=Flaws.ideal()), camera=False)
+    station = build_sim_diagram(params, Scenario(flaws=Flaws.ideal()), camera=False)
     sim, ctx = make_simulator(station)
     half_count = (
         0.5 * params.pca9685.tick_s * 1e6 / np.array([abs(c.us_per_rad) for c in params.calibrations])
@@ -89,7 +89,7 @@ def test_held_servo_command_within_quantisation(params, rng):
 
 def test_calibration_error_reaches_the_robot_not_the_echo(params):
     offsets = (0.0, 0.02, -0.01, 0.0)
-    station = build_sim_station(params, Scenario(joint_offsets=offsets, flaws=Flaws.ideal()), camera=False)
+    station = build_sim_diagram(params, Scenario(joint_offsets=offsets, flaws=Flaws.ideal()), camera=False)
     sim, ctx = make_simulator(station)
     sim.AdvanceTo(1.0)
     echo = station.port(ports.SERVO_COMMAND_ECHO).Eval(ctx)
@@ -97,7 +97,7 @@ def test_calibration_error_reaches_the_robot_not_the_echo(params):
 
 
 def test_track_motors_lag_dead_zone_and_saturation(params):
-    station = build_sim_station(params, Scenario(car_start_x=-1.0, flaws=Flaws.ideal()), camera=False)
+    station = build_sim_diagram(params, Scenario(car_start_x=-1.0, flaws=Flaws.ideal()), camera=False)
     sim, ctx = make_simulator(station)
     v = station.port(ports.BASE_VELOCITY)
     v.FixValue(ctx, [0.01])  # inside the dead zone
@@ -124,7 +124,7 @@ def _settle(station, sim, ctx, q, t=1.0):
 def test_backlash_hysteresis_where_gravity_does_not_load_the_joint(params):
     play = 0.02
     flaws = replace(Flaws.ideal(), servo_backlash_rad=play)
-    station = build_sim_station(params, Scenario(flaws=flaws), camera=False)
+    station = build_sim_diagram(params, Scenario(flaws=flaws), camera=False)
     sim, ctx = make_simulator(station)
     q = np.array([-1.2, 1.9, -1.8, 0.1])
     step = np.array([0.15, 0.15, 0.0, 0.0])
@@ -138,7 +138,7 @@ def test_backlash_hysteresis_where_gravity_does_not_load_the_joint(params):
     tau = station.servos.holding_torque(from_below)
     assert abs(tau[1]) > 0.1
     assert from_above[1] == pytest.approx(from_below[1], abs=1e-3)
-    ideal = build_sim_station(params, Scenario(flaws=Flaws.ideal()), camera=False)
+    ideal = build_sim_diagram(params, Scenario(flaws=Flaws.ideal()), camera=False)
     sim_i, ctx_i = make_simulator(ideal)
     no_play = _settle(ideal, sim_i, ctx_i, q)
     assert from_below[1] - no_play[1] == pytest.approx(-np.sign(tau[1]) * play / 2, abs=1e-3)
@@ -146,7 +146,7 @@ def test_backlash_hysteresis_where_gravity_does_not_load_the_joint(params):
 
 def test_a_fast_oscillator_shortens_every_pulse_by_its_scale(params):
     scale = 1.02
-    station = build_sim_station(
+    station = build_sim_diagram(
         params, Scenario(flaws=replace(Flaws.ideal(), oscillator_scale=scale)), camera=False
     )
     sim, ctx = make_simulator(station)
@@ -164,7 +164,7 @@ def test_a_fast_oscillator_shortens_every_pulse_by_its_scale(params):
 def test_slipping_tracks_lose_travel_and_drift_in_heading(params):
     slip, drift = 0.1, 0.05
     flaws = replace(Flaws.ideal(), track_slip=slip, heading_drift_rad_per_m=drift)
-    station = build_sim_station(params, Scenario(flaws=flaws), camera=False)
+    station = build_sim_diagram(params, Scenario(flaws=flaws), camera=False)
     sim, ctx = make_simulator(station)
     station.port(ports.BASE_VELOCITY).FixValue(ctx, [0.2])
     sim.AdvanceTo(4.0)
@@ -189,7 +189,7 @@ def test_camera_sees_the_rings_where_the_pinhole_model_puts_them(params, kin):
     ):
         # the D435i as it is; the arm as its model says (this checks the camera's chain)
         scenario = Scenario(target=target, flaws=replace(Flaws.ideal(), camera_ideal=False))
-        station = build_sim_station(params, scenario)
+        station = build_sim_diagram(params, scenario)
         sim, ctx = make_simulator(station)
         frame = SimCameraSource(station, sim, ctx).read()
         sim.AdvanceTo(0.5)
@@ -212,7 +212,7 @@ def test_camera_sees_the_rings_where_the_pinhole_model_puts_them(params, kin):
 
 def test_the_simulated_station_is_a_station_and_keeps_the_truth_out(params):
     from pegbot.models.scenario import Scenario
-    from pegbot.robot_io.sim.station import SimulatedStation
+    from pegbot.robot_io.sim.simulated import SimulatedStation
     from pegbot.robot_io.station import Station
 
     scenario = Scenario()
@@ -247,7 +247,7 @@ FIRST_STATIONS = 3  # the renderer's and the allocator's first-use costs: 130, 5
 
 def test_a_closed_station_frees_its_camera_and_says_so_when_read(params):
     from pegbot.robot_io.exceptions import StationClosedError
-    from pegbot.robot_io.sim.station import SimulatedStation
+    from pegbot.robot_io.sim.simulated import SimulatedStation
 
     def one_station():
         station = SimulatedStation(params, Scenario())
@@ -286,12 +286,12 @@ def test_dropped_stations_are_freed_exactly_where_the_drake_probe_says(params):
     decision on the station itself, in one process: on a Drake that frees, building and
     dropping stations does not grow the process; on one that does not (1.51), the
     station's systems are still alive after it is dropped."""
-    from pegbot.robot_io.sim.station import SimulatedStation
+    from pegbot.robot_io.sim.simulated import SimulatedStation
 
     def one_station() -> list[weakref.ref]:
         station = SimulatedStation(params, Scenario())
         assert station.read_frame().depth_m is not None  # both images rendered
-        st = station.sim_station
+        st = station.world
         return [weakref.ref(s) for s in (st.servos, st.motors, *st.camera_systems)]
 
     refs = one_station()
