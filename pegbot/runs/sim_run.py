@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import re
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -63,6 +64,91 @@ class SimReport:
         return data
 
 
+@dataclass
+class SimulatedRun:
+    """What both simulated runs share, opened by `simulated_run`: the station's handle,
+    the run log, the tap (or None), the judge beside the world, the planner, where the
+    peg's tip was at the insertion's depth, and the wall clock's start (s)."""
+
+    handle: object
+    log: RunLog
+    recorder: object
+    judge: SimJudge
+    planner: VerifiedPlanner
+    scenario: Scenario
+    t0: float
+    depth_seen: dict = field(default_factory=dict)
+
+    def start_view(self) -> None:
+        """Record the Meshcat view from now (when the run has one)."""
+        vis = self.handle.sim.world.visualizer
+        if vis is not None:
+            vis.StartRecording(set_transforms_while_recording=False)
+
+    def stop_view(self) -> None:
+        """Stop the view's recording and publish it."""
+        vis = self.handle.sim.world.visualizer
+        if vis is not None:
+            vis.StopRecording()
+            vis.PublishRecording()
+
+    def judged(self, result, error: Exception | None = None, **extra) -> SimReport:
+        """The run judged from the simulator's truth, logged, the log closed; a device
+        `error` fails it whatever the world shows."""
+        report = _judged(
+            self.handle.sim,
+            self.judge,
+            result,
+            self.depth_seen,
+            self.planner,
+            self.scenario,
+            self.t0,
+            **extra,
+        )
+        if error is not None:
+            report.success, report.reason = False, f"device: {error}"
+        self.log.write("judged", **{k: v for k, v in report.to_json().items() if k != "phases"})
+        self.log.close()
+        return report
+
+
+@contextmanager
+def simulated_run(
+    params: RobotParams,
+    scenario: Scenario,
+    backend: str,
+    *,
+    log_path=None,
+    planner: VerifiedPlanner | None = None,
+    record=None,
+    tap=None,
+    sweep: bool = False,
+    **options,
+):
+    """The skeleton of a run on the simulated robot, on the backend "sim" or "firmware"
+    (`options` as open_station takes them): the station opened unstarted, the run's tap
+    (`_tap`) and log, the scenario logged, the judge; the tap and the station closed
+    whatever happens (a run that raised is recorded up to where it stopped, and its
+    camera's world freed now rather than never: SimDiagram.release)."""
+    from pegbot.stations import open_station
+
+    t0 = time.perf_counter()
+    handle = open_station(params, backend, scenario=scenario, start=None, **options)
+    recorder = _tap(params, record, tap, sweep)
+    try:
+        log = RunLog(log_path)
+        if recorder is not None:
+            recorder.listen(log=log, **({} if handle.board is None else {"link": handle.board.link}))
+        log.write("scenario", seed=scenario.seed, p_WH=scenario.p_WH(), axis_W=scenario.axis_W())
+        yield SimulatedRun(
+            handle, log, recorder, SimJudge(handle.sim), planner or VerifiedPlanner(params), scenario, t0
+        )
+    finally:
+        if recorder is not None:
+            recorder.close()
+        handle.close()
+
+
 def run_sim_mission(
     params: RobotParams,
     scenario: Scenario,
@@ -79,44 +165,23 @@ def run_sim_mission(
     from the truth; `record`: the run's MCAP recording (pegbot.recording) goes there (as a
     sweep's episode records it, with `sweep`: `_tap`); `tap`: a RunTap whose sinks (a
     recorder, a viewer) see the run too."""
-    from pegbot.stations import open_station
-
-    t0 = time.perf_counter()
-    handle = open_station(params, "sim", scenario=scenario, meshcat=meshcat, start=None)
-    station = handle.station
-    recorder = _tap(params, record, tap, sweep)
-    try:
-        judge = SimJudge(station)
-        log = RunLog(log_path)
-        if recorder is not None:
-            recorder.listen(log=log)
-            station = recorder.attach(station)
-        log.write("scenario", seed=scenario.seed, p_WH=scenario.p_WH(), axis_W=scenario.axis_W())
-        depth_seen: dict = {}
-        planner = planner or VerifiedPlanner(params)
+    taps = {"log_path": log_path, "planner": planner, "record": record, "tap": tap, "sweep": sweep}
+    with simulated_run(params, scenario, "sim", meshcat=meshcat, **taps) as run:
+        station = run.handle.station
+        if run.recorder is not None:
+            station = run.recorder.attach(station)
 
         def at_depth(vp):
-            depth_seen["tip_H"] = judge.tool_tip_in_H()
+            run.depth_seen["tip_H"] = run.judge.tool_tip_in_H()
 
-        vis = handle.sim.world.visualizer
-        if vis is not None:
-            vis.StartRecording(set_transforms_while_recording=False)
-        mission = Mission(station, params, log, config, planner, on_insert_depth=at_depth)
-        if recorder is not None:
-            recorder.listen(mission=mission)
-        judge.watch_contacts()  # any contact between the arm and the world is a collision
+        run.start_view()
+        mission = Mission(station, params, run.log, config, run.planner, on_insert_depth=at_depth)
+        if run.recorder is not None:
+            run.recorder.listen(mission=mission)
+        run.judge.watch_contacts()  # any contact between the arm and the world is a collision
         result = mission.run()
-        if vis is not None:
-            vis.StopRecording()
-            vis.PublishRecording()
-        report = _judged(handle.station, judge, result, depth_seen, planner, scenario, t0)
-        log.write("judged", **{k: v for k, v in report.to_json().items() if k != "phases"})
-        log.close()
-        return report
-    finally:
-        if recorder is not None:
-            recorder.close()  # a run that raised is recorded up to where it stopped
-        handle.close()  # its camera's world, freed now rather than never (SimDiagram.release)
+        run.stop_view()
+        return run.judged(result)
 
 
 def _tap(params: RobotParams, record: Path | str | None, tap, sweep: bool = False):
@@ -265,74 +330,39 @@ def run_firmware_mission(
     from pegbot.robot_io.exceptions import RobotIOError
     from pegbot.robot_io.firmware_loop.loop import STOCK_BOOT_DELAY_S
     from pegbot.runs.robot_run import run_mission, stop_after_fault
-    from pegbot.stations import open_station
 
-    t0 = time.perf_counter()
     boot = STOCK_BOOT_DELAY_S if boot_delay_s is None else boot_delay_s
-    handle = open_station(
-        params,
-        "firmware",
-        scenario=scenario,
-        meshcat=meshcat,
-        faults=faults,
-        boot_delay_s=boot,
-        timeout_s=timeout_s,
-        serial_log=serial_log,
-        start=None,
-    )
-    sim, loop, link = handle.sim, handle.loop, handle.board.link
-    log = RunLog(log_path)
-    recorder = _tap(params, record, tap, sweep)
-    if recorder is not None:
-        recorder.listen(log=log, link=link)
-    try:
-        log.write("scenario", seed=scenario.seed, p_WH=scenario.p_WH(), axis_W=scenario.axis_W())
-        log.write("firmware", faults=[str(f) for f in faults], boot_delay_s=boot)
-        planner = planner or VerifiedPlanner(params)
-        depth_seen: dict = {}
+    taps = {"log_path": log_path, "planner": planner, "record": record, "tap": tap, "sweep": sweep}
+    wire = {"faults": faults, "boot_delay_s": boot, "timeout_s": timeout_s, "serial_log": serial_log}
+    with simulated_run(params, scenario, "firmware", meshcat=meshcat, **wire, **taps) as run:
+        loop, link = run.handle.loop, run.handle.board.link
+        run.log.write("firmware", faults=[str(f) for f in faults], boot_delay_s=boot)
         station = result = error = None
-        judge = SimJudge(sim)  # its contacts and the peg read after the loop has synced the plant
-        judge.watch_contacts()
-        vis = sim.world.visualizer
-        if vis is not None:
-            vis.StartRecording(set_transforms_while_recording=False)
+        run.judge.watch_contacts()  # its contacts and the peg read after the loop has synced the plant
+        run.start_view()
         try:
-            station = handle.start(wrap=None if recorder is None else recorder.attach)
+            station = run.handle.start(wrap=None if run.recorder is None else run.recorder.attach)
 
             def at_depth(vp):
                 loop.sync()
-                depth_seen["tip_H"] = judge.tool_tip_in_H()
+                run.depth_seen["tip_H"] = run.judge.tool_tip_in_H()
 
             result = run_mission(
                 station,
                 params,
-                log,
+                run.log,
                 config,
-                planner=planner,
+                planner=run.planner,
                 on_insert_depth=at_depth,
-                observer=recorder,
+                observer=run.recorder,
             )
         except RobotIOError as e:
             error = e
-            stop_after_fault(station, log, e, t=loop.now())
+            stop_after_fault(station, run.log, e, t=loop.now())
         fault = _fault_report(loop, error)
         loop.sync()
-        if vis is not None:
-            vis.StopRecording()
-            vis.PublishRecording()
-        serial_stats = dict(link.stats)
-        report = _judged(
-            sim, judge, result, depth_seen, planner, scenario, t0, serial=serial_stats, fault=fault
-        )
-        if error is not None:
-            report.success, report.reason = False, f"device: {error}"
-        log.write("judged", **{k: v for k, v in report.to_json().items() if k != "phases"})
-        log.close()
-        return report
-    finally:
-        if recorder is not None:
-            recorder.close()  # a run that raised is recorded up to where it stopped
-        handle.close()
+        run.stop_view()
+        return run.judged(result, error, serial=dict(link.stats), fault=fault)
 
 
 def write_run_files(
