@@ -45,8 +45,11 @@ def print_summary(report: dict, out_dir: Path) -> None:
 
     print(f"pegbot demo: the whole mission in simulation: {verdict}")
     print(
-        f"  hole estimated within {mm(report['hole_estimate_error_m'])}; peg "
-        f"{mm(report['insertion_depth_m'])} deep with a lateral error of {mm(report['insertion_error_m'])}"
+        f"  the hole measured from the car {mm(report['hole_estimate_error_m'])} off (the visual approach "
+        "then aims the peg on the camera)"
+    )
+    print(
+        f"  peg {mm(report['insertion_depth_m'])} deep, {mm(report['insertion_error_m'])} off the hole's axis"
     )
     print(f"  {report['sim_time_s']:.1f} s simulated in {report['wall_time_s']:.1f} s of wall time")
     print("  wrote " + ", ".join(str(out_dir / f) for f in report["files"]))

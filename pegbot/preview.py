@@ -25,10 +25,20 @@ _meshcat: Meshcat | None = None
 
 
 def shared_meshcat() -> Meshcat:
-    """One Meshcat server per process (each one holds a port)."""
+    """One Meshcat server per process (each one holds a port). Drake's line naming its URL
+    is kept quiet: a command whose user may open it says so itself (`--live`), and the
+    others' server is gone once they exit."""
+    import logging
+
     global _meshcat
     if _meshcat is None:
-        _meshcat = Meshcat()
+        drake = logging.getLogger("drake")
+        level = drake.level
+        drake.setLevel(logging.WARNING)
+        try:
+            _meshcat = Meshcat()
+        finally:
+            drake.setLevel(level)
     return _meshcat
 
 

@@ -477,13 +477,12 @@ class InsertionPlanner:
         phase = "approach" if s_at <= 1e-12 else "insert"
         where = "the pre-insert pose" if s_at <= 1e-12 else f"{s_at * 1000:.1f} mm along the insertion line"
         if kind == "reach":
-            msg = f"{where} is out of the arm's reach by {excess * 1000:.2f} mm"
-            unit = "m"
+            size = f"{excess * 1000:.1f} mm" if excess < 1.0 else f"{excess:.2f} m"
+            msg = f"{where} is {size} beyond the arm's reach"
         else:
             msg = f"{where} needs a joint {excess:.4f} rad beyond its limit ({branch})"
-            unit = "rad"
         return InfeasiblePlanError(
-            msg + f"; move the hole or the car (excess in {unit})",
+            msg + "; move the hole or the car",
             constraint=kind,
             phase=phase,
             excess=excess,

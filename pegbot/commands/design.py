@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import sys
 
 import numpy as np
 
@@ -67,7 +68,7 @@ def _evaluate(tasks, workers: int, quiet: bool) -> list[dict]:
     from pegbot.evaluation.pool import end_workers, exit_with_parent
 
     candidates = []
-    bar = tqdm(total=len(tasks), desc="candidates", unit="arm", disable=quiet)
+    bar = tqdm(total=len(tasks), desc="candidates", unit="arm", disable=quiet or not sys.stderr.isatty())
     # spawned, not forked: the parent has Drake loaded, whose threads a fork does not copy
     # the workers leave a Ctrl-C or hangup to this process, which ends them at once
     with ProcessPoolExecutor(

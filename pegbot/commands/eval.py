@@ -113,7 +113,8 @@ def cmd_eval(args) -> int:
     if out is not None and not have_plotly():
         print(f"pegbot eval: no report.html without plotly (pip install '{EXTRA}')", file=sys.stderr)
     ray_address = False if args.ray is None else (args.ray or None)
-    summary = evaluate(spec, args.workers, ray_address, progress=not args.json, resume=bool(args.resume))
+    progress = not args.json and sys.stderr.isatty()  # a bar on a terminal, never in a redirected log
+    summary = evaluate(spec, args.workers, ray_address, progress=progress, resume=bool(args.resume))
     if out is not None:
         try:
             write_plots(summary, out)
@@ -184,8 +185,8 @@ def register(sub) -> None:
     p.add_argument(
         "--no-record",
         action="store_true",
-        help="with --out, keep a failed episode's scenario but not its recording (each episode recorded "
-        "costs a busy machine about a quarter of its episodes an hour)",
+        help="with --out, keep a failed episode's scenario but not its recording (recording every "
+        "episode to keep the failed ones' costs a sweep about a quarter of its wall time)",
     )
     p.add_argument(
         "--resume",

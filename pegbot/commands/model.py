@@ -113,7 +113,7 @@ def cmd_model_new(args) -> int:
     taken = [n for n in ("robot.toml", "arm.urdf", "car.urdf") if (out / n).exists()]
     if taken:
         raise UsageError(f"{out} holds {', '.join(taken)} already: pick another --out or remove them")
-    design = ArmDesign(tuple(args.a), args.d1, None if args.link_mass is None else tuple(args.link_mass))
+    design = _design(ArmDesign, args)
     params, view_px = write_new_arm(design, out, reference, SearchConfig().tilts_rad)
     home = params.home_q
     data = {
@@ -133,6 +133,25 @@ def cmd_model_new(args) -> int:
     )
     emit(data, args.json, text)
     return EXIT_OK
+
+
+# an arm design's fields and the option that gives each
+DESIGN_FLAGS = {"a2": "--a A2", "a3": "--a A3", "a4": "--a A4", "d1": "--d1"}
+
+
+def _design(cls, args):
+    """The ArmDesign of --a, --d1 and --link-mass; a bad length named by its flag."""
+    import re
+
+    from pegbot.exceptions import UsageError
+    from pegbot.models.exceptions import ParameterError
+
+    try:
+        return cls(tuple(args.a), args.d1, None if args.link_mass is None else tuple(args.link_mass))
+    except ParameterError as e:
+        mass = re.fullmatch(r"link_mass\[(\d)\]", e.key)
+        flag = f"--link-mass M{mass.group(1)}" if mass else DESIGN_FLAGS.get(e.key, e.key)
+        raise UsageError(f"{flag}: {e.reason}") from None
 
 
 def register(sub) -> None:

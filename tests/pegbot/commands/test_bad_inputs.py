@@ -114,6 +114,13 @@ CASES = [
     (("plan", "--hole", "0", "-0.25", "150"), 2, "metres"),
     (("plan", "--hole", "0", "-0.25", "1e300"), 2, "metres"),
     (("plan", "--hole", "0", "-0.25", "nan"), 2, "finite"),
+    (("plan", "--hole", "5", "0", "0"), 3, "m beyond the arm's reach; move the hole or the car"),
+    (("model", "new", "--out", "{d}/out/arm", "--a", "0.1", "-0.1", "0.1"), 2, "--a A3: -0.1 m"),
+    (
+        ("model", "new", "--out", "{d}/out/arm", "--a", "0.1", "0.1", "0.1", "--link-mass", "0", "1", "1"),
+        2,
+        "--link-mass M2",
+    ),
     (("fk", "1e300", "0", "0", "0"), 2, "degrees"),
     (("fk", "90", "0", "0", "0"), 2, "degrees"),
     (("ik", "0", "0", "250"), 2, "metres"),
