@@ -23,16 +23,26 @@ STAMP := $(VENV)/.pegbot-installed
 
 .PHONY: demo test lint bench clean
 
-$(STAMP): pyproject.toml
+# the demo needs pegbot alone; the tests and benchmarks its test extra too
+DEMO_STAMP := $(VENV)/.pegbot-demo-installed
+
+$(VENV)/.python-checked:
 	@test -n "$(PY_VERSION)" || { echo "make: PYTHON=$(PYTHON) is not a Python interpreter here" >&2; exit 2; }
 	@'$(PYTHON_EXE)' -c 'import sys; sys.exit(sys.version_info < (3, 11))' || \
 		{ echo "make: PYTHON=$(PYTHON) is Python $(PY_VERSION); pegbot needs 3.11 or newer" >&2; exit 2; }
 	test -x $(BIN)/python || '$(PYTHON_EXE)' -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
+	touch $@
+
+$(STAMP): pyproject.toml $(VENV)/.python-checked
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
-demo: $(STAMP)
+$(DEMO_STAMP): pyproject.toml $(VENV)/.python-checked
+	$(BIN)/python -m pip install --quiet -e .
+	touch $(DEMO_STAMP)
+
+demo: $(DEMO_STAMP)
 	$(BIN)/pegbot demo
 
 lint: $(STAMP)

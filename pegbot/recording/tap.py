@@ -42,6 +42,39 @@ def model_record(params: RobotParams) -> dict:
     }
 
 
+def run_metadata(params: RobotParams) -> dict:
+    """What a recording says of the run in its MCAP metadata record "pegbot": the pegbot
+    version and commit (when run from a checkout), the Python and Drake, the robot and its
+    files, and the command line."""
+    import platform
+    import subprocess
+    import sys
+
+    from pegbot import __version__
+    from pegbot.models.drake_compat import drake_version
+
+    try:
+        here = Path(__file__).resolve().parent
+        commit = subprocess.run(
+            ["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        commit = ""
+    return {
+        "version": __version__,
+        "commit": commit or "unknown (not a git checkout)",
+        "python": platform.python_version(),
+        "drake": drake_version(),
+        "robot": params.name,
+        "robot_toml": params.file,
+        "calibration": params.calibration_file or "none",
+        "parts": ", ".join(f"{role}={kind}" for role, kind in params.parts.items()),
+        "command": " ".join(["pegbot", *sys.argv[1:]])
+        if sys.argv and "pegbot" in sys.argv[0]
+        else " ".join(sys.argv),
+    }
+
+
 class RunRecorder:
     """What a run records, into the MCAP file at `path`: the URDF and the model (latched),
     then every frame, command, echo, sighting, run-log record and serial line as they come,
@@ -56,6 +89,7 @@ class RunRecorder:
         self._last_frame_t = None
         self._x_odom, self._v, self._t_odom = 0.0, 0.0, 0.0
         self.frames = 0
+        self.out.set_metadata("pegbot", **run_metadata(params))
         String = self.store.types["std_msgs/msg/String"]
         self.out.write(T.ROBOT_DESCRIPTION, String(data=Path(params.arm_urdf).read_text()), 0.0)
         self.out.write_json(T.PARAMS, model_record(params), 0.0)
@@ -74,6 +108,8 @@ class RunRecorder:
 
     # ------------------------------------------------------------------ records
     def event(self, rec: dict) -> None:
+        if rec.get("event") == "scenario":  # what the run was, in the file's metadata too
+            self.out.set_metadata("pegbot", seed=rec.get("seed"), p_WH=list(rec.get("p_WH") or []))
         self.out.write_json(T.EVENTS, rec, self.now())
 
     def serial(self, rec: dict) -> None:

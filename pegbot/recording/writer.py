@@ -82,6 +82,7 @@ class McapRecorder:
         self._channels: dict[str, int] = {}
         self._last: dict[str, int] = {}
         self.counts: dict[str, int] = {}
+        self.metadata: dict[str, dict[str, str]] = {}  # MCAP metadata records, written at close
         self.closed = False
         self.error: BaseException | None = None
         self._queue: queue.Queue = queue.Queue(maxsize=QUEUE_MESSAGES)
@@ -139,6 +140,11 @@ class McapRecorder:
         String = self.store.types["std_msgs/msg/String"]
         return self.write(topic, String(data=json.dumps(plain(record))), t_s)
 
+    def set_metadata(self, name: str, **fields) -> None:
+        """Add `fields` (made strings) to the MCAP metadata record `name` (one per name,
+        written when the file is finished)."""
+        self.metadata.setdefault(name, {}).update({k: str(v) for k, v in fields.items()})
+
     def _stop(self) -> None:
         self.closed = True
         self._queue.put(None)
@@ -155,6 +161,8 @@ class McapRecorder:
                 self._f.close()
                 self._tmp.unlink(missing_ok=True)
                 raise OSError(f"cannot write the recording {self.path}: {self.error}") from self.error
+            for name, fields in self.metadata.items():
+                self._w.add_metadata(name, fields)
             self._w.finish()
             self._f.flush()
             os.fsync(self._f.fileno())

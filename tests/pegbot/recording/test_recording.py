@@ -117,6 +117,24 @@ def test_an_independent_reader_finds_each_message_once_its_header_stamps_increas
 
 
 @pytest.mark.slow
+def test_the_file_says_what_run_it_holds(recorded, params):
+    """The MCAP metadata record "pegbot", read by the mcap library itself: the version, the
+    robot and its parts, the scenario's seed and hole."""
+    from mcap.reader import make_reader
+
+    from pegbot import __version__
+
+    d, _, _ = recorded
+    with open(d / "run.mcap", "rb") as f:
+        records = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+    meta = records["pegbot"]
+    assert meta["version"] == __version__ and meta["robot"] == params.name
+    assert meta["parts"] == "actuators=mg996r-pca9685, base=tracks-l298n, camera=d435i"
+    assert meta["seed"] == "0" and json.loads(meta["p_WH"]) == [0.8, -0.25, 0.15]
+    assert meta["drake"] and meta["commit"]
+
+
+@pytest.mark.slow
 def test_tf_is_the_arm_by_fk_and_the_commands_carry_their_counts(recorded, params, kin):
     from pegbot.models.servo_codec import ServoCodec
 
