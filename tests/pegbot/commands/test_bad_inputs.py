@@ -5,6 +5,7 @@ nesting, wrong suffixes, out-of-range numbers, outputs that cannot be written)."
 
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -114,7 +115,6 @@ CASES = [
     (("plan", "--hole", "0", "-0.25", "150"), 2, "metres"),
     (("plan", "--hole", "0", "-0.25", "1e300"), 2, "metres"),
     (("plan", "--hole", "0", "-0.25", "nan"), 2, "finite"),
-    (("plan", "--hole", "5", "0", "0"), 3, "m beyond the arm's reach; move the hole or the car"),
     (("model", "new", "--out", "{d}/out/arm", "--a", "0.1", "-0.1", "0.1"), 2, "--a A3: -0.1 m"),
     (
         ("model", "new", "--out", "{d}/out/arm", "--a", "0.1", "0.1", "0.1", "--link-mass", "0", "1", "1"),
@@ -306,3 +306,11 @@ def test_avrdude_says_why_it_failed_not_its_sign_off():
     )
     assert avrdude_reason(output).startswith("avrdude OS error: cannot set attributes")
     assert avrdude_reason("avrdude done.  Thank you.\n") == "no output"
+
+
+def test_a_hole_out_of_reach_is_said_in_one_unit():
+    """The answer (stdout, exit 3) in m beyond a metre, with what to do, no unit note."""
+    r = pegbot("plan", "--hole", "5", "0", "0")
+    assert r.returncode == 3, r.stderr
+    assert "m beyond the arm's reach; move the hole or the car" in r.stdout and "excess in" not in r.stdout
+    assert re.search(r" 4\.\d\d m beyond", r.stdout), r.stdout
