@@ -44,11 +44,6 @@ def backend(name: str):
     return register
 
 
-def backends() -> list[str]:
-    """The registered backends' names."""
-    return list(_BACKENDS)
-
-
 @dataclass(frozen=True)
 class StationOptions:
     """What a backend may use: the simulated world (`scenario`, the ChArUco board `charuco`
@@ -121,9 +116,7 @@ class StationHandle:
         """Record where the real robot's arm was left, then release the link, the emulated
         board and the simulated world, last opened first."""
         if self.backend == "hardware" and self.station is not None and self.port is not None:
-            echo = self.station.command_echo()
-            if echo is not None:
-                record_pose(self.port, self.params, echo.q)
+            record_pose(self.port, self.params, self.station.command_echo().q)
         while self._closers:
             self._closers.pop()()
 
@@ -144,7 +137,7 @@ class StationHandle:
 def open_station(
     params: RobotParams, backend_name: str = "sim", *, start: str | None = "home", live=None, **options
 ) -> StationHandle:
-    """Open `params`' robot on the backend `backend_name` (`backends()`), with `options` as
+    """Open `params`' robot on the backend `backend_name` (one registered with `@backend`), with `options` as
     StationOptions names them, and start it (`start`, see the module). A start that fails
     closes what was opened and raises."""
     opener = _BACKENDS.get(backend_name)
@@ -221,5 +214,5 @@ def _open_firmware(handle: StationHandle, o: StationOptions) -> None:
     except OSError as e:
         raise UsageError(f"cannot write the serial log {o.serial_log}: {e.strerror or e}") from None
     handle._closers.append(emulated.close)
-    handle.loop, handle.board, handle.camera = emulated.loop, emulated.driver, emulated.camera
+    handle.loop, handle.board, handle.camera = emulated.loop, emulated.driver, emulated.loop.camera
     handle.station_cls, handle.station_kw = emulated.station_cls, {"loop": emulated.loop}

@@ -582,48 +582,6 @@ def check_servo_name(name: str | None, params) -> None:
         )
 
 
-class _Deprecated(argparse.Action):
-    """An option or value under its old name: taken as the new one, with a note on stderr."""
-
-    def __init__(self, *args, new_values=None, **kwargs):
-        self.new_values = new_values or {}
-        super().__init__(*args, **kwargs)
-
-    def __call__(self, parser, namespace, value, option_string=None):
-        import sys
-
-        new = self.new_values.get(value, value)
-        if new != value or option_string != self.option_strings[0]:
-            print(
-                f"{parser.prog}: note: {option_string} {value} is now {self.option_strings[0]} {new} "
-                "(the old name goes in pegbot 0.3)",
-                file=sys.stderr,
-            )
-        setattr(namespace, self.dest, new)
-
-
-def add_approach_args(p) -> None:
-    """--approach (visual | open-loop; servo: visual's old name) and --visual-mode."""
-    from pegbot.mission.config import APPROACHES, DEPRECATED_APPROACH
-
-    p.add_argument(
-        "--approach",
-        choices=[*APPROACHES, *DEPRECATED_APPROACH],
-        default="visual",
-        action=_Deprecated,
-        new_values=DEPRECATED_APPROACH,
-        help="the final approach: visual (closed on the camera from the standoff) or open-loop",
-    )
-    p.add_argument(
-        "--visual-mode",
-        "--servo-mode",
-        choices=["pbvs", "ibvs"],
-        default="pbvs",
-        action=_Deprecated,
-        help="the visual approach's law: position- or image-based",
-    )
-
-
 def require_port(args) -> None:
     """--port given, else a UsageError saying where one comes from."""
     from pegbot.exceptions import UsageError

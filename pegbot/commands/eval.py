@@ -9,14 +9,19 @@ from pathlib import Path
 
 from pegbot.commands._common import (
     EXIT_OK,
-    add_approach_args,
     check_output_dir,
     check_scenario_reach,
     load_params,
     load_scenario_arg,
     write_atomic,
 )
-from pegbot.commands.options import add_command, add_config_options, config_from_args, json_option
+from pegbot.commands.options import (
+    add_command,
+    add_config_options,
+    approach_options,
+    config_from_args,
+    json_option,
+)
 from pegbot.exceptions import UsageError
 
 DEFAULT_EPISODES = 20
@@ -157,7 +162,12 @@ def register(sub) -> None:
     from pegbot.evaluation import EvalSpec
 
     p = add_command(
-        sub, "eval", cmd_eval, "Monte-Carlo evaluation of the mission in simulation", json_option()
+        sub,
+        "eval",
+        cmd_eval,
+        "Monte-Carlo evaluation of the mission in simulation",
+        json_option(),
+        approach_options(),
     )
     p.add_argument(
         "--episodes",
@@ -167,7 +177,6 @@ def register(sub) -> None:
     )
     p.add_argument("--scenario", metavar="FILE", help="base scenario TOML (m, rad)")
     add_config_options(p, EvalSpec)
-    add_approach_args(p)
     p.add_argument("--workers", type=int, default=2, help="parallel processes or Ray CPUs (count)")
     p.add_argument(
         "--ray",

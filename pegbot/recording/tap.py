@@ -6,7 +6,9 @@ commands sent and the echoed joints, on the station's clock (s)."""
 
 from __future__ import annotations
 
+import functools
 import math
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -42,17 +44,10 @@ def model_record(params: RobotParams) -> dict:
     }
 
 
-def run_metadata(params: RobotParams) -> dict:
-    """What a recording says of the run in its MCAP metadata record "pegbot": the pegbot
-    version and commit (when run from a checkout), the Python and Drake, the robot and its
-    files, and the command line."""
-    import platform
-    import subprocess
-    import sys
-
-    from pegbot import __version__
-    from pegbot.models.drake_compat import drake_version
-
+@functools.cache
+def _commit() -> str:
+    """The checkout's commit pegbot runs from, asked of git once a process (a sweep's
+    worker records many episodes)."""
     try:
         here = Path(__file__).resolve().parent
         commit = subprocess.run(
@@ -60,9 +55,22 @@ def run_metadata(params: RobotParams) -> dict:
         ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         commit = ""
+    return commit or "unknown (not a git checkout)"
+
+
+def run_metadata(params: RobotParams) -> dict:
+    """What a recording says of the run in its MCAP metadata record "pegbot": the pegbot
+    version and commit (when run from a checkout), the Python and Drake, the robot and its
+    files, and the command line."""
+    import platform
+    import sys
+
+    from pegbot import __version__
+    from pegbot.models.drake_compat import drake_version
+
     return {
         "version": __version__,
-        "commit": commit or "unknown (not a git checkout)",
+        "commit": _commit(),
         "python": platform.python_version(),
         "drake": drake_version(),
         "robot": params.name,

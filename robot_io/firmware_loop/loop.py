@@ -400,12 +400,11 @@ class FirmwareStation(HardwareStation):
 @dataclass
 class EmulatedUno:
     """The host's Uno driver on pegbot-fw under simavr in lockstep with the simulated robot:
-    the loop, the driver on its serial link, the camera read through the loop, and the
-    station class that runs on the loop's clock."""
+    the loop (its `camera` the simulated one, read through it), the driver on its serial
+    link, and the station class that runs on the loop's clock."""
 
     loop: FirmwareLoop
     driver: Uno
-    camera: LoopCamera
     station_cls: type = FirmwareStation
 
     def close(self) -> None:
@@ -433,7 +432,7 @@ def emulated_uno(
     except BaseException:
         loop.close()
         raise
-    return EmulatedUno(loop, Uno(link, params), loop.camera)
+    return EmulatedUno(loop, Uno(link, params))
 
 
 __all__ = [
