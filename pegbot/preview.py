@@ -14,8 +14,8 @@ from pegbot.exceptions import UsageError
 from pegbot.models import RobotParams
 from pegbot.models.board import add_board, load_board
 from pegbot.models.plant import add_arm
+from pegbot.planning.collisions import X_BH_of
 from pegbot.planning.insertion import Plan
-from pegbot.planning.verification import X_BH_of
 from pegbot.robot_io.station import StationWrapper
 
 PREVIEW_RATE_HZ = 30.0

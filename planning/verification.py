@@ -9,31 +9,19 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
-from pydrake.math import RigidTransform
-from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
-from pydrake.systems.framework import DiagramBuilder
 
 from pegbot.models import RobotParams
-from pegbot.models.board import BoardSpec, add_board, load_board
-from pegbot.models.plant import X_from_matrix, add_arm, exclude_arm_self_collisions
-from pegbot.models.scenario import hole_frame
+from pegbot.models.board import BoardSpec, load_board
+from pegbot.planning.collisions import COLLISION_QUERY_M, CollisionChecker
 from pegbot.planning.dynamics import ArmDynamics
-from pegbot.planning.insertion import HoleTarget, Plan
+from pegbot.planning.insertion import Plan
 from pegbot.planning.kinematics import ArmKinematics
 from pegbot.planning.servo_frames import ServoFrames, peg_stray_sq
 
 VERIFY_RATE_HZ = 500.0
 COLLISION_RATE_HZ = 100.0
-COLLISION_QUERY_M = 0.02  # distances beyond this are reported as this
 LIMIT_TOL = 1e-9
-BOARD_SCOPE, ARM_SCOPE = "board::", "pegbot_arm::"  # the collision geometries' model scopes
 INSERTION = ("insert", "dwell", "retract")  # the phases the body clearance is taken over
-
-
-def X_BH_of(hole: HoleTarget) -> RigidTransform:
-    """Pose of the hole frame H in B: z_H along the axis, x_H horizontal."""
-    return X_from_matrix(hole_frame(hole.p_BH, hole.axis_B))
 
 
 @dataclass(frozen=True)
@@ -90,97 +78,6 @@ class VerificationReport:
             "min_clearance_m": self.min_clearance_m,
             "collision_pairs": self.collision_pairs,
         }
-
-
-class CollisionChecker:
-    """The arm, the car and a movable target board in one SceneGraph, for distance queries."""
-
-    def __init__(self, params: RobotParams, board: BoardSpec):
-        builder = DiagramBuilder()
-        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-        arm, car, _ = add_arm(plant, params, with_car=True)
-        self.board_instance = add_board(plant, board, RigidTransform(), None, "board", weld=False)
-        plant.Finalize()
-        self.plant, self.scene_graph = plant, scene_graph
-        self.diagram = builder.Build()
-        self.context = self.diagram.CreateDefaultContext()
-        self.plant_context = plant.GetMyMutableContextFromRoot(self.context)
-        self.sg_context = scene_graph.GetMyMutableContextFromRoot(self.context)
-        exclude_arm_self_collisions(plant, scene_graph, arm, self.sg_context)
-        inspector = scene_graph.model_inspector()
-        self._board_body = plant.GetBodyByName("board", self.board_instance)
-        self._frame_B = plant.GetFrameByName(params.base_frame, arm)
-        self._inspector = inspector
-        self._query_port = plant.get_geometry_query_input_port()
-        self._arm_idx = np.array([plant.GetJointByName(n, arm).position_start() for n in params.joint_names])
-        # the arm's own positions, set alone, when they are exactly its joints in order
-        own = plant.num_positions(arm) == len(self._arm_idx) and np.all(np.diff(self._arm_idx) == 1)
-        self._arm = arm if own else None
-
-    def set_hole(self, hole: HoleTarget) -> None:
-        """Place the board so that its hole frame is at the hole (given in B)."""
-        X_WB = self._frame_B.CalcPoseInWorld(self.plant_context)
-        X_WH = X_WB @ X_BH_of(hole)
-        self.plant.SetFreeBodyPose(self.plant_context, self._board_body, X_WH)
-
-    def set_pose_in_B(self, X_BH: np.ndarray) -> None:
-        """Place the board so that its hole frame is at X_BH (4x4, m, in B)."""
-        X_WB = self._frame_B.CalcPoseInWorld(self.plant_context)
-        self.plant.SetFreeBodyPose(self.plant_context, self._board_body, X_WB @ X_from_matrix(X_BH))
-
-    def _set_arm(self, q: np.ndarray) -> None:
-        if self._arm is not None:
-            self.plant.SetPositions(self.plant_context, self._arm, q)
-        else:
-            qp = self.plant.GetPositions(self.plant_context)
-            qp[self._arm_idx] = q
-            self.plant.SetPositions(self.plant_context, qp)
-
-    def min_distance(self, q: np.ndarray) -> tuple[float, list[str]]:
-        """Smallest signed distance (m) between the arm and anything else at q, and the
-        names of the pairs in contact (distance < 0)."""
-        self._set_arm(q)
-        query = self._query_port.Eval(self.plant_context)
-        pairs = query.ComputeSignedDistancePairwiseClosestPoints(COLLISION_QUERY_M)
-        distances = [p.distance for p in pairs]
-        best = min(distances, default=COLLISION_QUERY_M)
-        if best >= 0.0:
-            return min(best, COLLISION_QUERY_M), []
-        name = self._inspector.GetName
-        return best, [
-            f"{name(p.id_A)} / {name(p.id_B)}" for p, d in zip(pairs, distances, strict=True) if d < 0.0
-        ]
-
-    def board_distance(self, q: np.ndarray, skip: tuple[str, ...] = ("peg",)) -> float:
-        """Smallest signed distance (m, at most COLLISION_QUERY_M) between the board and the
-        arm's collision geometries at q, those named in `skip` left out."""
-        return float(self.board_distances(np.asarray(q, dtype=float)[None, :], skip)[0])
-
-    def board_distances(self, qs: np.ndarray, skip: tuple[str, ...] = ("peg",)) -> np.ndarray:
-        """`board_distance` at each row of qs (N, 4) rad: (N,) m. The pairs it does not read
-        (the skipped geometries' and the car's) are filtered out of SceneGraph's query for
-        the while (a transient collision filter), so it computes only the distances read."""
-        name = self._inspector.GetName
-        ids = [i for i in self._inspector.GetAllGeometryIds() if self._inspector.GetProximityProperties(i)]
-        skipped = {f"{ARM_SCOPE}{s}" for s in skip}
-        board = [i for i in ids if name(i).startswith(BOARD_SCOPE)]
-        arm = [i for i in ids if name(i).startswith(ARM_SCOPE) and name(i) not in skipped]
-        unread = [i for i in ids if i not in board and i not in arm]
-        declaration = CollisionFilterDeclaration().ExcludeBetween(GeometrySet(unread), GeometrySet(board))
-        manager = self.scene_graph.collision_filter_manager(self.sg_context)
-        transient = manager.ApplyTransient(declaration)
-        board_ids = set(board)
-        try:  # what the filter leaves of the board's pairs is each with a geometry it reads
-            out = np.full(len(qs), COLLISION_QUERY_M)
-            for k, q in enumerate(qs):
-                self._set_arm(q)
-                query = self._query_port.Eval(self.plant_context)
-                for p in query.ComputeSignedDistancePairwiseClosestPoints(COLLISION_QUERY_M):
-                    if p.id_A in board_ids or p.id_B in board_ids:
-                        out[k] = min(out[k], p.distance)
-        finally:
-            manager.RemoveDeclaration(transient)
-        return out
 
 
 @dataclass(frozen=True)
@@ -351,15 +248,8 @@ class PlanVerifier:
             inside = np.flatnonzero(
                 np.isin(idx, [i for i, p in enumerate(plan.phases) if p.name in INSERTION])
             )
-            q_inside = frames.q_settled[inside]
-            held = np.zeros(len(inside), dtype=bool)  # a frame the same as the one before: once
-            held[1:] = np.all(q_inside[1:] == q_inside[:-1], axis=1)
-            clearance, i_near = COLLISION_QUERY_M, None
-            if (~held).any():
-                dist = self.collisions.board_distances(q_inside[~held])
-                k = int(np.argmin(dist))
-                if dist[k] < clearance:
-                    clearance, i_near = float(dist[k]), int(inside[~held][k])
+            clearance, k = self.collisions.board_clearance(frames.q_settled[inside])
+            i_near = None if k is None else int(inside[k])
             if clearance < margin_m:
                 where = names[idx[i_near]]
                 failures.append(
@@ -393,26 +283,14 @@ class PlanVerifier:
     def _collision_sweep(
         self, plan: Plan, q: np.ndarray, rate_hz: float
     ) -> tuple[float, list[str], int | None]:
-        """SceneGraph distances along the samples `q` (at `rate_hz`), queried at
-        COLLISION_RATE_HZ (a held pose once): the smallest (m, negative in contact), the
-        contact pairs in the order met, and the first sample in contact (None without one)."""
+        """SceneGraph distances along the samples `q` (at `rate_hz`), checked at
+        COLLISION_RATE_HZ (`CollisionChecker.sweep`): the smallest (m, negative in contact),
+        the contact pairs in the order met, and the first sample in contact (None without one)."""
         self.collisions.set_hole(plan.hole)
         step = max(1, int(round(rate_hz / COLLISION_RATE_HZ)))
         checked = np.arange(0, len(q), step)
-        q_checked = q[checked]
-        moved = np.ones(len(checked), bool)  # a held pose is queried once
-        moved[1:] = np.any(q_checked[1:] != q_checked[:-1], axis=1)
-        min_d, pairs, first = COLLISION_QUERY_M, [], None
-        for i, new_pose in zip(checked, moved, strict=True):
-            if new_pose:
-                d, touching = self.collisions.min_distance(q[i])
-            min_d = min(min_d, d)
-            if touching and first is None:
-                first = int(i)
-            for name in touching:
-                if name not in pairs:
-                    pairs.append(name)
-        return min_d, pairs, first
+        min_d, pairs, first = self.collisions.sweep(q[checked])
+        return min_d, pairs, (None if first is None else int(checked[first]))
 
     def _line_errors(self, plan: Plan, t: np.ndarray, q: np.ndarray) -> tuple[float, float, int]:
         """Largest distance (m) of the tool from the hole's axis while on a line phase, the

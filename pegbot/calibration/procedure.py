@@ -34,9 +34,9 @@ from pegbot.planning.calibration import (
     peg_inliers,
     solve,
 )
+from pegbot.planning.collisions import CollisionChecker
 from pegbot.planning.dynamics import ArmDynamics
 from pegbot.planning.exceptions import CalibrationError
-from pegbot.planning.verification import CollisionChecker
 
 APPROACH_RAD = 0.03  # every joint comes to each pose from this far on one side
 # poses keep this far inside the joint limits (rad): an uncalibrated joint may be half a

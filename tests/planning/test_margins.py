@@ -6,10 +6,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from pegbot.planning.collisions import CollisionChecker
 from pegbot.planning.exceptions import InfeasiblePlanError
 from pegbot.planning.insertion import HoleTarget
 from pegbot.planning.planner import DEPTH_STEP_M, MIN_DEPTH_SHARE, VerifiedPlanner
-from pegbot.planning.verification import INSERTION, CollisionChecker, Failure
+from pegbot.planning.verification import INSERTION, Failure
 
 HOLE_B = [0.0, -0.25, 0.05]
 AXIS_B = [0.0, -1.0, 0.0]
