@@ -62,6 +62,11 @@ def read_joints(urdf: Path) -> dict[str, UrdfJoint]:
         root = ET.parse(urdf).getroot()
     except (OSError, ET.ParseError) as e:
         raise ModelFileError(urdf, f"cannot parse URDF: {e}") from None
+    return joints_of(root, urdf)
+
+
+def joints_of(root: ET.Element, urdf: Path) -> dict[str, UrdfJoint]:
+    """Every joint of a parsed URDF (`urdf` names it in errors) by its child link."""
     by_child = {}
     for j in root.iter("joint"):
         name = j.get("name", "?")
@@ -278,5 +283,6 @@ def calibrated_urdf(params) -> str:
     )
     ET.indent(tree)
     source = f"calibration {params.calibration_file}" if params.calibration_file else "no calibration"
-    note = f"<!-- written by pegbot model --urdf from {urdf} with {source} -->\n"
+    words = f"written by `pegbot model` (its urdf option) from {urdf} with {source}"
+    note = f"<!-- {words.replace('--', '- -')} -->\n"  # "--" may not stand in an XML comment
     return '<?xml version="1.0"?>\n' + note + ET.tostring(root, encoding="unicode") + "\n"

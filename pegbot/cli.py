@@ -57,6 +57,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
     except KeyboardInterrupt as e:
         return interrupts.exit_status(e)
+    from pegbot.logs import configure
+
+    configure(-1 if getattr(args, "quiet", False) else getattr(args, "verbose", 0))
     try:
         resolve_robot(args)
         check_renderer_env()

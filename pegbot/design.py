@@ -186,8 +186,12 @@ def best_candidate(candidates: list[dict], usable_torque_fraction: float) -> dic
     return min(good, key=lambda c: c["mass_kg"]) if good else None
 
 
-def plot_design(candidates: list[dict], a4_m: float, path: Path, usable_torque_fraction: float) -> None:
-    """Reach share and torque share over a2 x a3 (for the candidates with this a4), to PNG."""
+def plot_design(
+    candidates: list[dict], a4_m: float, path: Path, usable_torque_fraction: float, best: dict | None = None
+) -> None:
+    """Reach share and torque share over a2 x a3 (for the candidates with this a4), to PNG:
+    each cell's value written in it, the usable torque drawn on the torque panel (its
+    colour bar and a contour), and the best arm (`best`, when it has this a4) ringed on both."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -202,25 +206,54 @@ def plot_design(candidates: list[dict], a4_m: float, path: Path, usable_torque_f
         i, j = a3.index(c["a_m"][1]), a2.index(c["a_m"][0])
         reach[i, j] = c["reach_share"]
         torque[i, j] = np.nan if c["torque_share_max"] is None else c["torque_share_max"]
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
-    for ax, data, title, cmap, vmax in (
+    x_mm, y_mm = np.array(a2) * 1000, np.array(a3) * 1000
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6))
+    panels = (
         (axes[0], reach, "share of the placements planned and verified", "Greens", 1.0),
-        (
-            axes[1],
-            torque,
-            f"largest share of the stall torque (usable {usable_torque_fraction:g})",
-            "Reds",
-            1.2,
-        ),
-    ):
-        mesh = ax.pcolormesh(
-            np.array(a2) * 1000, np.array(a3) * 1000, data, shading="nearest", cmap=cmap, vmin=0, vmax=vmax
-        )
-        fig.colorbar(mesh, ax=ax)
+        (axes[1], torque, "largest share of the stall torque", "Reds", 1.2),
+    )
+    for ax, data, title, cmap, vmax in panels:
+        mesh = ax.pcolormesh(x_mm, y_mm, data, shading="nearest", cmap=cmap, vmin=0, vmax=vmax)
+        bar = fig.colorbar(mesh, ax=ax)
+        for i, j in np.ndindex(data.shape):
+            value = "n/a" if np.isnan(data[i, j]) else f"{data[i, j]:.2f}"
+            dark = not np.isnan(data[i, j]) and data[i, j] > 0.6 * vmax
+            ax.text(
+                x_mm[j],
+                y_mm[i],
+                value,
+                ha="center",
+                va="center",
+                fontsize=8,
+                color="white" if dark else "black",
+            )
         ax.set_title(title, fontsize=10)
         ax.set_xlabel("a2, shoulder to elbow (mm)")
         ax.set_ylabel("a3, elbow to wrist (mm)")
-    fig.suptitle(f"arm candidates with a4 = {a4_m * 1000:.1f} mm")
+        ax.set_xticks(x_mm, [f"{v:.0f}" for v in x_mm])
+        ax.set_yticks(y_mm, [f"{v:.0f}" for v in y_mm])
+        if ax is axes[1]:
+            bar.ax.axhline(usable_torque_fraction, color="black", linewidth=2)
+            bar.set_label(f"black line: usable share ({usable_torque_fraction:g})")
+            if len(x_mm) > 1 and len(y_mm) > 1 and np.isfinite(torque).sum() >= 4:
+                ax.contour(
+                    x_mm, y_mm, torque, levels=[usable_torque_fraction], colors="black", linewidths=1.5
+                )
+        if best is not None and abs(best["a_m"][2] - a4_m) < 1e-12:
+            ax.plot(
+                best["a_m"][0] * 1000, best["a_m"][1] * 1000, "o", ms=26, mfc="none", mec="tab:blue", mew=2.5
+            )
+    best_words = (
+        "no candidate plans every placement within the usable torque"
+        if best is None
+        else f"best (ringed): a2 {best['a_m'][0] * 1000:.0f} mm, a3 {best['a_m'][1] * 1000:.0f} mm, "
+        f"{best['mass_kg']:.3f} kg"
+    )
+    fig.suptitle(
+        f"arm candidates with a4 = {a4_m * 1000:.1f} mm; usable torque {usable_torque_fraction:g} "
+        f"of stall; {best_words}",
+        fontsize=10,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

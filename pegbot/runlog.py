@@ -4,11 +4,15 @@ interrupted run loses nothing. Times in s, lengths in m."""
 from __future__ import annotations
 
 import json
+import logging
 import os
 import time
 from pathlib import Path
 
 import numpy as np
+
+_log = logging.getLogger("pegbot.runlog")
+LOG_LEVEL = {"info": 20, "warn": 30, "error": 40}  # rcl_interfaces/msg/Log's levels
 
 
 def plain(x):
@@ -24,6 +28,26 @@ def plain(x):
     if isinstance(x, Path):
         return str(x)
     return x
+
+
+def log_line(rec: dict) -> tuple[int, str]:
+    """A run-log record as a log view shows it: its level (an ending that failed: error; a
+    record with a reason or a fault: warn) and one line, the event then its fields."""
+    fields = {k: v for k, v in rec.items() if k not in ("event", "wall_time")}
+
+    def fmt(v):
+        if isinstance(v, float):
+            return f"{v:.4g}"
+        if isinstance(v, list | tuple):
+            return "[" + ", ".join(fmt(x) for x in v) + "]"
+        return str(v)
+
+    level = "info"
+    if rec.get("success") is False:
+        level = "error"
+    elif rec.get("reason") or any(w in str(rec.get("event")) for w in ("fault", "lost", "fail")):
+        level = "warn"
+    return LOG_LEVEL[level], " ".join([str(rec.get("event")), *(f"{k}={fmt(v)}" for k, v in fields.items())])
 
 
 class RunLog:
@@ -53,6 +77,8 @@ class RunLog:
     def write(self, event: str, **fields) -> dict:
         rec = {"event": event, "wall_time": time.time(), **plain(fields)}
         self.records.append(rec)
+        if _log.isEnabledFor(logging.INFO):
+            _log.info(log_line(rec)[1])
         for listener in self.listeners:
             listener(rec)
         if self._f is not None:

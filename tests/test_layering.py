@@ -45,7 +45,7 @@ PEGBOT_RANKS = {
     2: ("pegbot.mission", "pegbot.calibration", "pegbot.jog", "pegbot.drive"),
     1: ("pegbot.recording", "pegbot.preview"),
     0: ("pegbot.exceptions", "pegbot.arm_motion", "pegbot.arm_state", "pegbot.interrupts")
-    + ("pegbot.blas_threads", "pegbot.runlog"),
+    + ("pegbot.blas_threads", "pegbot.runlog", "pegbot.provenance", "pegbot.logs"),
 }
 
 

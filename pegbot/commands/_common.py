@@ -108,7 +108,6 @@ def calibration_id(args) -> str:
 def load_params(args):
     """robot.toml (--params) with the calibration in force laid over it (`calibration_path`;
     its line, when it has one, said on stderr)."""
-    import sys
 
     from pegbot.robot_io.parts import robot_parts
 
@@ -116,7 +115,9 @@ def load_params(args):
     robot_parts(robot)  # every part's kind known: an unknown one is refused before any work
     path, note = calibration_path(args, robot)
     if note:
-        print(f"pegbot {getattr(args, 'command', '')}: note: {note}", file=sys.stderr)
+        from pegbot.logs import note as say
+
+        say(getattr(args, "command", ""), note)
     from pegbot.models.params import with_calibration
 
     return robot if path is None else with_calibration(robot, path)
@@ -229,7 +230,6 @@ def open_realsense(params, log=None, command: str = "run", record_to=None, playb
     device says of its intrinsics and extrinsic goes to `log` (event "camera_device"), and
     where it differs from robot.toml a warning says so (`pegbot calibrate camera` writes the
     device's intrinsics into calibration.toml)."""
-    import sys
 
     from pegbot.exceptions import DeviceError, UsageError
     from pegbot.perception.exceptions import CameraUnavailableError, PerceptionError
@@ -252,10 +252,10 @@ def open_realsense(params, log=None, command: str = "run", record_to=None, playb
     problems = camera.device.mismatches(intr, params.camera.depth.size)
     if log is not None:
         log.write("camera_device", **camera.device.to_json(), mismatches=problems)
+    from pegbot.logs import note
+
     for p in problems:
-        print(
-            f"pegbot {command}: warning: the camera reports {p}; run pegbot calibrate camera", file=sys.stderr
-        )
+        note(command, f"the camera reports {p}; run pegbot calibrate camera")
     return camera
 
 

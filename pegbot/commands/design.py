@@ -120,7 +120,7 @@ def cmd_design(args) -> int:
         out.mkdir(parents=True, exist_ok=True)
         a4 = best["a_m"][2] if best else float(grids[2][len(grids[2]) // 2])
         plot, report = out / "design.png", out / "design.json"
-        write_atomic(plot, lambda tmp: plot_design(candidates, a4, tmp, fraction))
+        write_atomic(plot, lambda tmp: plot_design(candidates, a4, tmp, fraction, best))
         write_atomic(report, lambda tmp: tmp.write_text(json.dumps(data, indent=2)))
         written = [plot, report]
     emit(data, args.json, "\n".join(_table(data, len(placements())) + [f"wrote {p}" for p in written]))

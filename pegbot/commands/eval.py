@@ -93,6 +93,7 @@ def cmd_eval(args) -> int:
     from pegbot.evaluation import evaluate, write_plots
     from pegbot.evaluation.journal import JOURNAL
     from pegbot.evaluation.report import EXTRA, have_plotly, report_html
+    from pegbot.logs import note
 
     if args.episodes is None and not args.resume:
         args.episodes = DEFAULT_EPISODES
@@ -114,23 +115,33 @@ def cmd_eval(args) -> int:
         raise UsageError(f"--resume {out}: no {JOURNAL} there (not a folder eval --out wrote)")
     spec = _spec(args, out)
     if out is not None and not spec.record and not args.no_record:
-        print("pegbot eval: failed episodes are not recorded (pip install 'pegbot[record]')", file=sys.stderr)
+        note("eval", "failed episodes are not recorded (pip install 'pegbot[record]')")
     if out is not None and not have_plotly():
-        print(f"pegbot eval: no report.html without plotly (pip install '{EXTRA}')", file=sys.stderr)
+        note("eval", f"no report.html without plotly (pip install '{EXTRA}')")
     ray_address = False if args.ray is None else (args.ray or None)
     progress = not args.json and sys.stderr.isatty()  # a bar on a terminal, never in a redirected log
     summary = evaluate(spec, args.workers, ray_address, progress=progress, resume=bool(args.resume))
+    written = []
     if out is not None:
         try:
-            write_plots(summary, out)
+            written += write_plots(summary, out)
             write_atomic(out / "eval.json", lambda tmp: tmp.write_text(json.dumps(summary, indent=2)))
+            written.append(out / "eval.json")
             if have_plotly():
                 page = report_html(spec, summary)
                 write_atomic(out / "report.html", lambda tmp: tmp.write_text(page))
+                written.append(out / "report.html")
         except OSError as e:
             raise UsageError(f"cannot write to {out}: {e.strerror or e}") from None
     data = {k: v for k, v in summary.items() if k != "episodes_detail"}
-    print(json.dumps(data) if args.json else summary_text(data, spec.approach))
+    if args.json:
+        print(json.dumps(data))
+    else:
+        print(summary_text(data, spec.approach))
+        if out is not None:
+            failed = summary["episodes"] - summary["successes"]
+            kept = f", each failed episode's files under {out / 'episodes'}" if failed else ""
+            print(f"wrote {', '.join(p.name for p in sorted(written))} and episodes.jsonl in {out}{kept}")
     return EXIT_OK
 
 

@@ -134,7 +134,7 @@ class _Deprecated(argparse.Action):
 
         new = self.new_values.get(value, value)
         if new != value or option_string != self.option_strings[0]:
-            print(
+            print(  # said while parsing, before -v or -q is known
                 f"{parser.prog}: note: {option_string} {value} is now {self.option_strings[0]} {new} "
                 "(the old name goes in pegbot 0.3)",
                 file=sys.stderr,
@@ -167,9 +167,20 @@ def approach_options() -> Parser:
     return p
 
 
+@cache
+def verbosity_options() -> Parser:
+    """-v (info lines: each phase of a run as it goes; -vv debug, and Drake's own lines) and
+    -q (errors only), on every command."""
+    p = Parser(add_help=False)
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("-v", "--verbose", action="count", default=0, help="say more: -v each step, -vv debug")
+    group.add_argument("-q", "--quiet", action="store_true", help="say only errors (no notes or warnings)")
+    return p
+
+
 def add_command(sub, name: str, func, help: str, *groups: Parser) -> Parser:
-    """The subcommand `name` running `func`, with the robot's options and `groups`."""
-    p = sub.add_parser(name, parents=[robot_options(), *groups], help=help)
+    """The subcommand `name` running `func`, with the robot's options, -v/-q and `groups`."""
+    p = sub.add_parser(name, parents=[robot_options(), verbosity_options(), *groups], help=help)
     p.set_defaults(func=func)
     return p
 

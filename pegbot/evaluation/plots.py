@@ -8,7 +8,8 @@ import numpy as np
 
 
 def write_plots(summary: dict, out_dir: Path) -> list[Path]:
-    """Error histograms and success against the calibration error's size."""
+    """Error histograms (errors.png) and, where the sweep drew joint or camera offsets,
+    success against their size (success_vs_calibration.png); the paths written."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -28,18 +29,32 @@ def write_plots(summary: dict, out_dir: Path) -> list[Path]:
     p1 = out_dir / "errors.png"
     fig.savefig(p1, dpi=100)
     plt.close(fig)
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    drawn = [
+        (key, scale, label)
+        for key, scale, label, most in (
+            (
+                "joint_offset_max_abs_rad",
+                180 / np.pi,
+                "largest joint offset (deg)",
+                summary["joint_offset_max_rad"],
+            ),
+            ("camera_offset_max_abs_m", 1000, "largest camera offset (mm)", summary["camera_offset_max_m"]),
+        )
+        if most > 0
+    ]
+    if not drawn:  # the sweep drew no calibration error: nothing to plot success against
+        return [p1]
+    fig, axes = plt.subplots(1, len(drawn), figsize=(5 * len(drawn), 3.6), squeeze=False)
     ok = np.array([e["success"] for e in eps])
-    for ax, key, scale, label in (
-        (axes[0], "joint_offset_max_abs_rad", 180 / np.pi, "largest joint offset (deg)"),
-        (axes[1], "camera_offset_max_abs_m", 1000, "largest camera offset (mm)"),
-    ):
+    for ax, (key, scale, label) in zip(axes[0], drawn, strict=True):
         x = np.array([e[key] for e in eps]) * scale
-        ax.scatter(x[ok], np.ones(ok.sum()), marker="|", color="tab:green", s=200, label="success")
-        ax.scatter(x[~ok], np.zeros((~ok).sum()), marker="|", color="tab:red", s=200, label="failure")
+        for sel, y, colour, name in ((ok, 1, "tab:green", "succeeded"), (~ok, 0, "tab:red", "failed")):
+            if sel.any():
+                ax.scatter(x[sel], np.full(sel.sum(), y), marker="|", color=colour, s=200, label=name)
         ax.set_yticks([0, 1], ["failed", "succeeded"])
+        ax.set_ylim(-0.5, 1.5)
         ax.set_xlabel(label)
-    axes[0].legend(loc="center right")
+    axes[0][0].legend(loc="center right")
     fig.suptitle(f"{summary['approach']}: {summary['successes']}/{summary['episodes']} succeeded")
     fig.tight_layout()
     p2 = out_dir / "success_vs_calibration.png"

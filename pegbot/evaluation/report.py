@@ -1,7 +1,9 @@
 """An evaluation's report: one self-contained HTML page (plotly, its script inline, nothing
-fetched) with success against each drawn flaw and offset, the error distributions (mm), the
-failures by kind, and one row per failed episode linking its scenario, its recording and
-the command that runs it again."""
+fetched) that answers the sweep's question: what it ran on (pegbot version, commit, machine,
+Python, Drake), success per bin of each quantity the sweep varied with its 95% interval, the
+error distributions (mm), the failures by kind, and a sortable table of every episode
+(outcome, reason, errors, draws) linking each failure's scenario, recording and the command
+that runs it again."""
 
 from __future__ import annotations
 
@@ -11,8 +13,12 @@ from pathlib import Path
 import numpy as np
 
 from pegbot.evaluation.episodes import EvalSpec, draw_scenario
+from pegbot.evaluation.summary import wilson_interval
 
 EXTRA = "pegbot[report]"
+BINS = 5  # bins of each varied quantity, by its quantiles (fewer where its values are few)
+VARIED_REL = 1e-9  # a quantity whose drawn values span less than this (relative) was not varied
+COLUMNS = 3  # plots a row
 
 # what each episode drew, as plotted: (label with its unit, value of the scenario)
 DRAWS = (
@@ -41,40 +47,78 @@ def have_plotly() -> bool:
     return True
 
 
-def _draws_figure(spec: EvalSpec, episodes: list[dict]):
+def drawn(spec: EvalSpec, episodes: list[dict]) -> dict[str, np.ndarray]:
+    """Each quantity the sweep varied (DRAWS' labels) and its value in each episode; those it
+    held fixed left out."""
+    scenarios = [draw_scenario(spec, e["episode"]) for e in episodes]
+    out = {}
+    for label, value in DRAWS:
+        x = np.array([float(value(sc)) for sc in scenarios])
+        if len(x) > 1 and np.ptp(x) > VARIED_REL * max(1.0, float(np.max(np.abs(x)))):
+            out[label] = x
+    return out
+
+
+def bins_of(x: np.ndarray, ok: np.ndarray) -> list[dict]:
+    """Success in BINS bins of x by its quantiles: each bin's range, its episodes, successes
+    and the rate's 95% Wilson interval."""
+    edges = np.unique(np.quantile(x, np.linspace(0.0, 1.0, BINS + 1)))
+    which = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, max(len(edges) - 2, 0))
+    out = []
+    for b in range(max(len(edges) - 1, 1)):
+        sel = which == b
+        n, k = int(sel.sum()), int(ok[sel].sum())
+        if n == 0:
+            continue
+        lo, hi = wilson_interval(k, n)
+        out.append({"lo": float(x[sel].min()), "hi": float(x[sel].max()), "n": n, "k": k, "ci": (lo, hi)})
+    return out
+
+
+def _bins_figure(varied: dict[str, np.ndarray], ok: np.ndarray):
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
 
-    cols = 4
-    rows = -(-len(DRAWS) // cols)
-    fig = make_subplots(rows=rows, cols=cols, subplot_titles=[d[0] for d in DRAWS], vertical_spacing=0.09)
-    scenarios = [draw_scenario(spec, e["episode"]) for e in episodes]
-    ok = np.array([bool(e["success"]) for e in episodes])
-    rng = np.random.default_rng(0)  # the strips' vertical jitter only
-    jitter = rng.uniform(-0.15, 0.15, len(episodes))
-    for k, (_, value) in enumerate(DRAWS):
-        x = np.array([float(value(s)) for s in scenarios])
-        r, c = divmod(k, cols)
-        for flag, name, colour in ((True, "succeeded", "#2ca02c"), (False, "failed", "#d62728")):
-            sel = ok == flag
-            fig.add_trace(
-                go.Scatter(
-                    x=x[sel],
-                    y=(1.0 if flag else 0.0) + jitter[sel],
-                    mode="markers",
-                    marker={"color": colour, "size": 6, "opacity": 0.7},
-                    name=name,
-                    legendgroup=name,
-                    showlegend=k == 0,
-                    text=[f"episode {e['episode']}" for e, s in zip(episodes, sel, strict=True) if s],
-                ),
-                row=r + 1,
-                col=c + 1,
-            )
-        fig.update_yaxes(
-            tickvals=[0, 1], ticktext=["failed", "succeeded"], range=[-0.5, 1.5], row=r + 1, col=c + 1
+    rows = -(-len(varied) // COLUMNS)
+    fig = make_subplots(
+        rows=rows,
+        cols=COLUMNS,
+        subplot_titles=list(varied),
+        vertical_spacing=0.32 / rows + 0.06,
+        horizontal_spacing=0.08,
+    )
+    for k, x in enumerate(varied.values()):
+        r, c = divmod(k, COLUMNS)
+        bins = bins_of(x, ok)
+        rate = [100 * b["k"] / b["n"] for b in bins]
+        fig.add_trace(
+            go.Bar(
+                x=[f"{b['lo']:.3g}" if b["lo"] == b["hi"] else f"{b['lo']:.3g}–{b['hi']:.3g}" for b in bins],
+                y=rate,
+                error_y={
+                    "type": "data",
+                    "symmetric": False,
+                    "array": [100 * b["ci"][1] - v for b, v in zip(bins, rate, strict=True)],
+                    "arrayminus": [v - 100 * b["ci"][0] for b, v in zip(bins, rate, strict=True)],
+                },
+                marker_color=["#2ca02c" if b["k"] == b["n"] else "#d62728" for b in bins],
+                text=[f"{b['k']}/{b['n']}" for b in bins],
+                textposition="outside",
+                cliponaxis=False,
+                showlegend=False,
+                hovertemplate="%{x}: %{text} succeeded<extra></extra>",
+            ),
+            row=r + 1,
+            col=c + 1,
         )
-    fig.update_layout(height=260 * rows, title="Success against what each episode drew", margin={"t": 80})
+        fig.update_yaxes(range=[0, 118], tickvals=[0, 50, 100], ticksuffix="%", row=r + 1, col=c + 1)
+        fig.update_xaxes(tickangle=0, tickfont={"size": 10}, row=r + 1, col=c + 1)
+    fig.update_annotations(font_size=12)
+    fig.update_layout(
+        height=230 * rows + 90,
+        title="Success per bin of each quantity the sweep varied (95% interval; bins by quantile)",
+        margin={"t": 90, "b": 40},
+    )
     return fig
 
 
@@ -90,7 +134,11 @@ def _errors_figure(summary: dict):
         fig.add_trace(
             go.Histogram(x=data, nbinsx=30, marker_color="#1f77b4", showlegend=False), row=1, col=c + 1
         )
-        fig.update_yaxes(title_text="episodes", row=1, col=c + 1)
+        fig.update_yaxes(title_text="episodes", tickformat="d", rangemode="tozero", row=1, col=c + 1)
+        if data.size:  # a margin either side, so that no tick label sits in the axes' corner
+            pad = 0.06 * max(float(np.ptp(data)), 1e-3)
+            fig.update_xaxes(range=[float(data.min()) - pad, float(data.max()) + pad], row=1, col=c + 1)
+    fig.update_yaxes(dtick=max(1, -(-len(summary["errors_m"]["insertion"]) // 40)))
     fig.update_layout(height=340, title="Error distributions")
     return fig
 
@@ -102,36 +150,54 @@ def _failures_figure(summary: dict):
     fig = go.Figure(
         go.Bar(x=[n for _, n in kinds], y=[k for k, _ in kinds], orientation="h", marker_color="#d62728")
     )
-    fig.update_layout(
-        height=max(220, 60 + 40 * len(kinds)),
-        title="Failures by kind",
-        xaxis_title="episodes",
-        margin={"l": 420},
-    )
+    fig.update_xaxes(tickformat="d", dtick=max(1, -(-max(n for _, n in kinds) // 10)))
+    fig.update_yaxes(automargin=True)
+    fig.update_layout(height=max(220, 60 + 40 * len(kinds)), title="Failures by kind", xaxis_title="episodes")
     return fig
 
 
-def _failure_rows(episodes: list[dict]) -> str:
+def _cell(value, sort=None) -> str:
+    key = "" if sort is None else f' data-sort="{html.escape(str(sort))}"'
+    return f"<td{key}>{value}</td>"
+
+
+def _episode_table(episodes: list[dict], varied: dict[str, np.ndarray]) -> str:
+    """Every episode, one row: outcome, reason, the errors (mm), each varied draw, its files
+    and the command that runs it again; a click on a column's head sorts by it."""
+    heads = ["episode", "outcome", "reason", "hole estimate error (mm)", "lateral error (mm)", *varied]
+    heads += ["files", "run it again"]
     rows = []
-    for e in episodes:
-        if e["success"]:
-            continue
+    for i, e in enumerate(episodes):
         files = e.get("files", {})
         links = " ".join(
             f'<a href="{html.escape(path)}">{html.escape(Path(path).name)}</a>' for path in files.values()
         )
-        err = e.get("insertion_error_m")
-        rows.append(
-            f"<tr><td>{e['episode']}</td><td>{html.escape(str(e['reason']))}</td>"
-            f"<td>{'' if err is None else f'{1000 * err:.2f}'}</td><td>{links}</td>"
-            f"<td><code>{html.escape(e.get('reproduce', ''))}</code></td></tr>"
-        )
-    if not rows:
-        return "<p>No episode failed.</p>"
-    return (
-        "<table><tr><th>episode</th><th>reason</th><th>lateral error (mm)</th><th>files</th>"
-        "<th>run it again</th></tr>" + "".join(rows) + "</table>"
-    )
+        cells = [
+            _cell(e["episode"], e["episode"]),
+            _cell("succeeded" if e["success"] else "<b>failed</b>", int(e["success"])),
+        ]
+        cells.append(_cell(html.escape(str(e["reason"] or ""))))
+        for key in ("hole_estimate_error_m", "insertion_error_m"):
+            v = e.get(key)
+            cells.append(_cell("" if v is None else f"{1000 * v:.2f}", "" if v is None else v))
+        cells += [_cell(f"{x[i]:.4g}", x[i]) for x in varied.values()]
+        cells += [_cell(links), _cell(f"<code>{html.escape(e.get('reproduce', ''))}</code>")]
+        rows.append(f"<tr class='{'ok' if e['success'] else 'failed'}'>" + "".join(cells) + "</tr>")
+    head = "".join(f"<th onclick='sortBy(this)'>{html.escape(h)}</th>" for h in heads)
+    return f"<table id='episodes'><thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>"
+
+
+SORT_SCRIPT = """<script>
+function sortBy(th) {
+  const table = th.closest('table'), body = table.tBodies[0];
+  const col = Array.from(th.parentNode.children).indexOf(th);
+  const up = th.dataset.up !== '1'; th.dataset.up = up ? '1' : '0';
+  const key = (row) => { const c = row.children[col]; const v = c.dataset.sort ?? c.textContent;
+    const f = parseFloat(v); return isNaN(f) ? v : f; };
+  Array.from(body.rows).sort((a, b) => { const x = key(a), y = key(b);
+    return (x < y ? -1 : x > y ? 1 : 0) * (up ? 1 : -1); }).forEach((r) => body.appendChild(r));
+}
+</script>"""
 
 
 def report_html(spec: EvalSpec, summary: dict) -> str:
@@ -139,7 +205,9 @@ def report_html(spec: EvalSpec, summary: dict) -> str:
     import plotly.io as pio
 
     episodes = summary["episodes_detail"]
-    figures = [_draws_figure(spec, episodes), _errors_figure(summary)]
+    varied = drawn(spec, episodes)
+    ok = np.array([bool(e["success"]) for e in episodes])
+    figures = ([_bins_figure(varied, ok)] if varied else []) + [_errors_figure(summary)]
     if summary["failures"]:
         figures.append(_failures_figure(summary))
     parts = [
@@ -155,21 +223,27 @@ def report_html(spec: EvalSpec, summary: dict) -> str:
         + (", through the firmware" if spec.firmware else "")
         + (f", serial line noise up to {spec.fault_rate:g} per byte" if spec.fault_rate > 0 else "")
     )
+    made = ", ".join(f"{k} {v[k]}" for k in ("pegbot", "commit", "python", "drake", "machine") if k in v)
     head = (
         f"<h1>pegbot eval: {summary['successes']}/{summary['episodes']} succeeded "
         f"({100 * summary['success_rate']:.1f}%, 95% CI {100 * lo:.1f}-{100 * hi:.1f}%)</h1>"
-        f"<p>{html.escape(options)}; approach {html.escape(spec.approach)}; Python {v['python']}, "
-        f"Drake {v['drake']}</p>"
+        f"<p>{html.escape(options)}; approach {html.escape(spec.approach)}</p>"
+        f"<p class='made'>{html.escape(made)}</p>"
     )
+    if not varied:
+        head += "<p>The sweep varied no drawn quantity: no success per bin to show.</p>"
     style = (
         "<style>body{font-family:sans-serif;margin:1.5em}table{border-collapse:collapse}"
-        "td,th{border:1px solid #ccc;padding:3px 6px;text-align:left;font-size:13px}</style>"
+        "td,th{border:1px solid #ccc;padding:3px 6px;text-align:left;font-size:13px}"
+        "th{cursor:pointer;background:#f3f3f3}tr.failed td{background:#fdecec}"
+        ".made{color:#555;font-size:13px}</style>"
     )
     return (
         f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>pegbot eval</title>{style}</head><body>"
         + head
         + "".join(parts)
-        + "<h2>Failed episodes</h2>"
-        + _failure_rows(episodes)
+        + f"<h2>Episodes ({summary['episodes']}; a click on a column sorts it)</h2>"
+        + _episode_table(episodes, varied)
+        + SORT_SCRIPT
         + "</body></html>"
     )

@@ -64,12 +64,11 @@ def _wall_gaps(results: list[dict]) -> dict | None:
 
 
 def versions() -> dict:
-    """The Python and Drake a sweep ran on (its figures depend on both)."""
-    import platform
+    """What a sweep ran on (its figures depend on each): the pegbot version and commit, the
+    Python, Drake and the machine."""
+    from pegbot.provenance import provenance
 
-    from pegbot.models.drake_compat import drake_version
-
-    return {"python": platform.python_version(), "drake": drake_version()}
+    return provenance()
 
 
 def summarize(spec: EvalSpec, results: list[dict], wall_time_s: float) -> dict:

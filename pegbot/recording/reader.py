@@ -1,5 +1,6 @@
 """Reading a recording back (rosbags' AnyReader): its topics and messages in stamp order,
-decoded into numpy images, joint angles and the JSON records, on the recording's clock (s)."""
+decoded into numpy images, joint angles and the JSON records, on the station's clock (s from
+the run's start, which the file's metadata record "pegbot" gives; 0 in files before it)."""
 
 from __future__ import annotations
 
@@ -32,11 +33,12 @@ class Message:
     msgtype: str
     log_time_ns: int
     msg: object
+    start_ns: int = 0
 
     @property
     def t(self) -> float:
-        """The message's log time (s on the recording's clock)."""
-        return self.log_time_ns * 1e-9
+        """The message's log time (s on the station's clock: from the run's start)."""
+        return (self.log_time_ns - self.start_ns) * 1e-9
 
 
 class Recording:
@@ -66,6 +68,18 @@ class Recording:
             self._reader.open()
         except Exception as e:  # rosbags raises its own errors for anything unreadable
             raise UsageError(f"recording {self.path}: not an MCAP recording ({e})") from None
+        self.metadata = self._metadata()
+        self.start_ns = int(self.metadata.get("pegbot", {}).get("start_time_ns", 0))
+
+    def _metadata(self) -> dict[str, dict[str, str]]:
+        """The file's MCAP metadata records by name (none in files written before them)."""
+        from mcap.reader import make_reader
+
+        with open(self.path, "rb") as f:
+            try:
+                return {m.name: dict(m.metadata) for m in make_reader(f).iter_metadata()}
+            except Exception:  # a file whose summary is torn still reads its messages
+                return {}
 
     def __enter__(self) -> Recording:
         return self
@@ -86,7 +100,7 @@ class Recording:
         if not conns:
             return  # rosbags reads an empty list of connections as all of them
         for c, ns, raw in self._reader.messages(connections=conns):
-            yield Message(c.topic, c.msgtype, ns, self._reader.deserialize(raw, c.msgtype))
+            yield Message(c.topic, c.msgtype, ns, self._reader.deserialize(raw, c.msgtype), self.start_ns)
 
     def json_records(self, topic: str) -> list[dict]:
         """The JSON records of a std_msgs/String topic (events, serial, detections); a
@@ -115,12 +129,12 @@ class Recording:
             for k in sorted(k for k in pending if k < ns):
                 color, depth = pending.pop(k)
                 if color is not None:
-                    yield k * 1e-9, color, depth
+                    yield (k - self.start_ns) * 1e-9, color, depth
             slot = pending.setdefault(ns, [None, None])
             slot[0 if m.topic == T.COLOR else 1] = decode_image(m.msg)
         for k in sorted(pending):
             if pending[k][0] is not None:
-                yield k * 1e-9, pending[k][0], pending[k][1]
+                yield (k - self.start_ns) * 1e-9, pending[k][0], pending[k][1]
 
 
 class RecordingCameraSource:

@@ -2,11 +2,16 @@
 the echoed joints, the camera's frustum at the calibrated mount with the colour and depth
 images, the detected rings and the peg's mask drawn on them, commanded against echoed
 joints as plots (rad), the run log and the serial lines. A sink of `RunTap`; shown in a
-spawned viewer, or saved to an .rrd file. Times on the station's clock (s)."""
+spawned viewer, or saved to an .rrd file (its chunks compacted by Rerun's own optimizer).
+Two timelines: the station's clock (s from the run's start) and the wall clock."""
 
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +22,8 @@ from pegbot.recording.topics import CAMERA_OPTICAL
 
 EXTRA = "pegbot[viz]"
 TIMELINE = "run_time"
+WALL_TIMELINE = "wall_time"
+RRD_OPTIMIZE_TIMEOUT_S = 120.0  # Rerun's optimizer on a saved run (some 0.7 s for 40 MB)
 RING_POINTS = 48  # a ring drawn as a closed line of this many points (px)
 
 
@@ -90,6 +97,7 @@ class RerunView:
         else:
             spawn_viewer(self.rec)
         self._clock = None
+        self._start_ns = time.time_ns()
         self._closed = False
         self._last_frame_t = None
         self.frames = 0
@@ -124,9 +132,12 @@ class RerunView:
         self._clock = clock
 
     def _at(self, t: float | None = None) -> None:
+        """Log what follows at `t` (s on the station's clock; now by default), on the run's
+        timeline and on the wall clock from the run's start."""
         if t is None:
             t = 0.0 if self._clock is None else float(self._clock())
         self.rec.set_time(TIMELINE, duration=t)
+        self.rec.set_time(WALL_TIMELINE, timestamp=np.datetime64(self._start_ns + int(round(t * 1e9)), "ns"))
 
     def frame(self, frame, depth_counts: np.ndarray | None = None) -> None:
         """A frame the mission read, once, with its depth in Z16 counts (None: none)."""
@@ -189,10 +200,35 @@ class RerunView:
         self.rec.log("serial", self.rr.TextLog(f"{rec['dir']} {rec['line']}"))
 
     def close(self):
-        """Flush (and, saving, finish the file); returns the .rrd path (None: spawned)."""
+        """Flush (and, saving, finish the file and compact it); returns the .rrd path (None:
+        spawned)."""
         if not self._closed:
             self._closed = True
             self.rec.flush()
             if self.path is not None:
                 self.rec.disconnect()
+                optimize_rrd(self.path)
         return self.path
+
+
+def optimize_rrd(path: Path) -> bool:
+    """Compact a saved .rrd's chunks in place with Rerun's own `rerun rrd optimize`, as
+    `rerun rrd stats` advises (the file is replaced only by a whole result); False, the file
+    left as written, where that fails."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.optimized")
+    cmd = [sys.executable, "-m", "rerun", "rrd", "optimize", str(path), "-o", str(tmp)]
+    try:
+        done = subprocess.run(cmd, capture_output=True, timeout=RRD_OPTIMIZE_TIMEOUT_S, env=_quiet_rerun())
+    except (OSError, subprocess.SubprocessError):
+        tmp.unlink(missing_ok=True)
+        return False
+    if done.returncode != 0 or not tmp.is_file():
+        tmp.unlink(missing_ok=True)
+        return False
+    os.replace(tmp, path)
+    return True
+
+
+def _quiet_rerun() -> dict:
+    """The environment for Rerun's command line: no analytics notice, no log lines."""
+    return {**os.environ, "RERUN_ANALYTICS": "0", "RUST_LOG": "error"}

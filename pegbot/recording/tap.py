@@ -6,9 +6,7 @@ commands sent and the echoed joints, on the station's clock (s)."""
 
 from __future__ import annotations
 
-import functools
 import math
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -16,10 +14,11 @@ import numpy as np
 from pegbot.models import RobotParams
 from pegbot.models.depth import z16_counts
 from pegbot.models.servo_codec import ServoCodec
-from pegbot.models.urdf_arm import chain, joint_transforms
 from pegbot.recording import topics as T
-from pegbot.recording.writer import McapRecorder, header, image_msg
+from pegbot.recording.description import ArmTree, describe
+from pegbot.recording.writer import McapRecorder, header, image_msg, stamp_ns, time_msg
 from pegbot.robot_io.station import StationWrapper
+from pegbot.runlog import log_line
 
 
 def quaternions(R: np.ndarray) -> np.ndarray:
@@ -44,35 +43,20 @@ def model_record(params: RobotParams) -> dict:
     }
 
 
-@functools.cache
-def _commit() -> str:
-    """The checkout's commit pegbot runs from, asked of git once a process (a sweep's
-    worker records many episodes)."""
-    try:
-        here = Path(__file__).resolve().parent
-        commit = subprocess.run(
-            ["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        commit = ""
-    return commit or "unknown (not a git checkout)"
-
-
 def run_metadata(params: RobotParams) -> dict:
     """What a recording says of the run in its MCAP metadata record "pegbot": the pegbot
     version and commit (when run from a checkout), the Python and Drake, the robot and its
     files, and the command line."""
-    import platform
     import sys
 
-    from pegbot import __version__
-    from pegbot.models.drake_compat import drake_version
+    from pegbot.provenance import provenance
 
+    made = provenance()
     return {
-        "version": __version__,
-        "commit": _commit(),
-        "python": platform.python_version(),
-        "drake": drake_version(),
+        "version": made["pegbot"],
+        "commit": made["commit"],
+        "python": made["python"],
+        "drake": made["drake"],
         "robot": params.name,
         "robot_toml": params.file,
         "calibration": params.calibration_file or "none",
@@ -83,24 +67,31 @@ def run_metadata(params: RobotParams) -> dict:
     }
 
 
+RINGS_RGBA = (0.1, 0.9, 0.2, 1.0)  # the target's rings on the image
+CIRCLE_RGBA = (1.0, 0.7, 0.1, 0.8)  # every other circle the detector found
+
+
 class RunRecorder:
-    """What a run records, into the MCAP file at `path`: the URDF and the model (latched),
-    then every frame, command, echo, sighting, run-log record and serial line as they come,
-    stamped on the station's clock (`attach`; before a station exists, at 0)."""
+    """What a run records, into the MCAP file at `path`: the URDF of the base and the arm,
+    the fixed transforms and the model (latched), then every frame, command, echo,
+    sighting, run-log record and serial line as they come, stamped on the wall clock from
+    the run's start plus the station's clock (`attach`; before a station exists, at 0)."""
 
     def __init__(self, path: Path | str, params: RobotParams):
         self.params = params
         self.out = McapRecorder(path)
         self.store = self.out.store
-        self._chain = chain(params.arm_urdf, params.base_frame, params.joint_names, params.tool_frame)
+        self._arm_tree = ArmTree(params)
         self._clock = None
         self._last_frame_t = None
         self._x_odom, self._v, self._t_odom = 0.0, 0.0, 0.0
         self.frames = 0
         self.out.set_metadata("pegbot", **run_metadata(params))
         String = self.store.types["std_msgs/msg/String"]
-        self.out.write(T.ROBOT_DESCRIPTION, String(data=Path(params.arm_urdf).read_text()), 0.0)
+        description = describe(params)
+        self.out.write(T.ROBOT_DESCRIPTION, String(data=description.urdf), 0.0)
         self.out.write_json(T.PARAMS, model_record(params), 0.0)
+        self._write_tf(T.TF_STATIC, 0.0, description.static)
 
     @property
     def path(self) -> Path:
@@ -118,18 +109,101 @@ class RunRecorder:
     def event(self, rec: dict) -> None:
         if rec.get("event") == "scenario":  # what the run was, in the file's metadata too
             self.out.set_metadata("pegbot", seed=rec.get("seed"), p_WH=list(rec.get("p_WH") or []))
-        self.out.write_json(T.EVENTS, rec, self.now())
+        t = self.now()
+        self.out.write_json(T.EVENTS, rec, t)
+        level, line = log_line(rec)
+        Log = self.store.types["rcl_interfaces/msg/Log"]
+        self.out.write(
+            T.ROSOUT,
+            Log(
+                stamp=time_msg(self.store, self.out.stamp(t)),
+                level=level,
+                name="pegbot",
+                msg=line,
+                file="",
+                function=str(rec.get("event")),
+                line=0,
+            ),
+            t,
+        )
 
     def serial(self, rec: dict) -> None:
         self.out.write_json(T.SERIAL, rec, self.now())
 
     def sighting(self, frame, det, m, phase: str | None, phase_index: int = -1) -> None:
         """One sighted frame (the mission's sight listener)."""
-        self.out.write_json(T.DETECTIONS, self.sighting_record(frame, det, m, phase, phase_index), frame.t)
+        rec = self.sighting_record(frame, det, m, phase, phase_index)
+        self.out.write_json(T.DETECTIONS, rec, frame.t)
+        self._overlay(frame.t, det, rec)
 
     def visual_sighting(self, frame, det, hole, phase_index: int = -1) -> None:
         """One frame of the visual approach: the rings found (px) and the hole in C (m)."""
-        self.out.write_json(T.DETECTIONS, self.visual_record(frame, det, hole, phase_index), frame.t)
+        rec = self.visual_record(frame, det, hole, phase_index)
+        self.out.write_json(T.DETECTIONS, rec, frame.t)
+        self._overlay(frame.t, det, rec)
+
+    def _overlay(self, t: float, det, rec: dict) -> None:
+        """A sighting drawn on its image (foxglove_msgs/ImageAnnotations, stamped as the
+        image: the circles found, the target's rings, its phase and confidence) and its
+        figures as numbers (pegbot_msgs/Sighting: px, m; NaN where none)."""
+        st, ns = self.store, self.out.stamp(t)
+        Point2, Color = st.types["foxglove_msgs/msg/Point2"], st.types["foxglove_msgs/msg/Color"]
+        clear = Color(r=0.0, g=0.0, b=0.0, a=0.0)
+
+        def circle(u, v, r, rgba, width):
+            return st.types["foxglove_msgs/msg/CircleAnnotation"](
+                timestamp=time_msg(st, ns),
+                position=Point2(x=float(u), y=float(v)),
+                diameter=2.0 * float(r),
+                thickness=width,
+                fill_color=clear,
+                outline_color=Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3]),
+            )
+
+        circles = [circle(u, v, r, CIRCLE_RGBA, 1.0) for u, v, r in rec["circles_px"]]
+        texts = []
+        if rec["uv_px"] is not None:
+            u, v = rec["uv_px"]
+            circles += [circle(u, v, r, RINGS_RGBA, 2.0) for r in rec["radii_px"]]
+            texts.append(
+                st.types["foxglove_msgs/msg/TextAnnotation"](
+                    timestamp=time_msg(st, ns),
+                    position=Point2(x=float(u) + max(rec["radii_px"]) + 4.0, y=float(v)),
+                    text=f"{rec['phase']} {rec['confidence']:.2f}",
+                    font_size=14.0,
+                    text_color=Color(r=RINGS_RGBA[0], g=RINGS_RGBA[1], b=RINGS_RGBA[2], a=1.0),
+                    background_color=Color(r=0.0, g=0.0, b=0.0, a=0.5),
+                )
+            )
+        self.out.write(
+            T.ANNOTATIONS,
+            st.types["foxglove_msgs/msg/ImageAnnotations"](circles=circles, points=[], texts=texts),
+            t,
+        )
+        Point = st.types["geometry_msgs/msg/Point"]
+        nan = float("nan")
+
+        def point(p):
+            return (
+                Point(x=nan, y=nan, z=nan)
+                if p is None
+                else Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
+            )
+
+        uv = (nan, nan) if rec["uv_px"] is None else rec["uv_px"]
+        msg = st.types["pegbot_msgs/msg/Sighting"](
+            header=header(st, ns, T.CAMERA_OPTICAL),
+            phase=str(rec["phase"]),
+            found=bool(rec["found"]),
+            confidence=nan if rec["confidence"] is None else float(rec["confidence"]),
+            target_u_px=float(uv[0]),
+            target_v_px=float(uv[1]),
+            radii_px=np.asarray([] if rec["radii_px"] is None else rec["radii_px"], dtype=np.float64),
+            hole_b=point(rec.get("p_B_m")),
+            hole_c=point(rec.get("p_C_m")),
+            offset_m=nan if rec.get("offset_m") is None else float(rec["offset_m"]),
+        )
+        self.out.write(T.SIGHTINGS, msg, t)
 
     @staticmethod
     def visual_record(frame, det, hole, phase_index: int) -> dict:
@@ -167,9 +241,10 @@ class RunRecorder:
             return
         self._last_frame_t = frame.t
         st, t = self.store, frame.t
-        self.out.write(T.COLOR, image_msg(st, frame.color, "bgr8", t, T.CAMERA_OPTICAL), t)
+        ns = self.out.stamp(t)
+        self.out.write(T.COLOR, image_msg(st, frame.color, "bgr8", ns, T.CAMERA_OPTICAL), t)
         if depth_counts is not None:
-            self.out.write(T.DEPTH, image_msg(st, depth_counts, "16UC1", t, T.CAMERA_OPTICAL), t)
+            self.out.write(T.DEPTH, image_msg(st, depth_counts, "16UC1", ns, T.CAMERA_OPTICAL), t)
         self.out.write(T.CAMERA_INFO, self._camera_info(t, frame.color.shape), t)
         self.frames += 1
 
@@ -180,7 +255,7 @@ class RunRecorder:
         K = c.K.ravel()
         P = np.hstack([c.K, np.zeros((3, 1))]).ravel()
         return CameraInfo(
-            header=header(self.store, t, T.CAMERA_OPTICAL),
+            header=header(self.store, self.out.stamp(t), T.CAMERA_OPTICAL),
             height=int(shape[0]),
             width=int(shape[1]),
             distortion_model="plumb_bob",
@@ -194,12 +269,16 @@ class RunRecorder:
         )
 
     def joints(self, q: np.ndarray) -> None:
-        """The echoed joints (rad) and the /tf tree they give (`RunTap` hands each instant's
-        echo over once)."""
+        """The echoed joints (rad), the /tf tree they give and the station's time on /clock
+        (`RunTap` hands each instant's echo over once)."""
         t = self.now()
         JointState = self.store.types["sensor_msgs/msg/JointState"]
+        ns = stamp_ns(t)
+        self.out.write(
+            T.CLOCK, self.store.types["rosgraph_msgs/msg/Clock"](clock=time_msg(self.store, ns)), t
+        )
         msg = JointState(
-            header=header(self.store, t, ""),
+            header=header(self.store, self.out.stamp(t), ""),
             name=list(self.params.joint_names),
             position=np.asarray(q, dtype=np.float64),
             velocity=np.zeros(0),
@@ -209,16 +288,25 @@ class RunRecorder:
         self._tf(t, q)
 
     def command(self, q: np.ndarray, counts: np.ndarray) -> None:
-        """A servo command: the angles it stands for (rad) and its PCA9685 counts."""
+        """A servo command: the angles it stands for (rad, /joint_commands) and its counts
+        in the actuators' own units (/joint_commands/counts, the joints in order)."""
         t = self.now()
-        JointCommand = self.store.types["pegbot_msgs/msg/JointCommand"]
-        msg = JointCommand(
-            header=header(self.store, t, ""),
+        st = self.store
+        msg = st.types["sensor_msgs/msg/JointState"](
+            header=header(st, self.out.stamp(t), ""),
             name=list(self.params.joint_names),
             position=np.asarray(q, dtype=np.float64),
-            counts=np.rint(counts).astype(np.uint16),
+            velocity=np.zeros(0),
+            effort=np.zeros(0),
         )
         self.out.write(T.JOINT_COMMANDS, msg, t)
+        Layout, Dim = st.types["std_msgs/msg/MultiArrayLayout"], st.types["std_msgs/msg/MultiArrayDimension"]
+        n = len(self.params.joint_names)
+        counts_msg = st.types["std_msgs/msg/UInt16MultiArray"](
+            layout=Layout(dim=[Dim(label="joints", size=n, stride=n)], data_offset=0),
+            data=np.rint(counts).astype(np.uint16),
+        )
+        self.out.write(T.JOINT_COMMAND_COUNTS, counts_msg, t)
 
     def base(self, v: float) -> None:
         """The car's commanded speed (m/s): odom -> base dead-reckoned from it."""
@@ -227,25 +315,26 @@ class RunRecorder:
         self._v, self._t_odom = float(v), t
 
     def _tf(self, t: float, q) -> None:
-        st = self.store
-        TFMessage = st.types["tf2_msgs/msg/TFMessage"]
-        x = self._x_odom + self._v * max(0.0, t - self._t_odom)
+        """odom -> base_link (the car's commanded speed integrated) and the arm's moving
+        joints at q (rad) on /tf."""
         X_OB = np.eye(4)
-        X_OB[0, 3] = x
-        links = [(T.ODOM, self.params.base_frame, X_OB)]
-        links += joint_transforms(self._chain, self.params.joint_names, np.asarray(q, dtype=float))
-        links.append((self.params.tool_frame, T.CAMERA_OPTICAL, np.asarray(self.params.camera.X_EC)))
-        quats = quaternions(np.array([X[:3, :3] for _, _, X in links]))
-        msg = TFMessage(
-            transforms=[self._transform(t, a, b, X, r) for (a, b, X), r in zip(links, quats, strict=True)]
-        )
-        self.out.write(T.TF, msg, t)
+        X_OB[0, 3] = self._x_odom + self._v * max(0.0, t - self._t_odom)
+        links = [(T.ODOM, T.BASE_LINK, X_OB), *self._arm_tree.moving(np.asarray(q, dtype=float))]
+        self._write_tf(T.TF, t, links)
 
-    def _transform(self, t: float, parent: str, child: str, X: np.ndarray, quat: np.ndarray):
+    def _write_tf(self, topic: str, t: float, links: list) -> None:
+        quats = quaternions(np.array([X[:3, :3] for _, _, X in links]))
+        ns = self.out.stamp(t)
+        msg = self.store.types["tf2_msgs/msg/TFMessage"](
+            transforms=[self._transform(ns, a, b, X, r) for (a, b, X), r in zip(links, quats, strict=True)]
+        )
+        self.out.write(topic, msg, t)
+
+    def _transform(self, ns: int, parent: str, child: str, X: np.ndarray, quat: np.ndarray):
         st = self.store
         qx, qy, qz, qw = (float(v) for v in quat)
         return st.types["geometry_msgs/msg/TransformStamped"](
-            header=header(st, t, parent),
+            header=header(st, ns, parent),
             child_frame_id=child,
             transform=st.types["geometry_msgs/msg/Transform"](
                 translation=st.types["geometry_msgs/msg/Vector3"](x=X[0, 3], y=X[1, 3], z=X[2, 3]),

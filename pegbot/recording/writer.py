@@ -1,5 +1,6 @@
 """The MCAP writer: ROS 2 messages serialised as CDR (rosbags' types) into one MCAP file
-(the mcap library), each topic's stamps strictly increasing on the one clock given (s).
+(the mcap library), stamped on the wall clock: the run's start (ns since the epoch) plus
+the station's time (s), each topic's stamps strictly increasing.
 The caller only serialises; a thread of the writer's own compresses (zstd, which releases
 the GIL) and writes. The file is written under a temporary name and moved into place when
 closed, so that a path either holds a whole recording or nothing of this run."""
@@ -10,6 +11,7 @@ import json
 import os
 import queue
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -47,15 +49,18 @@ def require_record_extra(flag: str = "--record") -> None:
 
 
 def stamp_ns(t_s: float) -> int:
-    """Seconds on the recording's clock as integer ns (never negative)."""
+    """Seconds on the station's clock as integer ns (never negative)."""
     return max(0, int(round(t_s * 1e9)))
 
 
-def header(store, t_s: float, frame_id: str):
-    Time = store.types["builtin_interfaces/msg/Time"]
-    Header = store.types["std_msgs/msg/Header"]
-    ns = stamp_ns(t_s)
-    return Header(stamp=Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000), frame_id=frame_id)
+def time_msg(store, ns: int):
+    """A builtin_interfaces/Time of `ns` (ns since the epoch)."""
+    return store.types["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def header(store, ns: int, frame_id: str):
+    """A std_msgs/Header stamped `ns` (ns since the epoch)."""
+    return store.types["std_msgs/msg/Header"](stamp=time_msg(store, ns), frame_id=frame_id)
 
 
 QUEUE_MESSAGES = 32  # messages waiting for the writer's thread at most (some 50 MB of frames)
@@ -63,15 +68,18 @@ QUEUE_MESSAGES = 32  # messages waiting for the writer's thread at most (some 50
 
 class McapRecorder:
     """One run's MCAP file at `path`; `write(topic, msg, t_s)` adds a message of the topic's
-    type (topics.TYPES) stamped `t_s` (s), bumped 1 ns past the topic's last stamp when not
-    later (its header's stamp too). `close()` finishes the file and moves it into place."""
+    type (topics.TYPES) stamped `stamp(t_s)`: `start_ns` (the wall clock when the run
+    started, ns since the epoch; now by default) plus `t_s` (s on the station's clock),
+    bumped 1 ns past the topic's last stamp when not later (its header's stamp too).
+    `close()` finishes the file and moves it into place."""
 
-    def __init__(self, path: Path | str):
+    def __init__(self, path: Path | str, start_ns: int | None = None):
         from mcap.writer import Writer
 
         from pegbot.recording.typestore import typestore
 
         self.path = Path(path)
+        self.start_ns = time.time_ns() if start_ns is None else int(start_ns)
         self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.part")
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._f = open(self._tmp, "wb")  # noqa: SIM115  (kept open for the run)
@@ -83,6 +91,11 @@ class McapRecorder:
         self._last: dict[str, int] = {}
         self.counts: dict[str, int] = {}
         self.metadata: dict[str, dict[str, str]] = {}  # MCAP metadata records, written at close
+        self.set_metadata(
+            "pegbot",
+            start_time_ns=self.start_ns,
+            start_time=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(self.start_ns // 1_000_000_000)),
+        )
         self.closed = False
         self.error: BaseException | None = None
         self._queue: queue.Queue = queue.Queue(maxsize=QUEUE_MESSAGES)
@@ -120,11 +133,16 @@ class McapRecorder:
             )
         return self._channels[topic]
 
+    def stamp(self, t_s: float) -> int:
+        """The wall-clock stamp (ns since the epoch) of `t_s` (s on the station's clock)."""
+        return self.start_ns + stamp_ns(t_s)
+
     def write(self, topic: str, msg, t_s: float) -> int:
-        """Add `msg` on `topic` at `t_s` (s); returns its stamp (ns)."""
+        """Add `msg` on `topic` at `t_s` (s on the station's clock); returns its stamp (ns
+        since the epoch)."""
         if self.closed:
             return -1
-        ns = max(stamp_ns(t_s), self._last.get(topic, -1) + 1)
+        ns = max(self.stamp(t_s), self._last.get(topic, -1) + 1)
         self._last[topic] = ns
         stamp = getattr(getattr(msg, "header", None), "stamp", None)
         if stamp is not None:  # the header's stamp is the log time: it strictly increases too
@@ -172,13 +190,14 @@ class McapRecorder:
         return self.path
 
 
-def image_msg(store, array: np.ndarray, encoding: str, t_s: float, frame_id: str):
-    """A sensor_msgs/Image of `array` (H, W[, C]) in `encoding` ("bgr8", "16UC1")."""
+def image_msg(store, array: np.ndarray, encoding: str, ns: int, frame_id: str):
+    """A sensor_msgs/Image of `array` (H, W[, C]) in `encoding` ("bgr8", "16UC1"), stamped
+    `ns` (ns since the epoch)."""
     Image = store.types["sensor_msgs/msg/Image"]
     h, w = array.shape[:2]
     flat = np.ascontiguousarray(array).reshape(-1).view(np.uint8)
     return Image(
-        header=header(store, t_s, frame_id),
+        header=header(store, ns, frame_id),
         height=h,
         width=w,
         encoding=encoding,

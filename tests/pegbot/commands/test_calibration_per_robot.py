@@ -112,7 +112,9 @@ def test_a_calibration_of_another_robot_is_refused_and_the_old_file_is_the_packa
     legacy = write_calibration(config / "calibration.toml", ELBOW, {"method": "servo"})
     r = pegbot("model", "--json")
     assert r.returncode == 0 and json.loads(r.stdout)["calibration"] == str(legacy)
-    assert f"reading {legacy} as {PACKAGED_ROBOT}'s calibration" in r.stderr
+    assert f"pegbot model: note: reading {legacy} as {PACKAGED_ROBOT}'s calibration" in r.stderr
+    quiet = pegbot("model", "--json", "-q")  # the same, its note hidden
+    assert quiet.returncode == 0 and quiet.stdout == r.stdout and quiet.stderr == ""
     # a builder's robot (its folder's name) does not take it
     mine = tmp_path / "myarm"
     r = pegbot("model", "new", "--out", mine, "--a", 0.12, 0.15, 0.09)

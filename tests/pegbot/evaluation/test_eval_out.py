@@ -2,6 +2,7 @@
 and recording kept and reproducible with `pegbot sim`, a self-contained report whose plots
 show in Chromium, and `--resume` after a kill running only what is missing."""
 
+import html
 import json
 import os
 import signal
@@ -54,6 +55,38 @@ def test_failed_episodes_keep_their_files_and_run_again_the_same(sweep):
     assert json.loads(rep.stdout)["same"] is True, rep.stdout + rep.stderr
 
 
+OVERLAP_SCRIPT = """<script>
+window.addEventListener('load', () => setTimeout(() => {
+  const labels = [...document.querySelectorAll(
+    'g[class$="tick"] > text, text[class$="title"], text.annotation-text, text.legendtext')]
+    .filter((e) => e.textContent.trim()).map((e) => [e.textContent, e.getBoundingClientRect()]);
+  const bad = [];
+  for (let i = 0; i < labels.length; i++) for (let j = i + 1; j < labels.length; j++) {
+    const [a, r] = labels[i], [b, q] = labels[j];
+    const w = Math.min(r.right, q.right) - Math.max(r.left, q.left);
+    const h = Math.min(r.bottom, q.bottom) - Math.max(r.top, q.top);
+    if (w > 1 && h > 1) bad.push([a, b]);
+  }
+  const out = document.createElement('pre'); out.id = 'overlaps';
+  out.textContent = JSON.stringify({labels: labels.length, overlapping: bad});
+  document.body.appendChild(out);
+}, 1000));
+</script>"""
+
+
+def chromium_args(chromium, tmp_path):
+    return [
+        chromium,
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--hide-scrollbars",
+        f"--user-data-dir={tmp_path / 'profile'}",
+        f"--window-size={SCREEN_PX[0]},{SCREEN_PX[1]}",
+        "--virtual-time-budget=8000",
+    ]
+
+
 @pytest.mark.slow
 def test_the_report_is_self_contained_and_its_plots_show(sweep, tmp_path):
     import cv2
@@ -61,25 +94,23 @@ def test_the_report_is_self_contained_and_its_plots_show(sweep, tmp_path):
     out, _ = sweep
     page = (out / "report.html").read_text()
     assert "<script src=" not in page and "plotly" in page.lower()
-    for r in journal(out):
+    records = journal(out)
+    for r in records:
         if not r["success"]:
             assert f'href="{r["files"]["recording"]}"' in page and r["reason"] in page
+    # one row per episode, and what the report was made with
+    assert page.count("<tr class=") == len(records)
+    from pegbot import __version__
+
+    assert f"pegbot {__version__}" in page and "commit " in page and "cores" in page
+    # only the quantities the sweep varied: it drew joint offsets, and no camera offset
+    assert "largest joint offset (deg)" in page and "largest camera offset (mm)" not in page
     from tests.pegbot.test_preview import chromium as find_chromium
 
     chromium = find_chromium()
     shot = tmp_path / "report.png"
     subprocess.run(
-        [
-            chromium,
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--hide-scrollbars",
-            f"--window-size={SCREEN_PX[0]},{SCREEN_PX[1]}",
-            "--virtual-time-budget=5000",
-            f"--screenshot={shot}",
-            (out / "report.html").as_uri(),
-        ],
+        [*chromium_args(chromium, tmp_path), f"--screenshot={shot}", (out / "report.html").as_uri()],
         capture_output=True,
         timeout=120,
     )
@@ -90,8 +121,19 @@ def test_the_report_is_self_contained_and_its_plots_show(sweep, tmp_path):
     def near(colour_bgr, tol=40):
         return int(np.sum(np.all(np.abs(bgr - np.array(colour_bgr)) < tol, axis=-1)))
 
-    assert near((40, 39, 214)) > MIN_PLOT_PX  # the failed episodes' red markers and bars
+    assert near((40, 39, 214)) > MIN_PLOT_PX  # the bins with failures and the failures' bars, red
     assert near((180, 119, 31)) > MIN_PLOT_PX  # the error histograms' blue bars
+    # no label of any plot runs into another, as Chromium lays them out
+    checked = tmp_path / "report_checked.html"
+    checked.write_text(page.replace("</body>", OVERLAP_SCRIPT + "</body>"))
+    dom = subprocess.run(
+        [*chromium_args(chromium, tmp_path), "--dump-dom", checked.as_uri()],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    ).stdout
+    found = json.loads(html.unescape(dom.split('<pre id="overlaps">')[1].split("</pre>")[0]))
+    assert found["labels"] > 50 and found["overlapping"] == [], found["overlapping"]
 
 
 @pytest.mark.slow

@@ -16,10 +16,16 @@ TOPICS = {
     "/camera/aligned_depth_to_color/image_raw": "sensor_msgs/msg/Image",
     "/camera/color/camera_info": "sensor_msgs/msg/CameraInfo",
     "/joint_states": "sensor_msgs/msg/JointState",
-    "/joint_commands": "pegbot_msgs/msg/JointCommand",
+    "/joint_commands": "sensor_msgs/msg/JointState",
+    "/joint_commands/counts": "std_msgs/msg/UInt16MultiArray",
     "/tf": "tf2_msgs/msg/TFMessage",
+    "/tf_static": "tf2_msgs/msg/TFMessage",
+    "/clock": "rosgraph_msgs/msg/Clock",
     "/robot_description": "std_msgs/msg/String",
+    "/rosout": "rcl_interfaces/msg/Log",
+    "/camera/color/image_annotations": "foxglove_msgs/msg/ImageAnnotations",
     "/pegbot/detections": "std_msgs/msg/String",
+    "/pegbot/sightings": "pegbot_msgs/msg/Sighting",
     "/pegbot/events": "std_msgs/msg/String",
 }
 FK_TOL_M = 1e-9  # /tf's URDF chain against the DH table's forward kinematics (m, and rotation)
@@ -91,10 +97,13 @@ def test_the_recording_holds_every_topic_on_one_clock(recorded, params, kin):
     info = msgs["/camera/color/camera_info"][0][1]
     cam = params.camera.intrinsics
     assert np.array_equal(np.asarray(info.k).reshape(3, 3), cam.K) and (info.width, info.height) == cam.size
-    # the URDF, latched, with the arm's joints
+    # the URDF, latched: the car as base_link (REP 105), the arm's joints on it
     urdf = ET.fromstring(msgs["/robot_description"][0][1].data)
     movable = [j.get("name") for j in urdf.iter("joint") if j.get("type") != "fixed"]
     assert tuple(movable) == params.joint_names
+    links = {link.get("name") for link in urdf.iter("link")}
+    assert {"base_link", "arm_base_link", params.tool_frame, "camera_color_optical_frame"} <= links
+    assert len(msgs["/tf_static"]) == 1
 
 
 @pytest.mark.slow
@@ -142,20 +151,27 @@ def test_tf_is_the_arm_by_fk_and_the_commands_carry_their_counts(recorded, param
     _, msgs = read_all(d / "run.mcap")
     states = msgs["/joint_states"]
     tfs = msgs["/tf"]
+    static = {t.child_frame_id: (t.header.frame_id, _X(t)) for t in msgs["/tf_static"][0][1].transforms}
     assert len(states) == len(tfs)
     for (_, js), (_, tf) in list(zip(states, tfs, strict=True))[::25]:
-        by_child = {t.child_frame_id: (t.header.frame_id, _X(t)) for t in tf.transforms}
+        moving = {t.child_frame_id: (t.header.frame_id, _X(t)) for t in tf.transforms}
+        assert not set(moving) & set(static)  # a fixed transform is on /tf_static alone
+        by_child = {**static, **moving}
         X, frame = np.eye(4), params.tool_frame
-        while frame != params.base_frame:  # up the URDF's chain to the base
+        while frame != "arm_base_link":  # up the URDF's chain to the arm's base
             parent, X_PC = by_child[frame]
             X, frame = X_PC @ X, parent
         assert np.allclose(X, kin.fk(np.asarray(js.position)), atol=FK_TOL_M)
         assert by_child["camera_color_optical_frame"][0] == params.tool_frame
-        assert by_child[params.base_frame][0] == "odom"
+        parent, X_mount = by_child["arm_base_link"]
+        assert parent == "base_link" and np.allclose(X_mount[:3, 3], params.p_CarB, atol=FK_TOL_M)
+        assert by_child["base_link"][0] == "odom"
     codec = ServoCodec.from_params(params)
-    for _, cmd in msgs["/joint_commands"]:
+    commands, counts = msgs["/joint_commands"], msgs["/joint_commands/counts"]
+    assert len(commands) == len(counts) > 0
+    for (_, cmd), (_, sent) in zip(commands, counts, strict=True):
         assert tuple(cmd.name) == params.joint_names
-        assert np.allclose(codec.decode(np.asarray(cmd.counts, float)), cmd.position, atol=DECODE_TOL_RAD)
+        assert np.allclose(codec.decode(np.asarray(sent.data, float)), cmd.position, atol=DECODE_TOL_RAD)
 
 
 @pytest.mark.slow
