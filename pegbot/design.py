@@ -189,9 +189,20 @@ def best_candidate(candidates: list[dict], usable_torque_fraction: float) -> dic
 def plot_design(
     candidates: list[dict], a4_m: float, path: Path, usable_torque_fraction: float, best: dict | None = None
 ) -> None:
-    """Reach share and torque share over a2 x a3 (for the candidates with this a4), to PNG:
-    each cell's value written in it, the usable torque drawn on the torque panel (its
-    colour bar and a contour), and the best arm (`best`, when it has this a4) ringed on both."""
+    """`design_figure` written to PNG at `path`."""
+    import matplotlib.pyplot as plt
+
+    fig = design_figure(candidates, a4_m, usable_torque_fraction, best)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def design_figure(
+    candidates: list[dict], a4_m: float, usable_torque_fraction: float, best: dict | None = None
+):
+    """Reach share and torque share over a2 x a3 (for the candidates with this a4): each
+    cell's value written in it, the usable torque drawn on the torque panel (its colour bar
+    and a contour), and the best arm (`best`, when it has this a4) ringed on both."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -255,5 +266,4 @@ def plot_design(
         fontsize=10,
     )
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    return fig
