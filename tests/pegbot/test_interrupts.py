@@ -64,18 +64,20 @@ def interrupt(p, signum) -> tuple[float, str]:
 @pytest.mark.slow
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=lambda s: s.name)
 def test_an_interrupted_recording_is_a_readable_mcap_up_to_the_interrupt(tmp_path, signum):
-    out = tmp_path / "r.mcap"
-    p = start("sim", "--record", out)
+    out, log = tmp_path / "r.mcap", tmp_path / "run.jsonl"
+    p = start("sim", "--record", out, "--log", log)
 
-    def recording():
+    def recording():  # some frames in, and the mission under way with phases still to run
         parts = list(tmp_path.glob(".r.mcap.*.part"))
-        return bool(parts) and parts[0].stat().st_size > 2_000_000  # some frames in
+        started = log.is_file() and '"phase": "align"' in log.read_text()
+        return started and bool(parts) and parts[0].stat().st_size > 2_000_000
 
     wait_for(p, recording, "recorded frames")
     took, lines = interrupt(p, signum)
     assert p.returncode == 128 + signum and took < STOP_S
     assert lines == [f"pegbot sim: interrupted ({signum.name}); kept: recording {out}"]
-    assert sorted(x.name for x in tmp_path.iterdir()) == ["r.mcap"]  # no .part beside it
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["r.mcap", "run.jsonl"]  # no .part beside it
+    assert '"event": "mission_end"' not in log.read_text()  # interrupted before it ended
     topics: dict[str, int] = {}
     for topic, _ in ros2_messages(out):
         topics[topic] = topics.get(topic, 0) + 1
