@@ -19,6 +19,14 @@ START_S = 120  # the longest a command takes to reach the point the test interru
 STOP_S = 30  # the longest an interrupted command may take to end (it finishes one file)
 
 
+def _default_signals() -> None:
+    """In the child: SIGINT and SIGHUP at their defaults, as a terminal's command has them
+    (a test run under `nohup`, or as a shell's background job, has them ignored, and pegbot
+    keeps a signal ignored that it was started ignoring)."""
+    for s in (signal.SIGINT, signal.SIGHUP):
+        signal.signal(s, signal.SIG_DFL)
+
+
 def start(*args, cwd=None):
     return subprocess.Popen(
         [sys.executable, "-m", "pegbot", *map(str, args)],
@@ -26,6 +34,7 @@ def start(*args, cwd=None):
         stderr=subprocess.PIPE,
         text=True,
         cwd=cwd,
+        preexec_fn=_default_signals,
     )
 
 
