@@ -56,13 +56,13 @@ class CollisionChecker:
         own = plant.num_positions(arm) == len(self._arm_idx) and np.all(np.diff(self._arm_idx) == 1)
         self._arm = arm if own else None
         self._arm_bodies = [plant.get_body(i) for i in plant.GetBodyIndices(arm)]
+        self._proximity = [g for g in inspector.GetAllGeometryIds() if inspector.GetProximityProperties(g)]
+        body_row = {body.index(): k for k, body in enumerate(self._arm_bodies)}
         moving, still = {}, []
-        for g in inspector.GetAllGeometryIds():
-            if not inspector.GetProximityProperties(g):
-                continue
+        for g in self._proximity:
             body = plant.GetBodyFromFrameId(inspector.GetFrameId(g))
             if body.model_instance() == arm:
-                moving[g] = [b.index() for b in self._arm_bodies].index(body.index())
+                moving[g] = body_row[body.index()]
             else:
                 still.append(g)
         self._moving = moving
@@ -160,7 +160,7 @@ class CollisionChecker:
         qs = np.asarray(qs, dtype=float)
         if skip not in self._board_bounds:
             board, arm = self._board_and_arm(skip)
-            moving = {g: i for g, i in self._moving.items() if g in set(arm)}
+            moving = {g: self._moving[g] for g in arm}
             self._board_bounds[skip] = SweepBounds(self._inspector, moving, board, COLLISION_QUERY_M)
         with self._board_only(skip) as ask:
             best, row = self._nearest_rows(qs, self._board_bounds[skip], lambda i: ask(qs[i]), contacts=False)
@@ -213,10 +213,9 @@ class CollisionChecker:
     def _board_and_arm(self, skip: tuple[str, ...]) -> tuple[list, list]:
         """The board's collision geometries and the arm's but those named in `skip`."""
         name = self._inspector.GetName
-        ids = [i for i in self._inspector.GetAllGeometryIds() if self._inspector.GetProximityProperties(i)]
         skipped = {f"{ARM_SCOPE}{s}" for s in skip}
-        board = [i for i in ids if name(i).startswith(BOARD_SCOPE)]
-        return board, [i for i in ids if name(i).startswith(ARM_SCOPE) and name(i) not in skipped]
+        board = [i for i in self._proximity if name(i).startswith(BOARD_SCOPE)]
+        return board, [i for i in self._proximity if name(i).startswith(ARM_SCOPE) and name(i) not in skipped]
 
     @contextmanager
     def _board_only(self, skip: tuple[str, ...]):
@@ -225,8 +224,7 @@ class CollisionChecker:
         read (the skipped geometries' and the car's) are filtered out of SceneGraph's query
         for the while (a transient collision filter), so it computes only the distances read."""
         board, arm = self._board_and_arm(skip)
-        ids = [i for i in self._inspector.GetAllGeometryIds() if self._inspector.GetProximityProperties(i)]
-        unread = [i for i in ids if i not in board and i not in arm]
+        unread = [i for i in self._proximity if i not in board and i not in arm]
         declaration = CollisionFilterDeclaration().ExcludeBetween(GeometrySet(unread), GeometrySet(board))
         manager = self.scene_graph.collision_filter_manager(self.sg_context)
         transient = manager.ApplyTransient(declaration)

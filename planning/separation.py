@@ -131,8 +131,8 @@ class SweepBounds:
         ]
         self._pairs = np.array(pairs, dtype=int).reshape(-1, 2)
         shapes = [ConvexExtent.of_shape(inspector.GetShape(g)) for g in self._ids + self._still]
-        self._bounded = np.array(
-            [shapes[a] is not None and shapes[len(self._ids) + s] is not None for a, s in pairs]
+        self._bounded = all(
+            shapes[a] is not None and shapes[len(self._ids) + s] is not None for a, s in pairs
         )
         flat = [s or ConvexExtent((0.0, 0.0, 0.0)) for s in shapes]
         self._h = np.array([s.h for s in flat])
@@ -149,7 +149,7 @@ class SweepBounds:
         """At each of N samples, given its bodies' poses in the world X_W_body (N, bodies,
         4, 4): a lower bound (m, at most cap_m) on the smallest signed distance of any
         unfiltered moving-still pair; (N,). -inf everywhere with a pair it cannot bound."""
-        if not self._bounded.all():
+        if not self._bounded:
             return np.full(len(X_W_body), -np.inf)
         if not len(self._pairs):
             return np.full(len(X_W_body), self.cap_m)

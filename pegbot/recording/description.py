@@ -89,13 +89,12 @@ class ArmTree:
     def __init__(self, params: RobotParams):
         self._chain = chain(params.arm_urdf, params.base_frame, params.joint_names, params.tool_frame)
         self._names = params.joint_names
+        self._moving = [
+            (k, arm_link(j.parent), arm_link(j.child))
+            for k, (j, _) in enumerate(self._chain)
+            if j.type != "fixed"
+        ]
 
     def moving(self, q: np.ndarray) -> list[tuple[str, str, np.ndarray]]:
-        moved = {j.name for j, _ in self._chain if j.type != "fixed"}
-        return [
-            (arm_link(a), arm_link(b), X)
-            for (j, _), (a, b, X) in zip(
-                self._chain, joint_transforms(self._chain, self._names, q), strict=True
-            )
-            if j.name in moved
-        ]
+        X = joint_transforms(self._chain, self._names, q)
+        return [(parent, child, X[k][2]) for k, parent, child in self._moving]
