@@ -20,11 +20,13 @@ from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex, SpatialInertia, UnitInertia
 
 from pegbot.models.params import DATA_DIR
+from pegbot.models.printing import PrintSpec
 from pegbot.models.toml_table import Table, read_toml
 
 DEFAULT_BOARD_FILE = DATA_DIR / "board.toml"
 RING_LAYER_M = 5e-5  # spacing of the printed layers in front of the face (m)
 HOLE_SIDES = 32  # the round hole's wall, as a regular polygon of boxes
+BOARD_RGBA = (0.95, 0.95, 0.92, 1.0)  # the plate's white
 HOLE_WALL_M = 0.003  # radial thickness of the wall's boxes beyond the plate's square opening
 
 
@@ -85,9 +87,12 @@ def add_board(
     parent_frame=None,
     name: str = "board",
     weld: bool = True,
+    printed: PrintSpec | None = None,
 ) -> ModelInstanceIndex:
     """Weld a board to `parent_frame` (default: world) with its hole frame H at X_PH; with
-    `weld=False` the board is a free body, to be placed in the context."""
+    `weld=False` the board is a free body, to be placed in the context. Its rings as
+    `printed` (default: to size and flat)."""
+    printed = printed or PrintSpec()
     instance = plant.AddModelInstance(name)
     body = plant.AddRigidBody(
         "board", instance, SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidBox(0.16, 0.16, 0.03))
@@ -96,20 +101,25 @@ def add_board(
         frame = parent_frame if parent_frame is not None else plant.world_frame()
         plant.WeldFrames(frame, body.body_frame(), X_PH)
     friction = CoulombFriction(0.5, 0.5)
-    white = np.array([0.95, 0.95, 0.92, 1.0])
+    white = np.array(BOARD_RGBA)
     dark = np.array([0.05, 0.05, 0.05, 1.0])
     r_h, t = spec.hole_radius_m, spec.thickness_m
     W, H = spec.width_m, spec.height_m
     # printed rings: alternating dark and white discs, largest first, just in front of the face
     layers = []
+    k_print = printed.scale
     for rc in sorted(spec.ring_centre_radii_m, reverse=True):
-        layers += [(rc + spec.ring_width_m / 2, dark), (rc - spec.ring_width_m / 2, white)]
+        layers += [
+            (k_print * (rc + spec.ring_width_m / 2), dark),
+            (k_print * (rc - spec.ring_width_m / 2), white),
+        ]
     layers.append((r_h, dark))
+    X_HP = printed.X_HP(layers[0][0])
     for k, (radius, colour) in reversed(list(enumerate(layers))):
         z = -(k + 1) * RING_LAYER_M
         plant.RegisterVisualGeometry(
             body,
-            RigidTransform([0, 0, z + RING_LAYER_M / 4]),
+            X_HP @ RigidTransform([0, 0, z + RING_LAYER_M / 4]),
             Cylinder(radius, RING_LAYER_M / 2),
             f"print_{k}",
             colour,

@@ -10,7 +10,6 @@ hole frame H's origin, x_K = -x_H, y_K = -y_H (H's y is up), z_K = z_H.
 from __future__ import annotations
 
 import hashlib
-import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -18,8 +17,8 @@ import cv2
 import numpy as np
 
 from pegbot.models.params import DATA_DIR
+from pegbot.models.print_mesh import black_rectangles, print_mesh
 from pegbot.models.toml_table import Table, read_toml
-from pegbot.models.user_dirs import cache_dir
 
 DEFAULT_CHARUCO_FILE = DATA_DIR / "charuco.toml"
 PRINT_PX_PER_M = 8000.0  # the simulated print: its edges on a grid of 8 cells per mm
@@ -91,26 +90,6 @@ def X_HK(spec: CharucoSpec) -> np.ndarray:
     return X
 
 
-def black_rectangles(image: np.ndarray) -> list[tuple[int, int, int, int]]:
-    """The black pixels of a two-tone image as rectangles (column, row, width, height) px:
-    runs along each row, a run carried down while the rows below repeat it."""
-    black = image < 128
-    done: list[tuple[int, int, int, int]] = []
-    open_runs: dict[tuple[int, int], int] = {}  # (first column, end column) -> first row
-    for row in range(black.shape[0] + 1):
-        runs = set()
-        if row < black.shape[0]:
-            edges = np.flatnonzero(np.diff(np.concatenate([[0], black[row].view(np.int8), [0]])))
-            runs = set(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
-        for run in list(open_runs):
-            if run not in runs:
-                top = open_runs.pop(run)
-                done.append((run[0], top, run[1] - run[0], row - top))
-        for run in runs:
-            open_runs.setdefault(run, row)
-    return sorted(done)
-
-
 def board_mesh(spec: CharucoSpec) -> Path:
     """The board's print as geometry (OBJ, in the user's cache, keyed by the spec): its black
     squares and marker cells as rectangles (`black_rectangles` of the image at
@@ -118,22 +97,7 @@ def board_mesh(spec: CharucoSpec) -> Path:
     facing -z_K. Geometry, not a texture: every render engine draws it alike (Drake's
     RenderEngineGl draws no OBJ texture here) and its edges stay sharp at any distance."""
     key = hashlib.sha1(repr(sorted(asdict(spec).items())).encode()).hexdigest()[:12]
-    folder = cache_dir() / f"charuco-{key}"
-    obj = folder / "charuco_print.obj"
-    if obj.is_file():
-        return obj
-    folder.mkdir(parents=True, exist_ok=True)
-    pitch = 1.0 / PRINT_PX_PER_M
-    lines = ["vn 0 0 -1"]
-    for n, (c, r, w, h) in enumerate(black_rectangles(spec.image())):
-        x0, y0, x1, y1 = c * pitch, r * pitch, (c + w) * pitch, (r + h) * pitch
-        lines += [f"v {x0!r} {y0!r} 0", f"v {x0!r} {y1!r} 0", f"v {x1!r} {y1!r} 0", f"v {x1!r} {y0!r} 0"]
-        k = 4 * n
-        lines += [f"f {k + 1}//1 {k + 2}//1 {k + 3}//1", f"f {k + 1}//1 {k + 3}//1 {k + 4}//1"]
-    tmp = folder / f"charuco_print.obj.{os.getpid()}.{np.random.default_rng().integers(1 << 30)}"
-    tmp.write_text("\n".join(lines) + "\n")
-    tmp.replace(obj)  # atomic: parallel workers never read half a file
-    return obj
+    return print_mesh(spec.image(), PRINT_PX_PER_M, f"charuco-{key}")
 
 
 def add_charuco(plant, spec: CharucoSpec, X_WK, name: str = "charuco") -> None:

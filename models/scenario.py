@@ -13,7 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
+from pegbot.models.clutter import Clutter, ClutterItem
 from pegbot.models.exceptions import ParameterError
+from pegbot.models.printing import PrintSpec
+from pegbot.models.room import Light, Room
 from pegbot.models.toml_table import Table, read_toml
 
 # The task's range of board placements: the board's face this far from the path
@@ -92,7 +95,26 @@ class Scenario:
     camera_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     camera_rotation: tuple[float, float, float] = (0.0, 0.0, 0.0)
     flaws: Flaws = field(default_factory=Flaws)
+    room: Room = field(default_factory=Room)
+    clutter: Clutter = field(default_factory=Clutter)
+    printed: PrintSpec = field(default_factory=PrintSpec)
+    white_balance: bool = False  # the colour camera's auto white balance (grey world)
     file: Path | None = None
+
+    @classmethod
+    def unkind(cls, **changes) -> Scenario:
+        """A classroom's world: its lights with shadows and a glossy print, the board's and
+        the wall's clutter, the target printed to fit the page, the camera's auto white
+        balance on; `changes` on top."""
+        from dataclasses import replace
+
+        world = cls(
+            room=Room.classroom(),
+            clutter=Clutter.classroom(),
+            printed=PrintSpec.fit_to_page(),
+            white_balance=True,
+        )
+        return replace(world, **changes)
 
     def p_WH(self) -> np.ndarray:
         """The hole's mouth in W (m)."""
@@ -168,6 +190,7 @@ def scenario_from_dict(data: dict, file: Path | str = "<scenario>") -> Scenario:
         raise cam.error("depth_noise_m" if depth_noise < 0 else "pixel_noise", "must be >= 0")
     _check_metres(cam, "depth_noise_m", depth_noise, MAX_DEPTH_NOISE_M, "for a depth camera's noise")
     camera_ideal = _flag(cam, "ideal")
+    white_balance = _flag(cam, "auto_white_balance")
     cam.finish()
     sv = root.table("servos", {})
     backlash = 0.0 if _flag(sv, "ideal") else sv.float("backlash_rad", f.servo_backlash_rad)
@@ -192,6 +215,9 @@ def scenario_from_dict(data: dict, file: Path | str = "<scenario>") -> Scenario:
     light = root.table("lighting", {})
     intensity = light.float("intensity", d.light_intensity, positive=True)
     light.finish()
+    room = _room(root.table("room", {}), d.room)
+    clutter = _clutter(root.table("clutter", {}), d.clutter)
+    printed = _printed(root.table("print", {}), d.printed)
     cal = root.table("calibration_error", {})
     joint_offsets = cal.floats("joint_offsets", 4, d.joint_offsets)
     camera_offset = cal.floats("camera_offset", 3, d.camera_offset)
@@ -226,8 +252,115 @@ def scenario_from_dict(data: dict, file: Path | str = "<scenario>") -> Scenario:
         camera_offset=camera_offset,
         camera_rotation=camera_rotation,
         flaws=flaws,
+        room=room,
+        clutter=clutter,
+        printed=printed,
+        white_balance=white_balance,
         file=Path(file) if file != "<scenario>" else None,
     )
+
+
+def _entries(t: Table, name: str) -> list[Table] | None:
+    """The array of tables `name` ([[t.name]]) as Tables, None when absent."""
+    value = t._get(name, None)
+    if value is None:
+        return None
+    if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+        raise t.error(name, f"must be an array of tables ([[{t.key(name)}]]), got {value!r}")
+    return [Table(v, t.file, f"{t.key(name)}[{i}]") for i, v in enumerate(value)]
+
+
+def _built(t: Table, name: str, make):
+    """make() or, for its ValueError, the table's error naming `name`."""
+    try:
+        return make()
+    except ValueError as e:
+        raise t.error(name, str(e)) from None
+
+
+def _kelvin(k: float) -> float | None:
+    """A light's colour temperature (K) as a scenario gives it: 0 for white."""
+    return None if k == 0.0 else k
+
+
+def _room(t: Table, d: Room) -> Room:
+    entries = _entries(t, "lights")
+    lights = d.lights
+    if entries is not None:
+        lights = []
+        for e in entries:
+            kind = e.str("kind", "ceiling")
+            default = Light(kind) if kind in ("ceiling", "window") else Light()
+            position = e.floats("position_m", 3, default.position_m)
+            for v in position:
+                _check_metres(e, "position_m", v, MAX_SCENE_M, "for a place in a room")
+            light = _built(
+                e,
+                "kind",
+                lambda e=e, kind=kind, default=default, position=position: Light(
+                    kind,
+                    position,
+                    e.floats("direction", 3, default.direction),
+                    e.float("intensity", default.intensity),
+                    _kelvin(e.float("kelvin", default.kelvin or 0.0)),
+                    e.float("cone_deg", default.cone_deg, positive=True),
+                ),
+            )
+            e.finish()
+            lights.append(light)
+        lights = tuple(lights)
+    shadows = _flag(t, "shadows") if t.has("shadows") else d.shadows
+    room = _built(
+        t,
+        "gloss",
+        lambda: Room(
+            lights, shadows, t.float("gloss", d.gloss), t.float("gloss_width_rad", d.gloss_width_rad)
+        ),
+    )
+    t.finish()
+    return room
+
+
+def _clutter(t: Table, d: Clutter) -> Clutter:
+    entries = _entries(t, "items")
+    items = d.items
+    if entries is not None:
+        items = []
+        for e in entries:
+            position = e.floats("position_m", 2)
+            for v in position:
+                _check_metres(e, "position_m", v, MAX_SCENE_M, "for a place in a room")
+            item = _built(
+                e,
+                "kind",
+                lambda e=e, position=position: ClutterItem(
+                    e.str("kind"), e.str("surface", "board"), position, e.float("radius_m"), e.int("seed", 0)
+                ),
+            )
+            e.finish()
+            items.append(item)
+        items = tuple(items)
+    wall = _flag(t, "wall") if t.has("wall") else d.wall
+    grain = _flag(t, "desk_grain") if t.has("desk_grain") else d.desk_grain
+    clutter = _built(
+        t, "wall_gap_m", lambda: Clutter(items, wall, t.float("wall_gap_m", d.wall_gap_m), grain)
+    )
+    t.finish()
+    return clutter
+
+
+def _printed(t: Table, d: PrintSpec) -> PrintSpec:
+    p = _built(
+        t,
+        "scale",
+        lambda: PrintSpec(
+            t.float("scale", d.scale, positive=True),
+            t.float("curl_rad", d.curl_rad),
+            t.float("curl_axis_rad", d.curl_axis_rad),
+        ),
+    )
+    t.finish()
+    return p
 
 
 def _flag(t: Table, name: str) -> bool:
@@ -249,6 +382,34 @@ def _toml_bool(b: bool) -> str:
     return "true" if b else "false"
 
 
+def _arr(v) -> str:
+    return "[" + ", ".join(repr(float(x)) for x in v) + "]"
+
+
+def _room_toml(room: Room) -> str:
+    text = f"[room]\nshadows = {_toml_bool(room.shadows)}\ngloss = {room.gloss!r}\n"
+    text += f"gloss_width_rad = {room.gloss_width_rad!r}\n\n"
+    for light in room.lights:
+        text += (
+            f'[[room.lights]]\nkind = "{light.kind}"\nposition_m = {_arr(light.position_m)}\n'
+            f"direction = {_arr(light.direction)}\nintensity = {light.intensity!r}\n"
+            f"kelvin = {light.kelvin or 0.0!r}\ncone_deg = {light.cone_deg!r}\n\n"
+        )
+    return text
+
+
+def _clutter_toml(c: Clutter) -> str:
+    text = f"[clutter]\nwall = {_toml_bool(c.wall)}\nwall_gap_m = {c.wall_gap_m!r}\n"
+    text += f"desk_grain = {_toml_bool(c.desk_grain)}\n"
+    text += "items = [\n" if c.items else "items = []\n"
+    for i in c.items:
+        text += (
+            f'  {{ kind = "{i.kind}", surface = "{i.surface}", position_m = {_arr(i.position_m)}, '
+            f"radius_m = {i.radius_m!r}, seed = {i.seed} }},\n"
+        )
+    return text + ("]\n\n" if c.items else "\n")
+
+
 def scenario_to_toml(s: Scenario) -> str:
     """The scenario as TOML text (every key written)."""
     t = s.target
@@ -261,12 +422,16 @@ def scenario_to_toml(s: Scenario) -> str:
         f"yaw = {t.yaw!r}\npresent = {'true' if t.present else 'false'}\n\n"
         f"[car]\nstart_x = {s.car_start_x!r}\n\n"
         f"[camera]\nideal = {_toml_bool(s.flaws.camera_ideal)}\ndepth_noise_m = {s.depth_noise_m!r}\n"
-        f"pixel_noise = {s.pixel_noise!r}\n\n"
+        f"pixel_noise = {s.pixel_noise!r}\nauto_white_balance = {_toml_bool(s.white_balance)}\n\n"
         f"[servos]\nbacklash_rad = {s.flaws.servo_backlash_rad!r}\n\n"
         f"[pca9685]\noscillator_scale = {s.flaws.oscillator_scale!r}\n\n"
         f"[tracks]\nslip = {s.flaws.track_slip!r}\n"
         f"heading_drift_rad_per_m = {s.flaws.heading_drift_rad_per_m!r}\n\n"
         f"[lighting]\nintensity = {s.light_intensity!r}\n\n"
+        + _room_toml(s.room)
+        + _clutter_toml(s.clutter)
+        + f"[print]\nscale = {s.printed.scale!r}\ncurl_rad = {s.printed.curl_rad!r}\n"
+        f"curl_axis_rad = {s.printed.curl_axis_rad!r}\n\n"
         f"[calibration_error]\njoint_offsets = {arr(s.joint_offsets)}\n"
         f"camera_offset = {arr(s.camera_offset)}\n"
         f"camera_rotation = {arr(s.camera_rotation)}\n"

@@ -37,6 +37,8 @@ class ViewOptions:
     background_depth_m: float = 0.0
     supersample: int = 3
     seed: int = 0
+    target: bool = True  # False: the board bare but for the distractors
+    print_scale: float = 1.0  # the rings printed at this scale (the hole is drilled: unscaled)
 
 
 @dataclass
@@ -65,6 +67,72 @@ def look_at_board(
     return X
 
 
+DISTRACTOR_KINDS = ("disc", "ring", "rings2", "washer", "text")
+
+
+def _distractor(albedo: np.ndarray, on_board: np.ndarray, xh, yh, d: dict) -> None:
+    """Paint one distractor on the board's plane (in place): {"x", "y", "r"} (m) and
+    "kind": "disc", "ring" ("width", m; the default kind when a width is given), "rings2"
+    (two concentric rings in the target's outer two's proportions, r the outer's outer
+    edge), "washer" (a grey annulus, its hole 0.45 r), "text" (lines of dark words in a
+    square of half-side r, "seed" their layout)."""
+    kind = d.get("kind", "ring" if d.get("width", 0.0) > 0 else "disc")
+    rr = np.hypot(xh - d["x"], yh - d["y"])
+    r = d["r"]
+    if kind == "disc":
+        mask = rr <= r
+    elif kind == "ring":
+        mask = np.abs(rr - r) <= d.get("width", 0.25 * r) / 2
+    elif kind == "rings2":
+        k = r / 0.0245
+        mask = (np.abs(rr - 0.023 * k) <= 0.0015 * k) | (np.abs(rr - 0.017 * k) <= 0.0015 * k)
+    elif kind == "washer":
+        albedo[on_board & (rr <= r) & (rr >= 0.45 * r)] = 0.5
+        return
+    elif kind == "text":
+        rng = np.random.default_rng(d.get("seed", 0))
+        x, y = xh - d["x"], yh - d["y"]
+        line = r / 6
+        row = np.floor((y + r) / line)
+        in_square = (np.abs(x) <= r) & (np.abs(y) <= r)
+        ink = np.abs(((y + r) % line) - line / 2) <= 0.22 * line  # the lines' letters' height
+        # words: each line's breaks at its own places
+        breaks = rng.uniform(0.0, 1.0, (12, 40)).cumsum(axis=1) * (r / 8)
+        mask = np.zeros(x.shape, bool)
+        for k in range(12):
+            on_row = in_square & ink & (row == k)
+            if not on_row.any():
+                continue
+            idx = np.searchsorted(breaks[k], x[on_row] + r)
+            word = (idx % 2 == 0) & (((x[on_row] + r) * 2000).astype(int) % 3 != 0)  # letters' gaps
+            sel = np.zeros(x.shape, bool)
+            sel[on_row] = word
+            mask |= sel
+    else:
+        raise ValueError(f"distractor kind {kind!r}: one of {', '.join(DISTRACTOR_KINDS)}")
+    albedo[on_board & mask] = DARK
+
+
+def clutter_options(rng: np.random.Generator, board: BoardSpec, target: bool, n: int) -> list[dict]:
+    """`n` distractors of every kind (DISTRACTOR_KINDS) at free places on a board, clear of
+    the target's print when `target`, none overlapping another (m)."""
+    half = min(board.width_m, board.height_m) / 2
+    taken = [(0.0, 0.0, board.ring_centre_radii_m[-1] + board.ring_width_m / 2 + 0.004)] if target else []
+    out: list[dict] = []
+    for _ in range(200):
+        if len(out) == n:
+            break
+        kind = str(rng.choice(DISTRACTOR_KINDS))
+        r = float(rng.uniform(0.006, 0.026 if not target else 0.018))
+        x, y = (float(v) for v in rng.uniform(-1, 1, 2) * (half - r))
+        if all(np.hypot(x - a, y - b) >= r + c + 0.002 for a, b, c in taken):
+            taken.append((x, y, r))
+            out.append(
+                {"kind": kind, "x": x, "y": y, "r": r, "width": 0.003, "seed": int(rng.integers(1 << 16))}
+            )
+    return out
+
+
 def render_view(
     intr: CameraIntrinsics, board: BoardSpec, X_CH: np.ndarray, options: ViewOptions | None = None
 ) -> View:
@@ -90,17 +158,14 @@ def render_view(
     on_board = (lam > 0) & (np.abs(xh) <= board.width_m / 2) & (np.abs(yh) <= board.height_m / 2)
     albedo = np.full(rho.shape, o.background)
     albedo[on_board] = WHITE
-    half = board.ring_width_m / 2
-    for rc in board.ring_centre_radii_m:
-        albedo[on_board & (np.abs(rho - rc) <= half)] = DARK
-    in_hole = on_board & (rho <= board.hole_radius_m)
-    albedo[in_hole] = HOLE
-    for d in o.distractors:  # circles on the board plane: {"x", "y", "r", "width"} (m); width 0 = disc
-        rr = np.hypot(xh - d["x"], yh - d["y"])
-        mask = on_board & (
-            (rr <= d["r"]) if d.get("width", 0.0) == 0.0 else (np.abs(rr - d["r"]) <= d["width"] / 2)
-        )
-        albedo[mask] = DARK
+    half = o.print_scale * board.ring_width_m / 2
+    in_hole = on_board & (rho <= board.hole_radius_m) & o.target
+    if o.target:
+        for rc in board.ring_centre_radii_m:
+            albedo[on_board & (np.abs(rho - o.print_scale * rc) <= half)] = DARK
+        albedo[in_hole] = HOLE
+    for d in o.distractors:
+        _distractor(albedo, on_board, xh, yh, d)
     img = albedo.mean(axis=-1)
     uu, vv = np.meshgrid(np.arange(W) / W - 0.5, np.arange(H) / H - 0.5)
     gain = 1.0 + o.lighting_gradient * (np.cos(o.lighting_angle_rad) * uu + np.sin(o.lighting_angle_rad) * vv)

@@ -38,6 +38,25 @@ class TargetParams:
     min_ring_width_px: float = 1.5
     min_contrast_grey: float = 25.0
     refine_iterations: int = 2
+    # the inner two rings' radii over the outer's, as printed (the packaged board's 11, 17 and
+    # 23 mm; any print scale keeps them): three rings in other proportions are not the target
+    ring_ratios: tuple[float, float] | None = (11.0 / 23.0, 17.0 / 23.0)
+    ring_ratio_tol: float = 0.12  # relative: a view turned 35 degrees off the board's axis keeps them
+
+    @classmethod
+    def for_board(cls, board, **changes) -> TargetParams:
+        """The parameters for a board (pegbot.models.board.BoardSpec): its rings' ratios."""
+        r = board.ring_centre_radii_m
+        return cls(ring_ratios=(r[0] / r[2], r[1] / r[2]), **changes)
+
+    def ratios_match(self, radii_px) -> bool:
+        """Whether three rings' radii (px, innermost first) stand in the print's ratios."""
+        if self.ring_ratios is None:
+            return True
+        return all(
+            abs(r / radii_px[2] - want) <= self.ring_ratio_tol * want
+            for r, want in zip(radii_px[:2], self.ring_ratios, strict=True)
+        )
 
 
 @dataclass(frozen=True)
@@ -281,15 +300,26 @@ class TargetDetector:
         for _ in range(p.refine_iterations):
             polar, in_image, inside = self._polar(gray_f, centre, r_max, ignore)
             rings, contrast, info = self._rings(polar, in_image, inside)
-            if len(rings) < 3:
+            # the first three successive dark rings in the print's proportions: a dark run
+            # inside them (the hole's rim around the peg, a shadow) is not one of them
+            first = next(
+                (
+                    k
+                    for k in range(len(rings) - 2)
+                    if p.ratios_match([0.5 * (s + e) for s, e in rings[k : k + 3]])
+                ),
+                None,
+            )
+            if first is None:
                 return best
-            rings = rings[:3]
-            windows = []  # per edge: the columns (radii, px) to search and its direction
             hole_end = info[2] if info is not None and info[1] else 0
-            if hole_end > 2:
+            inner = rings[first - 1][1] if first > 0 else hole_end
+            rings = rings[first : first + 3]
+            windows = []  # per edge: the columns (radii, px) to search and its direction
+            if first == 0 and hole_end > 2:
                 windows.append((1, (hole_end + rings[0][0]) // 2 + 1, True))
             for k, (s, e) in enumerate(rings):
-                prev_e = rings[k - 1][1] if k > 0 else hole_end
+                prev_e = rings[k - 1][1] if k > 0 else inner
                 next_s = rings[k + 1][0] if k + 1 < len(rings) else min(polar.shape[1], e + (e - s) + 4)
                 mid = (s + e) // 2
                 windows.append(((prev_e + s) // 2, mid + 1, False))

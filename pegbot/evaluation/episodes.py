@@ -11,6 +11,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from pegbot.models.clutter import draw_clutter
+from pegbot.models.printing import PrintSpec
+from pegbot.models.room import draw_room
 from pegbot.models.scenario import (
     TASK_HEIGHT_M,
     TASK_LATERAL_M,
@@ -75,6 +78,14 @@ class EvalSpec:
             "calibrate each episode's robot first (pegbot calibrate arm --sim) and run with the result",
         ),
     )
+    unkind: bool = field(
+        default=False,
+        metadata=_cli(
+            "--unkind",
+            "draw each episode's room (one to three ceiling lamps or windows at 2700-6500 K, shadows, "
+            "a glossy print), the board's and the wall's clutter and the print's scale (0.94-1.03) and curl",
+        ),
+    )
     calibration_file: str | None = None
     params_file: str | None = None  # robot.toml (None: the packaged robot)
     # each episode through pegbot-fw under simavr (the robot's own code path)
@@ -132,6 +143,9 @@ def draw_flaws(rng: np.random.Generator, base: Flaws) -> Flaws:
 
 
 FAULT_STREAM = 1  # the line noise's own generator, (seed, i, FAULT_STREAM): the other draws stay
+WORLD_STREAM = 2  # the room's, the clutter's and the print's generator, (seed, i, WORLD_STREAM)
+PRINT_SCALE = (0.94, 1.03)  # "fit to page" to a slightly generous printer
+PRINT_CURL_RAD = (0.0, 0.015)  # the page lifted up to 0.4 mm at the outer ring's edge
 
 
 def draw_noise_rate(spec: EvalSpec, i: int) -> float:
@@ -169,7 +183,29 @@ def draw_scenario(spec: EvalSpec, i: int) -> Scenario:
     )
     # drawn last, so that the other draws of episode i stay those of earlier versions
     rotation = tuple(float(x) for x in rng.uniform(-1, 1, 3) * spec.camera_rotation_max_rad)
-    return replace(scenario, camera_rotation=rotation)
+    return draw_world(replace(scenario, camera_rotation=rotation), spec, i)
+
+
+def draw_world(scenario: Scenario, spec: EvalSpec, i: int) -> Scenario:
+    """Episode i's room, clutter and print, from a generator of their own seeded by
+    (seed, i, WORLD_STREAM), where the base scenario has them (`Scenario.kind()` keeps its
+    kind world): the room's lights, shadows and gloss (`draw_room`), the board's and the
+    wall's clutter (`draw_clutter`), the print's scale (PRINT_SCALE) and curl."""
+    rng = np.random.default_rng([spec.seed, i, WORLD_STREAM])
+    from pegbot.models.board import load_board
+
+    b = spec.base
+    room = draw_room(rng, scenario.p_WH()[0])
+    room = replace(
+        room, shadows=room.shadows and b.room.shadows, gloss=room.gloss if b.room.gloss > 0 else 0.0
+    )
+    board = load_board()
+    keep_clear = board.ring_centre_radii_m[-1] + board.ring_width_m / 2 + 0.008
+    clutter = draw_clutter(rng, min(board.width_m, board.height_m) / 2, keep_clear, scenario.p_WH()[0])
+    printed = PrintSpec(
+        float(rng.uniform(*PRINT_SCALE)), float(rng.uniform(*PRINT_CURL_RAD)), float(rng.uniform(0, np.pi))
+    )
+    return replace(scenario, room=room, clutter=clutter, printed=printed, white_balance=True)
 
 
 _CACHE: dict = {}

@@ -36,7 +36,36 @@ DRAWS = (
     ("largest joint offset (deg)", lambda s: np.degrees(np.max(np.abs(s.joint_offsets)))),
     ("largest camera offset (mm)", lambda s: 1000 * np.max(np.abs(s.camera_offset))),
     ("largest camera rotation (deg)", lambda s: np.degrees(np.max(np.abs(s.camera_rotation)))),
+    ("room lights", lambda s: len(s.room.lights)),
+    ("light on the board's face", lambda s: face_light(s)),
+    ("coldest light (K)", lambda s: max(light.kelvin or 6500.0 for light in s.room.lights)),
+    ("print gloss", lambda s: s.room.gloss),
+    ("clutter on the board", lambda s: sum(i.surface == "board" for i in s.clutter.items)),
+    ("clutter on the wall", lambda s: sum(i.surface == "wall" for i in s.clutter.items)),
+    ("wall behind the board (m)", lambda s: s.clutter.wall_gap_m),
+    ("print scale", lambda s: s.printed.scale),
+    ("print curl (deg)", lambda s: np.degrees(s.printed.curl_rad)),
 )
+
+
+def face_light(s) -> float:
+    """The light falling on the board's face: each light's intensity times the cosine of
+    its incidence on the face (a lamp's from its position to the hole), times the drawn
+    brightness (Drake's units: 1 = a unit light along the normal)."""
+    n = -np.asarray(s.axis_W())
+    total = 0.0
+    for light in s.room.lights:
+        if light.kind == "camera":  # along the view, which faces the board
+            total += light.intensity
+            continue
+        if light.kind == "window":
+            d = np.asarray(light.direction, float)
+            to_light = -d / np.linalg.norm(d)
+        else:
+            to_light = np.asarray(light.position_m) - s.p_WH()
+            to_light /= np.linalg.norm(to_light)
+        total += light.intensity * max(0.0, float(n @ to_light))
+    return total * s.light_intensity
 
 
 def have_plotly() -> bool:

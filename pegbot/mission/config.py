@@ -46,6 +46,19 @@ class AlignConfig:
 
 
 @dataclass(frozen=True)
+class ReacquireConfig:
+    """Looking for a target lost during align or measure, where it was last seen: aim at
+    it, back off along the last approach for `back_s` (s, at the search speed), scan the
+    wrist's tilts about the aim for `scan_s` (s); at most `tries` times, each logged."""
+
+    tries: int = 3
+    scan_s: float = 2.0
+    back_s: float = 0.8
+    control_period_s: float = 0.1
+    tilts_rad: tuple[float, ...] = (0.0, -0.12, 0.12)
+
+
+@dataclass(frozen=True)
 class MeasureConfig:
     """The hole measured over a few frames with the car still."""
 
@@ -91,6 +104,7 @@ class MissionConfig:
     search: SearchConfig = field(default_factory=SearchConfig)
     align: AlignConfig = field(default_factory=AlignConfig)
     measure: MeasureConfig = field(default_factory=MeasureConfig)
+    reacquire: ReacquireConfig = field(default_factory=ReacquireConfig)
     plan: PlanConfig = field(default_factory=PlanConfig)
     visual: VisualApproachConfig = field(default_factory=VisualApproachConfig)
     approach: str = "visual"

@@ -52,6 +52,7 @@ class MissionContext:
     on_insert_depth: object = None
     phases: list[dict] = field(default_factory=list)
     last_sighting: Sighting | None = None
+    last_good: Sighting | None = None  # the last frame the hole was seen in
 
     @classmethod
     def build(cls, station, params, log=None, config=None, planner=None, **hooks) -> MissionContext:
@@ -90,7 +91,7 @@ class MissionContext:
             frame, self.station.servo_echo, self.detector, self.params, self.kin, self.config.min_confidence
         )
         if m is not None:
-            self.last_sighting = m
+            self.last_sighting = self.last_good = m
         elif not det.found or det.target.confidence < self.config.min_confidence or frame.depth_m is None:
             self.last_sighting = Sighting(np.full(3, np.nan), np.full(3, np.nan), math.nan, det, frame)
         if self.observer is not None:
@@ -98,11 +99,12 @@ class MissionContext:
             self.observer.sighting(frame, det, m, phase, len(self.phases) - 1)
         return m
 
-    def aim(self, m: Sighting) -> None:
+    def aim(self, m: Sighting) -> np.ndarray:
         """Point the camera at the hole: the arm's yaw through it (the board is then seen
         from along its axis as the car closes in, so its rings stay round) and the wrist's
         pitch to bring it to the image's centre row (clear of the tool in the lower part),
-        within the search's tilts (beyond them the forearm enters the view)."""
+        within the search's tilts (beyond them the forearm enters the view). Returns the
+        angles commanded (rad)."""
         q = self.params.home_q.copy()
         lo, hi = self.params.limits.lower.copy(), self.params.limits.upper.copy()
         tilts = self.config.search.tilts_rad
@@ -115,6 +117,7 @@ class MissionContext:
             q[3] += math.atan2(-p_C[1], p_C[2])
             q[3] = float(np.clip(q[3], lo[3] + 0.05, hi[3] - 0.05))
         self.station.command_servos(q)
+        return q
 
     def back_off(self, q: np.ndarray) -> None:
         """Withdraw along the tool's axis (model), then go home: never insert blind."""

@@ -14,7 +14,7 @@ import numpy as np
 from pegbot.exceptions import MissionFailed
 from pegbot.mission.config import MissionConfig
 from pegbot.mission.context import MissionContext, MissionState
-from pegbot.mission.phases import Align, Measure, OpenLoopInsert, Plan, Search, VisualInsert
+from pegbot.mission.phases import Align, Measure, OpenLoopInsert, Plan, Reacquire, Search, VisualInsert
 from pegbot.mission.sighting import Sighting
 from pegbot.models import RobotParams
 from pegbot.planning.planner import VerifiedPlan, VerifiedPlanner
@@ -55,7 +55,9 @@ class Mission:
             station, params, log, config, planner, on_insert_depth=on_insert_depth, observer=observer
         )
         c = self.ctx.config
-        self.search, self.align, self.measure = Search(c.search), Align(c.align), Measure(c.measure)
+        reacquire = Reacquire(c.reacquire)
+        self.search = Search(c.search)
+        self.align, self.measure = Align(c.align, reacquire), Measure(c.measure, reacquire)
         self.plan = Plan(c.plan)
         self.insert = VisualInsert(c.visual) if c.approach == "visual" else OpenLoopInsert()
 

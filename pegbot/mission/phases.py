@@ -17,6 +17,7 @@ from pegbot.mission.config import (
     AlignConfig,
     MeasureConfig,
     PlanConfig,
+    ReacquireConfig,
     SearchConfig,
     VisualApproachConfig,
 )
@@ -69,24 +70,75 @@ class Search:
         raise MissionFailed("target not found", searched_s=c.timeout_s)
 
 
+class Reacquire:
+    """A target lost during align or measure looked for again where it was last seen
+    (`ReacquireConfig`): "target lost" only once every try has failed."""
+
+    def __init__(self, config: ReacquireConfig):
+        self.config = config
+
+    def run(self, ctx: MissionContext, last: Sighting, back_m_s: float, attempt: int) -> Sighting | None:
+        """Try `attempt` (from 1): aim at `last`, drive at `back_m_s` (m/s; 0: stay) for
+        the config's back_s, scan the tilts about the aim; the sighting found, or None."""
+        st, c = ctx.station, self.config
+        ph = ctx.phase("reacquire", attempt=attempt, last_offset_m=last.offset_m, back_m_s=back_m_s)
+        q = ctx.aim(last)
+        t0, step = st.time(), 0
+        while st.time() - t0 < c.scan_s:
+            st.command_base(back_m_s if st.time() - t0 < c.back_s else 0.0)
+            st.wait(c.control_period_s)
+            m = ctx.sight()
+            if m is not None:
+                st.command_base(0.0)
+                ctx.aim(m)
+                ctx.end(ph, found=True, p_B=m.p_B, offset_m=m.offset_m, after_s=st.time() - t0)
+                return m
+            step += 1
+            scan = q.copy()
+            scan[3] += c.tilts_rad[step % len(c.tilts_rad)]
+            st.command_servos(scan)
+        st.halt()
+        ctx.end(ph, found=False)
+        return None
+
+
 class Align:
     """Bring the car abreast of the hole (the base controller on its offset along the
-    path), keeping the camera aimed, until the car has been still for `config.settle_s`."""
+    path), keeping the camera aimed, until the car has been still for `config.settle_s`;
+    a target lost on the way looked for again (`Reacquire`)."""
 
-    def __init__(self, config: AlignConfig):
+    def __init__(self, config: AlignConfig, reacquire: Reacquire | None = None):
         self.config = config
+        self.reacquire = reacquire or Reacquire(ReacquireConfig())
 
     def run(self, ctx: MissionContext, state: MissionState) -> None:
         st, c, m = ctx.station, self.config, state.sighting
         ph = ctx.phase("align", offset_m=m.offset_m)
         t0, still_since = st.time(), None
+        last, last_v, tries = m, 0.0, 0
         while st.time() - t0 < c.timeout_s:
             cmd = ctx.controller.command(None if m is None else m.offset_m, st.time())
             st.command_base(cmd.v)
+            last_v = cmd.v if cmd.v != 0.0 else last_v
             if cmd.mode == "lost":
                 st.halt()
-                ctx.end(ph, aligned=False)
-                raise MissionFailed("target lost", lost_for_s=ctx.params.base_control.lost_timeout_s)
+                found = None
+                while found is None and tries < self.reacquire.config.tries:
+                    tries += 1
+                    t_lost = st.time()
+                    back = -math.copysign(ctx.params.base_control.search_speed_m_s, last_v) if last_v else 0.0
+                    found = self.reacquire.run(ctx, last, back, tries)
+                    t0 += st.time() - t_lost  # the align's own time runs on after the search
+                if found is None:
+                    ctx.end(ph, aligned=False, reacquire_tries=tries)
+                    raise MissionFailed(
+                        "target lost",
+                        lost_for_s=ctx.params.base_control.lost_timeout_s,
+                        reacquire_tries=tries,
+                    )
+                m = last = found
+                ctx.controller.command(m.offset_m, st.time())
+                continue
             if cmd.mode == "stopped" and m is not None:
                 still_since = st.time() if still_since is None else still_since
                 if st.time() - still_since >= c.settle_s:
@@ -98,6 +150,7 @@ class Align:
             m = ctx.sight()
             if m is not None:
                 ctx.aim(m)
+                last = m
         st.halt()
         ctx.end(ph, aligned=False)
         raise MissionFailed("alignment timed out", timeout_s=c.timeout_s)
@@ -105,15 +158,36 @@ class Align:
 
 class Measure:
     """With the car still, the hole over `config.frames` sightings: the median mouth, the
-    mean axis."""
+    mean axis; a target lost meanwhile looked for again (`Reacquire`, the car staying)."""
 
-    def __init__(self, config: MeasureConfig):
+    def __init__(self, config: MeasureConfig, reacquire: Reacquire | None = None):
         self.config = config
+        self.reacquire = reacquire or Reacquire(ReacquireConfig())
 
     def run(self, ctx: MissionContext, state: MissionState) -> None:
         st, c = ctx.station, self.config
         ph = ctx.phase("measure", frames=c.frames)
         st.command_base(0.0)
+        ms, tries = self._frames(ctx), 0
+        while len(ms) < c.frames and tries < self.reacquire.config.tries:
+            tries += 1
+            if ph is not None:
+                ctx.end(ph, frames=len(ms), lost=True)
+                ph = None
+            if self.reacquire.run(ctx, ctx.last_good or state.sighting, 0.0, tries) is not None:
+                ph = ctx.phase("measure", frames=c.frames, attempt=tries + 1)
+                ms = self._frames(ctx)
+        if len(ms) < c.frames:
+            if ph is not None:
+                ctx.end(ph, frames=len(ms))
+            raise MissionFailed("target lost", frames=len(ms), reacquire_tries=tries)
+        hole, spread = hole_from_sightings([m.p_B for m in ms], [m.n_B for m in ms])
+        ctx.end(ph, p_B=hole.p_B, n_B=hole.n_B, offset_m=hole.offset_m, spread_m=spread)
+        state.hole = hole
+
+    def _frames(self, ctx: MissionContext) -> list[Sighting]:
+        """Up to `config.frames` sightings within the config's timeout, the car held."""
+        st, c = ctx.station, self.config
         t0, ms = st.time(), []
         while len(ms) < c.frames and st.time() - t0 < c.timeout_s:
             st.wait(ctx.frame_s)
@@ -121,12 +195,7 @@ class Measure:
             m = ctx.sight()
             if m is not None:
                 ms.append(m)
-        if len(ms) < c.frames:
-            ctx.end(ph, frames=len(ms))
-            raise MissionFailed("target lost", frames=len(ms))
-        hole, spread = hole_from_sightings([m.p_B for m in ms], [m.n_B for m in ms])
-        ctx.end(ph, p_B=hole.p_B, n_B=hole.n_B, offset_m=hole.offset_m, spread_m=spread)
-        state.hole = hole
+        return ms
 
 
 class Plan:
@@ -317,4 +386,14 @@ class VisualInsert:
             raise MissionFailed(f"plan infeasible: {e}") from None
 
 
-__all__ = ["Align", "Measure", "OpenLoopInsert", "Phase", "Plan", "Search", "Sighting", "VisualInsert"]
+__all__ = [
+    "Align",
+    "Measure",
+    "Reacquire",
+    "OpenLoopInsert",
+    "Phase",
+    "Plan",
+    "Search",
+    "Sighting",
+    "VisualInsert",
+]

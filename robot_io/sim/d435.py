@@ -161,6 +161,27 @@ class AutoExposure:
         return exposure, self.k * s.nominal_exposure_s / exposure
 
 
+class AutoWhiteBalance:
+    """The colour sensor's auto white balance: per-channel gains steered frame by frame
+    toward a grey world (each channel's mean equal to their mean), as the camera's own AWB
+    does under a warm bulb or daylight; within [GAIN_MIN, GAIN_MAX] (a scene of one colour
+    is not made grey)."""
+
+    RATE = 0.5  # share of the (logarithmic) error corrected per frame
+    GAIN_MIN, GAIN_MAX = 0.6, 1.8
+
+    def __init__(self):
+        self.gains: np.ndarray | None = None
+
+    def update(self, channel_means) -> np.ndarray:
+        """The gains (R, G, B) of the next frame from this frame's channel means (grey
+        levels, at gains 1). The first frame starts converged."""
+        m = np.maximum(np.asarray(channel_means[:3], float), 1.0)
+        want = np.clip(m.mean() / m, self.GAIN_MIN, self.GAIN_MAX)
+        self.gains = want if self.gains is None else self.gains * (want / self.gains) ** self.RATE
+        return self.gains
+
+
 def image_flow_px_s(v_C: np.ndarray, w_C: np.ndarray, Z: float, intr: CameraIntrinsics) -> np.ndarray:
     """Image velocity (px/s) of the scene point on the optical axis at range Z (m) for a
     camera moving at v_C (m/s) and turning at w_C (rad/s), both in C."""

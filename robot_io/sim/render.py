@@ -29,6 +29,7 @@ PROBE_TIMEOUT_S = 60.0
 GL_OPEN_ATTEMPTS = 4
 GL_RETRY_S = 0.5
 _CHECKED = "PEGBOT_RENDERER_GL_DISPLAY"  # the display GL was found to work on
+SHADOW_MAP_PX = 1024  # the shadow map's side (px)
 
 
 class RendererError(RobotIOError):
@@ -79,11 +80,20 @@ def renderer() -> str:
     return chosen
 
 
-def make_render_engine(name: str, lights):
-    """A new render engine of `name` ("gl" or "vtk") with `lights` (LightParameter list).
-    RendererError when GL cannot open its display or context here in GL_OPEN_ATTEMPTS
-    tries (the probe found it working, but the display may have gone or refused this
-    process since)."""
+def shadows_supported(name: str) -> bool:
+    """Whether render engine `name` casts shadows in this Drake: VTK's always has; GL's
+    since Drake 1.5x (RenderEngineGlParams.cast_shadows)."""
+    from pydrake.geometry import RenderEngineGlParams
+
+    return name == "vtk" or hasattr(RenderEngineGlParams(), "cast_shadows")
+
+
+def make_render_engine(name: str, lights, shadows: bool = False):
+    """A new render engine of `name` ("gl" or "vtk") with `lights` (LightParameter list),
+    casting shadows (of its spot and directional lights) when `shadows` and the engine can
+    (`shadows_supported`). RendererError when GL cannot open its display or context here
+    in GL_OPEN_ATTEMPTS tries (the probe found it working, but the display may have gone or
+    refused this process since)."""
     from pydrake.geometry import (
         MakeRenderEngineGl,
         MakeRenderEngineVtk,
@@ -91,11 +101,17 @@ def make_render_engine(name: str, lights):
         RenderEngineVtkParams,
     )
 
+    shadows = bool(shadows) and shadows_supported(name)
     if name != "gl":
-        return MakeRenderEngineVtk(RenderEngineVtkParams(lights=lights))
+        return MakeRenderEngineVtk(
+            RenderEngineVtkParams(lights=lights, cast_shadows=shadows, shadow_map_size=SHADOW_MAP_PX)
+        )
+    params = RenderEngineGlParams(lights=lights)
+    if shadows:
+        params.cast_shadows, params.shadow_map_size = True, SHADOW_MAP_PX
     for attempt in range(1, GL_OPEN_ATTEMPTS + 1):
         try:
-            return MakeRenderEngineGl(RenderEngineGlParams(lights=lights))
+            return MakeRenderEngineGl(params)
         except RuntimeError as e:  # Drake opens the display again on the next call
             error = e
             if attempt < GL_OPEN_ATTEMPTS:
@@ -168,4 +184,13 @@ if __name__ == "__main__":
     _probe()
 
 
-__all__ = ["ENV", "RENDERERS", "BoxScene", "RendererError", "gl_works", "make_render_engine", "renderer"]
+__all__ = [
+    "ENV",
+    "RENDERERS",
+    "BoxScene",
+    "RendererError",
+    "gl_works",
+    "make_render_engine",
+    "renderer",
+    "shadows_supported",
+]

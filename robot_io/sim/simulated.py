@@ -14,7 +14,7 @@ turns commands into counts) uses the calibration.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -30,6 +30,7 @@ from pydrake.geometry import (
     MeshcatVisualizer,
     MeshcatVisualizerParams,
     RenderCameraCore,
+    Rgba,
     Role,
 )
 from pydrake.math import RigidTransform
@@ -40,11 +41,13 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.sensors import CameraInfo, ImageDepth32F, ImageRgba8U, RgbdSensor
 
 from pegbot.models import RobotParams
-from pegbot.models.board import BoardSpec, add_board, load_board
+from pegbot.models.board import BOARD_RGBA, BoardSpec, add_board, load_board
 from pegbot.models.charuco import X_HK, CharucoSpec, add_charuco
+from pegbot.models.clutter import add_clutter
 from pegbot.models.depth import z16_counts, z16_depth_m
 from pegbot.models.drake_compat import weak_calc
 from pegbot.models.plant import X_from_matrix, add_arm, exclude_arm_self_collisions
+from pegbot.models.room import Room
 from pegbot.models.scenario import Scenario
 from pegbot.robot_io.exceptions import StationClosedError
 from pegbot.robot_io.parts import resolve, robot_parts
@@ -52,6 +55,7 @@ from pegbot.robot_io.sim import ports
 from pegbot.robot_io.sim.actuators import ServoBank, TrackMotors
 from pegbot.robot_io.sim.d435 import (
     AutoExposure,
+    AutoWhiteBalance,
     DepthAligner,
     image_flow_px_s,
     image_moves,
@@ -59,6 +63,7 @@ from pegbot.robot_io.sim.d435 import (
     motion_blur,
     rolling_shutter,
 )
+from pegbot.robot_io.sim.glare import add_highlights
 from pegbot.robot_io.sim.parts import SimBuild
 from pegbot.robot_io.sim.render import make_render_engine, renderer
 from pegbot.robot_io.station import CommandEcho, Frame
@@ -220,10 +225,15 @@ def _add_world(
         kind = RevoluteJoint if name == "car_heading" else PrismaticJoint
         joints.append(plant.AddJoint(kind(name, parent, child, axis)))
         parent = child
+    clutter = scenario.clutter
     if scenario.target.present and charuco is not None:
         add_charuco(plant, charuco, X_from_matrix(scenario.X_WH() @ X_HK(charuco)))
+        clutter = replace(clutter, items=tuple(i for i in clutter.items if i.surface != "board"))
     elif scenario.target.present:
-        add_board(plant, board, X_from_matrix(scenario.X_WH()))
+        add_board(plant, board, X_from_matrix(scenario.X_WH()), printed=scenario.printed)
+    else:
+        clutter = replace(clutter, items=tuple(i for i in clutter.items if i.surface != "board"))
+    add_clutter(plant, clutter, scenario.X_WH(), BOARD_RGBA, FLOOR_TOP_M)
     X_floor = RigidTransform([0, 0, FLOOR_TOP_M - 0.005])
     floor = Box(6.0, 3.0, 0.01)
     plant.RegisterCollisionGeometry(plant.world_body(), X_floor, floor, "floor", CoulombFriction(0.8, 0.6))
@@ -243,9 +253,43 @@ def camera_info(intr, scale: int = 1) -> CameraInfo:
     )
 
 
+def room_lights(room: Room, brightness: float = 1.0) -> list[LightParameter]:
+    """The room's lights (pegbot.models.room) as Drake's, at `brightness` (1 = nominal)
+    times their intensities: a ceiling lamp a spot light pointing down, a window a
+    directional light; each coloured as a black body at its temperature."""
+    out = []
+    for light in room.lights:
+        color = Rgba(*light.rgb(), 1.0)
+        intensity = light.intensity * brightness
+        if light.kind == "ceiling":
+            out.append(
+                LightParameter(
+                    type="spot",
+                    frame="world",
+                    position=list(light.position_m),
+                    direction=[0.0, 0.0, -1.0],
+                    cone_angle=light.cone_deg,
+                    intensity=intensity,
+                    color=color,
+                )
+            )
+        else:
+            d = np.asarray(light.direction, float)
+            out.append(
+                LightParameter(
+                    type="directional",
+                    frame="camera" if light.kind == "camera" else "world",
+                    direction=list(d / np.linalg.norm(d)),
+                    intensity=intensity,
+                    color=color,
+                )
+            )
+    return out
+
+
 def camera_lights(brightness: float = 1.0) -> list[LightParameter]:
-    """The scene's two directional lights, one along the camera's view and one from above,
-    at `brightness` (1 = nominal) times their intensities."""
+    """Two directional lights, one along the camera's view and one from above, at
+    `brightness` times their intensities: the benchmarks' reference views."""
     return [
         LightParameter(
             type="directional", frame="camera", direction=[0.0, 0.0, 1.0], intensity=0.6 * brightness
@@ -286,7 +330,8 @@ class RenderedCamera(LeafSystem):
         plant, scene_graph, arm, _, _ = _add_world(builder, params, scenario, board, 0.0, charuco)
         plant.Finalize()
         engine = renderer()
-        scene_graph.AddRenderer(engine, make_render_engine(engine, camera_lights(scenario.light_intensity)))
+        lights = room_lights(scenario.room, scenario.light_intensity)
+        scene_graph.AddRenderer(engine, make_render_engine(engine, lights, scenario.room.shadows))
         cam = params.camera
         depth_intr = cam.intrinsics if ideal_depth else cam.depth.intrinsics
         X_CD = RigidTransform() if ideal_depth else RigidTransform(np.asarray(cam.depth.p_CD))
@@ -315,6 +360,12 @@ class RenderedCamera(LeafSystem):
         self._sensor_context = sensor.GetMyContextFromRoot(self._context)
         self._tool_frame = tool_body.body_frame()
         self._X_EC = X_EC_true
+        self._glare = None  # the print's highlight: (K, X_WH, the face's half-size, room, brightness)
+        if scenario.target.present and charuco is None and scenario.room.gloss > 0:
+            i = cam.intrinsics
+            K = np.array([[i.fx, 0, i.cx], [0, i.fy, i.cy], [0, 0, 1.0]])
+            half = (board.width_m / 2, board.height_m / 2)
+            self._glare = (K, scenario.X_WH(), half, scenario.room, scenario.light_intensity)
         self._nq = plant.num_positions()
         self._state = self.DeclareVectorInputPort("plant_state", plant.num_multibody_states())
         w, h = cam.intrinsics.width, cam.intrinsics.height
@@ -341,6 +392,9 @@ class RenderedCamera(LeafSystem):
             out[...] = fine
         else:  # each block of supersampled pixels averaged into one
             out[...] = cv2.resize(fine, (out.shape[1], out.shape[0]), interpolation=cv2.INTER_AREA)
+        if self._glare is not None:
+            X_WC = self._tool_frame.CalcPoseInWorld(self._plant_context) @ self._X_EC
+            add_highlights(out[..., :3], X_WC.GetAsMatrix4(), *self._glare)
 
     def _depth(self, context, output):
         self._pose(context)
@@ -362,14 +416,15 @@ class RenderedCamera(LeafSystem):
 class D435iEffects(LeafSystem):
     """What the real D435i makes of the rendered images (pegbot.robot_io.sim.d435):
     the depth stream measured by the stereo pair and aligned to colour; the colour image
-    exposed by its auto-exposure, blurred by the motion during the exposure, sheared by the
-    rolling shutter, with sensor noise growing with the gain. Noise comes from a bank of
+    exposed by its auto-exposure (and balanced by its auto white balance with
+    `white_balance`), blurred by the motion during the exposure, sheared by the rolling
+    shutter, with sensor noise growing with the gain. Noise comes from a bank of
     seeded frames picked by the frame's time: deterministic and cheap."""
 
     BANK = 8
     FLOW_RANGE_M = 0.3  # range (m) at which the motion's image speed is taken when no depth
 
-    def __init__(self, params: RobotParams, pixel_noise: float, seed: int):
+    def __init__(self, params: RobotParams, pixel_noise: float, seed: int, white_balance: bool = False):
         super().__init__()
         cam = params.camera
         self.cam = cam
@@ -382,6 +437,8 @@ class D435iEffects(LeafSystem):
         self._dep = rng.standard_normal((self.BANK, dintr.height, dintr.width), dtype=np.float32)
         self.aligner = DepthAligner(dintr, intr, cam.depth.p_CD)
         self.exposure = AutoExposure(cam.color)
+        self.white_balance = AutoWhiteBalance() if white_balance else None
+        self._wb = np.ones(3, np.float32)
         self._last_color_t = None
         self._color = self.DeclareAbstractInputPort("color_in", Value(ImageRgba8U(intr.width, intr.height)))
         self._depth = self.DeclareAbstractInputPort(
@@ -392,6 +449,7 @@ class D435iEffects(LeafSystem):
         # the colour path's work images, reused frame after frame (fresh ones cost their
         # pages every frame): 8-bit RGB, then exposed, blurred and sheared, then noisy
         self._rgb, self._noisy = np.empty((h, w, 3), np.uint8), np.empty((h, w, 3), np.uint8)
+        self._balanced = np.empty((h, w, 3), np.uint8)
         self._linear = [np.empty((h, w, 3), np.float32) for _ in range(3)]
         self.DeclareAbstractOutputPort(
             ports.COLOR_IMAGE, lambda: Value(ImageRgba8U(w, h)), weak_calc(self._out_color)
@@ -406,14 +464,20 @@ class D435iEffects(LeafSystem):
     def release(self) -> None:
         """Free the noise banks, the work images and the aligner's tables (see SimDiagram.release)."""
         self._pix = self._dep = self.aligner = self._rgb = self._noisy = self._linear = None
+        self._balanced = None
 
     def _out_color(self, context, output):
         rgb = cv2.cvtColor(self._color.Eval(context).data, cv2.COLOR_RGBA2RGB, dst=self._rgb)
         t = context.get_time()
-        if self._last_color_t != t:  # one exposure decision per frame
+        if self._last_color_t != t:  # one exposure and white balance decision per frame
             self._last_color_t = t
-            self._exposure_s, self._gain = self.exposure.update(float(np.mean(cv2.mean(rgb)[:3])))
+            means = cv2.mean(rgb)[:3]
+            self._exposure_s, self._gain = self.exposure.update(float(np.mean(means)))
+            if self.white_balance is not None:
+                self._wb = self.white_balance.update(means).astype(np.float32)
         k = self._exposure_s / self.cam.color.nominal_exposure_s * self._gain
+        if self.white_balance is not None:  # its gains on each channel before the exposure's
+            rgb = cv2.multiply(rgb, (*self._wb.tolist(), 0.0), dst=self._balanced, dtype=cv2.CV_8U)
         vel = self._vel.Eval(context)
         flow = image_flow_px_s(vel[3:], vel[:3], self.FLOW_RANGE_M, self.cam.intrinsics)
         img = rgb  # still: exposed in the one pass below, in 8 bits
@@ -540,7 +604,9 @@ def add_rgbd_camera(
             )
         )
     else:
-        noise = builder.AddSystem(D435iEffects(built, scenario.pixel_noise, scenario.seed))
+        noise = builder.AddSystem(
+            D435iEffects(built, scenario.pixel_noise, scenario.seed, white_balance=scenario.white_balance)
+        )
         builder.Connect(rgbd.GetOutputPort("velocity"), noise.GetInputPort("velocity"))
     builder.Connect(rgbd.GetOutputPort("color"), noise.GetInputPort("color_in"))
     builder.Connect(rgbd.GetOutputPort("depth"), noise.GetInputPort("depth_in"))
