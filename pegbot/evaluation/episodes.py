@@ -187,18 +187,17 @@ def draw_scenario(spec: EvalSpec, i: int) -> Scenario:
 
 
 def draw_world(scenario: Scenario, spec: EvalSpec, i: int) -> Scenario:
-    """Episode i's room, clutter and print, from a generator of their own seeded by
-    (seed, i, WORLD_STREAM), where the base scenario has them (`Scenario.kind()` keeps its
-    kind world): the room's lights, shadows and gloss (`draw_room`), the board's and the
-    wall's clutter (`draw_clutter`), the print's scale (PRINT_SCALE) and curl."""
-    rng = np.random.default_rng([spec.seed, i, WORLD_STREAM])
+    """Episode i's room, clutter and print when the sweep is `spec.unkind`, from a
+    generator of their own seeded by (seed, i, WORLD_STREAM): the room's lights, shadows
+    and gloss (`draw_room`), the board's and the wall's clutter (`draw_clutter`), the
+    print's scale (PRINT_SCALE) and curl, the camera's white balance on; else the base
+    scenario's world."""
     from pegbot.models.board import load_board
 
-    b = spec.base
+    if not spec.unkind:
+        return scenario
+    rng = np.random.default_rng([spec.seed, i, WORLD_STREAM])
     room = draw_room(rng, scenario.p_WH()[0])
-    room = replace(
-        room, shadows=room.shadows and b.room.shadows, gloss=room.gloss if b.room.gloss > 0 else 0.0
-    )
     board = load_board()
     keep_clear = board.ring_centre_radii_m[-1] + board.ring_width_m / 2 + 0.008
     clutter = draw_clutter(rng, min(board.width_m, board.height_m) / 2, keep_clear, scenario.p_WH()[0])

@@ -9,7 +9,7 @@ from pegbot.models.board import load_board
 from pegbot.perception.geometry import back_project, estimate_hole, to_base
 from pegbot.perception.hough import OpenCVHough, SeedHough
 from pegbot.perception.synthetic import ViewOptions, look_at_board, render_view
-from pegbot.perception.target import TargetDetector
+from pegbot.perception.target import TargetDetector, TargetParams
 
 MEDIAN_CENTRE_TOL_PX = 0.2
 WORST_CENTRE_TOL_PX = 0.6
@@ -178,7 +178,8 @@ def test_the_peg_in_front_of_the_board_is_left_out(intr, board):
     cv2.rectangle(color, (int(u - 20), int(v + 5)), (int(u + 20), 480), brass, -1)
     cv2.ellipse(color, (int(u), int(v + 5)), (20, 8), 0, 0, 360, brass, -1)
     ignore = peg_ignore_mask(color)
-    pulled = TargetDetector().detect(color)  # not ignored, its edges pass for the rings'
+    # not ignored, its edges pass for the rings' unless the print's proportions are checked
+    pulled = TargetDetector(params=TargetParams(ring_ratios=None)).detect(color)
     assert not pulled.found or np.linalg.norm(pulled.target.uv - view.uv_true) > 1.0
     det = TargetDetector().detect(color, ignore)
     assert det.found

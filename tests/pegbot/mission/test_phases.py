@@ -126,7 +126,10 @@ def test_measuring_a_hole_out_of_view_fails_with_the_frames_seen(found):
     station.blind = True
     with pytest.raises(MissionFailed, match="target lost") as e:
         Measure(MeasureConfig(timeout_s=0.5, frames=3)).run(ctx, state)
-    assert e.value.fields == {"frames": 0}
+    # looked for again where it was last seen, each try logged, before giving up
+    assert e.value.fields == {"frames": 0, "reacquire_tries": 3}
+    tries = [p for p in ctx.phases if p["name"] == "reacquire"]
+    assert len(tries) == 3 and all(p["t_end"] is not None for p in tries)
     assert station.v == 0.0
 
 
