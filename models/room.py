@@ -109,11 +109,27 @@ class Room:
     shadows: bool = False
     gloss: float = 0.0
     gloss_width_rad: float = 0.06
+    ambient: float = 0.0
 
     @classmethod
     def classroom(cls) -> Room:
-        """A classroom: `classroom_lights`, shadows, a print of some gloss."""
-        return cls(classroom_lights(), True, 0.35)
+        """A classroom: `classroom_lights`, shadows, a print of some gloss, the light its
+        walls and ceiling throw back."""
+        return cls(classroom_lights(), True, 0.35, ambient=0.3)
+
+    def fill_lights(self) -> tuple[Light, ...]:
+        """The light the room's walls and ceiling throw back (Drake's engines have no
+        ambient term: a face no lamp reaches would be black): `ambient` along the path's
+        normal towards the board (the wall behind the path) and 0.6 `ambient` from the
+        ceiling, as directional lights of the lamps' mean colour."""
+        if self.ambient <= 0:
+            return ()
+        kelvins = [light.kelvin for light in self.lights if light.kelvin is not None]
+        kelvin = float(np.mean(kelvins)) if kelvins else None
+        return (
+            Light("window", direction=(0.0, -1.0, -0.35), intensity=self.ambient, kelvin=kelvin),
+            Light("window", direction=(0.0, 0.0, -1.0), intensity=0.6 * self.ambient, kelvin=kelvin),
+        )
 
     def __post_init__(self):
         if not self.lights:
@@ -122,6 +138,8 @@ class Room:
             raise ValueError(f"gloss {self.gloss:g} must be within 0-2")
         if self.gloss_width_rad <= 0:
             raise ValueError(f"gloss_width_rad {self.gloss_width_rad:g} must be > 0")
+        if not 0.0 <= self.ambient <= 1.0:
+            raise ValueError(f"ambient {self.ambient:g} must be within 0-1")
 
     def to_json(self) -> dict:
         return {
@@ -129,6 +147,7 @@ class Room:
             "shadows": self.shadows,
             "gloss": self.gloss,
             "gloss_width_rad": self.gloss_width_rad,
+            "ambient": self.ambient,
         }
 
 
@@ -136,7 +155,8 @@ def draw_room(rng: np.random.Generator, x_board_m: float) -> Room:
     """A room drawn as a sweep's episode has it: one to three lights, each a ceiling lamp
     (2.2-2.8 m up, within 1.2 m of the board along the path, -1.5-1.0 m across) or, one
     time in three, a window (daylight 15-45 degrees below level, from behind the path or
-    its ends), at 2700-6500 K; gloss 0-0.6 (matte to glossy paper)."""
+    its ends), at 2700-6500 K; gloss 0-0.6 (matte to glossy paper); the light thrown back
+    0.2-0.45."""
     lights = []
     for _ in range(int(rng.integers(1, 4))):
         kelvin = float(rng.uniform(*ROOM_KELVIN))
@@ -152,7 +172,7 @@ def draw_room(rng: np.random.Generator, x_board_m: float) -> Room:
         else:
             p = (x_board_m + rng.uniform(-1.2, 1.2), rng.uniform(-1.5, 1.0), rng.uniform(2.2, 2.8))
             lights.append(Light("ceiling", p, intensity=float(rng.uniform(1.0, 2.4)), kelvin=kelvin))
-    return Room(tuple(lights), True, float(rng.uniform(0.0, 0.6)))
+    return Room(tuple(lights), True, float(rng.uniform(0.0, 0.6)), ambient=float(rng.uniform(0.2, 0.45)))
 
 
 __all__ = ["LIGHT_KINDS", "Light", "Room", "classroom_lights", "draw_room", "kelvin_rgb", "kind_lights"]

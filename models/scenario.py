@@ -314,7 +314,11 @@ def _room(t: Table, d: Room) -> Room:
         t,
         "gloss",
         lambda: Room(
-            lights, shadows, t.float("gloss", d.gloss), t.float("gloss_width_rad", d.gloss_width_rad)
+            lights,
+            shadows,
+            t.float("gloss", d.gloss),
+            t.float("gloss_width_rad", d.gloss_width_rad),
+            t.float("ambient", d.ambient),
         ),
     )
     t.finish()
@@ -388,7 +392,7 @@ def _arr(v) -> str:
 
 def _room_toml(room: Room) -> str:
     text = f"[room]\nshadows = {_toml_bool(room.shadows)}\ngloss = {room.gloss!r}\n"
-    text += f"gloss_width_rad = {room.gloss_width_rad!r}\n\n"
+    text += f"gloss_width_rad = {room.gloss_width_rad!r}\nambient = {room.ambient!r}\n\n"
     for light in room.lights:
         text += (
             f'[[room.lights]]\nkind = "{light.kind}"\nposition_m = {_arr(light.position_m)}\n'

@@ -12,7 +12,7 @@ from pegbot.perception.geometry import back_project
 
 # The peg's colour in HSV (OpenCV: H 0-180): brass. Paint a real peg so, or change these.
 PEG_HSV_LOW = (10, 90, 60)
-PEG_HSV_HIGH = (35, 255, 255)
+PEG_HSV_HIGH = (45, 255, 255)
 MIN_PEG_PIXELS = 150
 MIN_DEPTH_POINTS = 100  # fewer peg points with depth than this: the image alone
 FIT_ITERATIONS = 10
@@ -56,12 +56,34 @@ class PegView:
     points_C: np.ndarray
 
 
-def observe_peg(color: np.ndarray, depth_m: np.ndarray | None, intr, low=PEG_HSV_LOW, high=PEG_HSV_HIGH):
+def _grown_by_depth(peg: np.ndarray, depth_m: np.ndarray, near_m: float) -> np.ndarray:
+    """The peg's colour component and the pixels nearer than `near_m` (m) joined to it: the
+    parts of the peg whose colour a light washed out (a lamp overhead burns its top white)."""
+    near = (depth_m > 0) & (depth_m < near_m)
+    if not near.any():
+        return peg
+    union = (peg | near).view(np.uint8)
+    _, labels = cv2.connectedComponents(union, connectivity=8)
+    keep = np.unique(labels[peg])
+    return np.isin(labels, keep[keep > 0])
+
+
+def observe_peg(
+    color: np.ndarray,
+    depth_m: np.ndarray | None,
+    intr,
+    low=PEG_HSV_LOW,
+    high=PEG_HSV_HIGH,
+    near_m: float | None = None,
+):
     """The peg's silhouette top and, where the depth image has a return, its surface points;
-    None when the peg is not in view."""
+    None when the peg is not in view. With `near_m` (m) and depth, the silhouette takes in
+    what is nearer than that and joined to the peg's colour (`_grown_by_depth`)."""
     peg = _peg_component(color, low, high)
     if peg is None:
         return None
+    if near_m is not None and depth_m is not None:
+        peg = _grown_by_depth(peg, depth_m, near_m)
     ys, xs = np.nonzero(peg)
     top = ys.min()
     top_uv = np.array([float(xs[ys == top].mean()), float(top) - 0.5])

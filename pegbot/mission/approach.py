@@ -13,7 +13,7 @@ import numpy as np
 from pegbot.mission.config import VisualApproachConfig
 from pegbot.models import RobotParams
 from pegbot.perception.geometry import estimate_hole
-from pegbot.perception.peg import camera_offset_from_peg, observe_peg, peg_ignore_mask
+from pegbot.perception.peg import camera_offset_from_peg, observe_peg, peg_ignore_mask, predicted_peg_top
 from pegbot.perception.target import TargetDetector
 from pegbot.planning.base_control import Nudge, nudge_for
 from pegbot.planning.defaults import DEPTH_M
@@ -22,6 +22,9 @@ from pegbot.planning.servo_frames import ServoState
 from pegbot.planning.visual_servo import AxisSample, VisualServo, VisualServoStep, sideways_miss_m
 
 PEG_FRAMES = 3  # frames read for the peg before the approach, one camera frame apart
+PEG_NEAR_MARGIN_M = (
+    0.008  # what stands this much beyond the peg's far rim (m) is not the peg: the board is further
+)
 MIN_PATH_SHARE = 0.5  # the car nudges only where its travel moves the tool this much sideways
 
 
@@ -136,9 +139,11 @@ def camera_mount_from_peg(params: RobotParams, frames) -> tuple[np.ndarray, np.n
     """X_EC corrected by where the peg appears (and how far its surface is) in `frames`,
     and that correction (m, in C): the camera's true place on the tool."""
     intr, tool = params.camera.intrinsics, params.tool
+    # nearer than the peg's far rim (as the model has it) and a margin: the peg, whatever its colour
+    near_m = predicted_peg_top(params.camera.X_EC, intr, tool.peg_radius_m, tool.p_ET)[1] + PEG_NEAR_MARGIN_M
     offsets = []
     for frame in frames:
-        view = observe_peg(frame.color, frame.depth_m, intr)
+        view = observe_peg(frame.color, frame.depth_m, intr, near_m=near_m)
         if view is not None:
             offsets.append(
                 camera_offset_from_peg(

@@ -254,11 +254,11 @@ def camera_info(intr, scale: int = 1) -> CameraInfo:
 
 
 def room_lights(room: Room, brightness: float = 1.0) -> list[LightParameter]:
-    """The room's lights (pegbot.models.room) as Drake's, at `brightness` (1 = nominal)
-    times their intensities: a ceiling lamp a spot light pointing down, a window a
-    directional light; each coloured as a black body at its temperature."""
+    """The room's lights and its fill (pegbot.models.room) as Drake's, at `brightness`
+    (1 = nominal) times their intensities: a ceiling lamp a spot light pointing down, a
+    window a directional light; each coloured as a black body at its temperature."""
     out = []
-    for light in room.lights:
+    for light in (*room.lights, *room.fill_lights()):
         color = Rgba(*light.rgb(), 1.0)
         intensity = light.intensity * brightness
         if light.kind == "ceiling":
