@@ -47,13 +47,12 @@ class AlignConfig:
 
 @dataclass(frozen=True)
 class ReacquireConfig:
-    """Looking for a target lost during align or measure, where it was last seen: aim at
-    it, back off along the last approach for `back_s` (s, at the search speed), scan the
-    wrist's tilts about the aim for `scan_s` (s); at most `tries` times, each logged."""
+    """Looking for a target lost during align or measure, where it was last seen: the car
+    held, the camera aimed at it, the wrist's tilts scanned about the aim for `scan_s` (s);
+    at most `tries` times, each logged."""
 
     tries: int = 3
     scan_s: float = 2.0
-    back_s: float = 0.8
     control_period_s: float = 0.1
     tilts_rad: tuple[float, ...] = (0.0, -0.12, 0.12)
 

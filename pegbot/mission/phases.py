@@ -77,15 +77,15 @@ class Reacquire:
     def __init__(self, config: ReacquireConfig):
         self.config = config
 
-    def run(self, ctx: MissionContext, last: Sighting, back_m_s: float, attempt: int) -> Sighting | None:
-        """Try `attempt` (from 1): aim at `last`, drive at `back_m_s` (m/s; 0: stay) for
-        the config's back_s, scan the tilts about the aim; the sighting found, or None."""
+    def run(self, ctx: MissionContext, last: Sighting, attempt: int) -> Sighting | None:
+        """Try `attempt` (from 1): the car held, aim at `last` and scan the tilts about the
+        aim for the config's scan_s; the sighting found, or None."""
         st, c = ctx.station, self.config
-        ph = ctx.phase("reacquire", attempt=attempt, last_offset_m=last.offset_m, back_m_s=back_m_s)
+        ph = ctx.phase("reacquire", attempt=attempt, last_offset_m=last.offset_m)
+        st.command_base(0.0)
         q = ctx.aim(last)
         t0, step = st.time(), 0
         while st.time() - t0 < c.scan_s:
-            st.command_base(back_m_s if st.time() - t0 < c.back_s else 0.0)
             st.wait(c.control_period_s)
             m = ctx.sight()
             if m is not None:
@@ -115,19 +115,17 @@ class Align:
         st, c, m = ctx.station, self.config, state.sighting
         ph = ctx.phase("align", offset_m=m.offset_m)
         t0, still_since = st.time(), None
-        last, last_v, tries = m, 0.0, 0
+        last, tries = m, 0
         while st.time() - t0 < c.timeout_s:
             cmd = ctx.controller.command(None if m is None else m.offset_m, st.time())
             st.command_base(cmd.v)
-            last_v = cmd.v if cmd.v != 0.0 else last_v
             if cmd.mode == "lost":
                 st.halt()
                 found = None
                 while found is None and tries < self.reacquire.config.tries:
                     tries += 1
                     t_lost = st.time()
-                    back = -math.copysign(ctx.params.base_control.search_speed_m_s, last_v) if last_v else 0.0
-                    found = self.reacquire.run(ctx, last, back, tries)
+                    found = self.reacquire.run(ctx, last, tries)
                     t0 += st.time() - t_lost  # the align's own time runs on after the search
                 if found is None:
                     ctx.end(ph, aligned=False, reacquire_tries=tries)
@@ -174,7 +172,7 @@ class Measure:
             if ph is not None:
                 ctx.end(ph, frames=len(ms), lost=True)
                 ph = None
-            if self.reacquire.run(ctx, ctx.last_good or state.sighting, 0.0, tries) is not None:
+            if self.reacquire.run(ctx, ctx.last_good or state.sighting, tries) is not None:
                 ph = ctx.phase("measure", frames=c.frames, attempt=tries + 1)
                 ms = self._frames(ctx)
         if len(ms) < c.frames:

@@ -101,3 +101,19 @@ def test_a_narrow_arc_of_depth_points_is_fitted_without_losing_them(params, rng)
     err = est - offset
     assert np.linalg.norm(err - (err @ a_C) * a_C) < ACROSS_TOL_M, (est, offset)
     assert abs(err @ a_C) < ALONG_TOL_M, (est, offset)
+
+
+def test_a_washed_out_peg_is_taken_in_by_its_depth():
+    """An overhead lamp burns the peg's top white: its colour finds the lower part only; the
+    depth nearer than its far rim joins the rest, and nothing beyond (the board)."""
+    from pegbot.perception.peg import _grown_by_depth
+
+    peg = np.zeros((60, 40), bool)
+    peg[40:55, 15:25] = True  # the coloured part
+    depth = np.full(peg.shape, 0.2)  # the board
+    depth[10:55, 15:25] = 0.12  # the whole peg
+    depth[2:6, 2:6] = 0.11  # something near but apart from the peg
+    grown = _grown_by_depth(peg, depth, 0.13)
+    expected = np.zeros_like(peg)
+    expected[10:55, 15:25] = True
+    assert np.array_equal(grown, expected)

@@ -108,7 +108,31 @@ def test_the_alignment_reports_a_target_lost_from_view(params, found):
     with pytest.raises(MissionFailed, match="target lost") as e:
         Align(AlignConfig()).run(ctx, state)
     assert e.value.fields["lost_for_s"] == params.base_control.lost_timeout_s
+    assert e.value.fields["reacquire_tries"] == MissionConfig().reacquire.tries
+    assert [r["found"] for r in logged(ctx, "phase_end", "reacquire")] == [
+        False
+    ] * MissionConfig().reacquire.tries
     assert station.sent[-1] == ("halt",)
+
+
+def test_a_target_lost_during_the_alignment_is_found_again_where_it_was(params, found):
+    """The camera goes blind for longer than the controller waits; the reacquire, aimed at
+    the last sighting, sees it again and the alignment ends abreast of the hole."""
+    station, ctx, state = found
+    station.blind = True
+    wait, until = station.wait, station.t + params.base_control.lost_timeout_s + 0.5
+
+    def waiting(dt):
+        wait(dt)
+        station.blind = station.t < until
+
+    station.wait = waiting
+    Align(AlignConfig()).run(ctx, state)
+    tries = logged(ctx, "phase_end", "reacquire")
+    assert tries and tries[-1]["found"] is True
+    assert logged(ctx, "phase_end", "align")[-1]["aligned"] is True
+    p_B, n_B = truth_B(station)
+    assert abs(along_path_offset(p_B, n_B)) < 2 * params.base_control.dead_band_m + HOLE_TOL_M
 
 
 def test_the_measured_hole_is_the_true_one(found):
