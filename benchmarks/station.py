@@ -4,7 +4,9 @@ into the renderer's passes and the D435i's effects, for each render engine that 
 (OpenGL needs an X display; VTK is the reference), each in a process of its own. One core.
 Beside them, the engine's own cost of a colour image at the camera's size (ms), with
 nothing in view and with one lit box filling it: what any scene costs it per covered pixel.
-Writes out/benchmarks/station.json.
+Each engine in the kind world and in the unkind one (`Scenario.unkind()`: a classroom's
+lamps with shadows, the print's gloss, clutter and a wall, the white balance), with the
+unkind frame's cost over the kind one's. Writes out/benchmarks/station.json.
 
 Usage: python -m benchmarks.station [--seconds 3]
 """
@@ -89,19 +91,21 @@ def colour_pass_bounds(params, frames: int = 40) -> tuple[float, float]:
     return ms[0], ms[1]
 
 
-def measure(seconds: float) -> dict:
-    """This process's engine: wall time (s) of `seconds` of simulated time without and
-    with the camera, the cost of a frame (ms) and its stages' (the mean over the frames:
-    the view fills as the car drives to the board)."""
+def measure(seconds: float, world: str) -> dict:
+    """This process's engine in `world` ("kind" or "unkind"): wall time (s) of `seconds` of
+    simulated time without and with the camera, the cost of a frame (ms) and its stages'
+    (the mean over the frames: the view fills as the car drives to the board)."""
     from pegbot.robot_io.sim.render import renderer
 
     params = load_robot_params()
-    scenario = Scenario(target=TargetPlacement(x=0.2))
+    target = TargetPlacement(x=0.2)
+    scenario = Scenario(target=target) if world == "kind" else Scenario.unkind(target=target)
     wall_without, _ = run(params, scenario, False, seconds)
     wall_with, times = run(params, scenario, True, seconds)
     empty_ms, filled_ms = colour_pass_bounds(params)
     return {
         "engine": renderer(),
+        "world": world,
         "realtime_without_camera": seconds / wall_without,
         "realtime_with_camera": seconds / wall_with,
         "ms_per_frame": (wall_with - wall_without) / (seconds * 30) * 1e3,
@@ -116,30 +120,43 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=3.0, help="simulated time per run (s)")
     ap.add_argument("--out", type=Path, help="JSON output path")
     ap.add_argument("--engine", choices=("gl", "vtk"), help=argparse.SUPPRESS)  # a child's run
+    ap.add_argument("--world", choices=("kind", "unkind"), default="kind", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     pin_one_core()
     if args.engine:
-        print(json.dumps(measure(args.seconds)))
+        print(json.dumps(measure(args.seconds, args.world)))
         return 0
     from pegbot.robot_io.sim.render import ENV, gl_works
 
     engines = ["vtk"] + (["gl"] if gl_works()[0] else [])
     rows = []
     for engine in engines:
-        r = subprocess.run(
-            [sys.executable, "-m", "benchmarks.station", "--engine", engine, "--seconds", str(args.seconds)],
-            capture_output=True,
-            text=True,
-            env=dict(os.environ, **{ENV: engine}),
-        )
-        if r.returncode != 0:
-            print(r.stderr, file=sys.stderr)
-            return 1
-        rows.append(json.loads(r.stdout.strip().splitlines()[-1]))
-    ref = rows[0]["ms_per_frame"]
+        for world in ("kind", "unkind"):
+            r = subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "benchmarks.station",
+                    "--engine",
+                    engine,
+                    "--world",
+                    world,
+                    "--seconds",
+                    str(args.seconds),
+                ],
+                capture_output=True,
+                text=True,
+                env=dict(os.environ, **{ENV: engine}),
+            )
+            if r.returncode != 0:
+                print(r.stderr, file=sys.stderr)
+                return 1
+            rows.append(json.loads(r.stdout.strip().splitlines()[-1]))
+    kind = {row["engine"]: row["ms_per_frame"] for row in rows if row["world"] == "kind"}
     for row in rows:
-        row["frame_vs_vtk"] = row["ms_per_frame"] / ref
-    best = min(rows, key=lambda row: row["ms_per_frame"])
+        row["frame_vs_vtk"] = row["ms_per_frame"] / kind["vtk"]
+        row["frame_vs_kind"] = row["ms_per_frame"] / kind[row["engine"]]
+    best = min((row for row in rows if row["world"] == "kind"), key=lambda row: row["ms_per_frame"])
     extra = {
         "ms_per_frame_best": best["ms_per_frame"],
         "realtime_with_camera_best": best["realtime_with_camera"],

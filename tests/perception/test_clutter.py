@@ -76,3 +76,28 @@ def test_ratios_follow_the_board():
     assert p.ring_ratios == pytest.approx((r[0] / r[2], r[1] / r[2]))
     assert p.ratios_match([0.97 * x for x in r])  # any print scale
     assert not p.ratios_match([r[0] * 0.8, r[1], r[2]])
+
+
+@pytest.mark.parametrize("target", [False, True])
+def test_pegbot_detect_says_whether_the_target_is_among_the_clutter(tmp_path, target):
+    """The command on a written clutter image: `found` false with none, the centre within a
+    pixel with one."""
+    import json
+    import subprocess
+    import sys
+
+    import cv2
+
+    view = next(_views(453, target))
+    cv2.imwrite(str(tmp_path / "clutter.png"), view.color)
+    r = subprocess.run(
+        [sys.executable, "-m", "pegbot", "detect", str(tmp_path / "clutter.png"), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr
+    data = json.loads(r.stdout)
+    assert data["found"] is target
+    if target:
+        assert np.hypot(*(np.array(data["target"]["uv"]) - view.uv_true)) <= CENTRE_TOL_PX
