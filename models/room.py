@@ -19,6 +19,7 @@ import numpy as np
 LIGHT_KINDS = ("ceiling", "window", "camera")
 KELVIN_RANGE = (1000.0, 40000.0)  # where the colour fit below holds
 ROOM_KELVIN = (2700.0, 6500.0)  # a warm bulb to overcast daylight: the range a room draws
+FILL_DIRECTION = (0.0, -0.5, -1.0)  # the room's fill light: 63 degrees below level, towards the board
 
 
 def kelvin_rgb(kelvin: float) -> tuple[float, float, float]:
@@ -119,16 +120,18 @@ class Room:
 
     def fill_lights(self) -> tuple[Light, ...]:
         """The light the room's walls and ceiling throw back (Drake's engines have no
-        ambient term: a face no lamp reaches would be black): `ambient` along the path's
-        normal towards the board (the wall behind the path) and 0.6 `ambient` from the
-        ceiling, as directional lights of the lamps' mean colour."""
+        ambient term: a face no lamp reaches would be black), as one directional light of
+        the lamps' mean colour, steeply down towards the board (FILL_DIRECTION): the board's
+        face gets about `ambient` of it, and the hard shadow Drake casts of it (soft light
+        casts none) falls some twice the arm's distance from the board below the arm, off
+        the target."""
         if self.ambient <= 0:
             return ()
         kelvins = [light.kelvin for light in self.lights if light.kelvin is not None]
         kelvin = float(np.mean(kelvins)) if kelvins else None
+        d = np.asarray(FILL_DIRECTION) / np.linalg.norm(FILL_DIRECTION)
         return (
-            Light("window", direction=(0.0, -1.0, -0.35), intensity=self.ambient, kelvin=kelvin),
-            Light("window", direction=(0.0, 0.0, -1.0), intensity=0.6 * self.ambient, kelvin=kelvin),
+            Light("window", direction=FILL_DIRECTION, intensity=float(self.ambient / -d[1]), kelvin=kelvin),
         )
 
     def __post_init__(self):
