@@ -137,3 +137,15 @@ def test_print_curl_lifts_the_page_off_the_face():
     z = (X @ rim.T)[2]
     assert z.max() <= 1e-12  # nothing behind the face (z_H > 0 is inside the board)
     assert z.min() == pytest.approx(-2 * 0.025 * math.sin(0.02), rel=1e-3)  # the rim sampled every 5 deg
+
+
+def test_the_rooms_fill_lights_the_face_by_its_ambient_and_shadows_below():
+    room = Room.classroom()
+    (fill,) = room.fill_lights()
+    d = np.asarray(fill.direction) / np.linalg.norm(fill.direction)
+    face_normal = np.array([0.0, 1.0, 0.0])  # a board square to the path faces +y
+    assert fill.intensity * (-d @ face_normal) == pytest.approx(room.ambient)
+    # a point 0.1 m in front of the face casts its shadow this far below itself on the face
+    t = 0.1 / -d[1]
+    assert -(t * d[2]) >= 0.18  # off the target's print (its outer ring: 24.5 mm)
+    assert Room().fill_lights() == ()  # the kind world has none
