@@ -287,18 +287,16 @@ def _room(t: Table, d: Room) -> Room:
     entries = _entries(t, "lights")
     lights = d.lights
     if entries is not None:
-        lights = []
+        lights, default = [], Light()
         for e in entries:
-            kind = e.str("kind", "ceiling")
-            default = Light(kind) if kind in ("ceiling", "window") else Light()
             position = e.floats("position_m", 3, default.position_m)
             for v in position:
                 _check_metres(e, "position_m", v, MAX_SCENE_M, "for a place in a room")
             light = _built(
                 e,
                 "kind",
-                lambda e=e, kind=kind, default=default, position=position: Light(
-                    kind,
+                lambda e=e, position=position: Light(
+                    e.str("kind", default.kind),
                     position,
                     e.floats("direction", 3, default.direction),
                     e.float("intensity", default.intensity),
@@ -309,7 +307,7 @@ def _room(t: Table, d: Room) -> Room:
             e.finish()
             lights.append(light)
         lights = tuple(lights)
-    shadows = _flag(t, "shadows") if t.has("shadows") else d.shadows
+    shadows = _flag(t, "shadows", d.shadows)
     room = _built(
         t,
         "gloss",
@@ -344,8 +342,8 @@ def _clutter(t: Table, d: Clutter) -> Clutter:
             e.finish()
             items.append(item)
         items = tuple(items)
-    wall = _flag(t, "wall") if t.has("wall") else d.wall
-    grain = _flag(t, "desk_grain") if t.has("desk_grain") else d.desk_grain
+    wall = _flag(t, "wall", d.wall)
+    grain = _flag(t, "desk_grain", d.desk_grain)
     clutter = _built(
         t, "wall_gap_m", lambda: Clutter(items, wall, t.float("wall_gap_m", d.wall_gap_m), grain)
     )
@@ -367,8 +365,8 @@ def _printed(t: Table, d: PrintSpec) -> PrintSpec:
     return p
 
 
-def _flag(t: Table, name: str) -> bool:
-    value = t._get(name, False)
+def _flag(t: Table, name: str, default: bool = False) -> bool:
+    value = t._get(name, default)
     if not isinstance(value, bool):
         raise t.error(name, f"must be true or false, got {value!r}")
     return value

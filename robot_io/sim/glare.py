@@ -58,7 +58,7 @@ def add_highlights(
     (4x4, z forward), K its intrinsics (3x3, px)."""
     if room.gloss <= 0:
         return
-    X_CW = np.linalg.inv(X_WC)
+    X_CW, X_HW = np.linalg.inv(X_WC), np.linalg.inv(X_WH)
     p_WC = X_WC[:3, 3]
     n_W = -X_WH[:3, 2]  # the face looks against z_H
     p_WH = X_WH[:3, 3]
@@ -73,7 +73,7 @@ def add_highlights(
         m = mirror_point(p_WC, p_WH, n_W, light)
         if m is None:
             continue
-        m_H = np.linalg.inv(X_WH) @ np.append(m, 1.0)
+        m_H = X_HW @ np.append(m, 1.0)
         if abs(m_H[0]) > hx + 0.05 or abs(m_H[1]) > hy + 0.05:
             continue  # the spot's centre well off the face: nothing of it on the face
         cm = float(np.linalg.norm(m - p_WC))

@@ -228,10 +228,9 @@ def _add_world(
     clutter = scenario.clutter
     if scenario.target.present and charuco is not None:
         add_charuco(plant, charuco, X_from_matrix(scenario.X_WH() @ X_HK(charuco)))
-        clutter = replace(clutter, items=tuple(i for i in clutter.items if i.surface != "board"))
     elif scenario.target.present:
         add_board(plant, board, X_from_matrix(scenario.X_WH()), printed=scenario.printed)
-    else:
+    if not scenario.target.present or charuco is not None:  # no ring board to hold the board's clutter
         clutter = replace(clutter, items=tuple(i for i in clutter.items if i.surface != "board"))
     add_clutter(plant, clutter, scenario.X_WH(), BOARD_RGBA, FLOOR_TOP_M)
     X_floor = RigidTransform([0, 0, FLOOR_TOP_M - 0.005])
