@@ -26,8 +26,14 @@ from pegbot.robot_io.hardware.protocol import ProtocolError, encode, parse_reply
 BAUDS = (1_000_000, 115_200)
 
 
+# a line the port has not taken within this (s) is a lost device. Not the reply timeout:
+# pyserial's write checks its deadline after the write returns, so a host thread holding
+# the GIL (the recorder compressing a frame) made a written line count as a timeout
+WRITE_TIMEOUT_S = 1.0
+
+
 def _pyserial_open(port: str, baud: int, timeout_s: float) -> serial.Serial:
-    return serial.Serial(port, baud, timeout=timeout_s, write_timeout=timeout_s)
+    return serial.Serial(port, baud, timeout=timeout_s, write_timeout=max(timeout_s, WRITE_TIMEOUT_S))
 
 
 def available_ports() -> list[str]:

@@ -135,3 +135,32 @@ def test_a_board_that_restarts_under_the_host_refuses_to_be_driven_blind(emu, pa
         uno.set_servos(params.park_q)
     finally:
         link.close()
+
+
+
+def test_a_line_the_port_took_is_not_a_lost_device_when_the_host_stalls(monkeypatch):
+    """pyserial checks its write deadline after the write returns: a host thread holding the
+    GIL past the reply timeout (the recorder compressing a frame: a CI failure) made a line
+    the port had taken count as a lost device."""
+    import serial.serialposix
+
+    stall_s = 0.06
+    real_write = os.write
+
+    def write_then_stall(fd, data):
+        n = real_write(fd, data)
+        time.sleep(stall_s)
+        return n
+
+    master, slave = os.openpty()
+    link = SerialLink(os.ttyname(slave), timeout_s=stall_s / 3)
+    monkeypatch.setattr(serial.serialposix.os, "write", write_then_stall)
+    try:
+        for i in range(3):
+            link._write(f"{i} M 0 0\n".encode())
+    finally:
+        monkeypatch.undo()
+        link.close()
+    assert os.read(master, 4096).count(b"M 0 0") == 3
+    os.close(master)
+    os.close(slave)
