@@ -137,7 +137,6 @@ def test_a_board_that_restarts_under_the_host_refuses_to_be_driven_blind(emu, pa
         link.close()
 
 
-
 def test_a_line_the_port_took_is_not_a_lost_device_when_the_host_stalls(monkeypatch):
     """pyserial checks its write deadline after the write returns: a host thread holding the
     GIL past the reply timeout (the recorder compressing a frame: a CI failure) made a line
