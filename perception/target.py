@@ -170,6 +170,31 @@ def centre_intercept(cs: np.ndarray, rs: np.ndarray, w: np.ndarray) -> tuple[np.
         kept[worst] = False
 
 
+# A shadow across the rings (the arm's, from a lamp above) darkens the paper between them
+# below the level of the lit rings: a ray is then levelled by its own light, each sample
+# mapped between the darkest and the brightest seen within a window along the ray (its
+# half-width this share of the outermost dark run's radius: a ring and a gap in the
+# print's proportions are a quarter of the outer ring's radius), and where that window holds
+# less than LEVEL_MIN_SPAN_GREY of contrast (inside the hole), by the image's deciles.
+LEVEL_WINDOW_SHARE = 0.2
+LEVEL_MIN_SPAN_GREY = 20.0
+
+
+def levelled(polar: np.ndarray, seen: np.ndarray, half_width_px: int) -> np.ndarray:
+    """`polar` (rows: rays, columns: radius, grey) with each sample mapped to 0-255 between
+    the darkest and brightest seen sample within `half_width_px` (px) along its ray; unseen
+    samples (`seen` false) never set a window's bounds."""
+    kernel = np.ones((1, 2 * int(half_width_px) + 1), np.uint8)
+    hi = cv2.dilate(np.where(seen, polar, -1.0).astype(np.float32), kernel)
+    lo = cv2.erode(np.where(seen, polar, 1e4).astype(np.float32), kernel)
+    span = hi - lo
+    g_lo, g_hi = _deciles(polar[seen]) if seen.any() else (0.0, 255.0)
+    flat = span < LEVEL_MIN_SPAN_GREY
+    lo = np.where(flat, g_lo, lo)
+    span = np.where(flat, max(g_hi - g_lo, LEVEL_MIN_SPAN_GREY), span)
+    return np.clip(255.0 * (polar - lo) / span, 0.0, 255.0).astype(np.float32)
+
+
 def _deciles(profile: np.ndarray) -> tuple[float, float]:
     """The 10th and 90th percentiles of a finite 1-D profile: np.percentile's linear
     interpolation (numpy 2's `_lerp`), step for step, on Python floats; np.percentile's
@@ -292,24 +317,32 @@ class TargetDetector:
         hole = bool(runs and runs[0][0] == 0)
         return rings, contrast, (level, hole, int(runs[0][1]) if hole else 0)
 
+    def _first_triple(self, rings) -> int | None:
+        """The first of three successive dark rings in the print's proportions: a dark run
+        inside them (the hole's rim around the peg, a shadow) is not one of them."""
+        for k in range(len(rings) - 2):
+            if self.params.ratios_match([0.5 * (s + e) for s, e in rings[k : k + 3]]):
+                return k
+        return None
+
     def _verify_and_refine(self, gray_f: np.ndarray, centre: np.ndarray, ignore=None) -> Target | None:
         p = self.params
         r_max = p.hough.r_max * 1.15
         centre = np.asarray(centre, dtype=float)
         best = None
+        level_px = None  # the levelling window's half-width (px) once a shadow asked for it
         for _ in range(p.refine_iterations):
             polar, in_image, inside = self._polar(gray_f, centre, r_max, ignore)
+            if level_px is not None:
+                polar = levelled(polar, inside, level_px)
             rings, contrast, info = self._rings(polar, in_image, inside)
-            # the first three successive dark rings in the print's proportions: a dark run
-            # inside them (the hole's rim around the peg, a shadow) is not one of them
-            first = next(
-                (
-                    k
-                    for k in range(len(rings) - 2)
-                    if p.ratios_match([0.5 * (s + e) for s, e in rings[k : k + 3]])
-                ),
-                None,
-            )
+            first = self._first_triple(rings)
+            if first is None and level_px is None:
+                r_outer = rings[-1][1] if rings else polar.shape[1] / 2
+                level_px = max(3, round(LEVEL_WINDOW_SHARE * r_outer))
+                polar = levelled(polar, inside, level_px)
+                rings, contrast, info = self._rings(polar, in_image, inside)
+                first = self._first_triple(rings)
             if first is None:
                 return best
             hole_end = info[2] if info is not None and info[1] else 0

@@ -294,3 +294,39 @@ def test_polar_masks_match_a_per_sample_recomputation(rng):
         assert inside.shape == (N_ANGLES, R)
         np.testing.assert_array_equal(inside, inside_ref)
         np.testing.assert_array_equal(seen, inside_ref & ~ignore[yi, xi])
+
+
+SHADOW_CENTRE_TOL_PX = 1.0
+
+
+def shadowed(view, board, X_CH, intr, rng, factor):
+    """The view with a hard shadow (the forearm's, from a lamp above): a square 2 outer
+    ring radii across, turned a drawn angle, its centre a drawn 0.3-0.6 of that radius off
+    the hole's image: most of each ring and the paper between them in it, the board beyond
+    lit."""
+    r_px = intr.fx * board.ring_centre_radii_m[-1] / X_CH[2, 3]
+    phi = rng.uniform(0, 2 * np.pi)
+    c = view.uv_true + rng.uniform(0.3, 0.6) * r_px * np.array([np.cos(phi), np.sin(phi)])
+    H, W = view.color.shape[:2]
+    u, v = np.meshgrid(np.arange(W) - c[0], np.arange(H) - c[1])
+    along, across = u * np.cos(phi) + v * np.sin(phi), -u * np.sin(phi) + v * np.cos(phi)
+    dark = (np.abs(along) <= r_px) & (np.abs(across) <= r_px)
+    color = view.color.astype(float)
+    color[dark] *= factor
+    return np.clip(np.rint(color), 0, 255).astype(np.uint8)
+
+
+def test_rings_half_in_a_hard_shadow_are_found(intr, board, rng):
+    """The paper in the shadow darker than the lit rings' level (VTK's shadows of the arm
+    lost three final approaches of 168 in the unkind world): each ray levelled by its own
+    light finds the target, the centre within SHADOW_CENTRE_TOL_PX."""
+    detector = TargetDetector()
+    errors = []
+    for i in range(12):
+        X_CH = look_at_board(rng.uniform(0.1, 0.2), np.radians(rng.uniform(-10, 10)))
+        view = render_view(intr, board, X_CH, ViewOptions(noise_grey=2.0, blur_sigma_px=0.7, seed=i))
+        image = shadowed(view, board, X_CH, intr, rng, rng.uniform(0.4, 0.55))
+        det = detector.detect(image)
+        assert det.found, i
+        errors.append(np.linalg.norm(det.target.uv - view.uv_true))
+    assert max(errors) <= SHADOW_CENTRE_TOL_PX, errors
