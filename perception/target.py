@@ -174,10 +174,14 @@ def centre_intercept(cs: np.ndarray, rs: np.ndarray, w: np.ndarray) -> tuple[np.
 # below the level of the lit rings: a ray is then levelled by its own light, each sample
 # mapped between the darkest and the brightest seen within a window along the ray (its
 # half-width this share of the outermost dark run's radius: a ring and a gap in the
-# print's proportions are a quarter of the outer ring's radius), and where that window holds
-# less than LEVEL_MIN_SPAN_GREY of contrast (inside the hole), by the image's deciles.
+# print's proportions are a quarter of the outer ring's radius). A window holding less
+# than LEVEL_MIN_SPAN_SHARE of the image's contrast (inside the hole, on bare paper) is
+# mapped by the image's deciles instead: levelling must not blow a faint edge up into a ring.
 LEVEL_WINDOW_SHARE = 0.2
-LEVEL_MIN_SPAN_GREY = 20.0
+LEVEL_MIN_SPAN_SHARE = 0.35
+# the print's rings are equally wide: three levelled rings wider than each other by more
+# than this are not the target (a thin sticker's rings and a page's edge)
+LEVEL_RING_WIDTH_RATIO = 2.0
 
 
 def levelled(polar: np.ndarray, seen: np.ndarray, half_width_px: int) -> np.ndarray:
@@ -189,9 +193,10 @@ def levelled(polar: np.ndarray, seen: np.ndarray, half_width_px: int) -> np.ndar
     lo = cv2.erode(np.where(seen, polar, 1e4).astype(np.float32), kernel)
     span = hi - lo
     g_lo, g_hi = _deciles(polar[seen]) if seen.any() else (0.0, 255.0)
-    flat = span < LEVEL_MIN_SPAN_GREY
+    g_span = max(g_hi - g_lo, 1.0)
+    flat = span < LEVEL_MIN_SPAN_SHARE * g_span
     lo = np.where(flat, g_lo, lo)
-    span = np.where(flat, max(g_hi - g_lo, LEVEL_MIN_SPAN_GREY), span)
+    span = np.where(flat, g_span, span)
     return np.clip(255.0 * (polar - lo) / span, 0.0, 255.0).astype(np.float32)
 
 
@@ -343,6 +348,10 @@ class TargetDetector:
                 polar = levelled(polar, inside, level_px)
                 rings, contrast, info = self._rings(polar, in_image, inside)
                 first = self._first_triple(rings)
+            if first is not None and level_px is not None:
+                widths = [e - s for s, e in rings[first : first + 3]]
+                if max(widths) > LEVEL_RING_WIDTH_RATIO * min(widths):
+                    first = None
             if first is None:
                 return best
             hole_end = info[2] if info is not None and info[1] else 0

@@ -330,3 +330,16 @@ def test_rings_half_in_a_hard_shadow_are_found(intr, board, rng):
         assert det.found, i
         errors.append(np.linalg.norm(det.target.uv - view.uv_true))
     assert max(errors) <= SHADOW_CENTRE_TOL_PX, errors
+
+
+def test_a_double_ring_sticker_on_a_wall_page_is_not_levelled_into_a_target():
+    """A frame's corner from VTK in a drawn room (seed 0, episode 55): two thin rings on a
+    page on the wall, the page's faint edge beyond them. Levelled without bounds, the edge
+    became a third ring and the car aligned on the wall."""
+    from pathlib import Path
+
+    import cv2
+
+    image = cv2.imread(str(Path(__file__).parent / "data" / "wall_sticker_vtk.png"))
+    det = TargetDetector().detect(image)
+    assert len(det.circles) > 0 and not det.found
