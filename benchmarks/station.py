@@ -4,9 +4,9 @@ into the renderer's passes and the D435i's effects, for each render engine that 
 (OpenGL needs an X display; VTK is the reference), each in a process of its own. One core.
 Beside them, the engine's own cost of a colour image at the camera's size (ms), with
 nothing in view and with one lit box filling it: what any scene costs it per covered pixel.
-Each engine in the kind world and in the unkind one (`Scenario.unkind()`: a classroom's
-lamps with shadows, the print's gloss, clutter and a wall, the white balance), with the
-unkind frame's cost over the kind one's. Writes out/benchmarks/station.json.
+Each engine in the default world (a classroom's lamps with shadows, the print's gloss,
+clutter and a wall, the white balance) and in `Scenario.kind()` (the world the frame's
+budget was set in), with the classroom's frame cost over the kind one's. Writes out/benchmarks/station.json.
 
 Usage: python -m benchmarks.station [--seconds 3]
 """
@@ -92,14 +92,14 @@ def colour_pass_bounds(params, frames: int = 40) -> tuple[float, float]:
 
 
 def measure(seconds: float, world: str) -> dict:
-    """This process's engine in `world` ("kind" or "unkind"): wall time (s) of `seconds` of
+    """This process's engine in `world` ("kind" or "classroom"): wall time (s) of `seconds` of
     simulated time without and with the camera, the cost of a frame (ms) and its stages'
     (the mean over the frames: the view fills as the car drives to the board)."""
     from pegbot.robot_io.sim.render import renderer
 
     params = load_robot_params()
     target = TargetPlacement(x=0.2)
-    scenario = Scenario(target=target) if world == "kind" else Scenario.unkind(target=target)
+    scenario = Scenario.kind(target=target) if world == "kind" else Scenario(target=target)
     wall_without, _ = run(params, scenario, False, seconds)
     wall_with, times = run(params, scenario, True, seconds)
     empty_ms, filled_ms = colour_pass_bounds(params)
@@ -120,7 +120,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=3.0, help="simulated time per run (s)")
     ap.add_argument("--out", type=Path, help="JSON output path")
     ap.add_argument("--engine", choices=("gl", "vtk"), help=argparse.SUPPRESS)  # a child's run
-    ap.add_argument("--world", choices=("kind", "unkind"), default="kind", help=argparse.SUPPRESS)
+    ap.add_argument("--world", choices=("kind", "classroom"), default="kind", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     pin_one_core()
     if args.engine:
@@ -131,7 +131,7 @@ def main(argv=None) -> int:
     engines = ["vtk"] + (["gl"] if gl_works()[0] else [])
     rows = []
     for engine in engines:
-        for world in ("kind", "unkind"):
+        for world in ("kind", "classroom"):
             r = subprocess.run(
                 [
                     sys.executable,

@@ -83,7 +83,9 @@ class Flaws:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A simulated world."""
+    """A simulated world. Its default is a classroom's (`Room.classroom()`: ceiling lamps
+    and a window with shadows and a glossy print, `Clutter.classroom()`, the target printed
+    to fit the page, the camera's white balance on); `Scenario.kind()` is for unit tests."""
 
     seed: int = 0
     target: TargetPlacement = field(default_factory=TargetPlacement)
@@ -95,25 +97,21 @@ class Scenario:
     camera_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     camera_rotation: tuple[float, float, float] = (0.0, 0.0, 0.0)
     flaws: Flaws = field(default_factory=Flaws)
-    room: Room = field(default_factory=Room)
-    clutter: Clutter = field(default_factory=Clutter)
-    printed: PrintSpec = field(default_factory=PrintSpec)
-    white_balance: bool = False  # the colour camera's auto white balance (grey world)
+    room: Room = field(default_factory=Room.classroom)
+    clutter: Clutter = field(default_factory=Clutter.classroom)
+    printed: PrintSpec = field(default_factory=PrintSpec.fit_to_page)
+    white_balance: bool = True  # the colour camera's auto white balance (grey world), as the D435i's
     file: Path | None = None
 
     @classmethod
-    def unkind(cls, **changes) -> Scenario:
-        """A classroom's world: its lights with shadows and a glossy print, the board's and
-        the wall's clutter, the target printed to fit the page, the camera's auto white
-        balance on; `changes` on top."""
+    def kind(cls, **changes) -> Scenario:
+        """The kind world, for unit tests and comparisons with results before it: two white
+        directional lights, one along the camera's view (no shadow where it looks), a
+        matte print to size and flat, nothing else on the board, no wall, no white balance;
+        `changes` on top."""
         from dataclasses import replace
 
-        world = cls(
-            room=Room.classroom(),
-            clutter=Clutter.classroom(),
-            printed=PrintSpec.fit_to_page(),
-            white_balance=True,
-        )
+        world = cls(room=Room(), clutter=Clutter(), printed=PrintSpec(), white_balance=False)
         return replace(world, **changes)
 
     def p_WH(self) -> np.ndarray:
@@ -190,7 +188,7 @@ def scenario_from_dict(data: dict, file: Path | str = "<scenario>") -> Scenario:
         raise cam.error("depth_noise_m" if depth_noise < 0 else "pixel_noise", "must be >= 0")
     _check_metres(cam, "depth_noise_m", depth_noise, MAX_DEPTH_NOISE_M, "for a depth camera's noise")
     camera_ideal = _flag(cam, "ideal")
-    white_balance = _flag(cam, "auto_white_balance")
+    white_balance = _flag(cam, "auto_white_balance", d.white_balance)
     cam.finish()
     sv = root.table("servos", {})
     backlash = 0.0 if _flag(sv, "ideal") else sv.float("backlash_rad", f.servo_backlash_rad)

@@ -35,6 +35,9 @@ TRACK_SLIP = (0.0, 0.10)
 HEADING_DRIFT_RAD_PER_M = (-0.008, 0.008)
 
 
+WORLDS = ("drawn", "scenario", "kind")  # EvalSpec.world: what surrounds each episode's robot
+
+
 def _cli(flag: str, help: str, **bounds) -> dict:
     """A field's command-line option (pegbot.commands.options.add_config_options)."""
     return {"cli": {"flag": flag, "help": help, **bounds}}
@@ -78,12 +81,15 @@ class EvalSpec:
             "calibrate each episode's robot first (pegbot calibrate arm --sim) and run with the result",
         ),
     )
-    unkind: bool = field(
-        default=False,
+    world: str = field(
+        default="drawn",
         metadata=_cli(
-            "--unkind",
-            "draw each episode's room (one to three ceiling lamps or windows at 2700-6500 K, shadows, "
-            "a glossy print), the board's and the wall's clutter and the print's scale (0.94-1.03) and curl",
+            "--world",
+            "drawn: each episode's room (one to three ceiling lamps or windows at 2700-6500 K, shadows, a "
+            "glossy print), the board's and the wall's clutter, the print's scale (0.94-1.03) and curl; "
+            "scenario: the base scenario's own (default: a classroom); kind: two lights, one along the "
+            "camera, a bare board, a print to size (the world of releases before it, for comparisons)",
+            choices=WORLDS,
         ),
     )
     calibration_file: str | None = None
@@ -119,6 +125,8 @@ class EvalSpec:
     def __post_init__(self):
         from pegbot.mission.config import approach_name
 
+        if self.world not in WORLDS:
+            raise ValueError(f"world {self.world!r}: one of {', '.join(WORLDS)}")
         object.__setattr__(self, "approach", approach_name(self.approach))
 
     def mission_config(self):
@@ -187,15 +195,20 @@ def draw_scenario(spec: EvalSpec, i: int) -> Scenario:
 
 
 def draw_world(scenario: Scenario, spec: EvalSpec, i: int) -> Scenario:
-    """Episode i's room, clutter and print when the sweep is `spec.unkind`, from a
-    generator of their own seeded by (seed, i, WORLD_STREAM): the room's lights, shadows
-    and gloss (`draw_room`), the board's and the wall's clutter (`draw_clutter`), the
-    print's scale (PRINT_SCALE) and curl, the camera's white balance on; else the base
-    scenario's world."""
+    """Episode i's room, clutter and print. `spec.world` "drawn": from a generator of their
+    own seeded by (seed, i, WORLD_STREAM): the room's lights, shadows and gloss
+    (`draw_room`), the board's and the wall's clutter (`draw_clutter`), the print's scale
+    (PRINT_SCALE) and curl, the camera's white balance on; "scenario": the base scenario's;
+    "kind": `Scenario.kind()`'s."""
     from pegbot.models.board import load_board
 
-    if not spec.unkind:
+    if spec.world == "scenario":
         return scenario
+    if spec.world == "kind":
+        kind = Scenario.kind()
+        return replace(
+            scenario, room=kind.room, clutter=kind.clutter, printed=kind.printed, white_balance=kind.white_balance
+        )
     rng = np.random.default_rng([spec.seed, i, WORLD_STREAM])
     room = draw_room(rng, scenario.p_WH()[0])
     board = load_board()

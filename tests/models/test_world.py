@@ -46,11 +46,28 @@ def test_scenario_round_trips_through_toml():
 
 
 def test_kind_world_is_bare_and_flat():
-    s = Scenario()
+    s = Scenario.kind()
     assert not s.clutter.items and not s.clutter.wall and s.printed == PrintSpec.flat()
-    assert not s.room.shadows and s.room.gloss == 0.0
+    assert not s.room.shadows and s.room.gloss == 0.0 and not s.white_balance
+    assert any(light.kind == "camera" for light in s.room.lights)
     back = scenario_from_dict(tomllib.loads(scenario_to_toml(s)))
-    assert back.clutter == s.clutter and back.room == s.room
+    assert back == s
+
+
+def test_the_default_world_is_a_classroom_and_a_file_without_world_keys_gets_it():
+    s = Scenario()
+    assert s.room.shadows and s.room.gloss > 0 and s.room.ambient > 0 and s.white_balance
+    assert not any(light.kind == "camera" for light in s.room.lights)  # no light rides the camera
+    assert s.clutter.wall and any(i.surface == "board" for i in s.clutter.items)
+    assert s.printed.scale < 1.0 and s.printed.curl_rad > 0
+    bare = scenario_from_dict({"target": {"x": 0.6}})
+    assert (bare.room, bare.clutter, bare.printed, bare.white_balance) == (
+        s.room,
+        s.clutter,
+        s.printed,
+        s.white_balance,
+    )
+    assert scenario_from_dict(tomllib.loads(scenario_to_toml(s))) == s
 
 
 @pytest.mark.parametrize(
