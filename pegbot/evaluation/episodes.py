@@ -205,10 +205,9 @@ def draw_world(scenario: Scenario, spec: EvalSpec, i: int) -> Scenario:
     if spec.world == "scenario":
         return scenario
     if spec.world == "kind":
-        kind = Scenario.kind()
-        return replace(
-            scenario, room=kind.room, clutter=kind.clutter, printed=kind.printed, white_balance=kind.white_balance
-        )
+        k = Scenario.kind()
+        world = {"room": k.room, "clutter": k.clutter, "printed": k.printed, "white_balance": k.white_balance}
+        return replace(scenario, **world)
     rng = np.random.default_rng([spec.seed, i, WORLD_STREAM])
     room = draw_room(rng, scenario.p_WH()[0])
     board = load_board()
