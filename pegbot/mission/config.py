@@ -49,7 +49,9 @@ class AlignConfig:
 class ReacquireConfig:
     """Looking for a target lost during align or measure, where it was last seen: the car
     held, the camera aimed at it, the wrist's tilts scanned about the aim for `scan_s` (s);
-    at most `tries` times, each logged."""
+    lost closing in (the visual approach): withdrawn along the tool's axis to the plan's
+    standoff, held a quarter of `scan_s`, and approached again. At most `tries` times,
+    each logged."""
 
     tries: int = 3
     scan_s: float = 2.0

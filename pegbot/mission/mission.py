@@ -59,7 +59,7 @@ class Mission:
         self.search = Search(c.search)
         self.align, self.measure = Align(c.align, reacquire), Measure(c.measure, reacquire)
         self.plan = Plan(c.plan)
-        self.insert = VisualInsert(c.visual) if c.approach == "visual" else OpenLoopInsert()
+        self.insert = VisualInsert(c.visual, c.reacquire) if c.approach == "visual" else OpenLoopInsert()
 
     @property
     def phases(self) -> list[dict]:

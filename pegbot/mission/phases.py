@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -236,21 +237,41 @@ class OpenLoopInsert:
         ctx.end(ctx.play(state.plan, split_at=dwell.t_end))
 
 
+@dataclass(frozen=True)
+class _Lost:
+    """A visual approach that lost the target: where the arm was (rad) and the frames lost."""
+
+    q: np.ndarray
+    frames: int
+
+
 class VisualInsert:
     """Play the plan to its standoff, close the loop on the camera there (`VisualApproach`)
     until the tool's axis points at the hole, then insert along the line the approach
     learned (or the axis it saw last) and retract."""
 
-    def __init__(self, config: VisualApproachConfig):
+    def __init__(self, config: VisualApproachConfig, reacquire: ReacquireConfig | None = None):
         self.config = config
+        self.reacquire = reacquire or ReacquireConfig()
 
     def run(self, ctx: MissionContext, state: MissionState) -> None:
         vp = state.plan
         plan = vp.plan
-        ph = ctx.phase("approach", plan_duration_s=plan.phases[0].t_end)
-        ctx.play(vp, t_to=plan.phases[0].t_end)  # open-loop, to the standoff
+        t_standoff = plan.phases[0].t_end
+        ph = ctx.phase("approach", plan_duration_s=t_standoff)
+        ctx.play(vp, t_to=t_standoff)  # open-loop, to the standoff
         ctx.end(ph)
-        approach = self.approach(ctx, vp)
+        approach, tries = self.approach(ctx, vp), 0
+        while isinstance(approach, _Lost):
+            if tries == self.reacquire.tries:
+                ctx.back_off(approach.q)
+                raise MissionFailed(
+                    "target lost during the final approach",
+                    frames_lost=approach.frames,
+                    reacquire_tries=tries,
+                )
+            tries += 1
+            approach = self._again(ctx, vp, approach, tries, t_standoff)
         line = self._line(ctx, approach, plan)
         check = line.execution
         ctx.phase(
@@ -272,11 +293,31 @@ class VisualInsert:
             frames.append(Frame(frame.color, frame.t, frame.depth_m))  # its depth read at its instant
         return frames
 
-    def approach(self, ctx: MissionContext, vp) -> ApproachState:
+    def _again(self, ctx: MissionContext, vp, lost: _Lost, attempt: int, t_standoff: float):
+        """Try `attempt` (from 1) after the target was lost closing in: withdraw along the
+        tool's axis (the line the approach came in on), back to the plan's standoff, and
+        approach again from there (a shadow or a glint that hid the rings falls elsewhere
+        from there). The approach's end state, or _Lost again."""
+        st = ctx.station
+        ph = ctx.phase("reacquire", attempt=attempt, during="visual", frames_lost=lost.frames)
+        p = ctx.kin.tool_point(lost.q) - ctx.config.back_off_m * ctx.kin.tool_direction(lost.q)
+        try:
+            st.command_servos(ctx.kin.ik(p, float(ctx.kin.pitch(lost.q)), lost.q).q)
+            st.wait(0.5)
+        except PlanningError:
+            pass  # already at the standoff's distance or beyond: straight to it
+        at_standoff = np.flatnonzero(vp.frames.t <= t_standoff + 1e-9)[-1]  # the verified frame
+        st.command_counts(vp.frames.counts[at_standoff])
+        st.wait(self.reacquire.scan_s / 4)
+        ctx.end(ph, withdrawn_m=ctx.config.back_off_m)
+        return self.approach(ctx, vp)
+
+    def approach(self, ctx: MissionContext, vp) -> ApproachState | _Lost:
         """From the pre-insert pose, close the loop on the camera until the tool's axis
         points at the hole: first hold the standoff, then close in along the hole's axis,
         still servoing, to a few millimetres from the mouth (only that last stretch is
-        open-loop). Returns the approach's end state (what the servos hold, the samples)."""
+        open-loop). Returns the approach's end state (what the servos hold, the samples),
+        or _Lost when the target was lost on the way (the phase ended, the arm where it was)."""
         st, c = ctx.station, self.config
         ph = ctx.phase("visual", mode=c.mode)
         law = VisualApproach(
@@ -297,8 +338,7 @@ class VisualInsert:
             out = law.on_frame(st.read_frame(), st.time() - t0)
             if out.lost:
                 ctx.end(ph, converged=False, lost=True)
-                ctx.back_off(s.q)
-                raise MissionFailed("target lost during the final approach", frames_lost=s.lost)
+                return _Lost(s.q, s.lost)
             if out.done:
                 self._settle(ctx, ph, law, s, t0)
                 return s

@@ -228,16 +228,25 @@ def test_the_open_loop_insertion_sends_exactly_the_plans_frames(params):
 
 
 def test_the_visual_approach_backs_off_when_it_loses_the_target(params):
+    """Blind for good: each try withdraws along the tool's axis to the plan's standoff and
+    approaches again; once the tries are spent, the arm backs off home and the mission says so."""
     station = FakeStation(params)
     ctx = context(station, params)
     vp = toy_plan(params)
     vp.plan.phases.insert(0, _Phase("approach", 0.0, 0.1))
     vp.plan.standoff_m, vp.plan.depth_m = 0.04, 0.02
     station.blind = True
+    tries = MissionConfig().reacquire.tries
     with pytest.raises(MissionFailed, match="target lost during the final approach") as e:
         VisualInsert(VisualApproachConfig(lost_frames=3)).run(ctx, MissionState(plan=vp))
-    assert e.value.fields == {"frames_lost": 3}
+    assert e.value.fields == {"frames_lost": 3, "reacquire_tries": tries}
     np.testing.assert_allclose(station.servo_echo(), ServoQuantizer(params).codec.quantise(params.home_q))
-    assert [p["name"] for p in ctx.phases] == ["approach", "visual"]
-    end = logged(ctx, "phase_end", "visual")[0]
-    assert end["converged"] is False and end["lost"] is True and end["t"] == ctx.phases[1]["t_end"]
+    assert [p["name"] for p in ctx.phases] == ["approach", "visual"] + ["reacquire", "visual"] * tries
+    ends = logged(ctx, "phase_end", "visual")
+    assert all(end["converged"] is False and end["lost"] is True for end in ends) and len(ends) == tries + 1
+    starts = logged(ctx, "phase_start", "reacquire")
+    assert [r["attempt"] for r in starts] == list(range(1, tries + 1))
+    assert all(r["during"] == "visual" for r in starts)
+    standoff = vp.frames.counts[np.flatnonzero(vp.frames.t <= 0.1 + 1e-9)[-1]]
+    sent = [tuple(c[0]) for kind, *c in station.sent if kind == "counts"]
+    assert sent.count(tuple(standoff)) >= 1 + tries  # the standoff once played, then after each loss

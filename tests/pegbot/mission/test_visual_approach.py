@@ -71,6 +71,35 @@ def test_target_lost_mid_approach_backs_off_and_reports(params, planner):
     assert "visual" in names and names.count("insert") == 0
 
 
+class BlindForTheFirstApproach(RunLog):
+    """The run log, which blinds the station's camera as the first visual approach starts
+    and gives it back as the mission withdraws to look again."""
+
+    def __init__(self, station):
+        super().__init__()
+        self.station = station
+        self.looked_again = False
+
+    def write(self, event: str, **fields) -> dict:
+        if event == "phase_start" and fields.get("phase") == "reacquire":
+            self.station.blind, self.looked_again = False, True
+        elif event == "phase_start" and fields.get("phase") == "visual" and not self.looked_again:
+            self.station.blind = True
+        return super().write(event, **fields)
+
+
+@pytest.mark.slow
+def test_a_target_lost_closing_in_is_found_again_from_the_standoff(params, planner):
+    scenario = Scenario(target=TargetPlacement(x=0.4, lateral=0.25, height=0.16))
+    station = BlindAfterApproach(params, scenario)
+    mission = Mission(station, params, BlindForTheFirstApproach(station), MissionConfig(), planner)
+    result = mission.run()
+    names = [p["name"] for p in result.phases]
+    assert result.success, result.reason
+    assert names.count("visual") == 2 and names.index("reacquire") > names.index("visual")
+    assert names.count("insert") == 1
+
+
 @pytest.mark.slow
 def test_the_visual_approach_commands_stay_within_the_joint_limits(params, planner):
     scenario = draw_scenario(EvalSpec(1, 11, Scenario(), JOINT_OFFSET_MAX_RAD, CAMERA_OFFSET_MAX_M), 0)
