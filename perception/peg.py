@@ -36,15 +36,28 @@ def peg_ignore_mask(color: np.ndarray, margin_px: int = 3, low=PEG_HSV_LOW, high
     return cv2.dilate(mask, np.ones((k, k), np.uint8)) > 0
 
 
-def _peg_component(color: np.ndarray, low, high) -> np.ndarray | None:
+# The peg rides within this of its camera (m): a component of the peg's colour whose depth
+# returns lie beyond it is something else of that colour (a wooden desk below the board).
+PEG_FAR_M = 0.3
+
+
+def _peg_component(color: np.ndarray, low, high, depth_m: np.ndarray | None = None) -> np.ndarray | None:
+    """The largest component of the peg's colour (bool mask); with `depth_m` (m), the
+    largest whose depth returns' median is within PEG_FAR_M (or that has none: the D435i
+    returns nothing nearer than its Min-Z)."""
     mask = peg_mask(color, low, high)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(mask)
-    if n <= 1:
-        return None
-    k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    if stats[k, cv2.CC_STAT_AREA] < MIN_PEG_PIXELS:
-        return None
-    return labels == k
+    for k in 1 + np.argsort(-stats[1:, cv2.CC_STAT_AREA], kind="stable"):
+        if stats[k, cv2.CC_STAT_AREA] < MIN_PEG_PIXELS:
+            return None
+        component = labels == k
+        if depth_m is None:
+            return component
+        z = depth_m[component]
+        z = z[z > 0]
+        if z.size == 0 or np.median(z) < PEG_FAR_M:
+            return component
+    return None
 
 
 @dataclass(frozen=True)
@@ -79,7 +92,7 @@ def observe_peg(
     """The peg's silhouette top and, where the depth image has a return, its surface points;
     None when the peg is not in view. With `near_m` (m) and depth, the silhouette takes in
     what is nearer than that and joined to the peg's colour (`_grown_by_depth`)."""
-    peg = _peg_component(color, low, high)
+    peg = _peg_component(color, low, high, depth_m)
     if peg is None:
         return None
     if near_m is not None and depth_m is not None:

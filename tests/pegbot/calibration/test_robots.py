@@ -20,6 +20,7 @@ SPEC = EvalSpec(
     joint_offset_max_rad=np.radians(7.2),
     camera_offset_max_m=0.005,
     camera_rotation_max_rad=np.radians(3.0),
+    world="scenario",  # the robots' flaws drawn, calibrated in the default classroom
 )
 # the README's 200-robot sweep (`pegbot eval --seed 0` with these offsets); its episodes 1
 # and 129 were the worst before the peg's outlying sightings were left out and the print
@@ -30,6 +31,7 @@ SWEEP = EvalSpec(
     joint_offset_max_rad=0.1257,
     camera_offset_max_m=0.005,
     camera_rotation_max_rad=0.0524,
+    world="scenario",
 )
 
 

@@ -31,8 +31,10 @@ from pegbot.robot_io.sim.simulated import SimulatedStation
 params = load_robot_params()
 out = {"renderer": renderer()}
 board = TargetPlacement(x=0.0, lateral=0.25, height=0.15, yaw=0.0, present=True)
+# the kind world: the engines light a classroom's spot lamps differently (GL about 7%
+# brighter at the board: docs/results.md), and GL casts no shadow before Drake 1.5x
 for name, charuco in (("rings", None), ("charuco", load_charuco())):
-    scenario = Scenario(target=board, flaws=Flaws.ideal(), pixel_noise=0.0, depth_noise_m=0.0)
+    scenario = Scenario.kind(target=board, flaws=Flaws.ideal(), pixel_noise=0.0, depth_noise_m=0.0)
     station = SimulatedStation(params, scenario, charuco=charuco)
     station.wait(0.2)
     frame = station.read_frame()
