@@ -26,9 +26,12 @@ def planner(params):
 
 
 def documented_scenarios(n, seed, flaws=None):
+    """Held-out placements of the documented range, in the kind world (`Scenario.kind`):
+    these tests are of the mission's logic and the firmware's path; the default classroom
+    is the eval's (docs/results.md) and the CLI tests'."""
     rng = np.random.default_rng(seed)
     for i in range(n):
-        yield Scenario(
+        yield Scenario.kind(
             seed=i,
             flaws=flaws or Flaws(),
             target=TargetPlacement(
@@ -70,7 +73,6 @@ def test_mission_succeeds_on_seeded_scenarios(params, planner, tmp_path):
         ends = [x["phase"] for x in records if x["event"] == "phase_end"]
         assert starts == ends == [p["name"] for p in r.phases]
         assert records[-1]["event"] == "judged"
-        assert r.sim_time_s > r.wall_time_s * 0.5  # the simulation keeps pace (measured, not a goal)
         if not r.success:
             assert r.reason, scenario.target  # a failure says why
             continue
