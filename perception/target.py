@@ -177,8 +177,11 @@ def centre_intercept(cs: np.ndarray, rs: np.ndarray, w: np.ndarray) -> tuple[np.
 # print's proportions are a quarter of the outer ring's radius). A window holding less
 # than LEVEL_MIN_SPAN_SHARE of the image's contrast (inside the hole, on bare paper) is
 # mapped by the image's deciles instead: levelling must not blow a faint edge up into a ring.
+# On a bare wall, levelled noise and gradients made rings (GL episode 74 of seed 0): no
+# window of less than LEVEL_MIN_SPAN_GREY is stretched.
 LEVEL_WINDOW_SHARE = 0.2
 LEVEL_MIN_SPAN_SHARE = 0.35
+LEVEL_MIN_SPAN_GREY = 20.0  # nor less than this (grey): a bare wall's noise and gradient
 # the print's rings are equally wide: three levelled rings wider than each other by more
 # than this are not the target (a thin sticker's rings and a page's edge)
 LEVEL_RING_WIDTH_RATIO = 2.0
@@ -194,7 +197,7 @@ def levelled(polar: np.ndarray, seen: np.ndarray, half_width_px: int) -> np.ndar
     span = hi - lo
     g_lo, g_hi = _deciles(polar[seen]) if seen.any() else (0.0, 255.0)
     g_span = max(g_hi - g_lo, 1.0)
-    flat = span < LEVEL_MIN_SPAN_SHARE * g_span
+    flat = span < max(LEVEL_MIN_SPAN_SHARE * g_span, LEVEL_MIN_SPAN_GREY)
     lo = np.where(flat, g_lo, lo)
     span = np.where(flat, g_span, span)
     return np.clip(255.0 * (polar - lo) / span, 0.0, 255.0).astype(np.float32)
