@@ -119,8 +119,9 @@ class MissionContext:
         self.station.command_servos(q)
         return q
 
-    def back_off(self, q: np.ndarray) -> None:
-        """Withdraw along the tool's axis (model), then go home: never insert blind."""
+    def withdraw(self, q: np.ndarray) -> None:
+        """Withdraw `back_off_m` along the tool's axis (model) from `q` (rad); nowhere when
+        that point is out of reach."""
         p = self.kin.tool_point(q) - self.config.back_off_m * self.kin.tool_direction(q)
         try:
             q_back = self.kin.ik(p, float(self.kin.pitch(q)), q).q
@@ -128,6 +129,10 @@ class MissionContext:
             self.station.wait(0.5)
         except PlanningError:
             pass
+
+    def back_off(self, q: np.ndarray) -> None:
+        """Withdraw along the tool's axis (model), then go home: never insert blind."""
+        self.withdraw(q)
         self.station.command_servos(self.params.home_q)
         self.station.wait(0.5)
 

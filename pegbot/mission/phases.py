@@ -300,12 +300,7 @@ class VisualInsert:
         from there). The approach's end state, or _Lost again."""
         st = ctx.station
         ph = ctx.phase("reacquire", attempt=attempt, during="visual", frames_lost=lost.frames)
-        p = ctx.kin.tool_point(lost.q) - ctx.config.back_off_m * ctx.kin.tool_direction(lost.q)
-        try:
-            st.command_servos(ctx.kin.ik(p, float(ctx.kin.pitch(lost.q)), lost.q).q)
-            st.wait(0.5)
-        except PlanningError:
-            pass  # already at the standoff's distance or beyond: straight to it
+        ctx.withdraw(lost.q)
         at_standoff = np.flatnonzero(vp.frames.t <= t_standoff + 1e-9)[-1]  # the verified frame
         st.command_counts(vp.frames.counts[at_standoff])
         st.wait(self.reacquire.scan_s / 4)
