@@ -166,6 +166,10 @@ def summary_text(data: dict, approach: str) -> str:
             f"5th percentile {gap['p05'] * 1e3:.2f} mm, median {gap['median'] * 1e3:.2f} mm"
         )
     lines += [f"  {n:4d}  {reason}" for reason, n in sorted(data["failures"].items(), key=lambda x: -x[1])]
+    if data.get("worker_deaths"):
+        lines.append(
+            f"  {data['worker_deaths']} worker processes died under an episode; their episodes ran again"
+        )
     return "\n".join(lines)
 
 

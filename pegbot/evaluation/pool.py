@@ -9,6 +9,7 @@ import queue
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from multiprocessing import get_context
 
@@ -100,6 +101,27 @@ def worker_threads_env():
                 os.environ[k] = v
 
 
+# A worker process that dies (a crash in a native library, the machine's OOM killer) takes
+# the episodes it had not finished with it; they run again in a fresh process, each at most
+# this many times (an episode that kills every process it runs in gets an error record that
+# says how it died).
+WORKER_DEATH_RETRIES = 1
+
+
+def death_cause(exitcode: int | None) -> str:
+    """How a worker process ended, in words: its signal's name or its exit status."""
+    import signal
+
+    if exitcode is None:
+        return "it ended in an unknown way"
+    if exitcode < 0:
+        try:
+            return f"killed by {signal.Signals(-exitcode).name} (signal {-exitcode})"
+        except ValueError:
+            return f"killed by signal {-exitcode}"
+    return f"exit status {exitcode}"
+
+
 def run_pool(
     spec: EvalSpec,
     workers: int,
@@ -107,56 +129,107 @@ def run_pool(
     per_process: int | None = None,
     indices: list[int] | None = None,
     on_result=None,
+    episode_fn=run_episode,
 ) -> list[dict]:
     """The episodes `indices` (default all) on `workers` processes at a time, each record
     handed to `on_result` as it comes. Each batch of at most `per_process` episodes runs in
     a fresh process that ends with the batch (no worker recycling inside a pool, which
     deadlocked Python 3.11's executor once): a worker's memory is bounded by its batch
-    (default `episodes_per_process(spec)`). A process that dies fails its batch's remaining
-    episodes, not the sweep."""
+    (default `episodes_per_process(spec)`). A process that dies does not fail the sweep:
+    the episodes it had not finished run again in a fresh one (WORKER_DEATH_RETRIES), and
+    each record says how many of its processes died (`worker_deaths`). `episode_fn(spec, i)`
+    runs episode i (a module-level function: it is sent to the workers by name)."""
     per_process = episodes_per_process(spec) if per_process is None else per_process
     todo = list(range(spec.episodes)) if indices is None else list(indices)
     pending: queue.SimpleQueue = queue.SimpleQueue()
+    deaths: dict[int, int] = {}
     for batch in batches(todo, workers, per_process):
         pending.put(batch)
     results: list[dict] = []
     lock = threading.Lock()
     pools: list[ProcessPoolExecutor] = []
     stopping = threading.Event()
+    running = threading.Semaphore(0)  # batches queued or under way: a slot waits for a requeued one
+    outstanding = [len(todo)]
+
+    def take(r: dict, bar) -> bool:
+        with lock:
+            if stopping.is_set():
+                return False
+            r["worker_deaths"] = deaths.get(r["episode"], 0)
+            results.append(r)
+            outstanding[0] -= 1
+            if on_result is not None:
+                on_result(r)
+            bar.update(1)
+            if outstanding[0] == 0:
+                for _ in range(max(1, workers)):
+                    running.release()
+            return True
+
+    def run_batch(batch: list[int], bar) -> None:
+        with ProcessPoolExecutor(
+            max_workers=1,
+            mp_context=get_context("spawn"),
+            initializer=exit_with_parent,
+            initargs=(os.getpid(),),
+        ) as pool:
+            with lock:
+                pools.append(pool)
+            futures = {pool.submit(episode_fn, spec, i): i for i in batch}
+            processes = list((getattr(pool, "_processes", None) or {}).values())
+            lost: list[int] = []
+            other = ""
+            for f in as_completed(futures):
+                try:
+                    r = f.result()
+                except Exception as e:  # the process died (BrokenProcessPool) or could not start
+                    if stopping.is_set():
+                        return
+                    lost.append(futures[f])
+                    if not isinstance(e, BrokenProcessPool):
+                        other = f": {type(e).__name__}: {e}"
+                    continue
+                if not take(r, bar):
+                    return
+        if not lost:
+            return
+        for process in processes:
+            process.join(5.0)
+        cause = death_cause(processes[0].exitcode if processes else None) + other
+        # the one process ran its batch in order: the first episode lost was under way, the
+        # others had not started (they run again as they were)
+        lost = [i for i in batch if i in lost]
+        culprit, unstarted = lost[0], lost[1:]
+        deaths[culprit] = deaths.get(culprit, 0) + 1
+        if unstarted:
+            pending.put(unstarted)
+            running.release()
+        if deaths[culprit] <= WORKER_DEATH_RETRIES:
+            bar.write(f"pegbot eval: the worker died under episode {culprit} ({cause}); running it again")
+            pending.put([culprit])
+            running.release()
+        else:
+            r = error_record(
+                spec, culprit, f"its worker process died {deaths[culprit]} times, last {cause}", "", False
+            )
+            take(r, bar)
 
     def slot(bar) -> None:
-        while True:
+        while not stopping.is_set():
             try:
                 batch = pending.get_nowait()
             except queue.Empty:
-                return
-            if stopping.is_set():
-                return
-            with ProcessPoolExecutor(
-                max_workers=1,
-                mp_context=get_context("spawn"),
-                initializer=exit_with_parent,
-                initargs=(os.getpid(),),
-            ) as pool:
                 with lock:
-                    pools.append(pool)
-                futures = {pool.submit(run_episode, spec, i): i for i in batch}
-                for f in as_completed(futures):
-                    try:
-                        r = f.result()
-                    except Exception as e:  # the process died (BrokenProcessPool) or could not start
-                        if stopping.is_set():
-                            return
-                        r = error_record(spec, futures[f], f"worker process failed: {e}", "", False)
-                    with lock:
-                        if stopping.is_set():
-                            return
-                        results.append(r)
-                        if on_result is not None:
-                            on_result(r)
-                        bar.update(1)
+                    if outstanding[0] == 0:
+                        return
+                running.acquire()  # a batch requeued, or the sweep's end
+                continue
+            run_batch(batch, bar)
 
     with progress_bar(len(todo), progress) as bar, worker_threads_env():
+        if not todo:
+            return []
         threads = [threading.Thread(target=slot, args=(bar,), daemon=True) for _ in range(max(1, workers))]
         for t in threads:
             t.start()

@@ -91,6 +91,8 @@ def summarize(spec: EvalSpec, results: list[dict], wall_time_s: float) -> dict:
         "wall_time_s": wall_time_s,
         # the largest resident memory any worker reached (MiB), at the end of its episodes
         "peak_rss_mb": max((r.get("peak_rss_mb") or 0.0 for r in results), default=None),
+        # worker processes that died under an episode (each of its episodes then ran again)
+        "worker_deaths": sum(r.get("worker_deaths") or 0 for r in results),
         "approach": spec.approach,
         "seed": spec.seed,
         "joint_offset_max_rad": spec.joint_offset_max_rad,

@@ -103,3 +103,41 @@ def test_pool_workers_start_with_one_thread_per_library(monkeypatch):
     assert seen["OPENBLAS_NUM_THREADS"] == "1" and seen["LP_NUM_THREADS"] == "1"
     assert seen["OMP_NUM_THREADS"] == "3"
     assert "OPENBLAS_NUM_THREADS" not in os.environ and os.environ["OMP_NUM_THREADS"] == "3"
+
+
+DIE_ENV = "PEGBOT_TEST_DIE"  # "episodes to kill their worker:folder for the marks"
+
+
+def _die_on_some(spec, i: int) -> dict:
+    """A stand-in episode: it kills its own process (as a native crash would) the first time
+    for each episode listed in DIE_ENV, and every time for one listed with a '!'."""
+    listed, folder = os.environ[DIE_ENV].split(":", 1)
+    names = listed.split(",")
+    mark = Path(folder) / f"{i}.died"
+    if f"{i}!" in names or (str(i) in names and not mark.exists()):
+        mark.touch()
+        os.kill(os.getpid(), signal.SIGKILL)
+    return {"episode": i, "success": True, "reason": None, "pid": os.getpid()}
+
+
+def test_the_episodes_of_a_worker_that_died_run_again(monkeypatch, tmp_path):
+    """A worker killed under an episode loses no record and fails no episode: the episodes
+    was running runs again in a fresh process (its record counts the death), as do those it
+    had not started; one that kills every process it runs in ends as an error that names the
+    signal."""
+    from pegbot.evaluation import EvalSpec
+    from pegbot.evaluation.pool import WORKER_DEATH_RETRIES, run_pool
+
+    monkeypatch.setenv(DIE_ENV, f"1,4!:{tmp_path}")
+    seen = []
+    results = run_pool(
+        EvalSpec(6), 2, progress=False, per_process=3, episode_fn=_die_on_some, on_result=seen.append
+    )
+    assert [r["episode"] for r in results] == list(range(6)) and len(seen) == 6
+    by = {r["episode"]: r for r in results}
+    assert by[1]["success"] and by[1]["worker_deaths"] == 1
+    assert not by[4]["success"] and by[4]["worker_deaths"] == WORKER_DEATH_RETRIES + 1
+    assert "SIGKILL" in by[4]["reason"] and by[4]["pid"] is None
+    # episodes 2 and 5 had not started when their batches' workers died: run in a fresh one
+    assert all(by[i]["success"] and by[i]["worker_deaths"] == 0 for i in (0, 2, 3, 5))
+    assert by[1]["pid"] != by[0]["pid"] and by[5]["pid"] != by[3]["pid"]
