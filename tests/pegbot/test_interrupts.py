@@ -119,7 +119,7 @@ def test_an_interrupted_design_stops_at_once_and_writes_nothing(tmp_path):
 @pytest.mark.slow
 def test_an_interrupted_sweep_keeps_its_journal_and_resumes_to_the_same_outcomes(tmp_path):
     sweep, whole = tmp_path / "sweep", tmp_path / "whole"
-    p = start("eval", "--episodes", 3, "--seed", 11, "--workers", 1, "--out", sweep)
+    p = start("eval", "--episodes", 3, "--seed", 11, "--workers", 1, "--world", "kind", "--out", sweep)
     journal = sweep / "episodes.jsonl"
     wait_for(p, lambda: journal.is_file() and journal.read_text().count("\n") >= 1, "finished an episode")
     workers = children(p.pid)
@@ -137,7 +137,19 @@ def test_an_interrupted_sweep_keeps_its_journal_and_resumes_to_the_same_outcomes
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["resumed_episodes"] == len(done)
     r = run_pegbot(
-        "eval", "--episodes", 3, "--seed", 11, "--workers", 1, "--out", whole, "--json", timeout=600
+        "eval",
+        "--episodes",
+        3,
+        "--seed",
+        11,
+        "--workers",
+        1,
+        "--world",
+        "kind",
+        "--out",
+        whole,
+        "--json",
+        timeout=600,
     )
     assert r.returncode == 0, r.stderr
     keys = ("episode", "success", "reason", "hole_estimate_error_m", "insertion_error_m")

@@ -84,7 +84,7 @@ def main(out_dir: str, episodes: int) -> None:
     worker = cluster.add_node(num_cpus=1, node_ip_address="127.0.0.1")
     cluster.wait_for_nodes()
     # offsets this large fail some episodes: their files must come back from the worker nodes
-    spec = EvalSpec(episodes=episodes, seed=3, out_dir=out_dir, joint_offset_max_rad=0.3)
+    spec = EvalSpec(episodes=episodes, seed=3, out_dir=out_dir, joint_offset_max_rad=0.3, world="kind")
     journal = Path(out_dir) / "episodes.jsonl"
     seen: dict = {}
 

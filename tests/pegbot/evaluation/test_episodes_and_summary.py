@@ -45,7 +45,9 @@ def test_episodes_are_reproducible():
 @pytest.mark.slow
 def test_eval_on_a_local_ray_cluster(tmp_path):
     pytest.importorskip("ray")
-    summary = evaluate(EvalSpec(2, 3, Scenario()), workers=2, ray_address=None, progress=False)
+    summary = evaluate(
+        EvalSpec(2, 3, Scenario.kind(), world="kind"), workers=2, ray_address=None, progress=False
+    )
     assert summary["episodes"] == 2
     assert set(summary) >= {"successes", "success_rate", "ci95", "failures", "errors_m", "wall_time_s"}
 
@@ -79,7 +81,9 @@ def test_no_worker_process_runs_more_than_its_batch():
     """pydrake 1.51 keeps every station a process built: a process ends after its batch."""
     from pegbot.evaluation.pool import run_pool
 
-    results = run_pool(EvalSpec(3, 5, Scenario()), workers=1, progress=False, per_process=2)
+    results = run_pool(
+        EvalSpec(3, 5, Scenario.kind(), world="kind"), workers=1, progress=False, per_process=2
+    )
     assert [r["episode"] for r in results] == [0, 1, 2]
     by_pid = Counter(r["pid"] for r in results)
     assert sorted(by_pid.values()) == [1, 2], by_pid

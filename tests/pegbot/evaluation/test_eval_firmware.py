@@ -14,8 +14,10 @@ MIN_LINES = 500  # a mission sends a servo frame and a track command every 20 ms
 NOISE_RATE = "0.002"  # per byte: some 1000 bytes a second each way, a few corrupted lines a second
 
 
-DRAWS = ("--episodes", str(EPISODES), "--workers", "2", "--seed", "3", "--joint-offset-max", "0.0349")
-ONE_DRAW = ("--episodes", "1", "--workers", "1", "--seed", "3", "--joint-offset-max", "0.0349")
+# the kind world: these tests are of the wire, not of the room
+WORLD = ("--world", "kind")
+DRAWS = ("--episodes", str(EPISODES), "--workers", "2", "--seed", "3", "--joint-offset-max", "0.0349", *WORLD)
+ONE_DRAW = ("--episodes", "1", "--workers", "1", "--seed", "3", "--joint-offset-max", "0.0349", *WORLD)
 
 
 def test_eval_through_the_firmware_runs_every_episode_over_the_wire(tmp_path):

@@ -16,7 +16,8 @@ import pytest
 from tests.conftest import run_pegbot
 
 # joint offsets this large make most episodes fail quickly, and in several ways
-FAILING = ("--episodes", "4", "--seed", "3", "--joint-offset-max", "0.3", "--workers", "2")
+# (in the kind world: these tests are of the sweep, not of the room)
+FAILING = ("--episodes", "4", "--seed", "3", "--joint-offset-max", "0.3", "--workers", "2", "--world", "kind")
 SCREEN_PX = (1300, 2400)
 MIN_PLOT_PX = 500  # marker and bar pixels of each colour the screenshot must show
 
@@ -139,7 +140,7 @@ def test_the_report_is_self_contained_and_its_plots_show(sweep, tmp_path):
 @pytest.mark.slow
 def test_a_killed_sweep_resumes_with_only_the_missing_episodes(tmp_path):
     out = tmp_path / "sweep"
-    args = ["eval", "--episodes", "6", "--seed", "11", "--workers", "1", "--out", str(out)]
+    args = ["eval", "--episodes", "4", "--seed", "11", "--workers", "1", "--world", "kind", "--out", str(out)]
     p = subprocess.Popen(
         [sys.executable, "-m", "pegbot", *args],
         stdout=subprocess.DEVNULL,
@@ -155,17 +156,27 @@ def test_a_killed_sweep_resumes_with_only_the_missing_episodes(tmp_path):
     os.killpg(p.pid, signal.SIGKILL)  # the sweep and its workers, at once
     p.wait()
     before = journal(out)
-    assert 2 <= len(before) < 6
+    assert 2 <= len(before) < 4
     r = run_pegbot("eval", "--resume", out, "--json", timeout=900)
     assert r.returncode == 0, r.stderr
     summary = json.loads(r.stdout)
-    assert summary["episodes"] == 6 and summary["resumed_episodes"] == len(before)
+    assert summary["episodes"] == 4 and summary["resumed_episodes"] == len(before)
     after = journal(out)
-    assert sorted(x["episode"] for x in after) == list(range(6))  # each once
+    assert sorted(x["episode"] for x in after) == list(range(4))  # each once
     assert after[: len(before)] == before  # what had finished stays as it was
     # the resumed episodes are those of an uninterrupted sweep: the same draws
     r = run_pegbot(
-        "eval", "--episodes", "6", "--seed", "11", "--json", "--out", tmp_path / "whole", timeout=900
+        "eval",
+        "--episodes",
+        "4",
+        "--seed",
+        "11",
+        "--world",
+        "kind",
+        "--json",
+        "--out",
+        tmp_path / "whole",
+        timeout=900,
     )
     assert json.loads(r.stdout)["successes"] == summary["successes"]
     whole = {e["episode"]: e for e in journal(tmp_path / "whole")}

@@ -102,7 +102,9 @@ def test_a_sweep_grows_with_the_same_draws(tmp_path):
     """Two episodes, then grown to three: the first two records as they were (not run again),
     and the third the episode a three-episode sweep of that seed draws."""
     grown, whole = tmp_path / "grown", tmp_path / "whole"
-    assert run_pegbot("eval", "--episodes", 2, "--seed", 9, "--out", grown, "--no-record").returncode in (
+    assert run_pegbot(
+        "eval", "--episodes", 2, "--seed", 9, "--world", "kind", "--out", grown, "--no-record"
+    ).returncode in (
         0,
         1,
     )
@@ -113,7 +115,9 @@ def test_a_sweep_grows_with_the_same_draws(tmp_path):
     assert summary["episodes"] == 3 and summary["resumed_episodes"] == 2
     after = (grown / "episodes.jsonl").read_text().splitlines()
     assert after[:2] == before and len(after) == 3
-    assert run_pegbot("eval", "--episodes", 3, "--seed", 9, "--out", whole, "--no-record").returncode in (
+    assert run_pegbot(
+        "eval", "--episodes", 3, "--seed", 9, "--world", "kind", "--out", whole, "--no-record"
+    ).returncode in (
         0,
         1,
     )
