@@ -28,12 +28,72 @@ def peg_mask(color: np.ndarray, low=PEG_HSV_LOW, high=PEG_HSV_HIGH) -> np.ndarra
     return cv2.inRange(hsv, np.array(low, np.uint8), np.array(high, np.uint8))
 
 
-def peg_ignore_mask(color: np.ndarray, margin_px: int = 3, low=PEG_HSV_LOW, high=PEG_HSV_HIGH) -> np.ndarray:
+def peg_ignore_mask(
+    color: np.ndarray,
+    margin_px: int = 3,
+    low=PEG_HSV_LOW,
+    high=PEG_HSV_HIGH,
+    region: np.ndarray | None = None,
+) -> np.ndarray:
     """Pixels (H, W bool) of the peg, grown by `margin_px`: what the target's detection and
-    the board's depth must leave out when the peg is in front of the board."""
+    the board's depth must leave out when the peg is in front of the board. With `region`
+    (H, W bool, `peg_region`), the peg's silhouette there (`peg_silhouette`): a wooden
+    desk's grain elsewhere in view stays in (the grey bands left between its ignored
+    streaks were taken for rings), and the peg's side a lamp burns white is left out."""
     mask = peg_mask(color, low, high)
+    if region is not None:
+        mask = peg_silhouette(color, region, low, high).view(np.uint8)
     k = 2 * margin_px + 1
     return cv2.dilate(mask, np.ones((k, k), np.uint8)) > 0
+
+
+# A pixel whose every channel is at least this (grey, 0-255) is burnt white: a lamp overhead
+# washes the peg's painted side out to the sensor's ceiling, where only its end keeps its colour.
+PEG_WASHED_GREY = 230
+
+
+def peg_silhouette(color: np.ndarray, region: np.ndarray, low=PEG_HSV_LOW, high=PEG_HSV_HIGH) -> np.ndarray:
+    """The peg in `color` (H, W bool) within `region` (`peg_region`): its colour, and the
+    burnt-white pixels (PEG_WASHED_GREY) joined to it, its side under a lamp."""
+    colour = (peg_mask(color, low, high) > 0) & region
+    washed = (color.min(axis=2) >= PEG_WASHED_GREY) & region
+    if not colour.any() or not washed.any():
+        return colour
+    _, labels = cv2.connectedComponents((colour | washed).view(np.uint8), connectivity=8)
+    keep = np.unique(labels[colour])
+    return np.isin(labels, keep[keep > 0])
+
+
+# How far (m, across the view at the peg's nearest point) the peg may appear from where the
+# model puts it: the camera's mount error on the tool (the eval draws up to 3 mm) and more.
+PEG_REGION_MARGIN_M = 0.005
+
+
+def peg_region(X_EC: np.ndarray, intr, tool, margin_m: float = PEG_REGION_MARGIN_M) -> np.ndarray:
+    """Where the peg can appear in the image (H, W bool): the silhouette the model gives
+    the peg (its two end circles, `tool`'s radius and length back from the tool point, seen
+    through X_EC and `intr`), grown by `margin_m` (m) at the peg's nearest depth."""
+    t = np.linspace(0.0, 2 * np.pi, 72, endpoint=False)
+    ends = [
+        np.stack(
+            [np.full_like(t, x), tool.p_ET[1] + tool.peg_radius_m * np.cos(t), tool.peg_radius_m * np.sin(t)],
+            1,
+        )
+        for x in (tool.p_ET[0], tool.p_ET[0] - tool.peg_length_m)
+    ]
+    X_CE = np.linalg.inv(X_EC)
+    pts_C = np.concatenate(ends) @ X_CE[:3, :3].T + X_CE[:3, 3]
+    pts_C = pts_C[pts_C[:, 2] > 1e-3]
+    region = np.zeros((intr.height, intr.width), np.uint8)
+    if len(pts_C) == 0:
+        return region > 0
+    grow_px = intr.fx * margin_m / float(pts_C[:, 2].min())
+    a = np.linspace(0.0, 2 * np.pi, 16, endpoint=False)
+    ring = grow_px * np.stack([np.cos(a), np.sin(a)], 1)
+    uv = (intr.project(pts_C)[:, None, :] + ring[None]).reshape(-1, 2)
+    hull = cv2.convexHull(np.round(np.clip(uv, -1e4, 1e4)).astype(np.int32))
+    cv2.fillConvexPoly(region, hull, 1)
+    return region > 0
 
 
 # The peg rides within this of its camera (m): a component of the peg's colour whose depth
@@ -41,21 +101,27 @@ def peg_ignore_mask(color: np.ndarray, margin_px: int = 3, low=PEG_HSV_LOW, high
 PEG_FAR_M = 0.3
 
 
-def _peg_component(color: np.ndarray, low, high, depth_m: np.ndarray | None = None) -> np.ndarray | None:
-    """The largest component of the peg's colour (bool mask); with `depth_m` (m), the
-    largest whose depth returns' median is within PEG_FAR_M (or that has none: the D435i
-    returns nothing nearer than its Min-Z)."""
+def _near(z: np.ndarray) -> bool:
+    """Whether a component's depth returns `z` (m, 0 where none) put it within PEG_FAR_M
+    of the camera, or it has none (the D435i returns nothing nearer than its Min-Z)."""
+    z = z[z > 0]
+    return z.size == 0 or bool(np.median(z) < PEG_FAR_M)
+
+
+def _peg_component(
+    color: np.ndarray, low, high, depth_m: np.ndarray | None = None, region: np.ndarray | None = None
+) -> np.ndarray | None:
+    """The largest component of the peg's colour (bool mask), within `region` if given;
+    with `depth_m` (m), the largest near the camera (`_near`)."""
     mask = peg_mask(color, low, high)
+    if region is not None:
+        mask = np.where(region, mask, 0).astype(np.uint8)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(mask)
     for k in 1 + np.argsort(-stats[1:, cv2.CC_STAT_AREA], kind="stable"):
         if stats[k, cv2.CC_STAT_AREA] < MIN_PEG_PIXELS:
             return None
         component = labels == k
-        if depth_m is None:
-            return component
-        z = depth_m[component]
-        z = z[z > 0]
-        if z.size == 0 or np.median(z) < PEG_FAR_M:
+        if depth_m is None or _near(depth_m[component]):
             return component
     return None
 
@@ -88,15 +154,24 @@ def observe_peg(
     low=PEG_HSV_LOW,
     high=PEG_HSV_HIGH,
     near_m: float | None = None,
+    region: np.ndarray | None = None,
 ):
     """The peg's silhouette top and, where the depth image has a return, its surface points;
     None when the peg is not in view. With `near_m` (m) and depth, the silhouette takes in
-    what is nearer than that and joined to the peg's colour (`_grown_by_depth`)."""
-    peg = _peg_component(color, low, high, depth_m)
+    what is nearer than that and joined to the peg's colour (`_grown_by_depth`); with
+    `region` (`peg_region`), only the peg's colour there (a wall of its hue under warm
+    light joins it otherwise), and the burnt-white pixels there joined to it (nearer than
+    the D435i's Min-Z, a lamp-lit side has no depth to grow by)."""
+    peg = _peg_component(color, low, high, depth_m, region)
     if peg is None:
         return None
     if near_m is not None and depth_m is not None:
         peg = _grown_by_depth(peg, depth_m, near_m)
+    if region is not None:
+        washed = (color.min(axis=2) >= PEG_WASHED_GREY) & region
+        _, labels = cv2.connectedComponents((peg | washed).view(np.uint8), connectivity=8)
+        keep = np.unique(labels[peg])
+        peg = np.isin(labels, keep[keep > 0])
     ys, xs = np.nonzero(peg)
     top = ys.min()
     top_uv = np.array([float(xs[ys == top].mean()), float(top) - 0.5])

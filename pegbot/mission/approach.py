@@ -11,6 +11,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from pegbot.mission.config import VisualApproachConfig
+from pegbot.mission.sighting import peg_region_of
 from pegbot.models import RobotParams
 from pegbot.perception.geometry import estimate_hole
 from pegbot.perception.peg import camera_offset_from_peg, observe_peg, peg_ignore_mask, predicted_peg_top
@@ -125,14 +126,14 @@ class ApproachOutput:
     nudge: Nudge | None = None  # drive the tracks this way for one frame, then stop
 
 
-def hole_in_frame(frame, detector, intrinsics):
+def hole_in_frame(frame, detector, params: RobotParams):
     """The target detected in `frame`, the peg masked out, and the hole in the camera frame
     (None if unseen): the visual servo's sighting, and its replay's."""
-    ignore = peg_ignore_mask(frame.color)  # the peg is in front of the board
+    ignore = peg_ignore_mask(frame.color, region=peg_region_of(params))  # the peg is in front of the board
     det = detector.detect(frame.color, ignore)
     if not det.found or frame.depth_m is None:
         return det, None
-    return det, estimate_hole(det.target, frame.depth_m, intrinsics, ignore)
+    return det, estimate_hole(det.target, frame.depth_m, params.camera.intrinsics, ignore)
 
 
 def camera_mount_from_peg(params: RobotParams, frames) -> tuple[np.ndarray, np.ndarray]:
@@ -143,7 +144,7 @@ def camera_mount_from_peg(params: RobotParams, frames) -> tuple[np.ndarray, np.n
     near_m = predicted_peg_top(params.camera.X_EC, intr, tool.peg_radius_m, tool.p_ET)[1] + PEG_NEAR_MARGIN_M
     offsets = []
     for frame in frames:
-        view = observe_peg(frame.color, frame.depth_m, intr, near_m=near_m)
+        view = observe_peg(frame.color, frame.depth_m, intr, near_m=near_m, region=peg_region_of(params))
         if view is not None:
             offsets.append(
                 camera_offset_from_peg(
@@ -198,7 +199,7 @@ class VisualApproach:
     def see_hole(self, frame):
         """The hole in `frame` (camera frame), the peg masked out; None if unseen. Told to
         `on_sight(frame, detection, hole)` when set."""
-        det, hole = hole_in_frame(frame, self.detector, self.params.camera.intrinsics)
+        det, hole = hole_in_frame(frame, self.detector, self.params)
         if self.on_sight is not None:
             self.on_sight(frame, det, hole)
         return hole

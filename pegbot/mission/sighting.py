@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pegbot.perception.geometry import estimate_hole, to_base
-from pegbot.perception.peg import peg_ignore_mask
+from pegbot.perception.peg import peg_ignore_mask, peg_region
 from pegbot.perception.target import Detection
 from pegbot.planning.base_control import along_path_offset
 
@@ -35,12 +35,29 @@ class HoleEstimate:
     offset_m: float
 
 
+_REGIONS: dict = {}
+
+
+def peg_region_of(params) -> np.ndarray:
+    """`peg_region` of the robot `params` (its camera mount, intrinsics and tool), made once
+    per mount: where the mission looks for its own peg in a frame."""
+    cam, tool = params.camera, params.tool
+    key = (cam.X_EC.tobytes(), cam.intrinsics, tool)
+    if key not in _REGIONS:
+        if len(_REGIONS) > 16:
+            _REGIONS.clear()
+        _REGIONS[key] = peg_region(cam.X_EC, cam.intrinsics, tool)
+    return _REGIONS[key]
+
+
 def sight_frame(frame, servo_echo, detector, params, kin, min_confidence: float):
     """(detection, Sighting or None): the target detected in `frame` and, when it is found
     with `min_confidence` and its depth gives the hole, the hole carried into B through the
     arm's angles `servo_echo()` (rad, read after the detection, as the mission does). The
     mission's and the replay's sighting."""
-    ignore = peg_ignore_mask(frame.color)  # the arm's own peg may stand in front of the board
+    ignore = peg_ignore_mask(
+        frame.color, region=peg_region_of(params)
+    )  # the arm's own peg may stand in front of the board
     det = detector.detect(frame.color, ignore)
     if not det.found or det.target.confidence < min_confidence or frame.depth_m is None:
         return det, None

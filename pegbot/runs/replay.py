@@ -105,7 +105,7 @@ def replay(recording: Recording, params: RobotParams, config: MissionConfig | No
             depth = None if counts is None else z16_depth_m(counts, unit)
             frame = Frame(color, d["frame_t"], depth)
             if "p_C_m" in d:  # the visual approach's: the hole in the camera frame
-                det, hole = hole_in_frame(frame, detector, params.camera.intrinsics)
+                det, hole = hole_in_frame(frame, detector, params)
                 again, m, keys = (
                     RunRecorder.visual_record(frame, det, hole, d["phase_index"]),
                     None,

@@ -16,8 +16,9 @@ ALONG_TOL_M = 6e-4
 
 
 def _frame(params, offset, depth_noise_m, camera_ideal):
+    """A frame of the peg in the kind world (its geometry's test; a lamp-lit peg's below)."""
     scenario = replace(
-        Scenario(),
+        Scenario.kind(),
         target=TargetPlacement(present=False),
         camera_offset=tuple(offset),
         depth_noise_m=depth_noise_m,
@@ -34,12 +35,15 @@ def _frame(params, offset, depth_noise_m, camera_ideal):
 def test_offset_in_all_three_axes_from_the_rendered_peg(params, rng, camera_ideal, min_points):
     """The ideal camera gives depth on the whole peg; the D435i at its 424x240 profile on the
     part beyond its Min-Z and outside the depth edges: enough for the same tolerances."""
+    from pegbot.perception.peg import peg_region
+
     intr, X_EC, r = params.camera.intrinsics, params.camera.X_EC, params.tool.peg_radius_m
+    region = peg_region(X_EC, intr, params.tool)
     a_C = X_EC[:3, :3].T @ [1.0, 0.0, 0.0]  # the peg's axis in C
     for k in range(4):
         offset = np.zeros(3) if k == 0 else rng.uniform(-0.003, 0.003, 3)
         frame = _frame(params, offset, depth_noise_m=0.002 * (k % 2), camera_ideal=camera_ideal)
-        view = observe_peg(frame.color, frame.depth_m, intr)
+        view = observe_peg(frame.color, frame.depth_m, intr, region=region)
         assert view is not None and len(view.points_C) > min_points
         err = camera_offset_from_peg(view, X_EC, intr, r, params.tool.p_ET, params.tool.peg_length_m) - offset
         along = err @ a_C
@@ -117,3 +121,78 @@ def test_a_washed_out_peg_is_taken_in_by_its_depth():
     expected = np.zeros_like(peg)
     expected[10:55, 15:25] = True
     assert np.array_equal(grown, expected)
+
+
+def test_a_wooden_desk_is_not_left_out_as_the_peg(params):
+    """A GL frame in a drawn classroom (seed 0, episode 136) while the car searched: the
+    desk's wood grain is of the peg's colour. Left out by colour alone, the grey bands
+    between its streaks, levelled, made rings around the peg's tip and the car aligned on
+    nothing; left out where the model puts the peg, only the peg is."""
+    from pathlib import Path
+
+    import cv2
+
+    from pegbot.perception.peg import peg_ignore_mask, peg_mask, peg_region
+    from pegbot.perception.target import TargetDetector
+
+    color = cv2.imread(str(Path(__file__).parent / "data" / "desk_grain_gl.png"))
+    region = peg_region(params.camera.X_EC, params.camera.intrinsics, params.tool)
+    by_colour = peg_ignore_mask(color)
+    where_the_peg_is = peg_ignore_mask(color, region=region)
+    assert where_the_peg_is.sum() < 0.2 * by_colour.sum()  # the desk's streaks stay in view
+    peg = (peg_mask(color) > 0) & region
+    assert peg.sum() > 1000 and where_the_peg_is[peg].all()  # the peg is still left out
+    assert TargetDetector().detect(color, by_colour).found  # what the mission took for the target
+    assert not TargetDetector().detect(color, where_the_peg_is).found
+
+
+def test_the_peg_region_holds_the_rendered_peg_under_a_mount_error(params, rng):
+    """The peg as rendered with the camera off its mount by up to 3 mm (the eval's draws)
+    lies inside the region the model gives it; and the region is a small part of the view."""
+    from pegbot.perception.peg import peg_mask, peg_region
+
+    region = peg_region(params.camera.X_EC, params.camera.intrinsics, params.tool)
+    assert region.mean() < 0.1
+    for _ in range(3):
+        offset = rng.uniform(-0.003, 0.003, 3)
+        scenario = replace(
+            Scenario.kind(), target=TargetPlacement(present=False), camera_offset=tuple(offset)
+        )
+        station = build_sim_diagram(params, scenario)
+        sim, ctx = make_simulator(station, params.home_q)
+        color = SimCameraSource(station, sim, ctx).read().color
+        peg = peg_mask(color) > 0
+        assert peg.sum() > 500 and region[peg].all(), offset
+
+
+# the camera's mount error drawn for seed 0's episode 148 (m, in C)
+LAMP_FRAME_OFFSET_M = (0.0006538204206739217, -0.002757629977602289, 0.0016504509345464814)
+LAMP_OFFSET_TOL_M = 3e-4
+
+
+def test_the_peg_side_a_lamp_burns_white_is_still_the_peg(params):
+    """A GL frame of the visual approach in a drawn classroom (seed 0, episode 148): a lamp
+    overhead burns the peg's side white, its end alone keeps its colour, and nearer than
+    Min-Z the side has few depth returns. Read off its colour alone, the mount came out
+    4 mm wrong and the peg hit the board beside the hole; with the burnt-white side joined
+    to it where the model puts the peg, the reading is the drawn error's."""
+    from pathlib import Path
+
+    import cv2
+
+    from pegbot.perception.peg import peg_region, predicted_peg_top
+
+    data = Path(__file__).parent / "data"
+    color = cv2.imread(str(data / "peg_lamp_gl.png"))
+    depth_m = cv2.imread(str(data / "peg_lamp_gl_depth_mm.png"), cv2.IMREAD_UNCHANGED) * 1e-3
+    intr, X_EC, tool = params.camera.intrinsics, params.camera.X_EC, params.tool
+    near_m = predicted_peg_top(X_EC, intr, tool.peg_radius_m, tool.p_ET)[1] + 0.008
+    region = peg_region(X_EC, intr, tool)
+
+    def offset(view):
+        return camera_offset_from_peg(view, X_EC, intr, tool.peg_radius_m, tool.p_ET, tool.peg_length_m)
+
+    end_only = offset(observe_peg(color, depth_m, intr, near_m=near_m))
+    whole = offset(observe_peg(color, depth_m, intr, near_m=near_m, region=region))
+    assert np.linalg.norm(end_only - LAMP_FRAME_OFFSET_M) > 0.003  # what the mission had
+    assert np.linalg.norm(whole - LAMP_FRAME_OFFSET_M) < LAMP_OFFSET_TOL_M
