@@ -22,6 +22,12 @@ from pegbot.planning.kinematics import ArmKinematics
 from pegbot.planning.separation import SweepBounds
 
 COLLISION_QUERY_M = 0.02  # distances beyond this are reported as this
+# The camera's view of a disc is checked along rays from its origin to the disc's centre and
+# VIEW_RIM_RAYS points of its rim, sampled every VIEW_RAY_STEP_M from VIEW_RAY_CLEAR_M out
+# to VIEW_RAY_CLEAR_M short of the disc (m).
+VIEW_RIM_RAYS = 16
+VIEW_RAY_STEP_M = 0.004
+VIEW_RAY_CLEAR_M = 0.005
 SWEEP_TOL_M = 1e-9  # a sweep's smallest distance is within this of every sample's
 BOARD_SCOPE, ARM_SCOPE = "board::", "pegbot_arm::"  # the collision geometries' model scopes
 
@@ -137,6 +143,45 @@ class CollisionChecker:
         return best, [
             f"{name(p.id_A)} / {name(p.id_B)}" for p, d in zip(pairs, distances, strict=True) if d < 0.0
         ]
+
+    def view_blockers(
+        self, q: np.ndarray, X_EC: np.ndarray, p_B: np.ndarray, radius_m: float, skip=("peg", "camera")
+    ) -> list[str]:
+        """The robot's own collision geometries (the arm's and the car's, the board's never;
+        those named in `skip` left out: the peg is meant to be in view) that stand between
+        the camera (mounted at X_EC on the tool, 4x4 m) at arm angles q (rad) and a disc of
+        `radius_m` (m) about p_B (m, in B) facing it: those any of the rays from the
+        camera's origin to the disc's centre and rim (VIEW_RIM_RAYS) passes through, each as
+        "body/geometry". Empty when the view is clear."""
+        self._set_arm(np.asarray(q, dtype=float))
+        X_BC = self._kin.fk(q) @ X_EC
+        p_BC, p_B = X_BC[:3, 3], np.asarray(p_B, dtype=float)
+        axis = p_B - p_BC
+        length = float(np.linalg.norm(axis))
+        if length <= 2 * VIEW_RAY_CLEAR_M:
+            return []
+        axis /= length
+        u = np.cross(axis, [0.0, 0.0, 1.0])
+        u = u / np.linalg.norm(u) if np.linalg.norm(u) > 1e-9 else np.array([1.0, 0.0, 0.0])
+        v = np.cross(axis, u)
+        a = np.linspace(0.0, 2 * np.pi, VIEW_RIM_RAYS, endpoint=False)
+        ends = np.vstack([p_B, p_B + radius_m * (np.cos(a)[:, None] * u + np.sin(a)[:, None] * v)])
+        X_WB = self._frame_B.CalcPoseInWorld(self.plant_context).GetAsMatrix4()
+        query = self._query_port.Eval(self.plant_context)
+        name = self._inspector.GetName
+        skipped = {f"{ARM_SCOPE}{k}" for k in skip}
+        found: dict[str, None] = {}
+        for end in ends:
+            ray = end - p_BC
+            n = float(np.linalg.norm(ray))
+            for t in np.arange(VIEW_RAY_CLEAR_M, n - VIEW_RAY_CLEAR_M, VIEW_RAY_STEP_M) / n:
+                p_W = X_WB[:3, :3] @ (p_BC + t * ray) + X_WB[:3, 3]
+                for d in query.ComputeSignedDistanceToPoint(p_W, 0.0):
+                    g = name(d.id_G)
+                    if d.distance <= 0.0 and not g.startswith(BOARD_SCOPE) and g not in skipped:
+                        body = self.plant.GetBodyFromFrameId(self._inspector.GetFrameId(d.id_G)).name()
+                        found[f"{body}/{g.split('::')[-1]}"] = None
+        return list(found)
 
     def sweep(self, qs: np.ndarray) -> tuple[float, list[str], int | None]:
         """`min_distance` over the rows of qs (N, 4) rad: the smallest (m, at most

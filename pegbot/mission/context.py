@@ -19,8 +19,14 @@ from pegbot.planning.base_control import BaseController
 from pegbot.planning.exceptions import PlanningError
 from pegbot.planning.kinematics import ArmKinematics
 from pegbot.planning.planner import VerifiedPlan, VerifiedPlanner
+from pegbot.planning.search_pose import RING_RADIUS_M
 from pegbot.robot_io.station import Station
 from pegbot.runlog import RunLog
+
+# Where the robot's own bodies hide the target from an aim, the wrist is tried this much
+# further each way (rad), this many times.
+AIM_STEP_RAD = 0.05
+AIM_STEPS = 6
 
 
 @dataclass
@@ -53,6 +59,7 @@ class MissionContext:
     phases: list[dict] = field(default_factory=list)
     last_sighting: Sighting | None = None
     last_good: Sighting | None = None  # the last frame the hole was seen in
+    _checker: object = None  # `_view_checker`'s
 
     @classmethod
     def build(cls, station, params, log=None, config=None, planner=None, **hooks) -> MissionContext:
@@ -116,8 +123,63 @@ class MissionContext:
             p_C = np.linalg.solve(X_BC, np.append(m.p_B, 1.0))[:3]
             q[3] += math.atan2(-p_C[1], p_C[2])
             q[3] = float(np.clip(q[3], lo[3] + 0.05, hi[3] - 0.05))
+        q = self.clear_view(q, m.p_B, lo[3] + 0.05, hi[3] - 0.05)
         self.station.command_servos(q)
         return q
+
+    def clear_view(self, q: np.ndarray, p_B: np.ndarray, lo: float, hi: float) -> np.ndarray:
+        """`q` (rad), or where the robot's own bodies would stand between the camera and the
+        target's rings about p_B (m, in B; the plant's collision geometry,
+        `CollisionChecker.view_blockers`), the nearest wrist pitch within [lo, hi] (rad, in
+        AIM_STEP_RAD steps) whose view is clear and still holds the rings; `q` when none
+        is (logged either way)."""
+        checker = self._view_checker()
+        X_EC = self.params.camera.X_EC
+        blockers = checker.view_blockers(q, X_EC, p_B, RING_RADIUS_M)
+        if not blockers:
+            return q
+        for k in range(1, AIM_STEPS + 1):
+            for sign in (-1.0, 1.0):
+                alt = q.copy()
+                alt[3] = q[3] + sign * k * AIM_STEP_RAD
+                if not lo <= alt[3] <= hi or not self._rings_in_view(alt, p_B):
+                    continue
+                if not checker.view_blockers(alt, X_EC, p_B, RING_RADIUS_M):
+                    self.log.write(
+                        "aim_cleared",
+                        t=self.station.time(),
+                        blockers=blockers,
+                        wrist_change_rad=float(alt[3] - q[3]),
+                    )
+                    return alt
+        self.log.write("aim_blocked", t=self.station.time(), blockers=blockers)
+        return q
+
+    def _view_checker(self):
+        """The robot's collision geometry for `clear_view`: the planner's verifier's, else
+        one of its own (made once)."""
+        if self._checker is None:
+            verifier = getattr(self.planner, "verifier", None)
+            if verifier is not None:
+                self._checker = verifier.collisions
+            else:
+                from pegbot.models.board import load_board
+                from pegbot.planning.collisions import CollisionChecker
+
+                self._checker = CollisionChecker(self.params, load_board())
+        return self._checker
+
+    def _rings_in_view(self, q: np.ndarray, p_B: np.ndarray) -> bool:
+        """Whether the target's rings about p_B (m, in B) lie whole in the image at q (rad)."""
+        intr = self.params.camera.intrinsics
+        X_BC = self.kin.fk(q) @ self.params.camera.X_EC
+        p_C = np.linalg.solve(X_BC, np.append(p_B, 1.0))[:3]
+        if p_C[2] <= 0:
+            return False
+        u, v = intr.project(p_C)
+        r = RING_RADIUS_M * intr.fx / p_C[2]
+        w, h = intr.size
+        return r <= u <= w - r and r <= v <= h - r
 
     def withdraw(self, q: np.ndarray) -> None:
         """Withdraw `back_off_m` along the tool's axis (model) from `q` (rad); nowhere when

@@ -151,3 +151,64 @@ def test_the_board_clearance_is_the_nearest_of_every_sample(planned):
         every = checker.board_distances(qs)
         assert every.min() - FCL_NOISE_M <= best <= every.min() + SWEEP_TOL_M + FCL_NOISE_M
         assert row is not None and every[row] == pytest.approx(best, abs=1e-15)
+
+
+def _inside_boxes(checker, q, points_B):
+    """Each of the robot's own box geometries (body/name) holding one of `points_B` (m, in
+    B) at q: their poses from the plant, the containment by hand (half-sizes)."""
+    from pydrake.geometry import Box
+
+    from pegbot.planning.collisions import BOARD_SCOPE
+
+    checker._set_arm(q)
+    query = checker._query_port.Eval(checker.plant_context)
+    X_WB = checker._frame_B.CalcPoseInWorld(checker.plant_context).GetAsMatrix4()
+    pts_W = points_B @ X_WB[:3, :3].T + X_WB[:3, 3]
+    out = set()
+    for g in checker._proximity:
+        name = checker._inspector.GetName(g)
+        shape = checker._inspector.GetShape(g)
+        if name.startswith(BOARD_SCOPE) or name.endswith(("::peg", "::camera")):
+            continue
+        assert isinstance(shape, Box), name  # the packaged robot's own shapes are boxes
+        X_GW = query.GetPoseInWorld(g).inverse().GetAsMatrix4()
+        p_G = pts_W @ X_GW[:3, :3].T + X_GW[:3, 3]
+        half = np.array([shape.width(), shape.depth(), shape.height()]) / 2
+        if np.any(np.all(np.abs(p_G) <= half, axis=1)):
+            body = checker.plant.GetBodyFromFrameId(checker._inspector.GetFrameId(g)).name()
+            out.add(f"{body}/{name.split('::')[-1]}")
+    return out
+
+
+def test_the_view_is_blocked_by_exactly_the_bodies_its_rays_pass_through(params):
+    """The wrist tilted up from the search pose brings the forearm into the camera's view
+    of a disc ahead: `view_blockers` names the bodies that hold a point of its rays, as a
+    containment test by hand finds them; at the search pose the view is clear."""
+    from pegbot.planning.collisions import VIEW_RAY_CLEAR_M, VIEW_RAY_STEP_M, VIEW_RIM_RAYS
+    from pegbot.planning.kinematics import ArmKinematics
+    from pegbot.planning.search_pose import RING_RADIUS_M
+
+    checker = CollisionChecker(params, VerifiedPlanner(params).verifier.board)
+    kin, X_EC = ArmKinematics.from_params(params), params.camera.X_EC
+    seen = {}
+    for tilt in (-0.2, 0.0, 0.15, 0.3, 0.45):
+        q = params.home_q + [0.0, 0.0, 0.0, tilt]
+        X_BC = kin.fk(q) @ X_EC
+        p_B = X_BC[:3, :3] @ [0.0, 0.0, 0.25] + X_BC[:3, 3]
+        blockers = checker.view_blockers(q, X_EC, p_B, RING_RADIUS_M)
+        # the rays by hand: the same disc, every sample along them
+        axis = (p_B - X_BC[:3, 3]) / np.linalg.norm(p_B - X_BC[:3, 3])
+        u = np.cross(axis, [0.0, 0.0, 1.0])
+        u /= np.linalg.norm(u)
+        v = np.cross(axis, u)
+        a = np.linspace(0.0, 2 * np.pi, VIEW_RIM_RAYS, endpoint=False)
+        ends = np.vstack([p_B, p_B + RING_RADIUS_M * (np.cos(a)[:, None] * u + np.sin(a)[:, None] * v)])
+        pts = []
+        for end in ends:
+            n = np.linalg.norm(end - X_BC[:3, 3])
+            t = np.arange(VIEW_RAY_CLEAR_M, n - VIEW_RAY_CLEAR_M, VIEW_RAY_STEP_M) / n
+            pts.append(X_BC[:3, 3] + t[:, None] * (end - X_BC[:3, 3]))
+        assert set(blockers) == _inside_boxes(checker, q, np.vstack(pts)), tilt
+        seen[tilt] = blockers
+    assert seen[0.0] == [] and seen[-0.2] == []
+    assert seen[0.45], "tilted up this far the forearm is in view"

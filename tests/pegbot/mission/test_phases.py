@@ -250,3 +250,43 @@ def test_the_visual_approach_backs_off_when_it_loses_the_target(params):
     standoff = vp.frames.counts[np.flatnonzero(vp.frames.t <= 0.1 + 1e-9)[-1]]
     sent = [tuple(c[0]) for kind, *c in station.sent if kind == "counts"]
     assert sent.count(tuple(standoff)) >= 1 + tries  # the standoff once played, then after each loss
+
+
+class _Arm:
+    """A station that only takes servo commands (rad) and tells the time (s)."""
+
+    def __init__(self):
+        self.commanded = []
+
+    def command_servos(self, q):
+        self.commanded.append(np.array(q, dtype=float))
+
+    def time(self):
+        return 0.0
+
+
+def test_an_aim_the_robots_own_bodies_would_block_is_moved_clear(params, tmp_path):
+    """A hole placed where the camera would see it through the forearm (its wrist tilted up
+    from the search pose): the aim commands a wrist pitch whose view is clear and holds
+    the rings, and logs what it moved clear of."""
+    import json
+
+    from pegbot.mission.context import MissionContext
+    from pegbot.mission.sighting import Sighting
+    from pegbot.planning.search_pose import RING_RADIUS_M
+    from pegbot.runlog import RunLog
+
+    ctx = MissionContext.build(_Arm(), params, log=RunLog(tmp_path / "log.jsonl"))
+    checker = ctx.planner.verifier.collisions
+    q = params.home_q + [0.0, 0.0, 0.0, 0.3]
+    X_BC = ctx.kin.fk(q) @ params.camera.X_EC
+    p_B = X_BC[:3, :3] @ [0.0, 0.0, 0.25] + X_BC[:3, 3]
+    assert checker.view_blockers(q, params.camera.X_EC, p_B, RING_RADIUS_M)
+    m = Sighting(p_B, np.array([0.0, -1.0, 0.0]), 0.0, None, None)
+    aimed = ctx.aim(m)
+    assert np.array_equal(ctx.station.commanded[-1], aimed)
+    assert not checker.view_blockers(aimed, params.camera.X_EC, p_B, RING_RADIUS_M)
+    assert ctx._rings_in_view(aimed, p_B)
+    ctx.log.close()
+    events = [json.loads(x) for x in (tmp_path / "log.jsonl").read_text().splitlines()]
+    assert [e["event"] for e in events if e["event"].startswith("aim_")] == ["aim_cleared"]
