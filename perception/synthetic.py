@@ -75,10 +75,15 @@ def _distractor(albedo: np.ndarray, on_board: np.ndarray, xh, yh, d: dict) -> No
     "kind": "disc", "ring" ("width", m; the default kind when a width is given), "rings2"
     (two concentric rings in the target's outer two's proportions, r the outer's outer
     edge), "washer" (a grey annulus, its hole 0.45 r), "text" (lines of dark words in a
-    square of half-side r, "seed" their layout)."""
+    square of half-side r, "seed" their layout). Only the samples within its reach of its
+    centre are computed (the same image as computing every one, a fraction of the time)."""
     kind = d.get("kind", "ring" if d.get("width", 0.0) > 0 else "disc")
-    rr = np.hypot(xh - d["x"], yh - d["y"])
     r = d["r"]
+    reach = r + d.get("width", 0.25 * r) / 2 if kind == "ring" else r
+    near = on_board & (np.abs(xh - d["x"]) <= reach) & (np.abs(yh - d["y"]) <= reach)
+    at = np.flatnonzero(near)
+    x, y = xh.ravel()[at] - d["x"], yh.ravel()[at] - d["y"]
+    rr = np.hypot(x, y)
     if kind == "disc":
         mask = rr <= r
     elif kind == "ring":
@@ -87,11 +92,10 @@ def _distractor(albedo: np.ndarray, on_board: np.ndarray, xh, yh, d: dict) -> No
         k = r / 0.0245
         mask = (np.abs(rr - 0.023 * k) <= 0.0015 * k) | (np.abs(rr - 0.017 * k) <= 0.0015 * k)
     elif kind == "washer":
-        albedo[on_board & (rr <= r) & (rr >= 0.45 * r)] = 0.5
+        albedo.ravel()[at[(rr <= r) & (rr >= 0.45 * r)]] = 0.5
         return
     elif kind == "text":
         rng = np.random.default_rng(d.get("seed", 0))
-        x, y = xh - d["x"], yh - d["y"]
         line = r / 6
         row = np.floor((y + r) / line)
         in_square = (np.abs(x) <= r) & (np.abs(y) <= r)
@@ -105,12 +109,10 @@ def _distractor(albedo: np.ndarray, on_board: np.ndarray, xh, yh, d: dict) -> No
                 continue
             idx = np.searchsorted(breaks[k], x[on_row] + r)
             word = (idx % 2 == 0) & (((x[on_row] + r) * 2000).astype(int) % 3 != 0)  # letters' gaps
-            sel = np.zeros(x.shape, bool)
-            sel[on_row] = word
-            mask |= sel
+            mask[on_row] = word
     else:
         raise ValueError(f"distractor kind {kind!r}: one of {', '.join(DISTRACTOR_KINDS)}")
-    albedo[on_board & mask] = DARK
+    albedo.ravel()[at[mask]] = DARK
 
 
 def clutter_options(rng: np.random.Generator, board: BoardSpec, target: bool, n: int) -> list[dict]:
