@@ -130,3 +130,26 @@ class CalibrationError(PlanningError):
             "value": self.value,
             "limit": self.limit,
         }
+
+
+class NumericalIKError(PlanningError):
+    """Drake's numerical IK found no joint angles for a tool target from any of its starts.
+
+    Attributes: p_BT (m), d_B (the tool axis asked, unit), starts (how many were tried),
+    best_miss_m and best_axis_miss_rad (the nearest a start came: its tool point, m, and
+    its axis, rad; inf where no start converged)."""
+
+    exit_status = EXIT_UNREACHABLE
+
+    def __init__(self, p_BT, d_B, starts: int, best_miss_m: float, best_axis_miss_rad: float):
+        self.p_BT = np.asarray(p_BT, dtype=float)
+        self.d_B = np.asarray(d_B, dtype=float)
+        self.starts = int(starts)
+        self.best_miss_m = float(best_miss_m)
+        self.best_axis_miss_rad = float(best_axis_miss_rad)
+        super().__init__(
+            f"no joint angles put the tool at p_BT={np.round(self.p_BT, 6).tolist()} m along "
+            f"{np.round(self.d_B, 4).tolist()} from {self.starts} starts (the nearest "
+            f"{self.best_miss_m * 1000:.3g} mm and {self.best_axis_miss_rad:.3g} rad off): move the "
+            "target into reach, ask for another tool direction or try more starts"
+        )
