@@ -118,3 +118,29 @@ def test_help_mentions_units():
         r = run(cmd, "--help")
         assert r.returncode == 0
         assert re.search(r"\b(m|rad|kg)\b", r.stdout)
+
+
+def test_ik_with_drakes_solver_gives_the_closed_forms_chosen_angles():
+    """`--solver drake` on the URDF, the tool's direction from --phi: the same angles as
+    the closed form's chosen branch (1e-6 rad); without a direction it is a usage error,
+    out of reach an error naming how near it came (exit 3)."""
+    closed = json.loads(run("ik", "0.05", "-0.2", "0.05", "--phi", "0", "--json").stdout)
+    r = run(
+        "ik",
+        "0.05",
+        "-0.2",
+        "0.05",
+        "--phi",
+        "0",
+        "--solver",
+        "drake",
+        "--near",
+        *map(str, closed["q"]),
+        "--json",
+    )
+    assert r.returncode == 0, r.stderr
+    assert np.allclose(json.loads(r.stdout)["q"], closed["q"], atol=1e-6)
+    r = run("ik", "0.05", "-0.2", "0.05", "--solver", "drake")
+    assert r.returncode == 2 and "--axis" in r.stderr and r.stderr.count("\n") == 1
+    r = run("ik", "1", "0", "0", "--solver", "drake", "--axis", "1", "0", "0")
+    assert r.returncode == 3 and "starts" in r.stdout + r.stderr
