@@ -10,7 +10,7 @@ hole frame H's origin, x_K = -x_H, y_K = -y_H (H's y is up), z_K = z_H.
 from __future__ import annotations
 
 import hashlib
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -48,6 +48,20 @@ class CharucoSpec:
     def corners_K(self) -> np.ndarray:
         """The inner chessboard corners (N, 3) in K (m), indexed by OpenCV's corner id."""
         return np.asarray(self.cv_board().getChessboardCorners(), dtype=float).reshape(-1, 3)
+
+    def printed_at(self, scale: float) -> CharucoSpec:
+        """The board as a printer that scales pages by `scale` (printed over file size)
+        puts it on paper: squares and markers `scale` times their sides."""
+        return replace(self, square_m=self.square_m * scale, marker_m=self.marker_m * scale)
+
+    def to_toml(self, note: str = "") -> str:
+        """This board as a charuco.toml (m) that `load_charuco` reads, `note` a comment."""
+        head = "".join(f"# {line}\n" for line in note.splitlines())
+        return (
+            f"{head}[charuco]\nsquares_x = {self.squares_x}\nsquares_y = {self.squares_y}\n"
+            f"square_m = {self.square_m!r}\nmarker_m = {self.marker_m!r}\n"
+            f'dictionary = "{self.dictionary}"\nthickness_m = {self.thickness_m!r}\n'
+        )
 
     def image(self, px_per_m: float = PRINT_PX_PER_M, margin_m: float = 0.0) -> np.ndarray:
         """The board as a grey image (uint8) at `px_per_m`, with a white margin (m)."""

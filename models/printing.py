@@ -18,10 +18,14 @@ class PrintSpec:
     scale: float = 1.0
     curl_rad: float = 0.0
     curl_axis_rad: float = 0.0
+    # the ChArUco calibration board's own print (its sheet says "print at 100 %")
+    charuco_scale: float = 1.0
 
     def __post_init__(self):
         if not 0.8 <= self.scale <= 1.2:
             raise ValueError(f"print scale {self.scale:g}: within 0.8-1.2 (a printer's fit to page)")
+        if not 0.8 <= self.charuco_scale <= 1.2:
+            raise ValueError(f"ChArUco print scale {self.charuco_scale:g}: within 0.8-1.2")
         if not 0.0 <= self.curl_rad <= 0.1:
             raise ValueError(f"print curl {self.curl_rad:g} rad: within 0-0.1 rad")
 
@@ -35,7 +39,12 @@ class PrintSpec:
         return cls(0.97, 0.008, 0.0)
 
     def to_json(self) -> dict:
-        return {"scale": self.scale, "curl_rad": self.curl_rad, "curl_axis_rad": self.curl_axis_rad}
+        return {
+            "scale": self.scale,
+            "curl_rad": self.curl_rad,
+            "curl_axis_rad": self.curl_axis_rad,
+            "charuco_scale": self.charuco_scale,
+        }
 
     def X_HP(self, radius_m: float):
         """The page's frame P in H: turned by the curl and lifted off the face (-z_H) by

@@ -357,6 +357,7 @@ def _printed(t: Table, d: PrintSpec) -> PrintSpec:
             t.float("scale", d.scale, positive=True),
             t.float("curl_rad", d.curl_rad),
             t.float("curl_axis_rad", d.curl_axis_rad),
+            t.float("charuco_scale", d.charuco_scale, positive=True),
         ),
     )
     t.finish()
@@ -431,7 +432,7 @@ def scenario_to_toml(s: Scenario) -> str:
         + _room_toml(s.room)
         + _clutter_toml(s.clutter)
         + f"[print]\nscale = {s.printed.scale!r}\ncurl_rad = {s.printed.curl_rad!r}\n"
-        f"curl_axis_rad = {s.printed.curl_axis_rad!r}\n\n"
+        f"curl_axis_rad = {s.printed.curl_axis_rad!r}\ncharuco_scale = {s.printed.charuco_scale!r}\n\n"
         f"[calibration_error]\njoint_offsets = {arr(s.joint_offsets)}\n"
         f"camera_offset = {arr(s.camera_offset)}\n"
         f"camera_rotation = {arr(s.camera_rotation)}\n"

@@ -51,4 +51,60 @@ class CharucoFinder:
         return CharucoView(ids.ravel()[order].astype(int), corners.reshape(-1, 2)[order].astype(float))
 
 
-__all__ = ["MIN_CORNERS", "CharucoFinder", "CharucoView"]
+# The print's scale is read off corners whose depth is this many returns or more within
+# DEPTH_WINDOW_PX of the corner (its median taken), at least MIN_SCALE_CORNERS of them.
+DEPTH_WINDOW_PX = 2
+MIN_DEPTH_RETURNS = 5
+MIN_SCALE_CORNERS = 12
+
+
+@dataclass(frozen=True)
+class PrintedScale:
+    """The board's print against its file: `scale` (printed over nominal size), the fit's
+    RMS residual (m) and the corners it used."""
+
+    scale: float
+    rms_m: float
+    corners: int
+
+
+def similarity(a: np.ndarray, b: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """(s, R, t) minimising the squared misses of b ~ s R a + t (points (N, 3); Umeyama's
+    closed form)."""
+    ma, mb = a.mean(axis=0), b.mean(axis=0)
+    A, B = a - ma, b - mb
+    U, S, Vt = np.linalg.svd(B.T @ A / len(a))
+    D = np.eye(3)
+    D[2, 2] = np.sign(np.linalg.det(U @ Vt))
+    R = U @ D @ Vt
+    s = float(np.trace(np.diag(S) @ D) / (np.sum(A**2) / len(a)))
+    return s, R, mb - s * R @ ma
+
+
+def printed_scale(view: CharucoView, depth_m: np.ndarray, intr, spec: CharucoSpec) -> PrintedScale | None:
+    """How large the board in `view` was printed against `spec`: its corners carried into
+    the camera frame by the depth image (m, aligned to the colour image; each corner the
+    median of its neighbourhood's returns) and matched to the board's own corners by a
+    similarity (`similarity`); None with fewer than MIN_SCALE_CORNERS corners with depth."""
+    K = spec.corners_K()
+    pts_C, pts_K = [], []
+    h, w = depth_m.shape
+    r = DEPTH_WINDOW_PX
+    for i, (u, v) in zip(view.ids, view.corners_px, strict=True):
+        x0, y0 = int(round(u)), int(round(v))
+        patch = depth_m[max(0, y0 - r) : min(h, y0 + r + 1), max(0, x0 - r) : min(w, x0 + r + 1)]
+        z = patch[patch > 0]
+        if z.size < MIN_DEPTH_RETURNS:
+            continue
+        z = float(np.median(z))
+        pts_C.append([(u - intr.cx) / intr.fx * z, (v - intr.cy) / intr.fy * z, z])
+        pts_K.append(K[i])
+    if len(pts_C) < MIN_SCALE_CORNERS:
+        return None
+    a, b = np.asarray(pts_K), np.asarray(pts_C)
+    s, R, t = similarity(a, b)
+    rms = float(np.sqrt(np.mean(np.sum((b - (s * a @ R.T + t)) ** 2, axis=1))))
+    return PrintedScale(s, rms, len(a))
+
+
+__all__ = ["MIN_CORNERS", "CharucoFinder", "CharucoView", "PrintedScale", "printed_scale", "similarity"]

@@ -24,6 +24,7 @@ from pegbot.commands._common import (
     load_scenario_arg,
     open_board,
     run_tap,
+    write_atomic,
     write_calibration_for,
 )
 from pegbot.commands.jog import open_jog_station
@@ -331,6 +332,78 @@ def cmd_calibrate_target(args) -> int:
     return EXIT_OK
 
 
+# A print this far from its file's size is not a printer's scaling but a wrong figure or
+# a wrong board (printed over nominal)
+PRINT_SCALE_RANGE = (0.8, 1.2)
+
+
+def cmd_calibrate_print(args) -> int:
+    from pegbot.models.charuco import load_charuco
+
+    spec = load_charuco(args.board)
+    out = check_output_file(args.out, "board file", (".toml",))
+    if args.square_mm is not None:
+        if args.sim or args.port or args.firmware:
+            raise UsageError("--square-mm is the ruler's figure: give it without --sim or --port")
+        scale, how, rms, corners = args.square_mm / 1000.0 / spec.square_m, "ruler", None, None
+    else:
+        scale, rms, corners = _measured_print(args, spec)
+        how = "depth"
+    lo, hi = PRINT_SCALE_RANGE
+    if not lo <= scale <= hi:
+        raise UsageError(
+            f"the board measures {scale:.4f} times its file's size ({1000 * spec.square_m * scale:.2f} mm "
+            f"squares against {1000 * spec.square_m:g} mm): outside {lo}-{hi}; check the figure and the board"
+        )
+    printed = spec.printed_at(scale)
+    note = (
+        f"pegbot calibrate print: the board as printed, measured by {how}: {scale:.4f} times its file's\n"
+        f"size (square {1000 * printed.square_m:.3f} mm). Give it to `pegbot calibrate arm --board`."
+    )
+    write_atomic(out, lambda tmp: tmp.write_text(printed.to_toml(note)))
+    data = {
+        "out": str(out),
+        "scale": scale,
+        "square_m": printed.square_m,
+        "marker_m": printed.marker_m,
+        "measured_by": how,
+        "rms_m": rms,
+        "corners": corners,
+    }
+    square_mm = 1000 * printed.square_m
+    text = f"wrote {out}: the board printed at {100 * scale:.2f}% (square {square_mm:.3f} mm, by {how})"
+    emit(data, args.json, text)
+    return EXIT_OK
+
+
+def _measured_print(args, spec) -> tuple[float, float, int]:
+    """The board's print scale from one depth view at the home pose (the simulated robot
+    parked before it, or the real one): (scale, the fit's RMS in m, corners used)."""
+    from pegbot.calibration.procedure import sim_calibration_scenario
+    from pegbot.perception.charuco import MIN_SCALE_CORNERS, CharucoFinder, printed_scale
+
+    params = load_params(args)
+    station, closer = _station(args, params, spec, sim_calibration_scenario)
+    try:
+        station.command_servos(params.home_q)
+        station.wait(1.0)
+        frame = station.read_frame()
+        color, depth_m = frame.color, frame.depth_m  # read while the station is open
+    finally:
+        closer()
+    if depth_m is None:
+        raise UsageError("this camera gives no depth: measure a square with a ruler (--square-mm)")
+    view = CharucoFinder(spec).find(color)
+    found = None if view is None else printed_scale(view, depth_m, params.camera.intrinsics, spec)
+    if found is None:
+        seen = 0 if view is None else len(view)
+        raise UsageError(
+            f"the board is not in view from the home pose ({seen} corners, {MIN_SCALE_CORNERS} with depth "
+            "needed): stand the car before it as for `calibrate arm`, or measure a square (--square-mm)"
+        )
+    return found.scale, found.rms_m, found.corners
+
+
 def register(sub) -> None:
     p = sub.add_parser(
         "calibrate", help="measure the robot: the arm and camera, the board and gauge to print"
@@ -347,6 +420,28 @@ def register(sub) -> None:
     )
     c.add_argument("--out", metavar="FILE.toml", help=OUT_HELP)
     _register_sheets(cal)
+    m = add_command(
+        cal,
+        "print",
+        cmd_calibrate_print,
+        "measure how large the ChArUco board came out of the printer (one depth view, or a ruler's "
+        "figure) and write its charuco.toml for `calibrate arm --board`",
+        sim_options(),
+        board_options(),
+        json_option(),
+    )
+    m.add_argument("--firmware", action="store_true", help="with --sim: through pegbot-fw under simavr")
+    m.add_argument(
+        "--board",
+        metavar="CHARUCO.toml",
+        help="the board's file as printed from (default: the packaged one; m)",
+    )
+    m.add_argument(
+        "--square-mm", type=finite_float, help="a square's side as a ruler measures it on the print (mm)"
+    )
+    m.add_argument(
+        "--out", required=True, metavar="FILE.toml", help="where to write the printed board's file"
+    )
 
 
 def _register_arm(cal) -> None:

@@ -227,7 +227,8 @@ def _add_world(
         parent = child
     clutter = scenario.clutter
     if scenario.target.present and charuco is not None:
-        add_charuco(plant, charuco, X_from_matrix(scenario.X_WH() @ X_HK(charuco)))
+        printed = charuco.printed_at(scenario.printed.charuco_scale)  # as the printer put it on paper
+        add_charuco(plant, printed, X_from_matrix(scenario.X_WH() @ X_HK(printed)))
     elif scenario.target.present:
         add_board(plant, board, X_from_matrix(scenario.X_WH()), printed=scenario.printed)
     if not scenario.target.present or charuco is not None:  # no ring board to hold the board's clutter
