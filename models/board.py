@@ -10,7 +10,7 @@ layered on the face. The judge's round clearance and this wall are the same hole
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +41,26 @@ class BoardSpec:
     hole_depth_m: float
     ring_centre_radii_m: tuple[float, ...]
     ring_width_m: float
+
+    def printed_at(self, scale: float) -> BoardSpec:
+        """The board with its rings as a printer that scales pages by `scale` put them on
+        paper (the hole is drilled: unscaled)."""
+        return replace(
+            self,
+            ring_centre_radii_m=tuple(r * scale for r in self.ring_centre_radii_m),
+            ring_width_m=self.ring_width_m * scale,
+        )
+
+    def to_toml(self, note: str = "") -> str:
+        """This board as a board.toml (m) that `load_board` reads, `note` a comment."""
+        head = "".join(f"# {line}\n" for line in note.splitlines())
+        radii = ", ".join(repr(r) for r in self.ring_centre_radii_m)
+        return (
+            f"{head}[board]\nwidth_m = {self.width_m!r}\nheight_m = {self.height_m!r}\n"
+            f"thickness_m = {self.thickness_m!r}\nhole_radius_m = {self.hole_radius_m!r}\n"
+            f"hole_depth_m = {self.hole_depth_m!r}\n\n[rings]\ncentre_radii_m = [{radii}]\n"
+            f"width_m = {self.ring_width_m!r}\n"
+        )
 
     def clearance_m(self, peg_radius_m: float) -> float:
         """Radial clearance (m) between the hole and a peg."""

@@ -106,6 +106,49 @@ def estimate_hole(
     return HoleEstimate(p_C, n, float(inl.mean()), rms, int(len(pts)))
 
 
+# An edge whose radius on the board is within this share of the hole's is the hole's own
+# (drilled, never scaled by the printer)
+HOLE_EDGE_SHARE = 1.25
+
+
+def edge_radii_m(target: Target, hole: HoleEstimate, intr: CameraIntrinsics) -> np.ndarray:
+    """The radius (m) on the board's plane (`hole`'s) of each of the target's fitted edge
+    ellipses: 72 points of each carried along their rays onto the plane, their mean distance
+    from the hole's mouth. Sorted, smallest first."""
+    t = np.linspace(0.0, 2 * np.pi, 72, endpoint=False)
+    out = []
+    for (cx, cy), (w, h), angle in target.ellipses:
+        a = np.radians(angle)
+        x, y = 0.5 * w * np.cos(t), 0.5 * h * np.sin(t)
+        u = cx + x * np.cos(a) - y * np.sin(a)
+        v = cy + x * np.sin(a) + y * np.cos(a)
+        rays = back_project(u, v, 1.0, intr)
+        d = float(hole.n_C @ hole.p_C)
+        P = rays * (d / (rays @ hole.n_C))[:, None]
+        out.append(float(np.mean(np.linalg.norm(P - hole.p_C, axis=1))))
+    return np.sort(np.asarray(out))
+
+
+def ring_print_scale(
+    target: Target, hole: HoleEstimate, intr: CameraIntrinsics, board
+) -> tuple[float, int] | None:
+    """How large the rings were printed against `board`'s (printed over nominal), from the
+    edges' radii on the plane (`edge_radii_m`): each printed edge (not the hole's) matched
+    to the board's nearest edge at the outermost edge's scale, the median of their ratios;
+    and the edges used. None without a printed edge."""
+    radii = edge_radii_m(target, hole, intr)
+    radii = radii[radii > HOLE_EDGE_SHARE * board.hole_radius_m]
+    if radii.size == 0:
+        return None
+    w = board.ring_width_m / 2
+    nominal = np.sort([r + k * w for r in board.ring_centre_radii_m for k in (-1.0, 1.0)])
+    scale = float(radii[-1] / nominal[-1])
+    for _ in range(2):
+        matched = nominal[np.argmin(np.abs(radii[:, None] / scale - nominal[None, :]), axis=1)]
+        scale = float(np.median(radii / matched))
+    return scale, int(radii.size)
+
+
 def to_base(
     p_C: np.ndarray, n_C: np.ndarray, X_BE: np.ndarray, X_EC: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:

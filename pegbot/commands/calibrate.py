@@ -338,10 +338,14 @@ PRINT_SCALE_RANGE = (0.8, 1.2)
 
 
 def cmd_calibrate_print(args) -> int:
+    if args.target:
+        return _calibrate_target_print(args)
     from pegbot.models.charuco import load_charuco
 
     spec = load_charuco(args.board)
     out = check_output_file(args.out, "board file", (".toml",))
+    if args.outer_mm is not None:
+        raise UsageError("--outer-mm is the ring target's figure: give it with --target")
     if args.square_mm is not None:
         if args.sim or args.port or args.firmware:
             raise UsageError("--square-mm is the ruler's figure: give it without --sim or --port")
@@ -374,6 +378,85 @@ def cmd_calibrate_print(args) -> int:
     text = f"wrote {out}: the board printed at {100 * scale:.2f}% (square {square_mm:.3f} mm, by {how})"
     emit(data, args.json, text)
     return EXIT_OK
+
+
+def _calibrate_target_print(args) -> int:
+    """`calibrate print --target`: the three rings' print, by depth or a ruler."""
+    from pegbot.models.board import load_board
+
+    board = load_board(args.board)
+    out = check_output_file(args.out, "board file", (".toml",))
+    if args.square_mm is not None:
+        raise UsageError("--square-mm is the ChArUco board's figure; the rings' is --outer-mm")
+    outer_m = board.ring_centre_radii_m[-1] + board.ring_width_m / 2
+    if args.outer_mm is not None:
+        if args.sim or args.port or args.firmware:
+            raise UsageError("--outer-mm is the ruler's figure: give it without --sim or --port")
+        scale, how, edges = args.outer_mm / 1000.0 / (2 * outer_m), "ruler", None
+    else:
+        scale, edges = _measured_rings(args, board)
+        how = "depth"
+    lo, hi = PRINT_SCALE_RANGE
+    if not lo <= scale <= hi:
+        raise UsageError(
+            f"the rings measure {scale:.4f} times their file's size ({2000 * outer_m * scale:.2f} mm "
+            f"across the outer ring against {2000 * outer_m:g} mm): outside {lo}-{hi}; check the figure "
+            "and the print"
+        )
+    printed = board.printed_at(scale)
+    note = (
+        f"pegbot calibrate print --target: the rings as printed, measured by {how}: {scale:.4f} times\n"
+        "their file's size (the hole is drilled: as drawn). Give it to commands' --board."
+    )
+    write_atomic(out, lambda tmp: tmp.write_text(printed.to_toml(note)))
+    data = {
+        "out": str(out),
+        "scale": scale,
+        "ring_centre_radii_m": list(printed.ring_centre_radii_m),
+        "ring_width_m": printed.ring_width_m,
+        "measured_by": how,
+        "edges": edges,
+    }
+    emit(data, args.json, f"wrote {out}: the rings printed at {100 * scale:.2f}% (by {how})")
+    return EXIT_OK
+
+
+def _measured_rings(args, board) -> tuple[float, int]:
+    """The rings' print scale from one depth view at the home pose (the simulated robot with
+    the target abreast of its yaw axis, or the real one): (scale, edges used)."""
+    from dataclasses import replace
+
+    from pegbot.mission.sighting import peg_region_of
+    from pegbot.perception.geometry import estimate_hole, ring_print_scale
+    from pegbot.perception.peg import peg_ignore_mask
+    from pegbot.perception.target import TargetDetector
+
+    params = load_params(args)
+
+    def abreast(scenario):
+        return replace(scenario, target=replace(scenario.target, x=0.0, present=True))
+
+    station, closer = _station(args, params, None, abreast)
+    try:
+        station.command_servos(params.home_q)
+        station.wait(1.0)
+        frame = station.read_frame()
+        color, depth_m = frame.color, frame.depth_m  # read while the station is open
+    finally:
+        closer()
+    if depth_m is None:
+        raise UsageError("this camera gives no depth: measure the outer ring with a ruler (--outer-mm)")
+    intr = params.camera.intrinsics
+    ignore = peg_ignore_mask(color, region=peg_region_of(params))
+    det = TargetDetector().detect(color, ignore)
+    hole = estimate_hole(det.target, depth_m, intr, ignore) if det.found else None
+    found = None if hole is None else ring_print_scale(det.target, hole, intr, board)
+    if found is None:
+        raise UsageError(
+            "the target is not in view from the home pose with depth on it: stand the car with the "
+            "target abreast of the arm, 0.25 m to its side, or measure the outer ring (--outer-mm)"
+        )
+    return found
 
 
 def _measured_print(args, spec) -> tuple[float, float, int]:
@@ -431,6 +514,16 @@ def register(sub) -> None:
         json_option(),
     )
     m.add_argument("--firmware", action="store_true", help="with --sim: through pegbot-fw under simavr")
+    m.add_argument(
+        "--target",
+        action="store_true",
+        help="the three-ring target instead (its board file; --board then names that, --outer-mm its figure)",
+    )
+    m.add_argument(
+        "--outer-mm",
+        type=finite_float,
+        help="with --target: the outer ring's outer diameter, by a ruler (mm)",
+    )
     m.add_argument(
         "--board",
         metavar="CHARUCO.toml",

@@ -54,3 +54,27 @@ def test_the_charuco_print_scale_is_a_scenario_key_that_round_trips(tmp_path):
     assert replace(load_scenario(tmp_path / "s.toml"), file=None) == s
     with pytest.raises(ValueError):
         PrintSpec(charuco_scale=0.5)
+
+
+@pytest.mark.slow
+def test_one_depth_view_measures_the_rings_print(tmp_path):
+    """The target abreast of the arm, printed at 96%: the rings' edges carried onto the
+    board's plane give the scale; the file keeps the drilled hole as drawn."""
+    from pegbot.models.board import load_board
+
+    scenario = tmp_path / "scenario.toml"
+    scenario.write_text("[print]\nscale = 0.96\n")
+    out = tmp_path / "rings.toml"
+    r = run_pegbot(
+        "calibrate", "print", "--target", "--sim", "--scenario", scenario, "--out", out, "--json", timeout=600
+    )
+    assert r.returncode == 0, r.stderr
+    data = json.loads(r.stdout)
+    assert abs(data["scale"] - 0.96) < SCALE_TOL and data["edges"] == 6
+    nominal, measured = load_board(), load_board(out)
+    assert measured.hole_radius_m == nominal.hole_radius_m
+    assert measured.ring_centre_radii_m == pytest.approx(
+        [x * data["scale"] for x in nominal.ring_centre_radii_m]
+    )
+    r = run_pegbot("calibrate", "print", "--target", "--outer-mm", 49.0, "--out", out, "--json")
+    assert r.returncode == 0 and json.loads(r.stdout)["scale"] == pytest.approx(1.0)
