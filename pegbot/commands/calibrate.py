@@ -380,6 +380,22 @@ def cmd_calibrate_print(args) -> int:
     return EXIT_OK
 
 
+def _view_from_home(args, params, charuco, parked, what: str, ruler: str):
+    """One colour and depth frame from the home pose, the station (`_station`) closed after:
+    (colour, depth in m); a UsageError naming the ruler's option where there is no depth."""
+    station, closer = _station(args, params, charuco, parked)
+    try:
+        station.command_servos(params.home_q)
+        station.wait(1.0)
+        frame = station.read_frame()
+        color, depth_m = frame.color, frame.depth_m  # read while the station is open
+    finally:
+        closer()
+    if depth_m is None:
+        raise UsageError(f"this camera gives no depth: measure {what} with a ruler ({ruler})")
+    return color, depth_m
+
+
 def _calibrate_target_print(args) -> int:
     """`calibrate print --target`: the three rings' print, by depth or a ruler."""
     from pegbot.models.board import load_board
@@ -436,16 +452,7 @@ def _measured_rings(args, board) -> tuple[float, int]:
     def abreast(scenario):
         return replace(scenario, target=replace(scenario.target, x=0.0, present=True))
 
-    station, closer = _station(args, params, None, abreast)
-    try:
-        station.command_servos(params.home_q)
-        station.wait(1.0)
-        frame = station.read_frame()
-        color, depth_m = frame.color, frame.depth_m  # read while the station is open
-    finally:
-        closer()
-    if depth_m is None:
-        raise UsageError("this camera gives no depth: measure the outer ring with a ruler (--outer-mm)")
+    color, depth_m = _view_from_home(args, params, None, abreast, "the outer ring", "--outer-mm")
     intr = params.camera.intrinsics
     ignore = peg_ignore_mask(color, region=peg_region_of(params))
     det = TargetDetector().detect(color, ignore)
@@ -466,16 +473,7 @@ def _measured_print(args, spec) -> tuple[float, float, int]:
     from pegbot.perception.charuco import MIN_SCALE_CORNERS, CharucoFinder, printed_scale
 
     params = load_params(args)
-    station, closer = _station(args, params, spec, sim_calibration_scenario)
-    try:
-        station.command_servos(params.home_q)
-        station.wait(1.0)
-        frame = station.read_frame()
-        color, depth_m = frame.color, frame.depth_m  # read while the station is open
-    finally:
-        closer()
-    if depth_m is None:
-        raise UsageError("this camera gives no depth: measure a square with a ruler (--square-mm)")
+    color, depth_m = _view_from_home(args, params, spec, sim_calibration_scenario, "a square", "--square-mm")
     view = CharucoFinder(spec).find(color)
     found = None if view is None else printed_scale(view, depth_m, params.camera.intrinsics, spec)
     if found is None:
