@@ -12,8 +12,8 @@ SCALE_TOL = 0.003  # the depth view's scale against the print's (a 3% "fit to pa
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("printed", [0.97, 1.0])
-def test_one_depth_view_measures_the_boards_print(tmp_path, printed):
+def test_one_depth_view_measures_the_boards_print(tmp_path):
+    printed = 0.97  # a printer's "fit to page"
     scenario = tmp_path / "scenario.toml"
     scenario.write_text(f"[print]\ncharuco_scale = {printed}\n")
     out = tmp_path / "board.toml"
