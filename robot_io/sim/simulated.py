@@ -56,13 +56,12 @@ from pegbot.robot_io.sim.actuators import ServoBank, TrackMotors
 from pegbot.robot_io.sim.d435 import (
     AutoExposure,
     AutoWhiteBalance,
-    DepthAligner,
     image_flow_px_s,
     image_moves,
-    measure_depth,
     motion_blur,
     rolling_shutter,
 )
+from pegbot.robot_io.sim.d435_kernel import DepthStream
 from pegbot.robot_io.sim.glare import add_highlights
 from pegbot.robot_io.sim.parts import SimBuild
 from pegbot.robot_io.sim.render import make_render_engine, renderer
@@ -435,7 +434,7 @@ class D435iEffects(LeafSystem):
         # the same noise on the three channels (a grey sensor noise), laid out for OpenCV
         self._pix = np.repeat(grey * np.float32(pixel_noise), 3, axis=3)
         self._dep = rng.standard_normal((self.BANK, dintr.height, dintr.width), dtype=np.float32)
-        self.aligner = DepthAligner(dintr, intr, cam.depth.p_CD)
+        self.depth_stream = DepthStream(cam.depth, intr, cam.depth_max_m)
         self.exposure = AutoExposure(cam.color)
         self.white_balance = AutoWhiteBalance() if white_balance else None
         self._wb = np.ones(3, np.float32)
@@ -462,8 +461,8 @@ class D435iEffects(LeafSystem):
         return int(round(context.get_time() * self.frame_rate_hz)) % self.BANK
 
     def release(self) -> None:
-        """Free the noise banks, the work images and the aligner's tables (see SimDiagram.release)."""
-        self._pix = self._dep = self.aligner = self._rgb = self._noisy = self._linear = None
+        """Free the noise banks, the work images and the depth stream's tables (see SimDiagram.release)."""
+        self._pix = self._dep = self.depth_stream = self._rgb = self._noisy = self._linear = None
         self._balanced = None
 
     def _out_color(self, context, output):
@@ -495,8 +494,7 @@ class D435iEffects(LeafSystem):
 
     def _out_depth(self, context, output):
         z = self._depth.Eval(context).data[..., 0]
-        z_D = measure_depth(z, self.cam.depth, self.cam.depth_max_m, self._dep[self._k(context)])
-        self.aligner(z_D, out=output.get_mutable_value().mutable_data[..., 0])
+        self.depth_stream(z, self._dep[self._k(context)], output.get_mutable_value().mutable_data[..., 0])
 
 
 def build_sim_diagram(

@@ -204,3 +204,44 @@ def test_render_json_names_the_profile_and_no_depth_is_nearer_than_min_z(tmp_pat
     source = FolderSource(tmp_path)
     frame = source.read()
     assert len(source.items) == 1 and frame.depth_m is not None and source.read() is None
+
+
+def _scene(rng, shape, spec, max_m):
+    """True ranges (m, float32) of a tilted wall with posts in front, ranges at the stream's
+    thresholds (Min-Z, the maximum), no surface (inf, 0, NaN) in places."""
+    h, w = shape
+    v, u = np.mgrid[0:h, 0:w]
+    z = (rng.uniform(0.15, 0.5) + rng.uniform(-4e-4, 4e-4) * u + rng.uniform(-4e-4, 4e-4) * v).astype(
+        np.float32
+    )
+    for _ in range(6):  # posts and boxes nearer, some within Min-Z
+        r0, c0 = rng.integers(0, h - 20), rng.integers(0, w - 20)
+        z[r0 : r0 + rng.integers(5, 80), c0 : c0 + rng.integers(5, 80)] = rng.uniform(0.05, 0.4)
+    z[60:100, w // 2 - 60 : w // 2 - 20] = np.float32(spec.min_z)  # flat: no edges inside
+    z[10:40, w // 2 :] = np.float32(max_m)  # to the edge: no nearer surface to its right
+    k = rng.integers(0, z.size, 400)
+    z.flat[k[:100]] = np.float32(spec.min_z)
+    z.flat[k[100:200]] = np.float32(max_m)
+    z.flat[k[200:250]] = np.inf
+    z.flat[k[250:300]] = 0.0
+    z.flat[k[300:320]] = np.nan
+    z.flat[k[320:]] = np.float32(spec.min_z) + rng.uniform(-1e-3, 1e-3, 80).astype(np.float32)
+    return z
+
+
+@pytest.mark.parametrize("p_CD", [(-0.015, 0.0, 0.0), (-0.015, 0.004, 0.0)])
+def test_the_compiled_depth_stream_is_measure_depth_then_the_aligner_bit_for_bit(depth_spec, params, p_CD):
+    from pegbot.robot_io.sim.d435_kernel import DepthStream
+
+    spec = replace(depth_spec, p_CD=p_CD)
+    dintr, cintr, max_m = spec.intrinsics, params.camera.intrinsics, params.camera.depth_max_m
+    rng = np.random.default_rng(7)
+    stream, aligner = DepthStream(spec, cintr, max_m), DepthAligner(dintr, cintr, spec.p_CD)
+    out = np.empty((cintr.height, cintr.width), np.float32)
+    for k in range(6):  # the first without noise: ranges exactly at the thresholds
+        z = _scene(rng, (dintr.height, dintr.width), spec, max_m)
+        noise = rng.standard_normal(z.shape, dtype=np.float32) * np.float32(k > 0 and rng.uniform(0.5, 3))
+        expected = aligner(measure_depth(z, spec, max_m, noise))
+        assert 0 < np.count_nonzero(expected) < expected.size
+        assert stream(z, noise, out) is out
+        np.testing.assert_array_equal(out, expected)
