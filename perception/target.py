@@ -178,7 +178,10 @@ def centre_intercept(cs: np.ndarray, rs: np.ndarray, w: np.ndarray) -> tuple[np.
 # than LEVEL_MIN_SPAN_SHARE of the image's contrast (inside the hole, on bare paper) is
 # mapped by the image's deciles instead: levelling must not blow a faint edge up into a ring.
 # On a bare wall, levelled noise and gradients made rings (GL episode 74 of seed 0): no
-# window of less than LEVEL_MIN_SPAN_GREY is stretched.
+# window of less than LEVEL_MIN_SPAN_GREY is stretched, and no ray is levelled where the
+# rays' median profile has less than the detector's min_contrast_grey (a shadow leaves the
+# rings in it; a bare wall's noise at a high gain spans more than LEVEL_MIN_SPAN_GREY in a
+# window and, levelled, made three rings in the print's ratios: episode 9 of seed 5).
 LEVEL_WINDOW_SHARE = 0.2
 LEVEL_MIN_SPAN_SHARE = 0.35
 LEVEL_MIN_SPAN_GREY = 20.0  # nor less than this (grey): a bare wall's noise and gradient
@@ -345,7 +348,7 @@ class TargetDetector:
                 polar = levelled(polar, inside, level_px)
             rings, contrast, info = self._rings(polar, in_image, inside)
             first = self._first_triple(rings)
-            if first is None and level_px is None:
+            if first is None and level_px is None and contrast >= p.min_contrast_grey:
                 r_outer = rings[-1][1] if rings else polar.shape[1] / 2
                 level_px = max(3, round(LEVEL_WINDOW_SHARE * r_outer))
                 polar = levelled(polar, inside, level_px)

@@ -127,7 +127,8 @@ def test_a_wooden_desk_is_not_left_out_as_the_peg(params):
     """A GL frame in a drawn classroom (seed 0, episode 136) while the car searched: the
     desk's wood grain is of the peg's colour. Left out by colour alone, the grey bands
     between its streaks, levelled, made rings around the peg's tip and the car aligned on
-    nothing; left out where the model puts the peg, only the peg is."""
+    nothing; left out where the model puts the peg, only the peg is (and rays whose median
+    profile has no contrast are no longer levelled at all)."""
     from pathlib import Path
 
     import cv2
@@ -142,8 +143,8 @@ def test_a_wooden_desk_is_not_left_out_as_the_peg(params):
     assert where_the_peg_is.sum() < 0.2 * by_colour.sum()  # the desk's streaks stay in view
     peg = (peg_mask(color) > 0) & region
     assert peg.sum() > 1000 and where_the_peg_is[peg].all()  # the peg is still left out
-    assert TargetDetector().detect(color, by_colour).found  # what the mission took for the target
-    assert not TargetDetector().detect(color, where_the_peg_is).found
+    for ignore in (by_colour, where_the_peg_is):
+        assert not TargetDetector().detect(color, ignore).found
 
 
 def test_the_peg_region_holds_the_rendered_peg_under_a_mount_error(params, rng):

@@ -343,3 +343,32 @@ def test_a_double_ring_sticker_on_a_wall_page_is_not_levelled_into_a_target():
     image = cv2.imread(str(Path(__file__).parent / "data" / "wall_sticker_vtk.png"))
     det = TargetDetector().detect(image)
     assert len(det.circles) > 0 and not det.found
+
+
+def test_a_bare_wall_at_a_high_gain_is_not_levelled_into_a_target(params):
+    """A GL frame of a drawn classroom (seed 5, episode 9) while the car searched: a bare
+    wall, the peg in front of it. The rays' median profile is flat (under 2 grey), but the
+    sensor's noise at its gain spans more than LEVEL_MIN_SPAN_GREY within a window; levelled,
+    it made three rings in the print's ratios round the peg's tip and the car aligned on
+    nothing. Rays are levelled only where their median profile has the detector's contrast."""
+    from pathlib import Path
+
+    import cv2
+
+    from pegbot.mission.sighting import peg_region_of
+    from pegbot.perception.peg import peg_ignore_mask
+    from pegbot.perception.target import levelled, to_gray
+
+    color = cv2.imread(str(Path(__file__).parent / "data" / "bare_wall_gain_gl.png"))
+    ignore = peg_ignore_mask(color, region=peg_region_of(params))
+    detector = TargetDetector()
+    det = detector.detect(color, ignore)
+    assert len(det.circles) > 0 and not det.found
+    # what the levelling alone made of it: three rings in the print's ratios
+    polar, inside, seen = detector._polar(
+        to_gray(color).astype(np.float32), np.array([322.0, 352.0]), 207, ignore
+    )
+    rings, contrast, _ = detector._rings(polar, inside, seen)
+    assert rings == [] and contrast < 2.0
+    rings, _, _ = detector._rings(levelled(polar, seen, 21), inside, seen)
+    assert detector._first_triple(rings) is not None
