@@ -26,7 +26,8 @@ MAX_PART_M = 1.0
 
 @dataclass(frozen=True)
 class DHParameters:
-    """Standard (distal) DH table: row i = (alpha_i rad, a_i m, d_i m); theta_i is joint i."""
+    """Standard (distal) DH table: row i = (alpha_i rad, a_i m, d_i m); theta_i is joint i.
+    a_1 may be positive: a shoulder axis ahead of the yaw axis."""
 
     alpha: tuple[float, ...] = param("rad", n=N_JOINTS)
     a: tuple[float, ...] = param("m", n=N_JOINTS, max_abs=MAX_PART_M)
@@ -38,13 +39,19 @@ class DHParameters:
             raise FieldError("alpha", f"alpha_1 must be pi/2 (yaw then pitch), got {self.alpha[0]}")
         if any(abs(x) > 1e-12 for x in self.alpha[1:]) or any(abs(x) > 1e-12 for x in self.d[1:]):
             raise FieldError("", "joints 2-4 must be parallel: alpha_2..4 = 0 and d_2..4 = 0")
-        if abs(self.a[0]) > 1e-12 or any(x <= 0.0 for x in self.a[1:]):
-            raise FieldError("a", f"need a_1 = 0 and a_2..4 > 0 (m), got {list(self.a)}")
+        if self.a[0] < 0.0 or any(x <= 0.0 for x in self.a[1:]):
+            raise FieldError("a", f"need a_1 >= 0 and a_2..4 > 0 (m), got {list(self.a)}")
 
     @property
     def l1(self) -> float:
         """Height of the shoulder axis above B (m)."""
         return self.d[0]
+
+    @property
+    def l0(self) -> float:
+        """How far ahead of the yaw axis the shoulder axis lies (m; the SO-101's 30 mm, 0 on
+        an arm whose shoulder axis crosses the yaw axis)."""
+        return self.a[0]
 
     @property
     def l2(self) -> float:

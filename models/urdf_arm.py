@@ -4,8 +4,10 @@ The chain from the base frame B through the four named joints to the tool frame 
 from the joints' origins and axes at q = 0 and checked to be an arm the analytic IK
 solves: a revolute yaw joint on B's z axis, then three revolute pitch joints whose axes
 are parallel (within AXIS_TOL_RAD), perpendicular to the yaw axis and along -y of B at
-q = 0 (a positive angle lifts the arm), with the shoulder on the yaw axis, the links
-straight ahead along x of B at q = 0 and E oriented as DH frame 4. Anything else is a
+q = 0 (a positive angle lifts the arm), with the shoulder axis crossing the yaw axis or
+straight ahead of it (a_1, the SO-101's 30 mm), the links straight ahead along x of B at
+q = 0 and E oriented as DH frame 4. Joints the task holds still (a wrist roll about the
+peg's axis, a gripper's jaw: `held`, each at its angle) count as fixed. Anything else is a
 `ModelFileError` naming the joint and what is wrong. Lengths in m, angles in rad.
 """
 
@@ -13,7 +15,7 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -87,11 +89,15 @@ def joints_of(root: ET.Element, urdf: Path) -> dict[str, UrdfJoint]:
 
 
 def chain(
-    urdf: Path, base: str, joint_names: tuple[str, ...], tool: str
+    urdf: Path, base: str, joint_names: tuple[str, ...], tool: str, held: dict[str, float] | None = None
 ) -> list[tuple[UrdfJoint, np.ndarray]]:
-    """The joints from link `base` to link `tool`, each with its frame's pose X_BJ at q = 0;
-    ModelFileError unless the movable ones are exactly `joint_names`, revolute, in order."""
-    joints = read_joints(urdf)
+    """The joints from link `base` to link `tool`, each with its frame's pose X_BJ at q = 0,
+    a joint of `held` (name: angle, rad) made fixed at its angle; ModelFileError unless the
+    movable ones left are exactly `joint_names`, revolute, in order."""
+    joints = {
+        child: (_held_fixed(j, held[j.name], urdf) if held and j.name in held else j)
+        for child, j in read_joints(urdf).items()
+    }
     path = []
     link = tool
     while link != base:
@@ -131,6 +137,15 @@ def chain(
     return out
 
 
+def _held_fixed(j: UrdfJoint, angle: float, urdf: Path) -> UrdfJoint:
+    """The joint `j` as a fixed one at `angle` (rad)."""
+    if j.type not in ("revolute", "continuous"):
+        raise ModelFileError(urdf, f"joint '{j.name}' is {j.type}; only a revolute joint can be held")
+    X = j.X_PJ.copy()
+    X[:3, :3] = X[:3, :3] @ _axis_rotation(j.axis, angle)
+    return replace(j, type="fixed", X_PJ=X)
+
+
 def _segment_length(links, joint: str, next_joint: str | None) -> float:
     """The length (m) from `joint`'s frame to the next joint's (or, for None, the tool
     frame's), from the URDF's own origins between them (no rounding through the chain)."""
@@ -145,11 +160,13 @@ def _segment_length(links, joint: str, next_joint: str | None) -> float:
     return float(abs(t[nonzero[0]])) if len(nonzero) == 1 else float(np.linalg.norm(t))
 
 
-def dh_from_urdf(urdf: Path | str, base: str, joint_names: tuple[str, ...], tool: str) -> dict:
+def dh_from_urdf(
+    urdf: Path | str, base: str, joint_names: tuple[str, ...], tool: str, held: dict[str, float] | None = None
+) -> dict:
     """The standard DH table (alpha, a, d: rad, m) of the arm in the URDF, checked to be a
-    yaw-plus-three-pitch arm as the module's docstring says."""
+    yaw-plus-three-pitch arm as the module's docstring says (`held`: as for `chain`)."""
     urdf = Path(urdf)
-    links = chain(urdf, base, joint_names, tool)
+    links = chain(urdf, base, joint_names, tool, held)
     frames = {j.name: X for j, X in links if j.type != "fixed"}
     axes = {j.name: X[:3, :3] @ j.axis for j, X in links if j.type != "fixed"}
     X_BE = links[-1][1]
@@ -182,8 +199,13 @@ def dh_from_urdf(urdf: Path | str, base: str, joint_names: tuple[str, ...], tool
             )
     p = [frames[n][:3, 3] for n in pitches] + [X_BE[:3, 3]]
     shoulder = p[0]
-    if np.linalg.norm(shoulder[:2]) > LENGTH_TOL_M:
-        fail(pitches[0], f"its axis passes {shoulder[:2].tolist()} m from the yaw axis; it must cross it")
+    if abs(shoulder[1]) > LENGTH_TOL_M or shoulder[0] < -LENGTH_TOL_M:
+        fail(
+            pitches[0],
+            f"its axis passes {shoulder[:2].tolist()} m from the yaw axis; it must cross it or lie "
+            "straight ahead of it along +x",
+        )
+    a1 = float(shoulder[0]) if shoulder[0] > LENGTH_TOL_M else 0.0
     a_len = []
     for k in range(3):
         step = p[k + 1] - p[k]
@@ -203,7 +225,7 @@ def dh_from_urdf(urdf: Path | str, base: str, joint_names: tuple[str, ...], tool
         )
     return {
         "alpha": (math.pi / 2, 0.0, 0.0, 0.0),
-        "a": (0.0, *a_len),
+        "a": (a1, *a_len),
         "d": (float(shoulder[2]), 0.0, 0.0, 0.0),
     }
 

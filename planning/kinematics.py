@@ -81,7 +81,8 @@ _ARRAY = _Ops(
 def closed_form(ops: _Ops, consts: tuple, X, Y, Z, phi, yaw_on_axis):
     """The arm's closed-form inverse kinematics, the one core of every IK path.
 
-    `consts` = (l1, l4 + x_ET, y_ET, l2, l3) in m; X, Y, Z
+    `consts` = (l1, l4 + x_ET, y_ET, l2, l3, l0) in m (l0: the shoulder axis ahead of the
+    yaw axis); X, Y, Z
     the tool point in B (m), phi its pitch (rad), as floats (ops `_SCALAR`) or arrays
     (`_ARRAY`). Returns, for the front and the back reach, (q1, reachable, dist2, elbows):
     q1 the yaw (rad), dist2 the squared shoulder-to-wrist distance (m^2), elbows the
@@ -89,16 +90,17 @@ def closed_form(ops: _Ops, consts: tuple, X, Y, Z, phi, yaw_on_axis):
     ranges; where a reach is out of the annulus its angles are those of the nearest pose
     (arrays) or it has no elbows (floats).
     """
-    l1, lx, oy, l2, l3 = consts
+    l1, lx, oy, l2, l3, l0 = consts
     hypot, atan2, sqrt, acos, cos, sin, select, clip_unit = ops
     h = hypot(X, Y)
     yaw = select(h > 1e-12, atan2(Y, X), yaw_on_axis)
     cphi, sphi = cos(phi), sin(phi)
-    # Wrist (joint 4) in the arm plane, signed radius: + front reach, - back reach.
+    # Wrist (joint 4) from the shoulder in the arm plane, signed radius: + front reach, -
+    # back reach (the shoulder ahead of the yaw axis by l0 in either plane).
     zw = Z - l1 - lx * sphi - oy * cphi
     r0 = oy * sphi - lx * cphi
     out = []
-    for rw, q1 in ((h + r0, yaw), (r0 - h, yaw + math.pi)):
+    for rw, q1 in ((h + r0 - l0, yaw), (r0 - h - l0, yaw + math.pi)):
         dist2 = rw * rw + zw * zw
         D = (dist2 - l2 * l2 - l3 * l3) / (2.0 * l2 * l3)
         ok = abs(D) <= 1.0 + 1e-12
@@ -125,7 +127,7 @@ class ArmKinematics:
         self._d = np.array(dh.d)
         self._lo = tuple(float(x) - LIMIT_TOL_RAD for x in limits.lower)
         self._hi = tuple(float(x) + LIMIT_TOL_RAD for x in limits.upper)
-        self._ik_consts = (dh.l1, dh.l4 + self.p_ET[0], self.p_ET[1], dh.l2, dh.l3)
+        self._ik_consts = (dh.l1, dh.l4 + self.p_ET[0], self.p_ET[1], dh.l2, dh.l3, dh.l0)
 
     @classmethod
     def from_params(cls, params: RobotParams) -> ArmKinematics:
@@ -175,7 +177,7 @@ class ArmKinematics:
         a3 = a2 + q[..., 2]
         phi = a3 + q[..., 3]
         ox, oy = self.p_ET
-        r = dh.l2 * np.cos(a2) + dh.l3 * np.cos(a3) + (dh.l4 + ox) * np.cos(phi) - oy * np.sin(phi)
+        r = dh.l2 * np.cos(a2) + dh.l3 * np.cos(a3) + (dh.l4 + ox) * np.cos(phi) - oy * np.sin(phi) + dh.l0
         z = dh.l1 + dh.l2 * np.sin(a2) + dh.l3 * np.sin(a3) + (dh.l4 + ox) * np.sin(phi) + oy * np.cos(phi)
         return np.stack([r * c1, r * s1, z], axis=-1)
 

@@ -66,6 +66,34 @@ def test_another_arms_urdf_alone_gives_its_table_and_drake_agrees(tmp_path):
     assert worst < POSITION_TOL_M
 
 
+def test_a_shoulder_ahead_of_the_yaw_axis_is_a1_and_drake_agrees(tmp_path):
+    """The SO-101's shoulder axis lies 30 mm ahead of its yaw axis: a_1 = 0.03 m, the DH
+    forward kinematics against Drake's of the URDF, and the closed form's IK returns to
+    the tool point of every configuration."""
+    urdf = URDF.replace(
+        '<origin xyz="0 0 0.023" rpy="1.5707963267948966 0 0"/>',
+        '<origin xyz="0.0304 0 0.023" rpy="1.5707963267948966 0 0"/>',
+    )
+    params = load_robot_params(robot_files(tmp_path, urdf, dh=False))
+    assert params.dh.a == (0.0304, 0.1004, 0.170, 0.095) and params.dh.l0 == 0.0304
+    kin = ArmKinematics.from_params(params)
+    arm = build_arm_plant(params)
+    ctx = arm.plant.CreateDefaultContext()
+    rng = np.random.default_rng(8)
+    worst_fk = worst_ik = 0.0
+    for q in rng.uniform(params.limits.lower, params.limits.upper, (N_CONFIGS, 4)):
+        qp = np.zeros(arm.plant.num_positions())
+        qp[arm.joint_position_indices()] = q
+        arm.plant.SetPositions(ctx, qp)
+        X_BE = arm.plant.CalcRelativeTransform(ctx, arm.frame_B, arm.frame_E).GetAsMatrix4()
+        worst_fk = max(worst_fk, np.abs(X_BE - kin.fk(q)).max())
+        p = kin.tool_point(q)
+        worst_fk = max(worst_fk, np.abs(p - kin.X_BT(q)[:3, 3]).max())
+        for s in kin.ik_all(p, kin.pitch(q)):
+            worst_ik = max(worst_ik, np.abs(kin.tool_point(s.q) - p).max())
+    assert worst_fk < POSITION_TOL_M and worst_ik < POSITION_TOL_M
+
+
 BAD_URDFS = [
     (
         URDF.replace('<joint name="tool_mount" type="fixed">', '<joint name="tool_mount" type="prismatic">'),
@@ -88,10 +116,10 @@ BAD_URDFS = [
     (
         URDF.replace(
             '<origin xyz="0 0 0.023" rpy="1.5707963267948966 0 0"/>',
-            '<origin xyz="0.01 0 0.023" rpy="1.5707963267948966 0 0"/>',
+            '<origin xyz="0 0.01 0.023" rpy="1.5707963267948966 0 0"/>',
         ),
         "shoulder",
-        "must cross it",
+        "must cross it or lie straight ahead of it",
     ),
 ]
 
