@@ -540,6 +540,10 @@ class RobotParams:
     # robot.toml, else its folder's name): whose calibrations are whose (models.calibration)
     name: str = ""
     parts: Parts = Parts()
+    # joints of the URDF that the task holds still at an angle (rad; robot.toml's [arm.held]:
+    # a wrist roll about a round peg's axis, a gripper's jaw closed on it), fixed in every
+    # model built from it
+    held_joints: dict[str, float] = dataclasses.field(default_factory=dict)
 
     @property
     def as_built(self) -> RobotParams:
@@ -567,7 +571,7 @@ def read_joint_limits(urdf: Path, joint_names: tuple[str, ...]) -> JointLimits:
         root = ET.parse(urdf).getroot()
     except (OSError, ET.ParseError) as e:
         raise ModelFileError(urdf, f"cannot parse URDF: {e}") from None
-    joints = {j.get("name"): j for j in root.iter("joint")}
+    joints = {j.get("name"): j for j in root.findall("joint")}
     rows = []
     for name in joint_names:
         joint = joints.get(name)
@@ -748,12 +752,14 @@ def _within_servo_reach(arm: dict, calibrations, path: Path) -> dict:
 DH_AGREEMENT_TOL = 1e-6  # m for a and d, rad for alpha
 
 
-def _dh_in_force(urdf: Path, base: str, joints, tool: str, given: DHParameters | None, path: Path):
+def _dh_in_force(
+    urdf: Path, base: str, joints, tool: str, given: DHParameters | None, path: Path, held: dict[str, float]
+):
     """The DH table read from the URDF (`pegbot.models.urdf_arm`), checked against
     robot.toml's `[arm.dh]` where that is given; and where the table came from."""
     from pegbot.models.urdf_arm import dh_from_urdf
 
-    table = dh_from_urdf(urdf, base, joints, tool)
+    table = dh_from_urdf(urdf, base, joints, tool, held)
     try:
         dh = DHParameters(**table)
     except FieldError as e:
@@ -773,6 +779,26 @@ def _dh_in_force(urdf: Path, base: str, joints, tool: str, given: DHParameters |
     return dh, f"{urdf.name} (the joints' origins and axes; robot.toml's [arm.dh] agrees)"
 
 
+def _check_held(urdf: Path, held: dict[str, float], joint_names, path: Path) -> None:
+    """Each held joint a revolute joint of the URDF, not one the plan moves, held within its
+    URDF limits (rad)."""
+    for name, angle in held.items():
+        if name in joint_names:
+            raise ParameterError(
+                path, f"arm.held.{name}", "is one of arm.joint_names: a joint is moved or held"
+            )
+        try:
+            limits = read_joint_limits(urdf, (name,))
+        except ModelFileError as e:
+            raise ParameterError(path, f"arm.held.{name}", e.reason) from None
+        if not limits.contains(np.array([angle])):
+            raise ParameterError(
+                path,
+                f"arm.held.{name}",
+                f"{angle} rad lies outside its URDF limits [{limits.lower[0]}, {limits.upper[0]}] rad",
+            )
+
+
 def _read_arm(root: Table, path: Path) -> dict:
     """`[arm]` and `[arm.dh]`: the joints, the URDF and its joint limits, the frames, the
     home and park poses (rad, within the limits); RobotParams' arm fields by name."""
@@ -788,11 +814,17 @@ def _read_arm(root: Table, path: Path) -> dict:
         dh_t = arm.table("dh")
         given = read_dataclass(DHParameters, dh_t)
         dh_t.finish()
+    held = {}
+    if arm.has("held"):
+        held_t = arm.table("held")
+        held = {name: held_t.float(name) for name in list(held_t.data)}
+        held_t.finish()
     arm.finish()
     if not arm_urdf.is_file():
         raise ParameterError(path, "arm.urdf", f"file {arm_urdf} does not exist")
     check_urdf_files(arm_urdf)
-    dh, dh_source = _dh_in_force(arm_urdf, base_frame, joint_names, tool_frame, given, path)
+    _check_held(arm_urdf, held, joint_names, path)
+    dh, dh_source = _dh_in_force(arm_urdf, base_frame, joint_names, tool_frame, given, path, held)
     limits = read_joint_limits(arm_urdf, joint_names)
     for name, q in (("home_q", home_q), ("park_q", park_q)):
         if not limits.contains(q):
@@ -808,6 +840,7 @@ def _read_arm(root: Table, path: Path) -> dict:
         "park_q": park_q,
         "dh": dh,
         "dh_source": dh_source,
+        "held_joints": held,
         "limits": limits,
     }
 

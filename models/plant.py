@@ -51,7 +51,12 @@ def add_arm(
     frame is welded to the world when `weld_car`, else left free for the caller to joint.
     """
     parser = Parser(plant)
-    arm = parser.AddModels(str(urdf or params.arm_urdf))[0]
+    if params.held_joints and urdf is None:  # the held joints fixed at their angles
+        from pegbot.models.urdf_arm import held_urdf
+
+        arm = parser.AddModelsFromString(held_urdf(params.arm_urdf, params.held_joints), "urdf")[0]
+    else:
+        arm = parser.AddModels(str(urdf or params.arm_urdf))[0]
     frame_B = plant.GetFrameByName(params.base_frame, arm)
     car = None
     if with_car:

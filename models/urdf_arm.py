@@ -70,7 +70,7 @@ def read_joints(urdf: Path) -> dict[str, UrdfJoint]:
 def joints_of(root: ET.Element, urdf: Path) -> dict[str, UrdfJoint]:
     """Every joint of a parsed URDF (`urdf` names it in errors) by its child link."""
     by_child = {}
-    for j in root.iter("joint"):
+    for j in root.findall("joint"):
         name = j.get("name", "?")
         parent, child, origin, axis = (j.find(t) for t in ("parent", "child", "origin", "axis"))
         if parent is None or child is None:
@@ -80,10 +80,13 @@ def joints_of(root: ET.Element, urdf: Path) -> dict[str, UrdfJoint]:
             X[:3, :3] = _rpy(_floats(origin.get("rpy"), 3, "0 0 0", urdf, f"joint '{name}' origin rpy"))
             X[:3, 3] = _floats(origin.get("xyz"), 3, "0 0 0", urdf, f"joint '{name}' origin xyz")
         a = _floats(None if axis is None else axis.get("xyz"), 3, "1 0 0", urdf, f"joint '{name}' axis")
+        kind = j.get("type", "?")
         if np.linalg.norm(a) < 1e-12:
-            raise ModelFileError(urdf, f"joint '{name}': its axis is zero")
+            if kind != "fixed":  # a fixed joint's axis means nothing (exporters write 0 0 0)
+                raise ModelFileError(urdf, f"joint '{name}': its axis is zero")
+            a = np.array([1.0, 0.0, 0.0])
         by_child[child.get("link")] = UrdfJoint(
-            name, j.get("type", "?"), parent.get("link"), child.get("link"), X, a / np.linalg.norm(a)
+            name, kind, parent.get("link"), child.get("link"), X, a / np.linalg.norm(a)
         )
     return by_child
 
@@ -266,6 +269,39 @@ def _rpy_of(R: np.ndarray) -> tuple[float, float, float]:
     return 0.0, p, math.atan2(-R[0, 1], R[1, 1])  # gimbal lock: the roll folded into the yaw
 
 
+def held_urdf(urdf: Path | str, held: dict[str, float]) -> str:
+    """The URDF's text with each joint of `held` (name: angle, rad) made fixed at its angle
+    (its origin turned about its axis) and relative mesh paths made absolute: what a plant
+    is built from when the task holds those joints still."""
+    urdf = Path(urdf)
+    try:
+        tree = ET.parse(urdf)
+    except (OSError, ET.ParseError) as e:
+        raise ModelFileError(urdf, f"cannot parse URDF: {e}") from None
+    root = tree.getroot()
+    by_child = joints_of(root, urdf)
+    by_name = {j.name: j for j in by_child.values()}
+    for element in root.findall("joint"):
+        name = element.get("name")
+        if name not in held:
+            continue
+        j = _held_fixed(by_name[name], held[name], urdf)
+        element.set("type", "fixed")
+        for tag in ("axis", "limit", "dynamics", "mimic", "safety_controller", "calibration"):
+            for child in element.findall(tag):
+                element.remove(child)
+        origin = element.find("origin")
+        if origin is None:
+            origin = ET.SubElement(element, "origin")
+        origin.set("xyz", " ".join(repr(float(v)) for v in j.X_PJ[:3, 3]))
+        origin.set("rpy", " ".join(repr(float(v)) for v in _rpy_of(j.X_PJ[:3, :3])))
+    for mesh in root.iter("mesh"):
+        name = mesh.get("filename", "")
+        if name and "://" not in name and not Path(name).is_absolute():
+            mesh.set("filename", str((urdf.parent / name).resolve()))
+    return ET.tostring(root, encoding="unicode")
+
+
 def calibrated_urdf(params) -> str:
     """The arm's URDF as the calibration in force has it, for other tools: its joints'
     limits those in force (rad; narrowed to the servos' reach), and the camera's optical
@@ -278,14 +314,14 @@ def calibrated_urdf(params) -> str:
     except (OSError, ET.ParseError) as e:
         raise ModelFileError(urdf, f"cannot parse URDF: {e}") from None
     root = tree.getroot()
-    joints = {j.get("name"): j for j in root.iter("joint")}
+    joints = {j.get("name"): j for j in root.findall("joint")}
     for k, name in enumerate(params.joint_names):
         limit = joints[name].find("limit")
         if limit is None:
             limit = ET.SubElement(joints[name], "limit")
         limit.set("lower", repr(float(params.limits.lower[k])))
         limit.set("upper", repr(float(params.limits.upper[k])))
-    for j in list(root.iter("joint")):
+    for j in list(root.findall("joint")):
         child = j.find("child")
         if child is not None and child.get("link") == CAMERA_OPTICAL_FRAME:
             root.remove(j)

@@ -19,8 +19,10 @@ AXIS_LEVER_M = 0.1  # the tool's axis is held by a second point this far behind 
 AXIS_TOL_RAD = 1e-9  # the largest angle (rad) between the tool's axis and the one asked
 POLISH_STEPS = 6  # Gauss-Newton steps after the solver (each about squares the miss)
 # starts tried: q_near (or the limits' middle), then seeded random ones (from far starts the
-# solver can stall on a joint limit: 8 missed 3 of 300 of the tracked arm's poses, 32 none)
-STARTS = 32
+# solver can stall on a joint limit: 8 missed 3 of 300 of the tracked arm's poses, 32 none;
+# on the SO-101, 32 missed 1 of 1000 and 64 missed 3 of 1000, each with the elbow and the
+# wrist near their upper limits; 128 none of 3000). Most poses take the first.
+STARTS = 128
 
 
 class NumericalIK:

@@ -44,6 +44,7 @@ def cmd_model(args) -> int:
         "dh_source": params.dh_source,
         "limits_rad": {"lower": params.limits.lower.tolist(), "upper": params.limits.upper.tolist()},
         "servo_narrowed": list(params.servo_narrowed),
+        "held_joints_rad": dict(params.held_joints),
     }
     data["parts"] = dict(params.parts.items())
     lines = _model_lines(params, cal, meta, own_file, sim_file)

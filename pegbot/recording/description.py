@@ -87,7 +87,9 @@ class ArmTree:
     joints, under their tf names."""
 
     def __init__(self, params: RobotParams):
-        self._chain = chain(params.arm_urdf, params.base_frame, params.joint_names, params.tool_frame)
+        self._chain = chain(
+            params.arm_urdf, params.base_frame, params.joint_names, params.tool_frame, params.held_joints
+        )
         self._names = params.joint_names
         self._moving = [
             (k, arm_link(j.parent), arm_link(j.child))

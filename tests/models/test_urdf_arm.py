@@ -163,3 +163,60 @@ def test_model_reports_the_table_in_force_and_its_source(tmp_path):
         "d": [0.023, 0.0, 0.0, 0.0],
     }
     assert data["dh_source"].startswith("arm.urdf")
+
+
+ROLL_URDF = URDF.replace(
+    """  <joint name="tool_mount" type="fixed">
+    <parent link="link4"/>""",
+    """  <joint name="roll" type="revolute">
+    <parent link="link4"/>
+    <child link="roll_link"/>
+    <origin xyz="0.05 0 0" rpy="0 0 0"/>
+    <axis xyz="1 0 0"/>
+    <limit lower="-3.0" upper="3.0" effort="1.0" velocity="5.0"/>
+  </joint>
+  <link name="roll_link"/>
+  <joint name="tool_mount" type="fixed">
+    <parent link="roll_link"/>""",
+).replace('<origin xyz="0.095 0 0" rpy="0 0 0"/>\n  </joint>\n\n  <link name="tool"/>', '<origin xyz="0.045 0 0" rpy="0 0 0"/>\n  </joint>\n\n  <link name="tool"/>')
+
+
+def held_robot(tmp_path, held: str):
+    text = robot_files(tmp_path, ROLL_URDF).read_text()
+    text = text.replace('tool_frame = "tool"', f'tool_frame = "tool"\nheld = {held}')
+    (tmp_path / "robot.toml").write_text(text)
+    return tmp_path / "robot.toml"
+
+
+def test_a_held_roll_joint_is_fixed_at_its_angle(tmp_path, params, rng):
+    """A roll joint before the tool, held at 0 (robot.toml's [arm] held): the packaged DH
+    table, and Drake's plant of the arm has the four joints alone with the same FK."""
+    assert ROLL_URDF.count('name="roll"') == 1 and '<origin xyz="0.045 0 0"' in ROLL_URDF
+    held = load_robot_params(held_robot(tmp_path, "{ roll = 0.0 }"))
+    assert held.held_joints == {"roll": 0.0}
+    assert held.dh.a == pytest.approx(params.dh.a, abs=1e-15) and held.dh.d == params.dh.d
+    arm = build_arm_plant(held)
+    assert arm.plant.num_positions() == 4
+    ctx = arm.plant.CreateDefaultContext()
+    kin = ArmKinematics.from_params(params)
+    for q in rng.uniform(params.limits.lower, params.limits.upper, (20, 4)):
+        arm.plant.SetPositions(ctx, q)
+        X_BE = arm.plant.CalcRelativeTransform(ctx, arm.frame_B, arm.frame_E).GetAsMatrix4()
+        assert np.abs(X_BE - kin.fk(q)).max() < POSITION_TOL_M
+
+
+@pytest.mark.parametrize(
+    ("held", "why"),
+    [
+        (None, "'roll' (revolute) lies between 'base_link' and 'tool'"),
+        ("{ roll = 3.5 }", "arm.held.roll': 3.5 rad lies outside its URDF limits"),
+        ("{ wrist = 0.0 }", "arm.held.wrist': is one of arm.joint_names"),
+        ("{ twist = 0.0 }", "arm.held.twist': no joint named 'twist'"),
+    ],
+)
+def test_a_held_joint_the_model_cannot_hold_is_refused_in_one_line(tmp_path, held, why):
+    path = robot_files(tmp_path, ROLL_URDF) if held is None else held_robot(tmp_path, held)
+    r = run_pegbot("model", "--params", path)
+    lines = [x for x in r.stderr.strip().splitlines() if not x.startswith("INFO:drake")]
+    assert r.returncode == 2 and len(lines) == 1, r.stderr
+    assert why in lines[0], lines[0]
