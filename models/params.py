@@ -89,7 +89,8 @@ class JointLimits:
 
 @dataclass(frozen=True)
 class ServoSpec:
-    """Hobby-servo figures: torque and speed against supply voltage, and usable shares."""
+    """The arm's servos' figures: torque and speed against supply voltage, the usable
+    shares, their own position loop and play (a hobby servo's or a bus servo's)."""
 
     model: str = param()
     voltages_v: tuple[float, ...] = param("V", positive=True)
@@ -99,13 +100,14 @@ class ServoSpec:
     usable_torque_fraction: float = param(positive=True)
     usable_speed_fraction: float = param(positive=True)
     acceleration_limit_rad_s2: float = param("rad/s^2", positive=True)
-    dead_band_us: float = param("us")
     mass_kg: float = param("kg", positive=True)
     stiffness_nm_per_rad: float = param("N m/rad", positive=True)
     damping_nms_per_rad: float = param("N m s/rad", positive=True)
     backlash_hold_nm: float = param("N m", positive=True)
     play_rad: float = param("rad")
     step_jolt_m: float = param("m")
+    # a PWM servo's dead band (us of pulse width it ignores); a bus servo's is in [bus]
+    dead_band_us: float = param("us", default=0.0)
 
     def __post_init__(self):
         n = len(self.voltages_v)
@@ -256,6 +258,106 @@ class PCA9685Spec:
     def tick_s(self) -> float:
         """Duration of one PWM step (s): 4.88 us at 50 Hz."""
         return 1.0 / (self.actual_frame_hz * self.steps)
+
+
+@dataclass(frozen=True)
+class BusSpec:
+    """A half-duplex serial bus of servos with their own encoders (Feetech STS3215 and
+    kin): its baud rate (bit/s), each encoder's steps in a turn, how often the host sends
+    the arm's goal positions (Hz), a read's and a write's latency (s), and the steps of
+    error a servo's position loop ignores (its dead band)."""
+
+    model: str = param()
+    baud: int = param("bit/s", positive=True)
+    steps_per_turn: int = param("steps", positive=True)
+    command_rate_hz: float = param("Hz", positive=True)
+    read_latency_s: float = param("s")
+    write_latency_s: float = param("s")
+    dead_band_steps: int = param("steps")
+
+    def __post_init__(self):
+        if self.steps_per_turn < 16:
+            raise FieldError("steps_per_turn", f"must be at least 16, got {self.steps_per_turn}")
+        if not 0 <= self.dead_band_steps < self.steps_per_turn // 16:
+            top = self.steps_per_turn // 16
+            raise FieldError("dead_band_steps", f"must be in [0, {top}), got {self.dead_band_steps}")
+        for name in ("read_latency_s", "write_latency_s"):
+            if not 0.0 <= getattr(self, name) < 0.1:
+                raise FieldError(name, f"must be in [0, 0.1) s, got {getattr(self, name)}")
+
+    @property
+    def rad_per_step(self) -> float:
+        """One encoder step (rad)."""
+        return 2.0 * math.pi / self.steps_per_turn
+
+
+@dataclass(frozen=True)
+class BusServoCalibration:
+    """One bus servo (`[servos.JOINT]` with `id`): its ID on the bus, the encoder step at the
+    joint's zero (fractional: the calibration's), the direction (+1: steps grow with the
+    joint's angle) and the whole steps it may be sent, step_min to step_max (its
+    calibrated range, inside the encoder's 0 to steps_per_turn - 1)."""
+
+    joint: str
+    steps_per_turn: int
+    id: int = param(choices=tuple(range(0, 254)))
+    zero_step: float = param("steps")
+    direction: int = param(choices=(-1, 1))
+    step_min: int = param("steps")
+    step_max: int = param("steps")
+
+    def __post_init__(self):
+        if not 0 <= self.step_min < self.step_max <= self.steps_per_turn - 1:
+            raise FieldError(
+                "step_min",
+                f"need 0 <= step_min < step_max <= {self.steps_per_turn - 1} (the encoder's steps), got "
+                f"{self.step_min} and {self.step_max}",
+            )
+
+    @property
+    def channel(self) -> int:
+        """The servo's address: its ID on the bus."""
+        return self.id
+
+    @property
+    def steps_per_rad(self) -> float:
+        """Signed encoder steps per rad of the joint."""
+        return self.direction * self.steps_per_turn / (2.0 * math.pi)
+
+    def joint_to_step(self, q_rad):
+        """The (fractional) encoder steps of joint angles `q_rad` (rad)."""
+        return self.zero_step + np.asarray(q_rad, dtype=float) * self.steps_per_rad
+
+    def step_to_joint(self, step):
+        """The joint angles (rad) of encoder steps."""
+        return (np.asarray(step, dtype=float) - self.zero_step) / self.steps_per_rad
+
+    def reach_rad(self) -> tuple[float, float]:
+        """The joint's angles (rad) at step_min and step_max, low first."""
+        a, b = (float(self.step_to_joint(x)) for x in (self.step_min, self.step_max))
+        return min(a, b), max(a, b)
+
+
+@dataclass(frozen=True)
+class OmniBaseSpec:
+    """A holonomic base on omniwheels (LeKiwi's three): the wheels' radius (m), their
+    distance from the base's centre (m), their mounting angles about its z axis from its
+    x axis (rad, where each wheel's axle points), the bus IDs of their servos, the top
+    wheel speed (rad/s) and the base's top speed (m/s) a command may ask."""
+
+    wheel_radius_m: float = param("m", positive=True, max_abs=MAX_PART_M)
+    base_radius_m: float = param("m", positive=True, max_abs=MAX_PART_M)
+    wheel_angles_rad: tuple[float, ...] = param("rad", n=3)
+    wheel_ids: tuple[int, ...] = param(n=3)
+    max_wheel_speed_rad_s: float = param("rad/s", positive=True)
+    max_speed_m_s: float = param("m/s", positive=True)
+
+    def __post_init__(self):
+        top = self.max_wheel_speed_rad_s * self.wheel_radius_m
+        if self.max_speed_m_s > top:
+            raise FieldError(
+                "max_speed_m_s", f"must not exceed the wheels' top speed ({top:.3g} m/s at the rim)"
+            )
 
 
 # what a hobby servo can be: pulses (us), the gauge's horn angles (rad), its gain (us/rad:
@@ -448,11 +550,11 @@ class ColorStreamSpec:
 
 @dataclass(frozen=True)
 class CameraSpec:
-    """The RGB-D camera: intrinsics, frame rate (Hz), depth range (m), depth unit (m/count),
-    mount X_EC."""
+    """The camera: intrinsics, frame rate (Hz), depth range (m), depth unit (m/count), mount
+    X_EC; `depth` None for a colour-only camera (a UVC camera: its depth figures 0)."""
 
     intrinsics: CameraIntrinsics
-    depth: DepthStreamSpec
+    depth: DepthStreamSpec | None
     color: ColorStreamSpec
     frame_rate_hz: float = param("Hz", positive=True)
     depth_max_m: float = param("m", positive=True)
@@ -462,15 +564,15 @@ class CameraSpec:
     p_EC: np.ndarray = param("m", n=3, max_abs=MAX_PART_M)
 
     def __post_init__(self):
-        if self.depth.min_z >= self.depth_max_m:
+        if self.depth is not None and self.depth.min_z >= self.depth_max_m:
             raise FieldError(
                 "depth_max_m", f"must be beyond the depth profile's Min-Z ({self.depth.min_z} m)"
             )
 
     @property
     def depth_min_m(self) -> float:
-        """The depth stream's minimum range (m) in the profile in use."""
-        return self.depth.min_z
+        """The depth stream's minimum range (m) in the profile in use (0: no depth)."""
+        return 0.0 if self.depth is None else self.depth.min_z
 
     @property
     def X_EC(self) -> np.ndarray:
@@ -523,10 +625,10 @@ class RobotParams:
     car_urdf: Path
     p_CarB: np.ndarray
     servo: ServoSpec
-    motors: MotorSpec
+    motors: MotorSpec | None  # the tracks' ([motors]); None on another base
     base_control: BaseControlSpec
-    pca9685: PCA9685Spec
-    calibrations: tuple[ServoCalibration, ...]
+    pca9685: PCA9685Spec | None  # the PWM board's ([pca9685]); None for bus servos
+    calibrations: tuple[ServoCalibration | BusServoCalibration, ...]
     camera: CameraSpec
     tool: ToolSpec
     calibration_file: Path | None = None
@@ -544,6 +646,13 @@ class RobotParams:
     # a wrist roll about a round peg's axis, a gripper's jaw closed on it), fixed in every
     # model built from it
     held_joints: dict[str, float] = dataclasses.field(default_factory=dict)
+    bus: BusSpec | None = None  # the servo bus's ([bus]); None for PWM servos
+    omni: OmniBaseSpec | None = None  # an omniwheel base's ([omni]); None on tracks
+
+    @property
+    def base_max_speed_m_s(self) -> float:
+        """The base's top speed (m/s) a command may ask: the tracks' or the omniwheels'."""
+        return self.omni.max_speed_m_s if self.omni is not None else self.motors.max_speed_m_s
 
     @property
     def as_built(self) -> RobotParams:
@@ -632,21 +741,17 @@ def params_from_dict(data: dict, path: Path) -> RobotParams:
     root = Table(data, path)
     arm = _read_arm(root, path)
     car_urdf, p_CarB = _read_car(root, path)
-    servo, motors, base_control, pca = (
-        _read_table(root, name, cls)
-        for name, cls in (
-            ("servo", ServoSpec),
-            ("motors", MotorSpec),
-            ("base_control", BaseControlSpec),
-            ("pca9685", PCA9685Spec),
-        )
-    )
+    servo = _read_table(root, "servo", ServoSpec)
+    base_control = _read_table(root, "base_control", BaseControlSpec)
+    pca, bus = _one_of(root, path, "the arm's servos are driven", ("pca9685", PCA9685Spec), ("bus", BusSpec))
+    motors, omni = _one_of(root, path, "the base is driven", ("motors", MotorSpec), ("omni", OmniBaseSpec))
+    top, top_key = (motors.max_speed_m_s, "motors") if motors is not None else (omni.max_speed_m_s, "omni")
     for name in ("max_speed_m_s", "search_speed_m_s"):
-        if getattr(base_control, name) > motors.max_speed_m_s:
+        if getattr(base_control, name) > top:
             raise ParameterError(
-                path, f"base_control.{name}", f"must not exceed motors.max_speed_m_s ({motors.max_speed_m_s})"
+                path, f"base_control.{name}", f"must not exceed {top_key}.max_speed_m_s ({top})"
             )
-    calibrations = _read_servos(root, path, arm["joint_names"])
+    calibrations = _read_servos(root, path, arm["joint_names"], bus)
     arm = _within_servo_reach(arm, calibrations, path)
     camera = _read_camera(root)
     tool = _read_table(root, "tool", ToolSpec)
@@ -667,7 +772,20 @@ def params_from_dict(data: dict, path: Path) -> RobotParams:
         calibrations=calibrations,
         camera=camera,
         tool=tool,
+        bus=bus,
+        omni=omni,
     )
+
+
+def _one_of(root: Table, path: Path, what: str, *tables: tuple[str, type]) -> list:
+    """Exactly one of `tables` ((name, dataclass), ...) read, the others None: how `what`."""
+    present = [name for name, _ in tables if root.has(name)]
+    if len(present) != 1:
+        names = " or ".join(f"[{name}]" for name, _ in tables)
+        why = f"has both {' and '.join(f'[{n}]' for n in present)}" if present else "has neither"
+        key = present[-1] if present else tables[0][0]
+        raise ParameterError(path, key, f"{why}: {what} through {names}, one of them")
+    return [_read_table(root, name, cls) if name in present else None for name, cls in tables]
 
 
 _NAME_CHARS = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-.")
@@ -861,8 +979,11 @@ def _read_car(root: Table, path: Path) -> tuple[Path, np.ndarray]:
     return car_urdf, p_CarB
 
 
-def _read_servos(root: Table, path: Path, joint_names: tuple[str, ...]) -> tuple[ServoCalibration, ...]:
-    """`[servos.NAME]`: one calibration per joint, in joint order, on distinct channels."""
+def _read_servos(
+    root: Table, path: Path, joint_names: tuple[str, ...], bus: BusSpec | None
+) -> tuple[ServoCalibration | BusServoCalibration, ...]:
+    """`[servos.NAME]`: one calibration per joint, in joint order, on distinct channels (a
+    PWM servo's two-point line) or IDs (a bus servo's zero step, with `bus`)."""
     servos = root.tables("servos")
     missing = [j for j in joint_names if j not in servos]
     if missing:
@@ -872,18 +993,36 @@ def _read_servos(root: Table, path: Path, joint_names: tuple[str, ...]) -> tuple
         raise ParameterError(path, f"servos.{extra[0]}", f"unknown joint; joints are {list(joint_names)}")
     calibrations = []
     for j in joint_names:
-        calibrations.append(read_dataclass(ServoCalibration, servos[j], joint=j))
+        if bus is None:
+            calibrations.append(read_dataclass(ServoCalibration, servos[j], joint=j))
+        else:
+            calibrations.append(
+                read_dataclass(BusServoCalibration, servos[j], joint=j, steps_per_turn=bus.steps_per_turn)
+            )
         servos[j].finish()
     calibrations = tuple(calibrations)
     channels = [c.channel for c in calibrations]
     if len(set(channels)) != len(channels):
-        raise ParameterError(path, "servos.*.channel", f"channels must differ, got {channels}")
+        key = "channel" if bus is None else "id"
+        raise ParameterError(path, f"servos.*.{key}", f"{key}s must differ, got {channels}")
     return calibrations
 
 
 def _read_camera(root: Table) -> CameraSpec:
     """`[camera]`, `[camera.depth]` (with its Min-Z per profile, m) and `[camera.color]`."""
     c = root.table("camera")
+    if not c.has("depth"):  # a colour-only camera: no depth figures
+        camera = read_dataclass(
+            CameraSpec,
+            c,
+            intrinsics=read_dataclass(CameraIntrinsics, c),
+            depth=None,
+            color=_read_table(c, "color", ColorStreamSpec),
+            depth_max_m=0.0,
+            depth_unit_m=0.0,
+        )
+        c.finish()
+        return camera
     d = c.table("depth")
     mz = d.table("min_z_m")
     min_z = {k: mz.float(k, positive=True) for k in list(mz.data)}

@@ -145,12 +145,14 @@ def param(
     n: int | None = None,
     kind: str = "",
     max_abs: float | None = None,
+    default=dataclasses.MISSING,
 ):
     """A dataclass field read from TOML: its unit (for messages), whether it must be > 0,
-    the allowed values, the length of a list, `kind="rotation"` for a 3x3 rotation, and
-    `max_abs` the largest size a value may have (a robot's part in m: no metre-long link)."""
+    the allowed values, the length of a list, `kind="rotation"` for a 3x3 rotation,
+    `max_abs` the largest size a value may have (a robot's part in m: no metre-long link),
+    and `default` the value of a key left out (without it, the key is required)."""
     meta = {"unit": unit, "positive": positive, "choices": choices, "n": n, "kind": kind, "max_abs": max_abs}
-    return dataclasses.field(metadata={"toml": meta})
+    return dataclasses.field(metadata={"toml": meta}, default=default)
 
 
 def read_dataclass(cls, table: Table, **given):
@@ -163,6 +165,8 @@ def read_dataclass(cls, table: Table, **given):
         meta = f.metadata.get("toml")
         if meta is None or f.name in values:
             continue
+        if f.default is not dataclasses.MISSING and not table.has(f.name):
+            continue  # an optional key: the field's default
         values[f.name] = _read_field(table, f.name, hints[f.name], meta)
     try:
         return cls(**values)
@@ -199,6 +203,11 @@ def _read_value(t: Table, name: str, hint, meta: dict):
         return np.array(t.floats(name, meta["n"]))
     if typing.get_origin(hint) is tuple and args and args[0] is str:
         return t.strs(name, meta["n"])
+    if typing.get_origin(hint) is tuple and args and args[0] is int:
+        values = t.floats(name, meta["n"])
+        if any(v != int(v) for v in values):
+            raise t.error(name, f"must hold whole numbers, got {list(values)}")
+        return tuple(int(v) for v in values)
     if typing.get_origin(hint) is tuple and args and args[0] is float:
         values = t.floats(name, meta["n"])
         if meta["positive"] and any(v <= 0.0 for v in values):

@@ -156,10 +156,24 @@ def open_station(
     return handle
 
 
+def require_parts(params: RobotParams, need: str) -> None:
+    """UsageError unless every part's kind supplies `need`: "simulated" (its simulated
+    model) or "driver" (its board's or its own driver, the real robot's)."""
+    for role, kind in robot_parts(params).items():
+        have = kind.simulated is not None if need == "simulated" else "driver" in kind.supplies()
+        if not have:
+            what = "simulated model" if need == "simulated" else "driver for the real robot"
+            raise UsageError(
+                f"{params.name}: its {role}' kind {kind.name} has no {what} yet "
+                "(`pegbot robots` lists what each kind supplies)"
+            )
+
+
 def _board_of(params: RobotParams):
     """The board kind that drives `params`' actuators and base (one board for both)."""
     kinds = robot_parts(params)
     name = kinds["actuators"].board
+    require_parts(params, "driver")
     if name is None or kinds["base"].board != name:
         raise UsageError(
             f"{params.name}: its actuators ({kinds['actuators'].name}) and base ({kinds['base'].name}) "
@@ -170,6 +184,8 @@ def _board_of(params: RobotParams):
 
 def _simulated(handle: StationHandle, o: StationOptions, q0=None):
     from pegbot.robot_io.sim.simulated import SimulatedStation
+
+    require_parts(handle.params, "simulated")
 
     handle.sim = SimulatedStation(
         handle.params, o.scenario or Scenario(), meshcat=o.meshcat, charuco=o.charuco, q0=q0

@@ -68,7 +68,7 @@ def plan_to_json(
             "tau": tau.tolist(),
         },
         "servo_frames": {
-            "rate_hz": codec.pca.frame_hz,
+            "rate_hz": codec.frame_hz,
             "t": frames.t.tolist(),
             "channels": [int(c) for c in codec.channels],
             "counts": [list(codec.to_channels(c)) for c in frames.counts],

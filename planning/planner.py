@@ -139,10 +139,9 @@ class VerifiedPlanner:
         lo, hi = cal.reach_rad()
         raise InfeasiblePlanError(
             f"the plan needs the {cal.joint} at {frames.q_planned[i, j]:.4f} rad at t = {t:.2f} s ({phase}): "
-            f"PCA9685 count {raw:.1f}, outside its servo's {codec.count_min[j]}-{codec.count_max[j]} "
-            f"({cal.pulse_min_us:g}-{cal.pulse_max_us:g} us), which reach {lo:.4f} to {hi:.4f} rad; the "
-            "board would clamp it. Re-seat the horn by a spline tooth (docs/calibration.md) or move "
-            "the target",
+            f"{codec.unit} {raw:.1f}, outside its servo's {codec.range_words(j)}, which reach {lo:.4f} to "
+            f"{hi:.4f} rad; the board would clamp it. Re-seat the horn by a spline tooth or re-calibrate "
+            "the servo (docs/calibration.md), or move the target",
             constraint="servo_range",
             phase=phase,
             t=t,

@@ -69,10 +69,11 @@ class SerialChain:
         """The chain of `joint_names` (revolute, each the child of the one before, the first
         on a body welded to the world) from a finalized plant at its default parameters.
         ValueError when the plant is not such a chain."""
-        from pydrake.multibody.tree import RevoluteJoint, SpatialInertia, WeldJoint
+        from pydrake.multibody.tree import RevoluteJoint, WeldJoint
 
         context = plant.CreateDefaultContext()
         joints = [plant.GetJointByName(n) for n in joint_names]
+        welds = [w for w in (plant.get_joint(i) for i in plant.GetJointIndices()) if isinstance(w, WeldJoint)]
         links = []
         for k, j in enumerate(joints):
             if not isinstance(j, RevoluteJoint):
@@ -82,21 +83,12 @@ class SerialChain:
             if k and j.parent_body().index() != joints[k - 1].child_body().index():
                 raise ValueError(f"joint {j.name()} does not follow {joints[k - 1].name()}")
             child = j.child_body()
-            M = child.CalcSpatialInertiaInBodyFrame(context)
-            welded = [
-                w
-                for w in (plant.get_joint(i) for i in plant.GetJointIndices())
-                if isinstance(w, WeldJoint) and w.parent_body().index() == child.index()
-            ]
-            for w in welded:  # a body welded to this one moves with it
-                M_C = w.child_body().CalcSpatialInertiaInBodyFrame(context)
-                if M_C.get_mass() == 0.0:
-                    continue
-                X_BC = w.frame_on_parent().GetFixedPoseInBodyFrame() @ (
-                    w.frame_on_child().GetFixedPoseInBodyFrame().inverse()
-                )
-                M = SpatialInertia(M)
-                M += M_C.ReExpress(X_BC.rotation()).Shift(-X_BC.translation())
+            # the bodies welded to this one, and those welded to them, move with it
+            bodies, k_b = [child.index()], 0
+            while k_b < len(bodies):
+                bodies += [w.child_body().index() for w in welds if w.parent_body().index() == bodies[k_b]]
+                k_b += 1
+            M = plant.CalcSpatialInertia(context, child.body_frame(), bodies)
             mass = float(M.get_mass())
             p_cm = np.asarray(M.get_com())
             I_Bo = M.CalcRotationalInertia().CopyToFullMatrix3()

@@ -119,7 +119,7 @@ class ServoQuantizer:
         self.half_play = 0.5 * params.servo.play_rad
         self.hold_nm = params.servo.backlash_hold_nm
         # a count up turns each joint this way (+1 or -1): its servo's mounting
-        self._count_sign = np.sign([c.us_per_rad for c in self.codec.calibrations])
+        self._count_sign = self.codec.count_sign
 
     def counts_to_q(self, counts: np.ndarray) -> np.ndarray:
         """(N, 4) PCA9685 counts -> (N, 4) joint angles (rad)."""
@@ -236,7 +236,7 @@ class ServoQuantizer:
         With the arm's dynamics, the servos' response is followed through every frame
         (`q_path`), and in the hole (`in_hole`) the counts also weigh the peg's foreseen
         path: its largest stray across the hole's axis, PATH_WEIGHT times."""
-        rate = self.codec.pca.frame_hz
+        rate = self.codec.frame_hz
         n = int(np.floor(plan.duration * rate)) + 1
         t = np.arange(n) / rate
         if t[-1] < plan.duration:

@@ -44,3 +44,32 @@ register_part(
         calibration=("camera", "arm"),
     )
 )
+
+# LeKiwi's (`lekiwi`): their figures and schema; the simulated models and drivers come with
+# issue 43's simulation and issue 44's hardware path (`pegbot robots` lists what each supplies)
+register_part(
+    PartKind(
+        "sts3215-bus",
+        "actuators",
+        "Feetech STS3215 bus servos in position mode (12-bit encoders, their own P loop) on a "
+        "half-duplex serial bus",
+        tables=("servo", "servos", "bus"),
+        units="STS3215 steps",
+    )
+)
+register_part(
+    PartKind(
+        "kiwi-omni",
+        "base",
+        "three omniwheels 120 degrees apart on STS3215 servos in velocity mode: a holonomic base",
+        tables=("car", "omni", "base_control"),
+    )
+)
+register_part(
+    PartKind(
+        "uvc-rgb",
+        "camera",
+        "a UVC colour camera (640x480 at 30 fps, MJPEG, no depth) on the gripper",
+        tables=("camera",),
+    )
+)

@@ -113,6 +113,13 @@ def load_params(args):
 
     robot = load_robot_params(args.params)
     robot_parts(robot)  # every part's kind known: an unknown one is refused before any work
+    need = getattr(args, "needs", None)
+    if need == "sim-or-driver":
+        need = "simulated" if getattr(args, "sim", False) else "driver"
+    if need is not None:  # what the command drives, there before any work
+        from pegbot.stations import require_parts
+
+        require_parts(robot, need)
     path, note = calibration_path(args, robot)
     if note:
         from pegbot.logs import note as say

@@ -16,5 +16,7 @@ def cmd_demo(args) -> int:
 
 
 def register(sub) -> None:
-    p = add_command(sub, "demo", cmd_demo, "run the demo and write its report (SI units) under --out")
+    p = add_command(
+        sub, "demo", cmd_demo, "run the demo and write its report (SI units) under --out", needs="simulated"
+    )
     p.add_argument("--out", default="out/demo", metavar="DIR", help="output folder (default: out/demo)")

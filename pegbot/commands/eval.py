@@ -183,6 +183,7 @@ def register(sub) -> None:
         "Monte-Carlo evaluation of the mission in simulation",
         json_option(),
         approach_options(),
+        needs="simulated",
     )
     p.add_argument(
         "--episodes",

@@ -20,6 +20,15 @@ from pegbot.commands._common import (
 from pegbot.commands.options import add_command, json_option
 
 
+def _link_masses(params) -> dict[str, float]:
+    """Each of the arm's bodies' mass (kg) as Drake loads the URDF (its held joints fixed)."""
+    from pegbot.models.plant import build_arm_plant
+
+    arm = build_arm_plant(params)
+    plant = arm.plant
+    return {plant.get_body(i).name(): plant.get_body(i).default_mass() for i in plant.GetBodyIndices(arm.arm)}
+
+
 def cmd_model(args) -> int:
     from pegbot.models.calibration import META_TABLE, robot_calibration_file
     from pegbot.models.toml_table import read_toml
@@ -44,7 +53,9 @@ def cmd_model(args) -> int:
         "dh_source": params.dh_source,
         "limits_rad": {"lower": params.limits.lower.tolist(), "upper": params.limits.upper.tolist()},
         "servo_narrowed": list(params.servo_narrowed),
+        "joints": list(params.joint_names),
         "held_joints_rad": dict(params.held_joints),
+        "link_masses_kg": _link_masses(params),
     }
     data["parts"] = dict(params.parts.items())
     lines = _model_lines(params, cal, meta, own_file, sim_file)
@@ -75,6 +86,12 @@ def _model_lines(params, cal, meta: dict, own_file, sim_file) -> list[str]:
             f"({al:.6g}, {a:.6g}, {d:.6g})"
             for al, a, d in zip(params.dh.alpha, params.dh.a, params.dh.d, strict=True)
         ),
+        "joints (rad): "
+        + ", ".join(
+            f"{n} [{lo:.4f}, {hi:.4f}]"
+            for n, lo, hi in zip(params.joint_names, params.limits.lower, params.limits.upper, strict=True)
+        )
+        + "".join(f"; {n} held at {q:g}" for n, q in params.held_joints.items()),
     ]
     if cal is None:
         lines.append(

@@ -178,10 +178,15 @@ def verbosity_options() -> Parser:
     return p
 
 
-def add_command(sub, name: str, func, help: str, *groups: Parser) -> Parser:
-    """The subcommand `name` running `func`, with the robot's options, -v/-q and `groups`."""
+def add_command(sub, name: str, func, help: str, *groups: Parser, needs: str | None = None) -> Parser:
+    """The subcommand `name` running `func`, with the robot's options, -v/-q and `groups`.
+    What it needs of the robot's parts (`pegbot.stations.require_parts`, checked when the
+    robot is loaded): `needs` ("simulated"), else the board's driver where it takes
+    --port, or the simulated models under --sim."""
     p = sub.add_parser(name, parents=[robot_options(), verbosity_options(), *groups], help=help)
-    p.set_defaults(func=func)
+    if needs is None and board_options() in groups:
+        needs = "sim-or-driver" if sim_options() in groups else "driver"
+    p.set_defaults(func=func, needs=needs)
     return p
 
 

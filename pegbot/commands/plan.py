@@ -69,8 +69,8 @@ def cmd_plan(args) -> int:
             )
             + f"  peak/limit: velocity {r['velocity']:.3f}, acceleration {r['acceleration']:.3f}, "
             f"torque {r['torque']:.3f}\n"
-            f"  insertion deviation {data['insertion_deviation_m'] * 1000:.2e} mm; PCA9685 quantisation "
-            f"{data['quantisation_error_m'] * 1000:.3f} mm; "
+            f"  insertion deviation {data['insertion_deviation_m'] * 1000:.2e} mm; "
+            f"{planner.quantizer.codec.unit}s' quantisation {data['quantisation_error_m'] * 1000:.3f} mm; "
             f"hole clearance {data['hole_clearance_m'] * 1000:.1f} mm\n"
             f"  settled peg within {data['peg_stray_m'] * 1000:.2f} mm of the axis; arm to board "
             f"{data['clearance_m'] * 1000:.2f} mm; margin kept {data['margin_m'] * 1000:.2f} mm"

@@ -64,7 +64,12 @@ def cmd_render(args) -> int:
 
 def register(sub) -> None:
     p = add_command(
-        sub, "render", cmd_render, "render the simulated camera's colour and depth (mm) images", json_option()
+        sub,
+        "render",
+        cmd_render,
+        "render the simulated camera's colour and depth (mm) images",
+        json_option(),
+        needs="simulated",
     )
     p.add_argument(
         "--scenario", metavar="FILE", help="scenario TOML (m, rad; default: the built-in scenario)"

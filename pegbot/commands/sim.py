@@ -142,6 +142,7 @@ def register(sub) -> None:
         "run the whole mission in simulation (m, rad, s)",
         json_option(),
         serial_log_option(),
+        needs="simulated",
     )
     p.add_argument(
         "--scenario", metavar="FILE", help="scenario TOML (m, rad; default: the built-in scenario)"

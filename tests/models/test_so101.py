@@ -39,7 +39,7 @@ def so101(params):
         dh=DHParameters(**table),
         limits=read_joint_limits(URDF, JOINTS),
         held_joints=HELD,
-        tool=ToolSpec(p_ET=P_ET, peg_radius_m=0.004, peg_length_m=0.04),
+        tool=ToolSpec(p_ET=P_ET, peg_radius_m=0.004, peg_length_m=0.05),
         uncalibrated=None,
         calibration_file=None,
     )
@@ -48,11 +48,11 @@ def so101(params):
 def test_the_urdf_gives_the_so101s_table(so101):
     """The CAD's figures: the shoulder 30.4 mm ahead of the pan axis and 116.6 mm up, the
     bent upper arm's 112.57 and 28 mm, the forearm's 134.9 and 5.2 mm, the roll axis 61.1 mm
-    on and the peg's tip 118 mm beyond it."""
+    on and the peg's tip 128.1 mm beyond it."""
     dh = so101.dh
     assert dh.alpha == pytest.approx((math.pi / 2, 0, 0, 0), abs=1e-12)
     assert dh.a == pytest.approx(
-        (0.0304, math.hypot(0.11257, 0.028), math.hypot(0.1349, 0.0052), 0.1791), abs=1e-6
+        (0.0304, math.hypot(0.11257, 0.028), math.hypot(0.1349, 0.0052), 0.1892), abs=1e-6
     )
     assert dh.d == pytest.approx((0.1166, 0, 0, 0), abs=1e-12)
 

@@ -178,7 +178,10 @@ ROLL_URDF = URDF.replace(
   <link name="roll_link"/>
   <joint name="tool_mount" type="fixed">
     <parent link="roll_link"/>""",
-).replace('<origin xyz="0.095 0 0" rpy="0 0 0"/>\n  </joint>\n\n  <link name="tool"/>', '<origin xyz="0.045 0 0" rpy="0 0 0"/>\n  </joint>\n\n  <link name="tool"/>')
+).replace(
+    '<origin xyz="0.095 0 0" rpy="0 0 0"/>\n  </joint>\n\n  <link name="tool"/>',
+    '<origin xyz="0.045 0 0" rpy="0 0 0"/>\n  </joint>\n\n  <link name="tool"/>',
+)
 
 
 def held_robot(tmp_path, held: str):

@@ -7,12 +7,12 @@
   inertias), not from its files; collision shapes are boxes round each link's parts.
 
   Link frames are the standard (distal) DH frames (docs/design.md), with
-  (alpha, a, d) = (pi/2, 0.0304, 0.1166), (0, 0.1160, 0), (0, 0.1350, 0), (0, 0.1791, 0) m:
+  (alpha, a, d) = (pi/2, 0.0304, 0.1166), (0, 0.1160, 0), (0, 0.1350, 0), (0, 0.1892, 0) m:
   the shoulder axis 30.4 mm ahead of the pan axis and 54.2 mm above the pan joint
   (62.4 mm above the base), 116.0 mm from the shoulder to the elbow axis (112.57 mm and
   28 mm across the upper arm's bend), 135.0 mm to the wrist axis (134.9 and 5.2 mm), the
   roll axis through the wrist axis, 61.1 mm on to the roll joint, the jaws' tips 98.1 mm
-  beyond it and 7.9 mm below the roll axis, the peg's tip 20 mm beyond them.
+  beyond it and 7.9 mm below the roll axis, the peg's tip 30 mm beyond them.
   A joint's zero here is its links' axis-to-axis line straight ahead and level (pegbot's
   DH table has no angle offsets); at the CAD's zero the angles are (0, 1.32701, -1.28848,
   -0.03853) rad: the STS3215's calibration maps its steps onto these angles.
@@ -21,8 +21,8 @@
   base's underside; "tool" is frame E on the roll axis above the peg's tip, the tool
   point 7.9 mm below it (robot.toml's [tool] p_ET). wrist_roll and gripper are held still
   by the task (the peg is round about its axis; the jaw stays closed on it).
-  Units: m, kg, kg m^2, rad, rad/s, N m. Effort and velocity limits: the STS3215's
-  datasheet figures at 7.4 V (1.94 N m stall, 0.222 s/60 deg no load).
+  Units: m, kg, kg m^2, rad, rad/s, N m. Effort and velocity limits: the 12 V STS3215's
+  (C018) datasheet figures (30 kg cm = 2.94 N m stall, 0.22 s/60 deg no load).
 -->
 <robot name="so101">
   <material name="pla_white"><color rgba="0.92 0.92 0.9 1"/></material>
@@ -52,7 +52,7 @@
     <child link="shoulder_link"/>
     <origin xyz="0 0 0.0624" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.91986" upper="1.91986" effort="1.94" velocity="4.72"/>
+    <limit lower="-1.91986" upper="1.91986" effort="2.94" velocity="4.76"/>
   </joint>
 
   <link name="shoulder_link">
@@ -78,7 +78,7 @@
     <child link="upper_arm_link"/>
     <origin xyz="0.0304 0 0.0542" rpy="1.5707963267948966 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-0.41832" upper="3.07234" effort="1.94" velocity="4.72"/>
+    <limit lower="-0.41832" upper="3.07234" effort="2.94" velocity="4.76"/>
   </joint>
 
   <link name="upper_arm_link">
@@ -104,7 +104,7 @@
     <child link="lower_arm_link"/>
     <origin xyz="0.1160 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.97848" upper="0.40152" effort="1.94" velocity="4.72"/>
+    <limit lower="-2.97848" upper="0.40152" effort="2.94" velocity="4.76"/>
   </joint>
 
   <link name="lower_arm_link">
@@ -130,7 +130,7 @@
     <child link="wrist_link"/>
     <origin xyz="0.1350 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.69659" upper="1.61953" effort="1.94" velocity="4.72"/>
+    <limit lower="-1.69659" upper="1.61953" effort="2.94" velocity="4.76"/>
   </joint>
 
   <link name="wrist_link">
@@ -156,12 +156,13 @@
     <child link="gripper_link"/>
     <origin xyz="0.0611 0 0" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-2.74385" upper="2.84121" effort="1.94" velocity="4.72"/>
+    <limit lower="-2.74385" upper="2.84121" effort="2.94" velocity="4.76"/>
   </joint>
 
   <link name="gripper_link">
     <!-- the gripper's servo and palm, the fixed jaw below the roll axis, the peg between
-         the jaws (radius 4 mm, 40 mm long: 20 mm held, 20 mm beyond the tips) -->
+         the jaws (radius 4 mm, 50 mm long: 20 mm held, 30 mm beyond the jaws' tips, which
+         are 98.1 mm beyond the roll joint) -->
     <inertial>
       <origin xyz="0.02519 0.00023 -0.00006"/>
       <mass value="0.087"/>
@@ -173,13 +174,13 @@
       <material name="servo_black"/>
     </visual>
     <visual>
-      <origin xyz="0.08 -0.0149 0"/>
+      <origin xyz="0.0731 -0.0149 0"/>
       <geometry><box size="0.05 0.006 0.02"/></geometry>
       <material name="pla_white"/>
     </visual>
     <visual>
-      <origin xyz="0.098 -0.0079 0" rpy="0 1.5707963267948966 0"/>
-      <geometry><cylinder radius="0.004" length="0.04"/></geometry>
+      <origin xyz="0.1031 -0.0079 0" rpy="0 1.5707963267948966 0"/>
+      <geometry><cylinder radius="0.004" length="0.05"/></geometry>
       <material name="peg_brass"/>
     </visual>
     <collision name="palm">
@@ -187,12 +188,12 @@
       <geometry><box size="0.05 0.036 0.036"/></geometry>
     </collision>
     <collision name="fixed_jaw">
-      <origin xyz="0.08 -0.0149 0"/>
+      <origin xyz="0.0731 -0.0149 0"/>
       <geometry><box size="0.05 0.006 0.02"/></geometry>
     </collision>
     <collision name="peg">
-      <origin xyz="0.098 -0.0079 0" rpy="0 1.5707963267948966 0"/>
-      <geometry><cylinder radius="0.004" length="0.04"/></geometry>
+      <origin xyz="0.1031 -0.0079 0" rpy="0 1.5707963267948966 0"/>
+      <geometry><cylinder radius="0.004" length="0.05"/></geometry>
     </collision>
   </link>
 
@@ -201,23 +202,23 @@
     <child link="moving_jaw_link"/>
     <origin xyz="0.0234 0.0211 -0.0176" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-0.174533" upper="1.74533" effort="1.94" velocity="4.72"/>
+    <limit lower="-0.174533" upper="1.74533" effort="2.94" velocity="4.76"/>
   </joint>
 
   <link name="moving_jaw_link">
-    <!-- the moving jaw, closed on the peg at 0 -->
+    <!-- the moving jaw, closed on the peg at 0, its tip where the fixed jaw's is -->
     <inertial>
       <origin xyz="0.03002 -0.00252 0.01918"/>
       <mass value="0.012"/>
       <inertia ixx="1.89e-06" ixy="3.14e-07" ixz="1.254e-07" iyy="6.612e-06" iyz="5.861e-08" izz="5.29e-06"/>
     </inertial>
     <visual>
-      <origin xyz="0.0566 -0.0220 0.0176"/>
+      <origin xyz="0.0497 -0.0220 0.0176"/>
       <geometry><box size="0.05 0.006 0.02"/></geometry>
       <material name="pla_white"/>
     </visual>
     <collision name="moving_jaw">
-      <origin xyz="0.0566 -0.0220 0.0176"/>
+      <origin xyz="0.0497 -0.0220 0.0176"/>
       <geometry><box size="0.05 0.006 0.02"/></geometry>
     </collision>
   </link>
@@ -225,7 +226,7 @@
   <joint name="tool_mount" type="fixed">
     <parent link="gripper_link"/>
     <child link="tool"/>
-    <origin xyz="0.118 0 0" rpy="0 0 0"/>
+    <origin xyz="0.1281 0 0" rpy="0 0 0"/>
   </joint>
 
   <link name="tool"/>
