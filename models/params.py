@@ -341,9 +341,11 @@ class BusServoCalibration:
 @dataclass(frozen=True)
 class OmniBaseSpec:
     """A holonomic base on omniwheels (LeKiwi's three): the wheels' radius (m), their
-    distance from the base's centre (m), their mounting angles about its z axis from its
-    x axis (rad, where each wheel's axle points), the bus IDs of their servos, the top
-    wheel speed (rad/s) and the base's top speed (m/s) a command may ask."""
+    distance from the base's centre (m), the direction each drives along its rim (rad
+    about the base's z from its x: rim speed = cos(a) vx + sin(a) vy + base_radius wz), the
+    bus IDs of their servos, the top wheel speed (rad/s) and base speed (m/s) a command may
+    ask, and each servo in velocity mode: the unit of its speed register (rad/s), the speed
+    below which it does not turn (rad/s) and the lag of its speed (s)."""
 
     wheel_radius_m: float = param("m", positive=True, max_abs=MAX_PART_M)
     base_radius_m: float = param("m", positive=True, max_abs=MAX_PART_M)
@@ -351,6 +353,9 @@ class OmniBaseSpec:
     wheel_ids: tuple[int, ...] = param(n=3)
     max_wheel_speed_rad_s: float = param("rad/s", positive=True)
     max_speed_m_s: float = param("m/s", positive=True)
+    wheel_speed_step_rad_s: float = param("rad/s", positive=True)
+    wheel_dead_band_rad_s: float = param("rad/s")
+    wheel_time_constant_s: float = param("s", positive=True)
 
     def __post_init__(self):
         top = self.max_wheel_speed_rad_s * self.wheel_radius_m

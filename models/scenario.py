@@ -81,6 +81,12 @@ class Flaws:
         return cls(True, 0.0, 1.0, 0.0, 0.0)
 
 
+# a wide UVC lens (about 80 degrees across at 640x480), as a ChArUco calibration of such
+# cameras finds it (k1 about -0.3)
+UVC_LENS_DISTORTION = (-0.30, 0.09, 0.0, 0.0, -0.01)
+MAX_LENS_K = 2.0  # no coefficient of a real lens's model is this large
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A simulated world. Its default is a classroom's (`Room.classroom()`: ceiling lamps
@@ -101,6 +107,9 @@ class Scenario:
     clutter: Clutter = field(default_factory=Clutter.classroom)
     printed: PrintSpec = field(default_factory=PrintSpec.fit_to_page)
     white_balance: bool = True  # the colour camera's auto white balance (grey world), as the D435i's
+    # a camera lens's distortion where the camera has one to draw (OpenCV's k1 k2 p1 p2 k3: a
+    # wide UVC lens's, barrel; the D435i's colour stream comes rectified)
+    lens_distortion: tuple[float, float, float, float, float] = UVC_LENS_DISTORTION
     file: Path | None = None
 
     @classmethod
@@ -189,6 +198,11 @@ def scenario_from_dict(data: dict, file: Path | str = "<scenario>") -> Scenario:
     _check_metres(cam, "depth_noise_m", depth_noise, MAX_DEPTH_NOISE_M, "for a depth camera's noise")
     camera_ideal = _flag(cam, "ideal")
     white_balance = _flag(cam, "auto_white_balance", d.white_balance)
+    lens = cam.floats("lens_distortion", 5, d.lens_distortion)
+    if any(abs(k) > MAX_LENS_K for k in lens):
+        raise cam.error(
+            "lens_distortion", f"{list(lens)}: OpenCV's k1 k2 p1 p2 k3, each within +-{MAX_LENS_K}"
+        )
     cam.finish()
     sv = root.table("servos", {})
     backlash = 0.0 if _flag(sv, "ideal") else sv.float("backlash_rad", f.servo_backlash_rad)
@@ -254,6 +268,7 @@ def scenario_from_dict(data: dict, file: Path | str = "<scenario>") -> Scenario:
         clutter=clutter,
         printed=printed,
         white_balance=white_balance,
+        lens_distortion=tuple(lens),
         file=Path(file) if file != "<scenario>" else None,
     )
 
@@ -423,7 +438,8 @@ def scenario_to_toml(s: Scenario) -> str:
         f"yaw = {t.yaw!r}\npresent = {'true' if t.present else 'false'}\n\n"
         f"[car]\nstart_x = {s.car_start_x!r}\n\n"
         f"[camera]\nideal = {_toml_bool(s.flaws.camera_ideal)}\ndepth_noise_m = {s.depth_noise_m!r}\n"
-        f"pixel_noise = {s.pixel_noise!r}\nauto_white_balance = {_toml_bool(s.white_balance)}\n\n"
+        f"pixel_noise = {s.pixel_noise!r}\nauto_white_balance = {_toml_bool(s.white_balance)}\n"
+        f"lens_distortion = {arr(s.lens_distortion)}\n\n"
         f"[servos]\nbacklash_rad = {s.flaws.servo_backlash_rad!r}\n\n"
         f"[pca9685]\noscillator_scale = {s.flaws.oscillator_scale!r}\n\n"
         f"[tracks]\nslip = {s.flaws.track_slip!r}\n"

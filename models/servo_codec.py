@@ -130,6 +130,12 @@ class PwmServoCodec(ServoCodec):
         Two codecs with equal descriptions turn the same counts into the same angles."""
         return {"tick_s": self.pca.tick_s, "calibrations": [asdict(c) for c in self.calibrations]}
 
+    write_latency_s = 0.0  # the PCA9685 takes a frame within the I2C write, well under a tick
+
+    def dead_band_rad(self, servo) -> np.ndarray:
+        """Each servo's dead band (rad): robot.toml's servo.dead_band_us over its gain."""
+        return np.array([servo.dead_band_us / abs(c.us_per_rad) for c in self.calibrations])
+
     def range_words(self, j: int) -> str:
         """Joint j's servo range in its own terms, for an error message."""
         c = self.calibrations[j]
@@ -165,6 +171,11 @@ class BusServoCodec(ServoCodec):
         self.count_sign = np.sign(self._per_rad)
         self.count_min = np.array([c.step_min for c in self.calibrations])
         self.count_max = np.array([c.step_max for c in self.calibrations])
+        self.write_latency_s = bus.write_latency_s
+
+    def dead_band_rad(self, servo=None) -> np.ndarray:
+        """Each servo's dead band (rad): the bus's dead_band_steps."""
+        return self.bus.dead_band_steps / np.abs(self._per_rad)
 
     def exact_counts(self, q: np.ndarray, clip_pulse: bool = True) -> np.ndarray:
         """Fractional steps (..., n) for angles `q` (rad), clamped to the joint limits and

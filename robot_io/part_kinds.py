@@ -45,8 +45,8 @@ register_part(
     )
 )
 
-# LeKiwi's (`lekiwi`): their figures and schema; the simulated models and drivers come with
-# issue 43's simulation and issue 44's hardware path (`pegbot robots` lists what each supplies)
+# LeKiwi's (`lekiwi`): their figures, schema and simulated models; their drivers come with
+# issue 44's hardware path (`pegbot robots` lists what each supplies)
 register_part(
     PartKind(
         "sts3215-bus",
@@ -54,6 +54,7 @@ register_part(
         "Feetech STS3215 bus servos in position mode (12-bit encoders, their own P loop) on a "
         "half-duplex serial bus",
         tables=("servo", "servos", "bus"),
+        simulated="pegbot.robot_io.sim.parts:add_bus_servos",
         units="STS3215 steps",
     )
 )
@@ -63,6 +64,7 @@ register_part(
         "base",
         "three omniwheels 120 degrees apart on STS3215 servos in velocity mode: a holonomic base",
         tables=("car", "omni", "base_control"),
+        simulated="pegbot.robot_io.sim.parts:add_omni_base",
     )
 )
 register_part(
@@ -71,5 +73,6 @@ register_part(
         "camera",
         "a UVC colour camera (640x480 at 30 fps, MJPEG, no depth) on the gripper",
         tables=("camera",),
+        simulated="pegbot.robot_io.sim.parts:add_uvc_camera",
     )
 )

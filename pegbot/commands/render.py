@@ -42,15 +42,21 @@ def cmd_render(args) -> int:
     from pegbot.perception.sources import write_depth
 
     cv2.imwrite(str(out / "color.png"), frame.color)
-    write_depth(out / "color.depth.png", depth_m, params.camera.depth_unit_m)
     info = {"q": q.tolist(), "t": frame.t, "X_WC": X_WC.tolist(), "p_WH": scenario.p_WH().tolist()}
     (out / "camera.json").write_text(json.dumps(info, indent=2))
     cam = params.camera
+    data = {"color": str(out / "color.png"), "camera": str(out / "camera.json")}
+    if depth_m is None:  # a colour-only camera
+        emit(
+            data | {"depth": None, "depth_profile": None, "depth_min_m": None},
+            args.json,
+            f"wrote {out / 'color.png'} and {out / 'camera.json'} (a colour-only camera: no depth)",
+        )
+        return EXIT_OK
+    write_depth(out / "color.depth.png", depth_m, cam.depth_unit_m)
     w, h = cam.intrinsics.size if scenario.flaws.camera_ideal else cam.depth.size
-    data = {
-        "color": str(out / "color.png"),
+    data |= {
         "depth": str(out / "color.depth.png"),
-        "camera": str(out / "camera.json"),
         "depth_profile": f"{w}x{h}",
         "depth_min_m": cam.depth_min_m,
     }

@@ -32,7 +32,8 @@ SERVO_UPDATE_S = 2e-3
 
 
 class ServoBank(LeafSystem):
-    """Four servos. Inputs: servo_counts (4, PCA9685 counts in joint order). Outputs:
+    """Four position servos (hobby servos on a PCA9685, or bus servos: the codec's counts).
+    Inputs: servo_counts (4, counts in joint order). Outputs:
     desired_state (8: q, v of the true joints, i.e. with the calibration error added),
     servo_command_echo (4, rad: the angles the commanded counts stand for, as the host
     reckons them). `params` is the host's
@@ -56,16 +57,14 @@ class ServoBank(LeafSystem):
         self._offsets = self.offsets.tolist()
         self.half_play = 0.5 * float(backlash_rad)
         self.oscillator_scale = float(oscillator_scale)
-        self._arm_q = self.DeclareVectorInputPort("arm_q", 4)
+        self._arm_q = self.DeclareVectorInputPort("arm_q", len(params.joint_names))
         if self.half_play > 0:  # the arm's own model, for the load that presses each horn
             arm = build_arm_plant(params)
             self._arm_plant, self._arm_context = arm.plant, arm.plant.CreateDefaultContext()
         self.speed = params.servo.no_load_speed()
         self._max_step = self.speed * SERVO_UPDATE_S  # rad per update
         self._hold_nm = params.servo.backlash_hold_nm
-        self.dead_band_rad = np.array(
-            [params.servo.dead_band_us / abs(c.us_per_rad) for c in params.calibrations]
-        )
+        self.dead_band_rad = self.codec.dead_band_rad(params.servo)
         q0 = np.asarray(q0, dtype=float)
         echo0, true0 = self.quantise(q0), self.true_angles(q0)
         self._cmd = self.DeclareVectorInputPort("servo_counts", BasicVector(self.codec.encode(q0)))
@@ -77,7 +76,10 @@ class ServoBank(LeafSystem):
         self._own = self.DeclareDiscreteState(np.concatenate([true0, true0, true0, tau0]))
         self._desired_state = self.DeclareDiscreteState(np.concatenate([true0 + self.offsets, np.zeros(4)]))
         self._echoed = self.DeclareDiscreteState(echo0)
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / params.pca9685.frame_hz, 0.0, self._frame)
+        # a frame's counts reach the servos the link's write latency after the frame's tick
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            1.0 / self.codec.frame_hz, self.codec.write_latency_s, self._frame
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(SERVO_UPDATE_S, 0.0, self._move)
         self.DeclareStateOutputPort("desired_state", self._desired_state)
         self.DeclareStateOutputPort("servo_command_echo", self._echoed)
@@ -177,4 +179,61 @@ class TrackMotors(LeafSystem):
         x[:] = pose + [speed]
         state.get_mutable_vector(self._desired_state).get_mutable_value()[:] = pose + self._rates(
             speed, pose[2]
+        )
+
+
+class OmniBase(LeafSystem):
+    """A holonomic base on omniwheels. Input: base_velocity (3: vx, vy m/s in the base's
+    frame, wz rad/s). Each wheel's servo, in velocity mode, is asked the rim speed
+    cos(a) vx + sin(a) vy + R wz over the wheel's radius, clamped to its top speed, whole
+    units of its speed register, 0 below its dead band; it follows with a first-order lag;
+    its rollers lose `slip` of its rim's travel; the base's heading turns by
+    `heading_drift_rad_per_m` per metre travelled. Output: desired_state (6: x m, y m,
+    heading rad in the world, and their rates) of the base's planar joints."""
+
+    def __init__(
+        self, params: RobotParams, x0: float, slip: float = 0.0, heading_drift_rad_per_m: float = 0.0
+    ):
+        super().__init__()
+        o = params.omni
+        self.o = o
+        a = np.asarray(o.wheel_angles_rad, dtype=float)
+        # rim speeds (m/s) of the base's twist, and its inverse
+        self.M = np.stack([np.cos(a), np.sin(a), np.full(3, o.base_radius_m)], axis=1)
+        self.M_inv = np.linalg.inv(self.M)
+        self.keep = 1.0 - float(slip)
+        self.drift = float(heading_drift_rad_per_m)
+        self._cmd = self.DeclareVectorInputPort("base_velocity", BasicVector([0.0, 0.0, 0.0]))
+        # state: [x, y, heading, the wheels' speeds (3, rad/s)] and the output it gives
+        self._own = self.DeclareDiscreteState(np.array([x0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+        self._desired_state = self.DeclareDiscreteState(np.array([x0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+        self.DeclarePeriodicDiscreteUpdateEvent(SERVO_UPDATE_S, 0.0, self._update)
+        self.DeclareStateOutputPort("desired_state", self._desired_state)
+
+    def wheel_commands(self, twist) -> np.ndarray:
+        """The wheels' speeds (rad/s) their servos settle at for a twist (vx, vy, wz):
+        clamped, whole register units, 0 inside the dead band; 0 for a garbled command."""
+        twist = np.asarray(twist, dtype=float)
+        if not np.all(np.isfinite(twist)):
+            return np.zeros(3)
+        o = self.o
+        w = np.clip(self.M @ twist / o.wheel_radius_m, -o.max_wheel_speed_rad_s, o.max_wheel_speed_rad_s)
+        w = np.rint(w / o.wheel_speed_step_rad_s) * o.wheel_speed_step_rad_s
+        return np.where(np.abs(w) < o.wheel_dead_band_rad_s, 0.0, w)
+
+    def _rates(self, wheels: np.ndarray, heading: float) -> np.ndarray:
+        """The pose's rates in the world (m/s, m/s, rad/s) at the wheels' speeds (rad/s)."""
+        vx, vy, wz = self.M_inv @ (wheels * self.o.wheel_radius_m * self.keep)
+        c, s = math.cos(heading), math.sin(heading)
+        return np.array([c * vx - s * vy, s * vx + c * vy, wz + self.drift * math.hypot(vx, vy)])
+
+    def _update(self, context, state):
+        x = state.get_mutable_vector(self._own).get_mutable_value()
+        target = self.wheel_commands(self._cmd.Eval(context))
+        wheels = x[3:6] + (target - x[3:6]) * (SERVO_UPDATE_S / self.o.wheel_time_constant_s)
+        rates = self._rates(wheels, x[2])
+        pose = x[0:3] + rates * SERVO_UPDATE_S
+        x[0:3], x[3:6] = pose, wheels
+        state.get_mutable_vector(self._desired_state).get_mutable_value()[:] = np.concatenate(
+            [pose, self._rates(wheels, pose[2])]
         )

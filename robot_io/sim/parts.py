@@ -1,5 +1,6 @@
 """The packaged parts' simulated models, each added to the simulated world by its kind's
-`simulated` hook (`pegbot.robot_io.part_kinds`): the hobby servos, the tracks, the D435i.
+`simulated` hook (`pegbot.robot_io.part_kinds`): the hobby servos, the tracks, the D435i;
+the bus servos, the omniwheel base and the UVC camera.
 
 A hook takes the world being built (`SimBuild`: the builder, the finalized plant and what
 the scenario draws) and returns the part's handle: an actuator bank with its `codec`, a
@@ -17,7 +18,7 @@ from pydrake.systems.primitives import MatrixGain
 from pegbot.models import RobotParams
 from pegbot.models.scenario import Scenario
 from pegbot.robot_io.sim import ports
-from pegbot.robot_io.sim.actuators import ServoBank, TrackMotors
+from pegbot.robot_io.sim.actuators import OmniBase, ServoBank, TrackMotors
 
 
 @dataclass
@@ -59,11 +60,22 @@ def _selector(plant, arm, params) -> np.ndarray:
 
 def add_hobby_servos(world: SimBuild) -> ServoBank:
     """The servo bank (PCA9685 counts in, the arm's desired state out: each servo's
-    position loop, slew, dead band and play), wired to the plant and exported as the
-    servo ports."""
+    position loop, slew, dead band and play; the board's oscillator off by the scenario's
+    scale), wired to the plant and exported as the servo ports."""
+    return _add_servo_bank(world, world.scenario.flaws.oscillator_scale)
+
+
+def add_bus_servos(world: SimBuild) -> ServoBank:
+    """The bus servos (encoder steps in, as the bus carries them a write's latency after
+    each frame; each servo's P loop, slew, dead band and play), wired to the plant and
+    exported as the servo ports."""
+    return _add_servo_bank(world, 1.0)
+
+
+def _add_servo_bank(world: SimBuild, oscillator_scale: float) -> ServoBank:
     b, plant, params, f = world.builder, world.plant, world.params, world.scenario.flaws
     servos = b.AddSystem(
-        ServoBank(params, world.q0, world.scenario.joint_offsets, f.servo_backlash_rad, f.oscillator_scale)
+        ServoBank(params, world.q0, world.scenario.joint_offsets, f.servo_backlash_rad, oscillator_scale)
     )
     servos.set_name("servos")
     b.Connect(servos.GetOutputPort("desired_state"), plant.get_desired_state_input_port(world.arm))
@@ -88,6 +100,20 @@ def add_tracks(world: SimBuild) -> TrackMotors:
     return motors
 
 
+def add_omni_base(world: SimBuild) -> OmniBase:
+    """The omniwheel base (a twist in, (vx, vy) m/s and wz rad/s in the base's frame; each
+    wheel's clamp, speed units, dead band and lag, the rollers' slip and a heading drift),
+    wired to the base's planar joints and exported as the base port."""
+    b, f = world.builder, world.scenario.flaws
+    base = b.AddSystem(
+        OmniBase(world.params, world.scenario.car_start_x, f.track_slip, f.heading_drift_rad_per_m)
+    )
+    base.set_name("omni_base")
+    b.Connect(base.GetOutputPort("desired_state"), world.plant.get_desired_state_input_port(world.car))
+    b.ExportInput(base.GetInputPort("base_velocity"), ports.BASE_VELOCITY)
+    return base
+
+
 def add_d435i(world: SimBuild) -> SimCamera:
     """The rendered RGB-D camera at `X_EC_true` on the tool with the D435i's effects
     (auto-exposure, blur, rolling shutter, stereo depth; with an ideal camera plain noise),
@@ -104,3 +130,43 @@ def add_d435i(world: SimBuild) -> SimCamera:
         world.charuco,
     )
     return SimCamera(systems, SimCameraSource)
+
+
+def add_uvc_camera(world: SimBuild) -> SimCamera:
+    """The rendered UVC camera at `X_EC_true` on the tool: a pinhole canvas wide enough for
+    its lens, bent by the lens (the scenario's distortion), exposed, blurred and sheared,
+    noisy and through MJPEG (with an ideal camera: the pinhole view and plain noise),
+    exported as the colour port; read through `ColorOnlySource` (frames without depth)."""
+    import dataclasses
+
+    from pegbot.robot_io.sim.simulated import ColorOnlySource, RenderedCamera
+    from pegbot.robot_io.sim.uvc import UvcEffects, render_margin_px, widened
+
+    b, built, scenario = world.builder, world.params.as_built, world.scenario
+    ideal = scenario.flaws.camera_ideal
+    distortion = np.zeros(5) if ideal else np.asarray(scenario.lens_distortion, dtype=float)
+    intr = built.camera.intrinsics
+    margin = render_margin_px(intr, distortion)
+    canvas = widened(intr, margin)
+    drawn = dataclasses.replace(built, camera=dataclasses.replace(built.camera, intrinsics=canvas))
+    rgb = b.AddSystem(
+        RenderedCamera(drawn, scenario, world.board, world.X_EC_true, ideal_depth=True, charuco=world.charuco)
+    )
+    rgb.set_name("camera")
+    b.Connect(world.plant.get_state_output_port(), rgb.GetInputPort("plant_state"))
+    effects = b.AddSystem(
+        UvcEffects(
+            built.camera,
+            canvas,
+            distortion,
+            margin,
+            scenario.pixel_noise,
+            scenario.seed,
+            scenario.white_balance,
+            ideal=ideal,
+        )
+    )
+    b.Connect(rgb.GetOutputPort("color"), effects.GetInputPort("color_in"))
+    b.Connect(rgb.GetOutputPort("velocity"), effects.GetInputPort("velocity"))
+    b.ExportOutput(effects.GetOutputPort(ports.COLOR_IMAGE), ports.COLOR_IMAGE)
+    return SimCamera((rgb, effects), ColorOnlySource)

@@ -146,7 +146,7 @@ class SimDiagram:
     plant: object
     scene_graph: object
     servos: ServoBank
-    motors: TrackMotors
+    motors: TrackMotors  # the base: the tracks, or an OmniBase
     params: RobotParams
     scenario: Scenario
     board: BoardSpec
@@ -307,6 +307,9 @@ def camera_lights(brightness: float = 1.0) -> list[LightParameter]:
 CHARUCO_SUPERSAMPLING = 2
 
 
+COLOR_ONLY_FAR_M = 10.0  # a colour-only camera's far clipping plane (m): past the room's walls
+
+
 class RenderedCamera(LeafSystem):
     """The RGB-D camera, rendered (GL or VTK: `render.renderer()`) in a private copy of the
     world whose poses are set from the simulated plant's state only when a frame is read:
@@ -334,7 +337,7 @@ class RenderedCamera(LeafSystem):
         cam = params.camera
         depth_intr = cam.intrinsics if ideal_depth else cam.depth.intrinsics
         X_CD = RigidTransform() if ideal_depth else RigidTransform(np.asarray(cam.depth.p_CD))
-        far = 2 * cam.depth_max_m
+        far = 2 * cam.depth_max_m if cam.depth is not None else COLOR_ONLY_FAR_M
         color_core = RenderCameraCore(
             engine,
             camera_info(cam.intrinsics, 1 if charuco is None else CHARUCO_SUPERSAMPLING),
@@ -625,7 +628,8 @@ def make_simulator(station: SimDiagram, q0: np.ndarray | None = None) -> tuple[S
     q[station.car_q_index] = scenario.car_start_x
     station.plant.SetPositions(pc, q)
     station.port(ports.SERVO_COUNTS).FixValue(context, station.servos.codec.encode(q0))
-    station.port(ports.BASE_VELOCITY).FixValue(context, [0.0])
+    base = station.port(ports.BASE_VELOCITY)
+    base.FixValue(context, np.zeros(base.size()))
     sim.Initialize()
     return sim, context
 
@@ -686,6 +690,18 @@ class SimCameraSource:
         pass
 
 
+class ColorOnlySource(SimCameraSource):
+    """A colour-only simulated camera (a UVC camera) as a frame source: frames without depth."""
+
+    def frame(self) -> Frame:
+        return Frame(
+            _bgr(self.station.port(ports.COLOR_IMAGE).Eval(self.context)), self.context.get_time(), name="sim"
+        )
+
+    def lazy_frame(self) -> Frame:
+        return self.frame()
+
+
 class SimulatedStation:
     """The simulated robot behind the station interface, stepped by the mission's waits.
     The simulator's truth stays out of the interface: `world`, `simulator` and
@@ -735,8 +751,13 @@ class SimulatedStation:
         self._counts = self._codec.clip_counts(np.asarray(counts, dtype=float))
         self._servo.FixValue(self.context, self._counts)
 
-    def command_base(self, v: float) -> None:
-        self._base.FixValue(self.context, [float(v)])
+    def command_base(self, v) -> None:
+        """The base's speed along its x (m/s), or a holonomic base's twist (vx, vy m/s, wz
+        rad/s); what the base cannot take is left out (a track's sideways speed)."""
+        v = np.atleast_1d(np.asarray(v, dtype=float))
+        cmd = np.zeros(self._base.size())
+        cmd[: min(cmd.size, v.size)] = v[: cmd.size]
+        self._base.FixValue(self.context, cmd)
 
     def servo_echo(self) -> np.ndarray:
         return self._echo.Eval(self.context).copy()
