@@ -62,6 +62,7 @@ bench: $(STAMP)
 	$(BIN)/python -m benchmarks.recording
 	$(BIN)/python -m benchmarks.tracking
 	$(BIN)/python -m benchmarks.droop
+	$(BIN)/python -m benchmarks.monocular
 	$(BIN)/python -m benchmarks.sweep
 	$(BIN)/python -m benchmarks.gate
 

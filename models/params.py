@@ -567,8 +567,15 @@ class CameraSpec:
     mass_kg: float = param("kg", positive=True)
     R_EC: np.ndarray = param(kind="rotation")
     p_EC: np.ndarray = param("m", n=3, max_abs=MAX_PART_M)
+    # the colour stream's lens distortion (OpenCV's k1 k2 p1 p2 k3; 0 for a rectified stream,
+    # as the D435i gives it)
+    distortion: tuple[float, ...] = param(n=5, default=(0.0, 0.0, 0.0, 0.0, 0.0))
 
     def __post_init__(self):
+        if any(abs(k) > 2.0 for k in self.distortion):
+            raise FieldError(
+                "distortion", f"{list(self.distortion)}: OpenCV's k1 k2 p1 p2 k3, each within +-2"
+            )
         if self.depth is not None and self.depth.min_z >= self.depth_max_m:
             raise FieldError(
                 "depth_max_m", f"must be beyond the depth profile's Min-Z ({self.depth.min_z} m)"
