@@ -1,6 +1,6 @@
-"""LeKiwi, the second packaged robot, on the command line: its model, kinematics and plans
-(its parts' simulated models and drivers are still to come, and the commands that need
-them say so)."""
+"""LeKiwi, the second packaged robot, on the command line: its model, kinematics, plans and
+its simulated camera (its mission and its drivers are still to come, and the commands
+that need them say so)."""
 
 import json
 import math
@@ -108,11 +108,22 @@ def test_plan_verifies_an_insertion_within_the_sts3215s_figures():
 @pytest.mark.parametrize(
     ("command", "what"),
     [
-        (("sim",), "no simulated model yet"),
-        (("run", "--port", "/dev/null"), "no driver for the real robot yet"),
+        (("run", "--port", "/dev/null"), "kind sts3215-bus has no driver for the real robot yet"),
+        (("park", "--port", "/dev/null"), "kind sts3215-bus has no driver for the real robot yet"),
+        (("sim",), "is out of this arm's reach"),  # the tracked robot's board beside the path
     ],
 )
-def test_what_its_parts_do_not_supply_yet_is_said_in_one_line(command, what):
+def test_what_it_cannot_do_yet_is_said_in_one_line(command, what):
     r = run_pegbot(*command, "--robot", "lekiwi")
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
-    assert "sts3215-bus" in r.stderr and what in r.stderr
+    assert what in r.stderr
+
+
+def test_render_gives_the_uvc_cameras_colour_and_no_depth(tmp_path):
+    import cv2
+
+    r = run_pegbot("render", "--robot", "lekiwi", "--out", tmp_path, "--json")
+    assert r.returncode == 0, r.stderr
+    data = json.loads(r.stdout)
+    assert data["depth"] is None and not (tmp_path / "color.depth.png").exists()
+    assert cv2.imread(data["color"]).shape == (480, 640, 3)
