@@ -108,3 +108,52 @@ def printed_scale(view: CharucoView, depth_m: np.ndarray, intr, spec: CharucoSpe
 
 
 __all__ = ["MIN_CORNERS", "CharucoFinder", "CharucoView", "PrintedScale", "printed_scale", "similarity"]
+
+
+# A lens's calibration needs the board across the image: views with this many corners or
+# more, at least MIN_INTRINSIC_VIEWS of them
+MIN_INTRINSIC_CORNERS = 12
+MIN_INTRINSIC_VIEWS = 6
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """A camera's intrinsics from ChArUco views: K (3x3, px), OpenCV's distortion k1 k2 p1
+    p2 k3, the reprojection's RMS (px) and the views and corners it used."""
+
+    K: np.ndarray
+    distortion: np.ndarray
+    rms_px: float
+    views: int
+    corners: int
+
+    def to_camera_table(self, size: tuple[int, int]) -> dict:
+        """robot.toml's [camera] keys (px; the distortion unitless) for an image of `size`."""
+        w, h = size
+        return {
+            "width": int(w),
+            "height": int(h),
+            "fx": float(self.K[0, 0]),
+            "fy": float(self.K[1, 1]),
+            "cx": float(self.K[0, 2]),
+            "cy": float(self.K[1, 2]),
+            "distortion": [float(x) for x in self.distortion],
+        }
+
+
+def calibrate_intrinsics(views: list[CharucoView], spec: CharucoSpec, size: tuple[int, int]) -> Intrinsics:
+    """The intrinsics and lens distortion (OpenCV's five coefficients) that put the board's
+    corners where `views` saw them in images of `size` (width, height px): OpenCV's
+    calibrateCamera on the views with MIN_INTRINSIC_CORNERS or more. ValueError with fewer
+    than MIN_INTRINSIC_VIEWS such views."""
+    used = [v for v in views if len(v) >= MIN_INTRINSIC_CORNERS]
+    if len(used) < MIN_INTRINSIC_VIEWS:
+        raise ValueError(
+            f"{len(used)} views with {MIN_INTRINSIC_CORNERS} or more corners: a lens needs "
+            f"{MIN_INTRINSIC_VIEWS}, the board seen across the image from several angles"
+        )
+    corners_K = spec.corners_K()
+    obj = [corners_K[v.ids].astype(np.float32) for v in used]
+    img = [v.corners_px.astype(np.float32) for v in used]
+    rms, K, D, _, _ = cv2.calibrateCamera(obj, img, tuple(int(s) for s in size), None, None)
+    return Intrinsics(K, D.ravel()[:5], float(rms), len(used), int(sum(len(v) for v in used)))
