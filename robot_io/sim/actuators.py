@@ -1,4 +1,5 @@
-"""Hobby servos and track motors as Drake systems, for the simulated station.
+"""Position servos, track motors and an omniwheel base as Drake systems, for the simulated
+station.
 
 ServoBank: joint angle commands (rad) -> clamped to the joint limits -> whole PCA9685
 counts through the servo codec, at the servo frame rate (50 Hz) -> the angle those counts
@@ -15,6 +16,13 @@ TrackMotors: a speed command (m/s) -> clamped, dead zone, first-order lag (a sho
 when the drive is cut: the tracks' friction stops the car) -> the tracks,
 which lose `slip` of their travel and turn the car's heading by `heading_drift_rad_per_m`
 per metre -> the desired state (x, y, heading) of the car's planar joints.
+
+OmniBase: a twist (vx, vy, wz) in the base's frame -> each omniwheel's rim speed, clamped,
+in its servo's speed units, 0 in its dead band, lagged -> the rollers' slip -> the base's
+twist -> the desired state of the same planar joints.
+
+ServoBank serves bus servos too: their codec's counts are encoder steps, sent at the bus's
+command rate a write's latency after each frame.
 """
 
 from __future__ import annotations

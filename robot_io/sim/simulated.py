@@ -52,7 +52,7 @@ from pegbot.models.scenario import Scenario
 from pegbot.robot_io.exceptions import StationClosedError
 from pegbot.robot_io.parts import resolve, robot_parts
 from pegbot.robot_io.sim import ports
-from pegbot.robot_io.sim.actuators import ServoBank, TrackMotors
+from pegbot.robot_io.sim.actuators import OmniBase, ServoBank, TrackMotors
 from pegbot.robot_io.sim.d435 import (
     AutoExposure,
     AutoWhiteBalance,
@@ -146,7 +146,7 @@ class SimDiagram:
     plant: object
     scene_graph: object
     servos: ServoBank
-    motors: TrackMotors  # the base: the tracks, or an OmniBase
+    motors: TrackMotors | OmniBase  # the base
     params: RobotParams
     scenario: Scenario
     board: BoardSpec
