@@ -90,25 +90,21 @@ def _add_servo_bank(world: SimBuild, oscillator_scale: float) -> ServoBank:
 def add_tracks(world: SimBuild) -> TrackMotors:
     """The track motors (speed along the path in, m/s; first-order lag, dead zone, slip,
     drift), wired to the car's joints and exported as the base port."""
-    b, f = world.builder, world.scenario.flaws
-    motors = b.AddSystem(
-        TrackMotors(world.params, world.scenario.car_start_x, f.track_slip, f.heading_drift_rad_per_m)
-    )
-    motors.set_name("track_motors")
-    b.Connect(motors.GetOutputPort("desired_state"), world.plant.get_desired_state_input_port(world.car))
-    b.ExportInput(motors.GetInputPort("base_velocity"), ports.BASE_VELOCITY)
-    return motors
+    return _add_base(world, TrackMotors, "track_motors")
 
 
 def add_omni_base(world: SimBuild) -> OmniBase:
     """The omniwheel base (a twist in, (vx, vy) m/s and wz rad/s in the base's frame; each
     wheel's clamp, speed units, dead band and lag, the rollers' slip and a heading drift),
     wired to the base's planar joints and exported as the base port."""
+    return _add_base(world, OmniBase, "omni_base")
+
+
+def _add_base(world: SimBuild, cls, name: str):
+    """The base system `cls` (params, start x, slip, drift) driving the car's planar joints."""
     b, f = world.builder, world.scenario.flaws
-    base = b.AddSystem(
-        OmniBase(world.params, world.scenario.car_start_x, f.track_slip, f.heading_drift_rad_per_m)
-    )
-    base.set_name("omni_base")
+    base = b.AddSystem(cls(world.params, world.scenario.car_start_x, f.track_slip, f.heading_drift_rad_per_m))
+    base.set_name(name)
     b.Connect(base.GetOutputPort("desired_state"), world.plant.get_desired_state_input_port(world.car))
     b.ExportInput(base.GetInputPort("base_velocity"), ports.BASE_VELOCITY)
     return base

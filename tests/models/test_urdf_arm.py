@@ -53,17 +53,19 @@ def test_another_arms_urdf_alone_gives_its_table_and_drake_agrees(tmp_path):
     params = load_robot_params(robot_files(tmp_path, urdf, dh=False))
     assert params.dh.a == (0.0, 0.12, 0.15, 0.09) and "agrees" not in params.dh_source
     kin = ArmKinematics.from_params(params)
+    worst = max(np.abs(X_BE - kin.fk(q)).max() for q, X_BE in drake_fk(params, 7))
+    assert worst < POSITION_TOL_M
+
+
+def drake_fk(params, seed: int):
+    """(q, X_BE) of N_CONFIGS seeded configurations in the limits, X_BE from Drake's plant."""
     arm = build_arm_plant(params)
     ctx = arm.plant.CreateDefaultContext()
-    rng = np.random.default_rng(7)
-    worst = 0.0
-    for q in rng.uniform(params.limits.lower, params.limits.upper, (N_CONFIGS, 4)):
+    for q in np.random.default_rng(seed).uniform(params.limits.lower, params.limits.upper, (N_CONFIGS, 4)):
         qp = np.zeros(arm.plant.num_positions())
         qp[arm.joint_position_indices()] = q
         arm.plant.SetPositions(ctx, qp)
-        X_BE = arm.plant.CalcRelativeTransform(ctx, arm.frame_B, arm.frame_E).GetAsMatrix4()
-        worst = max(worst, np.abs(X_BE - kin.fk(q)).max())
-    assert worst < POSITION_TOL_M
+        yield q, arm.plant.CalcRelativeTransform(ctx, arm.frame_B, arm.frame_E).GetAsMatrix4()
 
 
 def test_a_shoulder_ahead_of_the_yaw_axis_is_a1_and_drake_agrees(tmp_path):
@@ -77,15 +79,8 @@ def test_a_shoulder_ahead_of_the_yaw_axis_is_a1_and_drake_agrees(tmp_path):
     params = load_robot_params(robot_files(tmp_path, urdf, dh=False))
     assert params.dh.a == (0.0304, 0.1004, 0.170, 0.095) and params.dh.l0 == 0.0304
     kin = ArmKinematics.from_params(params)
-    arm = build_arm_plant(params)
-    ctx = arm.plant.CreateDefaultContext()
-    rng = np.random.default_rng(8)
     worst_fk = worst_ik = 0.0
-    for q in rng.uniform(params.limits.lower, params.limits.upper, (N_CONFIGS, 4)):
-        qp = np.zeros(arm.plant.num_positions())
-        qp[arm.joint_position_indices()] = q
-        arm.plant.SetPositions(ctx, qp)
-        X_BE = arm.plant.CalcRelativeTransform(ctx, arm.frame_B, arm.frame_E).GetAsMatrix4()
+    for q, X_BE in drake_fk(params, 8):
         worst_fk = max(worst_fk, np.abs(X_BE - kin.fk(q)).max())
         p = kin.tool_point(q)
         worst_fk = max(worst_fk, np.abs(p - kin.X_BT(q)[:3, 3]).max())
