@@ -57,9 +57,9 @@ def placements(params):
                 )
 
 
-def tip_at_dwell(params, scenario, frames, t_end: float) -> np.ndarray:
+def tip_at_dwell(params, scenario, frames, t_end: float) -> tuple[np.ndarray, np.ndarray]:
     """The executed tool point (m, in W) once `frames` (counts, at their times) have played
-    up to `t_end` (s) on the simulated servos."""
+    up to `t_end` (s) on the simulated servos, and the arm base's pose X_WB then (4x4)."""
     station = build_sim_diagram(params, scenario, camera=False)
     simulator, context = make_simulator(station, frames.q_planned[0])
     port = station.port(ports.SERVO_COUNTS)

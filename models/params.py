@@ -324,10 +324,6 @@ class BusServoCalibration:
         """Signed encoder steps per rad of the joint."""
         return self.direction * self.steps_per_turn / (2.0 * math.pi)
 
-    def joint_to_step(self, q_rad):
-        """The (fractional) encoder steps of joint angles `q_rad` (rad)."""
-        return self.zero_step + np.asarray(q_rad, dtype=float) * self.steps_per_rad
-
     def step_to_joint(self, step):
         """The joint angles (rad) of encoder steps."""
         return (np.asarray(step, dtype=float) - self.zero_step) / self.steps_per_rad
@@ -660,11 +656,6 @@ class RobotParams:
     held_joints: dict[str, float] = dataclasses.field(default_factory=dict)
     bus: BusSpec | None = None  # the servo bus's ([bus]); None for PWM servos
     omni: OmniBaseSpec | None = None  # an omniwheel base's ([omni]); None on tracks
-
-    @property
-    def base_max_speed_m_s(self) -> float:
-        """The base's top speed (m/s) a command may ask: the tracks' or the omniwheels'."""
-        return self.omni.max_speed_m_s if self.omni is not None else self.motors.max_speed_m_s
 
     @property
     def as_built(self) -> RobotParams:

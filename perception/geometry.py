@@ -111,17 +111,33 @@ def estimate_hole(
 HOLE_EDGE_SHARE = 1.25
 
 
+POINTS_PER_EDGE = 72  # points taken on each fitted edge ellipse
+
+
+def ellipse_points(ellipse, n: int = POINTS_PER_EDGE) -> tuple[np.ndarray, np.ndarray]:
+    """(u, v) px of `n` points evenly round an OpenCV ellipse ((cx, cy), (w, h), angle deg)."""
+    (cx, cy), (w, h), angle = ellipse
+    t = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    a = np.radians(angle)
+    x, y = 0.5 * w * np.cos(t), 0.5 * h * np.sin(t)
+    return cx + x * np.cos(a) - y * np.sin(a), cy + x * np.sin(a) + y * np.cos(a)
+
+
+def board_edge_radii(board) -> np.ndarray:
+    """The board's edges' radii (m) as printed, smallest first: the hole's rim, then each
+    ring's inner and outer edge."""
+    w = board.ring_width_m / 2
+    rings = [r + k * w for r in board.ring_centre_radii_m for k in (-1.0, 1.0)]
+    return np.sort([board.hole_radius_m, *rings])
+
+
 def edge_radii_m(target: Target, hole: HoleEstimate, intr: CameraIntrinsics) -> np.ndarray:
     """The radius (m) on the board's plane (`hole`'s) of each of the target's fitted edge
-    ellipses: 72 points of each carried along their rays onto the plane, their mean distance
-    from the hole's mouth. Sorted, smallest first."""
-    t = np.linspace(0.0, 2 * np.pi, 72, endpoint=False)
+    ellipses: POINTS_PER_EDGE points of each carried along their rays onto the plane, their
+    mean distance from the hole's mouth. Sorted, smallest first."""
     out = []
-    for (cx, cy), (w, h), angle in target.ellipses:
-        a = np.radians(angle)
-        x, y = 0.5 * w * np.cos(t), 0.5 * h * np.sin(t)
-        u = cx + x * np.cos(a) - y * np.sin(a)
-        v = cy + x * np.sin(a) + y * np.cos(a)
+    for ellipse in target.ellipses:
+        u, v = ellipse_points(ellipse)
         rays = back_project(u, v, 1.0, intr)
         d = float(hole.n_C @ hole.p_C)
         P = rays * (d / (rays @ hole.n_C))[:, None]
@@ -140,8 +156,7 @@ def ring_print_scale(
     radii = radii[radii > HOLE_EDGE_SHARE * board.hole_radius_m]
     if radii.size == 0:
         return None
-    w = board.ring_width_m / 2
-    nominal = np.sort([r + k * w for r in board.ring_centre_radii_m for k in (-1.0, 1.0)])
+    nominal = board_edge_radii(board)[1:]  # the printed edges: not the drilled hole's
     scale = float(radii[-1] / nominal[-1])
     for _ in range(2):
         matched = nominal[np.argmin(np.abs(radii[:, None] / scale - nominal[None, :]), axis=1)]

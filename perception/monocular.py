@@ -13,30 +13,17 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from pegbot.models.params import CameraIntrinsics
-from pegbot.perception.geometry import HoleEstimate
+from pegbot.perception.geometry import HoleEstimate, board_edge_radii, ellipse_points
 from pegbot.perception.target import Target
 
-POINTS_PER_EDGE = 72
-HOLE_EDGE_SHARE = 1.25  # an edge within this share of the hole's radius is the hole's rim
 MIN_EDGES = 3
-
-
-def edge_radii(board) -> np.ndarray:
-    """The board's edges' radii (m) as printed, smallest first: the hole's rim, then each
-    ring's inner and outer edge."""
-    w = board.ring_width_m / 2
-    rings = [r + k * w for r in board.ring_centre_radii_m for k in (-1.0, 1.0)]
-    return np.sort([board.hole_radius_m, *rings])
 
 
 def _edge_rays(target: Target, intr: CameraIntrinsics, distortion) -> list[np.ndarray]:
     """Each fitted edge ellipse as POINTS_PER_EDGE rays (x, y, 1) in C, undistorted."""
-    t = np.linspace(0.0, 2 * np.pi, POINTS_PER_EDGE, endpoint=False)
     out = []
-    for (cx, cy), (w, h), angle in target.ellipses:
-        a = np.radians(angle)
-        x, y = 0.5 * w * np.cos(t), 0.5 * h * np.sin(t)
-        uv = np.stack([cx + x * np.cos(a) - y * np.sin(a), cy + x * np.sin(a) + y * np.cos(a)], 1)
+    for ellipse in target.ellipses:
+        uv = np.stack(ellipse_points(ellipse), 1)
         xy = cv2.undistortPoints(uv[:, None, :], intr.K, np.asarray(distortion, float))[:, 0]
         out.append(np.column_stack([xy, np.ones(len(xy))]))
     return out
@@ -46,7 +33,7 @@ def _matched_radii(target: Target, board) -> np.ndarray:
     """Each fitted edge's radius on the board (m): the ellipses' sizes matched to the board's
     edges at the outermost one's scale (an edge the detector left out leaves a gap)."""
     sizes = np.array([0.25 * (w + h) for _, (w, h), _ in target.ellipses])
-    radii = edge_radii(board)
+    radii = board_edge_radii(board)
     scale = sizes.max() / radii[-1]
     return radii[np.argmin(np.abs(sizes[:, None] / scale - radii[None, :]), axis=1)]
 

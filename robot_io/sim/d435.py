@@ -234,3 +234,69 @@ def rolling_shutter(
         flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
         borderMode=cv2.BORDER_REPLICATE,
     )
+
+
+class ColorSensor:
+    """A rolling-shutter colour sensor's own effects on each frame (the D435i's, a UVC
+    camera's): auto-exposure (and, with `white_balance`, auto white balance), motion blur
+    over the exposure, the rolling shutter, then noise growing with the gain, rounded and
+    saturated to 8 bits. The noise comes from a bank of BANK seeded frames (drawn from
+    `rng`), picked by the frame's time: deterministic and cheap."""
+
+    BANK = 8
+    FLOW_RANGE_M = 0.3  # range (m) at which the motion's image speed is taken when no depth
+
+    def __init__(self, camera, pixel_noise: float, rng: np.random.Generator, white_balance: bool = False):
+        self.cam = camera
+        h, w = camera.intrinsics.height, camera.intrinsics.width
+        grey = rng.standard_normal((self.BANK, h, w, 1), dtype=np.float32)
+        # the same noise on the three channels (a grey sensor noise), laid out for OpenCV
+        self.noise_bank = np.repeat(grey * np.float32(pixel_noise), 3, axis=3)
+        self.exposure = AutoExposure(camera.color)
+        self.white_balance = AutoWhiteBalance() if white_balance else None
+        self._wb = np.ones(3, np.float32)
+        self._last_t = None
+        # the work images, reused frame after frame (fresh ones cost their pages every
+        # frame): balanced, then exposed, blurred and sheared, then noisy
+        self._noisy, self._balanced = np.empty((h, w, 3), np.uint8), np.empty((h, w, 3), np.uint8)
+        self._linear = [np.empty((h, w, 3), np.float32) for _ in range(3)]
+
+    def frame_index(self, t: float) -> int:
+        """The noise bank's frame for the frame at time t (s)."""
+        return int(round(t * self.cam.frame_rate_hz)) % self.BANK
+
+    def release(self) -> None:
+        """Free the noise bank and the work images."""
+        self.noise_bank = self._noisy = self._balanced = self._linear = None
+
+    def __call__(self, rgb: np.ndarray, t: float, velocity: np.ndarray) -> np.ndarray:
+        """The frame at time t (s) the sensor makes of the light `rgb` (RGB uint8 at the
+        nominal exposure) while the camera moves at `velocity` ([w_C, v_C] rad/s, m/s)."""
+        if self._last_t != t:  # one exposure and white balance decision per frame
+            self._last_t = t
+            means = cv2.mean(rgb)[:3]
+            self._exposure_s, self._gain = self.exposure.update(float(np.mean(means)))
+            if self.white_balance is not None:
+                self._wb = self.white_balance.update(means).astype(np.float32)
+        color = self.cam.color
+        k = self._exposure_s / color.nominal_exposure_s * self._gain
+        if self.white_balance is not None:  # its gains on each channel before the exposure's
+            rgb = cv2.multiply(rgb, (*self._wb.tolist(), 0.0), dst=self._balanced, dtype=cv2.CV_8U)
+        flow = image_flow_px_s(velocity[3:], velocity[:3], self.FLOW_RANGE_M, self.cam.intrinsics)
+        img = rgb  # still: exposed in the one pass below, in 8 bits
+        if image_moves(flow * self._exposure_s, flow, color.readout_s):
+            exposed, blurred, sheared = self._linear
+            np.multiply(rgb, np.float32(k), out=exposed)
+            img = motion_blur(exposed, flow * self._exposure_s, out=blurred)
+            img = rolling_shutter(img, flow, color.readout_s, out=sheared)
+            k = 1.0
+        # exposed, noisy, rounded and saturated to 8 bits in one pass
+        return cv2.addWeighted(
+            img,
+            k,
+            self.noise_bank[self.frame_index(t)],
+            np.sqrt(self._gain),
+            0.0,
+            dst=self._noisy,
+            dtype=cv2.CV_8U,
+        )

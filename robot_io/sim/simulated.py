@@ -53,14 +53,7 @@ from pegbot.robot_io.exceptions import StationClosedError
 from pegbot.robot_io.parts import resolve, robot_parts
 from pegbot.robot_io.sim import ports
 from pegbot.robot_io.sim.actuators import OmniBase, ServoBank, TrackMotors
-from pegbot.robot_io.sim.d435 import (
-    AutoExposure,
-    AutoWhiteBalance,
-    image_flow_px_s,
-    image_moves,
-    motion_blur,
-    rolling_shutter,
-)
+from pegbot.robot_io.sim.d435 import ColorSensor
 from pegbot.robot_io.sim.d435_kernel import DepthStream
 from pegbot.robot_io.sim.glare import add_highlights
 from pegbot.robot_io.sim.parts import SimBuild
@@ -418,41 +411,26 @@ class RenderedCamera(LeafSystem):
 class D435iEffects(LeafSystem):
     """What the real D435i makes of the rendered images (pegbot.robot_io.sim.d435):
     the depth stream measured by the stereo pair and aligned to colour; the colour image
-    exposed by its auto-exposure (and balanced by its auto white balance with
-    `white_balance`), blurred by the motion during the exposure, sheared by the rolling
-    shutter, with sensor noise growing with the gain. Noise comes from a bank of
-    seeded frames picked by the frame's time: deterministic and cheap."""
-
-    BANK = 8
-    FLOW_RANGE_M = 0.3  # range (m) at which the motion's image speed is taken when no depth
+    through its sensor (`ColorSensor`: auto-exposure, with `white_balance` auto white
+    balance, motion blur, the rolling shutter, noise growing with the gain). Noise comes
+    from banks of seeded frames picked by the frame's time: deterministic and cheap."""
 
     def __init__(self, params: RobotParams, pixel_noise: float, seed: int, white_balance: bool = False):
         super().__init__()
         cam = params.camera
         self.cam = cam
         intr, dintr = cam.intrinsics, cam.depth.intrinsics
-        self.frame_rate_hz = cam.frame_rate_hz
         rng = np.random.default_rng(seed)
-        grey = rng.standard_normal((self.BANK, intr.height, intr.width, 1), dtype=np.float32)
-        # the same noise on the three channels (a grey sensor noise), laid out for OpenCV
-        self._pix = np.repeat(grey * np.float32(pixel_noise), 3, axis=3)
-        self._dep = rng.standard_normal((self.BANK, dintr.height, dintr.width), dtype=np.float32)
+        self.sensor = ColorSensor(cam, pixel_noise, rng, white_balance)  # its noise drawn first
+        self._dep = rng.standard_normal((ColorSensor.BANK, dintr.height, dintr.width), dtype=np.float32)
         self.depth_stream = DepthStream(cam.depth, intr, cam.depth_max_m)
-        self.exposure = AutoExposure(cam.color)
-        self.white_balance = AutoWhiteBalance() if white_balance else None
-        self._wb = np.ones(3, np.float32)
-        self._last_color_t = None
         self._color = self.DeclareAbstractInputPort("color_in", Value(ImageRgba8U(intr.width, intr.height)))
         self._depth = self.DeclareAbstractInputPort(
             "depth_in", Value(ImageDepth32F(dintr.width, dintr.height))
         )
         self._vel = self.DeclareVectorInputPort("velocity", 6)
         w, h = intr.width, intr.height
-        # the colour path's work images, reused frame after frame (fresh ones cost their
-        # pages every frame): 8-bit RGB, then exposed, blurred and sheared, then noisy
-        self._rgb, self._noisy = np.empty((h, w, 3), np.uint8), np.empty((h, w, 3), np.uint8)
-        self._balanced = np.empty((h, w, 3), np.uint8)
-        self._linear = [np.empty((h, w, 3), np.float32) for _ in range(3)]
+        self._rgb = np.empty((h, w, 3), np.uint8)  # the rendered image in 8-bit RGB, reused
         self.DeclareAbstractOutputPort(
             ports.COLOR_IMAGE, lambda: Value(ImageRgba8U(w, h)), weak_calc(self._out_color)
         )
@@ -460,44 +438,20 @@ class D435iEffects(LeafSystem):
             ports.DEPTH_IMAGE, lambda: Value(ImageDepth32F(w, h)), weak_calc(self._out_depth)
         )
 
-    def _k(self, context) -> int:
-        return int(round(context.get_time() * self.frame_rate_hz)) % self.BANK
-
     def release(self) -> None:
         """Free the noise banks, the work images and the depth stream's tables (see SimDiagram.release)."""
-        self._pix = self._dep = self.depth_stream = self._rgb = self._noisy = self._linear = None
-        self._balanced = None
+        self.sensor.release()
+        self._dep = self.depth_stream = self._rgb = None
 
     def _out_color(self, context, output):
         rgb = cv2.cvtColor(self._color.Eval(context).data, cv2.COLOR_RGBA2RGB, dst=self._rgb)
-        t = context.get_time()
-        if self._last_color_t != t:  # one exposure and white balance decision per frame
-            self._last_color_t = t
-            means = cv2.mean(rgb)[:3]
-            self._exposure_s, self._gain = self.exposure.update(float(np.mean(means)))
-            if self.white_balance is not None:
-                self._wb = self.white_balance.update(means).astype(np.float32)
-        k = self._exposure_s / self.cam.color.nominal_exposure_s * self._gain
-        if self.white_balance is not None:  # its gains on each channel before the exposure's
-            rgb = cv2.multiply(rgb, (*self._wb.tolist(), 0.0), dst=self._balanced, dtype=cv2.CV_8U)
-        vel = self._vel.Eval(context)
-        flow = image_flow_px_s(vel[3:], vel[:3], self.FLOW_RANGE_M, self.cam.intrinsics)
-        img = rgb  # still: exposed in the one pass below, in 8 bits
-        if image_moves(flow * self._exposure_s, flow, self.cam.color.readout_s):
-            exposed, blurred, sheared = self._linear
-            np.multiply(rgb, np.float32(k), out=exposed)
-            img = motion_blur(exposed, flow * self._exposure_s, out=blurred)
-            img = rolling_shutter(img, flow, self.cam.color.readout_s, out=sheared)
-            k = 1.0
-        # exposed, noisy, rounded and saturated to 8 bits in one pass
-        noisy = cv2.addWeighted(
-            img, k, self._pix[self._k(context)], np.sqrt(self._gain), 0.0, dst=self._noisy, dtype=cv2.CV_8U
-        )
+        noisy = self.sensor(rgb, context.get_time(), self._vel.Eval(context))
         cv2.cvtColor(noisy, cv2.COLOR_RGB2RGBA, dst=output.get_mutable_value().mutable_data)
 
     def _out_depth(self, context, output):
         z = self._depth.Eval(context).data[..., 0]
-        self.depth_stream(z, self._dep[self._k(context)], output.get_mutable_value().mutable_data[..., 0])
+        k = self.sensor.frame_index(context.get_time())
+        self.depth_stream(z, self._dep[k], output.get_mutable_value().mutable_data[..., 0])
 
 
 def build_sim_diagram(

@@ -17,14 +17,7 @@ from pydrake.systems.sensors import ImageRgba8U
 from pegbot.models.drake_compat import weak_calc
 from pegbot.models.params import CameraIntrinsics
 from pegbot.robot_io.sim import ports
-from pegbot.robot_io.sim.d435 import (
-    AutoExposure,
-    AutoWhiteBalance,
-    image_flow_px_s,
-    image_moves,
-    motion_blur,
-    rolling_shutter,
-)
+from pegbot.robot_io.sim.d435 import ColorSensor
 
 MJPEG_QUALITY = 80  # the UVC bridge's JPEG quality (most run 70-90)
 
@@ -76,12 +69,9 @@ def mjpeg(img: np.ndarray, quality: int = MJPEG_QUALITY) -> np.ndarray:
 
 class UvcEffects(LeafSystem):
     """What the UVC camera makes of the rendered pinhole canvas: the lens's distortion,
-    auto-exposure (and white balance), motion blur and the rolling shutter, sensor noise
-    growing with the gain, then MJPEG. Noise comes from a bank of seeded frames picked
-    by the frame's time."""
-
-    BANK = 8
-    FLOW_RANGE_M = 0.3  # range (m) at which the motion's image speed is taken
+    then its sensor (`d435.ColorSensor`: auto-exposure, white balance, motion blur, the
+    rolling shutter, noise growing with the gain), then MJPEG; with `ideal`, the pinhole
+    view (no distortion) and plain noise."""
 
     def __init__(
         self,
@@ -95,21 +85,15 @@ class UvcEffects(LeafSystem):
         ideal: bool = False,
     ):
         super().__init__()
-        self.cam, self.ideal = camera, ideal
+        self.ideal = ideal
         intr = camera.intrinsics
         w, h = intr.width, intr.height
-        self.frame_rate_hz = camera.frame_rate_hz
         self.lens = LensDistortion(intr, distortion, margin_px)
-        rng = np.random.default_rng(seed)
-        grey = rng.standard_normal((self.BANK, h, w, 1), dtype=np.float32)
-        self._pix = np.repeat(grey * np.float32(pixel_noise), 3, axis=3)
-        self.exposure = AutoExposure(camera.color)
-        self.white_balance = AutoWhiteBalance() if white_balance else None
-        self._last_t = None
-        self._rgb, self._bent = np.empty((h, w, 3), np.uint8), np.empty((h, w, 3), np.uint8)
-        self._linear = [np.empty((h, w, 3), np.float32) for _ in range(3)]
-        cw, ch = canvas.width, canvas.height
-        self._color = self.DeclareAbstractInputPort("color_in", Value(ImageRgba8U(cw, ch)))
+        self.sensor = ColorSensor(camera, pixel_noise, np.random.default_rng(seed), white_balance)
+        self._bent = np.empty((h, w, 3), np.uint8)
+        self._color = self.DeclareAbstractInputPort(
+            "color_in", Value(ImageRgba8U(canvas.width, canvas.height))
+        )
         self._vel = self.DeclareVectorInputPort("velocity", 6)
         self.DeclareAbstractOutputPort(
             ports.COLOR_IMAGE, lambda: Value(ImageRgba8U(w, h)), weak_calc(self._out_color)
@@ -117,33 +101,15 @@ class UvcEffects(LeafSystem):
 
     def release(self) -> None:
         """Free the noise bank and the work images (see SimDiagram.release)."""
-        self._pix = self._rgb = self._bent = self._linear = self.lens = None
+        self.sensor.release()
+        self._bent = self.lens = None
 
     def _out_color(self, context, output):
         canvas = cv2.cvtColor(self._color.Eval(context).data, cv2.COLOR_RGBA2RGB)
         rgb = self.lens(canvas, out=self._bent)
         t = context.get_time()
-        k_frame = int(round(t * self.frame_rate_hz)) % self.BANK
         if self.ideal:  # the ideal camera (unit tests): the pinhole view and plain noise
-            noisy = cv2.add(rgb, self._pix[k_frame], dtype=cv2.CV_8U)
-            cv2.cvtColor(noisy, cv2.COLOR_RGB2RGBA, dst=output.get_mutable_value().mutable_data)
-            return
-        if self._last_t != t:  # one exposure and white balance decision per frame
-            self._last_t = t
-            means = cv2.mean(rgb)[:3]
-            self._exposure_s, self._gain = self.exposure.update(float(np.mean(means)))
-            self._wb = None if self.white_balance is None else self.white_balance.update(means)
-        k = self._exposure_s / self.cam.color.nominal_exposure_s * self._gain
-        if self._wb is not None:
-            rgb = cv2.multiply(rgb, (*self._wb.tolist(), 0.0), dtype=cv2.CV_8U)
-        vel = self._vel.Eval(context)
-        flow = image_flow_px_s(vel[3:], vel[:3], self.FLOW_RANGE_M, self.cam.intrinsics)
-        img = rgb
-        if image_moves(flow * self._exposure_s, flow, self.cam.color.readout_s):
-            exposed, blurred, sheared = self._linear
-            np.multiply(rgb, np.float32(k), out=exposed)
-            img = motion_blur(exposed, flow * self._exposure_s, out=blurred)
-            img = rolling_shutter(img, flow, self.cam.color.readout_s, out=sheared)
-            k = 1.0
-        noisy = cv2.addWeighted(img, k, self._pix[k_frame], np.sqrt(self._gain), 0.0, dtype=cv2.CV_8U)
-        cv2.cvtColor(mjpeg(noisy), cv2.COLOR_RGB2RGBA, dst=output.get_mutable_value().mutable_data)
+            frame = cv2.add(rgb, self.sensor.noise_bank[self.sensor.frame_index(t)], dtype=cv2.CV_8U)
+        else:
+            frame = mjpeg(self.sensor(rgb, t, self._vel.Eval(context)))
+        cv2.cvtColor(frame, cv2.COLOR_RGB2RGBA, dst=output.get_mutable_value().mutable_data)

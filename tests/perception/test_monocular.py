@@ -7,7 +7,8 @@ import pytest
 from pegbot.models.board import load_board
 from pegbot.models.robot_folders import load_robot
 from pegbot.models.scenario import Scenario
-from pegbot.perception.monocular import edge_radii, monocular_hole
+from pegbot.perception.geometry import board_edge_radii
+from pegbot.perception.monocular import monocular_hole
 from pegbot.perception.synthetic import ViewOptions, look_at_board, render_view
 from pegbot.perception.target import TargetDetector
 
@@ -32,7 +33,7 @@ def views(intr, board, seed):
 
 
 def test_the_board_edges_are_the_hole_then_each_rings_two(board):
-    radii = edge_radii(board)
+    radii = board_edge_radii(board)
     assert radii[0] == board.hole_radius_m and len(radii) == 1 + 2 * len(board.ring_centre_radii_m)
     assert np.all(np.diff(radii) > 0)
 
