@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from pegbot.models import RobotParams
+from pegbot.models.servo_codec import ServoCodec
 
 
 def joint_path(q_from, q_to, speed_rad_s: np.ndarray, frame_s: float) -> np.ndarray:
@@ -27,7 +28,7 @@ def move_arm(
     lo, hi = params.limits.lower, params.limits.upper
     q_to = np.clip(np.asarray(q_to, dtype=float), lo, hi)
     q_from = station.servo_echo() if q_from is None else np.asarray(q_from, dtype=float)
-    frame_s = 1.0 / params.pca9685.frame_hz
+    frame_s = 1.0 / ServoCodec.from_params(params).frame_hz  # a servo frame: the board's or the bus's
     for q in joint_path(np.clip(q_from, lo, hi), q_to, speed_share * params.velocity_limits(), frame_s)[1:]:
         station.command_servos(q)
         station.wait(frame_s)

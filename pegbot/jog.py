@@ -10,10 +10,16 @@ import numpy as np
 
 from pegbot.arm_motion import move_arm
 from pegbot.models import RobotParams
+from pegbot.models.params import ServoCalibration
 from pegbot.models.servo_codec import ServoCodec
 
 KEY_HELP = "1-4 joint, +/- step (or arrow keys), ]/[ step x2 / /2, d degrees/radians, q quit"
 STEP_MIN_RAD, STEP_MAX_RAD = math.radians(0.05), math.radians(20.0)
+
+
+def _pulse_words(pulse_us) -> str:
+    """A status line's pulse, where the servo takes one (a bus servo takes steps)."""
+    return "" if pulse_us is None else f"pulse {pulse_us:7.1f} us  "
 
 
 class Jogger:
@@ -50,15 +56,17 @@ class Jogger:
         return self.set_joint(self.joint, self.q[self.joint] + steps * self.step_rad)
 
     def state(self, j: int | None = None) -> dict:
-        """Joint j (default: the selected one): its angle (rad), pulse (us) and count."""
+        """Joint j (default: the selected one): its angle (rad), pulse (us; None for a bus
+        servo, which takes steps) and count (the codec's: PCA9685 counts or steps)."""
         j = self.joint if j is None else j
         counts = self.codec.encode(self.q)
-        us = self.params.calibrations[j].joint_to_pulse_us(self.q[j])
+        cal = self.params.calibrations[j]
+        us = cal.joint_to_pulse_us(self.q[j]) if isinstance(cal, ServoCalibration) else None
         return {
             "joint": self.params.joint_names[j],
-            "channel": self.params.calibrations[j].channel,
+            "channel": cal.channel,
             "q_rad": float(self.q[j]),
-            "pulse_us": float(us),
+            "pulse_us": None if us is None else float(us),
             "count": int(counts[j]),
             "step_rad": self.step_rad,
         }
@@ -71,7 +79,7 @@ class Jogger:
         else:
             angle, step = f"{s['q_rad']:8.4f} rad", f"{self.step_rad:.4f} rad"
         return (
-            f"[{self.joint + 1}] {s['joint']:9s} {angle}  pulse {s['pulse_us']:7.1f} us  "
+            f"[{self.joint + 1}] {s['joint']:9s} {angle}  {_pulse_words(s['pulse_us'])}"
             f"count {s['count']:4d}  step {step}"
         )
 

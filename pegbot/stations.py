@@ -164,7 +164,28 @@ def require_parts(params: RobotParams, need: str) -> None:
         if not have:
             what = "simulated model" if need == "simulated" else "driver for the real robot"
             raise UsageError(
-                f"{params.name}: its {role}' kind {kind.name} has no {what} yet "
+                f"{params.name}: its {_whose(role)} kind {kind.name} has no {what} yet "
+                "(`pegbot robots` lists what each kind supplies)"
+            )
+
+
+def _whose(role: str) -> str:
+    """A role's possessive: the actuators', the camera's."""
+    return role + ("'" if role.endswith("s") else "'s")
+
+
+# which parts' kinds a `pegbot calibrate` step measures (PartKind.calibration names it)
+CALIBRATION_ROLES = {"servo": ("actuators",), "camera": ("camera",), "arm": ("actuators", "camera")}
+
+
+def require_calibration(params: RobotParams, step: str) -> None:
+    """UsageError unless the kinds of the parts `pegbot calibrate STEP` measures supply it."""
+    kinds = robot_parts(params)
+    for role in CALIBRATION_ROLES[step]:
+        kind = kinds[role]
+        if step not in kind.calibration:
+            raise UsageError(
+                f"{params.name}: its {_whose(role)} kind {kind.name} has no `pegbot calibrate {step}` yet "
                 "(`pegbot robots` lists what each kind supplies)"
             )
 

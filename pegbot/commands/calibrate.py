@@ -31,6 +31,7 @@ from pegbot.commands.jog import open_jog_station
 from pegbot.commands.options import add_command, board_options, json_option, sim_options
 from pegbot.commands.printouts import gauge_pdf, image_pdf, target_pdf
 from pegbot.exceptions import UsageError
+from pegbot.stations import require_calibration
 
 # the views `calibrate arm` takes: fewer do not determine its unknowns; beyond this many a
 # greedy choice adds nothing a view (and no parking spot offers many more that see the board)
@@ -45,6 +46,7 @@ def cmd_calibrate_arm(args) -> int:
     from pegbot.planning.exceptions import CalibrationError
 
     params = load_params(args)
+    require_calibration(params, "arm")
     out = calibration_out(args, params)
     spec = load_charuco(args.board)
     if not MIN_VIEWS <= args.views <= MAX_VIEWS:
@@ -199,6 +201,7 @@ def cmd_calibrate_servo(args) -> int:
     from pegbot.models.calibration import servo_overlay
 
     params = load_params(args)
+    require_calibration(params, "servo")
     out = calibration_out(args, params)
     if args.name not in params.joint_names:
         raise UsageError(f"no joint {args.name!r}; the joints are {list(params.joint_names)}")
@@ -257,6 +260,7 @@ def cmd_calibrate_camera(args) -> int:
     from pegbot.commands._common import open_realsense
 
     params = load_params(args)
+    require_calibration(params, "camera")
     out = calibration_out(args, params)
     camera = open_realsense(params, None, "calibrate camera")
     try:

@@ -15,6 +15,7 @@ from pegbot.commands._common import (
 )
 from pegbot.commands.options import add_command, board_options, json_option, sim_options
 from pegbot.exceptions import UsageError
+from pegbot.models.params import ServoCalibration
 
 
 def open_jog_station(args, params):
@@ -52,6 +53,11 @@ def _target(args, params) -> float | None:
     elif args.channel is not None:
         j = [c.channel for c in params.calibrations].index(args.channel)
         cal = params.calibrations[j]
+        if not isinstance(cal, ServoCalibration):
+            raise UsageError(
+                f"--us is a hobby servo's pulse width; the {cal.joint} servo (ID {cal.channel}) takes "
+                "encoder steps on its bus: give --joint with --to"
+            )
         if not cal.pulse_min_us <= args.us <= cal.pulse_max_us:
             raise UsageError(
                 f"--us {args.us:g} us lies outside the {cal.joint} servo's {cal.pulse_min_us:g}-"
@@ -106,7 +112,8 @@ def cmd_jog(args) -> int:
     s = jogger.state()
     s["q_all_rad"] = jogger.q.tolist()
     unit = f"{math.degrees(s['q_rad']):.2f} deg" if args.degrees else f"{s['q_rad']:.4f} rad"
-    emit(s, args.json, f"{s['joint']} at {unit} (pulse {s['pulse_us']:.1f} us, count {s['count']})")
+    pulse = "" if s["pulse_us"] is None else f"pulse {s['pulse_us']:.1f} us, "
+    emit(s, args.json, f"{s['joint']} at {unit} ({pulse}count {s['count']})")
     return EXIT_OK
 
 

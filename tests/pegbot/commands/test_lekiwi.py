@@ -111,6 +111,12 @@ def test_plan_verifies_an_insertion_within_the_sts3215s_figures():
         (("run", "--port", "/dev/null"), "kind sts3215-bus has no driver for the real robot yet"),
         (("park", "--port", "/dev/null"), "kind sts3215-bus has no driver for the real robot yet"),
         (("sim",), "is out of this arm's reach"),  # the tracked robot's board beside the path
+        (
+            ("calibrate", "arm", "--sim", "--calibration", "none"),
+            "kind sts3215-bus has no `pegbot calibrate arm`",
+        ),
+        (("calibrate", "camera"), "its camera's kind uvc-rgb has no `pegbot calibrate camera`"),
+        (("jog", "--sim", "--channel", "1", "--us", "1500"), "takes encoder steps on its bus"),
     ],
 )
 def test_what_it_cannot_do_yet_is_said_in_one_line(command, what):
@@ -127,3 +133,13 @@ def test_render_gives_the_uvc_cameras_colour_and_no_depth(tmp_path):
     data = json.loads(r.stdout)
     assert data["depth"] is None and not (tmp_path / "color.depth.png").exists()
     assert cv2.imread(data["color"]).shape == (480, 640, 3)
+
+
+def test_jog_moves_a_bus_servo_in_steps_without_a_pulse_width(lekiwi):
+    from pegbot.models.servo_codec import ServoCodec
+
+    r = run_pegbot("jog", "--sim", "--robot", "lekiwi", "--joint", "shoulder_pan", "--to", "0.1", "--json")
+    assert r.returncode == 0, r.stderr
+    data = json.loads(r.stdout)
+    assert data["pulse_us"] is None and data["q_rad"] == pytest.approx(0.1)
+    assert data["count"] == int(ServoCodec.from_params(lekiwi).encode(np.array([0.1, *lekiwi.home_q[1:]]))[0])
