@@ -7,6 +7,7 @@ robot stopped) and a command exits 128 + the signal's number. A file being finis
 from __future__ import annotations
 
 import signal
+import threading
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -47,8 +48,15 @@ def install() -> None:
 
 @contextmanager
 def shielded():
-    """Finish what is inside whole: a signal that comes meanwhile is raised after it."""
+    """Finish what is inside whole: a signal that comes meanwhile is raised after it. Also
+    what takes a lock in the main thread (a bounded queue's put): `Interrupted` raised
+    between a lock's acquire and the block that releases it would leave it held, and the
+    thread that needs it (a recorder's) waiting for ever. Only the main thread runs the
+    handlers, so elsewhere there is nothing to shield."""
     global _shield_depth, _deferred
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
     _shield_depth += 1
     try:
         yield

@@ -387,8 +387,11 @@ class ThreadedSink:
                 self.error = e
 
     def _call(self, name: str, *args) -> None:
+        from pegbot.interrupts import shielded
+
         t = 0.0 if self._clock is None else float(self._clock())
-        self._queue.put((name, args, t))
+        with shielded():  # the queue's lock is never left held by a signal
+            self._queue.put((name, args, t))
 
     def set_clock(self, clock) -> None:
         self._clock = clock

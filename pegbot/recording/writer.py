@@ -149,7 +149,8 @@ class McapRecorder:
             stamp.sec, stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
         data = bytes(self.store.serialize_cdr(msg, TYPES[topic]))
         n = self.counts.get(topic, 0)
-        self._queue.put((topic, ns, data, n))
+        with shielded():  # the queue's lock is never left held by a signal
+            self._queue.put((topic, ns, data, n))
         self.counts[topic] = n + 1
         return ns
 

@@ -35,6 +35,7 @@ def start(*args, cwd=None):
         text=True,
         cwd=cwd,
         preexec_fn=_default_signals,
+        env={**os.environ, "PYTHONFAULTHANDLER": "1"},  # SIGABRT prints every thread's stack
     )
 
 
@@ -64,7 +65,12 @@ def interrupt(p, signum) -> tuple[float, str]:
     """Send `signum`; the seconds until `p` ended and its own stderr lines (Drake's INFO out)."""
     t0 = time.monotonic()
     p.send_signal(signum)
-    _, err = p.communicate(timeout=STOP_S + 30)
+    try:
+        _, err = p.communicate(timeout=STOP_S + 30)
+    except subprocess.TimeoutExpired:  # where it hangs, for the failure's message
+        p.send_signal(signal.SIGABRT)
+        _, err = p.communicate(timeout=30)
+        pytest.fail(f"still running {STOP_S + 30} s after {signal.Signals(signum).name}:\n{err[-6000:]}")
     lines = [x for x in err.strip().splitlines() if not x.startswith("INFO:drake:") and "%|" not in x]
     assert "Traceback" not in err, err
     return time.monotonic() - t0, lines
@@ -159,3 +165,78 @@ def test_an_interrupted_sweep_keeps_its_journal_and_resumes_to_the_same_outcomes
         return sorted(tuple(rec[k] for k in keys) for rec in recs)
 
     assert outcomes(sweep) == outcomes(whole)
+
+
+@pytest.fixture
+def handlers():
+    """pegbot's handlers installed for the test, the runner's put back after it."""
+    from pegbot import interrupts
+
+    saved = {s: signal.getsignal(s) for s in interrupts.SIGNALS}
+    interrupts.install()
+    yield interrupts
+    for s, h in saved.items():
+        signal.signal(s, h)
+
+
+class _Calls:
+    def __init__(self):
+        self.seen = []
+
+    def frame(self, x):
+        self.seen.append(x)
+
+    def close(self):
+        return self.seen
+
+
+def test_a_signal_during_a_sinks_handoff_comes_after_the_call_is_queued(handlers, monkeypatch):
+    """A signal that comes while the run's thread hands a call to a sink's thread (a bounded
+    queue's put: its lock taken) is raised once the call is queued, never half-way with
+    the lock held, and the sink still gets every call and closes."""
+    import queue
+
+    from pegbot.recording.tap import ThreadedSink
+
+    real_put = queue.Queue.put
+
+    def put_under_a_signal(self, item, *args, **kwargs):
+        if item is not None and item[0] == "frame":
+            signal.raise_signal(signal.SIGTERM)  # its handler runs at the next bytecode
+        return real_put(self, item, *args, **kwargs)
+
+    sink = ThreadedSink(_Calls())
+    monkeypatch.setattr(queue.Queue, "put", put_under_a_signal)
+    with pytest.raises(handlers.Interrupted) as e:
+        sink.frame(1)
+    assert e.value.exit_status == 128 + signal.SIGTERM
+    monkeypatch.undo()
+    assert sink.close() == [1]
+
+
+def test_shielding_in_another_thread_leaves_the_main_threads_signals_alone(handlers):
+    """Only the main thread runs signal handlers: a shield taken in another thread neither
+    defers the main thread's signals nor counts against its own shields."""
+    import threading
+
+    inside, release = threading.Event(), threading.Event()
+
+    def hold():
+        with handlers.shielded():
+            inside.set()
+            release.wait(10)
+
+    t = threading.Thread(target=hold)
+    t.start()
+    inside.wait(10)
+    try:
+        with pytest.raises(handlers.Interrupted):
+            signal.raise_signal(signal.SIGINT)
+            for _ in range(10):  # the handler runs at a bytecode boundary
+                pass
+    finally:
+        release.set()
+        try:  # a signal the other thread's shield held back would come now: the test fails
+            t.join(10)
+        except handlers.Interrupted:
+            pytest.fail("a shield in another thread held back the main thread's signal")
