@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from pegbot.models.exceptions import ModelFileError, ParameterError
+from pegbot.models.task import TaskSpec
 from pegbot.models.toml_table import FieldError, Table, param, read_dataclass, read_toml
 from pegbot.models.urdf_files import check_urdf_files
 
@@ -208,10 +209,15 @@ class BaseControlSpec:
     min_speed_m_s: float = param("m/s")
     search_speed_m_s: float = param("m/s", positive=True)
     lost_timeout_s: float = param("s", positive=True)
+    # a holonomic base's sideways goal: the hole's mouth this far from the arm's yaw axis
+    # once aligned (m), where its arm inserts best; 0: the base drives only along its path
+    hole_distance_m: float = param("m", default=0.0, max_abs=MAX_PART_M)
 
     def __post_init__(self):
         if not 0 <= self.min_speed_m_s <= self.max_speed_m_s:
             raise FieldError("min_speed_m_s", "must be in [0, max_speed_m_s]")
+        if self.hole_distance_m < 0:
+            raise FieldError("hole_distance_m", f"must be >= 0 m, got {self.hole_distance_m}")
 
 
 # the PCA9685's counter (12 bits), its clock (internal 25 MHz, an external one up to 50 MHz)
@@ -656,6 +662,7 @@ class RobotParams:
     held_joints: dict[str, float] = dataclasses.field(default_factory=dict)
     bus: BusSpec | None = None  # the servo bus's ([bus]); None for PWM servos
     omni: OmniBaseSpec | None = None  # an omniwheel base's ([omni]); None on tracks
+    task: TaskSpec = TaskSpec()  # where its board may stand ([task]; default: the packaged robot's)
 
     @property
     def as_built(self) -> RobotParams:
@@ -749,6 +756,10 @@ def params_from_dict(data: dict, path: Path) -> RobotParams:
     pca, bus = _one_of(root, path, "the arm's servos are driven", ("pca9685", PCA9685Spec), ("bus", BusSpec))
     motors, omni = _one_of(root, path, "the base is driven", ("motors", MotorSpec), ("omni", OmniBaseSpec))
     top, top_key = (motors.max_speed_m_s, "motors") if motors is not None else (omni.max_speed_m_s, "omni")
+    if omni is None and base_control.hole_distance_m > 0:
+        raise ParameterError(
+            path, "base_control.hole_distance_m", "a base on tracks cannot move sideways: leave it out"
+        )
     for name in ("max_speed_m_s", "search_speed_m_s"):
         if getattr(base_control, name) > top:
             raise ParameterError(
@@ -760,6 +771,7 @@ def params_from_dict(data: dict, path: Path) -> RobotParams:
     tool = _read_table(root, "tool", ToolSpec)
     name = _read_name(root, path)
     parts = _read_parts(root)
+    task = _read_table(root, "task", TaskSpec) if root.has("task") else TaskSpec()
     root.finish()
     return RobotParams(
         file=path,
@@ -777,6 +789,7 @@ def params_from_dict(data: dict, path: Path) -> RobotParams:
         tool=tool,
         bus=bus,
         omni=omni,
+        task=task,
     )
 
 

@@ -17,13 +17,8 @@ from pegbot.models.clutter import Clutter, ClutterItem
 from pegbot.models.exceptions import ParameterError
 from pegbot.models.printing import PrintSpec
 from pegbot.models.room import Light, Room
+from pegbot.models.task import TaskSpec
 from pegbot.models.toml_table import Table, read_toml
-
-# The task's range of board placements: the board's face this far from the path
-# (m), the hole this high above the floor (m), the board turned by this much (rad)
-TASK_LATERAL_M = (0.22, 0.28)
-TASK_HEIGHT_M = (0.12, 0.23)
-TASK_YAW_RAD = (-0.17, 0.17)
 
 
 def hole_frame(p: np.ndarray, axis: np.ndarray) -> np.ndarray:
@@ -165,10 +160,19 @@ def _check_metres(table, key: str, value: float, limit: float, what: str) -> Non
         )
 
 
-def scenario_from_dict(data: dict, file: Path | str = "<scenario>") -> Scenario:
-    """Validate a scenario given as a dict (the parsed TOML)."""
+def default_scenario(task: TaskSpec | None = None) -> Scenario:
+    """The built-in scenario, its board where `task` puts it by default (None: the packaged
+    robot's task)."""
+    if task is None:
+        return Scenario()
+    return Scenario(target=TargetPlacement(lateral=task.default_lateral_m, height=task.default_height_m))
+
+
+def scenario_from_dict(data: dict, file: Path | str = "<scenario>", task: TaskSpec | None = None) -> Scenario:
+    """Validate a scenario given as a dict (the parsed TOML); what it leaves out is
+    `default_scenario(task)`'s."""
     root = Table(data, file)
-    d = Scenario()
+    d = default_scenario(task)
     seed = root.int("seed", d.seed)
     t = root.table("target", {})
     target = TargetPlacement(
@@ -386,12 +390,13 @@ def _flag(t: Table, name: str, default: bool = False) -> bool:
     return value
 
 
-def load_scenario(path: Path | str | None = None) -> Scenario:
-    """Read a scenario file (TOML); None gives the default scenario."""
+def load_scenario(path: Path | str | None = None, task: TaskSpec | None = None) -> Scenario:
+    """Read a scenario file (TOML); None gives the default scenario. Its board where `task`
+    (a robot's, `RobotParams.task`) puts it by default unless the file says."""
     if path is None:
-        return Scenario()
+        return default_scenario(task)
     path = Path(path)
-    return scenario_from_dict(read_toml(path), path)
+    return scenario_from_dict(read_toml(path), path, task)
 
 
 def _toml_bool(b: bool) -> str:

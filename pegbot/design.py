@@ -25,10 +25,11 @@ from pegbot.planning.search_pose import search_pose
 from pegbot.planning.workspace import placement_hole_B, task_placements
 
 
-def placements() -> list[tuple[float, float, float]]:
+def placements(task=None) -> list[tuple[float, float, float]]:
     """The grid of (lateral m, height m, yaw rad) every candidate is planned for: the
-    task's range, its ends and middles (`task_placements`)."""
-    return task_placements()
+    task's range (a TaskSpec; None: the packaged robot's), its ends and middles
+    (`task_placements`)."""
+    return task_placements(task)
 
 
 def write_new_arm(
@@ -135,7 +136,7 @@ def evaluate_candidate(task: DesignTask) -> dict:
         stall = params.servo.stall_torque()
         deck = float(params.p_CarB[2])
         ok, shares, limited = 0, [], []
-        for placement in placements():
+        for placement in placements(params.task):
             p, axis = placement_hole_B(*placement, deck)
             try:
                 vp = planner.plan(p, axis)
@@ -147,7 +148,7 @@ def evaluate_candidate(task: DesignTask) -> dict:
                 continue
             ok += 1
             shares.append(float(np.max(vp.report.torque_peak_nm) / stall))
-    n = len(placements())
+    n = len(placements(params.task))
     return {
         **record,
         "reach_share": ok / n,

@@ -24,13 +24,15 @@ MAX_PLANE_POINTS = 4000  # a random subset of the ring area's depths is fitted
 @dataclass(frozen=True)
 class HoleEstimate:
     """Hole mouth p_C (m) and unit axis n_C (into the board) in the camera frame, with the
-    plane fit's inlier share and its RMS residual (m)."""
+    plane fit's inlier share and its RMS residual (m); `print_scale`, the rings' print over
+    the board's figures where one image fitted it (`monocular_hole`), else None."""
 
     p_C: np.ndarray
     n_C: np.ndarray
     inlier_share: float
     rms_m: float
     n_points: int
+    print_scale: float | None = None
 
 
 def back_project(u, v, depth_m, intr: CameraIntrinsics) -> np.ndarray:

@@ -27,11 +27,33 @@ def along_path_offset(p_BH: np.ndarray, axis_B: np.ndarray) -> float:
     return float(p_BH[0] - p_BH[1] * ax / ay)
 
 
+def holonomic_goal_B(p_BH: np.ndarray, axis_B: np.ndarray, hole_distance_m: float) -> np.ndarray:
+    """Where (x, y in B, m) a holonomic base must bring the arm's yaw axis: on the hole's
+    axis line (made horizontal), `hole_distance_m` (m) out from the mouth."""
+    a = np.array([float(axis_B[0]), float(axis_B[1])])
+    n = float(np.hypot(*a))
+    if n < 1e-9:
+        raise ValueError("the hole's axis is vertical: no place on the floor faces it")
+    return np.asarray(p_BH, float)[:2] - hole_distance_m * a / n
+
+
+def base_offsets(p_BH: np.ndarray, axis_B: np.ndarray, spec: BaseControlSpec) -> tuple[float, float]:
+    """How far (m) the base must move ahead (+x_B) and to the left (+y_B) for the arm to
+    insert: a base on its path, ahead until the hole's axis crosses the yaw axis
+    (`along_path_offset`), 0 sideways; a holonomic base (`spec.hole_distance_m` > 0), to
+    `holonomic_goal_B`. ValueError where no such place is."""
+    if spec.hole_distance_m > 0:
+        gx, gy = holonomic_goal_B(p_BH, axis_B, spec.hole_distance_m)
+        return float(gx), float(gy)
+    return along_path_offset(p_BH, axis_B), 0.0
+
+
 @dataclass
 class BaseCommand:
-    """A speed command (m/s, positive ahead) and why."""
+    """A speed command and why: m/s along the path (positive ahead), or a holonomic base's
+    twist (vx, vy m/s in B, wz rad/s)."""
 
-    v: float
+    v: float | np.ndarray
     mode: str  # "search", "align", "stopped", "lost"
     offset_m: float | None = None
 
@@ -44,9 +66,17 @@ class BaseController:
         self.seen_once = False
         self.last_seen_t: float | None = None
 
-    def command(self, offset_m: float | None, t: float) -> BaseCommand:
-        """Speed (m/s) for the offset just measured (None: no target in this frame) at time t (s)."""
+    def command(self, offset_m: float | None, t: float, sideways_m: float | None = None) -> BaseCommand:
+        """Speed (m/s) for the offset just measured (None: no target in this frame) at time t
+        (s); with `sideways_m` (m, a holonomic base's `base_offsets`), the twist (vx, vy m/s,
+        0) along the offsets' vector, its speed by the same law on their length."""
         s = self.spec
+        if sideways_m is not None and offset_m is not None and math.isfinite(offset_m):
+            e = float(math.hypot(offset_m, sideways_m))
+            cmd = self.command(e, t)
+            if cmd.mode != "align":
+                return BaseCommand(0.0, cmd.mode, offset_m)
+            return BaseCommand(np.array([offset_m, sideways_m, 0.0]) * (cmd.v / e), "align", offset_m)
         if offset_m is None or not math.isfinite(offset_m):
             if not self.seen_once:
                 return BaseCommand(s.search_speed_m_s, "search")

@@ -1,5 +1,6 @@
 """The search pose of a new arm: one from which its camera sees every hole of the task's
-range whole (the board 0.22-0.28 m from the path, the hole 0.12-0.23 m above the floor):
+range whole (`RobotParams.task`: the packaged robot's board 0.22-0.28 m from the path, the
+hole 0.12-0.23 m above the floor):
 the packaged search pose's angles where they do, else the pose that puts the camera where
 the packaged arm's is. Angles in rad, lengths in m, image margins in px."""
 
@@ -8,7 +9,6 @@ from __future__ import annotations
 import numpy as np
 
 from pegbot.models import RobotParams
-from pegbot.models.scenario import TASK_HEIGHT_M, TASK_LATERAL_M
 from pegbot.planning.exceptions import PlanningError
 from pegbot.planning.kinematics import ArmKinematics
 
@@ -17,8 +17,8 @@ RING_RADIUS_M = 0.0245  # the outer ring's outer edge (m): what must be in view 
 
 def task_holes_B(params: RobotParams) -> np.ndarray:
     """(4, 3): the task range's corner holes in B (m), abreast of the yaw axis on its right."""
-    deck = float(params.p_CarB[2])
-    return np.array([[0.0, -lat, h - deck] for lat in TASK_LATERAL_M for h in TASK_HEIGHT_M])
+    deck, task = float(params.p_CarB[2]), params.task
+    return np.array([[0.0, -lat, h - deck] for lat in task.lateral_m for h in task.height_m])
 
 
 def _margins_px(params: RobotParams, q: np.ndarray) -> np.ndarray:

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from pegbot.models.scenario import TASK_HEIGHT_M, TASK_LATERAL_M, TASK_YAW_RAD
+from pegbot.models.task import TaskSpec
 from pegbot.planning.defaults import DEPTH_M, STANDOFF_M
 from pegbot.planning.exceptions import InfeasiblePlanError
 from pegbot.planning.insertion import HoleTarget, InsertionPlanner, InsertionRequest
@@ -51,10 +51,11 @@ def insertion_feasibility(
     return ok
 
 
-def task_placements() -> list[tuple[float, float, float]]:
-    """The task's range as a grid (lateral m, height m, yaw rad): each range's ends and
-    middle (27 placements)."""
-    grids = [(lo, (lo + hi) / 2, hi) for lo, hi in (TASK_LATERAL_M, TASK_HEIGHT_M, TASK_YAW_RAD)]
+def task_placements(task: TaskSpec | None = None) -> list[tuple[float, float, float]]:
+    """The task's range (a robot's `RobotParams.task`; None: the packaged robot's) as a grid
+    (lateral m, height m, yaw rad): each range's ends and middle (27 placements)."""
+    task = task or TaskSpec()
+    grids = [(lo, (lo + hi) / 2, hi) for lo, hi in (task.lateral_m, task.height_m, task.yaw_rad)]
     return [tuple(round(x, 12) for x in p) for p in itertools.product(*grids)]
 
 

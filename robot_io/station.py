@@ -88,6 +88,11 @@ class Station(Protocol):
     def servo_echo(self) -> np.ndarray:
         """The angles (4,) rad that the servos were last told, after clamping and quantisation."""
 
+    def joint_positions(self) -> np.ndarray | None:
+        """The joints' angles (4,) rad as the servos' own encoders read them now (a bus
+        servo's present position: a gravity-loaded joint's droop included); None where the
+        servos report no position (hobby servos on PWM)."""
+
     def command_echo(self) -> CommandEcho:
         """What the actuators were last told, in rad and in their own units."""
 
@@ -131,6 +136,9 @@ class StationWrapper:
 
     def servo_echo(self) -> np.ndarray:
         return self._station.servo_echo()
+
+    def joint_positions(self) -> np.ndarray | None:
+        return self._station.joint_positions()
 
     def command_echo(self) -> CommandEcho:
         return self._station.command_echo()

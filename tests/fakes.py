@@ -82,6 +82,9 @@ class FakeStation:
     def servo_echo(self) -> np.ndarray:
         return self.q.copy()
 
+    def joint_positions(self) -> None:
+        return None
+
     def command_echo(self) -> CommandEcho:
         return CommandEcho(self.q.copy(), self.counts.copy(), self.units)
 

@@ -204,10 +204,12 @@ def check_angles_rad(name: str, q) -> None:
         )
 
 
-def load_scenario_arg(path):
+def load_scenario_arg(path, params=None):
+    """The scenario at `path` (None: the built-in one), its board where `params`' robot's
+    task puts it by default."""
     from pegbot.models.scenario import load_scenario
 
-    return load_scenario(path)
+    return load_scenario(path, None if params is None else params.task)
 
 
 def open_board(args, params, **options):

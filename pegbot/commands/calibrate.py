@@ -138,7 +138,7 @@ def _station(args, params, spec, parked, tap=None):
 
     wrap = None if tap is None else tap.attach
     if args.sim and args.firmware:
-        scenario = parked(load_scenario_arg(args.scenario))
+        scenario = parked(load_scenario_arg(args.scenario, params))
         handle = open_station(
             params,
             "firmware",
@@ -152,7 +152,7 @@ def _station(args, params, spec, parked, tap=None):
     if args.sim and args.serial_log:
         raise UsageError("--serial-log needs --port or --firmware (the plain simulation has no wire)")
     if args.sim:
-        scenario = parked(load_scenario_arg(args.scenario))
+        scenario = parked(load_scenario_arg(args.scenario, params))
         handle = open_station(params, "sim", scenario=scenario, charuco=spec, start=None)
         station = handle.station if wrap is None else wrap(handle.station)
         return station, handle.close

@@ -110,7 +110,7 @@ def cmd_design(args) -> int:
     data = {
         "candidates": candidates,
         "best": best,
-        "placements": [list(p) for p in placements()],
+        "placements": [list(p) for p in placements(reference.task)],
         "usable_torque_fraction": fraction,
         "supply_voltage_v": args.supply_voltage or reference.servo.supply_voltage_v,
         "servo": reference.servo.model,
@@ -123,7 +123,11 @@ def cmd_design(args) -> int:
         write_atomic(plot, lambda tmp: plot_design(candidates, a4, tmp, fraction, best))
         write_atomic(report, lambda tmp: tmp.write_text(json.dumps(data, indent=2)))
         written = [plot, report]
-    emit(data, args.json, "\n".join(_table(data, len(placements())) + [f"wrote {p}" for p in written]))
+    emit(
+        data,
+        args.json,
+        "\n".join(_table(data, len(placements(reference.task))) + [f"wrote {p}" for p in written]),
+    )
     return EXIT_OK
 
 

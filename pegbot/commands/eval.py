@@ -69,19 +69,19 @@ def _spec(args, out):
             record=saved.record and have_record_extra(),
         )
     params = load_params(args)  # a robot.toml or calibration that does not load: one line, before the sweep
-    from pegbot.evaluation.episodes import HEIGHT_M, LATERAL_M, YAW_RAD
+    from pegbot.models.task import TaskSpec
 
-    corners = [(lat, h, y) for lat in LATERAL_M for h in HEIGHT_M for y in YAW_RAD]
-    check_scenario_reach(params, None, corners)  # the episodes' range, within this arm's reach
+    check_scenario_reach(params, None, params.task.corners())  # the episodes' range, within its reach
     spec = config_from_args(
         EvalSpec,
         args,
         episodes=args.episodes,
-        base=load_scenario_arg(args.scenario),
+        base=load_scenario_arg(args.scenario, params),
         approach=args.approach,
         visual_mode=args.visual_mode,
         calibration_file=None if params.calibration_file is None else str(params.calibration_file),
         params_file=None if args.params is None else str(Path(args.params).resolve()),
+        task=None if params.task == TaskSpec() else params.task.to_json(),
     )
     if out is not None:
         record = have_record_extra() and not args.no_record

@@ -30,7 +30,7 @@ def open_jog_station(args, params):
     if args.sim:
         from pegbot.commands._common import load_scenario_arg
 
-        handle = open_station(params, "sim", scenario=load_scenario_arg(args.scenario), start=None)
+        handle = open_station(params, "sim", scenario=load_scenario_arg(args.scenario, params), start=None)
         return handle.station, handle.station.servo_echo(), handle.close
     handle = open_board(args, params, start="last")
 

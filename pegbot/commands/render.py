@@ -25,7 +25,7 @@ def cmd_render(args) -> int:
 
     params = load_params(args)
     out = check_output_dir(args.out)
-    scenario = load_scenario_arg(args.scenario)
+    scenario = load_scenario_arg(args.scenario, params)
     q = np.array(args.q) if args.q is not None else params.home_q
     if not params.limits.contains(q):
         raise UsageError(f"--q {q.tolist()} rad is outside the joint limits")

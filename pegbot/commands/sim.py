@@ -34,7 +34,7 @@ def cmd_sim(args) -> int:
     if args.html:
         check_output_file(args.html, "preview", (".html",))
     check_tap_outputs(args)
-    scenario = load_scenario_arg(args.scenario)
+    scenario = load_scenario_arg(args.scenario, params)
     if args.seed is not None:
         scenario = scenario.with_changes(seed=args.seed)
     faults = _firmware_faults(args)

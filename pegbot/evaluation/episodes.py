@@ -14,18 +14,12 @@ import numpy as np
 from pegbot.models.clutter import draw_clutter
 from pegbot.models.printing import PrintSpec
 from pegbot.models.room import draw_room
-from pegbot.models.scenario import (
-    TASK_HEIGHT_M,
-    TASK_LATERAL_M,
-    TASK_YAW_RAD,
-    Flaws,
-    Scenario,
-    TargetPlacement,
-)
+from pegbot.models.scenario import Flaws, Scenario, TargetPlacement
+from pegbot.models.task import TaskSpec
 
-# The mission's documented range (README, issue 7)
+# The mission's documented range (README, issue 7): the board this far along the path (m);
+# how far from it and how high, the robot's (`RobotParams.task`)
 TARGET_X_M = (0.3, 2.0)
-LATERAL_M, HEIGHT_M, YAW_RAD = TASK_LATERAL_M, TASK_HEIGHT_M, TASK_YAW_RAD
 # The robot's flaws (README, "The simulated robot's flaws"): MG996R horn play 0-0.5 deg;
 # a PCA9685 within 1% of the board the servo calibration was measured on; tracks losing up
 # to 10% of their travel and turning up to 0.9 deg over the longest (2 m) search
@@ -121,6 +115,9 @@ class EvalSpec:
     # the worker may be another machine: it writes a failed episode's files in a folder of its
     # own and returns them in the record ("_shipped"), for the sweep to write under out_dir
     ship_files: bool = False
+    # the robot's task range the boards are drawn over (TaskSpec.to_json()); None: the
+    # packaged robot's
+    task: dict | None = None
 
     def __post_init__(self):
         from pegbot.mission.config import approach_name
@@ -128,6 +125,10 @@ class EvalSpec:
         if self.world not in WORLDS:
             raise ValueError(f"world {self.world!r}: one of {', '.join(WORLDS)}")
         object.__setattr__(self, "approach", approach_name(self.approach))
+
+    def task_spec(self) -> TaskSpec:
+        """The task range the episodes' boards are drawn over."""
+        return TaskSpec() if self.task is None else TaskSpec(**self.task)
 
     def mission_config(self):
         """The MissionConfig each episode runs with."""
@@ -170,12 +171,12 @@ def draw_scenario(spec: EvalSpec, i: int) -> Scenario:
     camera mount offsets up to +-camera_offset_max_m per axis), from a generator seeded by
     (seed, i)."""
     rng = np.random.default_rng([spec.seed, i])
-    b = spec.base
+    b, task = spec.base, spec.task_spec()
     target = TargetPlacement(
         x=float(rng.uniform(*TARGET_X_M)),
-        lateral=float(rng.uniform(*LATERAL_M)),
-        height=float(rng.uniform(*HEIGHT_M)),
-        yaw=float(rng.uniform(*YAW_RAD)),
+        lateral=float(rng.uniform(*task.lateral_m)),
+        height=float(rng.uniform(*task.height_m)),
+        yaw=float(rng.uniform(*task.yaw_rad)),
         present=b.target.present,
     )
     scenario = replace(

@@ -26,6 +26,8 @@ SWEEP_KEY = "sweep"
 # and its id, hashed under the old names, stays its own
 RENAMED_KEYS = {"servo_mode": "visual_mode"}
 RENAMED_APPROACHES = {"servo": "visual"}
+# options added since sweeps were first saved, and their defaults: hashed only when set
+ADDED_KEYS = {"task": None}
 
 
 def _under_old_names(data: dict) -> dict:
@@ -58,6 +60,9 @@ def sweep_id(spec: EvalSpec) -> str:
     import hashlib
 
     data = {k: v for k, v in _under_old_names(spec_to_json(spec)).items() if k not in NOT_IDENTITY}
+    for key, default in ADDED_KEYS.items():  # a sweep saved before the key keeps its id
+        if data.get(key) == default:
+            data.pop(key)
     return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 
 

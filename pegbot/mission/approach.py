@@ -11,9 +11,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from pegbot.mission.config import VisualApproachConfig
-from pegbot.mission.sighting import peg_region_of
+from pegbot.mission.sighting import hole_seen, peg_region_of
 from pegbot.models import RobotParams
-from pegbot.perception.geometry import estimate_hole
 from pegbot.perception.peg import camera_offset_from_peg, observe_peg, peg_ignore_mask, predicted_peg_top
 from pegbot.perception.target import TargetDetector
 from pegbot.planning.base_control import Nudge, nudge_for
@@ -126,14 +125,14 @@ class ApproachOutput:
     nudge: Nudge | None = None  # drive the tracks this way for one frame, then stop
 
 
-def hole_in_frame(frame, detector, params: RobotParams):
+def hole_in_frame(frame, detector, params: RobotParams, board=None):
     """The target detected in `frame`, the peg masked out, and the hole in the camera frame
-    (None if unseen): the visual servo's sighting, and its replay's."""
+    (None if unseen; `hole_seen`): the visual servo's sighting, and its replay's."""
     ignore = peg_ignore_mask(frame.color, region=peg_region_of(params))  # the peg is in front of the board
     det = detector.detect(frame.color, ignore)
-    if not det.found or frame.depth_m is None:
+    if not det.found:
         return det, None
-    return det, estimate_hole(det.target, frame.depth_m, params.camera.intrinsics, ignore)
+    return det, hole_seen(det.target, frame, params, ignore, board)
 
 
 def camera_mount_from_peg(params: RobotParams, frames) -> tuple[np.ndarray, np.ndarray]:
@@ -172,6 +171,7 @@ class VisualApproach:
         detector: TargetDetector,
         peg_frames,
         depth_m: float = DEPTH_M,
+        board=None,
     ):
         self.params, self.kin, self.quantizer, self.config, self.detector = (
             params,
@@ -180,11 +180,17 @@ class VisualApproach:
             config,
             detector,
         )
+        if params.motors is None and config.base_nudge:
+            # nudges are the tracks' (their motors' lag); a bus servo's pan step moves the tip
+            # half a millimetre, and a holonomic base aligned sideways before
+            config = replace(config, base_nudge=False)
+            self.config = config
         self.X_EC, self.camera_offset_m = camera_mount_from_peg(params, peg_frames)
         self.law = VisualServo(
             kin, self.X_EC, params.camera.intrinsics, params.velocity_limits(), config.mode
         )
         self.depth_m = depth_m  # the insertion's depth (m): the car aims the axis right there
+        self.board = board  # the rings as printed, for a camera without depth (None: the packaged board)
         self.state: ApproachState | None = None
         self.on_sight = None  # told of each frame's detection and hole (a recorder's)
 
@@ -199,7 +205,7 @@ class VisualApproach:
     def see_hole(self, frame):
         """The hole in `frame` (camera frame), the peg masked out; None if unseen. Told to
         `on_sight(frame, detection, hole)` when set."""
-        det, hole = hole_in_frame(frame, self.detector, self.params)
+        det, hole = hole_in_frame(frame, self.detector, self.params, self.board)
         if self.on_sight is not None:
             self.on_sight(frame, det, hole)
         return hole

@@ -59,6 +59,7 @@ class MissionContext:
     phases: list[dict] = field(default_factory=list)
     last_sighting: Sighting | None = None
     last_good: Sighting | None = None  # the last frame the hole was seen in
+    print_scales: list = field(default_factory=list)  # the rings' print scale, each sighting that fitted it
     _checker: object = None  # `_view_checker`'s
 
     @classmethod
@@ -95,16 +96,44 @@ class MissionContext:
         """Detect the target in the current frame and carry the hole into B."""
         frame = self.station.read_frame()
         det, m = sight_frame(
-            frame, self.station.servo_echo, self.detector, self.params, self.kin, self.config.min_confidence
+            frame,
+            self.arm_angles,
+            self.detector,
+            self.params,
+            self.kin,
+            self.config.min_confidence,
+            self.board(),
         )
         if m is not None:
             self.last_sighting = self.last_good = m
-        elif not det.found or det.target.confidence < self.config.min_confidence or frame.depth_m is None:
+            if m.print_scale is not None:
+                self.print_scales.append(m.print_scale)
+        elif not det.found or det.target.confidence < self.config.min_confidence:
             self.last_sighting = Sighting(np.full(3, np.nan), np.full(3, np.nan), math.nan, det, frame)
         if self.observer is not None:
             phase = self.phases[-1]["name"] if self.phases else None
             self.observer.sighting(frame, det, m, phase, len(self.phases) - 1)
         return m
+
+    def board(self):
+        """The board as the planner has it (its file's rings), for the hole seen in one image."""
+        return getattr(self.planner, "board", None)
+
+    def seen_board(self):
+        """The board with its rings as the sightings so far found them printed (the median of
+        their fitted scales: `hole_seen`), where the rim that fixes the scale is hidden (the
+        peg in front of it, close in); the planner's board where none fitted one."""
+        board = self.board()
+        if not self.print_scales or board is None:
+            return board
+        return board.printed_at(float(np.median(self.print_scales)))
+
+    def arm_angles(self) -> np.ndarray:
+        """The arm's angles (rad) a sighting is carried into B with: as the servos' encoders
+        read them where they do (bus servos: a gravity-loaded joint's droop in them), else
+        as the servos were last told."""
+        q = self.station.joint_positions()
+        return self.station.servo_echo() if q is None else q
 
     def aim(self, m: Sighting) -> np.ndarray:
         """Point the camera at the hole: the arm's yaw through it (the board is then seen

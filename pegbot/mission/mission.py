@@ -7,6 +7,7 @@ log as they happen.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -70,10 +71,8 @@ class Mission:
         """True when the measured hole is abreast of the yaw axis, or the realigns are spent;
         else the next alignment starts from the last sighting."""
         c = self.ctx.config
-        if (
-            abs(state.hole.offset_m) < 2 * self.ctx.params.base_control.dead_band_m
-            or attempt == c.max_realigns
-        ):
+        off = math.hypot(state.hole.offset_m, state.hole.sideways_m)
+        if off < 2 * self.ctx.params.base_control.dead_band_m or attempt == c.max_realigns:
             return True
         state.sighting = self.ctx.last_sighting
         return False

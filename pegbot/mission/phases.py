@@ -105,8 +105,9 @@ class Reacquire:
 
 class Align:
     """Bring the car abreast of the hole (the base controller on its offset along the
-    path), keeping the camera aimed, until the car has been still for `config.settle_s`;
-    a target lost on the way looked for again (`Reacquire`)."""
+    path; a holonomic base also sideways, to the arm's `hole_distance_m`), keeping the
+    camera aimed, until the car has been still for `config.settle_s`; a target lost on the
+    way looked for again (`Reacquire`)."""
 
     def __init__(self, config: AlignConfig, reacquire: Reacquire | None = None):
         self.config = config
@@ -114,11 +115,13 @@ class Align:
 
     def run(self, ctx: MissionContext, state: MissionState) -> None:
         st, c, m = ctx.station, self.config, state.sighting
-        ph = ctx.phase("align", offset_m=m.offset_m)
+        ph = ctx.phase("align", offset_m=m.offset_m, sideways_m=m.sideways_m)
         t0, still_since = st.time(), None
         last, tries = m, 0
+        holonomic = ctx.params.base_control.hole_distance_m > 0
         while st.time() - t0 < c.timeout_s:
-            cmd = ctx.controller.command(None if m is None else m.offset_m, st.time())
+            sideways = m.sideways_m if holonomic and m is not None else None
+            cmd = ctx.controller.command(None if m is None else m.offset_m, st.time(), sideways)
             st.command_base(cmd.v)
             if cmd.mode == "lost":
                 st.halt()
@@ -136,12 +139,12 @@ class Align:
                         reacquire_tries=tries,
                     )
                 m = last = found
-                ctx.controller.command(m.offset_m, st.time())
+                ctx.controller.command(m.offset_m, st.time(), m.sideways_m if holonomic else None)
                 continue
             if cmd.mode == "stopped" and m is not None:
                 still_since = st.time() if still_since is None else still_since
                 if st.time() - still_since >= c.settle_s:
-                    ctx.end(ph, aligned=True, offset_m=m.offset_m)
+                    ctx.end(ph, aligned=True, offset_m=m.offset_m, sideways_m=m.sideways_m)
                     return
             else:
                 still_since = None
@@ -180,8 +183,15 @@ class Measure:
             if ph is not None:
                 ctx.end(ph, frames=len(ms))
             raise MissionFailed("target lost", frames=len(ms), reacquire_tries=tries)
-        hole, spread = hole_from_sightings([m.p_B for m in ms], [m.n_B for m in ms])
-        ctx.end(ph, p_B=hole.p_B, n_B=hole.n_B, offset_m=hole.offset_m, spread_m=spread)
+        hole, spread = hole_from_sightings([m.p_B for m in ms], [m.n_B for m in ms], ctx.params.base_control)
+        ctx.end(
+            ph,
+            p_B=hole.p_B,
+            n_B=hole.n_B,
+            offset_m=hole.offset_m,
+            sideways_m=hole.sideways_m,
+            spread_m=spread,
+        )
         state.hole = hole
 
     def _frames(self, ctx: MissionContext) -> list[Sighting]:
@@ -323,6 +333,7 @@ class VisualInsert:
             ctx.detector,
             self._peg_frames(ctx),
             vp.plan.depth_m,
+            ctx.seen_board(),
         )
         if ctx.observer is not None:
             index = len(ctx.phases) - 1

@@ -1,5 +1,6 @@
-"""The hole seen in a frame: the target detected, its depth giving the hole, carried into
-the arm's base frame B through the arm's angles. Lengths in m, angles in rad."""
+"""The hole seen in a frame: the target detected, its depth giving the hole (or, from a
+colour-only camera, the rings' known radii in the image), carried into the arm's base
+frame B through the arm's angles. Lengths in m, angles in rad."""
 
 from __future__ import annotations
 
@@ -8,9 +9,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from pegbot.perception.geometry import estimate_hole, to_base
+from pegbot.perception.monocular import monocular_hole
 from pegbot.perception.peg import peg_ignore_mask, peg_region
 from pegbot.perception.target import Detection
-from pegbot.planning.base_control import along_path_offset
+from pegbot.planning.base_control import along_path_offset, base_offsets
 
 
 @dataclass
@@ -23,19 +25,45 @@ class Sighting:
     detection: Detection
     frame: object
     q: np.ndarray | None = None  # the arm's angles (rad) it was carried into B with
+    sideways_m: float = 0.0  # a holonomic base's move to the left for the arm to insert (m)
+    print_scale: float | None = None  # the rings' print over the board's, where one image fitted it
 
 
 @dataclass
 class HoleEstimate:
     """The hole as the measure phase settled on it: mouth p_B (m) and axis n_B (unit) in B,
-    and its offset along the car's path (m)."""
+    and the base's move for the arm to insert (`base_offsets`, m): along its path, and (a
+    holonomic base) to the left."""
 
     p_B: np.ndarray
     n_B: np.ndarray
     offset_m: float
+    sideways_m: float = 0.0
 
 
 _REGIONS: dict = {}
+_BOARD: list = []
+
+
+def packaged_board():
+    """The packaged board (`load_board()`), read once."""
+    if not _BOARD:
+        from pegbot.models.board import load_board
+
+        _BOARD.append(load_board())
+    return _BOARD[0]
+
+
+def hole_seen(target, frame, params, ignore=None, board=None):
+    """The hole in C (a HoleEstimate, or None) where `target` was found in `frame`: from the
+    frame's depth image where its camera gives one (the pixels `ignore` left out), else from
+    the rings' known radii (`board`'s; default: the packaged board) in the colour image
+    (`monocular_hole`; a station's frames come rectified: robot_io.rectify), the rings'
+    print scale fitted too where the drilled rim is in view (its radius is true: no printer
+    scales it)."""
+    if frame.depth_m is not None:
+        return estimate_hole(target, frame.depth_m, params.camera.intrinsics, ignore)
+    return monocular_hole(target, params.camera.intrinsics, board or packaged_board(), fit_print=True)
 
 
 def peg_region_of(params) -> np.ndarray:
@@ -50,34 +78,37 @@ def peg_region_of(params) -> np.ndarray:
     return _REGIONS[key]
 
 
-def sight_frame(frame, servo_echo, detector, params, kin, min_confidence: float):
+def sight_frame(frame, servo_echo, detector, params, kin, min_confidence: float, board=None):
     """(detection, Sighting or None): the target detected in `frame` and, when it is found
-    with `min_confidence` and its depth gives the hole, the hole carried into B through the
-    arm's angles `servo_echo()` (rad, read after the detection, as the mission does). The
-    mission's and the replay's sighting."""
+    with `min_confidence` and the hole is seen (`hole_seen`, `board`'s rings), the hole
+    carried into B through the arm's angles `servo_echo()` (rad, read after the detection,
+    as the mission does). The mission's and the replay's sighting."""
     ignore = peg_ignore_mask(
         frame.color, region=peg_region_of(params)
     )  # the arm's own peg may stand in front of the board
     det = detector.detect(frame.color, ignore)
-    if not det.found or det.target.confidence < min_confidence or frame.depth_m is None:
+    if not det.found or det.target.confidence < min_confidence:
         return det, None
-    hole = estimate_hole(det.target, frame.depth_m, params.camera.intrinsics, ignore)
+    hole = hole_seen(det.target, frame, params, ignore, board)
     if hole is None:
         return det, None
     q = servo_echo()
     p_B, n_B = to_base(hole.p_C, hole.n_C, kin.fk(q), params.camera.X_EC)
     try:
-        offset = along_path_offset(p_B, n_B)
+        offset, sideways = base_offsets(p_B, n_B, params.base_control)
     except ValueError:
         return det, None
-    return det, Sighting(p_B, n_B, offset, det, frame, q)
+    return det, Sighting(p_B, n_B, offset, det, frame, q, sideways, hole.print_scale)
 
 
-def hole_from_sightings(p_B, n_B) -> tuple[HoleEstimate, float]:
+def hole_from_sightings(p_B, n_B, base_control=None) -> tuple[HoleEstimate, float]:
     """The measure phase's estimate from its sightings' mouths p_B (m) and axes n_B in B:
-    the median mouth, the mean axis; and the sightings' spread about it (m)."""
+    the median mouth, the mean axis, the base's move to it (`base_offsets` by the robot's
+    `base_control`; None: along the path); and the sightings' spread about it (m)."""
     p = np.median(np.array(p_B), axis=0)
     n = np.mean(np.array(n_B), axis=0)
     n /= np.linalg.norm(n)
     spread = float(np.max(np.linalg.norm(np.array(p_B) - p, axis=1)))
-    return HoleEstimate(p, n, along_path_offset(p, n)), spread
+    if base_control is None:
+        return HoleEstimate(p, n, along_path_offset(p, n)), spread
+    return HoleEstimate(p, n, *base_offsets(p, n, base_control)), spread

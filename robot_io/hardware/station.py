@@ -89,6 +89,10 @@ class HardwareStation:
     def servo_echo(self) -> np.ndarray:
         return self.board.last_frame.q_commanded.copy()  # the first frame went out in __init__
 
+    def joint_positions(self) -> None:
+        """None: the Uno's hobby servos report no position."""
+        return None
+
     def command_echo(self) -> CommandEcho:
         frame = self.board.last_frame
         return CommandEcho(frame.q_commanded.copy(), frame.counts.copy(), self.units)

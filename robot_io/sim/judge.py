@@ -20,7 +20,7 @@ class SimJudge:
         self.sim = station.world
         plant = self.sim.plant
         self._pc = plant.GetMyContextFromRoot(station.context)
-        arm = plant.GetModelInstanceByName("pegbot_arm")
+        arm = plant.GetFrameByName(station.params.tool_frame).body().model_instance()  # the arm's URDF
         self._arm_bodies = {int(i) for i in plant.GetBodyIndices(arm)}
         self._geometry_name = station.world.scene_graph.model_inspector().GetName
         self.contacts: list[dict] = []

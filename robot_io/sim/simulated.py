@@ -645,12 +645,22 @@ class SimCameraSource:
 
 
 class ColorOnlySource(SimCameraSource):
-    """A colour-only simulated camera (a UVC camera) as a frame source: frames without depth."""
+    """A colour-only simulated camera (a UVC camera) as a frame source: frames without depth,
+    rectified with the robot's lens coefficients (`Rectifier`: robot.toml's `[camera]
+    distortion`, what a calibration found; the lens the frames were bent by is the
+    scenario's); `rectified=False` gives them as the lens bent them (a lens's calibration
+    takes those)."""
+
+    def __init__(self, station: SimDiagram, simulator: Simulator, context, rectified: bool = True):
+        from pegbot.robot_io.rectify import Rectifier
+
+        super().__init__(station, simulator, context)
+        cam = station.params.camera
+        self.rectify = Rectifier(cam.intrinsics, cam.distortion if rectified else np.zeros(5))
 
     def frame(self) -> Frame:
-        return Frame(
-            _bgr(self.station.port(ports.COLOR_IMAGE).Eval(self.context)), self.context.get_time(), name="sim"
-        )
+        color = self.rectify(_bgr(self.station.port(ports.COLOR_IMAGE).Eval(self.context)))
+        return Frame(color, self.context.get_time(), name="sim")
 
     def lazy_frame(self) -> Frame:
         return self.frame()
@@ -715,6 +725,20 @@ class SimulatedStation:
 
     def servo_echo(self) -> np.ndarray:
         return self._echo.Eval(self.context).copy()
+
+    def joint_positions(self) -> np.ndarray | None:
+        """Bus servos: each encoder's whole step at the joint's true angle now (its horn,
+        the calibration error taken off: the servo reads its own shaft), as the host's
+        calibration decodes it (rad); None for hobby servos, which report nothing."""
+        from pegbot.models.servo_codec import BusServoCodec
+
+        servos = self.world.servos
+        if not isinstance(self._codec, BusServoCodec):
+            return None
+        plant = self.world.plant
+        q = plant.GetPositions(plant.GetMyContextFromRoot(self.context))[self.world.arm_q_indices]
+        steps = np.rint(servos.built_codec.exact_counts(q - servos.offsets, clip_pulse=False))
+        return self._codec.decode(steps)
 
     def command_echo(self) -> CommandEcho:
         return CommandEcho(self.servo_echo(), self._counts.copy(), self.units)

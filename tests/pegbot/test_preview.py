@@ -87,6 +87,9 @@ class _FakeStation:
     def servo_echo(self):
         return self.q.copy()
 
+    def joint_positions(self):
+        return None
+
     def stop(self):
         pass
 

@@ -1,6 +1,8 @@
 """The hole's pose from one colour image (perception.monocular) against the synthetic
 views' truth: a pinhole camera's, and a wide UVC lens's with and without its coefficients."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -14,6 +16,7 @@ from pegbot.perception.target import TargetDetector
 
 MOUTH_TOL_M = 0.0005
 AXIS_TOL_RAD = 0.03
+PRINT_SCALE_TOL = 0.003  # a tenth of a "fit to page" printer's shrink
 N_VIEWS = 10
 
 
@@ -77,3 +80,36 @@ def test_too_few_edges_give_none(params, board):
 
     t = Target(np.array([320.0, 240.0]), (10.0, 20.0, 30.0), 1.0, [((320.0, 240.0), (40.0, 40.0), 0.0)])
     assert monocular_hole(t, params.camera.intrinsics, board) is None
+
+
+def test_the_drilled_rim_fixes_the_rings_print_scale(params, board):
+    """Rings printed at 97% (a printer's "fit to page"; the hole is drilled as drawn): with
+    the print scale fitted against the rim, the scale within PRINT_SCALE_TOL and the mouth
+    within MOUTH_TOL_M of the truth; taking the board's figures instead puts the mouth some
+    3% of the range off, beyond the tolerance."""
+    intr, det = params.camera.intrinsics, TargetDetector()
+    fitted, scales, nominal = [], [], []
+    for X, opts in views(intr, board, 7):
+        v = render_view(intr, board, X, replace(opts, print_scale=0.97))
+        d = det.detect(v.color)
+        assert d.found
+        est = monocular_hole(d.target, intr, board, fit_print=True)
+        fitted.append(np.linalg.norm(est.p_C - v.p_C_true))
+        scales.append(est.print_scale)
+        nominal.append(np.linalg.norm(monocular_hole(d.target, intr, board).p_C - v.p_C_true))
+    assert max(abs(s - 0.97) for s in scales) < PRINT_SCALE_TOL, scales
+    assert max(fitted) < MOUTH_TOL_M, fitted
+    assert np.median(nominal) > 4 * MOUTH_TOL_M, nominal
+
+
+def test_without_the_rim_no_print_scale_is_fitted(params, board):
+    """The rim hidden (the edges the rings' alone): the board's figures, no scale."""
+    intr, det = params.camera.intrinsics, TargetDetector()
+    X, opts = next(views(intr, board, 8))
+    v = render_view(intr, board, X, opts)
+    t = det.detect(v.color).target
+    smallest = min(0.25 * sum(e[1]) for e in t.ellipses)  # the rim's, px
+    rings_only = replace(t, ellipses=[e for e in t.ellipses if 0.25 * sum(e[1]) > 1.5 * smallest])
+    assert len(rings_only.ellipses) == len(t.ellipses) - 1
+    est = monocular_hole(rings_only, intr, board, fit_print=True)
+    assert est is not None and est.print_scale is None

@@ -102,3 +102,50 @@ def test_mjpeg_leaves_blocks_but_not_the_picture(rng):
     out = mjpeg(img)
     diff = np.abs(out.astype(int) - img.astype(int))
     assert diff.max() > 0 and diff.mean() < 3.0
+
+
+RECTIFY_TOL_PX = 0.3  # the target's centre, rectified against the pinhole view's
+
+
+def test_a_lenss_frames_rectified_are_the_pinhole_view(lekiwi):
+    """A board seen through the UVC lens (the simulator's remap), rectified with the same
+    coefficients (robot_io.rectify): the target where the pinhole camera sees it; left bent, some
+    pixels off (its centre 120 px out: the lens pulls it 3% in)."""
+    from pegbot.models.board import load_board
+    from pegbot.perception.synthetic import ViewOptions, look_at_board, render_view
+    from pegbot.perception.target import TargetDetector
+    from pegbot.robot_io.rectify import Rectifier
+
+    intr, board, det = lekiwi.camera.intrinsics, load_board(), TargetDetector()
+    D = np.array(Scenario().lens_distortion)
+    margin = render_margin_px(intr, D)
+    lens, canvas = LensDistortion(intr, D, margin), widened(intr, margin)
+    X = look_at_board(0.18, 0.1, 0.3, np.array([0.05, 0.03]))
+    pinhole = det.detect(render_view(intr, board, X, ViewOptions(supersample=2)).color).target
+    bent = lens(render_view(canvas, board, X, ViewOptions(supersample=2)).color)
+    rectified = det.detect(Rectifier(intr, D)(bent)).target
+    assert np.linalg.norm(rectified.uv - pinhole.uv) < RECTIFY_TOL_PX
+    assert np.linalg.norm(det.detect(bent).target.uv - pinhole.uv) > 10 * RECTIFY_TOL_PX
+    same = np.zeros((4, 4, 3), np.uint8)
+    assert Rectifier(intr, np.zeros(5))(same) is same  # no lens to take out: no copy
+
+
+def test_bus_servos_read_the_drooped_joint_and_hobby_servos_nothing(lekiwi, params):
+    """The STS3215s' present position: the true joint, its horn's calibration error taken
+    off, to a whole encoder step, the droop in it (the commanded angle is not); the MG996Rs
+    on PWM report none."""
+    from pegbot.robot_io.sim.simulated import SimulatedStation
+
+    offsets = (0.01, -0.02, 0.015, 0.0)
+    station = SimulatedStation(lekiwi, Scenario.kind(flaws=Flaws.ideal(), joint_offsets=offsets))
+    station.wait(1.5)
+    plant = station.world.plant
+    true = plant.GetPositions(plant.GetMyContextFromRoot(station.context))[station.world.arm_q_indices]
+    read = station.joint_positions()
+    step = 2 * np.pi / lekiwi.bus.steps_per_turn
+    assert np.all(np.abs(read - (true - np.array(offsets))) <= 0.5 * step + 1e-12)
+    assert np.max(np.abs(read - station.servo_echo())) > 10 * step  # the droop, seen
+    station.close()
+    tracked = SimulatedStation(params, Scenario.kind(flaws=Flaws.ideal()))
+    assert tracked.joint_positions() is None
+    tracked.close()
