@@ -187,9 +187,15 @@ class RerunView:
         for name, value in zip(self.params.joint_names, np.asarray(q, dtype=float), strict=True):
             self.rec.log(f"joints/{name}/commanded", self.rr.Scalars(float(value)))
 
-    def base(self, v: float) -> None:
+    def base(self, v) -> None:
+        """The base's command: a speed (m/s), or a holonomic base's twist (vx, vy m/s, wz rad/s)."""
         self._at()
-        self.rec.log("car/speed", self.rr.Scalars(float(v)))
+        twist = np.atleast_1d(np.asarray(v, dtype=float))
+        if twist.size == 1:
+            self.rec.log("car/speed", self.rr.Scalars(float(twist[0])))
+        else:
+            for name, value in zip(("vx", "vy", "wz"), twist, strict=False):
+                self.rec.log(f"car/{name}", self.rr.Scalars(float(value)))
 
     def event(self, rec: dict) -> None:
         self._at()

@@ -84,7 +84,8 @@ class RunRecorder:
         self._arm_tree = ArmTree(params)
         self._clock = None
         self._last_frame_t = None
-        self._x_odom, self._v, self._t_odom = 0.0, 0.0, 0.0
+        self._odom = np.zeros(3)  # x, y (m), heading (rad) of base_link in odom, at _t_odom
+        self._v, self._t_odom = np.zeros(3), 0.0
         self.frames = 0
         self.out.set_metadata("pegbot", **run_metadata(params))
         String = self.store.types["std_msgs/msg/String"]
@@ -308,17 +309,37 @@ class RunRecorder:
         )
         self.out.write(T.JOINT_COMMAND_COUNTS, counts_msg, t)
 
-    def base(self, v: float) -> None:
-        """The car's commanded speed (m/s): odom -> base dead-reckoned from it."""
+    def base(self, v) -> None:
+        """The base's command: a speed along its path (m/s) or a twist (vx, vy m/s in the
+        base's frame, wz rad/s); odom -> base dead-reckoned from it."""
         t = self.now()
-        self._x_odom += self._v * max(0.0, t - self._t_odom)
-        self._v, self._t_odom = float(v), t
+        self._odom = self._odom_at(t)
+        twist = np.zeros(3)
+        given = np.atleast_1d(np.asarray(v, dtype=float))[:3]
+        twist[: given.size] = given
+        self._v, self._t_odom = twist, t
+
+    def _odom_at(self, t: float) -> np.ndarray:
+        """x, y (m) and heading (rad) at t (s): the twist held since the last command (an
+        arc when it turns: SE(2)'s exponential)."""
+        dt = max(0.0, t - self._t_odom)
+        x, y, heading = self._odom
+        vx, vy, wz = self._v
+        if wz == 0.0:
+            dx, dy = vx * dt, vy * dt
+        else:
+            a = wz * dt
+            sa, ca = math.sin(a) / wz, (1.0 - math.cos(a)) / wz
+            dx, dy = sa * vx - ca * vy, ca * vx + sa * vy
+        c, s = math.cos(heading), math.sin(heading)
+        return np.array([x + (c * dx - s * dy), y + (s * dx + c * dy), heading + wz * dt])
 
     def _tf(self, t: float, q) -> None:
         """odom -> base_link (the car's commanded speed integrated) and the arm's moving
         joints at q (rad) on /tf."""
-        X_OB = np.eye(4)
-        X_OB[0, 3] = self._x_odom + self._v * max(0.0, t - self._t_odom)
+        x, y, heading = self._odom_at(t)
+        c, s = math.cos(heading), math.sin(heading)
+        X_OB = np.array([[c, -s, 0.0, x], [s, c, 0.0, y], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
         links = [(T.ODOM, T.BASE_LINK, X_OB), *self._arm_tree.moving(np.asarray(q, dtype=float))]
         self._write_tf(T.TF, t, links)
 
@@ -556,9 +577,9 @@ class RecordingStation(StationWrapper):
         self._station.command_counts(counts)
         self.recorder.command(self._station.command_echo().raw)
 
-    def command_base(self, v: float) -> None:
+    def command_base(self, v) -> None:
         self._station.command_base(v)
-        if math.isfinite(v):
+        if np.all(np.isfinite(np.asarray(v, dtype=float))):
             self.recorder.base(v)
 
     def wait(self, dt: float) -> None:

@@ -274,3 +274,29 @@ def test_a_sweeps_tap_never_renders_a_depth_the_mission_did_not_read(params):
     tap.flush_frame()
     assert [t for t, _ in sink.frames] == [0.0, 0.1]
     assert sink.frames[0][1] is None and np.all(sink.frames[1][1] == 500)
+
+
+EULER_TOL_M = 1e-5  # a fine Euler integration's own error at 1e-5 s steps over 4 s
+
+
+def test_a_holonomic_bases_odometry_integrates_its_twists(tmp_path):
+    """odom -> base_link of LeKiwi's twists (sideways, turning) against a fine Euler
+    integration of the same commands."""
+    from pegbot.models.robot_folders import load_robot
+    from pegbot.recording.tap import RunRecorder
+
+    rec = RunRecorder(tmp_path / "r.mcap", load_robot("lekiwi"))
+    now = [0.0]
+    rec.set_clock(lambda: now[0])
+    commands = [(0.0, (0.1, 0.0, 0.0)), (1.0, (0.0, -0.05, 0.0)), (2.5, (0.05, 0.02, 0.4)), (4.0, 0.0)]
+    for t, v in commands:
+        now[0] = t
+        rec.base(v)
+    pose, dt = np.zeros(3), 1e-5
+    for (t0, v), (t1, _) in zip(commands, commands[1:], strict=False):
+        vx, vy, wz = (v, 0.0, 0.0) if np.ndim(v) == 0 else v
+        for _ in range(round((t1 - t0) / dt)):
+            c, s = np.cos(pose[2]), np.sin(pose[2])
+            pose += dt * np.array([c * vx - s * vy, s * vx + c * vy, wz])
+    assert np.allclose(rec._odom_at(4.0), pose, atol=EULER_TOL_M)
+    rec.out.close()
