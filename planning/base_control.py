@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pegbot.models.params import BaseControlSpec, MotorSpec
+from pegbot.models.params import BaseControlSpec, MotorSpec, OmniBaseSpec
 
 
 def along_path_offset(p_BH: np.ndarray, axis_B: np.ndarray) -> float:
@@ -91,7 +91,33 @@ class BaseController:
         return BaseCommand(math.copysign(v, offset_m), "align", offset_m)
 
 
-def pulse_travel_m(speed_m_s: float, duration_s: float, motors: MotorSpec) -> float:
+@dataclass(frozen=True)
+class PathLag:
+    """How a base follows a speed command along its path: top speed and dead zone (m/s),
+    its lag driven and when the command is cut (s); a MotorSpec's figures for tracks."""
+
+    max_speed_m_s: float
+    dead_zone_m_s: float
+    time_constant_s: float
+    coast_time_constant_s: float
+
+
+def omni_path_lag(omni: OmniBaseSpec) -> PathLag:
+    """An omniwheel base driven ahead (vx alone): its top speed; no motion until the fastest
+    wheel (|cos a| of the speed at its rim) leaves its servo's dead band; each wheel's servo
+    lags the same way driven and braked."""
+    rim_share = float(np.max(np.abs(np.cos(omni.wheel_angles_rad))))
+    dead_zone = omni.wheel_dead_band_rad_s * omni.wheel_radius_m / rim_share
+    tau = omni.wheel_time_constant_s
+    return PathLag(omni.max_speed_m_s, dead_zone, tau, tau)
+
+
+def path_lag(params) -> MotorSpec | PathLag:
+    """The robot's base along its path: its tracks' motors, or its omniwheels'."""
+    return params.motors if params.motors is not None else omni_path_lag(params.omni)
+
+
+def pulse_travel_m(speed_m_s: float, duration_s: float, motors: MotorSpec | PathLag) -> float:
     """How far (m) the car rolls for a speed command held `duration_s` (s) then cut, by the
     motors' first-order lags (driven, then coasting): 0 inside their dead zone."""
     v = min(abs(speed_m_s), motors.max_speed_m_s)
@@ -112,7 +138,9 @@ class Nudge:
     expected_m: float
 
 
-def nudge_for(distance_m: float, duration_s: float, motors: MotorSpec, spec: BaseControlSpec) -> Nudge:
+def nudge_for(
+    distance_m: float, duration_s: float, motors: MotorSpec | PathLag, spec: BaseControlSpec
+) -> Nudge:
     """The pulse of `duration_s` (s) that rolls the car nearest `distance_m` (m, signed):
     its speed between the smallest that moves the car and the alignment's top speed (the
     travel grows linearly with the speed above the dead zone)."""

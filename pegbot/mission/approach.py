@@ -15,7 +15,7 @@ from pegbot.mission.sighting import hole_seen, peg_region_of
 from pegbot.models import RobotParams
 from pegbot.perception.peg import camera_offset_from_peg, observe_peg, peg_ignore_mask, predicted_peg_top
 from pegbot.perception.target import TargetDetector
-from pegbot.planning.base_control import Nudge, nudge_for
+from pegbot.planning.base_control import Nudge, nudge_for, path_lag
 from pegbot.planning.defaults import DEPTH_M
 from pegbot.planning.kinematics import ArmKinematics
 from pegbot.planning.servo_frames import ServoState
@@ -180,11 +180,6 @@ class VisualApproach:
             config,
             detector,
         )
-        if params.motors is None and config.base_nudge:
-            # nudges are the tracks' (their motors' lag); a bus servo's pan step moves the tip
-            # half a millimetre, and a holonomic base aligned sideways before
-            config = replace(config, base_nudge=False)
-            self.config = config
         self.X_EC, self.camera_offset_m = camera_mount_from_peg(params, peg_frames)
         self.law = VisualServo(
             kin, self.X_EC, params.camera.intrinsics, params.velocity_limits(), config.mode
@@ -263,7 +258,7 @@ class VisualApproach:
         if abs(along) < MIN_PATH_SHARE:
             return None
         distance = -state.miss_m / along / state.travel_gain
-        nudge = nudge_for(distance, state.dt, self.params.motors, self.params.base_control)
+        nudge = nudge_for(distance, state.dt, path_lag(self.params), self.params.base_control)
         predicted = nudge.expected_m * state.travel_gain
         state.car_m += predicted
         state.nudges.append(

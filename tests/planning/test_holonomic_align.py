@@ -57,3 +57,44 @@ def test_inside_the_dead_band_either_way_the_base_stops(lekiwi):
     db = lekiwi.base_control.dead_band_m
     cmd = BaseController(lekiwi.base_control).command(0.6 * db, 0.0, -0.6 * db)
     assert cmd.mode == "stopped" and cmd.v == 0.0
+
+
+TRAVEL_RTOL = 0.03  # the wheels' 2 ms steps and whole speed units over a frame's pulse
+
+
+def simulated_travel_m(params, speed_m_s, duration_s):
+    """How far the simulated omniwheel base (no slip) rolls ahead for `speed_m_s` held
+    `duration_s` (s), then coasted to rest."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from pegbot.robot_io.sim.actuators import OmniBase
+
+    builder = DiagramBuilder()
+    base = builder.AddSystem(OmniBase(params, 0.0))
+    source = builder.AddSystem(ConstantVectorSource([speed_m_s, 0.0, 0.0]))
+    builder.Connect(source.get_output_port(), base.GetInputPort("base_velocity"))
+    sim = Simulator(builder.Build())
+    context = sim.get_mutable_context()
+    sim.AdvanceTo(duration_s)
+    source.get_mutable_source_value(source.GetMyMutableContextFromRoot(context)).SetFromVector([0.0] * 3)
+    sim.AdvanceTo(duration_s + 1.0)
+    return float(base.get_output_port().Eval(base.GetMyContextFromRoot(context))[0])
+
+
+@pytest.mark.parametrize("speed", [0.02, 0.05, -0.08])
+@pytest.mark.parametrize("duration", [1 / 30, 0.2])
+def test_a_nudge_rolls_the_omniwheel_base_as_its_lag_foresees(lekiwi, speed, duration):
+    from pegbot.planning.base_control import omni_path_lag, pulse_travel_m
+
+    foreseen = pulse_travel_m(speed, duration, omni_path_lag(lekiwi.omni))
+    assert simulated_travel_m(lekiwi, speed, duration) == pytest.approx(foreseen, rel=TRAVEL_RTOL)
+
+
+def test_below_the_wheels_dead_band_the_base_stays(lekiwi):
+    from pegbot.planning.base_control import omni_path_lag, pulse_travel_m
+
+    lag = omni_path_lag(lekiwi.omni)
+    slow = 0.9 * lag.dead_zone_m_s
+    assert pulse_travel_m(slow, 0.5, lag) == 0.0 and simulated_travel_m(lekiwi, slow, 0.5) == 0.0
