@@ -169,10 +169,13 @@ def test_an_interrupted_sweep_keeps_its_journal_and_resumes_to_the_same_outcomes
 
 @pytest.fixture
 def handlers():
-    """pegbot's handlers installed for the test, the runner's put back after it."""
+    """pegbot's handlers installed for the test (over a runner's that ignores a signal, as
+    an xdist worker ignores SIGINT), the runner's put back after it."""
     from pegbot import interrupts
 
     saved = {s: signal.getsignal(s) for s in interrupts.SIGNALS}
+    for s in interrupts.SIGNALS:
+        signal.signal(s, signal.SIG_DFL)
     interrupts.install()
     yield interrupts
     for s, h in saved.items():

@@ -110,7 +110,6 @@ def test_plan_verifies_an_insertion_within_the_sts3215s_figures():
     [
         (("run", "--port", "/dev/null"), "kind sts3215-bus has no driver for the real robot yet"),
         (("park", "--port", "/dev/null"), "kind sts3215-bus has no driver for the real robot yet"),
-        (("sim",), "is out of this arm's reach"),  # the tracked robot's board beside the path
         (
             ("calibrate", "arm", "--sim", "--calibration", "none"),
             "kind sts3215-bus has no `pegbot calibrate arm`",
@@ -143,3 +142,13 @@ def test_jog_moves_a_bus_servo_in_steps_without_a_pulse_width(lekiwi):
     data = json.loads(r.stdout)
     assert data["pulse_us"] is None and data["q_rad"] == pytest.approx(0.1)
     assert data["count"] == int(ServoCodec.from_params(lekiwi).encode(np.array([0.1, *lekiwi.home_q[1:]]))[0])
+
+
+def test_a_board_out_of_its_reach_is_refused_in_one_line(tmp_path):
+    """The tracked robot's board (0.25 m beside the path, 0.15 m high): too near and too low
+    for the SO-101's level insertions."""
+    scenario = tmp_path / "tracked.toml"
+    scenario.write_text("[target]\nlateral = 0.25\nheight = 0.15\n")
+    r = run_pegbot("sim", "--robot", "lekiwi", "--scenario", scenario)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "is out of this arm's reach" in r.stderr
