@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from pegbot.models import load_robot_params
-from pegbot.models.scenario import Scenario
+from pegbot.models.scenario import Scenario, default_scenario
 from pegbot.planning.planner import VerifiedPlanner
 from pegbot.preview import look_at_run, shared_meshcat
 from pegbot.runs.sim_run import run_sim_mission, write_run_files
@@ -16,7 +16,7 @@ from pegbot.runs.sim_run import run_sim_mission, write_run_files
 def run_demo(out_dir: Path, params_file: str | None = None, scenario: Scenario | None = None) -> dict:
     """Run the mission, write report.json, preview.html, camera.png, plan.png and run.jsonl."""
     params = load_robot_params(params_file)
-    scenario = scenario or Scenario()
+    scenario = scenario or default_scenario(params.task)  # the board where the robot's task puts it
     meshcat = shared_meshcat()
     meshcat.Delete()
     planner = VerifiedPlanner(params)
