@@ -12,7 +12,7 @@ import numpy as np
 
 from pegbot.exceptions import MissionFailed
 from pegbot.mission.config import MissionConfig
-from pegbot.mission.sighting import HoleEstimate, Sighting, sight_frame
+from pegbot.mission.sighting import HoleEstimate, Sighting, board_as_seen, sight_frame
 from pegbot.models import RobotParams
 from pegbot.perception.target import TargetDetector
 from pegbot.planning.base_control import BaseController
@@ -122,11 +122,9 @@ class MissionContext:
     def seen_board(self):
         """The board with its rings as the sightings so far found them printed (the median of
         their fitted scales: `hole_seen`), where the rim that fixes the scale is hidden (the
-        peg in front of it, close in); the planner's board where none fitted one."""
-        board = self.board()
-        if not self.print_scales or board is None:
-            return board
-        return board.printed_at(float(np.median(self.print_scales)))
+        peg in front of it, close in); the planner's board (default: the packaged one) where
+        none fitted one."""
+        return board_as_seen(self.board(), self.print_scales)
 
     def arm_angles(self) -> np.ndarray:
         """The arm's angles (rad) a sighting is carried into B with: as the servos' encoders

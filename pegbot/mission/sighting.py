@@ -54,6 +54,13 @@ def packaged_board():
     return _BOARD[0]
 
 
+def board_as_seen(board, print_scales):
+    """`board` (None: the packaged one) with its rings as the sightings found them printed:
+    the median of their fitted scales (`hole_seen`); as it is where none fitted one."""
+    board = board or packaged_board()
+    return board.printed_at(float(np.median(print_scales))) if len(print_scales) else board
+
+
 def hole_seen(target, frame, params, ignore=None, board=None):
     """The hole in C (a HoleEstimate, or None) where `target` was found in `frame`: from the
     frame's depth image where its camera gives one (the pixels `ignore` left out), else from

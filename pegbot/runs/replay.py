@@ -13,7 +13,7 @@ import numpy as np
 from pegbot.exceptions import UsageError
 from pegbot.mission.approach import hole_in_frame
 from pegbot.mission.config import MissionConfig
-from pegbot.mission.sighting import hole_from_sightings, sight_frame
+from pegbot.mission.sighting import board_as_seen, hole_from_sightings, sight_frame
 from pegbot.models import RobotParams
 from pegbot.models.depth import z16_depth_m
 from pegbot.perception.target import TargetDetector
@@ -98,14 +98,14 @@ def replay(recording: Recording, params: RobotParams, config: MissionConfig | No
         i = max(0, bisect.bisect_right(echo_t, t + 1e-9) - 1)
         return echo_q[i]
 
-    frames, mismatches, redone = 0, [], {}
+    frames, mismatches, redone, scales = 0, [], {}, []
     for t_ns_s, color, counts in recording.frames():
         frames += 1
         for d in by_ns.get(stamp_ns(t_ns_s), []):
             depth = None if counts is None else z16_depth_m(counts, unit)
             frame = Frame(color, d["frame_t"], depth)
             if "p_C_m" in d:  # the visual approach's: the hole in the camera frame
-                det, hole = hole_in_frame(frame, detector, params)
+                det, hole = hole_in_frame(frame, detector, params, board_as_seen(None, scales))
                 again, m, keys = (
                     RunRecorder.visual_record(frame, det, hole, d["phase_index"]),
                     None,
@@ -114,6 +114,8 @@ def replay(recording: Recording, params: RobotParams, config: MissionConfig | No
             else:
                 q = np.asarray(d["q_rad"], float) if d["q_rad"] is not None else echo_at(d["frame_t"])
                 det, m = sight_frame(frame, lambda q=q: q, detector, params, kin, config.min_confidence)
+                if m is not None and m.print_scale is not None:  # as the mission learns the print
+                    scales.append(m.print_scale)
                 again = RunRecorder.sighting_record(frame, det, m, d["phase"], d["phase_index"])
                 keys = COMPARED
             redone[id(d)] = (d, again, m)

@@ -26,9 +26,12 @@ def records(log):
     ids=["default", "turned-far-low"],
 )
 def test_lekiwi_inserts_the_peg(tmp_path, target):
-    scenario, log = tmp_path / "s.toml", tmp_path / "run.jsonl"
+    """...and its recording replays to the same sightings (the encoders' angles on
+    /joint_states, the print scale learned as the mission learned it)."""
+    scenario, log, rec = tmp_path / "s.toml", tmp_path / "run.jsonl", tmp_path / "r.mcap"
     scenario.write_text(target)
-    r = run_pegbot("sim", "--robot", "lekiwi", "--scenario", scenario, "--log", log, "--json")
+    args = ("--scenario", scenario, "--log", log, "--record", rec, "--json")
+    r = run_pegbot("sim", "--robot", "lekiwi", *args)
     assert r.returncode == 0, r.stderr
     report = json.loads(r.stdout)
     assert report["success"], report["reason"]
@@ -39,3 +42,6 @@ def test_lekiwi_inserts_the_peg(tmp_path, target):
     db = 0.002  # lekiwi's base_control.dead_band_m
     assert abs(starts["align"]["sideways_m"]) > db  # the board was not where the arm inserts
     assert abs(ends["align"]["sideways_m"]) < db and abs(ends["align"]["offset_m"]) < db
+    replayed = run_pegbot("replay", rec, "--robot", "lekiwi", "--json")
+    assert replayed.returncode == 0, replayed.stderr
+    assert json.loads(replayed.stdout)["same"]
