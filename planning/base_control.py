@@ -68,10 +68,12 @@ class BaseController:
 
     def command(self, offset_m: float | None, t: float, sideways_m: float | None = None) -> BaseCommand:
         """Speed (m/s) for the offset just measured (None: no target in this frame) at time t
-        (s); with `sideways_m` (m, a holonomic base's `base_offsets`), the twist (vx, vy m/s,
-        0) along the offsets' vector, its speed by the same law on their length."""
+        (s); a holonomic base (`spec.hole_distance_m` > 0) given `sideways_m` (m,
+        `base_offsets`'), the twist (vx, vy m/s, 0) along the offsets' vector, its speed by
+        the same law on their length (a base on its path leaves `sideways_m` out)."""
         s = self.spec
-        if sideways_m is not None and offset_m is not None and math.isfinite(offset_m):
+        holonomic = s.hole_distance_m > 0 and sideways_m is not None
+        if holonomic and offset_m is not None and math.isfinite(offset_m):
             e = float(math.hypot(offset_m, sideways_m))
             cmd = self.command(e, t)
             if cmd.mode != "align":

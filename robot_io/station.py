@@ -103,6 +103,13 @@ class Station(Protocol):
         """Release what the station holds; the handle that opened it calls this."""
 
 
+def arm_angles(station: Station) -> np.ndarray:
+    """The arm's angles (rad): as the servos' encoders read them where they do
+    (`joint_positions`: a bus servo's droop in them), else as they were last told."""
+    q = station.joint_positions()
+    return station.servo_echo() if q is None else q
+
+
 class StationWrapper:
     """A station that passes every call of the interface through to `inner` (subclasses
     watch some of them: a recorder, a live view). Nothing else of the inner station shows

@@ -20,7 +20,7 @@ from pegbot.planning.exceptions import PlanningError
 from pegbot.planning.kinematics import ArmKinematics
 from pegbot.planning.planner import VerifiedPlan, VerifiedPlanner
 from pegbot.planning.search_pose import RING_RADIUS_M
-from pegbot.robot_io.station import Station
+from pegbot.robot_io.station import Station, arm_angles
 from pegbot.runlog import RunLog
 
 # Where the robot's own bodies hide the target from an aim, the wrist is tried this much
@@ -127,11 +127,8 @@ class MissionContext:
         return board_as_seen(self.board(), self.print_scales)
 
     def arm_angles(self) -> np.ndarray:
-        """The arm's angles (rad) a sighting is carried into B with: as the servos' encoders
-        read them where they do (bus servos: a gravity-loaded joint's droop in them), else
-        as the servos were last told."""
-        q = self.station.joint_positions()
-        return self.station.servo_echo() if q is None else q
+        """The arm's angles (rad) a sighting is carried into B with (`station.arm_angles`)."""
+        return arm_angles(self.station)
 
     def aim(self, m: Sighting) -> np.ndarray:
         """Point the camera at the hole: the arm's yaw through it (the board is then seen

@@ -118,10 +118,9 @@ class Align:
         ph = ctx.phase("align", offset_m=m.offset_m, sideways_m=m.sideways_m)
         t0, still_since = st.time(), None
         last, tries = m, 0
-        holonomic = ctx.params.base_control.hole_distance_m > 0
         while st.time() - t0 < c.timeout_s:
-            sideways = m.sideways_m if holonomic and m is not None else None
-            cmd = ctx.controller.command(None if m is None else m.offset_m, st.time(), sideways)
+            off, side = (None, None) if m is None else (m.offset_m, m.sideways_m)
+            cmd = ctx.controller.command(off, st.time(), side)
             st.command_base(cmd.v)
             if cmd.mode == "lost":
                 st.halt()
@@ -139,7 +138,7 @@ class Align:
                         reacquire_tries=tries,
                     )
                 m = last = found
-                ctx.controller.command(m.offset_m, st.time(), m.sideways_m if holonomic else None)
+                ctx.controller.command(m.offset_m, st.time(), m.sideways_m)
                 continue
             if cmd.mode == "stopped" and m is not None:
                 still_since = st.time() if still_since is None else still_since

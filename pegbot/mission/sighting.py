@@ -12,7 +12,7 @@ from pegbot.perception.geometry import estimate_hole, to_base
 from pegbot.perception.monocular import monocular_hole
 from pegbot.perception.peg import peg_ignore_mask, peg_region
 from pegbot.perception.target import Detection
-from pegbot.planning.base_control import along_path_offset, base_offsets
+from pegbot.planning.base_control import base_offsets
 
 
 @dataclass
@@ -108,14 +108,12 @@ def sight_frame(frame, servo_echo, detector, params, kin, min_confidence: float,
     return det, Sighting(p_B, n_B, offset, det, frame, q, sideways, hole.print_scale)
 
 
-def hole_from_sightings(p_B, n_B, base_control=None) -> tuple[HoleEstimate, float]:
+def hole_from_sightings(p_B, n_B, base_control) -> tuple[HoleEstimate, float]:
     """The measure phase's estimate from its sightings' mouths p_B (m) and axes n_B in B:
     the median mouth, the mean axis, the base's move to it (`base_offsets` by the robot's
-    `base_control`; None: along the path); and the sightings' spread about it (m)."""
+    `base_control`); and the sightings' spread about it (m)."""
     p = np.median(np.array(p_B), axis=0)
     n = np.mean(np.array(n_B), axis=0)
     n /= np.linalg.norm(n)
     spread = float(np.max(np.linalg.norm(np.array(p_B) - p, axis=1)))
-    if base_control is None:
-        return HoleEstimate(p, n, along_path_offset(p, n)), spread
     return HoleEstimate(p, n, *base_offsets(p, n, base_control)), spread

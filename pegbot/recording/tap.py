@@ -17,7 +17,7 @@ from pegbot.models.servo_codec import ServoCodec
 from pegbot.recording import topics as T
 from pegbot.recording.description import ArmTree, describe
 from pegbot.recording.writer import McapRecorder, header, image_msg, stamp_ns, time_msg
-from pegbot.robot_io.station import StationWrapper
+from pegbot.robot_io.station import StationWrapper, arm_angles
 from pegbot.runlog import log_line
 
 
@@ -552,13 +552,6 @@ class RunTap:
         return next((s for s in inner if isinstance(s, RunRecorder)), None)
 
 
-def _joint_states(station) -> np.ndarray:
-    """The arm's angles a recording's /joint_states holds (rad): as the servos' encoders
-    read them where they do (what the mission's sightings take), else as they were told."""
-    q = station.joint_positions()
-    return station.servo_echo() if q is None else q
-
-
 class RecordingStation(StationWrapper):
     """A station whose frames, commands and echoes go to the tap's sinks; every call passes
     through to `station` unchanged."""
@@ -566,13 +559,13 @@ class RecordingStation(StationWrapper):
     def __init__(self, station, tap: RunTap):
         super().__init__(station)
         self.recorder = tap
-        tap.joints(_joint_states(station))
+        tap.joints(arm_angles(station))
 
     def read_frame(self):
         frame = self._station.read_frame()
         if frame is not None:
             self.recorder.frame(frame)
-            self.recorder.joints(_joint_states(self._station))
+            self.recorder.joints(arm_angles(self._station))
         return frame
 
     def command_servos(self, q) -> None:
@@ -592,7 +585,7 @@ class RecordingStation(StationWrapper):
     def wait(self, dt: float) -> None:
         self.recorder.flush_frame()  # before the clock moves on: a simulated depth is of its instant
         self._station.wait(dt)
-        self.recorder.joints(_joint_states(self._station))
+        self.recorder.joints(arm_angles(self._station))
 
     def halt(self) -> None:
         self._station.halt()

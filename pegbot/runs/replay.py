@@ -128,20 +128,20 @@ def replay(recording: Recording, params: RobotParams, config: MissionConfig | No
     return ReplayResult(
         frames=frames,
         detections=len(detections),
-        hole_B_m=_measured(redone.values()),
+        hole_B_m=_measured(redone.values(), params),
         recorded_hole_B_m=_recorded_hole(recording),
         mismatches=mismatches,
     )
 
 
-def _measured(redone) -> list | None:
+def _measured(redone, params: RobotParams) -> list | None:
     """The last measure phase's estimate from the replayed sightings (m, in B)."""
     measure = [(d["phase_index"], m) for d, _, m in redone if d["phase"] == "measure" and m is not None]
     if not measure:
         return None
     last = max(i for i, _ in measure)
     ms = [m for i, m in measure if i == last]
-    hole, _ = hole_from_sightings([m.p_B for m in ms], [m.n_B for m in ms])
+    hole, _ = hole_from_sightings([m.p_B for m in ms], [m.n_B for m in ms], params.base_control)
     return plain(hole.p_B)
 
 

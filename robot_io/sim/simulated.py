@@ -648,15 +648,14 @@ class ColorOnlySource(SimCameraSource):
     """A colour-only simulated camera (a UVC camera) as a frame source: frames without depth,
     rectified with the robot's lens coefficients (`Rectifier`: robot.toml's `[camera]
     distortion`, what a calibration found; the lens the frames were bent by is the
-    scenario's); `rectified=False` gives them as the lens bent them (a lens's calibration
-    takes those)."""
+    scenario's)."""
 
-    def __init__(self, station: SimDiagram, simulator: Simulator, context, rectified: bool = True):
+    def __init__(self, station: SimDiagram, simulator: Simulator, context):
         from pegbot.robot_io.rectify import Rectifier
 
         super().__init__(station, simulator, context)
         cam = station.params.camera
-        self.rectify = Rectifier(cam.intrinsics, cam.distortion if rectified else np.zeros(5))
+        self.rectify = Rectifier(cam.intrinsics, cam.distortion)
 
     def frame(self) -> Frame:
         color = self.rectify(_bgr(self.station.port(ports.COLOR_IMAGE).Eval(self.context)))
